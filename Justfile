@@ -1,0 +1,46 @@
+# deixis recipes. `just test` is exactly what CI runs (.ci/run).
+
+set shell := ["bash", "-euo", "pipefail", "-c"]
+
+# One cargo target directory outside the clone, reused by every run on this machine.
+export CARGO_TARGET_DIR := env_var_or_default("CARGO_TARGET_DIR", home_directory() / ".cache/deixis/target")
+venv := home_directory() / ".cache/deixis/venv"
+bin := CARGO_TARGET_DIR / "debug/deixis"
+release_bin := CARGO_TARGET_DIR / "release/deixis"
+
+default:
+    @just --list
+
+# Install what the recipes need beyond the Rust toolchain (idempotent).
+setup:
+    @test -x "{{venv}}/bin/python" || python3 -m venv "{{venv}}"
+    @"{{venv}}/bin/python" -c "import mcap" 2>/dev/null || "{{venv}}/bin/pip" install --quiet --disable-pip-version-check "mcap==1.6.0"
+
+# Build the CLI (debug profile: tests and CI run it).
+build:
+    cargo build --workspace --all-targets
+
+# Record a short live session of publishing agents and print its summary.
+demo: build
+    "{{bin}}" demo --out out/demo
+
+# Every test: unit, integration over Zenoh, schema freshness, MCAP conformance, Python reader.
+test: setup build
+    DEIXIS_PYTHON="{{venv}}/bin/python" cargo test --workspace --no-fail-fast
+
+# fmt and clippy with warnings denied.
+lint:
+    cargo fmt --all -- --check
+    cargo clippy --workspace --all-targets -- -D warnings
+
+# Regenerate schemas/json from the Rust types.
+schemas: build
+    "{{bin}}" schemas --out schemas/json
+
+# All benchmarks (release build), results under bench/results.
+bench: bench-record
+
+# Recorder vs raw subscriber on loopback, 64 B-class events and 300 KB frames.
+bench-record:
+    cargo build --release -p deixis
+    "{{release_bin}}" bench record --out bench/results/record.json

@@ -1,0 +1,213 @@
+//! The recorder agent: subscribes to a key expression and writes every message, as it came,
+//! into one MCAP file.
+//!
+//! Zenoh's callback thread only copies the payload into a byte-bounded queue; this thread
+//! classifies, counts sequence gaps and writes. When the queue is full the callback blocks,
+//! which with reliable, blocking publishers slows the publishers instead of dropping messages.
+
+mod queue;
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::Duration;
+
+use deixis_recordings::{ChannelClass, RecordingError, SessionWriter, WriteOptions, RECORDER_METADATA, SESSION_METADATA};
+use deixis_runtime::{wall_clock_ns, StopFlag};
+use deixis_schemas::{EventKind, Key};
+use zenoh::Wait as _;
+
+use crate::queue::ByteQueue;
+
+/// A recorder failure.
+#[derive(Debug, thiserror::Error)]
+pub enum RecorderError {
+    /// The file could not be written.
+    #[error(transparent)]
+    Recording(#[from] RecordingError),
+    /// The subscription could not be declared.
+    #[error("cannot subscribe to `{key}`: {reason}")]
+    Subscribe {
+        /// Why.
+        reason: String,
+        /// The key expression.
+        key: String,
+    },
+}
+
+/// What to record and how.
+#[derive(Clone, Debug)]
+pub struct RecorderConfig {
+    /// Output file.
+    pub out: PathBuf,
+    /// Key expression to subscribe to.
+    pub key: String,
+    /// Stop after this long.
+    pub duration: Option<Duration>,
+    /// MCAP options.
+    pub write: WriteOptions,
+    /// Values of the session metadata record (study, session, participant, host, versions).
+    pub session: BTreeMap<String, String>,
+    /// Files to attach: (name, media type, bytes).
+    pub attachments: Vec<(String, String, Vec<u8>)>,
+    /// Bound on bytes waiting between zenoh and the writer.
+    pub queue_bytes: usize,
+}
+
+impl RecorderConfig {
+    /// Defaults for recording `deixis/**` into `out`.
+    pub fn new(out: PathBuf) -> Self {
+        Self {
+            out,
+            key: "deixis/**".into(),
+            duration: None,
+            write: WriteOptions::default(),
+            session: BTreeMap::new(),
+            attachments: Vec::new(),
+            queue_bytes: 64 << 20,
+        }
+    }
+}
+
+/// What a recording holds when it is closed.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct RecordReport {
+    /// Messages written.
+    pub messages: u64,
+    /// Of which did not decode as their stream's schema.
+    pub unknown: u64,
+    /// Payload bytes.
+    pub payload_bytes: u64,
+    /// Messages lost, from sequence gaps, in all.
+    pub gaps: u64,
+    /// Gaps per publisher (`source stream`), only those with gaps.
+    pub gaps_by_publisher: BTreeMap<String, u64>,
+    /// Messages whose sequence number went backwards (a restarted publisher, duplicates).
+    pub out_of_order: u64,
+    /// Publishers seen.
+    pub publishers: u64,
+    /// First and last log time, ns.
+    pub span_ns: Option<(u64, u64)>,
+}
+
+struct Tracker {
+    last: BTreeMap<(String, String), u64>,
+    report: RecordReport,
+    calibration: Option<Vec<u8>>,
+}
+
+impl Tracker {
+    fn classify(&mut self, key: &str, payload: &[u8]) -> (ChannelClass, u64, u64) {
+        let Ok(parsed) = Key::parse(key) else { return (ChannelClass::Unknown, 0, 0) };
+        let Some(kind) = EventKind::of_stream(&parsed.stream) else { return (ChannelClass::Unknown, 0, 0) };
+        if kind.validate(payload).is_err() {
+            return (ChannelClass::Unknown, 0, 0);
+        }
+        let Ok(envelope) = deixis_schemas::decode_envelope(payload) else { return (ChannelClass::Unknown, 0, 0) };
+        if kind == EventKind::Calibration {
+            self.calibration = Some(payload.to_vec());
+        }
+        let publisher = (envelope.source.clone(), parsed.stream.clone());
+        match self.last.get_mut(&publisher) {
+            Some(last) => {
+                if envelope.seq > *last + 1 {
+                    let lost = envelope.seq - *last - 1;
+                    self.report.gaps += lost;
+                    *self.report.gaps_by_publisher.entry(format!("{} {}", publisher.0, publisher.1)).or_insert(0) += lost;
+                }
+                if envelope.seq <= *last {
+                    self.report.out_of_order += 1;
+                } else {
+                    *last = envelope.seq;
+                }
+            }
+            None => {
+                self.last.insert(publisher, envelope.seq);
+            }
+        }
+        (ChannelClass::Known(kind), envelope.stamp_ns, envelope.seq)
+    }
+}
+
+/// Records from `session` until `stop` is set or the duration passes, then closes the file.
+pub fn record(session: &zenoh::Session, config: &RecorderConfig, stop: &StopFlag) -> Result<RecordReport, RecorderError> {
+    let mut writer = SessionWriter::create(&config.out, config.write.clone())?;
+    let start_ns = wall_clock_ns();
+    let mut session_meta = config.session.clone();
+    session_meta.insert("key".into(), config.key.clone());
+    session_meta.insert("started_ns".into(), start_ns.to_string());
+    writer.metadata(SESSION_METADATA, session_meta)?;
+    for (name, media_type, data) in &config.attachments {
+        writer.attach(name, media_type, data, start_ns)?;
+    }
+
+    let queue = Arc::new(ByteQueue::new(config.queue_bytes));
+    let producer = queue.clone();
+    let subscriber = session
+        .declare_subscriber(&config.key)
+        .callback(move |sample| {
+            let payload = sample.payload().to_bytes().into_owned();
+            producer.push(sample.key_expr().as_str().to_string(), payload, wall_clock_ns());
+        })
+        .wait()
+        .map_err(|e| RecorderError::Subscribe { reason: e.to_string(), key: config.key.clone() })?;
+    let token = deixis_runtime::announce(session, "recorder")
+        .map_err(|e| RecorderError::Subscribe { reason: e.to_string(), key: config.key.clone() })?;
+
+    let end_ns = config.duration.map(|d| start_ns + d.as_nanos() as u64);
+    let mut tracker = Tracker { last: BTreeMap::new(), report: RecordReport::default(), calibration: None };
+    let mut batch = Vec::new();
+    loop {
+        let stopping = stop.is_set() || end_ns.is_some_and(|end| wall_clock_ns() >= end);
+        if stopping {
+            // Stop taking new samples, then drain what zenoh already handed over.
+            drop(token);
+            drop(subscriber);
+            while queue.pop_batch(&mut batch, Duration::from_millis(20)) {
+                write_batch(&mut writer, &mut tracker, &mut batch)?;
+            }
+            queue.close();
+            break;
+        }
+        queue.pop_batch(&mut batch, Duration::from_millis(100));
+        write_batch(&mut writer, &mut tracker, &mut batch)?;
+        writer.tick(wall_clock_ns())?;
+    }
+
+    let stats = writer.stats().clone();
+    let mut report = tracker.report;
+    report.messages = stats.messages;
+    report.unknown = stats.unknown;
+    report.payload_bytes = stats.payload_bytes;
+    report.publishers = tracker.last.len() as u64;
+    report.span_ns = stats.start_ns.zip(stats.end_ns);
+    if let Some(calibration) = &tracker.calibration {
+        writer.attach("calibration.json", "application/json", calibration, stats.end_ns.unwrap_or(start_ns))?;
+    }
+    let mut closing = BTreeMap::new();
+    closing.insert("messages".into(), report.messages.to_string());
+    closing.insert("unknown".into(), report.unknown.to_string());
+    closing.insert("gaps".into(), report.gaps.to_string());
+    closing.insert("out_of_order".into(), report.out_of_order.to_string());
+    closing.insert("publishers".into(), report.publishers.to_string());
+    closing.insert("stopped_ns".into(), wall_clock_ns().to_string());
+    for (publisher, gaps) in &report.gaps_by_publisher {
+        closing.insert(format!("gaps/{publisher}"), gaps.to_string());
+    }
+    writer.metadata(RECORDER_METADATA, closing)?;
+    writer.finish()?;
+    Ok(report)
+}
+
+fn write_batch(
+    writer: &mut SessionWriter<std::io::BufWriter<std::fs::File>>,
+    tracker: &mut Tracker,
+    batch: &mut Vec<queue::Item>,
+) -> Result<(), RecorderError> {
+    for item in batch.drain(..) {
+        let (class, stamp_ns, seq) = tracker.classify(&item.key, &item.payload);
+        let publish_ns = if class == ChannelClass::Unknown { item.recv_ns } else { stamp_ns };
+        writer.write(&item.key, class, &item.payload, item.recv_ns, publish_ns, seq)?;
+    }
+    Ok(())
+}

@@ -1,0 +1,21 @@
+//! The deixis component model and its two drivers.
+//!
+//! A [`Component`] is a state machine: it handles an input or a timer with a [`Context`] that
+//! gives it the time, a seeded RNG, timers and publish, and nothing else. The same component
+//! runs under the [`SimDriver`] (one thread, virtual clock, total order: timestamp, then
+//! source, then stream, then sequence) and the [`LiveDriver`] (Zenoh, real clock). This crate
+//! is the only one allowed to read the wall clock.
+
+mod component;
+mod config;
+mod error;
+mod live;
+mod seed;
+mod sim;
+
+pub use component::{Component, ComponentError, Context, Incoming, Outgoing};
+pub use config::{BusConfig, Mode};
+pub use error::RuntimeError;
+pub use live::{announce, open_session, wait_for_role, wall_clock_ns, LiveDriver, LiveStats, StopFlag};
+pub use seed::{component_rng, stable_hash};
+pub use sim::{SimDriver, SimError};

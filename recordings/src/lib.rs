@@ -1,0 +1,30 @@
+//! The deixis session file format: one MCAP file per session.
+//!
+//! A channel per key expression with its JSON Schema, zstd chunks bounded by size and by time
+//! (so a crash loses at most a bounded stretch), metadata records for the session and the
+//! recorder's counts, attachments for calibration and prompts, and a pinned library id so
+//! golden files stay byte-stable. Readers work on a memory map: [`info`] reads only the
+//! summary when there is one; [`recover`] rebuilds an indexed file from a truncated one.
+
+mod error;
+mod info;
+mod map;
+mod recover;
+mod writer;
+
+pub use error::RecordingError;
+pub use info::{info, AttachmentInfo, ChannelInfo, FileInfo};
+pub use map::MappedFile;
+pub use recover::{recover, RecoverReport};
+pub use writer::{ChannelClass, SessionWriter, WriteOptions, WriterStats, LIBRARY, PROFILE};
+
+/// Metadata record written when a session starts: study, session, participant, versions.
+pub const SESSION_METADATA: &str = "deixis.session";
+/// Metadata record written at close: message, unknown and gap counts.
+pub const RECORDER_METADATA: &str = "deixis.recorder";
+/// Metadata record written by `recover`.
+pub const RECOVER_METADATA: &str = "deixis.recover";
+/// Channel metadata key marking messages that did not decode as their stream's schema.
+pub const UNKNOWN_KEY: &str = "deixis.unknown";
+/// Channel metadata key holding the schema version.
+pub const SCHEMA_VERSION_KEY: &str = "deixis.schema_version";

@@ -1,0 +1,202 @@
+//! `recover`: rebuild a valid, indexed file from a truncated or damaged one.
+//!
+//! The input is read front to back, flattening chunks, until the first record that does not
+//! parse (or whose chunk CRC fails): everything before it is written again, with the original
+//! schema and channel ids, into a complete file with a summary.
+
+use std::borrow::Cow;
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+
+use mcap::records::{MessageHeader, Record};
+use serde::Serialize;
+
+use crate::{MappedFile, RecordingError, LIBRARY, PROFILE, RECOVER_METADATA};
+
+/// What `recover` saved.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize)]
+pub struct RecoverReport {
+    /// Messages saved.
+    pub messages: u64,
+    /// Earliest saved log time, ns.
+    pub start_ns: Option<u64>,
+    /// Latest saved log time, ns.
+    pub end_ns: Option<u64>,
+    /// Whether the input was complete (reached its data end).
+    pub input_complete: bool,
+    /// Why reading stopped early, if it did.
+    pub stopped_because: Option<String>,
+    /// Sequence gaps found in the saved deixis messages.
+    pub gaps: u64,
+    /// Metadata records saved.
+    pub metadata: u64,
+    /// Attachments saved.
+    pub attachments: u64,
+}
+
+struct Rewriter {
+    out: mcap::Writer<BufWriter<File>>,
+    path: PathBuf,
+    schemas: BTreeMap<u16, ()>,
+    channels: BTreeMap<u16, (String, bool)>,
+    last_seq: BTreeMap<(String, String), u64>,
+    report: RecoverReport,
+}
+
+impl Rewriter {
+    fn fail(&self, e: &mcap::McapError) -> RecordingError {
+        RecordingError::Write { reason: e.to_string(), path: self.path.clone() }
+    }
+
+    /// Copies one record; returns false at the end of the data section.
+    fn copy(&mut self, record: Record<'_>) -> Result<bool, RecordingError> {
+        match record {
+            Record::Schema { header, data } => {
+                if header.id != 0 && !self.schemas.contains_key(&header.id) {
+                    self.out.add_schema_with_id(header.id, &header.name, &header.encoding, &data).map_err(|e| self.fail(&e))?;
+                    self.schemas.insert(header.id, ());
+                }
+            }
+            Record::Channel(channel) => {
+                if !self.channels.contains_key(&channel.id) && (channel.schema_id == 0 || self.schemas.contains_key(&channel.schema_id)) {
+                    self.out
+                        .add_channel_with_id(channel.id, channel.schema_id, &channel.topic, &channel.message_encoding, &channel.metadata)
+                        .map_err(|e| self.fail(&e))?;
+                    let deixis_json = channel.message_encoding == "json" && channel.topic.starts_with("deixis/");
+                    self.channels.insert(channel.id, (channel.topic, deixis_json));
+                }
+            }
+            Record::Message { header, data } => {
+                let Some((_, deixis_json)) = self.channels.get(&header.channel_id) else { return Ok(true) };
+                if *deixis_json {
+                    self.count_gap(&data);
+                }
+                self.out.write_to_known_channel(&header_copy(&header), &data).map_err(|e| self.fail(&e))?;
+                let r = &mut self.report;
+                r.messages += 1;
+                r.start_ns = Some(r.start_ns.map_or(header.log_time, |s| s.min(header.log_time)));
+                r.end_ns = Some(r.end_ns.map_or(header.log_time, |e| e.max(header.log_time)));
+            }
+            Record::Metadata(metadata) => {
+                self.out.write_metadata(&metadata).map_err(|e| self.fail(&e))?;
+                self.report.metadata += 1;
+            }
+            Record::Attachment { header, data, .. } => {
+                self.out
+                    .attach(&mcap::Attachment {
+                        log_time: header.log_time,
+                        create_time: header.create_time,
+                        name: header.name,
+                        media_type: header.media_type,
+                        data: Cow::Borrowed(&data),
+                    })
+                    .map_err(|e| self.fail(&e))?;
+                self.report.attachments += 1;
+            }
+            Record::DataEnd(_) => return Ok(false),
+            _ => {}
+        }
+        Ok(true)
+    }
+
+    fn count_gap(&mut self, data: &[u8]) {
+        if let Ok(envelope) = deixis_schemas::decode_envelope(data) {
+            let key = (envelope.source, envelope.stream);
+            if let Some(last) = self.last_seq.get(&key) {
+                self.report.gaps += envelope.seq.saturating_sub(last + 1);
+            }
+            let entry = self.last_seq.entry(key).or_insert(envelope.seq);
+            *entry = (*entry).max(envelope.seq);
+        }
+    }
+}
+
+fn header_copy(h: &MessageHeader) -> MessageHeader {
+    MessageHeader { channel_id: h.channel_id, sequence: h.sequence, log_time: h.log_time, publish_time: h.publish_time }
+}
+
+/// Rebuilds `input` into `output`. The output is written beside it under a temporary name and
+/// renamed only when complete, so a failed recover leaves nothing half-written.
+pub fn recover(input: &Path, output: &Path) -> Result<RecoverReport, RecordingError> {
+    let file = MappedFile::open(input)?;
+    let tmp = output.with_extension("mcap.partial");
+    let io = |source, path: &Path| RecordingError::Io { source, path: path.to_path_buf() };
+    let writer = File::create(&tmp).map_err(|e| io(e, &tmp))?;
+    let out = mcap::WriteOptions::new()
+        .library(LIBRARY)
+        .profile(PROFILE)
+        .compression(Some(mcap::Compression::Zstd))
+        .compression_level(1)
+        .compression_threads(0)
+        .create(BufWriter::with_capacity(1 << 20, writer))
+        .map_err(|e| RecordingError::Write { reason: e.to_string(), path: tmp.clone() })?;
+    let mut rewriter = Rewriter {
+        out,
+        path: tmp.clone(),
+        schemas: BTreeMap::new(),
+        channels: BTreeMap::new(),
+        last_seq: BTreeMap::new(),
+        report: RecoverReport {
+            messages: 0,
+            start_ns: None,
+            end_ns: None,
+            input_complete: false,
+            stopped_because: None,
+            gaps: 0,
+            metadata: 0,
+            attachments: 0,
+        },
+    };
+    let result = copy_all(&file, &mut rewriter);
+    let finished = result.and_then(|()| {
+        let r = &rewriter.report;
+        let mut values = BTreeMap::new();
+        values.insert("source".to_string(), input.display().to_string());
+        values.insert("messages".to_string(), r.messages.to_string());
+        values.insert("gaps".to_string(), r.gaps.to_string());
+        values.insert("input_complete".to_string(), r.input_complete.to_string());
+        if let Some(reason) = &r.stopped_because {
+            values.insert("stopped_because".to_string(), reason.clone());
+        }
+        rewriter
+            .out
+            .write_metadata(&mcap::records::Metadata { name: RECOVER_METADATA.to_string(), metadata: values })
+            .and_then(|()| rewriter.out.finish().map(|_| ()))
+            .map_err(|e| rewriter.fail(&e))
+    });
+    let report = rewriter.report.clone();
+    drop(rewriter);
+    match finished {
+        Ok(()) => {
+            std::fs::rename(&tmp, output).map_err(|e| io(e, output))?;
+            Ok(report)
+        }
+        Err(e) => {
+            let _ = std::fs::remove_file(&tmp);
+            Err(e)
+        }
+    }
+}
+
+fn copy_all(file: &MappedFile, rewriter: &mut Rewriter) -> Result<(), RecordingError> {
+    let options = mcap::read::Options::IgnoreEndMagic.into();
+    let reader = mcap::read::ChunkFlattener::new_with_options(file.bytes(), options)
+        .map_err(|e| RecordingError::Unrecoverable { reason: e.to_string(), path: file.path().to_path_buf() })?;
+    for record in reader {
+        match record {
+            Ok(record) => {
+                if !rewriter.copy(record)? {
+                    rewriter.report.input_complete = true;
+                    break;
+                }
+            }
+            Err(e) => {
+                rewriter.report.stopped_because = Some(e.to_string());
+                break;
+            }
+        }
+    }
+    Ok(())
+}

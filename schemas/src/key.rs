@@ -1,0 +1,130 @@
+//! Key expressions: `deixis/<study>/<session>/<stream>`.
+
+use std::fmt;
+
+/// Root of every deixis key expression.
+pub const ROOT: &str = "deixis";
+
+/// A key expression that cannot be built or parsed.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum KeyError {
+    /// A study or session name is empty or holds a character zenoh reserves.
+    #[error("invalid {what} name `{value}`: use letters, digits, `-`, `_` or `.`")]
+    BadName {
+        /// `study`, `session` or `stream`.
+        what: &'static str,
+        /// The offending value.
+        value: String,
+    },
+    /// A key does not start with `deixis/<study>/<session>/`.
+    #[error("key `{0}` is not of the form deixis/<study>/<session>/<stream>")]
+    NotDeixis(String),
+}
+
+/// A parsed or built key: study, session and session-relative stream.
+#[derive(Clone, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub struct Key {
+    /// Study name.
+    pub study: String,
+    /// Session name.
+    pub session: String,
+    /// Stream relative to the session (`camera/0/rgb`).
+    pub stream: String,
+}
+
+fn check(what: &'static str, value: &str, allow_slash: bool) -> Result<(), KeyError> {
+    let ok = !value.is_empty()
+        && value.split('/').all(|chunk| {
+            !chunk.is_empty()
+                && chunk.chars().all(|c| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.'))
+        })
+        && (allow_slash || !value.contains('/'));
+    if ok {
+        Ok(())
+    } else {
+        Err(KeyError::BadName { what, value: value.to_string() })
+    }
+}
+
+impl Key {
+    /// Builds a key, checking every part.
+    pub fn new(study: &str, session: &str, stream: &str) -> Result<Self, KeyError> {
+        check("study", study, false)?;
+        check("session", session, false)?;
+        check("stream", stream, true)?;
+        Ok(Self { study: study.into(), session: session.into(), stream: stream.into() })
+    }
+
+    /// Parses a full key expression.
+    pub fn parse(key: &str) -> Result<Self, KeyError> {
+        let mut parts = key.splitn(4, '/');
+        match (parts.next(), parts.next(), parts.next(), parts.next()) {
+            (Some(ROOT), Some(study), Some(session), Some(stream)) => Self::new(study, session, stream)
+                .map_err(|_| KeyError::NotDeixis(key.to_string())),
+            _ => Err(KeyError::NotDeixis(key.to_string())),
+        }
+    }
+
+    /// The key expression selecting every stream of a session.
+    pub fn session_wildcard(study: &str, session: &str) -> Result<String, KeyError> {
+        check("study", study, false)?;
+        check("session", session, false)?;
+        Ok(format!("{ROOT}/{study}/{session}/**"))
+    }
+}
+
+impl fmt::Display for Key {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{ROOT}/{}/{}/{}", self.study, self.session, self.stream)
+    }
+}
+
+/// Whether `key` matches `pattern` with zenoh's wildcards: `*` is one chunk, `**` any number.
+pub fn matches(pattern: &str, key: &str) -> bool {
+    let pattern: Vec<&str> = pattern.split('/').collect();
+    let key: Vec<&str> = key.split('/').collect();
+    matches_chunks(&pattern, &key)
+}
+
+fn matches_chunks(pattern: &[&str], key: &[&str]) -> bool {
+    match pattern.split_first() {
+        None => key.is_empty(),
+        Some((&"**", rest)) => (0..=key.len()).any(|skip| matches_chunks(rest, &key[skip..])),
+        Some((first, rest)) => match key.split_first() {
+            Some((k, key_rest)) => (*first == "*" || first == k) && matches_chunks(rest, key_rest),
+            None => false,
+        },
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn builds_and_parses() {
+        let key = Key::new("giraf", "p01-s1", "camera/0/rgb").unwrap();
+        assert_eq!(key.to_string(), "deixis/giraf/p01-s1/camera/0/rgb");
+        assert_eq!(Key::parse(&key.to_string()).unwrap(), key);
+    }
+
+    #[test]
+    fn rejects_reserved_characters() {
+        assert!(Key::new("a*", "s", "x").is_err());
+        assert!(Key::new("a", "s/t", "x").is_err());
+        assert!(Key::new("a", "s", "x//y").is_err());
+        assert!(Key::new("", "s", "x").is_err());
+        assert!(Key::parse("other/a/b/c").is_err());
+        assert!(Key::parse("deixis/a/b").is_err());
+    }
+
+    #[test]
+    fn wildcards() {
+        assert!(matches("camera/*/rgb", "camera/0/rgb"));
+        assert!(!matches("camera/*/rgb", "camera/0/1/rgb"));
+        assert!(matches("deixis/**", "deixis/a/b/c"));
+        assert!(matches("**/rgb", "camera/0/rgb"));
+        assert!(matches("deixis/**", "deixis"));
+        assert!(!matches("robot/state", "robot/say"));
+    }
+}

@@ -1,0 +1,101 @@
+//! Event kinds: which type travels on which stream, under which schema name.
+
+use crate::Event;
+
+macro_rules! kinds {
+    ($($kind:ident: $ty:ty, $schema:literal, $pattern:literal;)*) => {
+        /// Every kind of event deixis knows.
+        #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
+        pub enum EventKind {
+            $(#[doc = concat!("`", $pattern, "` (", $schema, ")")] $kind,)*
+        }
+
+        impl EventKind {
+            /// All kinds, in declaration order.
+            pub const ALL: &'static [EventKind] = &[$(EventKind::$kind,)*];
+
+            /// Schema name as stored in MCAP (Foxglove names for images).
+            pub fn schema_name(self) -> &'static str {
+                match self { $(EventKind::$kind => $schema,)* }
+            }
+
+            /// Stream pattern relative to the session (`*` is one chunk).
+            pub fn stream_pattern(self) -> &'static str {
+                match self { $(EventKind::$kind => $pattern,)* }
+            }
+
+            /// The JSON Schema of this kind's type.
+            pub fn json_schema(self) -> serde_json::Value {
+                match self {
+                    $(EventKind::$kind => {
+                        let mut schema = schemars::schema_for!($ty).to_value();
+                        if let Some(obj) = schema.as_object_mut() {
+                            obj.insert("title".into(), $schema.into());
+                            obj.insert("$id".into(), concat!("https://deixis.invalid/schemas/", $schema, ".json").into());
+                        }
+                        schema
+                    })*
+                }
+            }
+
+            /// Checks that `payload` decodes as this kind's type.
+            pub fn validate(self, payload: &[u8]) -> Result<(), crate::DecodeError> {
+                match self { $(EventKind::$kind => crate::decode::<$ty>(payload).map(|_| ()),)* }
+            }
+        }
+
+        $(const _: () = { let _ = <$ty as Event>::KIND; };)*
+    };
+}
+
+kinds! {
+    CameraImage: crate::CameraImage, "foxglove.RawImage", "camera/*/rgb";
+    DepthImage: crate::CameraImage, "foxglove.RawImage", "camera/*/depth";
+    CompressedImage: crate::CompressedImage, "foxglove.CompressedImage", "camera/*/compressed";
+    CameraHands: crate::CameraHands, "deixis.CameraHands", "camera/*/hands";
+    Calibration: crate::Calibration, "deixis.Calibration", "calibration";
+    HandState: crate::HandState, "deixis.HandState", "hand/state";
+    Gesture: crate::Gesture, "deixis.Gesture", "hand/gesture";
+    PointingRay: crate::PointingRay, "deixis.PointingRay", "hand/ray";
+    SceneObjects: crate::SceneObjects, "deixis.SceneObjects", "scene/objects";
+    SpeechWords: crate::SpeechWords, "deixis.SpeechWords", "speech/words";
+    PlanRequest: crate::PlanRequest, "deixis.PlanRequest", "plan/request";
+    PlanProgram: crate::PlanProgram, "deixis.PlanProgram", "plan/program";
+    LlmExchange: crate::LlmExchange, "deixis.LlmExchange", "llm/exchange";
+    RobotCommand: crate::RobotCommand, "deixis.RobotCommand", "robot/command";
+    RobotResult: crate::RobotResult, "deixis.RobotResult", "robot/result";
+    RobotState: crate::RobotState, "deixis.RobotState", "robot/state";
+    RobotSay: crate::RobotSay, "deixis.RobotSay", "robot/say";
+    ParticipantAnswer: crate::ParticipantAnswer, "deixis.ParticipantAnswer", "participant/answer";
+    StudyTrial: crate::StudyTrial, "deixis.StudyTrial", "study/trial";
+}
+
+impl EventKind {
+    /// The kind carried on a session-relative stream (`camera/0/rgb`), if any.
+    pub fn of_stream(stream: &str) -> Option<EventKind> {
+        Self::ALL.iter().copied().find(|kind| crate::key::matches(kind.stream_pattern(), stream))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn streams_map_to_kinds() {
+        assert_eq!(EventKind::of_stream("camera/2/rgb"), Some(EventKind::CameraImage));
+        assert_eq!(EventKind::of_stream("camera/2/depth"), Some(EventKind::DepthImage));
+        assert_eq!(EventKind::of_stream("robot/state"), Some(EventKind::RobotState));
+        assert_eq!(EventKind::of_stream("camera/2/3/rgb"), None);
+        assert_eq!(EventKind::of_stream("robot/dance"), None);
+    }
+
+    #[test]
+    fn every_pattern_is_distinct() {
+        let mut patterns: Vec<_> = EventKind::ALL.iter().map(|k| k.stream_pattern()).collect();
+        patterns.sort_unstable();
+        let before = patterns.len();
+        patterns.dedup();
+        assert_eq!(before, patterns.len());
+    }
+}

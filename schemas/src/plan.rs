@@ -1,0 +1,82 @@
+//! Planning: the grounded request, the program, and the LLM exchange behind it.
+
+use std::collections::BTreeMap;
+
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
+
+use crate::envelope::impl_event;
+use crate::Envelope;
+
+/// What the planner is asked (stream `plan/request`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct PlanRequest {
+    /// Message envelope.
+    pub envelope: Envelope,
+    /// Trial this request belongs to.
+    pub trial: u64,
+    /// The instruction as heard.
+    pub instruction: String,
+    /// The gesture, at the chosen fidelity (a label or a description), if any.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gesture: Option<String>,
+    /// Object labels in the scene, sorted.
+    pub scene_labels: Vec<String>,
+}
+
+/// The program a planner produced (stream `plan/program`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct PlanProgram {
+    /// Message envelope.
+    pub envelope: Envelope,
+    /// Trial this program belongs to.
+    pub trial: u64,
+    /// Planner backend and version (`rules/1`, `llm:smollm2-135m`).
+    pub planner: String,
+    /// The program text.
+    pub program: String,
+}
+
+/// Parameters of one LLM request.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct LlmParameters {
+    /// Sampling temperature.
+    pub temperature: f64,
+    /// Maximum tokens to generate.
+    pub max_tokens: u32,
+    /// Stop sequences.
+    pub stop: Vec<String>,
+    /// Anything else the backend was sent, by name.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub extra: BTreeMap<String, String>,
+}
+
+/// One request to an LLM and its answer (stream `llm/exchange`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct LlmExchange {
+    /// Message envelope.
+    pub envelope: Envelope,
+    /// Hash of the request (model, prompt, parameters): the key a recorded backend serves by.
+    pub request_hash: String,
+    /// Endpoint base URL.
+    pub endpoint: String,
+    /// Model name.
+    pub model: String,
+    /// Prompt as sent.
+    pub prompt: String,
+    /// Parameters as sent.
+    pub parameters: LlmParameters,
+    /// The answer text; empty on error.
+    pub response: String,
+    /// Round-trip latency, milliseconds.
+    pub latency_ms: f64,
+    /// Error, if the request failed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub error: Option<String>,
+}
+
+impl_event!(PlanRequest => PlanRequest, PlanProgram => PlanProgram, LlmExchange => LlmExchange);

@@ -1,0 +1,39 @@
+//! Speech as recognised words with timings.
+
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
+
+use crate::envelope::impl_event;
+use crate::Envelope;
+
+/// One recognised word.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Word {
+    /// The word as recognised.
+    pub text: String,
+    /// Start time, ns on the session clock.
+    pub start_ns: u64,
+    /// End time, ns on the session clock.
+    pub end_ns: u64,
+    /// Recogniser confidence, 0..1.
+    pub confidence: f32,
+}
+
+/// An utterance (stream `speech/words`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct SpeechWords {
+    /// Message envelope.
+    pub envelope: Envelope,
+    /// Utterance number within the session.
+    pub utterance: u64,
+    /// The words, in order.
+    pub words: Vec<Word>,
+    /// The whole text.
+    pub text: String,
+    /// Whether the recogniser is done with this utterance.
+    pub is_final: bool,
+}
+
+impl_event!(SpeechWords => SpeechWords);

@@ -1,0 +1,77 @@
+//! Every event kind round-trips through encode/decode and matches its JSON Schema's shape.
+
+use deixis_schemas::*;
+
+fn envelope(stream: &str) -> Envelope {
+    Envelope {
+        source: "test".into(),
+        build: "test/1".into(),
+        stream: stream.into(),
+        seq: 7,
+        stamp_ns: 1_500_000_000,
+        causes: vec![EventId { source: "other".into(), stream: "speech/words".into(), seq: 3 }],
+    }
+}
+
+#[test]
+fn image_roundtrips_and_uses_foxglove_fields() {
+    let image = CameraImage {
+        envelope: envelope("camera/0/rgb"),
+        timestamp: FoxgloveTime::from_ns(1_500_000_000),
+        frame_id: "camera_0".into(),
+        width: 2,
+        height: 1,
+        encoding: RGB_ENCODING.into(),
+        step: 6,
+        data: vec![1, 2, 3, 4, 5, 255],
+        intrinsics: Intrinsics { width: 2, height: 1, fx: 1.0, fy: 1.0, cx: 1.0, cy: 0.5 },
+    };
+    let bytes = encode(&image);
+    let json: serde_json::Value = serde_json::from_slice(&bytes).unwrap();
+    assert_eq!(json["data"], "AQIDBAX/");
+    assert_eq!(json["timestamp"]["sec"], 1);
+    assert_eq!(json["timestamp"]["nsec"], 500_000_000);
+    assert_eq!(decode::<CameraImage>(&bytes).unwrap(), image);
+    assert_eq!(validate("camera/0/rgb", &bytes).unwrap(), image.envelope);
+    assert_eq!(decode_envelope(&bytes).unwrap().seq, 7);
+}
+
+#[test]
+fn wrong_payloads_do_not_validate() {
+    assert!(validate("robot/state", b"{}").is_err());
+    assert!(validate("robot/state", b"not json").is_err());
+    let words = SpeechWords {
+        envelope: envelope("speech/words"),
+        utterance: 0,
+        words: vec![],
+        text: String::new(),
+        is_final: true,
+    };
+    let bytes = encode(&words);
+    assert!(validate("speech/words", &bytes).is_ok());
+    assert!(validate("robot/state", &bytes).is_err(), "a speech event is not a robot state");
+    assert!(validate("no/such/stream", &bytes).is_err());
+}
+
+#[test]
+fn primitives_are_tagged() {
+    let command = RobotCommand {
+        envelope: envelope("robot/command"),
+        command_id: 1,
+        primitive: Primitive::MoveInDirection { direction: [1.0, 0.0, 0.0], distance_m: 0.1 },
+    };
+    let json: serde_json::Value = serde_json::from_slice(&encode(&command)).unwrap();
+    assert_eq!(json["primitive"]["primitive"], "move_in_direction");
+    assert_eq!(decode::<RobotCommand>(&encode(&command)).unwrap(), command);
+}
+
+#[test]
+fn schemas_name_foxglove_types_for_images() {
+    let schemas = json_schemas();
+    let names: Vec<&str> = schemas.iter().map(|(n, _)| n.as_str()).collect();
+    assert!(names.contains(&"foxglove.RawImage"));
+    assert!(names.contains(&"deixis.RobotState"));
+    let raw = &schemas.iter().find(|(n, _)| n == "foxglove.RawImage").unwrap().1;
+    assert_eq!(raw["properties"]["data"]["contentEncoding"], "base64");
+    assert!(raw["required"].as_array().unwrap().iter().any(|v| v == "envelope"));
+}

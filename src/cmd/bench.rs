@@ -1,0 +1,272 @@
+//! Benchmark helpers: a raw publisher, a raw counting subscriber (the ceiling), and the suite
+//! that runs them against the recorder side by side (`just bench-record`).
+
+use std::path::PathBuf;
+use std::process::{Command, ExitCode, Stdio};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
+use std::time::Duration;
+
+use anyhow::Context as _;
+use clap::{Args, Subcommand, ValueEnum};
+use deixis_runtime::wall_clock_ns;
+use deixis_schemas::{CameraImage, Envelope, FoxgloveTime, Intrinsics, RobotSay, SayKind};
+use zenoh::qos::CongestionControl;
+use zenoh::Wait as _;
+
+use super::demo::free_port;
+use crate::bus::BusArgs;
+
+#[derive(Subcommand, Debug)]
+pub enum BenchCommand {
+    /// Publish COUNT valid events as fast as the bus takes them.
+    Publish(PublishArgs),
+    /// Count messages as they arrive (no decoding, no writing): the ceiling.
+    Count(CountArgs),
+    /// Run the recorder benchmark suite and write the results.
+    Record(SuiteArgs),
+}
+
+#[derive(Clone, Copy, Debug, ValueEnum)]
+enum Size {
+    /// A small event (a robot/say of about 100 bytes).
+    Small,
+    /// A 320x240 RGB frame (about 300 KB as JSON).
+    Frame,
+}
+
+#[derive(Args, Debug)]
+pub struct PublishArgs {
+    #[arg(long, value_enum)]
+    size: Size,
+    #[arg(long)]
+    count: u64,
+    #[command(flatten)]
+    bus: BusArgs,
+}
+
+#[derive(Args, Debug)]
+pub struct CountArgs {
+    #[arg(long, default_value = "deixis/**")]
+    key: String,
+    /// Stop after this many messages.
+    #[arg(long)]
+    count: u64,
+    #[command(flatten)]
+    bus: BusArgs,
+}
+
+#[derive(Args, Debug)]
+pub struct SuiteArgs {
+    /// Where to write the JSON results.
+    #[arg(long, default_value = "bench/results/record.json")]
+    out: PathBuf,
+    /// Messages per small-event run.
+    #[arg(long, default_value_t = 200_000)]
+    small_count: u64,
+    /// Messages per frame run.
+    #[arg(long, default_value_t = 3_000)]
+    frame_count: u64,
+}
+
+pub fn run(command: BenchCommand) -> anyhow::Result<ExitCode> {
+    match command {
+        BenchCommand::Publish(args) => publish(&args),
+        BenchCommand::Count(args) => count(&args),
+        BenchCommand::Record(args) => suite(&args),
+    }
+}
+
+/// Splits an encoded event into (`{"envelope":`, rest after the envelope object).
+fn template(payload: &[u8]) -> (Vec<u8>, Vec<u8>) {
+    let text = String::from_utf8_lossy(payload);
+    let start = "{\"envelope\":".len();
+    let end = text.find("},\"").map_or(text.len() - 1, |i| i + 1);
+    (payload[..start].to_vec(), payload[end..].to_vec())
+}
+
+fn publish(args: &PublishArgs) -> anyhow::Result<ExitCode> {
+    let config = args.bus.resolve()?;
+    let session = deixis_runtime::open_session(&config.bus)?;
+    anyhow::ensure!(deixis_runtime::wait_for_role(&session, "recorder", Duration::from_secs(20))?, "no subscriber appeared");
+    let (stream, sample) = match args.size {
+        Size::Small => ("robot/say", deixis_schemas::encode(&RobotSay { envelope: Envelope::default(), text: String::new(), kind: SayKind::Statement })),
+        Size::Frame => {
+            let (w, h) = (320_u32, 240_u32);
+            let data: Vec<u8> = (0..w * h * 3).map(|i| (i.wrapping_mul(2_654_435_761) >> 13) as u8).collect();
+            let image = CameraImage {
+                envelope: Envelope::default(),
+                timestamp: FoxgloveTime::default(),
+                frame_id: "camera_0".into(),
+                width: w,
+                height: h,
+                encoding: "rgb8".into(),
+                step: w * 3,
+                data,
+                intrinsics: Intrinsics { width: w, height: h, fx: 288.0, fy: 288.0, cx: 160.0, cy: 120.0 },
+            };
+            ("camera/0/rgb", deixis_schemas::encode(&image))
+        }
+    };
+    let (head, tail) = template(&sample);
+    let key = format!("deixis/bench/b1/{stream}");
+    let publisher = session
+        .declare_publisher(key.clone())
+        .congestion_control(CongestionControl::Block)
+        .wait()
+        .map_err(|e| anyhow::anyhow!("cannot declare publisher on {key}: {e}"))?;
+    let mut payload = Vec::with_capacity(sample.len() + 64);
+    for seq in 0..args.count {
+        let envelope = Envelope { source: "bench".into(), build: "bench/1".into(), stream: stream.into(), seq, stamp_ns: wall_clock_ns(), causes: vec![] };
+        payload.clear();
+        payload.extend_from_slice(&head);
+        serde_json::to_writer(&mut payload, &envelope)?;
+        payload.extend_from_slice(&tail);
+        publisher.put(payload.clone()).wait().map_err(|e| anyhow::anyhow!("publish failed: {e}"))?;
+    }
+    // Let the last samples leave before the session closes.
+    std::thread::sleep(Duration::from_millis(500));
+    println!("{}", serde_json::json!({"published": args.count, "payload_bytes": payload.len()}));
+    Ok(ExitCode::SUCCESS)
+}
+
+fn count(args: &CountArgs) -> anyhow::Result<ExitCode> {
+    let config = args.bus.resolve()?;
+    let session = deixis_runtime::open_session(&config.bus)?;
+    let received = Arc::new(AtomicU64::new(0));
+    let bytes = Arc::new(AtomicU64::new(0));
+    let first = Arc::new(AtomicU64::new(0));
+    let last = Arc::new(AtomicU64::new(0));
+    let (r, b, f, l) = (received.clone(), bytes.clone(), first.clone(), last.clone());
+    let _subscriber = session
+        .declare_subscriber(&args.key)
+        .callback(move |sample| {
+            let now = wall_clock_ns();
+            let _ = f.compare_exchange(0, now, Ordering::SeqCst, Ordering::SeqCst);
+            l.store(now, Ordering::SeqCst);
+            b.fetch_add(sample.payload().len() as u64, Ordering::Relaxed);
+            r.fetch_add(1, Ordering::SeqCst);
+        })
+        .wait()
+        .map_err(|e| anyhow::anyhow!("cannot subscribe: {e}"))?;
+    let _token = deixis_runtime::announce(&session, "recorder")?;
+    let mut idle_since = wall_clock_ns();
+    let mut seen = 0;
+    while received.load(Ordering::SeqCst) < args.count {
+        std::thread::sleep(Duration::from_millis(20));
+        let now_seen = received.load(Ordering::SeqCst);
+        if now_seen != seen {
+            seen = now_seen;
+            idle_since = wall_clock_ns();
+        } else if seen > 0 && wall_clock_ns() - idle_since > 5_000_000_000 {
+            break;
+        }
+    }
+    let span = last.load(Ordering::SeqCst).saturating_sub(first.load(Ordering::SeqCst));
+    println!(
+        "{}",
+        serde_json::json!({"received": received.load(Ordering::SeqCst), "payload_bytes": bytes.load(Ordering::SeqCst), "span_ns": span})
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Peak resident memory of a running process, bytes (Linux VmHWM).
+fn peak_rss(pid: u32) -> Option<u64> {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    line.split_whitespace().nth(1)?.parse::<u64>().ok().map(|kb| kb * 1024)
+}
+
+struct Run {
+    messages: u64,
+    bytes: u64,
+    span_ns: u64,
+    lost: u64,
+    peak_rss: u64,
+}
+
+impl Run {
+    fn rate(&self) -> f64 {
+        self.messages as f64 / (self.span_ns.max(1) as f64 / 1e9)
+    }
+    fn mb_s(&self) -> f64 {
+        self.bytes as f64 / 1e6 / (self.span_ns.max(1) as f64 / 1e9)
+    }
+}
+
+fn spawn_sink(exe: &std::path::Path, recorder: bool, endpoint: &str, count: u64, file: &std::path::Path) -> anyhow::Result<std::process::Child> {
+    let mut command = Command::new(exe);
+    if recorder {
+        command.args(["record", "--json", "--key", "deixis/bench/**", "--listen", endpoint, "--out"]).arg(file);
+    } else {
+        command.args(["bench", "count", "--key", "deixis/bench/**", "--listen", endpoint, "--count", &count.to_string()]);
+    }
+    command.stdout(Stdio::piped()).spawn().context("cannot start the sink")
+}
+
+/// One publisher against one sink; the recorder is stopped with SIGINT once the publisher is done.
+fn one_run(exe: &std::path::Path, recorder: bool, size: &str, count: u64, dir: &std::path::Path) -> anyhow::Result<Run> {
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port()?);
+    let file = dir.join(format!("bench-{size}.mcap"));
+    let sink = spawn_sink(exe, recorder, &endpoint, count, &file)?;
+    let publisher = Command::new(exe)
+        .args(["bench", "publish", "--size", size, "--count", &count.to_string(), "--connect", &endpoint])
+        .stdout(Stdio::null())
+        .status()
+        .context("cannot run the publisher")?;
+    anyhow::ensure!(publisher.success(), "bench publisher failed");
+    let peak = peak_rss(sink.id()).unwrap_or(0);
+    if recorder {
+        std::thread::sleep(Duration::from_millis(500));
+        super::demo::interrupt(&sink)?;
+    }
+    let output = sink.wait_with_output()?;
+    anyhow::ensure!(output.status.success(), "sink failed");
+    let json: serde_json::Value = serde_json::from_slice(&output.stdout).context("sink printed no JSON")?;
+    let messages = json.get("messages").or(json.get("received")).and_then(serde_json::Value::as_u64).unwrap_or(0);
+    let span_ns = if recorder {
+        json["span"]["end_ns"].as_u64().unwrap_or(0) - json["span"]["start_ns"].as_u64().unwrap_or(0)
+    } else {
+        json["span_ns"].as_u64().unwrap_or(0)
+    };
+    let _ = std::fs::remove_file(&file);
+    Ok(Run { messages, bytes: json["payload_bytes"].as_u64().unwrap_or(0), span_ns, lost: count.saturating_sub(messages), peak_rss: peak })
+}
+
+fn suite(args: &SuiteArgs) -> anyhow::Result<ExitCode> {
+    let exe = std::env::current_exe()?;
+    let dir = tempfile_dir()?;
+    let mut rows = Vec::new();
+    for (size, count) in [("small", args.small_count), ("frame", args.frame_count)] {
+        eprintln!("bench: {size} events x {count}: raw subscriber");
+        let ceiling = one_run(&exe, false, size, count, &dir)?;
+        eprintln!("bench: {size} events x {count}: recorder");
+        let recorder = one_run(&exe, true, size, count, &dir)?;
+        rows.push(serde_json::json!({
+            "size": size,
+            "payload_bytes": ceiling.bytes / ceiling.messages.max(1),
+            "count": count,
+            "ceiling": {"msgs_per_s": ceiling.rate(), "mb_per_s": ceiling.mb_s(), "lost": ceiling.lost, "peak_rss_mb": ceiling.peak_rss as f64 / 1e6},
+            "recorder": {"msgs_per_s": recorder.rate(), "mb_per_s": recorder.mb_s(), "lost": recorder.lost, "peak_rss_mb": recorder.peak_rss as f64 / 1e6},
+            "ratio": recorder.rate() / ceiling.rate().max(1e-9),
+        }));
+    }
+    let result = serde_json::json!({
+        "command": "just bench-record",
+        "machine": format!("{} cores", std::thread::available_parallelism().map_or(0, std::num::NonZero::get)),
+        "runs": rows,
+    });
+    if let Some(parent) = args.out.parent() {
+        std::fs::create_dir_all(parent)?;
+    }
+    std::fs::write(&args.out, serde_json::to_string_pretty(&result)? + "\n")?;
+    println!("{}", serde_json::to_string_pretty(&result)?);
+    let _ = std::fs::remove_dir_all(&dir);
+    Ok(ExitCode::SUCCESS)
+}
+
+fn tempfile_dir() -> anyhow::Result<PathBuf> {
+    let dir = std::env::temp_dir().join(format!("deixis-bench-{}", std::process::id()));
+    std::fs::create_dir_all(&dir)?;
+    Ok(dir)
+}

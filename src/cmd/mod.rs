@@ -1,0 +1,59 @@
+//! Subcommands, one file each.
+
+mod agent;
+mod bench;
+mod demo;
+mod info;
+mod record;
+mod recover;
+mod schemas;
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+/// Record, replay and evaluate human-robot interaction studies over Zenoh and MCAP.
+#[derive(Parser, Debug)]
+#[command(name = "deixis", version, about)]
+pub struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Record every message under a key expression into one MCAP file.
+    Record(record::RecordArgs),
+    /// Describe a recording: channels, counts, time span, gaps, metadata, attachments.
+    Info(info::InfoArgs),
+    /// Rebuild a valid, indexed file from a truncated one.
+    Recover(recover::RecoverArgs),
+    /// Run an agent on the bus.
+    #[command(subcommand)]
+    Agent(agent::AgentCommand),
+    /// Write the JSON Schemas of every event type.
+    Schemas(schemas::SchemasArgs),
+    /// Record a short live session of publishing agents and print its summary.
+    Demo(demo::DemoArgs),
+    /// Benchmark helpers (used by `just bench`).
+    #[command(subcommand, hide = true)]
+    Bench(bench::BenchCommand),
+}
+
+/// Runs a parsed command.
+pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
+    match cli.command {
+        Command::Record(args) => record::run(&args),
+        Command::Info(args) => info::run(&args),
+        Command::Recover(args) => recover::run(&args),
+        Command::Agent(command) => agent::run(command),
+        Command::Schemas(args) => schemas::run(&args),
+        Command::Demo(args) => demo::run(&args),
+        Command::Bench(command) => bench::run(command),
+    }
+}
+
+/// Formats nanoseconds as seconds with millisecond precision.
+pub(crate) fn secs(ns: u64) -> String {
+    format!("{:.3}", ns as f64 / 1e9)
+}

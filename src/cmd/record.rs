@@ -1,0 +1,109 @@
+//! `deixis record`.
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Duration;
+
+use anyhow::Context as _;
+use clap::Args;
+use deixis_recorder::{record, RecorderConfig};
+use deixis_recordings::WriteOptions;
+
+use crate::bus::{stop_on_signals, BusArgs};
+
+#[derive(Args, Debug)]
+pub struct RecordArgs {
+    /// Output MCAP file.
+    #[arg(long, value_name = "FILE")]
+    out: PathBuf,
+    /// Key expression to record (default from the config: deixis/**).
+    #[arg(long, value_name = "EXPR")]
+    key: Option<String>,
+    /// Stop after this many seconds (default: until SIGINT or SIGTERM).
+    #[arg(long, value_name = "SECS")]
+    duration: Option<f64>,
+    /// Study name for the file's metadata.
+    #[arg(long)]
+    study: Option<String>,
+    /// Session name for the file's metadata.
+    #[arg(long)]
+    session: Option<String>,
+    /// Participant pseudonym.
+    #[arg(long)]
+    participant: Option<String>,
+    /// Condition (M: language only, N: language and pointing).
+    #[arg(long)]
+    condition: Option<String>,
+    /// File to attach (repeatable), e.g. a camera calibration.
+    #[arg(long, value_name = "FILE")]
+    attach: Vec<PathBuf>,
+    /// Print the summary as JSON.
+    #[arg(long)]
+    json: bool,
+    #[command(flatten)]
+    bus: BusArgs,
+}
+
+pub fn run(args: &RecordArgs) -> anyhow::Result<ExitCode> {
+    let config = args.bus.resolve()?;
+    if let Some(d) = args.duration {
+        anyhow::ensure!(d.is_finite() && d > 0.0, "--duration must be a positive number of seconds, got {d}");
+    }
+    let stop = stop_on_signals()?;
+    let mut recorder = RecorderConfig::new(args.out.clone());
+    recorder.key = args.key.clone().unwrap_or(config.record.key.clone());
+    recorder.duration = args.duration.map(Duration::from_secs_f64);
+    recorder.queue_bytes = config.record.queue_bytes;
+    recorder.write = WriteOptions {
+        chunk_bytes: config.record.chunk_bytes,
+        chunk_max_age_ns: config.record.chunk_max_age_ms * 1_000_000,
+        zstd_level: config.record.zstd_level,
+    };
+    let mut session = BTreeMap::new();
+    let pick = |flag: &Option<String>, default: &str| flag.clone().unwrap_or_else(|| default.to_string());
+    session.insert("study".into(), pick(&args.study, &config.session.study));
+    session.insert("session".into(), pick(&args.session, &config.session.session));
+    session.insert("participant".into(), pick(&args.participant, &config.session.participant));
+    session.insert("condition".into(), pick(&args.condition, &config.session.condition));
+    session.insert("host".into(), hostname());
+    session.insert("deixis_version".into(), env!("CARGO_PKG_VERSION").into());
+    session.insert("schema_version".into(), deixis_schemas::SCHEMA_VERSION.to_string());
+    session.insert("config".into(), toml::to_string(&config).unwrap_or_default());
+    recorder.session = session;
+    for path in &args.attach {
+        let data = std::fs::read(path).with_context(|| format!("cannot read attachment {}", path.display()))?;
+        let name = path.file_name().map_or_else(|| "attachment".into(), |n| n.to_string_lossy().to_string());
+        let media_type = if name.ends_with(".json") { "application/json" } else { "application/octet-stream" };
+        recorder.attachments.push((name, media_type.into(), data));
+    }
+    let session = deixis_runtime::open_session(&config.bus)?;
+    let report = record(&session, &recorder, &stop)?;
+    drop(session);
+    if args.json {
+        let span = report.span_ns.map(|(a, b)| serde_json::json!({"start_ns": a, "end_ns": b}));
+        let json = serde_json::json!({
+            "file": args.out, "messages": report.messages, "unknown": report.unknown,
+            "payload_bytes": report.payload_bytes, "gaps": report.gaps, "out_of_order": report.out_of_order,
+            "publishers": report.publishers, "span": span, "gaps_by_publisher": report.gaps_by_publisher,
+        });
+        println!("{json}");
+    } else {
+        let span = report.span_ns.map_or(0, |(a, b)| b - a);
+        println!(
+            "recorded {} messages ({} unknown, {} lost in gaps, {:.1} MB) over {} s from {} publishers into {}",
+            report.messages,
+            report.unknown,
+            report.gaps,
+            report.payload_bytes as f64 / 1e6,
+            super::secs(span),
+            report.publishers,
+            args.out.display()
+        );
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn hostname() -> String {
+    std::fs::read_to_string("/etc/hostname").map_or_else(|_| "unknown".into(), |h| h.trim().to_string())
+}

@@ -1,0 +1,86 @@
+//! Helpers shared by the end-to-end tests: the binary, loopback ports, children that die with
+//! the test.
+
+#![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::time::Duration;
+
+/// The deixis binary under test.
+pub fn deixis() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_deixis"))
+}
+
+/// Runs deixis with arguments and returns its output.
+pub fn run(args: &[&str]) -> Output {
+    deixis().args(args).stdin(Stdio::null()).output().expect("deixis runs")
+}
+
+/// A free loopback port.
+pub fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+}
+
+/// A loopback endpoint on a free port.
+pub fn endpoint() -> String {
+    format!("tcp/127.0.0.1:{}", free_port())
+}
+
+/// A child process killed when dropped, so a failing test leaves nothing running.
+pub struct Guard(pub Option<Child>);
+
+impl Guard {
+    pub fn spawn(command: &mut Command) -> Self {
+        Self(Some(command.stdin(Stdio::null()).spawn().expect("spawn")))
+    }
+    pub fn pid(&self) -> u32 {
+        self.0.as_ref().unwrap().id()
+    }
+    pub fn signal(&self, signal: &str) {
+        let status = Command::new("kill").arg(format!("-{signal}")).arg(self.pid().to_string()).status().unwrap();
+        assert!(status.success());
+    }
+    pub fn wait_output(mut self) -> Output {
+        self.0.take().unwrap().wait_with_output().unwrap()
+    }
+}
+
+impl Drop for Guard {
+    fn drop(&mut self) {
+        if let Some(mut child) = self.0.take() {
+            let _ = child.kill();
+            let _ = child.wait();
+        }
+    }
+}
+
+/// Opens an in-process zenoh session connected to `endpoint` and waits for a recorder.
+pub fn publisher_session(endpoint: &str) -> zenoh::Session {
+    let config = deixis_runtime::BusConfig { connect: vec![endpoint.to_string()], ..Default::default() };
+    let session = deixis_runtime::open_session(&config).expect("session");
+    assert!(deixis_runtime::wait_for_role(&session, "recorder", Duration::from_secs(20)).unwrap(), "recorder never appeared");
+    session
+}
+
+/// Every message of an MCAP file as (topic, log_time, publish_time, bytes), in file order.
+pub fn messages(path: &Path) -> Vec<(String, u64, u64, Vec<u8>)> {
+    let bytes = std::fs::read(path).unwrap();
+    mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .map(|m| {
+            let m = m.unwrap();
+            (m.channel.topic.clone(), m.log_time, m.publish_time, m.data.to_vec())
+        })
+        .collect()
+}
+
+/// A scratch directory that is removed at the end of the test.
+pub fn scratch() -> tempfile::TempDir {
+    tempfile::tempdir().unwrap()
+}
+
+/// A path inside a scratch directory.
+pub fn path_in(dir: &tempfile::TempDir, name: &str) -> PathBuf {
+    dir.path().join(name)
+}

@@ -38,9 +38,14 @@ schemas: build
     "{{bin}}" schemas --out schemas/json
 
 # All benchmarks (release build), results under bench/results.
-bench: bench-record
+bench: bench-record bench-panda
 
 # Recorder vs raw subscriber on loopback, 64 B-class events and 300 KB frames.
 bench-record:
     cargo build --release -p deixis
     "{{release_bin}}" bench record --out bench/results/record.json
+
+# Simulated Panda: IK over 10,000 targets, a full trial, collision against 100 objects.
+bench-panda:
+    cargo build --release -p deixis
+    "{{release_bin}}" bench panda --out bench/results/panda.json

@@ -7,6 +7,7 @@ use deixis_runtime::BusConfig;
 use serde::{Deserialize, Serialize};
 
 /// The default configuration, as shipped.
+#[cfg(test)]
 pub const DEFAULT_CONFIG: &str = include_str!("../config/default.toml");
 
 /// The whole configuration file.

@@ -25,6 +25,8 @@ pub enum BenchCommand {
     Count(CountArgs),
     /// Run the recorder benchmark suite and write the results.
     Record(SuiteArgs),
+    /// Run the simulated Panda's benchmarks and write the results.
+    Panda(super::bench_panda::PandaArgs),
 }
 
 #[derive(Clone, Copy, Debug, ValueEnum)]
@@ -74,6 +76,7 @@ pub fn run(command: BenchCommand) -> anyhow::Result<ExitCode> {
         BenchCommand::Publish(args) => publish(&args),
         BenchCommand::Count(args) => count(&args),
         BenchCommand::Record(args) => suite(&args),
+        BenchCommand::Panda(args) => super::bench_panda::run(&args),
     }
 }
 

@@ -2,6 +2,7 @@
 
 mod agent;
 mod bench;
+mod bench_panda;
 mod demo;
 mod info;
 mod record;

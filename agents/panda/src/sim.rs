@@ -1,0 +1,590 @@
+//! The simulated arm: its physical state, the motion primitives planned on a scratch copy of
+//! that state (so a failing command never moves the arm), and stepping one control period at a
+//! time.
+
+use std::collections::VecDeque;
+
+use deixis_schemas::{CommandFailure, Primitive};
+use nalgebra::{Isometry3, Matrix3, Rotation3, UnitQuaternion, Vector3};
+
+use crate::collision::{arm_capsules, self_collision, BodyTag, CollisionWorld, HeldBox, LINK_NAMES};
+use crate::ik::{solve, IkOptions, IkTarget};
+use crate::kinematics::{forward, top_down, Joints, FINGER_MAX, GRIPPER_SPEED, READY};
+use crate::trajectory::{cartesian_line, joint_line, SpeedLimits, DT_S};
+use crate::world::{Placement, World, CABINET_FRONT_X, DRAWER_TRAVEL, HANDLE_DEPTH, TABLE_TOP_Z};
+
+/// The box no TCP target or trajectory may leave, and the speed limits, whatever the planner
+/// asks.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Safety {
+    /// Lower corner of the workspace box, base frame, metres.
+    pub workspace_min: [f64; 3],
+    /// Upper corner, metres.
+    pub workspace_max: [f64; 3],
+    /// Speed limits.
+    pub speed: SpeedLimits,
+}
+
+impl Default for Safety {
+    fn default() -> Self {
+        Self {
+            workspace_min: [-0.2, -0.7, TABLE_TOP_Z],
+            workspace_max: [0.85, 0.7, 1.0],
+            speed: SpeedLimits::default(),
+        }
+    }
+}
+
+impl Safety {
+    /// Whether a point is inside the workspace box.
+    pub fn contains(&self, p: &Vector3<f64>) -> bool {
+        (0..3).all(|i| p[i] >= self.workspace_min[i] - 1e-9 && p[i] <= self.workspace_max[i] + 1e-9)
+    }
+}
+
+/// A grasped object and where it sits relative to the TCP.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Grasp {
+    /// Index into `World::objects`.
+    pub object: usize,
+    /// Object pose in the TCP frame.
+    pub tcp_from_object: Isometry3<f64>,
+}
+
+/// A completed hand-over.
+#[derive(Clone, Debug, PartialEq)]
+pub struct HandOver {
+    /// Object id.
+    pub object: String,
+    /// Where the TCP was when the gripper opened, metres.
+    pub at: [f64; 3],
+}
+
+/// Everything physical about the arm and its world.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ArmState {
+    /// Joint positions.
+    pub q: Joints,
+    /// Gripper opening (both fingers), metres.
+    pub gripper: f64,
+    /// The world.
+    pub world: World,
+    /// What the gripper holds.
+    pub held: Option<Grasp>,
+    /// The drawer whose handle the gripper holds.
+    pub handle: Option<usize>,
+    /// Hand-overs so far, in order.
+    pub handovers: Vec<HandOver>,
+}
+
+/// One control period's change.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Step {
+    /// Move the joints to this sample.
+    Joints(Joints),
+    /// Move the gripper to this opening.
+    Gripper(f64),
+    /// Attach the object between the fingers.
+    Grasp(usize),
+    /// Take hold of a drawer handle.
+    GraspHandle(usize),
+    /// Let go of the held object or handle; the object settles on the surface below.
+    Release,
+    /// Let go of the held object into the person's hand.
+    HandOver([f64; 3]),
+}
+
+fn yaw_of(rotation: &UnitQuaternion<f64>) -> f64 {
+    let x = rotation * Vector3::x();
+    x.y.atan2(x.x)
+}
+
+/// The orientation whose z axis is `z` and y axis is `y` (both unit, orthogonal).
+pub fn facing(z: Vector3<f64>, y: Vector3<f64>) -> UnitQuaternion<f64> {
+    let x = y.cross(&z);
+    UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[
+        x, y, z,
+    ])))
+}
+
+fn wrap_half_pi(mut yaw: f64) -> f64 {
+    use std::f64::consts::{FRAC_PI_2, PI};
+    while yaw > FRAC_PI_2 {
+        yaw -= PI;
+    }
+    while yaw <= -FRAC_PI_2 {
+        yaw += PI;
+    }
+    yaw
+}
+
+impl ArmState {
+    /// The arm at the ready pose, gripper open, in a world.
+    pub fn new(world: World) -> Self {
+        Self { q: READY, gripper: 2.0 * FINGER_MAX, world, held: None, handle: None, handovers: Vec::new() }
+    }
+
+    /// TCP pose.
+    pub fn tcp(&self) -> Isometry3<f64> {
+        forward(&self.q).tcp
+    }
+
+    /// Pose of the held object, if any.
+    pub fn held_box(&self) -> Option<HeldBox> {
+        self.held.as_ref().map(|g| HeldBox {
+            pose: self.tcp() * g.tcp_from_object,
+            half_extents: self.world.objects[g.object].half_extents,
+        })
+    }
+
+    /// Id of the held object.
+    pub fn held_id(&self) -> Option<&str> {
+        self.held.as_ref().map(|g| self.world.objects[g.object].id.as_str())
+    }
+
+    /// Applies one step.
+    pub fn apply(&mut self, step: &Step) {
+        match step {
+            Step::Joints(q) => {
+                self.q = *q;
+                let tcp = self.tcp();
+                if let Some(g) = &self.held {
+                    let pose = tcp * g.tcp_from_object;
+                    let o = &mut self.world.objects[g.object];
+                    o.center = pose.translation.vector.into();
+                    o.yaw = yaw_of(&pose.rotation);
+                }
+                if let Some(d) = self.handle {
+                    let x = tcp.translation.vector.x;
+                    let opening = (CABINET_FRONT_X - HANDLE_DEPTH / 2.0 - x).clamp(0.0, DRAWER_TRAVEL);
+                    self.world.drawers[d].opening = opening;
+                }
+            }
+            Step::Gripper(w) => self.gripper = w.clamp(0.0, 2.0 * FINGER_MAX),
+            Step::Grasp(i) => {
+                let tcp = self.tcp();
+                let o = &mut self.world.objects[*i];
+                o.placement = Placement::Held;
+                self.held = Some(Grasp { object: *i, tcp_from_object: tcp.inverse() * o.pose() });
+            }
+            Step::GraspHandle(d) => self.handle = Some(*d),
+            Step::Release => {
+                self.handle = None;
+                if let Some(g) = self.held.take() {
+                    let (x, y, half, yaw) = {
+                        let o = &self.world.objects[g.object];
+                        (o.center[0], o.center[1], o.half_extents, o.yaw)
+                    };
+                    let z = self.world.support_z(x, y, half, yaw, Some(g.object));
+                    let o = &mut self.world.objects[g.object];
+                    o.center[2] = z + half[2];
+                    o.placement = Placement::Resting;
+                }
+            }
+            Step::HandOver(at) => {
+                if let Some(g) = self.held.take() {
+                    let o = &mut self.world.objects[g.object];
+                    o.placement = Placement::WithPerson { at: *at };
+                    self.handovers.push(HandOver { object: o.id.clone(), at: *at });
+                }
+            }
+        }
+    }
+}
+
+/// A command failure with its detail line.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Failure {
+    /// Why.
+    pub reason: CommandFailure,
+    /// Detail, naming the target or the contact.
+    pub detail: String,
+}
+
+fn fail<T>(reason: CommandFailure, detail: impl Into<String>) -> Result<T, Failure> {
+    Err(Failure { reason, detail: detail.into() })
+}
+
+/// Plans primitives on a scratch copy of the arm, checking every sample.
+pub struct Planner<'a> {
+    scratch: ArmState,
+    safety: &'a Safety,
+    steps: Vec<Step>,
+    collisions: CollisionWorld,
+    ignore: Vec<BodyTag>,
+}
+
+fn fmt_pos(p: &Vector3<f64>) -> String {
+    format!("({:.3}, {:.3}, {:.3})", p.x, p.y, p.z)
+}
+
+impl<'a> Planner<'a> {
+    /// A planner starting from the arm's current state.
+    pub fn new(state: &ArmState, safety: &'a Safety) -> Self {
+        let collisions = CollisionWorld::new(&state.world);
+        Self { scratch: state.clone(), safety, steps: Vec::new(), collisions, ignore: Vec::new() }
+    }
+
+    /// Plans a primitive into steps. `Say` and `Stop` are not motions: they plan to nothing.
+    pub fn plan(mut self, primitive: &Primitive) -> Result<Vec<Step>, Failure> {
+        check_finite(primitive)?;
+        match primitive {
+            Primitive::MoveGripperToPos { pos_m } => {
+                let target = Vector3::from(*pos_m);
+                let yaw = yaw_of(&self.scratch.tcp().rotation);
+                self.move_joint(&target, top_down(yaw))?;
+            }
+            Primitive::OpenGripper => self.gripper_to(2.0 * FINGER_MAX, true),
+            Primitive::CloseGripper => {
+                let width = self.width_between_fingers();
+                self.gripper_to(width.map_or(0.0, |(w, _)| w), false);
+                if let Some((_, i)) = width {
+                    if self.scratch.held.is_none() {
+                        self.push(Step::Grasp(i));
+                    }
+                }
+            }
+            Primitive::PickUpObjAtPos { pos_m } => self.pick(&Vector3::from(*pos_m))?,
+            Primitive::PlaceObjAtPos { pos_m } => self.place(&Vector3::from(*pos_m))?,
+            Primitive::HandOverAtPos { pos_m } => self.hand_over(&Vector3::from(*pos_m))?,
+            Primitive::OpenDrawerAtPos { pos_m } => self.open_drawer(&Vector3::from(*pos_m))?,
+            Primitive::MoveInDirection { direction, distance_m } => {
+                let d = Vector3::from(*direction);
+                if d.norm() < 1e-9 || !(0.0..=1.5).contains(distance_m) {
+                    return fail(
+                        CommandFailure::InvalidArgument,
+                        format!("direction {} and distance {distance_m} m", fmt_pos(&d)),
+                    );
+                }
+                let tcp = self.scratch.tcp();
+                let target = tcp.translation.vector + d.normalize() * *distance_m;
+                self.move_line(&target, tcp.rotation)?;
+            }
+            Primitive::PointAtPos { pos_m } => self.point_at(&Vector3::from(*pos_m))?,
+            Primitive::Stop | Primitive::Say { .. } => {}
+        }
+        Ok(self.steps)
+    }
+
+    fn push(&mut self, step: Step) {
+        self.scratch.apply(&step);
+        if matches!(step, Step::Release | Step::HandOver(_) | Step::Grasp(_)) {
+            self.collisions = CollisionWorld::new(&self.scratch.world);
+        }
+        self.steps.push(step);
+    }
+
+    fn check_target(&self, target: &Vector3<f64>) -> Result<(), Failure> {
+        if self.safety.contains(target) {
+            Ok(())
+        } else {
+            fail(CommandFailure::OutOfWorkspace, format!("target {} is outside the workspace box", fmt_pos(target)))
+        }
+    }
+
+    fn check_samples(&self, samples: &[Joints]) -> Result<(), Failure> {
+        let mut scratch_world_held = self.scratch.clone();
+        for q in samples {
+            scratch_world_held.apply(&Step::Joints(*q));
+            let frames = forward(q);
+            let p = frames.tcp.translation.vector;
+            if !self.safety.contains(&p) {
+                return fail(CommandFailure::OutOfWorkspace, format!("the path leaves the workspace box at {}", fmt_pos(&p)));
+            }
+            let caps = arm_capsules(&frames, scratch_world_held.gripper);
+            if let Some((a, b)) = self_collision(&caps) {
+                return fail(CommandFailure::Collision, format!("{} would hit {}", LINK_NAMES[b], LINK_NAMES[a]));
+            }
+            let held = scratch_world_held.held_box();
+            let ignore = &self.ignore;
+            if let Some(c) = self.collisions.check(&caps, held.as_ref(), &|t| ignore.contains(&t)) {
+                let part = c.link.map_or("the held object", |l| LINK_NAMES[l]);
+                let what = match c.with {
+                    BodyTag::Fixture(i) => self.scratch.world.fixtures[i].name.clone(),
+                    BodyTag::Drawer(i) => {
+                        let d = &self.scratch.world.drawers[i];
+                        format!("drawer ({}, {})", d.row, d.col)
+                    }
+                    BodyTag::Object(i) => self.scratch.world.objects[i].id.clone(),
+                };
+                return fail(CommandFailure::Collision, format!("{part} would hit {what} at {}", fmt_pos(&p)));
+            }
+        }
+        Ok(())
+    }
+
+    fn ik(&self, target: &Vector3<f64>, rotation: UnitQuaternion<f64>) -> Result<Joints, Failure> {
+        solve(&IkTarget { position: *target, rotation }, &self.scratch.q, &IkOptions::default())
+            .map(|s| s.q)
+            .ok_or_else(|| Failure {
+                reason: CommandFailure::Unreachable,
+                detail: format!("no joint configuration reaches {}", fmt_pos(target)),
+            })
+    }
+
+    fn move_joint(&mut self, target: &Vector3<f64>, rotation: UnitQuaternion<f64>) -> Result<(), Failure> {
+        self.check_target(target)?;
+        let q = self.ik(target, rotation)?;
+        let samples = joint_line(&self.scratch.q, &q, &self.safety.speed);
+        self.check_samples(&samples)?;
+        for s in samples {
+            self.push(Step::Joints(s));
+        }
+        Ok(())
+    }
+
+    fn move_line(&mut self, target: &Vector3<f64>, rotation: UnitQuaternion<f64>) -> Result<(), Failure> {
+        self.check_target(target)?;
+        let goal = Isometry3::from_parts((*target).into(), rotation);
+        let samples = cartesian_line(&self.scratch.q, &goal, &self.safety.speed).map_err(|_| Failure {
+            reason: CommandFailure::Unreachable,
+            detail: format!("no straight path reaches {}", fmt_pos(target)),
+        })?;
+        self.check_samples(&samples)?;
+        for s in samples {
+            self.push(Step::Joints(s));
+        }
+        Ok(())
+    }
+
+    fn gripper_to(&mut self, width: f64, release: bool) {
+        let from = self.scratch.gripper;
+        let steps = ((width - from).abs() / (GRIPPER_SPEED * DT_S)).ceil() as usize;
+        for k in 1..=steps {
+            self.push(Step::Gripper(from + (width - from) * k as f64 / steps as f64));
+        }
+        if release && (self.scratch.held.is_some() || self.scratch.handle.is_some()) {
+            self.push(Step::Release);
+        }
+    }
+
+    /// The resting object between the open fingers, if any: (its width across the fingers,
+    /// its index).
+    fn width_between_fingers(&self) -> Option<(f64, usize)> {
+        let tcp = self.scratch.tcp();
+        let i = self.scratch.world.object_near(&tcp.translation.vector, 0.03)?;
+        let o = &self.scratch.world.objects[i];
+        let across = tcp.rotation * Vector3::y();
+        let local = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), o.yaw).inverse() * across;
+        let width = 2.0 * (local.x.abs() * o.half_extents[0] + local.y.abs() * o.half_extents[1]);
+        (width < self.scratch.gripper).then_some((width, i))
+    }
+
+    fn pick(&mut self, pos: &Vector3<f64>) -> Result<(), Failure> {
+        if let Some(id) = self.scratch.held_id() {
+            return fail(CommandFailure::GripperNotEmpty, format!("the gripper already holds {id}"));
+        }
+        self.check_target(pos)?;
+        let Some(i) = self.scratch.world.object_near(pos, 0.06) else {
+            return fail(CommandFailure::NothingToGrasp, format!("no object within 6 cm of {}", fmt_pos(pos)));
+        };
+        let o = self.scratch.world.objects[i].clone();
+        // Close across the object's narrower side.
+        let (yaw, width) = if o.half_extents[1] <= o.half_extents[0] {
+            (o.yaw, 2.0 * o.half_extents[1])
+        } else {
+            (o.yaw + std::f64::consts::FRAC_PI_2, 2.0 * o.half_extents[0])
+        };
+        if width > 2.0 * FINGER_MAX - 0.01 {
+            return fail(CommandFailure::NothingToGrasp, format!("{} is {:.3} m wide, more than the gripper opens", o.id, width));
+        }
+        let rot = top_down(wrap_half_pi(yaw));
+        let center = Vector3::from(o.center);
+        let grasp = Vector3::new(center.x, center.y, (center.z).max(TABLE_TOP_Z + 0.012));
+        let above = grasp + Vector3::new(0.0, 0.0, 0.10 + o.half_extents[2]);
+        self.gripper_to(2.0 * FINGER_MAX, false);
+        self.move_joint(&above, rot)?;
+        self.ignore.push(BodyTag::Object(i));
+        self.move_line(&grasp, rot)?;
+        self.gripper_to(width, false);
+        self.push(Step::Grasp(i));
+        self.ignore.clear();
+        self.move_line(&above, rot)?;
+        Ok(())
+    }
+
+    fn place(&mut self, pos: &Vector3<f64>) -> Result<(), Failure> {
+        let Some(g) = self.scratch.held.clone() else {
+            return fail(CommandFailure::GripperEmpty, "the gripper holds nothing to place");
+        };
+        self.check_target(pos)?;
+        let o = self.scratch.world.objects[g.object].clone();
+        let z = self.scratch.world.support_z(pos.x, pos.y, o.half_extents, o.yaw, Some(g.object));
+        let object_at = Vector3::new(pos.x, pos.y, z + o.half_extents[2] + 0.002);
+        let tcp = self.scratch.tcp();
+        // Keep the grasp: the TCP goes where it must for the object to land at the point.
+        let offset = tcp.translation.vector - Vector3::from(o.center);
+        let down = object_at + offset;
+        let above = down + Vector3::new(0.0, 0.0, 0.10);
+        self.move_joint(&above, tcp.rotation)?;
+        self.move_line(&down, tcp.rotation)?;
+        self.gripper_to(2.0 * FINGER_MAX, true);
+        self.move_line(&above, tcp.rotation)?;
+        Ok(())
+    }
+
+    fn hand_over(&mut self, pos: &Vector3<f64>) -> Result<(), Failure> {
+        if self.scratch.held.is_none() {
+            return fail(CommandFailure::GripperEmpty, "the gripper holds nothing to hand over");
+        }
+        let rot = self.scratch.tcp().rotation;
+        self.move_joint(pos, rot)?;
+        let from = self.scratch.gripper;
+        let steps = ((2.0 * FINGER_MAX - from) / (GRIPPER_SPEED * DT_S)).ceil() as usize;
+        for k in 1..=steps {
+            self.push(Step::Gripper(from + (2.0 * FINGER_MAX - from) * k as f64 / steps as f64));
+        }
+        let at = self.scratch.tcp().translation.vector;
+        self.push(Step::HandOver(at.into()));
+        Ok(())
+    }
+
+    fn open_drawer(&mut self, pos: &Vector3<f64>) -> Result<(), Failure> {
+        if let Some(id) = self.scratch.held_id() {
+            return fail(CommandFailure::GripperNotEmpty, format!("the gripper holds {id}"));
+        }
+        self.check_target(pos)?;
+        let Some(d) = self.scratch.world.drawer_near(pos, 0.04) else {
+            return fail(CommandFailure::NothingToGrasp, format!("no drawer handle within 4 cm of {}", fmt_pos(pos)));
+        };
+        if self.scratch.world.drawers[d].is_open() {
+            return Ok(());
+        }
+        let handle = self.scratch.world.drawers[d].handle();
+        // Gripper pointing into the cabinet (+x), fingers closing vertically on the handle.
+        let rot = facing(Vector3::x(), Vector3::z());
+        let before = handle - Vector3::new(0.10, 0.0, 0.0);
+        let pulled = handle - Vector3::new(0.15, 0.0, 0.0);
+        let clear = pulled - Vector3::new(0.06, 0.0, 0.0);
+        self.gripper_to(2.0 * FINGER_MAX, false);
+        self.move_joint(&before, rot)?;
+        self.ignore.push(BodyTag::Drawer(d));
+        self.move_line(&handle, rot)?;
+        self.gripper_to(0.012, false);
+        self.push(Step::GraspHandle(d));
+        self.move_line(&pulled, rot)?;
+        self.gripper_to(2.0 * FINGER_MAX, true);
+        self.move_line(&clear, rot)?;
+        self.ignore.clear();
+        self.collisions = CollisionWorld::new(&self.scratch.world);
+        Ok(())
+    }
+
+    fn point_at(&mut self, pos: &Vector3<f64>) -> Result<(), Failure> {
+        self.check_target(pos)?;
+        let start = self.scratch.clone();
+        let steps_before = self.steps.len();
+        self.gripper_to(0.0, false);
+        let yaw = yaw_of(&self.scratch.tcp().rotation);
+        // From above, the gripper pointing down at it; else from the robot's side, horizontally.
+        let above = pos + Vector3::new(0.0, 0.0, 0.15);
+        let first = self.move_joint(&above, top_down(yaw));
+        if first.is_ok() {
+            return Ok(());
+        }
+        self.scratch = start;
+        self.steps.truncate(steps_before);
+        self.collisions = CollisionWorld::new(&self.scratch.world);
+        self.gripper_to(0.0, false);
+        let dir = Vector3::new(pos.x, pos.y, 0.0);
+        let dir = if dir.norm() > 1e-6 { dir.normalize() } else { Vector3::x() };
+        let front = pos - dir * 0.15;
+        self.move_joint(&front, facing(dir, Vector3::z())).map_err(|_| first.unwrap_err())
+    }
+}
+
+fn check_finite(p: &Primitive) -> Result<(), Failure> {
+    let values: Vec<f64> = match p {
+        Primitive::MoveGripperToPos { pos_m }
+        | Primitive::PickUpObjAtPos { pos_m }
+        | Primitive::PlaceObjAtPos { pos_m }
+        | Primitive::HandOverAtPos { pos_m }
+        | Primitive::OpenDrawerAtPos { pos_m }
+        | Primitive::PointAtPos { pos_m } => pos_m.to_vec(),
+        Primitive::MoveInDirection { direction, distance_m } => {
+            let mut v = direction.to_vec();
+            v.push(*distance_m);
+            v
+        }
+        _ => Vec::new(),
+    };
+    if values.iter().all(|v| v.is_finite()) {
+        Ok(())
+    } else {
+        fail(CommandFailure::InvalidArgument, "a coordinate is NaN or infinite")
+    }
+}
+
+/// The arm with a queue of planned steps: what the robot agent drives.
+#[derive(Clone, Debug)]
+pub struct Panda {
+    /// The physical state.
+    pub state: ArmState,
+    /// Safety limits.
+    pub safety: Safety,
+    queue: VecDeque<Step>,
+    prev_q: Joints,
+}
+
+impl Panda {
+    /// The arm at the ready pose in a world.
+    pub fn new(world: World, safety: Safety) -> Self {
+        Self { state: ArmState::new(world), safety, queue: VecDeque::new(), prev_q: READY }
+    }
+
+    /// Whether a motion is under way.
+    pub fn busy(&self) -> bool {
+        !self.queue.is_empty()
+    }
+
+    /// Plans a primitive and queues it; on failure nothing moves.
+    pub fn start(&mut self, primitive: &Primitive) -> Result<(), Failure> {
+        let steps = Planner::new(&self.state, &self.safety).plan(primitive)?;
+        self.queue.extend(steps);
+        Ok(())
+    }
+
+    /// Advances one control period. Returns true when the queued motion just finished.
+    pub fn step(&mut self) -> bool {
+        self.prev_q = self.state.q;
+        let Some(step) = self.queue.pop_front() else { return false };
+        self.state.apply(&step);
+        // Zero-time steps (grasp, release) share the period with the next motion sample.
+        while matches!(self.queue.front(), Some(Step::Grasp(_) | Step::GraspHandle(_) | Step::Release | Step::HandOver(_))) {
+            let s = self.queue.pop_front().unwrap_or(Step::Release);
+            self.state.apply(&s);
+        }
+        self.queue.is_empty()
+    }
+
+    /// Stops now: the queued motion is replaced by a braking ramp within the acceleration
+    /// limits, from the current joint velocity to rest. The gripper keeps what it holds.
+    pub fn stop(&mut self) {
+        self.queue.clear();
+        let v: Joints = std::array::from_fn(|i| (self.state.q[i] - self.prev_q[i]) / DT_S);
+        let scale = self.safety.speed.joint_scale;
+        let n = (0..7)
+            .map(|i| (v[i].abs() / (crate::kinematics::A_MAX[i] * scale * DT_S)).ceil() as usize)
+            .max()
+            .unwrap_or(0);
+        let mut q = self.state.q;
+        for k in 1..=n {
+            let f = 1.0 - k as f64 / n as f64;
+            for i in 0..7 {
+                q[i] += v[i] * f * DT_S;
+            }
+            crate::kinematics::clamp(&mut q);
+            self.queue.push_back(Step::Joints(q));
+        }
+    }
+
+    /// Runs queued steps to the end (for tests and offline use). Returns the steps taken.
+    pub fn run_to_end(&mut self) -> usize {
+        let mut n = 0;
+        while self.busy() {
+            self.step();
+            n += 1;
+        }
+        n
+    }
+}

@@ -1,0 +1,312 @@
+//! The world the arm works in: the table, the 8 x 8 drawer cabinet of the open-drawers task,
+//! a tool rack, and table-top objects. Everything is a box (cuboid) with a pose; drawers are
+//! prismatic joints along the cabinet's outward normal.
+
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use serde::{Deserialize, Serialize};
+
+/// Height of the table top in the base frame (the robot stands on it), metres.
+pub const TABLE_TOP_Z: f64 = 0.0;
+/// Rows and columns of drawers.
+pub const DRAWER_GRID: usize = 8;
+/// Width and height of one drawer front, metres.
+pub const DRAWER_SIZE: f64 = 0.075;
+/// The cabinet's front face is the plane x = this, facing the robot (-x), metres.
+pub const CABINET_FRONT_X: f64 = 0.55;
+/// Depth of the cabinet along x, metres.
+pub const CABINET_DEPTH: f64 = 0.30;
+/// Height of the bottom of the lowest drawer above the table, metres.
+pub const CABINET_BOTTOM_Z: f64 = 0.10;
+/// How far a handle stands out of the drawer front, metres.
+pub const HANDLE_DEPTH: f64 = 0.025;
+/// How far a drawer opens at most, metres.
+pub const DRAWER_TRAVEL: f64 = 0.20;
+/// A drawer counts as open from this opening on, metres.
+pub const DRAWER_OPEN_AT: f64 = 0.10;
+
+/// A static box: table, cabinet carcass, rack.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Fixture {
+    /// Name (`table`).
+    pub name: String,
+    /// Centre, base frame, metres.
+    pub center: [f64; 3],
+    /// Half extents along x, y, z, metres.
+    pub half_extents: [f64; 3],
+}
+
+/// Where an object is.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub enum Placement {
+    /// Resting in the world at its pose.
+    Resting,
+    /// In the gripper.
+    Held,
+    /// Handed over: the person took it at this position.
+    WithPerson {
+        /// Where the hand-over happened, metres.
+        at: [f64; 3],
+    },
+}
+
+/// A movable object (a tool, a cup).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Object {
+    /// Stable id (`obj-3`).
+    pub id: String,
+    /// Label (`hex_screwdriver`).
+    pub label: String,
+    /// Centre, base frame, metres.
+    pub center: [f64; 3],
+    /// Rotation about z, radians.
+    pub yaw: f64,
+    /// Half extents along the object's own axes, metres.
+    pub half_extents: [f64; 3],
+    /// Where it is.
+    pub placement: Placement,
+}
+
+impl Object {
+    /// Pose of the object's centre.
+    pub fn pose(&self) -> Isometry3<f64> {
+        Isometry3::from_parts(
+            Translation3::new(self.center[0], self.center[1], self.center[2]),
+            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), self.yaw),
+        )
+    }
+}
+
+/// One drawer of the cabinet.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Drawer {
+    /// Row, 0 at the top.
+    pub row: usize,
+    /// Column, 0 at +y (the robot's left).
+    pub col: usize,
+    /// How far it is pulled out, metres, 0..[`DRAWER_TRAVEL`].
+    pub opening: f64,
+}
+
+impl Drawer {
+    /// Centre of the drawer front's face when closed (y, z), metres.
+    pub fn face_yz(row: usize, col: usize) -> (f64, f64) {
+        let half = DRAWER_GRID as f64 * DRAWER_SIZE / 2.0;
+        let y = half - (col as f64 + 0.5) * DRAWER_SIZE;
+        let z = CABINET_BOTTOM_Z + (DRAWER_GRID as f64 - row as f64 - 0.5) * DRAWER_SIZE;
+        (y, z)
+    }
+
+    /// Where the handle is (its outer face centre), metres.
+    pub fn handle(&self) -> Vector3<f64> {
+        let (y, z) = Self::face_yz(self.row, self.col);
+        Vector3::new(CABINET_FRONT_X - self.opening - HANDLE_DEPTH / 2.0, y, z)
+    }
+
+    /// Whether it counts as open.
+    pub fn is_open(&self) -> bool {
+        self.opening >= DRAWER_OPEN_AT
+    }
+
+    /// The boxes of this drawer that stand out of the cabinet: the pulled-out body (if any)
+    /// and the handle. `(center, half_extents)`.
+    pub fn boxes(&self) -> Vec<([f64; 3], [f64; 3])> {
+        let (y, z) = Self::face_yz(self.row, self.col);
+        let h = DRAWER_SIZE / 2.0 - 0.002;
+        let mut out = Vec::with_capacity(2);
+        if self.opening > 1e-6 {
+            out.push((
+                [CABINET_FRONT_X - self.opening / 2.0, y, z],
+                [self.opening / 2.0, h, h],
+            ));
+        }
+        let handle = self.handle();
+        out.push(([handle.x, handle.y, handle.z], [HANDLE_DEPTH / 2.0, 0.02, 0.006]));
+        out
+    }
+}
+
+/// The whole world.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct World {
+    /// Static boxes.
+    pub fixtures: Vec<Fixture>,
+    /// Drawers, row-major; empty when the scene has no cabinet.
+    pub drawers: Vec<Drawer>,
+    /// Movable objects, sorted by id.
+    pub objects: Vec<Object>,
+}
+
+/// A tool of the fetch-tools task: id, label, (x, y) on the table, yaw, full size.
+pub type ToolSpec<'a> = (&'a str, &'a str, [f64; 2], f64, [f64; 3]);
+
+/// The default tools: similar, specialised ones, as in the paper's fetch-tools task.
+pub const DEFAULT_TOOLS: [ToolSpec<'static>; 6] = [
+    ("obj-1", "hex_screwdriver", [0.40, 0.25], 0.0, [0.18, 0.025, 0.025]),
+    ("obj-2", "cross_screwdriver", [0.40, 0.10], 0.0, [0.18, 0.025, 0.025]),
+    ("obj-3", "flat_screwdriver", [0.40, -0.05], 0.0, [0.18, 0.025, 0.025]),
+    ("obj-4", "pliers", [0.55, 0.20], 0.0, [0.16, 0.05, 0.02]),
+    ("obj-5", "wrench", [0.55, 0.0], 0.0, [0.20, 0.035, 0.01]),
+    ("obj-6", "tape_measure", [0.55, -0.20], 0.0, [0.07, 0.07, 0.04]),
+];
+
+fn table() -> Fixture {
+    Fixture {
+        name: "table".into(),
+        center: [0.45, 0.0, TABLE_TOP_Z - 0.025],
+        half_extents: [0.75, 0.9, 0.025],
+    }
+}
+
+impl World {
+    /// A table and nothing else.
+    pub fn empty() -> Self {
+        Self { fixtures: vec![table()], drawers: Vec::new(), objects: Vec::new() }
+    }
+
+    /// The open-drawers task: the table and the 8 x 8 cabinet in front of the robot.
+    pub fn open_drawers_task() -> Self {
+        let height = DRAWER_GRID as f64 * DRAWER_SIZE + CABINET_BOTTOM_Z;
+        let half_width = DRAWER_GRID as f64 * DRAWER_SIZE / 2.0 + 0.02;
+        let mut world = Self::empty();
+        world.fixtures.push(Fixture {
+            name: "cabinet".into(),
+            center: [CABINET_FRONT_X + CABINET_DEPTH / 2.0, 0.0, height / 2.0],
+            half_extents: [CABINET_DEPTH / 2.0, half_width, height / 2.0],
+        });
+        for row in 0..DRAWER_GRID {
+            for col in 0..DRAWER_GRID {
+                world.drawers.push(Drawer { row, col, opening: 0.0 });
+            }
+        }
+        world
+    }
+
+    /// The fetch-tools task: the table, a tool rack behind, and tools lying on the table.
+    pub fn fetch_tools_task(tools: &[ToolSpec<'_>]) -> Self {
+        let mut world = Self::empty();
+        world.fixtures.push(Fixture {
+            name: "tool_rack".into(),
+            center: [0.80, 0.0, 0.15],
+            half_extents: [0.03, 0.35, 0.15],
+        });
+        for &(id, label, xy, yaw, size) in tools {
+            world.objects.push(Object {
+                id: id.into(),
+                label: label.into(),
+                center: [xy[0], xy[1], TABLE_TOP_Z + size[2] / 2.0],
+                yaw,
+                half_extents: [size[0] / 2.0, size[1] / 2.0, size[2] / 2.0],
+                placement: Placement::Resting,
+            });
+        }
+        world.objects.sort_by(|a, b| a.id.cmp(&b.id));
+        world
+    }
+
+    /// The drawer at (row, col).
+    pub fn drawer(&self, row: usize, col: usize) -> Option<&Drawer> {
+        self.drawers.iter().find(|d| d.row == row && d.col == col)
+    }
+
+    /// The object with an id.
+    pub fn object(&self, id: &str) -> Option<&Object> {
+        self.objects.iter().find(|o| o.id == id)
+    }
+
+    /// Index of the resting object whose centre is nearest `p` within `radius` metres.
+    pub fn object_near(&self, p: &Vector3<f64>, radius: f64) -> Option<usize> {
+        let mut best: Option<(usize, f64)> = None;
+        for (i, o) in self.objects.iter().enumerate() {
+            if o.placement != Placement::Resting {
+                continue;
+            }
+            let d = (Vector3::from(o.center) - p).norm();
+            if d <= radius && best.is_none_or(|(_, bd)| d < bd) {
+                best = Some((i, d));
+            }
+        }
+        best.map(|(i, _)| i)
+    }
+
+    /// Index of the drawer whose handle is nearest `p` within `radius` metres.
+    pub fn drawer_near(&self, p: &Vector3<f64>, radius: f64) -> Option<usize> {
+        let mut best: Option<(usize, f64)> = None;
+        for (i, d) in self.drawers.iter().enumerate() {
+            let dist = (d.handle() - p).norm();
+            if dist <= radius && best.is_none_or(|(_, bd)| dist < bd) {
+                best = Some((i, dist));
+            }
+        }
+        best.map(|(i, _)| i)
+    }
+
+    /// Height of the highest surface under the footprint of a box centred at (x, y) with the
+    /// given half extents and yaw, ignoring object `skip`: where a released object comes to
+    /// rest. Returns the z of that surface.
+    pub fn support_z(&self, x: f64, y: f64, half: [f64; 3], yaw: f64, skip: Option<usize>) -> f64 {
+        let (s, c) = yaw.sin_cos();
+        // The footprint's axis-aligned half extents.
+        let fx = (c * half[0]).abs() + (s * half[1]).abs();
+        let fy = (s * half[0]).abs() + (c * half[1]).abs();
+        let overlaps = |center: [f64; 3], h: [f64; 3]| {
+            (center[0] - x).abs() < h[0] + fx && (center[1] - y).abs() < h[1] + fy
+        };
+        let mut top = f64::NEG_INFINITY;
+        for f in &self.fixtures {
+            if overlaps(f.center, f.half_extents) {
+                top = top.max(f.center[2] + f.half_extents[2]);
+            }
+        }
+        for d in &self.drawers {
+            for (center, h) in d.boxes() {
+                if overlaps(center, h) {
+                    top = top.max(center[2] + h[2]);
+                }
+            }
+        }
+        for (i, o) in self.objects.iter().enumerate() {
+            if Some(i) == skip || o.placement != Placement::Resting {
+                continue;
+            }
+            let (s2, c2) = o.yaw.sin_cos();
+            let h = [
+                (c2 * o.half_extents[0]).abs() + (s2 * o.half_extents[1]).abs(),
+                (s2 * o.half_extents[0]).abs() + (c2 * o.half_extents[1]).abs(),
+                o.half_extents[2],
+            ];
+            if overlaps(o.center, h) {
+                top = top.max(o.center[2] + h[2]);
+            }
+        }
+        // Off every surface: it falls to the floor, one metre below the table.
+        if top.is_finite() { top } else { TABLE_TOP_Z - 1.0 }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn drawer_grid_is_row_major_top_left_first() {
+        let w = World::open_drawers_task();
+        assert_eq!(w.drawers.len(), 64);
+        let top_left = w.drawer(0, 0).unwrap().handle();
+        let bottom_right = w.drawer(7, 7).unwrap().handle();
+        assert!(top_left.y > 0.0 && top_left.z > bottom_right.z && bottom_right.y < 0.0);
+        assert!((top_left.y - bottom_right.y - 7.0 * DRAWER_SIZE).abs() < 1e-12);
+        assert_eq!(w.drawer_near(&top_left, 0.01), Some(0));
+        assert_eq!(w.drawer_near(&bottom_right, 0.01), Some(63));
+    }
+
+    #[test]
+    fn support_is_the_table_or_an_object_below() {
+        let w = World::fetch_tools_task(&DEFAULT_TOOLS);
+        let small = [0.02, 0.02, 0.02];
+        assert!((w.support_z(0.3, -0.4, small, 0.0, None) - TABLE_TOP_Z).abs() < 1e-12);
+        // On top of the tape measure (4 cm tall).
+        assert!((w.support_z(0.55, -0.20, small, 0.0, None) - 0.04).abs() < 1e-12);
+        // Off the table's edge.
+        assert!(w.support_z(2.0, 0.0, small, 0.0, None) < -0.5);
+    }
+}

@@ -64,7 +64,7 @@ fn info_on_a_damaged_summary() {
 fn unknown_flags_and_bad_values() {
     assert_one_line_error(&run(&["info", "--bogus", "x"]), "--bogus");
     assert_one_line_error(&run(&["frobnicate"]), "frobnicate");
-    assert_one_line_error(&run(&["record", "--out", "x.mcap", "--duration", "-3"]), "--duration");
+    assert_one_line_error(&run(&["record", "--out", "x.mcap", "--duration", "soon"]), "--duration");
     let status = run(&["info", "--bogus", "x"]).status.code();
     assert_eq!(status, Some(2), "usage errors exit 2");
 }

@@ -76,23 +76,51 @@ pub fn info(path: &Path) -> Result<FileInfo, RecordingError> {
         return Err(RecordingError::Truncated { bytes: file.bytes().len() as u64, path: path.to_path_buf() });
     }
     let bytes = file.bytes();
-    let summary = mcap::Summary::read(bytes)
-        .map_err(|e| RecordingError::BadSummary { reason: e.to_string(), path: path.to_path_buf() })?;
     let header = read_header(bytes, path)?;
+    // A summary the mcap crate refuses (it may omit records it refers to, which the format
+    // allows) is not the end: a full scan still answers, and only if that fails too is the
+    // file damaged.
+    let summary = match mcap::Summary::read(bytes) {
+        Ok(summary) => summary,
+        Err(e) => {
+            return scan(bytes, path)
+                .map(|mut info| {
+                    info.library = header.library.clone();
+                    info.profile = header.profile.clone();
+                    info.bytes = bytes.len() as u64;
+                    info.gaps = gaps(&info);
+                    info
+                })
+                .map_err(|_| RecordingError::BadSummary { reason: e.to_string(), path: path.to_path_buf() });
+        }
+    };
     let mut info = match summary {
-        Some(summary) if summary.stats.is_some() => from_summary(bytes, &summary, path)?,
+        // The summary is enough only when it indexes everything its statistics count.
+        Some(summary) if summary_is_complete(&summary) => from_summary(bytes, &summary, path)?,
         _ => scan(bytes, path)?,
     };
     info.library = header.library;
     info.profile = header.profile;
     info.bytes = bytes.len() as u64;
-    info.gaps = info
-        .metadata
+    info.gaps = gaps(&info);
+    Ok(info)
+}
+
+fn gaps(info: &FileInfo) -> Option<u64> {
+    info.metadata
         .iter()
         .filter(|(name, _)| name == RECORDER_METADATA || name == RECOVER_METADATA)
         .filter_map(|(_, values)| values.get("gaps").and_then(|g| g.parse().ok()))
-        .last();
-    Ok(info)
+        .last()
+}
+
+fn summary_is_complete(summary: &mcap::Summary) -> bool {
+    summary.stats.as_ref().is_some_and(|stats| {
+        stats.attachment_count as usize == summary.attachment_indexes.len()
+            && stats.metadata_count as usize == summary.metadata_indexes.len()
+            && stats.channel_count as usize == summary.channels.len()
+            && stats.channel_message_counts.values().sum::<u64>() == stats.message_count
+    })
 }
 
 fn read_header(bytes: &[u8], path: &Path) -> Result<mcap::records::Header, RecordingError> {

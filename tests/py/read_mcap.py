@@ -16,6 +16,7 @@ def main(path: str) -> None:
     with open(path, "rb") as f:
         reader = make_reader(f, validate_crcs=True)
         summary = reader.get_summary()
+        library = reader.get_header().library
         for schema, channel, message in reader.iter_messages(log_time_order=False):
             counts[channel.topic] = counts.get(channel.topic, 0) + 1
             if schema is not None:
@@ -35,7 +36,7 @@ def main(path: str) -> None:
         "attachments": [a.name for a in attachments],
         "metadata": [m.name for m in metadata],
         "has_summary": summary is not None,
-        "library": reader.get_header().library,
+        "library": library,
     }, sort_keys=True))
 
 

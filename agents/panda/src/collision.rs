@@ -72,8 +72,9 @@ pub fn arm_capsules(frames: &Frames, gripper_width: f64) -> [LinkCapsule; ARM_CA
         cap(o(4), o(6), 0.055),
         cap(o(6), frames.flange.translation.vector, 0.05),
         cap(hand_o + hz * 0.045 - hy * 0.08, hand_o + hz * 0.045 + hy * 0.08, 0.032),
-        cap(hand_o + hz * 0.075 + hy * half, tcp + hz * 0.005 + hy * half, 0.009),
-        cap(hand_o + hz * 0.075 - hy * half, tcp + hz * 0.005 - hy * half, 0.009),
+        // Fingertips reach 6 mm past the TCP (the centre of the finger pads).
+        cap(hand_o + hz * 0.075 + hy * half, tcp - hz * 0.003 + hy * half, 0.009),
+        cap(hand_o + hz * 0.075 - hy * half, tcp - hz * 0.003 - hy * half, 0.009),
     ]
 }
 
@@ -246,8 +247,15 @@ mod tests {
     #[test]
     fn arm_reaching_into_the_table_collides_with_it() {
         // Shoulder forward and down: the hand goes below the table top.
-        let q = [0.0, 1.2, 0.0, -0.5, 0.0, 1.8, 0.785];
-        let caps = arm_capsules(&forward(&q), 0.08);
+        // IK knows nothing of the table: ask it for a TCP 5 cm below the table top.
+        let target = crate::ik::IkTarget {
+            position: Vector3::new(0.5, 0.0, -0.05),
+            rotation: crate::kinematics::top_down(0.0),
+        };
+        let q = crate::ik::solve(&target, &READY, &crate::ik::IkOptions::default()).unwrap().q;
+        let frames = forward(&q);
+        assert!(frames.tcp.translation.vector.z < -0.04, "the pose reaches below the table top");
+        let caps = arm_capsules(&frames, 0.08);
         let cw = CollisionWorld::new(&World::empty());
         let contact = cw.check(&caps, None, &|_| false).expect("collides");
         assert_eq!(contact.with, BodyTag::Fixture(0));

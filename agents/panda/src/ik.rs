@@ -55,7 +55,11 @@ pub struct IkSolution {
 }
 
 /// Fixed restart seeds tried after the caller's seed and the ready pose.
-const RESTARTS: [Joints; 4] = [
+const RESTARTS: [Joints; 6] = [
+    // The gripper pointing forward, fingers closing vertically; off the symmetric plane, where
+    // the planar solutions run into joint 6's limit.
+    [0.3, -0.5, -0.3, -2.2, 0.6, 3.0, 2.356],
+    [-0.3, -0.5, 0.3, -2.2, -0.6, 3.0, -0.785],
     [0.8, -0.3, 0.0, -2.2, 0.0, 2.0, 0.785],
     [-0.8, -0.3, 0.0, -2.2, 0.0, 2.0, 0.785],
     [0.0, 0.4, 0.0, -1.6, 0.0, 2.4, 0.785],
@@ -73,7 +77,7 @@ fn error(q: &Joints, target: &IkTarget) -> (SVector<f64, 6>, f64, f64, crate::ki
 fn solve_from(seed: &Joints, target: &IkTarget, opts: &IkOptions, iters: &mut usize) -> Option<IkSolution> {
     let mut q = *seed;
     clamp(&mut q);
-    let mut lambda = 0.01_f64;
+    let mut lambda = 0.05_f64;
     let (mut e, mut pe, mut re, mut f) = error(&q, target);
     for _ in 0..opts.max_iters {
         *iters += 1;
@@ -81,24 +85,57 @@ fn solve_from(seed: &Joints, target: &IkTarget, opts: &IkOptions, iters: &mut us
             return Some(IkSolution { q, pos_err_m: pe, rot_err_rad: re, iterations: *iters });
         }
         let j = jacobian(&f);
-        let jt = j.transpose();
-        let jjt = j * jt + SMatrix::<f64, 6, 6>::identity() * (lambda * lambda);
-        let Some(chol) = jjt.cholesky() else { return None };
-        let dq_task = jt * chol.solve(&e);
-        // Null-space projector of the damped pseudo-inverse: I - J+ J.
-        let j_pinv = jt * chol.inverse();
-        let n = SMatrix::<f64, 7, 7>::identity() - j_pinv * j;
         let mut pull = SVector::<f64, 7>::zeros();
         for i in 0..DOF {
             // Normalised by the joint's range so every joint is pulled alike.
             let range = Q_MAX[i] - Q_MIN[i];
             pull[i] = opts.null_gain * (READY[i] - q[i]) / range * 2.0;
         }
-        let mut dq = dq_task + n * pull;
+        // Joints held at a limit by the step are taken out of the problem (an active set),
+        // so the others do the work instead of the step being clamped away.
+        let mut free = [true; DOF];
+        let mut dq = SVector::<f64, 7>::zeros();
+        for _pass in 0..DOF {
+            let mut jm = j;
+            for i in 0..DOF {
+                if !free[i] {
+                    jm.column_mut(i).fill(0.0);
+                }
+            }
+            let jt = jm.transpose();
+            let jjt = jm * jt + SMatrix::<f64, 6, 6>::identity() * (lambda * lambda);
+            let chol = jjt.cholesky()?;
+            let j_pinv = jt * chol.inverse();
+            let n = SMatrix::<f64, 7, 7>::identity() - j_pinv * jm;
+            let mut masked_pull = pull;
+            for i in 0..DOF {
+                if !free[i] {
+                    masked_pull[i] = 0.0;
+                }
+            }
+            dq = j_pinv * e + n * masked_pull;
+            let mut changed = false;
+            for i in 0..DOF {
+                if free[i]
+                    && ((q[i] <= Q_MIN[i] + 1e-9 && dq[i] < 0.0) || (q[i] >= Q_MAX[i] - 1e-9 && dq[i] > 0.0))
+                {
+                    free[i] = false;
+                    changed = true;
+                }
+            }
+            for i in 0..DOF {
+                if !free[i] {
+                    dq[i] = 0.0;
+                }
+            }
+            if !changed {
+                break;
+            }
+        }
         // Limit the step so linearisation holds.
         let step = dq.amax();
-        if step > 0.3 {
-            dq *= 0.3 / step;
+        if step > 0.4 {
+            dq *= 0.4 / step;
         }
         let mut candidate = q;
         for i in 0..DOF {
@@ -106,15 +143,15 @@ fn solve_from(seed: &Joints, target: &IkTarget, opts: &IkOptions, iters: &mut us
         }
         clamp(&mut candidate);
         let (e2, pe2, re2, f2) = error(&candidate, target);
-        if pe2 + 0.1 * re2 < pe + 0.1 * re + 1e-12 {
+        if e2.norm_squared() < e.norm_squared() {
             q = candidate;
             e = e2;
             pe = pe2;
             re = re2;
             f = f2;
-            lambda = (lambda * 0.5).max(1e-4);
+            lambda = (lambda * 0.5).max(1e-3);
         } else {
-            lambda = (lambda * 4.0).min(1.0);
+            lambda = (lambda * 3.0).min(2.0);
         }
     }
     (pe < opts.pos_tol_m && re < opts.rot_tol_rad)
@@ -131,7 +168,30 @@ pub fn solve(target: &IkTarget, seed: &Joints, opts: &IkOptions) -> Option<IkSol
     std::iter::once(seed)
         .chain(std::iter::once(&READY))
         .chain(RESTARTS.iter())
-        .find_map(|s| solve_from(s, target, opts, &mut iters))
+        .find_map(|s| solve_from(s, target, opts, &mut iters).or_else(|| staged(s, target, opts, &mut iters)))
+}
+
+/// For a seed whose orientation is far from the target's: reach the target orientation in
+/// stages (a homotopy along the slerp), so no step asks for a rotation near pi, where the
+/// axis of the error is ill-defined.
+fn staged(seed: &Joints, target: &IkTarget, opts: &IkOptions, iters: &mut usize) -> Option<IkSolution> {
+    let start = forward(seed).tcp;
+    let angle = start.rotation.angle_to(&target.rotation);
+    if angle < 1.0 {
+        return None;
+    }
+    let stages = (angle / 0.6).ceil() as usize;
+    let loose = IkOptions { pos_tol_m: 5e-3, rot_tol_rad: 5e-2, max_iters: 60, ..*opts };
+    let mut q = *seed;
+    for k in 1..stages {
+        let t = k as f64 / stages as f64;
+        let stage = IkTarget {
+            position: start.translation.vector.lerp(&target.position, t),
+            rotation: start.rotation.slerp(&target.rotation, t),
+        };
+        q = solve_from(&q, &stage, &loose, iters)?.q;
+    }
+    solve_from(&q, target, opts, iters)
 }
 
 #[cfg(test)]

@@ -162,13 +162,15 @@ mod tests {
     }
 
     #[test]
-    fn ready_pose_flange_matches_franka_documentation() {
+    fn ready_pose_flange_and_hand_match_franka_documentation() {
         let f = forward(&READY);
         let p = f.flange.translation.vector;
         assert!(close(p.x, 0.306_891, 1e-6), "x {}", p.x);
         assert!(close(p.y, 0.0, 1e-6), "y {}", p.y);
         assert!(close(p.z, 0.590_282, 1e-6), "z {}", p.z);
-        let r = f.flange.rotation.to_rotation_matrix();
+        // The documented rotation is the hand's: q7 = pi/4 and the hand's -pi/4 cancel.
+        assert!((f.hand.translation.vector - p).norm() < 1e-12);
+        let r = f.hand.rotation.to_rotation_matrix();
         let expected = nalgebra::Matrix3::new(1.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, -1.0);
         assert!((r.matrix() - expected).abs().max() < 1e-6, "{r}");
     }

@@ -326,11 +326,43 @@ impl<'a> Planner<'a> {
         self.check_target(target)?;
         let q = self.ik(target, rotation)?;
         let samples = joint_line(&self.scratch.q, &q, &self.safety.speed);
+        match self.check_samples(&samples) {
+            Ok(()) => {
+                for s in samples {
+                    self.push(Step::Joints(s));
+                }
+                Ok(())
+            }
+            Err(direct) if direct.reason == CommandFailure::Collision => {
+                // Around the obstacle: back off toward the robot, cross over, come in straight.
+                let (start, steps_before) = (self.scratch.clone(), self.steps.len());
+                self.detour(target, rotation).map_err(|_| {
+                    self.scratch = start;
+                    self.steps.truncate(steps_before);
+                    direct
+                })
+            }
+            Err(e) => Err(e),
+        }
+    }
+
+    fn detour(&mut self, target: &Vector3<f64>, rotation: UnitQuaternion<f64>) -> Result<(), Failure> {
+        let back = |p: &Vector3<f64>| {
+            let h = Vector3::new(p.x, p.y, 0.0);
+            let toward_base = if h.norm() > 1e-6 { -h.normalize() } else { -Vector3::x() };
+            p + toward_base * 0.15 + Vector3::new(0.0, 0.0, 0.05)
+        };
+        let tcp = self.scratch.tcp();
+        let from = back(&tcp.translation.vector);
+        self.move_line(&from, tcp.rotation)?;
+        let to = back(target);
+        let q = self.ik(&to, rotation)?;
+        let samples = joint_line(&self.scratch.q, &q, &self.safety.speed);
         self.check_samples(&samples)?;
         for s in samples {
             self.push(Step::Joints(s));
         }
-        Ok(())
+        self.move_line(target, rotation)
     }
 
     fn move_line(&mut self, target: &Vector3<f64>, rotation: UnitQuaternion<f64>) -> Result<(), Failure> {
@@ -350,8 +382,11 @@ impl<'a> Planner<'a> {
     fn gripper_to(&mut self, width: f64, release: bool) {
         let from = self.scratch.gripper;
         let steps = ((width - from).abs() / (GRIPPER_SPEED * DT_S)).ceil() as usize;
-        for k in 1..=steps {
+        for k in 1..steps {
             self.push(Step::Gripper(from + (width - from) * k as f64 / steps as f64));
+        }
+        if steps > 0 {
+            self.push(Step::Gripper(width));
         }
         if release && (self.scratch.held.is_some() || self.scratch.handle.is_some()) {
             self.push(Step::Release);
@@ -451,16 +486,32 @@ impl<'a> Planner<'a> {
             return Ok(());
         }
         let handle = self.scratch.world.drawers[d].handle();
-        // Gripper pointing into the cabinet (+x), fingers closing vertically on the handle.
-        let rot = facing(Vector3::x(), Vector3::z());
+        let (start, steps_before) = (self.scratch.clone(), self.steps.len());
+        let mut first_failure = None;
+        for rot in approach(Vector3::x()) {
+            match self.open_drawer_with(d, &handle, rot) {
+                Ok(()) => return Ok(()),
+                Err(f) => {
+                    first_failure.get_or_insert(f);
+                    self.scratch = start.clone();
+                    self.steps.truncate(steps_before);
+                    self.ignore.clear();
+                    self.collisions = CollisionWorld::new(&self.scratch.world);
+                }
+            }
+        }
+        Err(first_failure.unwrap_or(Failure { reason: CommandFailure::Unreachable, detail: String::new() }))
+    }
+
+    fn open_drawer_with(&mut self, d: usize, handle: &Vector3<f64>, rot: UnitQuaternion<f64>) -> Result<(), Failure> {
         let before = handle - Vector3::new(0.10, 0.0, 0.0);
-        let pulled = handle - Vector3::new(0.15, 0.0, 0.0);
+        let pulled = handle - Vector3::new(DRAWER_PULL, 0.0, 0.0);
         let clear = pulled - Vector3::new(0.06, 0.0, 0.0);
         self.gripper_to(2.0 * FINGER_MAX, false);
         self.move_joint(&before, rot)?;
         self.ignore.push(BodyTag::Drawer(d));
-        self.move_line(&handle, rot)?;
-        self.gripper_to(0.012, false);
+        self.move_line(handle, rot)?;
+        self.gripper_to(crate::world::HANDLE_WIDTH, false);
         self.push(Step::GraspHandle(d));
         self.move_line(&pulled, rot)?;
         self.gripper_to(2.0 * FINGER_MAX, true);
@@ -474,23 +525,42 @@ impl<'a> Planner<'a> {
         self.check_target(pos)?;
         let start = self.scratch.clone();
         let steps_before = self.steps.len();
-        self.gripper_to(0.0, false);
         let yaw = yaw_of(&self.scratch.tcp().rotation);
-        // From above, the gripper pointing down at it; else from the robot's side, horizontally.
-        let above = pos + Vector3::new(0.0, 0.0, 0.15);
-        let first = self.move_joint(&above, top_down(yaw));
-        if first.is_ok() {
-            return Ok(());
-        }
-        self.scratch = start;
-        self.steps.truncate(steps_before);
-        self.collisions = CollisionWorld::new(&self.scratch.world);
-        self.gripper_to(0.0, false);
+        // From above, the gripper pointing down at it; else from the robot's side.
         let dir = Vector3::new(pos.x, pos.y, 0.0);
         let dir = if dir.norm() > 1e-6 { dir.normalize() } else { Vector3::x() };
-        let front = pos - dir * 0.15;
-        self.move_joint(&front, facing(dir, Vector3::z())).map_err(|_| first.unwrap_err())
+        let [a, b] = approach(dir);
+        let tries = [(pos + Vector3::new(0.0, 0.0, 0.15), top_down(yaw)), (pos - (a * Vector3::z()) * 0.15, a), (pos - (b * Vector3::z()) * 0.15, b)];
+        let mut first_failure = None;
+        for (at, rot) in tries {
+            self.gripper_to(0.0, false);
+            match self.move_joint(&at, rot) {
+                Ok(()) => return Ok(()),
+                Err(f) => {
+                    first_failure.get_or_insert(f);
+                    self.scratch = start.clone();
+                    self.steps.truncate(steps_before);
+                    self.collisions = CollisionWorld::new(&self.scratch.world);
+                }
+            }
+        }
+        Err(first_failure.unwrap_or(Failure { reason: CommandFailure::Unreachable, detail: String::new() }))
     }
+}
+
+/// How far a drawer is pulled open, metres.
+pub const DRAWER_PULL: f64 = 0.12;
+/// The gripper approaches vertical faces pitched down by this much, radians: level
+/// approaches run joint 6 into its limit near the robot's plane of symmetry.
+pub const APPROACH_PITCH: f64 = 0.35;
+
+/// The two orientations (fingers closing horizontally, either roll) that point the gripper
+/// along the horizontal direction `dir`, pitched down by [`APPROACH_PITCH`].
+pub fn approach(dir: Vector3<f64>) -> [UnitQuaternion<f64>; 2] {
+    let (s, c) = APPROACH_PITCH.sin_cos();
+    let z = Vector3::new(dir.x * c, dir.y * c, -s);
+    let y = Vector3::new(-dir.y, dir.x, 0.0);
+    [facing(z, y), facing(z, -y)]
 }
 
 fn check_finite(p: &Primitive) -> Result<(), Failure> {

@@ -82,6 +82,10 @@ pub fn joint_line(from: &Joints, to: &Joints, limits: &SpeedLimits) -> Vec<Joint
         .into_iter()
         .map(|s| std::array::from_fn(|i| from[i] + (to[i] - from[i]) * s))
         .collect();
+    // The last sample is the target exactly, not within rounding.
+    if let Some(last) = out.last_mut() {
+        *last = *to;
+    }
     enforce_tcp_speed(from, &mut out, limits);
     out
 }
@@ -136,7 +140,8 @@ pub fn cartesian_line(
         return Ok(Vec::new());
     }
     let mut speed = limits.tcp_speed_m_s;
-    let opts = IkOptions { max_iters: 60, ..IkOptions::default() };
+    // No null-space pull along a path: posture drift would show up as joint speed.
+    let opts = IkOptions { max_iters: 60, null_gain: 0.0, ..IkOptions::default() };
     for _attempt in 0..6 {
         let (total, ta, peak) = trapezoid(speed / length, limits.tcp_accel_m_s2 / length);
         let mut out = Vec::new();

@@ -12,13 +12,15 @@ pub const DRAWER_GRID: usize = 8;
 /// Width and height of one drawer front, metres.
 pub const DRAWER_SIZE: f64 = 0.075;
 /// The cabinet's front face is the plane x = this, facing the robot (-x), metres.
-pub const CABINET_FRONT_X: f64 = 0.55;
+pub const CABINET_FRONT_X: f64 = 0.65;
 /// Depth of the cabinet along x, metres.
 pub const CABINET_DEPTH: f64 = 0.30;
 /// Height of the bottom of the lowest drawer above the table, metres.
-pub const CABINET_BOTTOM_Z: f64 = 0.10;
+pub const CABINET_BOTTOM_Z: f64 = 0.15;
 /// How far a handle stands out of the drawer front, metres.
 pub const HANDLE_DEPTH: f64 = 0.025;
+/// Width of a handle (a pull grasped from its sides), metres.
+pub const HANDLE_WIDTH: f64 = 0.03;
 /// How far a drawer opens at most, metres.
 pub const DRAWER_TRAVEL: f64 = 0.20;
 /// A drawer counts as open from this opening on, metres.
@@ -120,7 +122,7 @@ impl Drawer {
             ));
         }
         let handle = self.handle();
-        out.push(([handle.x, handle.y, handle.z], [HANDLE_DEPTH / 2.0, 0.02, 0.006]));
+        out.push(([handle.x, handle.y, handle.z], [HANDLE_DEPTH / 2.0, HANDLE_WIDTH / 2.0, 0.01]));
         out
     }
 }

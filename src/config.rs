@@ -38,7 +38,12 @@ pub struct SessionSection {
 
 impl Default for SessionSection {
     fn default() -> Self {
-        Self { study: "demo".into(), session: "s1".into(), participant: "P00".into(), condition: String::new() }
+        Self {
+            study: "demo".into(),
+            session: "s1".into(),
+            participant: "P00".into(),
+            condition: String::new(),
+        }
     }
 }
 
@@ -60,21 +65,31 @@ pub struct RecordSection {
 
 impl Default for RecordSection {
     fn default() -> Self {
-        Self { key: "deixis/**".into(), chunk_bytes: 4 << 20, chunk_max_age_ms: 1000, zstd_level: 1, queue_bytes: 64 << 20 }
+        Self {
+            key: "deixis/**".into(),
+            chunk_bytes: 4 << 20,
+            chunk_max_age_ms: 1000,
+            zstd_level: 1,
+            queue_bytes: 64 << 20,
+        }
     }
 }
 
 impl Config {
     /// Reads a config file, or the defaults when there is none.
     pub fn load(path: Option<&Path>) -> anyhow::Result<Self> {
-        let Some(path) = path else { return Ok(Self::default()) };
-        let text = std::fs::read_to_string(path).with_context(|| format!("cannot read config {}", path.display()))?;
+        let Some(path) = path else {
+            return Ok(Self::default());
+        };
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("cannot read config {}", path.display()))?;
         Self::parse(&text).with_context(|| format!("invalid config {}", path.display()))
     }
 
     /// Parses a config document.
     pub fn parse(text: &str) -> anyhow::Result<Self> {
-        toml::from_str(text).map_err(|e| anyhow::anyhow!("{}", e.to_string().replace('\n', " ").trim().to_string()))
+        toml::from_str(text)
+            .map_err(|e| anyhow::anyhow!("{}", e.to_string().replace('\n', " ").trim().to_string()))
     }
 }
 
@@ -89,7 +104,9 @@ mod tests {
 
     #[test]
     fn unknown_keys_are_refused() {
-        let err = Config::parse("[record]\nkeyy = \"x\"").unwrap_err().to_string();
+        let err = Config::parse("[record]\nkeyy = \"x\"")
+            .unwrap_err()
+            .to_string();
         assert!(err.contains("keyy"), "{err}");
     }
 }

@@ -8,7 +8,11 @@ fn assert_one_line_error(output: &std::process::Output, needle: &str) {
     assert!(!output.status.success(), "expected failure");
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert!(!stderr.contains("panicked"), "panic: {stderr}");
-    assert_eq!(stderr.trim_end().lines().count(), 1, "one line expected, got: {stderr}");
+    assert_eq!(
+        stderr.trim_end().lines().count(),
+        1,
+        "one line expected, got: {stderr}"
+    );
     assert!(stderr.contains(needle), "`{needle}` not in: {stderr}");
 }
 
@@ -18,7 +22,10 @@ fn info_on_a_file_that_is_not_mcap() {
     let file = path_in(&dir, "notes.mcap");
     std::fs::write(&file, "these are my notes, not a recording").unwrap();
     assert_one_line_error(&run(&["info", file.to_str().unwrap()]), "not an MCAP file");
-    assert_one_line_error(&run(&["recover", file.to_str().unwrap(), "--out", "/dev/null/x"]), "not an MCAP file");
+    assert_one_line_error(
+        &run(&["recover", file.to_str().unwrap(), "--out", "/dev/null/x"]),
+        "not an MCAP file",
+    );
 }
 
 #[test]
@@ -31,7 +38,10 @@ fn info_on_an_empty_file() {
 
 #[test]
 fn info_on_a_missing_file() {
-    assert_one_line_error(&run(&["info", "/nonexistent/session.mcap"]), "/nonexistent/session.mcap");
+    assert_one_line_error(
+        &run(&["info", "/nonexistent/session.mcap"]),
+        "/nonexistent/session.mcap",
+    );
 }
 
 #[test]
@@ -54,7 +64,13 @@ fn info_on_a_damaged_summary() {
     assert_one_line_error(&run(&["info", cut.to_str().unwrap()]), "truncated");
     // And recover saves every message from it.
     let fixed = path_in(&dir, "fixed.mcap");
-    let out = run(&["recover", "--json", cut.to_str().unwrap(), "--out", fixed.to_str().unwrap()]);
+    let out = run(&[
+        "recover",
+        "--json",
+        cut.to_str().unwrap(),
+        "--out",
+        fixed.to_str().unwrap(),
+    ]);
     assert!(out.status.success());
     let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(report["messages"], 20);
@@ -64,7 +80,10 @@ fn info_on_a_damaged_summary() {
 fn unknown_flags_and_bad_values() {
     assert_one_line_error(&run(&["info", "--bogus", "x"]), "--bogus");
     assert_one_line_error(&run(&["frobnicate"]), "frobnicate");
-    assert_one_line_error(&run(&["record", "--out", "x.mcap", "--duration", "soon"]), "--duration");
+    assert_one_line_error(
+        &run(&["record", "--out", "x.mcap", "--duration", "soon"]),
+        "--duration",
+    );
     let status = run(&["info", "--bogus", "x"]).status.code();
     assert_eq!(status, Some(2), "usage errors exit 2");
 }
@@ -74,7 +93,13 @@ fn bad_config_file() {
     let dir = scratch();
     let config = path_in(&dir, "study.toml");
     std::fs::write(&config, "[bus]\nmode = \"peer\"\nlisen = []\n").unwrap();
-    let out = run(&["record", "--out", path_in(&dir, "x.mcap").to_str().unwrap(), "--config", config.to_str().unwrap()]);
+    let out = run(&[
+        "record",
+        "--out",
+        path_in(&dir, "x.mcap").to_str().unwrap(),
+        "--config",
+        config.to_str().unwrap(),
+    ]);
     assert_one_line_error(&out, "lisen");
     assert!(String::from_utf8_lossy(&out.stderr).contains("study.toml"));
 }
@@ -84,7 +109,17 @@ fn unreachable_endpoint() {
     let dir = scratch();
     let file = path_in(&dir, "x.mcap");
     let port = common::free_port();
-    let out = run(&["record", "--out", file.to_str().unwrap(), "--duration", "1", "--connect", &format!("tcp/127.0.0.1:{port}"), "--config", write_fast_timeout(&dir).to_str().unwrap()]);
+    let out = run(&[
+        "record",
+        "--out",
+        file.to_str().unwrap(),
+        "--duration",
+        "1",
+        "--connect",
+        &format!("tcp/127.0.0.1:{port}"),
+        "--config",
+        write_fast_timeout(&dir).to_str().unwrap(),
+    ]);
     assert_one_line_error(&out, &format!("127.0.0.1:{port}"));
     assert!(!file.exists(), "nothing half-written");
     let out = run(&["agent", "fake-sensors", "--connect", "not-an-endpoint"]);
@@ -101,14 +136,37 @@ fn write_fast_timeout(dir: &tempfile::TempDir) -> std::path::PathBuf {
 pub fn write_small_recording(path: &std::path::Path) {
     use deixis_recordings::{ChannelClass, SessionWriter, WriteOptions};
     use deixis_schemas::{encode, Envelope, EventKind, RobotSay, SayKind};
-    let mut writer = SessionWriter::create(path, WriteOptions { chunk_bytes: 512, ..WriteOptions::default() }).unwrap();
+    let mut writer = SessionWriter::create(
+        path,
+        WriteOptions {
+            chunk_bytes: 512,
+            ..WriteOptions::default()
+        },
+    )
+    .unwrap();
     for seq in 0..20 {
         let say = RobotSay {
-            envelope: Envelope { source: "r".into(), build: "b".into(), stream: "robot/say".into(), seq, stamp_ns: seq * 10, causes: vec![] },
+            envelope: Envelope {
+                source: "r".into(),
+                build: "b".into(),
+                stream: "robot/say".into(),
+                seq,
+                stamp_ns: seq * 10,
+                causes: vec![],
+            },
             text: format!("message {seq}"),
             kind: SayKind::Statement,
         };
-        writer.write("deixis/a/b/robot/say", ChannelClass::Known(EventKind::RobotSay), &encode(&say), seq * 10, seq * 10, seq).unwrap();
+        writer
+            .write(
+                "deixis/a/b/robot/say",
+                ChannelClass::Known(EventKind::RobotSay),
+                &encode(&say),
+                seq * 10,
+                seq * 10,
+                seq,
+            )
+            .unwrap();
     }
     writer.finish().unwrap();
 }

@@ -14,7 +14,12 @@ use zenoh::Wait as _;
 /// Deterministic sensor messages (small images) to publish from the test.
 fn sensor_messages(frames: u64) -> Vec<Outgoing> {
     let mut sim = SimDriver::new(3, 1_700_000_000_000_000_000);
-    let config = FakeSensorsConfig { width: 64, height: 48, frames: Some(frames), ..FakeSensorsConfig::default() };
+    let config = FakeSensorsConfig {
+        width: 64,
+        height: 48,
+        frames: Some(frames),
+        ..FakeSensorsConfig::default()
+    };
     sim.add(Box::new(FakeSensors::new(config))).unwrap();
     let mut out = Vec::new();
     sim.run_until(u64::MAX, &mut |m| out.push(m.clone()));
@@ -24,7 +29,17 @@ fn sensor_messages(frames: u64) -> Vec<Outgoing> {
 fn start_recorder(endpoint: &str, file: &std::path::Path) -> Guard {
     Guard::spawn(
         deixis()
-            .args(["record", "--json", "--study", "t", "--session", "s", "--listen", endpoint, "--out"])
+            .args([
+                "record",
+                "--json",
+                "--study",
+                "t",
+                "--session",
+                "s",
+                "--listen",
+                endpoint,
+                "--out",
+            ])
             .arg(file)
             .stdout(std::process::Stdio::piped()),
     )
@@ -35,7 +50,11 @@ fn publish_all(session: &zenoh::Session, messages: &[Outgoing], pace: Option<Dur
     for message in messages {
         let key = format!("deixis/t/s/{}", message.stream);
         let publisher = publishers.entry(key.clone()).or_insert_with(|| {
-            session.declare_publisher(key).congestion_control(CongestionControl::Block).wait().unwrap()
+            session
+                .declare_publisher(key)
+                .congestion_control(CongestionControl::Block)
+                .wait()
+                .unwrap()
         });
         publisher.put(message.payload.clone()).wait().unwrap();
         if let Some(pace) = pace {
@@ -54,19 +73,29 @@ fn records_every_message_byte_for_byte() {
     let expected = sensor_messages(90);
     publish_all(&session, &expected, None);
     // An unknown payload on a known stream and a message off the deixis layout.
-    session.put("deixis/t/s/robot/state", "not an event").wait().unwrap();
+    session
+        .put("deixis/t/s/robot/state", "not an event")
+        .wait()
+        .unwrap();
     session.put("deixis/t/s/unheard/of", "{}").wait().unwrap();
     std::thread::sleep(Duration::from_millis(500));
     recorder.signal("INT");
     let output = recorder.wait_output();
-    assert!(output.status.success(), "recorder failed: {}", String::from_utf8_lossy(&output.stderr));
+    assert!(
+        output.status.success(),
+        "recorder failed: {}",
+        String::from_utf8_lossy(&output.stderr)
+    );
     let report: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap();
     assert_eq!(report["messages"], expected.len() as u64 + 2);
     assert_eq!(report["unknown"], 2);
     assert_eq!(report["gaps"], 0);
 
     let recorded = messages(&file);
-    let known: Vec<_> = recorded.iter().filter(|m| !m.0.ends_with("unheard/of") && m.3 != b"not an event").collect();
+    let known: Vec<_> = recorded
+        .iter()
+        .filter(|m| !m.0.ends_with("unheard/of") && m.3 != b"not an event")
+        .collect();
     assert_eq!(known.len(), expected.len());
     for (got, want) in known.iter().zip(&expected) {
         assert_eq!(got.0, format!("deixis/t/s/{}", want.stream));
@@ -83,9 +112,14 @@ fn records_every_message_byte_for_byte() {
     assert_eq!(info["gaps"], 0);
     assert_eq!(info["library"], "deixis-recordings/1");
     let attachments = info["attachments"].as_array().unwrap();
-    assert!(attachments.iter().any(|a| a["name"] == "calibration.json"), "calibration attached: {attachments:?}");
+    assert!(
+        attachments.iter().any(|a| a["name"] == "calibration.json"),
+        "calibration attached: {attachments:?}"
+    );
     let metadata = info["metadata"].as_array().unwrap();
-    assert!(metadata.iter().any(|m| m[0] == "deixis.session" && m[1]["study"] == "t"));
+    assert!(metadata
+        .iter()
+        .any(|m| m[0] == "deixis.session" && m[1]["study"] == "t"));
 }
 
 #[test]
@@ -123,23 +157,42 @@ fn kill_9_then_recover_loses_at_most_the_chunk_bound() {
         std::thread::spawn(move || {
             std::thread::sleep(Duration::from_millis(2500));
             let killed_ns = deixis_runtime::wall_clock_ns();
-            std::process::Command::new("kill").args(["-9", &pid.to_string()]).status().unwrap();
+            std::process::Command::new("kill")
+                .args(["-9", &pid.to_string()])
+                .status()
+                .unwrap();
             killed_ns
         })
     };
     publish_all(&session, &expected, Some(Duration::from_micros(600)));
     let killed_ns = killer.join().unwrap();
-    assert!(killed_ns < deixis_runtime::wall_clock_ns(), "publishing outlasted the kill");
+    assert!(
+        killed_ns < deixis_runtime::wall_clock_ns(),
+        "publishing outlasted the kill"
+    );
     drop(recorder);
 
     let info = run(&["info", file.to_str().unwrap()]);
     assert!(!info.status.success());
     let stderr = String::from_utf8_lossy(&info.stderr);
     assert_eq!(stderr.lines().count(), 1, "{stderr}");
-    assert!(stderr.contains("truncated") && stderr.contains("recover"), "{stderr}");
+    assert!(
+        stderr.contains("truncated") && stderr.contains("recover"),
+        "{stderr}"
+    );
 
-    let out = run(&["recover", "--json", file.to_str().unwrap(), "--out", fixed.to_str().unwrap()]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = run(&[
+        "recover",
+        "--json",
+        file.to_str().unwrap(),
+        "--out",
+        fixed.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(report["input_complete"], false);
     assert_eq!(report["gaps"], 0);
@@ -151,7 +204,11 @@ fn kill_9_then_recover_loses_at_most_the_chunk_bound() {
     }
     let last_log_ns = saved.last().unwrap().1;
     let lost_ns = killed_ns.saturating_sub(last_log_ns);
-    assert!(lost_ns < 1_600_000_000, "lost {} ms of data (bound 1000 ms + scheduling)", lost_ns / 1_000_000);
+    assert!(
+        lost_ns < 1_600_000_000,
+        "lost {} ms of data (bound 1000 ms + scheduling)",
+        lost_ns / 1_000_000
+    );
     assert!(last_log_ns > start);
 }
 
@@ -162,11 +219,33 @@ fn fake_sensors_process_to_recorder_process() {
     let ep = endpoint();
     let recorder = start_recorder(&ep, &file);
     let sensors = deixis()
-        .args(["agent", "fake-sensors", "--study", "t", "--session", "s", "--width", "80", "--height", "60"])
-        .args(["--frames", "45", "--wait-for-recorder", "20", "--connect", &ep])
+        .args([
+            "agent",
+            "fake-sensors",
+            "--study",
+            "t",
+            "--session",
+            "s",
+            "--width",
+            "80",
+            "--height",
+            "60",
+        ])
+        .args([
+            "--frames",
+            "45",
+            "--wait-for-recorder",
+            "20",
+            "--connect",
+            &ep,
+        ])
         .output()
         .unwrap();
-    assert!(sensors.status.success(), "{}", String::from_utf8_lossy(&sensors.stderr));
+    assert!(
+        sensors.status.success(),
+        "{}",
+        String::from_utf8_lossy(&sensors.stderr)
+    );
     std::thread::sleep(Duration::from_millis(500));
     recorder.signal("INT");
     let output = recorder.wait_output();

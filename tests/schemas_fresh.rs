@@ -8,14 +8,27 @@ fn shipped_json_schemas_are_fresh() {
     let out = common::run(&["schemas", "--out", dir.path().to_str().unwrap()]);
     assert!(out.status.success());
     let shipped = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("schemas/json");
-    let mut generated: Vec<_> = std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name()).collect();
+    let mut generated: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
     generated.sort();
-    let mut present: Vec<_> = std::fs::read_dir(&shipped).unwrap().map(|e| e.unwrap().file_name()).collect();
+    let mut present: Vec<_> = std::fs::read_dir(&shipped)
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
     present.sort();
-    assert_eq!(generated, present, "schema files differ in name: run `just schemas`");
+    assert_eq!(
+        generated, present,
+        "schema files differ in name: run `just schemas`"
+    );
     for name in generated {
         let want = std::fs::read_to_string(dir.path().join(&name)).unwrap();
         let have = std::fs::read_to_string(shipped.join(&name)).unwrap();
-        assert!(want == have, "{} is stale: run `just schemas`", name.to_string_lossy());
+        assert!(
+            want == have,
+            "{} is stale: run `just schemas`",
+            name.to_string_lossy()
+        );
     }
 }

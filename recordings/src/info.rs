@@ -6,7 +6,10 @@ use std::path::Path;
 use mcap::records::Record;
 use serde::Serialize;
 
-use crate::{MappedFile, RecordingError, RECORDER_METADATA, RECOVER_METADATA, SCHEMA_VERSION_KEY, UNKNOWN_KEY};
+use crate::{
+    MappedFile, RecordingError, RECORDER_METADATA, RECOVER_METADATA, SCHEMA_VERSION_KEY,
+    UNKNOWN_KEY,
+};
 
 /// One channel of a recording.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize)]
@@ -73,7 +76,10 @@ pub struct FileInfo {
 pub fn info(path: &Path) -> Result<FileInfo, RecordingError> {
     let file = MappedFile::open(path)?;
     if !file.is_complete() {
-        return Err(RecordingError::Truncated { bytes: file.bytes().len() as u64, path: path.to_path_buf() });
+        return Err(RecordingError::Truncated {
+            bytes: file.bytes().len() as u64,
+            path: path.to_path_buf(),
+        });
     }
     let bytes = file.bytes();
     let header = read_header(bytes, path)?;
@@ -91,7 +97,10 @@ pub fn info(path: &Path) -> Result<FileInfo, RecordingError> {
                     info.gaps = gaps(&info);
                     info
                 })
-                .map_err(|_| RecordingError::BadSummary { reason: e.to_string(), path: path.to_path_buf() });
+                .map_err(|_| RecordingError::BadSummary {
+                    reason: e.to_string(),
+                    path: path.to_path_buf(),
+                });
         }
     };
     let mut info = match summary {
@@ -124,10 +133,23 @@ fn summary_is_complete(summary: &mcap::Summary) -> bool {
 }
 
 fn read_header(bytes: &[u8], path: &Path) -> Result<mcap::records::Header, RecordingError> {
-    match mcap::read::LinearReader::new_with_options(bytes, mcap::read::Options::IgnoreEndMagic.into()).map(|mut r| r.next()) {
+    match mcap::read::LinearReader::new_with_options(
+        bytes,
+        mcap::read::Options::IgnoreEndMagic.into(),
+    )
+    .map(|mut r| r.next())
+    {
         Ok(Some(Ok(Record::Header(header)))) => Ok(header),
-        Ok(Some(Err(e))) | Err(e) => Err(RecordingError::BadRecord { reason: e.to_string(), offset: 8, path: path.to_path_buf() }),
-        _ => Err(RecordingError::BadRecord { reason: "first record is not a header".into(), offset: 8, path: path.to_path_buf() }),
+        Ok(Some(Err(e))) | Err(e) => Err(RecordingError::BadRecord {
+            reason: e.to_string(),
+            offset: 8,
+            path: path.to_path_buf(),
+        }),
+        _ => Err(RecordingError::BadRecord {
+            reason: "first record is not a header".into(),
+            offset: 8,
+            path: path.to_path_buf(),
+        }),
     }
 }
 
@@ -135,7 +157,11 @@ impl FileInfo {
     /// Fails when a channel declares a schema version newer than this build's.
     pub fn check_schema_versions(&self, path: &Path) -> Result<(), RecordingError> {
         let supported = deixis_schemas::SCHEMA_VERSION;
-        match self.channels.iter().find(|c| c.schema_version.is_some_and(|v| v > supported)) {
+        match self
+            .channels
+            .iter()
+            .find(|c| c.schema_version.is_some_and(|v| v > supported))
+        {
             Some(channel) => Err(RecordingError::NewerSchema {
                 topic: channel.topic.clone(),
                 found: channel.schema_version.unwrap_or_default(),
@@ -151,32 +177,55 @@ fn channel_info(channel: &mcap::Channel<'_>, messages: u64) -> ChannelInfo {
     ChannelInfo {
         id: channel.id,
         topic: channel.topic.clone(),
-        schema: channel.schema.as_ref().map(|s| s.name.clone()).unwrap_or_default(),
+        schema: channel
+            .schema
+            .as_ref()
+            .map(|s| s.name.clone())
+            .unwrap_or_default(),
         message_encoding: channel.message_encoding.clone(),
         messages,
-        unknown: channel.metadata.get(UNKNOWN_KEY).is_some_and(|v| v == "true"),
+        unknown: channel
+            .metadata
+            .get(UNKNOWN_KEY)
+            .is_some_and(|v| v == "true"),
         schema_version: channel_schema_version(&channel.metadata),
     }
 }
 
-fn from_summary(bytes: &[u8], summary: &mcap::Summary, path: &Path) -> Result<FileInfo, RecordingError> {
+fn from_summary(
+    bytes: &[u8],
+    summary: &mcap::Summary,
+    path: &Path,
+) -> Result<FileInfo, RecordingError> {
     let stats = summary.stats.clone().unwrap_or_default();
     let mut ids: Vec<u16> = summary.channels.keys().copied().collect();
     ids.sort_unstable();
     let channels: Vec<ChannelInfo> = ids
         .iter()
-        .map(|id| channel_info(&summary.channels[id], stats.channel_message_counts.get(id).copied().unwrap_or(0)))
+        .map(|id| {
+            channel_info(
+                &summary.channels[id],
+                stats.channel_message_counts.get(id).copied().unwrap_or(0),
+            )
+        })
         .collect();
     let mut metadata = Vec::new();
     for index in &summary.metadata_indexes {
-        let record = mcap::read::metadata(bytes, index)
-            .map_err(|e| RecordingError::BadSummary { reason: format!("metadata `{}`: {e}", index.name), path: path.to_path_buf() })?;
+        let record =
+            mcap::read::metadata(bytes, index).map_err(|e| RecordingError::BadSummary {
+                reason: format!("metadata `{}`: {e}", index.name),
+                path: path.to_path_buf(),
+            })?;
         metadata.push((record.name, record.metadata));
     }
     let attachments = summary
         .attachment_indexes
         .iter()
-        .map(|a| AttachmentInfo { name: a.name.clone(), media_type: a.media_type.clone(), bytes: a.data_size })
+        .map(|a| AttachmentInfo {
+            name: a.name.clone(),
+            media_type: a.media_type.clone(),
+            bytes: a.data_size,
+        })
         .collect();
     let has_messages = stats.message_count > 0;
     Ok(FileInfo {
@@ -185,7 +234,11 @@ fn from_summary(bytes: &[u8], summary: &mcap::Summary, path: &Path) -> Result<Fi
         library: String::new(),
         profile: String::new(),
         messages: stats.message_count,
-        unknown_messages: channels.iter().filter(|c| c.unknown).map(|c| c.messages).sum(),
+        unknown_messages: channels
+            .iter()
+            .filter(|c| c.unknown)
+            .map(|c| c.messages)
+            .sum(),
         gaps: None,
         start_ns: has_messages.then_some(stats.message_start_time),
         end_ns: has_messages.then_some(stats.message_end_time),
@@ -215,17 +268,33 @@ fn scan(bytes: &[u8], path: &Path) -> Result<FileInfo, RecordingError> {
         metadata: Vec::new(),
         attachments: Vec::new(),
     };
-    let reader = mcap::read::LinearReader::new(bytes)
-        .map_err(|e| RecordingError::BadRecord { reason: e.to_string(), offset: 8, path: path.to_path_buf() })?;
+    let reader = mcap::read::LinearReader::new(bytes).map_err(|e| RecordingError::BadRecord {
+        reason: e.to_string(),
+        offset: 8,
+        path: path.to_path_buf(),
+    })?;
     for record in reader {
-        let record = record.map_err(|e| RecordingError::BadRecord { reason: e.to_string(), offset: 0, path: path.to_path_buf() })?;
+        let record = record.map_err(|e| RecordingError::BadRecord {
+            reason: e.to_string(),
+            offset: 0,
+            path: path.to_path_buf(),
+        })?;
         match record {
             Record::Chunk { header, data } => {
                 info.chunks += 1;
-                let inner = mcap::read::ChunkReader::new(header, &data)
-                    .map_err(|e| RecordingError::BadRecord { reason: e.to_string(), offset: 0, path: path.to_path_buf() })?;
+                let inner = mcap::read::ChunkReader::new(header, &data).map_err(|e| {
+                    RecordingError::BadRecord {
+                        reason: e.to_string(),
+                        offset: 0,
+                        path: path.to_path_buf(),
+                    }
+                })?;
                 for record in inner {
-                    let record = record.map_err(|e| RecordingError::BadRecord { reason: e.to_string(), offset: 0, path: path.to_path_buf() })?;
+                    let record = record.map_err(|e| RecordingError::BadRecord {
+                        reason: e.to_string(),
+                        offset: 0,
+                        path: path.to_path_buf(),
+                    })?;
                     scan_record(record, &mut info, &mut channels, &mut schema_names);
                 }
             }
@@ -233,7 +302,12 @@ fn scan(bytes: &[u8], path: &Path) -> Result<FileInfo, RecordingError> {
         }
     }
     info.channels = channels.into_values().collect();
-    info.unknown_messages = info.channels.iter().filter(|c| c.unknown).map(|c| c.messages).sum();
+    info.unknown_messages = info
+        .channels
+        .iter()
+        .filter(|c| c.unknown)
+        .map(|c| c.messages)
+        .sum();
     Ok(info)
 }
 
@@ -248,14 +322,20 @@ fn scan_record(
             schema_names.insert(header.id, header.name);
         }
         Record::Channel(channel) => {
-            let schema = schema_names.get(&channel.schema_id).cloned().unwrap_or_default();
+            let schema = schema_names
+                .get(&channel.schema_id)
+                .cloned()
+                .unwrap_or_default();
             channels.entry(channel.id).or_insert(ChannelInfo {
                 id: channel.id,
                 topic: channel.topic,
                 schema,
                 message_encoding: channel.message_encoding,
                 messages: 0,
-                unknown: channel.metadata.get(UNKNOWN_KEY).is_some_and(|v| v == "true"),
+                unknown: channel
+                    .metadata
+                    .get(UNKNOWN_KEY)
+                    .is_some_and(|v| v == "true"),
                 schema_version: channel_schema_version(&channel.metadata),
             });
         }
@@ -264,8 +344,14 @@ fn scan_record(
             if let Some(channel) = channels.get_mut(&header.channel_id) {
                 channel.messages += 1;
             }
-            info.start_ns = Some(info.start_ns.map_or(header.log_time, |s| s.min(header.log_time)));
-            info.end_ns = Some(info.end_ns.map_or(header.log_time, |e| e.max(header.log_time)));
+            info.start_ns = Some(
+                info.start_ns
+                    .map_or(header.log_time, |s| s.min(header.log_time)),
+            );
+            info.end_ns = Some(
+                info.end_ns
+                    .map_or(header.log_time, |e| e.max(header.log_time)),
+            );
         }
         Record::Metadata(metadata) => info.metadata.push((metadata.name, metadata.metadata)),
         Record::Attachment { header, data, .. } => info.attachments.push(AttachmentInfo {
@@ -279,5 +365,7 @@ fn scan_record(
 
 /// The schema version a channel declares, if any.
 fn channel_schema_version(metadata: &BTreeMap<String, String>) -> Option<u32> {
-    metadata.get(SCHEMA_VERSION_KEY).and_then(|v| v.parse().ok())
+    metadata
+        .get(SCHEMA_VERSION_KEY)
+        .and_then(|v| v.parse().ok())
 }

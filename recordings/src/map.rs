@@ -13,19 +13,29 @@ pub struct MappedFile {
 impl MappedFile {
     /// Maps a file, checking that it is a non-empty file that starts like an MCAP file.
     pub fn open(path: &Path) -> Result<Self, RecordingError> {
-        let io = |source| RecordingError::Io { source, path: path.to_path_buf() };
+        let io = |source| RecordingError::Io {
+            source,
+            path: path.to_path_buf(),
+        };
         let file = std::fs::File::open(path).map_err(io)?;
         let len = file.metadata().map_err(io)?.len();
         if len == 0 {
-            return Err(RecordingError::Empty { path: path.to_path_buf() });
+            return Err(RecordingError::Empty {
+                path: path.to_path_buf(),
+            });
         }
         // SAFETY: the map is read-only and recordings are append-only files; a file truncated
         // by another process while mapped is outside what deixis supports.
         #[allow(unsafe_code)]
         let map = unsafe { memmap2::Mmap::map(&file) }.map_err(io)?;
-        let mapped = Self { path: path.to_path_buf(), map: Some(map) };
+        let mapped = Self {
+            path: path.to_path_buf(),
+            map: Some(map),
+        };
         if !mapped.bytes().starts_with(mcap::MAGIC) {
-            return Err(RecordingError::NotMcap { path: path.to_path_buf() });
+            return Err(RecordingError::NotMcap {
+                path: path.to_path_buf(),
+            });
         }
         Ok(mapped)
     }

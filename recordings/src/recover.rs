@@ -47,7 +47,10 @@ struct Rewriter {
 
 impl Rewriter {
     fn fail(&self, e: &mcap::McapError) -> RecordingError {
-        RecordingError::Write { reason: e.to_string(), path: self.path.clone() }
+        RecordingError::Write {
+            reason: e.to_string(),
+            path: self.path.clone(),
+        }
     }
 
     /// Copies one record; returns false at the end of the data section.
@@ -55,32 +58,53 @@ impl Rewriter {
         match record {
             Record::Schema { header, data } => {
                 if header.id != 0 && !self.schemas.contains_key(&header.id) {
-                    self.out.add_schema_with_id(header.id, &header.name, &header.encoding, &data).map_err(|e| self.fail(&e))?;
+                    self.out
+                        .add_schema_with_id(header.id, &header.name, &header.encoding, &data)
+                        .map_err(|e| self.fail(&e))?;
                     self.schemas.insert(header.id, ());
                 }
             }
             Record::Channel(channel) => {
-                if !self.channels.contains_key(&channel.id) && (channel.schema_id == 0 || self.schemas.contains_key(&channel.schema_id)) {
+                if !self.channels.contains_key(&channel.id)
+                    && (channel.schema_id == 0 || self.schemas.contains_key(&channel.schema_id))
+                {
                     self.out
-                        .add_channel_with_id(channel.id, channel.schema_id, &channel.topic, &channel.message_encoding, &channel.metadata)
+                        .add_channel_with_id(
+                            channel.id,
+                            channel.schema_id,
+                            &channel.topic,
+                            &channel.message_encoding,
+                            &channel.metadata,
+                        )
                         .map_err(|e| self.fail(&e))?;
-                    let deixis_json = channel.message_encoding == "json" && channel.topic.starts_with("deixis/");
-                    self.channels.insert(channel.id, (channel.topic, deixis_json));
+                    let deixis_json =
+                        channel.message_encoding == "json" && channel.topic.starts_with("deixis/");
+                    self.channels
+                        .insert(channel.id, (channel.topic, deixis_json));
                 }
             }
             Record::Message { header, data } => {
-                let Some((_, deixis_json)) = self.channels.get(&header.channel_id) else { return Ok(true) };
+                let Some((_, deixis_json)) = self.channels.get(&header.channel_id) else {
+                    return Ok(true);
+                };
                 if *deixis_json {
                     self.count_gap(&data);
                 }
-                self.out.write_to_known_channel(&header_copy(&header), &data).map_err(|e| self.fail(&e))?;
+                self.out
+                    .write_to_known_channel(&header_copy(&header), &data)
+                    .map_err(|e| self.fail(&e))?;
                 let r = &mut self.report;
                 r.messages += 1;
-                r.start_ns = Some(r.start_ns.map_or(header.log_time, |s| s.min(header.log_time)));
+                r.start_ns = Some(
+                    r.start_ns
+                        .map_or(header.log_time, |s| s.min(header.log_time)),
+                );
                 r.end_ns = Some(r.end_ns.map_or(header.log_time, |e| e.max(header.log_time)));
             }
             Record::Metadata(metadata) => {
-                self.out.write_metadata(&metadata).map_err(|e| self.fail(&e))?;
+                self.out
+                    .write_metadata(&metadata)
+                    .map_err(|e| self.fail(&e))?;
                 self.report.metadata += 1;
             }
             Record::Attachment { header, data, .. } => {
@@ -114,7 +138,12 @@ impl Rewriter {
 }
 
 fn header_copy(h: &MessageHeader) -> MessageHeader {
-    MessageHeader { channel_id: h.channel_id, sequence: h.sequence, log_time: h.log_time, publish_time: h.publish_time }
+    MessageHeader {
+        channel_id: h.channel_id,
+        sequence: h.sequence,
+        log_time: h.log_time,
+        publish_time: h.publish_time,
+    }
 }
 
 /// Rebuilds `input` into `output`. The output is written beside it under a temporary name and
@@ -122,7 +151,10 @@ fn header_copy(h: &MessageHeader) -> MessageHeader {
 pub fn recover(input: &Path, output: &Path) -> Result<RecoverReport, RecordingError> {
     let file = MappedFile::open(input)?;
     let tmp = output.with_extension("mcap.partial");
-    let io = |source, path: &Path| RecordingError::Io { source, path: path.to_path_buf() };
+    let io = |source, path: &Path| RecordingError::Io {
+        source,
+        path: path.to_path_buf(),
+    };
     let writer = File::create(&tmp).map_err(|e| io(e, &tmp))?;
     let out = mcap::WriteOptions::new()
         .library(LIBRARY)
@@ -131,7 +163,10 @@ pub fn recover(input: &Path, output: &Path) -> Result<RecoverReport, RecordingEr
         .compression_level(1)
         .compression_threads(0)
         .create(BufWriter::with_capacity(1 << 20, writer))
-        .map_err(|e| RecordingError::Write { reason: e.to_string(), path: tmp.clone() })?;
+        .map_err(|e| RecordingError::Write {
+            reason: e.to_string(),
+            path: tmp.clone(),
+        })?;
     let mut rewriter = Rewriter {
         out,
         path: tmp.clone(),
@@ -162,7 +197,10 @@ pub fn recover(input: &Path, output: &Path) -> Result<RecoverReport, RecordingEr
         }
         rewriter
             .out
-            .write_metadata(&mcap::records::Metadata { name: RECOVER_METADATA.to_string(), metadata: values })
+            .write_metadata(&mcap::records::Metadata {
+                name: RECOVER_METADATA.to_string(),
+                metadata: values,
+            })
             .and_then(|()| rewriter.out.finish().map(|_| ()))
             .map_err(|e| rewriter.fail(&e))
     });
@@ -182,8 +220,13 @@ pub fn recover(input: &Path, output: &Path) -> Result<RecoverReport, RecordingEr
 
 fn copy_all(file: &MappedFile, rewriter: &mut Rewriter) -> Result<(), RecordingError> {
     let options = mcap::read::Options::IgnoreEndMagic.into();
-    let reader = mcap::read::ChunkFlattener::new_with_options(file.bytes(), options)
-        .map_err(|e| RecordingError::Unrecoverable { reason: e.to_string(), path: file.path().to_path_buf() })?;
+    let reader =
+        mcap::read::ChunkFlattener::new_with_options(file.bytes(), options).map_err(|e| {
+            RecordingError::Unrecoverable {
+                reason: e.to_string(),
+                path: file.path().to_path_buf(),
+            }
+        })?;
     for record in reader {
         match record {
             Ok(record) => {

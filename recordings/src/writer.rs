@@ -29,7 +29,11 @@ pub struct WriteOptions {
 
 impl Default for WriteOptions {
     fn default() -> Self {
-        Self { chunk_bytes: 4 << 20, chunk_max_age_ns: 1_000_000_000, zstd_level: 1 }
+        Self {
+            chunk_bytes: 4 << 20,
+            chunk_max_age_ns: 1_000_000_000,
+            zstd_level: 1,
+        }
     }
 }
 
@@ -75,7 +79,10 @@ pub struct SessionWriter<W: Write + Seek> {
 impl SessionWriter<BufWriter<File>> {
     /// Creates (or replaces) a session file.
     pub fn create(path: &Path, options: WriteOptions) -> Result<Self, RecordingError> {
-        let file = File::create(path).map_err(|source| RecordingError::Io { source, path: path.to_path_buf() })?;
+        let file = File::create(path).map_err(|source| RecordingError::Io {
+            source,
+            path: path.to_path_buf(),
+        })?;
         Self::new(BufWriter::with_capacity(1 << 20, file), path, options)
     }
 }
@@ -124,11 +131,17 @@ impl<W: Write + Seek> SessionWriter<W> {
                     *id
                 } else {
                     let data = serde_json::to_vec(&kind.json_schema()).unwrap_or_default();
-                    let id = self.mcap.add_schema(name, "jsonschema", &data).map_err(|e| write_error(&self.path, &e))?;
+                    let id = self
+                        .mcap
+                        .add_schema(name, "jsonschema", &data)
+                        .map_err(|e| write_error(&self.path, &e))?;
                     self.schemas.insert(name, id);
                     id
                 };
-                metadata.insert(SCHEMA_VERSION_KEY.to_string(), deixis_schemas::SCHEMA_VERSION.to_string());
+                metadata.insert(
+                    SCHEMA_VERSION_KEY.to_string(),
+                    deixis_schemas::SCHEMA_VERSION.to_string(),
+                );
                 (schema_id, "json")
             }
             ChannelClass::Unknown => {
@@ -136,7 +149,10 @@ impl<W: Write + Seek> SessionWriter<W> {
                 (0, "application/octet-stream")
             }
         };
-        let id = self.mcap.add_channel(schema_id, topic, encoding, &metadata).map_err(|e| write_error(&self.path, &e))?;
+        let id = self
+            .mcap
+            .add_channel(schema_id, topic, encoding, &metadata)
+            .map_err(|e| write_error(&self.path, &e))?;
         self.channels.insert((topic.to_string(), class), id);
         Ok(id)
     }
@@ -162,18 +178,33 @@ impl<W: Write + Seek> SessionWriter<W> {
         };
         self.mcap
             .write_to_known_channel(
-                &MessageHeader { channel_id, sequence, log_time: log_time_ns, publish_time: publish_time_ns },
+                &MessageHeader {
+                    channel_id,
+                    sequence,
+                    log_time: log_time_ns,
+                    publish_time: publish_time_ns,
+                },
                 payload,
             )
             .map_err(|e| write_error(&self.path, &e))?;
         self.stats.messages += 1;
         self.stats.unknown += u64::from(class == ChannelClass::Unknown);
         self.stats.payload_bytes += payload.len() as u64;
-        self.stats.start_ns = Some(self.stats.start_ns.map_or(log_time_ns, |s| s.min(log_time_ns)));
-        self.stats.end_ns = Some(self.stats.end_ns.map_or(log_time_ns, |e| e.max(log_time_ns)));
+        self.stats.start_ns = Some(
+            self.stats
+                .start_ns
+                .map_or(log_time_ns, |s| s.min(log_time_ns)),
+        );
+        self.stats.end_ns = Some(
+            self.stats
+                .end_ns
+                .map_or(log_time_ns, |e| e.max(log_time_ns)),
+        );
         self.chunk_bytes += payload.len() as u64 + 31;
         let opened = *self.chunk_opened_ns.get_or_insert(log_time_ns);
-        if self.chunk_bytes >= self.options.chunk_bytes || log_time_ns.saturating_sub(opened) >= self.options.chunk_max_age_ns {
+        if self.chunk_bytes >= self.options.chunk_bytes
+            || log_time_ns.saturating_sub(opened) >= self.options.chunk_max_age_ns
+        {
             self.close_chunk()?;
         }
         Ok(())
@@ -182,7 +213,9 @@ impl<W: Write + Seek> SessionWriter<W> {
     /// Closes the open chunk if it is older than the bound at `now_ns`; call when idle.
     pub fn tick(&mut self, now_ns: u64) -> Result<(), RecordingError> {
         match self.chunk_opened_ns {
-            Some(opened) if now_ns.saturating_sub(opened) >= self.options.chunk_max_age_ns => self.close_chunk(),
+            Some(opened) if now_ns.saturating_sub(opened) >= self.options.chunk_max_age_ns => {
+                self.close_chunk()
+            }
             _ => Ok(()),
         }
     }
@@ -198,14 +231,27 @@ impl<W: Write + Seek> SessionWriter<W> {
     }
 
     /// Writes a metadata record.
-    pub fn metadata(&mut self, name: &str, values: BTreeMap<String, String>) -> Result<(), RecordingError> {
+    pub fn metadata(
+        &mut self,
+        name: &str,
+        values: BTreeMap<String, String>,
+    ) -> Result<(), RecordingError> {
         self.mcap
-            .write_metadata(&Metadata { name: name.to_string(), metadata: values })
+            .write_metadata(&Metadata {
+                name: name.to_string(),
+                metadata: values,
+            })
             .map_err(|e| write_error(&self.path, &e))
     }
 
     /// Writes an attachment (calibration, prompts, configuration).
-    pub fn attach(&mut self, name: &str, media_type: &str, data: &[u8], log_time_ns: u64) -> Result<(), RecordingError> {
+    pub fn attach(
+        &mut self,
+        name: &str,
+        media_type: &str,
+        data: &[u8],
+        log_time_ns: u64,
+    ) -> Result<(), RecordingError> {
         self.mcap
             .attach(&mcap::Attachment {
                 log_time: log_time_ns,
@@ -220,13 +266,21 @@ impl<W: Write + Seek> SessionWriter<W> {
     /// Writes the summary and footer; the file is complete after this.
     pub fn finish(mut self) -> Result<WriterStats, RecordingError> {
         self.close_chunk()?;
-        self.mcap.finish().map_err(|e| write_error(&self.path, &e))?;
+        self.mcap
+            .finish()
+            .map_err(|e| write_error(&self.path, &e))?;
         let mut inner = self.mcap.into_inner();
-        inner.flush().map_err(|source| RecordingError::Io { source, path: self.path.clone() })?;
+        inner.flush().map_err(|source| RecordingError::Io {
+            source,
+            path: self.path.clone(),
+        })?;
         Ok(self.stats)
     }
 }
 
 fn write_error(path: &Path, error: &mcap::McapError) -> RecordingError {
-    RecordingError::Write { reason: error.to_string(), path: path.to_path_buf() }
+    RecordingError::Write {
+        reason: error.to_string(),
+        path: path.to_path_buf(),
+    }
 }

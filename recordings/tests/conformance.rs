@@ -6,7 +6,9 @@ use std::path::{Path, PathBuf};
 fn suite() -> Vec<PathBuf> {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/mcap-conformance");
     let mut files = Vec::new();
-    for dir in std::fs::read_dir(&root).unwrap_or_else(|e| panic!("conformance data missing at {}: {e}", root.display())) {
+    for dir in std::fs::read_dir(&root)
+        .unwrap_or_else(|e| panic!("conformance data missing at {}: {e}", root.display()))
+    {
         let dir = dir.unwrap().path();
         if dir.is_dir() {
             for file in std::fs::read_dir(&dir).unwrap() {
@@ -18,7 +20,11 @@ fn suite() -> Vec<PathBuf> {
         }
     }
     files.sort();
-    assert!(files.len() >= 400, "expected the whole suite, found {}", files.len());
+    assert!(
+        files.len() >= 400,
+        "expected the whole suite, found {}",
+        files.len()
+    );
     files
 }
 
@@ -27,7 +33,13 @@ fn suite() -> Vec<PathBuf> {
 type Msg = (String, u64, u64, u32, Vec<u8>);
 
 fn field<'a>(record: &'a serde_json::Value, name: &str) -> &'a serde_json::Value {
-    record["fields"].as_array().unwrap().iter().find(|f| f[0] == name).map(|f| &f[1]).unwrap()
+    record["fields"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|f| f[0] == name)
+        .map(|f| &f[1])
+        .unwrap()
 }
 
 fn num(v: &serde_json::Value) -> u64 {
@@ -35,7 +47,9 @@ fn num(v: &serde_json::Value) -> u64 {
 }
 
 fn expected(mcap: &Path) -> (Vec<Msg>, usize, usize) {
-    let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(mcap.with_extension("json")).unwrap()).unwrap();
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(mcap.with_extension("json")).unwrap())
+            .unwrap();
     let records = json["records"].as_array().unwrap();
     let mut topics = std::collections::BTreeMap::new();
     let mut messages = Vec::new();
@@ -43,10 +57,18 @@ fn expected(mcap: &Path) -> (Vec<Msg>, usize, usize) {
     for record in records {
         match record["type"].as_str().unwrap() {
             "Channel" => {
-                topics.insert(num(field(record, "id")), field(record, "topic").as_str().unwrap().to_string());
+                topics.insert(
+                    num(field(record, "id")),
+                    field(record, "topic").as_str().unwrap().to_string(),
+                );
             }
             "Message" => {
-                let data = field(record, "data").as_array().unwrap().iter().map(|b| num(b) as u8).collect();
+                let data = field(record, "data")
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .map(|b| num(b) as u8)
+                    .collect();
                 messages.push((
                     topics[&num(field(record, "channel_id"))].clone(),
                     num(field(record, "log_time")),
@@ -69,7 +91,13 @@ fn read_messages(path: &Path) -> Vec<Msg> {
         .unwrap()
         .map(|m| {
             let m = m.unwrap();
-            (m.channel.topic.clone(), m.log_time, m.publish_time, m.sequence, m.data.to_vec())
+            (
+                m.channel.topic.clone(),
+                m.log_time,
+                m.publish_time,
+                m.sequence,
+                m.data.to_vec(),
+            )
         })
         .collect()
 }
@@ -78,15 +106,26 @@ fn read_messages(path: &Path) -> Vec<Msg> {
 fn info_agrees_with_every_conformance_file() {
     for file in suite() {
         let (messages, metadata, attachments) = expected(&file);
-        let info = deixis_recordings::info(&file).unwrap_or_else(|e| panic!("{}: {e}", file.display()));
+        let info =
+            deixis_recordings::info(&file).unwrap_or_else(|e| panic!("{}: {e}", file.display()));
         assert_eq!(info.messages, messages.len() as u64, "{}", file.display());
         assert_eq!(info.metadata.len(), metadata, "{}", file.display());
         assert_eq!(info.attachments.len(), attachments, "{}", file.display());
         let per_channel: u64 = info.channels.iter().map(|c| c.messages).sum();
         assert_eq!(per_channel, info.messages, "{}", file.display());
         if !messages.is_empty() {
-            assert_eq!(info.start_ns, messages.iter().map(|m| m.1).min(), "{}", file.display());
-            assert_eq!(info.end_ns, messages.iter().map(|m| m.1).max(), "{}", file.display());
+            assert_eq!(
+                info.start_ns,
+                messages.iter().map(|m| m.1).min(),
+                "{}",
+                file.display()
+            );
+            assert_eq!(
+                info.end_ns,
+                messages.iter().map(|m| m.1).max(),
+                "{}",
+                file.display()
+            );
         }
     }
 }
@@ -97,10 +136,16 @@ fn recover_copies_every_conformance_file_exactly() {
     for file in suite() {
         let (messages, metadata, attachments) = expected(&file);
         let out = dir.path().join("out.mcap");
-        let report = deixis_recordings::recover(&file, &out).unwrap_or_else(|e| panic!("{}: {e}", file.display()));
+        let report = deixis_recordings::recover(&file, &out)
+            .unwrap_or_else(|e| panic!("{}: {e}", file.display()));
         assert!(report.input_complete, "{}", file.display());
         assert_eq!(report.metadata as usize, metadata, "{}", file.display());
-        assert_eq!(report.attachments as usize, attachments, "{}", file.display());
+        assert_eq!(
+            report.attachments as usize,
+            attachments,
+            "{}",
+            file.display()
+        );
         let mut got = read_messages(&out);
         let mut want = messages;
         // recover keeps file order; the reader yields chunks in log-time order, so compare as sets.
@@ -115,7 +160,10 @@ fn cut_conformance_files_never_panic() {
     let dir = tempfile::tempdir().unwrap();
     let cut_path = dir.path().join("cut.mcap");
     let out = dir.path().join("out.mcap");
-    for file in suite().iter().filter(|f| f.to_string_lossy().contains("TenMessages")) {
+    for file in suite()
+        .iter()
+        .filter(|f| f.to_string_lossy().contains("TenMessages"))
+    {
         let bytes = std::fs::read(file).unwrap();
         let (messages, _, _) = expected(file);
         for cut in (1..bytes.len()).step_by(7) {

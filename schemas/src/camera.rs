@@ -24,7 +24,10 @@ pub struct FoxgloveTime {
 impl FoxgloveTime {
     /// Splits a nanosecond timestamp.
     pub fn from_ns(stamp_ns: u64) -> Self {
-        Self { sec: (stamp_ns / 1_000_000_000) as u32, nsec: (stamp_ns % 1_000_000_000) as u32 }
+        Self {
+            sec: (stamp_ns / 1_000_000_000) as u32,
+            nsec: (stamp_ns % 1_000_000_000) as u32,
+        }
     }
 }
 
@@ -58,7 +61,10 @@ pub struct Pose {
 
 impl Default for Pose {
     fn default() -> Self {
-        Self { translation_m: [0.0; 3], rotation_xyzw: [0.0, 0.0, 0.0, 1.0] }
+        Self {
+            translation_m: [0.0; 3],
+            rotation_xyzw: [0.0, 0.0, 0.0, 1.0],
+        }
     }
 }
 

@@ -30,12 +30,18 @@ pub struct Envelope {
 impl Envelope {
     /// The id of the message this envelope belongs to.
     pub fn id(&self) -> EventId {
-        EventId { source: self.source.clone(), stream: self.stream.clone(), seq: self.seq }
+        EventId {
+            source: self.source.clone(),
+            stream: self.stream.clone(),
+            seq: self.seq,
+        }
     }
 }
 
 /// Identifies one message: its publisher and sequence number.
-#[derive(Clone, Debug, Default, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize, JsonSchema)]
+#[derive(
+    Clone, Debug, Default, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize, JsonSchema,
+)]
 #[serde(deny_unknown_fields)]
 pub struct EventId {
     /// Publishing agent.

@@ -10,7 +10,9 @@ use crate::Envelope;
 pub const LANDMARK_COUNT: usize = 21;
 
 /// Which hand.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize, JsonSchema)]
+#[derive(
+    Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize, JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum Handedness {
     /// The person's left hand.

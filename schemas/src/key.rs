@@ -36,13 +36,18 @@ fn check(what: &'static str, value: &str, allow_slash: bool) -> Result<(), KeyEr
     let ok = !value.is_empty()
         && value.split('/').all(|chunk| {
             !chunk.is_empty()
-                && chunk.chars().all(|c| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.'))
+                && chunk
+                    .chars()
+                    .all(|c| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.'))
         })
         && (allow_slash || !value.contains('/'));
     if ok {
         Ok(())
     } else {
-        Err(KeyError::BadName { what, value: value.to_string() })
+        Err(KeyError::BadName {
+            what,
+            value: value.to_string(),
+        })
     }
 }
 
@@ -52,15 +57,20 @@ impl Key {
         check("study", study, false)?;
         check("session", session, false)?;
         check("stream", stream, true)?;
-        Ok(Self { study: study.into(), session: session.into(), stream: stream.into() })
+        Ok(Self {
+            study: study.into(),
+            session: session.into(),
+            stream: stream.into(),
+        })
     }
 
     /// Parses a full key expression.
     pub fn parse(key: &str) -> Result<Self, KeyError> {
         let mut parts = key.splitn(4, '/');
         match (parts.next(), parts.next(), parts.next(), parts.next()) {
-            (Some(ROOT), Some(study), Some(session), Some(stream)) => Self::new(study, session, stream)
-                .map_err(|_| KeyError::NotDeixis(key.to_string())),
+            (Some(ROOT), Some(study), Some(session), Some(stream)) => {
+                Self::new(study, session, stream).map_err(|_| KeyError::NotDeixis(key.to_string()))
+            }
             _ => Err(KeyError::NotDeixis(key.to_string())),
         }
     }

@@ -73,7 +73,10 @@ kinds! {
 impl EventKind {
     /// The kind carried on a session-relative stream (`camera/0/rgb`), if any.
     pub fn of_stream(stream: &str) -> Option<EventKind> {
-        Self::ALL.iter().copied().find(|kind| crate::key::matches(kind.stream_pattern(), stream))
+        Self::ALL
+            .iter()
+            .copied()
+            .find(|kind| crate::key::matches(kind.stream_pattern(), stream))
     }
 }
 
@@ -83,9 +86,18 @@ mod tests {
 
     #[test]
     fn streams_map_to_kinds() {
-        assert_eq!(EventKind::of_stream("camera/2/rgb"), Some(EventKind::CameraImage));
-        assert_eq!(EventKind::of_stream("camera/2/depth"), Some(EventKind::DepthImage));
-        assert_eq!(EventKind::of_stream("robot/state"), Some(EventKind::RobotState));
+        assert_eq!(
+            EventKind::of_stream("camera/2/rgb"),
+            Some(EventKind::CameraImage)
+        );
+        assert_eq!(
+            EventKind::of_stream("camera/2/depth"),
+            Some(EventKind::DepthImage)
+        );
+        assert_eq!(
+            EventKind::of_stream("robot/state"),
+            Some(EventKind::RobotState)
+        );
         assert_eq!(EventKind::of_stream("camera/2/3/rgb"), None);
         assert_eq!(EventKind::of_stream("robot/dance"), None);
     }

@@ -19,12 +19,15 @@ mod speech;
 mod study;
 
 pub use camera::{
-    CameraCalibration, CameraImage, Calibration, CompressedImage, FoxgloveTime, Intrinsics, Pose,
+    Calibration, CameraCalibration, CameraImage, CompressedImage, FoxgloveTime, Intrinsics, Pose,
     DEPTH_ENCODING, RGB_ENCODING,
 };
 pub use codec::{decode, decode_envelope, encode, validate, DecodeError};
 pub use envelope::{Envelope, Event, EventId};
-pub use hand::{CameraHands, Gesture, Hand2D, Hand3D, HandState, Handedness, Landmark2D, PointingRay, LANDMARK_COUNT};
+pub use hand::{
+    CameraHands, Gesture, Hand2D, Hand3D, HandState, Handedness, Landmark2D, PointingRay,
+    LANDMARK_COUNT,
+};
 pub use key::{Key, KeyError};
 pub use kind::EventKind;
 pub use plan::{LlmExchange, LlmParameters, PlanProgram, PlanRequest};

@@ -7,7 +7,9 @@ use crate::envelope::impl_event;
 use crate::Envelope;
 
 /// Study condition.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize, JsonSchema)]
+#[derive(
+    Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize, JsonSchema,
+)]
 pub enum Condition {
     /// Language only (the paper's baseline condition).
     M,

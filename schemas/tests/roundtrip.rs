@@ -9,7 +9,11 @@ fn envelope(stream: &str) -> Envelope {
         stream: stream.into(),
         seq: 7,
         stamp_ns: 1_500_000_000,
-        causes: vec![EventId { source: "other".into(), stream: "speech/words".into(), seq: 3 }],
+        causes: vec![EventId {
+            source: "other".into(),
+            stream: "speech/words".into(),
+            seq: 3,
+        }],
     }
 }
 
@@ -24,7 +28,14 @@ fn image_roundtrips_and_uses_foxglove_fields() {
         encoding: RGB_ENCODING.into(),
         step: 6,
         data: vec![1, 2, 3, 4, 5, 255],
-        intrinsics: Intrinsics { width: 2, height: 1, fx: 1.0, fy: 1.0, cx: 1.0, cy: 0.5 },
+        intrinsics: Intrinsics {
+            width: 2,
+            height: 1,
+            fx: 1.0,
+            fy: 1.0,
+            cx: 1.0,
+            cy: 0.5,
+        },
     };
     let bytes = encode(&image);
     let json: serde_json::Value = serde_json::from_slice(&bytes).unwrap();
@@ -49,7 +60,10 @@ fn wrong_payloads_do_not_validate() {
     };
     let bytes = encode(&words);
     assert!(validate("speech/words", &bytes).is_ok());
-    assert!(validate("robot/state", &bytes).is_err(), "a speech event is not a robot state");
+    assert!(
+        validate("robot/state", &bytes).is_err(),
+        "a speech event is not a robot state"
+    );
     assert!(validate("no/such/stream", &bytes).is_err());
 }
 
@@ -58,7 +72,10 @@ fn primitives_are_tagged() {
     let command = RobotCommand {
         envelope: envelope("robot/command"),
         command_id: 1,
-        primitive: Primitive::MoveInDirection { direction: [1.0, 0.0, 0.0], distance_m: 0.1 },
+        primitive: Primitive::MoveInDirection {
+            direction: [1.0, 0.0, 0.0],
+            distance_m: 0.1,
+        },
     };
     let json: serde_json::Value = serde_json::from_slice(&encode(&command)).unwrap();
     assert_eq!(json["primitive"]["primitive"], "move_in_direction");
@@ -71,7 +88,15 @@ fn schemas_name_foxglove_types_for_images() {
     let names: Vec<&str> = schemas.iter().map(|(n, _)| n.as_str()).collect();
     assert!(names.contains(&"foxglove.RawImage"));
     assert!(names.contains(&"deixis.RobotState"));
-    let raw = &schemas.iter().find(|(n, _)| n == "foxglove.RawImage").unwrap().1;
+    let raw = &schemas
+        .iter()
+        .find(|(n, _)| n == "foxglove.RawImage")
+        .unwrap()
+        .1;
     assert_eq!(raw["properties"]["data"]["contentEncoding"], "base64");
-    assert!(raw["required"].as_array().unwrap().iter().any(|v| v == "envelope"));
+    assert!(raw["required"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .any(|v| v == "envelope"));
 }

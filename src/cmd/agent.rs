@@ -58,7 +58,10 @@ pub fn run(command: AgentCommand) -> anyhow::Result<ExitCode> {
 }
 
 fn positive(name: &str, value: f64) -> anyhow::Result<()> {
-    anyhow::ensure!(value.is_finite() && value > 0.0, "{name} must be a positive number, got {value}");
+    anyhow::ensure!(
+        value.is_finite() && value > 0.0,
+        "{name} must be a positive number, got {value}"
+    );
     Ok(())
 }
 
@@ -67,15 +70,30 @@ fn fake_sensors(args: &FakeSensorsArgs) -> anyhow::Result<ExitCode> {
     if let Some(d) = args.duration {
         positive("--duration", d)?;
     }
-    anyhow::ensure!(args.width > 0 && args.height > 0 && args.width <= 4096 && args.height <= 4096, "--width and --height must be 1..=4096");
+    anyhow::ensure!(
+        args.width > 0 && args.height > 0 && args.width <= 4096 && args.height <= 4096,
+        "--width and --height must be 1..=4096"
+    );
     let config = args.bus.resolve()?;
     let stop = stop_on_signals()?;
     let study = args.study.clone().unwrap_or(config.session.study.clone());
-    let session_name = args.session.clone().unwrap_or(config.session.session.clone());
+    let session_name = args
+        .session
+        .clone()
+        .unwrap_or(config.session.session.clone());
     let session = deixis_runtime::open_session(&config.bus)?;
     if args.wait_for_recorder > 0.0 {
-        let found = deixis_runtime::wait_for_role(&session, "recorder", Duration::from_secs_f64(args.wait_for_recorder))?;
-        anyhow::ensure!(found, "no recorder answered within {} s on {}", args.wait_for_recorder, config.bus.describe());
+        let found = deixis_runtime::wait_for_role(
+            &session,
+            "recorder",
+            Duration::from_secs_f64(args.wait_for_recorder),
+        )?;
+        anyhow::ensure!(
+            found,
+            "no recorder answered within {} s on {}",
+            args.wait_for_recorder,
+            config.bus.describe()
+        );
     }
     let mut driver = LiveDriver::new(session, &study, &session_name, args.seed)?;
     driver.add(Box::new(FakeSensors::new(FakeSensorsConfig {

@@ -91,12 +91,24 @@ fn template(payload: &[u8]) -> (Vec<u8>, Vec<u8>) {
 fn publish(args: &PublishArgs) -> anyhow::Result<ExitCode> {
     let config = args.bus.resolve()?;
     let session = deixis_runtime::open_session(&config.bus)?;
-    anyhow::ensure!(deixis_runtime::wait_for_role(&session, "recorder", Duration::from_secs(20))?, "no subscriber appeared");
+    anyhow::ensure!(
+        deixis_runtime::wait_for_role(&session, "recorder", Duration::from_secs(20))?,
+        "no subscriber appeared"
+    );
     let (stream, sample) = match args.size {
-        Size::Small => ("robot/say", deixis_schemas::encode(&RobotSay { envelope: Envelope::default(), text: String::new(), kind: SayKind::Statement })),
+        Size::Small => (
+            "robot/say",
+            deixis_schemas::encode(&RobotSay {
+                envelope: Envelope::default(),
+                text: String::new(),
+                kind: SayKind::Statement,
+            }),
+        ),
         Size::Frame => {
             let (w, h) = (320_u32, 240_u32);
-            let data: Vec<u8> = (0..w * h * 3).map(|i| (i.wrapping_mul(2_654_435_761) >> 13) as u8).collect();
+            let data: Vec<u8> = (0..w * h * 3)
+                .map(|i| (i.wrapping_mul(2_654_435_761) >> 13) as u8)
+                .collect();
             let image = CameraImage {
                 envelope: Envelope::default(),
                 timestamp: FoxgloveTime::default(),
@@ -106,7 +118,14 @@ fn publish(args: &PublishArgs) -> anyhow::Result<ExitCode> {
                 encoding: "rgb8".into(),
                 step: w * 3,
                 data,
-                intrinsics: Intrinsics { width: w, height: h, fx: 288.0, fy: 288.0, cx: 160.0, cy: 120.0 },
+                intrinsics: Intrinsics {
+                    width: w,
+                    height: h,
+                    fx: 288.0,
+                    fy: 288.0,
+                    cx: 160.0,
+                    cy: 120.0,
+                },
             };
             ("camera/0/rgb", deixis_schemas::encode(&image))
         }
@@ -120,16 +139,29 @@ fn publish(args: &PublishArgs) -> anyhow::Result<ExitCode> {
         .map_err(|e| anyhow::anyhow!("cannot declare publisher on {key}: {e}"))?;
     let mut payload = Vec::with_capacity(sample.len() + 64);
     for seq in 0..args.count {
-        let envelope = Envelope { source: "bench".into(), build: "bench/1".into(), stream: stream.into(), seq, stamp_ns: wall_clock_ns(), causes: vec![] };
+        let envelope = Envelope {
+            source: "bench".into(),
+            build: "bench/1".into(),
+            stream: stream.into(),
+            seq,
+            stamp_ns: wall_clock_ns(),
+            causes: vec![],
+        };
         payload.clear();
         payload.extend_from_slice(&head);
         serde_json::to_writer(&mut payload, &envelope)?;
         payload.extend_from_slice(&tail);
-        publisher.put(payload.clone()).wait().map_err(|e| anyhow::anyhow!("publish failed: {e}"))?;
+        publisher
+            .put(payload.clone())
+            .wait()
+            .map_err(|e| anyhow::anyhow!("publish failed: {e}"))?;
     }
     // Let the last samples leave before the session closes.
     std::thread::sleep(Duration::from_millis(500));
-    println!("{}", serde_json::json!({"published": args.count, "payload_bytes": payload.len()}));
+    println!(
+        "{}",
+        serde_json::json!({"published": args.count, "payload_bytes": payload.len()})
+    );
     Ok(ExitCode::SUCCESS)
 }
 
@@ -165,7 +197,9 @@ fn count(args: &CountArgs) -> anyhow::Result<ExitCode> {
             break;
         }
     }
-    let span = last.load(Ordering::SeqCst).saturating_sub(first.load(Ordering::SeqCst));
+    let span = last
+        .load(Ordering::SeqCst)
+        .saturating_sub(first.load(Ordering::SeqCst));
     println!(
         "{}",
         serde_json::json!({"received": received.load(Ordering::SeqCst), "payload_bytes": bytes.load(Ordering::SeqCst), "span_ns": span})
@@ -177,7 +211,11 @@ fn count(args: &CountArgs) -> anyhow::Result<ExitCode> {
 fn peak_rss(pid: u32) -> Option<u64> {
     let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
     let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
-    line.split_whitespace().nth(1)?.parse::<u64>().ok().map(|kb| kb * 1024)
+    line.split_whitespace()
+        .nth(1)?
+        .parse::<u64>()
+        .ok()
+        .map(|kb| kb * 1024)
 }
 
 struct Run {
@@ -197,23 +235,66 @@ impl Run {
     }
 }
 
-fn spawn_sink(exe: &std::path::Path, recorder: bool, endpoint: &str, count: u64, file: &std::path::Path) -> anyhow::Result<std::process::Child> {
+fn spawn_sink(
+    exe: &std::path::Path,
+    recorder: bool,
+    endpoint: &str,
+    count: u64,
+    file: &std::path::Path,
+) -> anyhow::Result<std::process::Child> {
     let mut command = Command::new(exe);
     if recorder {
-        command.args(["record", "--json", "--key", "deixis/bench/**", "--listen", endpoint, "--out"]).arg(file);
+        command
+            .args([
+                "record",
+                "--json",
+                "--key",
+                "deixis/bench/**",
+                "--listen",
+                endpoint,
+                "--out",
+            ])
+            .arg(file);
     } else {
-        command.args(["bench", "count", "--key", "deixis/bench/**", "--listen", endpoint, "--count", &count.to_string()]);
+        command.args([
+            "bench",
+            "count",
+            "--key",
+            "deixis/bench/**",
+            "--listen",
+            endpoint,
+            "--count",
+            &count.to_string(),
+        ]);
     }
-    command.stdout(Stdio::piped()).spawn().context("cannot start the sink")
+    command
+        .stdout(Stdio::piped())
+        .spawn()
+        .context("cannot start the sink")
 }
 
 /// One publisher against one sink; the recorder is stopped with SIGINT once the publisher is done.
-fn one_run(exe: &std::path::Path, recorder: bool, size: &str, count: u64, dir: &std::path::Path) -> anyhow::Result<Run> {
+fn one_run(
+    exe: &std::path::Path,
+    recorder: bool,
+    size: &str,
+    count: u64,
+    dir: &std::path::Path,
+) -> anyhow::Result<Run> {
     let endpoint = format!("tcp/127.0.0.1:{}", free_port()?);
     let file = dir.join(format!("bench-{size}.mcap"));
     let sink = spawn_sink(exe, recorder, &endpoint, count, &file)?;
     let publisher = Command::new(exe)
-        .args(["bench", "publish", "--size", size, "--count", &count.to_string(), "--connect", &endpoint])
+        .args([
+            "bench",
+            "publish",
+            "--size",
+            size,
+            "--count",
+            &count.to_string(),
+            "--connect",
+            &endpoint,
+        ])
         .stdout(Stdio::null())
         .status()
         .context("cannot run the publisher")?;
@@ -225,15 +306,27 @@ fn one_run(exe: &std::path::Path, recorder: bool, size: &str, count: u64, dir: &
     }
     let output = sink.wait_with_output()?;
     anyhow::ensure!(output.status.success(), "sink failed");
-    let json: serde_json::Value = serde_json::from_slice(&output.stdout).context("sink printed no JSON")?;
-    let messages = json.get("messages").or(json.get("received")).and_then(serde_json::Value::as_u64).unwrap_or(0);
+    let json: serde_json::Value =
+        serde_json::from_slice(&output.stdout).context("sink printed no JSON")?;
+    let messages = json
+        .get("messages")
+        .or(json.get("received"))
+        .and_then(serde_json::Value::as_u64)
+        .unwrap_or(0);
     let span_ns = if recorder {
-        json["span"]["end_ns"].as_u64().unwrap_or(0) - json["span"]["start_ns"].as_u64().unwrap_or(0)
+        json["span"]["end_ns"].as_u64().unwrap_or(0)
+            - json["span"]["start_ns"].as_u64().unwrap_or(0)
     } else {
         json["span_ns"].as_u64().unwrap_or(0)
     };
     let _ = std::fs::remove_file(&file);
-    Ok(Run { messages, bytes: json["payload_bytes"].as_u64().unwrap_or(0), span_ns, lost: count.saturating_sub(messages), peak_rss: peak })
+    Ok(Run {
+        messages,
+        bytes: json["payload_bytes"].as_u64().unwrap_or(0),
+        span_ns,
+        lost: count.saturating_sub(messages),
+        peak_rss: peak,
+    })
 }
 
 fn suite(args: &SuiteArgs) -> anyhow::Result<ExitCode> {

@@ -92,11 +92,16 @@ pub fn run(args: &PandaArgs) -> anyhow::Result<ExitCode> {
         for primitive in [
             Primitive::PointAtPos { pos_m: tool },
             Primitive::PickUpObjAtPos { pos_m: tool },
-            Primitive::HandOverAtPos { pos_m: [0.55, -0.3, 0.3] },
+            Primitive::HandOverAtPos {
+                pos_m: [0.55, -0.3, 0.3],
+            },
             Primitive::PointAtPos { pos_m: next },
-            Primitive::MoveGripperToPos { pos_m: [0.3, 0.0, 0.5] },
+            Primitive::MoveGripperToPos {
+                pos_m: [0.3, 0.0, 0.5],
+            },
         ] {
-            p.start(&primitive).map_err(|f| anyhow::anyhow!("trial step failed: {}", f.detail))?;
+            p.start(&primitive)
+                .map_err(|f| anyhow::anyhow!("trial step failed: {}", f.detail))?;
             n += p.run_to_end();
             // The state each period as the agent publishes it.
         }

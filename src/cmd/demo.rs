@@ -18,42 +18,89 @@ pub struct DemoArgs {
 
 /// A free loopback TCP port (bound, then released for zenoh to take).
 pub(crate) fn free_port() -> anyhow::Result<u16> {
-    let listener = std::net::TcpListener::bind("127.0.0.1:0").context("cannot find a free loopback port")?;
+    let listener =
+        std::net::TcpListener::bind("127.0.0.1:0").context("cannot find a free loopback port")?;
     Ok(listener.local_addr()?.port())
 }
 
 /// Sends SIGINT to a child, as Ctrl-C would.
 pub(crate) fn interrupt(child: &std::process::Child) -> anyhow::Result<()> {
-    let status = Command::new("kill").arg("-INT").arg(child.id().to_string()).status().context("cannot run kill")?;
+    let status = Command::new("kill")
+        .arg("-INT")
+        .arg(child.id().to_string())
+        .status()
+        .context("cannot run kill")?;
     anyhow::ensure!(status.success(), "kill -INT {} failed", child.id());
     Ok(())
 }
 
 pub fn run(args: &DemoArgs) -> anyhow::Result<ExitCode> {
-    anyhow::ensure!(args.seconds.is_finite() && args.seconds > 0.0, "--seconds must be positive");
-    std::fs::create_dir_all(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;
+    anyhow::ensure!(
+        args.seconds.is_finite() && args.seconds > 0.0,
+        "--seconds must be positive"
+    );
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("cannot create {}", args.out.display()))?;
     let exe = std::env::current_exe().context("cannot find the deixis executable")?;
     let file = args.out.join("demo.mcap");
     let endpoint = format!("tcp/127.0.0.1:{}", free_port()?);
-    println!("[1/3] recorder listening on {endpoint}, writing {}", file.display());
+    println!(
+        "[1/3] recorder listening on {endpoint}, writing {}",
+        file.display()
+    );
     let mut recorder = Command::new(&exe)
-        .args(["record", "--study", "demo", "--session", "s1", "--participant", "P00", "--listen", &endpoint, "--out"])
+        .args([
+            "record",
+            "--study",
+            "demo",
+            "--session",
+            "s1",
+            "--participant",
+            "P00",
+            "--listen",
+            &endpoint,
+            "--out",
+        ])
         .arg(&file)
         .stdout(Stdio::piped())
         .spawn()
         .context("cannot start the recorder")?;
-    println!("[2/3] fake-sensors: 3 RGB-D cameras at 30 Hz, hands and speech for {} s", args.seconds);
+    println!(
+        "[2/3] fake-sensors: 3 RGB-D cameras at 30 Hz, hands and speech for {} s",
+        args.seconds
+    );
     let sensors = Command::new(&exe)
-        .args(["agent", "fake-sensors", "--study", "demo", "--session", "s1", "--wait-for-recorder", "15", "--connect", &endpoint])
+        .args([
+            "agent",
+            "fake-sensors",
+            "--study",
+            "demo",
+            "--session",
+            "s1",
+            "--wait-for-recorder",
+            "15",
+            "--connect",
+            &endpoint,
+        ])
         .args(["--duration", &args.seconds.to_string()])
         .status();
     interrupt(&recorder)?;
-    let output = recorder.wait_with_output().context("recorder did not finish")?;
+    let output = recorder
+        .wait_with_output()
+        .context("recorder did not finish")?;
     let sensors = sensors.context("cannot start fake-sensors")?;
     anyhow::ensure!(sensors.success(), "fake-sensors failed ({sensors})");
-    anyhow::ensure!(output.status.success(), "recorder failed ({})", output.status);
+    anyhow::ensure!(
+        output.status.success(),
+        "recorder failed ({})",
+        output.status
+    );
     print!("{}", String::from_utf8_lossy(&output.stdout));
-    recorder = Command::new(&exe).arg("info").arg(&file).spawn().context("cannot run deixis info")?;
+    recorder = Command::new(&exe)
+        .arg("info")
+        .arg(&file)
+        .spawn()
+        .context("cannot run deixis info")?;
     println!("[3/3] summary of {}:", file.display());
     let status = recorder.wait()?;
     anyhow::ensure!(status.success(), "deixis info failed");

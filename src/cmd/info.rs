@@ -23,21 +23,46 @@ pub fn run(args: &InfoArgs) -> anyhow::Result<ExitCode> {
         return Ok(ExitCode::SUCCESS);
     }
     println!("file:        {}", args.file.display());
-    println!("size:        {:.1} MB ({} bytes)", info.bytes as f64 / 1e6, info.bytes);
+    println!(
+        "size:        {:.1} MB ({} bytes)",
+        info.bytes as f64 / 1e6,
+        info.bytes
+    );
     println!("library:     {} (profile {})", info.library, info.profile);
-    println!("read from:   {}", if info.from_summary { "summary" } else { "full scan (no summary)" });
+    println!(
+        "read from:   {}",
+        if info.from_summary {
+            "summary"
+        } else {
+            "full scan (no summary)"
+        }
+    );
     let span = match (info.start_ns, info.end_ns) {
         (Some(a), Some(b)) => format!("{} s ({} .. {})", secs(b - a), a, b),
         _ => "empty".into(),
     };
     println!("time span:   {span}");
-    println!("messages:    {}  (unknown {}, chunks {})", info.messages, info.unknown_messages, info.chunks);
-    println!("gaps:        {}", info.gaps.map_or("not recorded".into(), |g| g.to_string()));
+    println!(
+        "messages:    {}  (unknown {}, chunks {})",
+        info.messages, info.unknown_messages, info.chunks
+    );
+    println!(
+        "gaps:        {}",
+        info.gaps.map_or("not recorded".into(), |g| g.to_string())
+    );
     println!("channels:    {}", info.channels.len());
-    let width = info.channels.iter().map(|c| c.topic.len()).max().unwrap_or(5);
+    let width = info
+        .channels
+        .iter()
+        .map(|c| c.topic.len())
+        .max()
+        .unwrap_or(5);
     for c in &info.channels {
         let flag = if c.unknown { "  [unknown]" } else { "" };
-        println!("  {:>3}  {:<width$}  {:>8}  {}{flag}", c.id, c.topic, c.messages, c.schema);
+        println!(
+            "  {:>3}  {:<width$}  {:>8}  {}{flag}",
+            c.id, c.topic, c.messages, c.schema
+        );
     }
     for (name, values) in &info.metadata {
         println!("metadata {name}:");
@@ -46,7 +71,10 @@ pub fn run(args: &InfoArgs) -> anyhow::Result<ExitCode> {
         }
     }
     for a in &info.attachments {
-        println!("attachment:  {} ({}, {} bytes)", a.name, a.media_type, a.bytes);
+        println!(
+            "attachment:  {} ({}, {} bytes)",
+            a.name, a.media_type, a.bytes
+        );
     }
     Ok(ExitCode::SUCCESS)
 }

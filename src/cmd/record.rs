@@ -48,7 +48,10 @@ pub struct RecordArgs {
 pub fn run(args: &RecordArgs) -> anyhow::Result<ExitCode> {
     let config = args.bus.resolve()?;
     if let Some(d) = args.duration {
-        anyhow::ensure!(d.is_finite() && d > 0.0, "--duration must be a positive number of seconds, got {d}");
+        anyhow::ensure!(
+            d.is_finite() && d > 0.0,
+            "--duration must be a positive number of seconds, got {d}"
+        );
     }
     let stop = stop_on_signals()?;
     let mut recorder = RecorderConfig::new(args.out.clone());
@@ -61,27 +64,52 @@ pub fn run(args: &RecordArgs) -> anyhow::Result<ExitCode> {
         zstd_level: config.record.zstd_level,
     };
     let mut session = BTreeMap::new();
-    let pick = |flag: &Option<String>, default: &str| flag.clone().unwrap_or_else(|| default.to_string());
+    let pick =
+        |flag: &Option<String>, default: &str| flag.clone().unwrap_or_else(|| default.to_string());
     session.insert("study".into(), pick(&args.study, &config.session.study));
-    session.insert("session".into(), pick(&args.session, &config.session.session));
-    session.insert("participant".into(), pick(&args.participant, &config.session.participant));
-    session.insert("condition".into(), pick(&args.condition, &config.session.condition));
+    session.insert(
+        "session".into(),
+        pick(&args.session, &config.session.session),
+    );
+    session.insert(
+        "participant".into(),
+        pick(&args.participant, &config.session.participant),
+    );
+    session.insert(
+        "condition".into(),
+        pick(&args.condition, &config.session.condition),
+    );
     session.insert("host".into(), hostname());
     session.insert("deixis_version".into(), env!("CARGO_PKG_VERSION").into());
-    session.insert("schema_version".into(), deixis_schemas::SCHEMA_VERSION.to_string());
-    session.insert("config".into(), toml::to_string(&config).unwrap_or_default());
+    session.insert(
+        "schema_version".into(),
+        deixis_schemas::SCHEMA_VERSION.to_string(),
+    );
+    session.insert(
+        "config".into(),
+        toml::to_string(&config).unwrap_or_default(),
+    );
     recorder.session = session;
     for path in &args.attach {
-        let data = std::fs::read(path).with_context(|| format!("cannot read attachment {}", path.display()))?;
-        let name = path.file_name().map_or_else(|| "attachment".into(), |n| n.to_string_lossy().to_string());
-        let media_type = if name.ends_with(".json") { "application/json" } else { "application/octet-stream" };
+        let data = std::fs::read(path)
+            .with_context(|| format!("cannot read attachment {}", path.display()))?;
+        let name = path
+            .file_name()
+            .map_or_else(|| "attachment".into(), |n| n.to_string_lossy().to_string());
+        let media_type = if name.ends_with(".json") {
+            "application/json"
+        } else {
+            "application/octet-stream"
+        };
         recorder.attachments.push((name, media_type.into(), data));
     }
     let session = deixis_runtime::open_session(&config.bus)?;
     let report = record(&session, &recorder, &stop)?;
     drop(session);
     if args.json {
-        let span = report.span_ns.map(|(a, b)| serde_json::json!({"start_ns": a, "end_ns": b}));
+        let span = report
+            .span_ns
+            .map(|(a, b)| serde_json::json!({"start_ns": a, "end_ns": b}));
         let json = serde_json::json!({
             "file": args.out, "messages": report.messages, "unknown": report.unknown,
             "payload_bytes": report.payload_bytes, "gaps": report.gaps, "out_of_order": report.out_of_order,
@@ -105,5 +133,6 @@ pub fn run(args: &RecordArgs) -> anyhow::Result<ExitCode> {
 }
 
 fn hostname() -> String {
-    std::fs::read_to_string("/etc/hostname").map_or_else(|_| "unknown".into(), |h| h.trim().to_string())
+    std::fs::read_to_string("/etc/hostname")
+        .map_or_else(|_| "unknown".into(), |h| h.trim().to_string())
 }

@@ -17,16 +17,26 @@ pub struct SchemasArgs {
 pub fn rendered() -> Vec<(String, String)> {
     deixis_schemas::json_schemas()
         .into_iter()
-        .map(|(name, schema)| (format!("{name}.json"), serde_json::to_string_pretty(&schema).unwrap_or_default() + "\n"))
+        .map(|(name, schema)| {
+            (
+                format!("{name}.json"),
+                serde_json::to_string_pretty(&schema).unwrap_or_default() + "\n",
+            )
+        })
         .collect()
 }
 
 pub fn run(args: &SchemasArgs) -> anyhow::Result<ExitCode> {
-    std::fs::create_dir_all(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("cannot create {}", args.out.display()))?;
     for (name, text) in rendered() {
         let path = args.out.join(&name);
         std::fs::write(&path, text).with_context(|| format!("cannot write {}", path.display()))?;
     }
-    println!("wrote {} schemas into {}", rendered().len(), args.out.display());
+    println!(
+        "wrote {} schemas into {}",
+        rendered().len(),
+        args.out.display()
+    );
     Ok(ExitCode::SUCCESS)
 }

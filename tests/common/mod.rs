@@ -14,12 +14,20 @@ pub fn deixis() -> Command {
 
 /// Runs deixis with arguments and returns its output.
 pub fn run(args: &[&str]) -> Output {
-    deixis().args(args).stdin(Stdio::null()).output().expect("deixis runs")
+    deixis()
+        .args(args)
+        .stdin(Stdio::null())
+        .output()
+        .expect("deixis runs")
 }
 
 /// A free loopback port.
 pub fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
 }
 
 /// A loopback endpoint on a free port.
@@ -38,7 +46,11 @@ impl Guard {
         self.0.as_ref().unwrap().id()
     }
     pub fn signal(&self, signal: &str) {
-        let status = Command::new("kill").arg(format!("-{signal}")).arg(self.pid().to_string()).status().unwrap();
+        let status = Command::new("kill")
+            .arg(format!("-{signal}"))
+            .arg(self.pid().to_string())
+            .status()
+            .unwrap();
         assert!(status.success());
     }
     pub fn wait_output(mut self) -> Output {
@@ -57,9 +69,15 @@ impl Drop for Guard {
 
 /// Opens an in-process zenoh session connected to `endpoint` and waits for a recorder.
 pub fn publisher_session(endpoint: &str) -> zenoh::Session {
-    let config = deixis_runtime::BusConfig { connect: vec![endpoint.to_string()], ..Default::default() };
+    let config = deixis_runtime::BusConfig {
+        connect: vec![endpoint.to_string()],
+        ..Default::default()
+    };
     let session = deixis_runtime::open_session(&config).expect("session");
-    assert!(deixis_runtime::wait_for_role(&session, "recorder", Duration::from_secs(20)).unwrap(), "recorder never appeared");
+    assert!(
+        deixis_runtime::wait_for_role(&session, "recorder", Duration::from_secs(20)).unwrap(),
+        "recorder never appeared"
+    );
     session
 }
 
@@ -70,7 +88,12 @@ pub fn messages(path: &Path) -> Vec<(String, u64, u64, Vec<u8>)> {
         .unwrap()
         .map(|m| {
             let m = m.unwrap();
-            (m.channel.topic.clone(), m.log_time, m.publish_time, m.data.to_vec())
+            (
+                m.channel.topic.clone(),
+                m.log_time,
+                m.publish_time,
+                m.data.to_vec(),
+            )
         })
         .collect()
 }

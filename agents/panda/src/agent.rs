@@ -32,7 +32,11 @@ pub struct RobotAgent {
 impl RobotAgent {
     /// A robot agent with id `panda` in a world.
     pub fn new(world: World, safety: Safety) -> Self {
-        Self { id: "panda".into(), panda: Panda::new(world, safety), active: None }
+        Self {
+            id: "panda".into(),
+            panda: Panda::new(world, safety),
+            active: None,
+        }
     }
 
     /// The simulated arm (for goal predicates after a run).
@@ -40,13 +44,30 @@ impl RobotAgent {
         &self.panda
     }
 
-    fn result(ctx: &mut Context<'_>, cause: EventId, command_id: u64, outcome: Result<String, (CommandFailure, String)>) {
+    fn result(
+        ctx: &mut Context<'_>,
+        cause: EventId,
+        command_id: u64,
+        outcome: Result<String, (CommandFailure, String)>,
+    ) {
         let (ok, failure, detail) = match outcome {
             Ok(d) => (true, None, d),
             Err((f, d)) => (false, Some(f), d),
         };
-        let envelope = Envelope { causes: vec![cause], ..Envelope::default() };
-        ctx.publish("robot/result", RobotResult { envelope, command_id, ok, failure, detail });
+        let envelope = Envelope {
+            causes: vec![cause],
+            ..Envelope::default()
+        };
+        ctx.publish(
+            "robot/result",
+            RobotResult {
+                envelope,
+                command_id,
+                ok,
+                failure,
+                detail,
+            },
+        );
     }
 
     fn state(&self, ctx: &mut Context<'_>) {
@@ -72,7 +93,10 @@ impl Component for RobotAgent {
     }
 
     fn build(&self) -> String {
-        format!("deixis-panda/{}+c{COMPONENT_VERSION}", env!("CARGO_PKG_VERSION"))
+        format!(
+            "deixis-panda/{}+c{COMPONENT_VERSION}",
+            env!("CARGO_PKG_VERSION")
+        )
     }
 
     fn subscriptions(&self) -> Vec<String> {
@@ -86,35 +110,79 @@ impl Component for RobotAgent {
     }
 
     fn handle(&mut self, input: &Incoming, ctx: &mut Context<'_>) -> Result<(), ComponentError> {
-        let cmd: RobotCommand = input
-            .decode()
-            .map_err(|e| ComponentError::new(&self.id, format!("{} message {}: {e}", input.stream, input.envelope.seq)))?;
+        let cmd: RobotCommand = input.decode().map_err(|e| {
+            ComponentError::new(
+                &self.id,
+                format!("{} message {}: {e}", input.stream, input.envelope.seq),
+            )
+        })?;
         let cause = input.envelope.id();
         match &cmd.primitive {
             Primitive::Say { text } => {
-                let kind = if text.trim_end().ends_with('?') { SayKind::Question } else { SayKind::Statement };
-                let envelope = Envelope { causes: vec![cause.clone()], ..Envelope::default() };
-                ctx.publish("robot/say", RobotSay { envelope, text: text.clone(), kind });
+                let kind = if text.trim_end().ends_with('?') {
+                    SayKind::Question
+                } else {
+                    SayKind::Statement
+                };
+                let envelope = Envelope {
+                    causes: vec![cause.clone()],
+                    ..Envelope::default()
+                };
+                ctx.publish(
+                    "robot/say",
+                    RobotSay {
+                        envelope,
+                        text: text.clone(),
+                        kind,
+                    },
+                );
                 Self::result(ctx, cause, cmd.command_id, Ok("said".into()));
             }
             Primitive::Stop => {
                 if let Some(a) = self.active.take() {
                     self.panda.stop();
-                    Self::result(ctx, a.cause, a.command_id, Err((CommandFailure::Stopped, format!("stopped by command {}", cmd.command_id))));
+                    Self::result(
+                        ctx,
+                        a.cause,
+                        a.command_id,
+                        Err((
+                            CommandFailure::Stopped,
+                            format!("stopped by command {}", cmd.command_id),
+                        )),
+                    );
                 }
                 Self::result(ctx, cause, cmd.command_id, Ok("stopped".into()));
             }
             primitive => {
                 if let Some(a) = &self.active {
                     let detail = format!("command {} is still running", a.command_id);
-                    Self::result(ctx, cause, cmd.command_id, Err((CommandFailure::Busy, detail)));
+                    Self::result(
+                        ctx,
+                        cause,
+                        cmd.command_id,
+                        Err((CommandFailure::Busy, detail)),
+                    );
                 } else if self.panda.busy() {
-                    Self::result(ctx, cause, cmd.command_id, Err((CommandFailure::Busy, "the arm is still braking".into())));
+                    Self::result(
+                        ctx,
+                        cause,
+                        cmd.command_id,
+                        Err((CommandFailure::Busy, "the arm is still braking".into())),
+                    );
                 } else {
                     match self.panda.start(primitive) {
-                        Ok(()) if self.panda.busy() => self.active = Some(Active { command_id: cmd.command_id, cause }),
-                        Ok(()) => Self::result(ctx, cause, cmd.command_id, Ok("nothing to do".into())),
-                        Err(f) => Self::result(ctx, cause, cmd.command_id, Err((f.reason, f.detail))),
+                        Ok(()) if self.panda.busy() => {
+                            self.active = Some(Active {
+                                command_id: cmd.command_id,
+                                cause,
+                            })
+                        }
+                        Ok(()) => {
+                            Self::result(ctx, cause, cmd.command_id, Ok("nothing to do".into()))
+                        }
+                        Err(f) => {
+                            Self::result(ctx, cause, cmd.command_id, Err((f.reason, f.detail)))
+                        }
                     }
                 }
             }

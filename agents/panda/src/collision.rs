@@ -36,7 +36,14 @@ pub enum BodyTag {
 
 /// Names of the arm's collision capsules, in order.
 pub const LINK_NAMES: [&str; 9] = [
-    "link0", "upper_arm", "elbow", "forearm", "wrist", "flange", "hand", "finger_left",
+    "link0",
+    "upper_arm",
+    "elbow",
+    "forearm",
+    "wrist",
+    "flange",
+    "hand",
+    "finger_left",
     "finger_right",
 ];
 
@@ -71,10 +78,22 @@ pub fn arm_capsules(frames: &Frames, gripper_width: f64) -> [LinkCapsule; ARM_CA
         cap(o(3), o(4), 0.06),
         cap(o(4), o(6), 0.055),
         cap(o(6), frames.flange.translation.vector, 0.05),
-        cap(hand_o + hz * 0.045 - hy * 0.08, hand_o + hz * 0.045 + hy * 0.08, 0.032),
+        cap(
+            hand_o + hz * 0.045 - hy * 0.08,
+            hand_o + hz * 0.045 + hy * 0.08,
+            0.032,
+        ),
         // Fingertips reach 6 mm past the TCP (the centre of the finger pads).
-        cap(hand_o + hz * 0.075 + hy * half, tcp - hz * 0.003 + hy * half, 0.009),
-        cap(hand_o + hz * 0.075 - hy * half, tcp - hz * 0.003 - hy * half, 0.009),
+        cap(
+            hand_o + hz * 0.075 + hy * half,
+            tcp - hz * 0.003 + hy * half,
+            0.009,
+        ),
+        cap(
+            hand_o + hz * 0.075 - hy * half,
+            tcp - hz * 0.003 - hy * half,
+            0.009,
+        ),
     ]
 }
 
@@ -99,7 +118,12 @@ fn body(tag: BodyTag, center: [f64; 3], half: [f64; 3], yaw: f64) -> Body {
     let shape = Cuboid::new(Vector::new(half[0] as f32, half[1] as f32, half[2] as f32));
     let pose = pose(&iso);
     let aabb = shape.compute_aabb(&pose);
-    Body { tag, shape, pose, aabb }
+    Body {
+        tag,
+        shape,
+        pose,
+        aabb,
+    }
 }
 
 /// The world's bodies, ready for queries. Rebuild it when the world changes.
@@ -165,7 +189,12 @@ impl CollisionWorld {
     ) -> Option<Contact> {
         let shapes: Vec<(Capsule, Aabb)> = capsules
             .iter()
-            .map(|c| (Capsule::new(v(&c.a), v(&c.b), c.radius as f32), capsule_aabb(c)))
+            .map(|c| {
+                (
+                    Capsule::new(v(&c.a), v(&c.b), c.radius as f32),
+                    capsule_aabb(c),
+                )
+            })
             .collect();
         let held = held.map(|h| {
             let shape = Cuboid::new(Vector::new(
@@ -193,14 +222,20 @@ impl CollisionWorld {
                 if intersection_test(&identity, shape, &b.pose, &b.shape)
                     .is_ok_and(|r| r.intersecting)
                 {
-                    return Some(Contact { link: Some(link), with: b.tag });
+                    return Some(Contact {
+                        link: Some(link),
+                        with: b.tag,
+                    });
                 }
             }
             if let Some((shape, p, aabb)) = &held {
                 if aabb.intersects(&b.aabb)
                     && intersection_test(p, shape, &b.pose, &b.shape).is_ok_and(|r| r.intersecting)
                 {
-                    return Some(Contact { link: None, with: b.tag });
+                    return Some(Contact {
+                        link: None,
+                        with: b.tag,
+                    });
                 }
             }
         }
@@ -237,7 +272,10 @@ mod tests {
     #[test]
     fn ready_pose_is_free_in_both_task_worlds() {
         let caps = arm_capsules(&forward(&READY), 0.08);
-        for world in [World::open_drawers_task(), World::fetch_tools_task(&DEFAULT_TOOLS)] {
+        for world in [
+            World::open_drawers_task(),
+            World::fetch_tools_task(&DEFAULT_TOOLS),
+        ] {
             let cw = CollisionWorld::new(&world);
             assert_eq!(cw.check(&caps, None, &|_| false), None);
         }
@@ -252,9 +290,14 @@ mod tests {
             position: Vector3::new(0.5, 0.0, -0.05),
             rotation: crate::kinematics::top_down(0.0),
         };
-        let q = crate::ik::solve(&target, &READY, &crate::ik::IkOptions::default()).unwrap().q;
+        let q = crate::ik::solve(&target, &READY, &crate::ik::IkOptions::default())
+            .unwrap()
+            .q;
         let frames = forward(&q);
-        assert!(frames.tcp.translation.vector.z < -0.04, "the pose reaches below the table top");
+        assert!(
+            frames.tcp.translation.vector.z < -0.04,
+            "the pose reaches below the table top"
+        );
         let caps = arm_capsules(&frames, 0.08);
         let cw = CollisionWorld::new(&World::empty());
         let contact = cw.check(&caps, None, &|_| false).expect("collides");
@@ -272,7 +315,9 @@ mod tests {
             pose: Isometry3::translation(0.3, 0.0, 0.0),
             half_extents: [0.05, 0.05, 0.05],
         };
-        let c = cw.check(&caps, Some(&held), &|_| false).expect("box in the table");
+        let c = cw
+            .check(&caps, Some(&held), &|_| false)
+            .expect("box in the table");
         assert_eq!(c.link, None);
     }
 }

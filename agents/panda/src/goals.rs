@@ -46,14 +46,26 @@ impl Goal {
     /// Whether the goal holds in a state.
     pub fn holds(&self, state: &ArmState) -> bool {
         match self {
-            Self::DrawerOpen { row, col } => state.world.drawer(*row, *col).is_some_and(crate::world::Drawer::is_open),
+            Self::DrawerOpen { row, col } => state
+                .world
+                .drawer(*row, *col)
+                .is_some_and(crate::world::Drawer::is_open),
             Self::ObjectHeld { object } => state.held_id() == Some(object.as_str()),
-            Self::ObjectNear { object, point_m, radius_m } => state.world.object(object).is_some_and(|o| {
+            Self::ObjectNear {
+                object,
+                point_m,
+                radius_m,
+            } => state.world.object(object).is_some_and(|o| {
                 !matches!(o.placement, Placement::WithPerson { .. })
                     && (Vector3::from(o.center) - Vector3::from(*point_m)).norm() <= *radius_m
             }),
-            Self::HandedOver { object, hand_m, radius_m } => state.handovers.iter().any(|h| {
-                &h.object == object && (Vector3::from(h.at) - Vector3::from(*hand_m)).norm() <= *radius_m
+            Self::HandedOver {
+                object,
+                hand_m,
+                radius_m,
+            } => state.handovers.iter().any(|h| {
+                &h.object == object
+                    && (Vector3::from(h.at) - Vector3::from(*hand_m)).norm() <= *radius_m
             }),
         }
     }

@@ -18,7 +18,10 @@ pub struct IkTarget {
 impl IkTarget {
     /// A target from an isometry.
     pub fn from_pose(pose: &Isometry3<f64>) -> Self {
-        Self { position: pose.translation.vector, rotation: pose.rotation }
+        Self {
+            position: pose.translation.vector,
+            rotation: pose.rotation,
+        }
     }
 }
 
@@ -37,7 +40,12 @@ pub struct IkOptions {
 
 impl Default for IkOptions {
     fn default() -> Self {
-        Self { pos_tol_m: 1e-4, rot_tol_rad: 1e-3, max_iters: 150, null_gain: 0.1 }
+        Self {
+            pos_tol_m: 1e-4,
+            rot_tol_rad: 1e-3,
+            max_iters: 150,
+            null_gain: 0.1,
+        }
     }
 }
 
@@ -74,7 +82,12 @@ fn error(q: &Joints, target: &IkTarget) -> (SVector<f64, 6>, f64, f64, crate::ki
     (e, dp.norm(), dr.norm(), f)
 }
 
-fn solve_from(seed: &Joints, target: &IkTarget, opts: &IkOptions, iters: &mut usize) -> Option<IkSolution> {
+fn solve_from(
+    seed: &Joints,
+    target: &IkTarget,
+    opts: &IkOptions,
+    iters: &mut usize,
+) -> Option<IkSolution> {
     let mut q = *seed;
     clamp(&mut q);
     let mut lambda = 0.05_f64;
@@ -82,7 +95,12 @@ fn solve_from(seed: &Joints, target: &IkTarget, opts: &IkOptions, iters: &mut us
     for _ in 0..opts.max_iters {
         *iters += 1;
         if pe < opts.pos_tol_m && re < opts.rot_tol_rad {
-            return Some(IkSolution { q, pos_err_m: pe, rot_err_rad: re, iterations: *iters });
+            return Some(IkSolution {
+                q,
+                pos_err_m: pe,
+                rot_err_rad: re,
+                iterations: *iters,
+            });
         }
         let j = jacobian(&f);
         let mut pull = SVector::<f64, 7>::zeros();
@@ -117,7 +135,8 @@ fn solve_from(seed: &Joints, target: &IkTarget, opts: &IkOptions, iters: &mut us
             let mut changed = false;
             for i in 0..DOF {
                 if free[i]
-                    && ((q[i] <= Q_MIN[i] + 1e-9 && dq[i] < 0.0) || (q[i] >= Q_MAX[i] - 1e-9 && dq[i] > 0.0))
+                    && ((q[i] <= Q_MIN[i] + 1e-9 && dq[i] < 0.0)
+                        || (q[i] >= Q_MAX[i] - 1e-9 && dq[i] > 0.0))
                 {
                     free[i] = false;
                     changed = true;
@@ -154,8 +173,12 @@ fn solve_from(seed: &Joints, target: &IkTarget, opts: &IkOptions, iters: &mut us
             lambda = (lambda * 3.0).min(2.0);
         }
     }
-    (pe < opts.pos_tol_m && re < opts.rot_tol_rad)
-        .then_some(IkSolution { q, pos_err_m: pe, rot_err_rad: re, iterations: *iters })
+    (pe < opts.pos_tol_m && re < opts.rot_tol_rad).then_some(IkSolution {
+        q,
+        pos_err_m: pe,
+        rot_err_rad: re,
+        iterations: *iters,
+    })
 }
 
 /// Solves IK from `seed` (usually the current joints), then from the ready pose and fixed
@@ -168,20 +191,32 @@ pub fn solve(target: &IkTarget, seed: &Joints, opts: &IkOptions) -> Option<IkSol
     std::iter::once(seed)
         .chain(std::iter::once(&READY))
         .chain(RESTARTS.iter())
-        .find_map(|s| solve_from(s, target, opts, &mut iters).or_else(|| staged(s, target, opts, &mut iters)))
+        .find_map(|s| {
+            solve_from(s, target, opts, &mut iters).or_else(|| staged(s, target, opts, &mut iters))
+        })
 }
 
 /// For a seed whose orientation is far from the target's: reach the target orientation in
 /// stages (a homotopy along the slerp), so no step asks for a rotation near pi, where the
 /// axis of the error is ill-defined.
-fn staged(seed: &Joints, target: &IkTarget, opts: &IkOptions, iters: &mut usize) -> Option<IkSolution> {
+fn staged(
+    seed: &Joints,
+    target: &IkTarget,
+    opts: &IkOptions,
+    iters: &mut usize,
+) -> Option<IkSolution> {
     let start = forward(seed).tcp;
     let angle = start.rotation.angle_to(&target.rotation);
     if angle < 1.0 {
         return None;
     }
     let stages = (angle / 0.6).ceil() as usize;
-    let loose = IkOptions { pos_tol_m: 5e-3, rot_tol_rad: 5e-2, max_iters: 60, ..*opts };
+    let loose = IkOptions {
+        pos_tol_m: 5e-3,
+        rot_tol_rad: 5e-2,
+        max_iters: 60,
+        ..*opts
+    };
     let mut q = *seed;
     for k in 1..stages {
         let t = k as f64 / stages as f64;
@@ -197,7 +232,7 @@ fn staged(seed: &Joints, target: &IkTarget, opts: &IkOptions, iters: &mut usize)
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::kinematics::{top_down, tcp, within_limits};
+    use crate::kinematics::{tcp, top_down, within_limits};
 
     #[test]
     fn round_trips_poses_of_known_joint_vectors() {
@@ -218,8 +253,16 @@ mod tests {
 
     #[test]
     fn top_down_table_targets_are_reached() {
-        for (x, y, z) in [(0.4, 0.0, 0.05), (0.5, 0.3, 0.2), (0.3, -0.4, 0.1), (0.6, 0.0, 0.4)] {
-            let target = IkTarget { position: Vector3::new(x, y, z), rotation: top_down(0.0) };
+        for (x, y, z) in [
+            (0.4, 0.0, 0.05),
+            (0.5, 0.3, 0.2),
+            (0.3, -0.4, 0.1),
+            (0.6, 0.0, 0.4),
+        ] {
+            let target = IkTarget {
+                position: Vector3::new(x, y, z),
+                rotation: top_down(0.0),
+            };
             let sol = solve(&target, &READY, &IkOptions::default());
             assert!(sol.is_some(), "({x}, {y}, {z})");
         }
@@ -227,15 +270,24 @@ mod tests {
 
     #[test]
     fn out_of_reach_is_none_not_a_wrong_answer() {
-        let target = IkTarget { position: Vector3::new(1.5, 0.0, 0.3), rotation: top_down(0.0) };
+        let target = IkTarget {
+            position: Vector3::new(1.5, 0.0, 0.3),
+            rotation: top_down(0.0),
+        };
         assert!(solve(&target, &READY, &IkOptions::default()).is_none());
-        let nan = IkTarget { position: Vector3::new(f64::NAN, 0.0, 0.3), rotation: top_down(0.0) };
+        let nan = IkTarget {
+            position: Vector3::new(f64::NAN, 0.0, 0.3),
+            rotation: top_down(0.0),
+        };
         assert!(solve(&nan, &READY, &IkOptions::default()).is_none());
     }
 
     #[test]
     fn is_deterministic() {
-        let target = IkTarget { position: Vector3::new(0.45, 0.1, 0.15), rotation: top_down(0.3) };
+        let target = IkTarget {
+            position: Vector3::new(0.45, 0.1, 0.15),
+            rotation: top_down(0.3),
+        };
         let a = solve(&target, &READY, &IkOptions::default());
         let b = solve(&target, &READY, &IkOptions::default());
         assert_eq!(a, b);

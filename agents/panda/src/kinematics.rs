@@ -29,7 +29,9 @@ pub const HAND_YAW: f64 = -std::f64::consts::FRAC_PI_4;
 pub const TCP_D: f64 = 0.1034;
 
 /// Lower joint position limits, radians.
-pub const Q_MIN: Joints = [-2.8973, -1.7628, -2.8973, -3.0718, -2.8973, -0.0175, -2.8973];
+pub const Q_MIN: Joints = [
+    -2.8973, -1.7628, -2.8973, -3.0718, -2.8973, -0.0175, -2.8973,
+];
 /// Upper joint position limits, radians.
 pub const Q_MAX: Joints = [2.8973, 1.7628, 2.8973, -0.0698, 2.8973, 3.7525, 2.8973];
 /// Joint velocity limits, rad/s.
@@ -94,7 +96,12 @@ pub fn forward(q: &Joints) -> Frames {
             UnitQuaternion::from_axis_angle(&Vector3::z_axis(), HAND_YAW),
         );
     let tcp = hand * Isometry3::translation(0.0, 0.0, TCP_D);
-    Frames { links, flange, hand, tcp }
+    Frames {
+        links,
+        flange,
+        hand,
+        tcp,
+    }
 }
 
 /// The TCP pose only.
@@ -118,7 +125,9 @@ pub fn jacobian(frames: &Frames) -> nalgebra::SMatrix<f64, 6, 7> {
 
 /// Whether every joint is within its position limits (with a tolerance, radians).
 pub fn within_limits(q: &Joints, tol: f64) -> bool {
-    q.iter().zip(Q_MIN.iter().zip(Q_MAX.iter())).all(|(v, (lo, hi))| *v >= lo - tol && *v <= hi + tol)
+    q.iter()
+        .zip(Q_MIN.iter().zip(Q_MAX.iter()))
+        .all(|(v, (lo, hi))| *v >= lo - tol && *v <= hi + tol)
 }
 
 /// Clamps a joint vector into the position limits.
@@ -192,7 +201,9 @@ mod tests {
         let mut q = READY;
         q[0] = std::f64::consts::FRAC_PI_2;
         let p = forward(&q).flange.translation.vector;
-        assert!(close(p.x, 0.0, 1e-6) && close(p.y, 0.306_891, 1e-6) && close(p.z, 0.590_282, 1e-6));
+        assert!(
+            close(p.x, 0.0, 1e-6) && close(p.y, 0.306_891, 1e-6) && close(p.z, 0.590_282, 1e-6)
+        );
     }
 
     #[test]

@@ -104,7 +104,9 @@ impl Canvas {
     fn boxed(&mut self, center: [f64; 3], half: [f64; 3], yaw: f64, colour: [u8; 3]) {
         let (s, c) = yaw.sin_cos();
         let hx = (c * half[0]).abs() + (s * half[1]).abs();
-        let side = move |p: Vector2<f64>| (p.x - center[0]).abs() <= hx && (p.y - center[2]).abs() <= half[2];
+        let side = move |p: Vector2<f64>| {
+            (p.x - center[0]).abs() <= hx && (p.y - center[2]).abs() <= half[2]
+        };
         self.fill(View::Side, &side, colour);
         let top = move |p: Vector2<f64>| {
             let d = p - Vector2::new(center[0], center[1]);
@@ -124,7 +126,11 @@ impl Canvas {
             let (a2, b2) = (pick(a), pick(b));
             let inside = move |p: Vector2<f64>| {
                 let ab = b2 - a2;
-                let t = if ab.norm_squared() < 1e-12 { 0.0 } else { ((p - a2).dot(&ab) / ab.norm_squared()).clamp(0.0, 1.0) };
+                let t = if ab.norm_squared() < 1e-12 {
+                    0.0
+                } else {
+                    ((p - a2).dot(&ab) / ab.norm_squared()).clamp(0.0, 1.0)
+                };
                 (p - (a2 + ab * t)).norm() <= r
             };
             self.fill(view, &inside, colour);
@@ -135,7 +141,13 @@ impl Canvas {
 /// Renders the arm and its world.
 pub fn render(state: &ArmState) -> Image {
     let width = 2 * VIEW_W;
-    let mut canvas = Canvas { img: Image { width, height: VIEW_H, rgb: BACKGROUND.repeat(width * VIEW_H) } };
+    let mut canvas = Canvas {
+        img: Image {
+            width,
+            height: VIEW_H,
+            rgb: BACKGROUND.repeat(width * VIEW_H),
+        },
+    };
     for f in &state.world.fixtures {
         canvas.boxed(f.center, f.half_extents, 0.0, FIXTURE);
     }

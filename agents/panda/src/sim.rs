@@ -7,7 +7,9 @@ use std::collections::VecDeque;
 use deixis_schemas::{CommandFailure, Primitive};
 use nalgebra::{Isometry3, Matrix3, Rotation3, UnitQuaternion, Vector3};
 
-use crate::collision::{arm_capsules, self_collision, BodyTag, CollisionWorld, HeldBox, LINK_NAMES};
+use crate::collision::{
+    arm_capsules, self_collision, BodyTag, CollisionWorld, HeldBox, LINK_NAMES,
+};
 use crate::ik::{solve, IkOptions, IkTarget};
 use crate::kinematics::{forward, top_down, Joints, FINGER_MAX, GRIPPER_SPEED, READY};
 use crate::trajectory::{cartesian_line, joint_line, SpeedLimits, DT_S};
@@ -102,9 +104,9 @@ fn yaw_of(rotation: &UnitQuaternion<f64>) -> f64 {
 /// The orientation whose z axis is `z` and y axis is `y` (both unit, orthogonal).
 pub fn facing(z: Vector3<f64>, y: Vector3<f64>) -> UnitQuaternion<f64> {
     let x = y.cross(&z);
-    UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[
-        x, y, z,
-    ])))
+    UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(Matrix3::from_columns(
+        &[x, y, z],
+    )))
 }
 
 fn wrap_half_pi(mut yaw: f64) -> f64 {
@@ -121,7 +123,14 @@ fn wrap_half_pi(mut yaw: f64) -> f64 {
 impl ArmState {
     /// The arm at the ready pose, gripper open, in a world.
     pub fn new(world: World) -> Self {
-        Self { q: READY, gripper: 2.0 * FINGER_MAX, world, held: None, handle: None, handovers: Vec::new() }
+        Self {
+            q: READY,
+            gripper: 2.0 * FINGER_MAX,
+            world,
+            held: None,
+            handle: None,
+            handovers: Vec::new(),
+        }
     }
 
     /// TCP pose.
@@ -139,7 +148,9 @@ impl ArmState {
 
     /// Id of the held object.
     pub fn held_id(&self) -> Option<&str> {
-        self.held.as_ref().map(|g| self.world.objects[g.object].id.as_str())
+        self.held
+            .as_ref()
+            .map(|g| self.world.objects[g.object].id.as_str())
     }
 
     /// Applies one step.
@@ -156,7 +167,8 @@ impl ArmState {
                 }
                 if let Some(d) = self.handle {
                     let x = tcp.translation.vector.x;
-                    let opening = (CABINET_FRONT_X - HANDLE_DEPTH / 2.0 - x).clamp(0.0, DRAWER_TRAVEL);
+                    let opening =
+                        (CABINET_FRONT_X - HANDLE_DEPTH / 2.0 - x).clamp(0.0, DRAWER_TRAVEL);
                     self.world.drawers[d].opening = opening;
                 }
             }
@@ -165,7 +177,10 @@ impl ArmState {
                 let tcp = self.tcp();
                 let o = &mut self.world.objects[*i];
                 o.placement = Placement::Held;
-                self.held = Some(Grasp { object: *i, tcp_from_object: tcp.inverse() * o.pose() });
+                self.held = Some(Grasp {
+                    object: *i,
+                    tcp_from_object: tcp.inverse() * o.pose(),
+                });
             }
             Step::GraspHandle(d) => self.handle = Some(*d),
             Step::Release => {
@@ -185,7 +200,10 @@ impl ArmState {
                 if let Some(g) = self.held.take() {
                     let o = &mut self.world.objects[g.object];
                     o.placement = Placement::WithPerson { at: *at };
-                    self.handovers.push(HandOver { object: o.id.clone(), at: *at });
+                    self.handovers.push(HandOver {
+                        object: o.id.clone(),
+                        at: *at,
+                    });
                 }
             }
         }
@@ -202,7 +220,10 @@ pub struct Failure {
 }
 
 fn fail<T>(reason: CommandFailure, detail: impl Into<String>) -> Result<T, Failure> {
-    Err(Failure { reason, detail: detail.into() })
+    Err(Failure {
+        reason,
+        detail: detail.into(),
+    })
 }
 
 /// Plans primitives on a scratch copy of the arm, checking every sample.
@@ -222,7 +243,13 @@ impl<'a> Planner<'a> {
     /// A planner starting from the arm's current state.
     pub fn new(state: &ArmState, safety: &'a Safety) -> Self {
         let collisions = CollisionWorld::new(&state.world);
-        Self { scratch: state.clone(), safety, steps: Vec::new(), collisions, ignore: Vec::new() }
+        Self {
+            scratch: state.clone(),
+            safety,
+            steps: Vec::new(),
+            collisions,
+            ignore: Vec::new(),
+        }
     }
 
     /// Plans a primitive into steps. `Say` and `Stop` are not motions: they plan to nothing.
@@ -248,7 +275,10 @@ impl<'a> Planner<'a> {
             Primitive::PlaceObjAtPos { pos_m } => self.place(&Vector3::from(*pos_m))?,
             Primitive::HandOverAtPos { pos_m } => self.hand_over(&Vector3::from(*pos_m))?,
             Primitive::OpenDrawerAtPos { pos_m } => self.open_drawer(&Vector3::from(*pos_m))?,
-            Primitive::MoveInDirection { direction, distance_m } => {
+            Primitive::MoveInDirection {
+                direction,
+                distance_m,
+            } => {
                 let d = Vector3::from(*direction);
                 if d.norm() < 1e-9 || !(0.0..=1.5).contains(distance_m) {
                     return fail(
@@ -278,7 +308,10 @@ impl<'a> Planner<'a> {
         if self.safety.contains(target) {
             Ok(())
         } else {
-            fail(CommandFailure::OutOfWorkspace, format!("target {} is outside the workspace box", fmt_pos(target)))
+            fail(
+                CommandFailure::OutOfWorkspace,
+                format!("target {} is outside the workspace box", fmt_pos(target)),
+            )
         }
     }
 
@@ -289,15 +322,24 @@ impl<'a> Planner<'a> {
             let frames = forward(q);
             let p = frames.tcp.translation.vector;
             if !self.safety.contains(&p) {
-                return fail(CommandFailure::OutOfWorkspace, format!("the path leaves the workspace box at {}", fmt_pos(&p)));
+                return fail(
+                    CommandFailure::OutOfWorkspace,
+                    format!("the path leaves the workspace box at {}", fmt_pos(&p)),
+                );
             }
             let caps = arm_capsules(&frames, scratch_world_held.gripper);
             if let Some((a, b)) = self_collision(&caps) {
-                return fail(CommandFailure::Collision, format!("{} would hit {}", LINK_NAMES[b], LINK_NAMES[a]));
+                return fail(
+                    CommandFailure::Collision,
+                    format!("{} would hit {}", LINK_NAMES[b], LINK_NAMES[a]),
+                );
             }
             let held = scratch_world_held.held_box();
             let ignore = &self.ignore;
-            if let Some(c) = self.collisions.check(&caps, held.as_ref(), &|t| ignore.contains(&t)) {
+            if let Some(c) = self
+                .collisions
+                .check(&caps, held.as_ref(), &|t| ignore.contains(&t))
+            {
                 let part = c.link.map_or("the held object", |l| LINK_NAMES[l]);
                 let what = match c.with {
                     BodyTag::Fixture(i) => self.scratch.world.fixtures[i].name.clone(),
@@ -307,22 +349,36 @@ impl<'a> Planner<'a> {
                     }
                     BodyTag::Object(i) => self.scratch.world.objects[i].id.clone(),
                 };
-                return fail(CommandFailure::Collision, format!("{part} would hit {what} at {}", fmt_pos(&p)));
+                return fail(
+                    CommandFailure::Collision,
+                    format!("{part} would hit {what} at {}", fmt_pos(&p)),
+                );
             }
         }
         Ok(())
     }
 
     fn ik(&self, target: &Vector3<f64>, rotation: UnitQuaternion<f64>) -> Result<Joints, Failure> {
-        solve(&IkTarget { position: *target, rotation }, &self.scratch.q, &IkOptions::default())
-            .map(|s| s.q)
-            .ok_or_else(|| Failure {
-                reason: CommandFailure::Unreachable,
-                detail: format!("no joint configuration reaches {}", fmt_pos(target)),
-            })
+        solve(
+            &IkTarget {
+                position: *target,
+                rotation,
+            },
+            &self.scratch.q,
+            &IkOptions::default(),
+        )
+        .map(|s| s.q)
+        .ok_or_else(|| Failure {
+            reason: CommandFailure::Unreachable,
+            detail: format!("no joint configuration reaches {}", fmt_pos(target)),
+        })
     }
 
-    fn move_joint(&mut self, target: &Vector3<f64>, rotation: UnitQuaternion<f64>) -> Result<(), Failure> {
+    fn move_joint(
+        &mut self,
+        target: &Vector3<f64>,
+        rotation: UnitQuaternion<f64>,
+    ) -> Result<(), Failure> {
         self.check_target(target)?;
         let q = self.ik(target, rotation)?;
         let samples = joint_line(&self.scratch.q, &q, &self.safety.speed);
@@ -346,10 +402,18 @@ impl<'a> Planner<'a> {
         }
     }
 
-    fn detour(&mut self, target: &Vector3<f64>, rotation: UnitQuaternion<f64>) -> Result<(), Failure> {
+    fn detour(
+        &mut self,
+        target: &Vector3<f64>,
+        rotation: UnitQuaternion<f64>,
+    ) -> Result<(), Failure> {
         let back = |p: &Vector3<f64>| {
             let h = Vector3::new(p.x, p.y, 0.0);
-            let toward_base = if h.norm() > 1e-6 { -h.normalize() } else { -Vector3::x() };
+            let toward_base = if h.norm() > 1e-6 {
+                -h.normalize()
+            } else {
+                -Vector3::x()
+            };
             p + toward_base * 0.15 + Vector3::new(0.0, 0.0, 0.05)
         };
         let tcp = self.scratch.tcp();
@@ -365,13 +429,18 @@ impl<'a> Planner<'a> {
         self.move_line(target, rotation)
     }
 
-    fn move_line(&mut self, target: &Vector3<f64>, rotation: UnitQuaternion<f64>) -> Result<(), Failure> {
+    fn move_line(
+        &mut self,
+        target: &Vector3<f64>,
+        rotation: UnitQuaternion<f64>,
+    ) -> Result<(), Failure> {
         self.check_target(target)?;
         let goal = Isometry3::from_parts((*target).into(), rotation);
-        let samples = cartesian_line(&self.scratch.q, &goal, &self.safety.speed).map_err(|_| Failure {
-            reason: CommandFailure::Unreachable,
-            detail: format!("no straight path reaches {}", fmt_pos(target)),
-        })?;
+        let samples =
+            cartesian_line(&self.scratch.q, &goal, &self.safety.speed).map_err(|_| Failure {
+                reason: CommandFailure::Unreachable,
+                detail: format!("no straight path reaches {}", fmt_pos(target)),
+            })?;
         self.check_samples(&samples)?;
         for s in samples {
             self.push(Step::Joints(s));
@@ -383,7 +452,9 @@ impl<'a> Planner<'a> {
         let from = self.scratch.gripper;
         let steps = ((width - from).abs() / (GRIPPER_SPEED * DT_S)).ceil() as usize;
         for k in 1..steps {
-            self.push(Step::Gripper(from + (width - from) * k as f64 / steps as f64));
+            self.push(Step::Gripper(
+                from + (width - from) * k as f64 / steps as f64,
+            ));
         }
         if steps > 0 {
             self.push(Step::Gripper(width));
@@ -397,7 +468,10 @@ impl<'a> Planner<'a> {
     /// its index).
     fn width_between_fingers(&self) -> Option<(f64, usize)> {
         let tcp = self.scratch.tcp();
-        let i = self.scratch.world.object_near(&tcp.translation.vector, 0.03)?;
+        let i = self
+            .scratch
+            .world
+            .object_near(&tcp.translation.vector, 0.03)?;
         let o = &self.scratch.world.objects[i];
         let across = tcp.rotation * Vector3::y();
         let local = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), o.yaw).inverse() * across;
@@ -407,11 +481,17 @@ impl<'a> Planner<'a> {
 
     fn pick(&mut self, pos: &Vector3<f64>) -> Result<(), Failure> {
         if let Some(id) = self.scratch.held_id() {
-            return fail(CommandFailure::GripperNotEmpty, format!("the gripper already holds {id}"));
+            return fail(
+                CommandFailure::GripperNotEmpty,
+                format!("the gripper already holds {id}"),
+            );
         }
         self.check_target(pos)?;
         let Some(i) = self.scratch.world.object_near(pos, 0.06) else {
-            return fail(CommandFailure::NothingToGrasp, format!("no object within 6 cm of {}", fmt_pos(pos)));
+            return fail(
+                CommandFailure::NothingToGrasp,
+                format!("no object within 6 cm of {}", fmt_pos(pos)),
+            );
         };
         let o = self.scratch.world.objects[i].clone();
         // Close across the object's narrower side.
@@ -421,7 +501,13 @@ impl<'a> Planner<'a> {
             (o.yaw + std::f64::consts::FRAC_PI_2, 2.0 * o.half_extents[0])
         };
         if width > 2.0 * FINGER_MAX - 0.01 {
-            return fail(CommandFailure::NothingToGrasp, format!("{} is {:.3} m wide, more than the gripper opens", o.id, width));
+            return fail(
+                CommandFailure::NothingToGrasp,
+                format!(
+                    "{} is {:.3} m wide, more than the gripper opens",
+                    o.id, width
+                ),
+            );
         }
         let rot = top_down(wrap_half_pi(yaw));
         let center = Vector3::from(o.center);
@@ -440,11 +526,17 @@ impl<'a> Planner<'a> {
 
     fn place(&mut self, pos: &Vector3<f64>) -> Result<(), Failure> {
         let Some(g) = self.scratch.held.clone() else {
-            return fail(CommandFailure::GripperEmpty, "the gripper holds nothing to place");
+            return fail(
+                CommandFailure::GripperEmpty,
+                "the gripper holds nothing to place",
+            );
         };
         self.check_target(pos)?;
         let o = self.scratch.world.objects[g.object].clone();
-        let z = self.scratch.world.support_z(pos.x, pos.y, o.half_extents, o.yaw, Some(g.object));
+        let z = self
+            .scratch
+            .world
+            .support_z(pos.x, pos.y, o.half_extents, o.yaw, Some(g.object));
         let object_at = Vector3::new(pos.x, pos.y, z + o.half_extents[2] + 0.002);
         let tcp = self.scratch.tcp();
         // Keep the grasp: the TCP goes where it must for the object to land at the point.
@@ -460,14 +552,19 @@ impl<'a> Planner<'a> {
 
     fn hand_over(&mut self, pos: &Vector3<f64>) -> Result<(), Failure> {
         if self.scratch.held.is_none() {
-            return fail(CommandFailure::GripperEmpty, "the gripper holds nothing to hand over");
+            return fail(
+                CommandFailure::GripperEmpty,
+                "the gripper holds nothing to hand over",
+            );
         }
         let rot = self.scratch.tcp().rotation;
         self.move_joint(pos, rot)?;
         let from = self.scratch.gripper;
         let steps = ((2.0 * FINGER_MAX - from) / (GRIPPER_SPEED * DT_S)).ceil() as usize;
         for k in 1..=steps {
-            self.push(Step::Gripper(from + (2.0 * FINGER_MAX - from) * k as f64 / steps as f64));
+            self.push(Step::Gripper(
+                from + (2.0 * FINGER_MAX - from) * k as f64 / steps as f64,
+            ));
         }
         let at = self.scratch.tcp().translation.vector;
         self.push(Step::HandOver(at.into()));
@@ -476,11 +573,17 @@ impl<'a> Planner<'a> {
 
     fn open_drawer(&mut self, pos: &Vector3<f64>) -> Result<(), Failure> {
         if let Some(id) = self.scratch.held_id() {
-            return fail(CommandFailure::GripperNotEmpty, format!("the gripper holds {id}"));
+            return fail(
+                CommandFailure::GripperNotEmpty,
+                format!("the gripper holds {id}"),
+            );
         }
         self.check_target(pos)?;
         let Some(d) = self.scratch.world.drawer_near(pos, 0.04) else {
-            return fail(CommandFailure::NothingToGrasp, format!("no drawer handle within 4 cm of {}", fmt_pos(pos)));
+            return fail(
+                CommandFailure::NothingToGrasp,
+                format!("no drawer handle within 4 cm of {}", fmt_pos(pos)),
+            );
         };
         if self.scratch.world.drawers[d].is_open() {
             return Ok(());
@@ -500,10 +603,18 @@ impl<'a> Planner<'a> {
                 }
             }
         }
-        Err(first_failure.unwrap_or(Failure { reason: CommandFailure::Unreachable, detail: String::new() }))
+        Err(first_failure.unwrap_or(Failure {
+            reason: CommandFailure::Unreachable,
+            detail: String::new(),
+        }))
     }
 
-    fn open_drawer_with(&mut self, d: usize, handle: &Vector3<f64>, rot: UnitQuaternion<f64>) -> Result<(), Failure> {
+    fn open_drawer_with(
+        &mut self,
+        d: usize,
+        handle: &Vector3<f64>,
+        rot: UnitQuaternion<f64>,
+    ) -> Result<(), Failure> {
         let before = handle - Vector3::new(0.10, 0.0, 0.0);
         let pulled = handle - Vector3::new(DRAWER_PULL, 0.0, 0.0);
         let clear = pulled - Vector3::new(0.06, 0.0, 0.0);
@@ -528,9 +639,17 @@ impl<'a> Planner<'a> {
         let yaw = yaw_of(&self.scratch.tcp().rotation);
         // From above, the gripper pointing down at it; else from the robot's side.
         let dir = Vector3::new(pos.x, pos.y, 0.0);
-        let dir = if dir.norm() > 1e-6 { dir.normalize() } else { Vector3::x() };
+        let dir = if dir.norm() > 1e-6 {
+            dir.normalize()
+        } else {
+            Vector3::x()
+        };
         let [a, b] = approach(dir);
-        let tries = [(pos + Vector3::new(0.0, 0.0, 0.15), top_down(yaw)), (pos - (a * Vector3::z()) * 0.15, a), (pos - (b * Vector3::z()) * 0.15, b)];
+        let tries = [
+            (pos + Vector3::new(0.0, 0.0, 0.15), top_down(yaw)),
+            (pos - (a * Vector3::z()) * 0.15, a),
+            (pos - (b * Vector3::z()) * 0.15, b),
+        ];
         let mut first_failure = None;
         for (at, rot) in tries {
             self.gripper_to(0.0, false);
@@ -544,7 +663,10 @@ impl<'a> Planner<'a> {
                 }
             }
         }
-        Err(first_failure.unwrap_or(Failure { reason: CommandFailure::Unreachable, detail: String::new() }))
+        Err(first_failure.unwrap_or(Failure {
+            reason: CommandFailure::Unreachable,
+            detail: String::new(),
+        }))
     }
 }
 
@@ -571,7 +693,10 @@ fn check_finite(p: &Primitive) -> Result<(), Failure> {
         | Primitive::HandOverAtPos { pos_m }
         | Primitive::OpenDrawerAtPos { pos_m }
         | Primitive::PointAtPos { pos_m } => pos_m.to_vec(),
-        Primitive::MoveInDirection { direction, distance_m } => {
+        Primitive::MoveInDirection {
+            direction,
+            distance_m,
+        } => {
             let mut v = direction.to_vec();
             v.push(*distance_m);
             v
@@ -581,7 +706,10 @@ fn check_finite(p: &Primitive) -> Result<(), Failure> {
     if values.iter().all(|v| v.is_finite()) {
         Ok(())
     } else {
-        fail(CommandFailure::InvalidArgument, "a coordinate is NaN or infinite")
+        fail(
+            CommandFailure::InvalidArgument,
+            "a coordinate is NaN or infinite",
+        )
     }
 }
 
@@ -599,7 +727,12 @@ pub struct Panda {
 impl Panda {
     /// The arm at the ready pose in a world.
     pub fn new(world: World, safety: Safety) -> Self {
-        Self { state: ArmState::new(world), safety, queue: VecDeque::new(), prev_q: READY }
+        Self {
+            state: ArmState::new(world),
+            safety,
+            queue: VecDeque::new(),
+            prev_q: READY,
+        }
     }
 
     /// Whether a motion is under way.
@@ -617,10 +750,15 @@ impl Panda {
     /// Advances one control period. Returns true when the queued motion just finished.
     pub fn step(&mut self) -> bool {
         self.prev_q = self.state.q;
-        let Some(step) = self.queue.pop_front() else { return false };
+        let Some(step) = self.queue.pop_front() else {
+            return false;
+        };
         self.state.apply(&step);
         // Zero-time steps (grasp, release) share the period with the next motion sample.
-        while matches!(self.queue.front(), Some(Step::Grasp(_) | Step::GraspHandle(_) | Step::Release | Step::HandOver(_))) {
+        while matches!(
+            self.queue.front(),
+            Some(Step::Grasp(_) | Step::GraspHandle(_) | Step::Release | Step::HandOver(_))
+        ) {
             let s = self.queue.pop_front().unwrap_or(Step::Release);
             self.state.apply(&s);
         }

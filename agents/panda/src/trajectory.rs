@@ -25,7 +25,11 @@ pub struct SpeedLimits {
 
 impl Default for SpeedLimits {
     fn default() -> Self {
-        Self { joint_scale: 0.5, tcp_speed_m_s: 0.5, tcp_accel_m_s2: 1.0 }
+        Self {
+            joint_scale: 0.5,
+            tcp_speed_m_s: 0.5,
+            tcp_accel_m_s2: 1.0,
+        }
     }
 }
 
@@ -59,7 +63,9 @@ fn trapezoid_at(t: f64, total: f64, ta: f64, peak: f64) -> f64 {
 
 fn sample_profile(total: f64, ta: f64, peak: f64) -> Vec<f64> {
     let steps = (total / DT_S).ceil().max(1.0) as usize;
-    (1..=steps).map(|k| trapezoid_at(k as f64 * DT_S, total, ta, peak)).collect()
+    (1..=steps)
+        .map(|k| trapezoid_at(k as f64 * DT_S, total, ta, peak))
+        .collect()
 }
 
 /// A synchronised straight line in joint space from `from` to `to`: every joint starts and
@@ -141,7 +147,11 @@ pub fn cartesian_line(
     }
     let mut speed = limits.tcp_speed_m_s;
     // No null-space pull along a path: posture drift would show up as joint speed.
-    let opts = IkOptions { max_iters: 60, null_gain: 0.0, ..IkOptions::default() };
+    let opts = IkOptions {
+        max_iters: 60,
+        null_gain: 0.0,
+        ..IkOptions::default()
+    };
     for _attempt in 0..6 {
         let (total, ta, peak) = trapezoid(speed / length, limits.tcp_accel_m_s2 / length);
         let mut out = Vec::new();
@@ -177,7 +187,12 @@ pub fn cartesian_line(
 /// IK that only follows from the seed (no restarts): a path must stay on one branch.
 fn solve_local(target: &IkTarget, seed: &Joints, opts: &IkOptions) -> Option<Joints> {
     let sol = solve(target, seed, opts)?;
-    let jump = sol.q.iter().zip(seed.iter()).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+    let jump = sol
+        .q
+        .iter()
+        .zip(seed.iter())
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max);
     (jump < 0.5).then_some(sol.q)
 }
 
@@ -192,11 +207,17 @@ mod tests {
         for q in samples {
             for i in 0..DOF {
                 let v = (q[i] - prev[i]) / DT_S;
-                assert!(v.abs() <= V_MAX[i] * limits.joint_scale * 1.001, "joint {i} speed {v}");
+                assert!(
+                    v.abs() <= V_MAX[i] * limits.joint_scale * 1.001,
+                    "joint {i} speed {v}"
+                );
                 let a = (v - prev_v[i]) / DT_S;
                 // Sampling a trapezoid puts at most one period's worth of error on the
                 // acceleration at the phase switches.
-                assert!(a.abs() <= A_MAX[i] * limits.joint_scale * 2.0 + 1e-6, "joint {i} acc {a}");
+                assert!(
+                    a.abs() <= A_MAX[i] * limits.joint_scale * 2.0 + 1e-6,
+                    "joint {i} acc {a}"
+                );
                 prev_v[i] = v;
             }
             prev = *q;
@@ -222,7 +243,11 @@ mod tests {
     #[test]
     fn tcp_speed_is_capped() {
         let to = [1.5, 0.2, -0.5, -1.5, 0.7, 2.5, 0.0];
-        let limits = SpeedLimits { joint_scale: 1.0, tcp_speed_m_s: 0.1, tcp_accel_m_s2: 1.0 };
+        let limits = SpeedLimits {
+            joint_scale: 1.0,
+            tcp_speed_m_s: 0.1,
+            tcp_accel_m_s2: 1.0,
+        };
         let s = joint_line(&READY, &to, &limits);
         let mut prev = tcp(&READY).translation.vector;
         for q in &s {

@@ -122,7 +122,10 @@ impl Drawer {
             ));
         }
         let handle = self.handle();
-        out.push(([handle.x, handle.y, handle.z], [HANDLE_DEPTH / 2.0, HANDLE_WIDTH / 2.0, 0.01]));
+        out.push((
+            [handle.x, handle.y, handle.z],
+            [HANDLE_DEPTH / 2.0, HANDLE_WIDTH / 2.0, 0.01],
+        ));
         out
     }
 }
@@ -143,12 +146,36 @@ pub type ToolSpec<'a> = (&'a str, &'a str, [f64; 2], f64, [f64; 3]);
 
 /// The default tools: similar, specialised ones, as in the paper's fetch-tools task.
 pub const DEFAULT_TOOLS: [ToolSpec<'static>; 6] = [
-    ("obj-1", "hex_screwdriver", [0.40, 0.25], 0.0, [0.18, 0.025, 0.025]),
-    ("obj-2", "cross_screwdriver", [0.40, 0.10], 0.0, [0.18, 0.025, 0.025]),
-    ("obj-3", "flat_screwdriver", [0.40, -0.05], 0.0, [0.18, 0.025, 0.025]),
+    (
+        "obj-1",
+        "hex_screwdriver",
+        [0.40, 0.25],
+        0.0,
+        [0.18, 0.025, 0.025],
+    ),
+    (
+        "obj-2",
+        "cross_screwdriver",
+        [0.40, 0.10],
+        0.0,
+        [0.18, 0.025, 0.025],
+    ),
+    (
+        "obj-3",
+        "flat_screwdriver",
+        [0.40, -0.05],
+        0.0,
+        [0.18, 0.025, 0.025],
+    ),
     ("obj-4", "pliers", [0.55, 0.20], 0.0, [0.16, 0.05, 0.02]),
     ("obj-5", "wrench", [0.55, 0.0], 0.0, [0.20, 0.035, 0.01]),
-    ("obj-6", "tape_measure", [0.55, -0.20], 0.0, [0.07, 0.07, 0.04]),
+    (
+        "obj-6",
+        "tape_measure",
+        [0.55, -0.20],
+        0.0,
+        [0.07, 0.07, 0.04],
+    ),
 ];
 
 fn table() -> Fixture {
@@ -162,7 +189,11 @@ fn table() -> Fixture {
 impl World {
     /// A table and nothing else.
     pub fn empty() -> Self {
-        Self { fixtures: vec![table()], drawers: Vec::new(), objects: Vec::new() }
+        Self {
+            fixtures: vec![table()],
+            drawers: Vec::new(),
+            objects: Vec::new(),
+        }
     }
 
     /// The open-drawers task: the table and the 8 x 8 cabinet in front of the robot.
@@ -177,7 +208,11 @@ impl World {
         });
         for row in 0..DRAWER_GRID {
             for col in 0..DRAWER_GRID {
-                world.drawers.push(Drawer { row, col, opening: 0.0 });
+                world.drawers.push(Drawer {
+                    row,
+                    col,
+                    opening: 0.0,
+                });
             }
         }
         world
@@ -281,7 +316,11 @@ impl World {
             }
         }
         // Off every surface: it falls to the floor, one metre below the table.
-        if top.is_finite() { top } else { TABLE_TOP_Z - 1.0 }
+        if top.is_finite() {
+            top
+        } else {
+            TABLE_TOP_Z - 1.0
+        }
     }
 }
 

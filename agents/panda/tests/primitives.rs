@@ -4,10 +4,12 @@
 use deixis_panda::kinematics::{forward, A_MAX, DOF, V_MAX};
 use deixis_panda::sim::{Panda, Safety};
 use deixis_panda::trajectory::DT_S;
-use deixis_panda::world::{DEFAULT_TOOLS, Drawer, World};
+use deixis_panda::world::{Drawer, World, DEFAULT_TOOLS};
 use deixis_panda::{Goal, RobotAgent};
 use deixis_runtime::SimDriver;
-use deixis_schemas::{decode, CommandFailure, Envelope, Primitive, RobotCommand, RobotResult, RobotState};
+use deixis_schemas::{
+    decode, CommandFailure, Envelope, Primitive, RobotCommand, RobotResult, RobotState,
+};
 
 fn tools() -> Panda {
     Panda::new(World::fetch_tools_task(&DEFAULT_TOOLS), Safety::default())
@@ -43,7 +45,10 @@ fn run_checked(p: &mut Panda, primitive: Primitive) -> Result<usize, CommandFail
             assert!(v <= V_MAX[i] * scale * 1.001, "joint {i} at {v} rad/s");
         }
         let t1 = forward(&p.state.q).tcp.translation.vector;
-        assert!((t1 - t0).norm() / DT_S <= p.safety.speed.tcp_speed_m_s * 1.01, "TCP too fast");
+        assert!(
+            (t1 - t0).norm() / DT_S <= p.safety.speed.tcp_speed_m_s * 1.01,
+            "TCP too fast"
+        );
         assert!(p.safety.contains(&t1), "left the workspace");
     }
     Ok(n)
@@ -54,14 +59,30 @@ fn pick_up_and_hand_over() {
     let mut p = tools();
     let pos = object_pos(&p, "obj-2");
     run_checked(&mut p, Primitive::PickUpObjAtPos { pos_m: pos }).unwrap();
-    assert!(Goal::ObjectHeld { object: "obj-2".into() }.holds(&p.state));
+    assert!(Goal::ObjectHeld {
+        object: "obj-2".into()
+    }
+    .holds(&p.state));
     // The object moved up with the hand.
     assert!(object_pos(&p, "obj-2")[2] > pos[2] + 0.05);
     let hand = [0.55, -0.3, 0.3];
     run_checked(&mut p, Primitive::HandOverAtPos { pos_m: hand }).unwrap();
-    assert!(Goal::HandedOver { object: "obj-2".into(), hand_m: hand, radius_m: 0.02 }.holds(&p.state));
-    assert!(!Goal::ObjectHeld { object: "obj-2".into() }.holds(&p.state));
-    assert!(!Goal::HandedOver { object: "obj-1".into(), hand_m: hand, radius_m: 0.02 }.holds(&p.state));
+    assert!(Goal::HandedOver {
+        object: "obj-2".into(),
+        hand_m: hand,
+        radius_m: 0.02
+    }
+    .holds(&p.state));
+    assert!(!Goal::ObjectHeld {
+        object: "obj-2".into()
+    }
+    .holds(&p.state));
+    assert!(!Goal::HandedOver {
+        object: "obj-1".into(),
+        hand_m: hand,
+        radius_m: 0.02
+    }
+    .holds(&p.state));
 }
 
 #[test]
@@ -72,34 +93,108 @@ fn place_settles_on_the_table() {
     let target = [0.35, -0.40, 0.0];
     run_checked(&mut p, Primitive::PlaceObjAtPos { pos_m: target }).unwrap();
     let o = p.state.world.object("obj-1").unwrap();
-    assert!((o.center[2] - o.half_extents[2]).abs() < 1e-9, "rests on the table: z {}", o.center[2]);
-    assert!(Goal::ObjectNear { object: "obj-1".into(), point_m: [0.35, -0.40, 0.0125], radius_m: 0.01 }.holds(&p.state));
+    assert!(
+        (o.center[2] - o.half_extents[2]).abs() < 1e-9,
+        "rests on the table: z {}",
+        o.center[2]
+    );
+    assert!(Goal::ObjectNear {
+        object: "obj-1".into(),
+        point_m: [0.35, -0.40, 0.0125],
+        radius_m: 0.01
+    }
+    .holds(&p.state));
     assert_eq!(p.state.held_id(), None);
 }
 
 #[test]
 fn grasp_failures() {
     let mut p = tools();
-    assert_eq!(run(&mut p, Primitive::PickUpObjAtPos { pos_m: [0.3, -0.5, 0.01] }), Err(CommandFailure::NothingToGrasp));
-    assert_eq!(run(&mut p, Primitive::PlaceObjAtPos { pos_m: [0.3, -0.5, 0.0] }), Err(CommandFailure::GripperEmpty));
-    assert_eq!(run(&mut p, Primitive::HandOverAtPos { pos_m: [0.5, 0.0, 0.3] }), Err(CommandFailure::GripperEmpty));
+    assert_eq!(
+        run(
+            &mut p,
+            Primitive::PickUpObjAtPos {
+                pos_m: [0.3, -0.5, 0.01]
+            }
+        ),
+        Err(CommandFailure::NothingToGrasp)
+    );
+    assert_eq!(
+        run(
+            &mut p,
+            Primitive::PlaceObjAtPos {
+                pos_m: [0.3, -0.5, 0.0]
+            }
+        ),
+        Err(CommandFailure::GripperEmpty)
+    );
+    assert_eq!(
+        run(
+            &mut p,
+            Primitive::HandOverAtPos {
+                pos_m: [0.5, 0.0, 0.3]
+            }
+        ),
+        Err(CommandFailure::GripperEmpty)
+    );
     let pos = object_pos(&p, "obj-3");
     run(&mut p, Primitive::PickUpObjAtPos { pos_m: pos }).unwrap();
     let other = object_pos(&p, "obj-1");
-    assert_eq!(run(&mut p, Primitive::PickUpObjAtPos { pos_m: other }), Err(CommandFailure::GripperNotEmpty));
+    assert_eq!(
+        run(&mut p, Primitive::PickUpObjAtPos { pos_m: other }),
+        Err(CommandFailure::GripperNotEmpty)
+    );
 }
 
 #[test]
 fn failures_leave_the_arm_where_it_was() {
     let mut p = tools();
     let before = p.state.clone();
-    assert_eq!(run(&mut p, Primitive::MoveGripperToPos { pos_m: [2.0, 0.0, 0.3] }), Err(CommandFailure::OutOfWorkspace));
-    assert_eq!(run(&mut p, Primitive::MoveGripperToPos { pos_m: [0.85, 0.7, 0.95] }), Err(CommandFailure::Unreachable));
-    // Fingertips into the table top.
-    assert_eq!(run(&mut p, Primitive::MoveGripperToPos { pos_m: [0.3, -0.4, 0.0] }), Err(CommandFailure::Collision));
-    assert_eq!(run(&mut p, Primitive::MoveGripperToPos { pos_m: [f64::NAN, 0.0, 0.3] }), Err(CommandFailure::InvalidArgument));
     assert_eq!(
-        run(&mut p, Primitive::MoveInDirection { direction: [0.0, 0.0, 0.0], distance_m: 0.1 }),
+        run(
+            &mut p,
+            Primitive::MoveGripperToPos {
+                pos_m: [2.0, 0.0, 0.3]
+            }
+        ),
+        Err(CommandFailure::OutOfWorkspace)
+    );
+    assert_eq!(
+        run(
+            &mut p,
+            Primitive::MoveGripperToPos {
+                pos_m: [0.85, 0.7, 0.95]
+            }
+        ),
+        Err(CommandFailure::Unreachable)
+    );
+    // Fingertips into the table top.
+    assert_eq!(
+        run(
+            &mut p,
+            Primitive::MoveGripperToPos {
+                pos_m: [0.3, -0.4, 0.0]
+            }
+        ),
+        Err(CommandFailure::Collision)
+    );
+    assert_eq!(
+        run(
+            &mut p,
+            Primitive::MoveGripperToPos {
+                pos_m: [f64::NAN, 0.0, 0.3]
+            }
+        ),
+        Err(CommandFailure::InvalidArgument)
+    );
+    assert_eq!(
+        run(
+            &mut p,
+            Primitive::MoveInDirection {
+                direction: [0.0, 0.0, 0.0],
+                distance_m: 0.1
+            }
+        ),
         Err(CommandFailure::InvalidArgument)
     );
     assert_eq!(p.state, before);
@@ -108,12 +203,25 @@ fn failures_leave_the_arm_where_it_was() {
 #[test]
 fn moves_and_gripper() {
     let mut p = tools();
-    run_checked(&mut p, Primitive::MoveGripperToPos { pos_m: [0.45, 0.2, 0.3] }).unwrap();
+    run_checked(
+        &mut p,
+        Primitive::MoveGripperToPos {
+            pos_m: [0.45, 0.2, 0.3],
+        },
+    )
+    .unwrap();
     let t = p.state.tcp().translation.vector;
     assert!((t - nalgebra::Vector3::new(0.45, 0.2, 0.3)).norm() < 1e-3);
     // Pointing down.
     assert!((p.state.tcp().rotation * nalgebra::Vector3::z()).z < -0.999);
-    run_checked(&mut p, Primitive::MoveInDirection { direction: [0.0, 0.0, 2.0], distance_m: 0.1 }).unwrap();
+    run_checked(
+        &mut p,
+        Primitive::MoveInDirection {
+            direction: [0.0, 0.0, 2.0],
+            distance_m: 0.1,
+        },
+    )
+    .unwrap();
     assert!((p.state.tcp().translation.vector.z - 0.4).abs() < 1e-3);
     run(&mut p, Primitive::CloseGripper).unwrap();
     assert!(p.state.gripper < 1e-9);
@@ -125,17 +233,34 @@ fn moves_and_gripper() {
 fn close_gripper_over_an_object_grasps_it() {
     let mut p = tools();
     let pos = object_pos(&p, "obj-2");
-    run(&mut p, Primitive::MoveGripperToPos { pos_m: [pos[0], pos[1], 0.15] }).unwrap();
+    run(
+        &mut p,
+        Primitive::MoveGripperToPos {
+            pos_m: [pos[0], pos[1], 0.15],
+        },
+    )
+    .unwrap();
     // Turn so the fingers close across the screwdriver, then go down (a planner would do this
     // with pick_up_obj_at_pos; here the primitives one by one).
     p.start(&Primitive::PickUpObjAtPos { pos_m: pos }).unwrap();
     p.run_to_end();
     run(&mut p, Primitive::PlaceObjAtPos { pos_m: pos }).unwrap();
     assert_eq!(p.state.held_id(), None);
-    run(&mut p, Primitive::MoveInDirection { direction: [0.0, 0.0, -1.0], distance_m: 0.1 - 0.0 }).unwrap();
+    run(
+        &mut p,
+        Primitive::MoveInDirection {
+            direction: [0.0, 0.0, -1.0],
+            distance_m: 0.1 - 0.0,
+        },
+    )
+    .unwrap();
     run(&mut p, Primitive::CloseGripper).unwrap();
     assert_eq!(p.state.held_id(), Some("obj-2"));
-    assert!((p.state.gripper - 0.025).abs() < 1e-4, "closed on the handle: {}", p.state.gripper);
+    assert!(
+        (p.state.gripper - 0.025).abs() < 1e-4,
+        "closed on the handle: {}",
+        p.state.gripper
+    );
 }
 
 #[test]
@@ -143,15 +268,41 @@ fn open_drawer_opens_only_that_drawer() {
     let mut p = Panda::new(World::open_drawers_task(), Safety::default());
     for (row, col) in [(2, 3), (6, 0), (0, 7)] {
         let handle = p.state.world.drawer(row, col).unwrap().handle();
-        run_checked(&mut p, Primitive::OpenDrawerAtPos { pos_m: handle.into() })
-            .unwrap_or_else(|e| panic!("drawer ({row}, {col}): {e:?}"));
-        assert!(Goal::DrawerOpen { row, col }.holds(&p.state), "({row}, {col})");
+        run_checked(
+            &mut p,
+            Primitive::OpenDrawerAtPos {
+                pos_m: handle.into(),
+            },
+        )
+        .unwrap_or_else(|e| panic!("drawer ({row}, {col}): {e:?}"));
+        assert!(
+            Goal::DrawerOpen { row, col }.holds(&p.state),
+            "({row}, {col})"
+        );
     }
-    let open: Vec<(usize, usize)> = p.state.world.drawers.iter().filter(|d| d.is_open()).map(|d| (d.row, d.col)).collect();
+    let open: Vec<(usize, usize)> = p
+        .state
+        .world
+        .drawers
+        .iter()
+        .filter(|d| d.is_open())
+        .map(|d| (d.row, d.col))
+        .collect();
     assert_eq!(open, vec![(0, 7), (2, 3), (6, 0)]);
-    assert_eq!(run(&mut p, Primitive::OpenDrawerAtPos { pos_m: [0.3, 0.0, 0.3] }), Err(CommandFailure::NothingToGrasp));
+    assert_eq!(
+        run(
+            &mut p,
+            Primitive::OpenDrawerAtPos {
+                pos_m: [0.3, 0.0, 0.3]
+            }
+        ),
+        Err(CommandFailure::NothingToGrasp)
+    );
     let (y, z) = Drawer::face_yz(4, 4);
-    assert!(!Goal::DrawerOpen { row: 4, col: 4 }.holds(&p.state), "{y} {z}");
+    assert!(
+        !Goal::DrawerOpen { row: 4, col: 4 }.holds(&p.state),
+        "{y} {z}"
+    );
 }
 
 #[test]
@@ -165,14 +316,23 @@ fn point_at_closes_the_gripper_above_the_target() {
     // Drawers are pointed at from the front.
     let mut d = Panda::new(World::open_drawers_task(), Safety::default());
     let handle = d.state.world.drawer(3, 3).unwrap().handle();
-    run_checked(&mut d, Primitive::PointAtPos { pos_m: handle.into() }).unwrap();
+    run_checked(
+        &mut d,
+        Primitive::PointAtPos {
+            pos_m: handle.into(),
+        },
+    )
+    .unwrap();
     assert!(d.state.tcp().translation.vector.x < handle.x);
 }
 
 #[test]
 fn stop_brakes_within_the_acceleration_limits() {
     let mut p = tools();
-    p.start(&Primitive::MoveGripperToPos { pos_m: [0.4, -0.4, 0.2] }).unwrap();
+    p.start(&Primitive::MoveGripperToPos {
+        pos_m: [0.4, -0.4, 0.2],
+    })
+    .unwrap();
     for _ in 0..25 {
         p.step();
     }
@@ -198,23 +358,80 @@ fn stop_brakes_within_the_acceleration_limits() {
 }
 
 fn command(seq: u64, id: u64, primitive: Primitive) -> Vec<u8> {
-    let envelope = Envelope { source: "planner".into(), build: "test".into(), stream: "robot/command".into(), seq, stamp_ns: 0, causes: vec![] };
-    deixis_schemas::encode(&RobotCommand { envelope, command_id: id, primitive })
+    let envelope = Envelope {
+        source: "planner".into(),
+        build: "test".into(),
+        stream: "robot/command".into(),
+        seq,
+        stamp_ns: 0,
+        causes: vec![],
+    };
+    deixis_schemas::encode(&RobotCommand {
+        envelope,
+        command_id: id,
+        primitive,
+    })
 }
 
 fn agent_run() -> Vec<(String, Vec<u8>)> {
     let world = World::fetch_tools_task(&DEFAULT_TOOLS);
     let pick = world.object("obj-5").unwrap().center;
     let mut sim = SimDriver::new(7, 0);
-    sim.add(Box::new(RobotAgent::new(world, Safety::default()))).unwrap();
+    sim.add(Box::new(RobotAgent::new(world, Safety::default())))
+        .unwrap();
     let s = 1_000_000_000;
-    sim.inject("robot/command", command(0, 1, Primitive::Say { text: "Do you mean the wrench?".into() }), s).unwrap();
-    sim.inject("robot/command", command(1, 2, Primitive::PickUpObjAtPos { pos_m: pick }), s + 1).unwrap();
-    sim.inject("robot/command", command(2, 3, Primitive::OpenGripper), s + 2).unwrap();
-    sim.inject("robot/command", command(3, 4, Primitive::HandOverAtPos { pos_m: [0.5, -0.3, 0.3] }), 8 * s).unwrap();
-    sim.inject("robot/command", command(4, 5, Primitive::MoveGripperToPos { pos_m: [9.0, 0.0, 0.0] }), 14 * s).unwrap();
+    sim.inject(
+        "robot/command",
+        command(
+            0,
+            1,
+            Primitive::Say {
+                text: "Do you mean the wrench?".into(),
+            },
+        ),
+        s,
+    )
+    .unwrap();
+    sim.inject(
+        "robot/command",
+        command(1, 2, Primitive::PickUpObjAtPos { pos_m: pick }),
+        s + 1,
+    )
+    .unwrap();
+    sim.inject(
+        "robot/command",
+        command(2, 3, Primitive::OpenGripper),
+        s + 2,
+    )
+    .unwrap();
+    sim.inject(
+        "robot/command",
+        command(
+            3,
+            4,
+            Primitive::HandOverAtPos {
+                pos_m: [0.5, -0.3, 0.3],
+            },
+        ),
+        8 * s,
+    )
+    .unwrap();
+    sim.inject(
+        "robot/command",
+        command(
+            4,
+            5,
+            Primitive::MoveGripperToPos {
+                pos_m: [9.0, 0.0, 0.0],
+            },
+        ),
+        14 * s,
+    )
+    .unwrap();
     let mut out = Vec::new();
-    sim.run_until(15 * s, &mut |m| out.push((m.stream.clone(), m.payload.clone())));
+    sim.run_until(15 * s, &mut |m| {
+        out.push((m.stream.clone(), m.payload.clone()))
+    });
     assert!(sim.errors().is_empty(), "{:?}", sim.errors());
     out
 }
@@ -223,29 +440,61 @@ fn agent_run() -> Vec<(String, Vec<u8>)> {
 fn robot_agent_runs_commands_and_is_deterministic() {
     let a = agent_run();
     assert_eq!(a, agent_run(), "same commands, same bytes");
-    let results: Vec<RobotResult> = a.iter().filter(|(s, _)| s == "robot/result").map(|(_, p)| decode(p).unwrap()).collect();
-    let summary: Vec<(u64, Option<CommandFailure>)> = results.iter().map(|r| (r.command_id, r.failure)).collect();
+    let results: Vec<RobotResult> = a
+        .iter()
+        .filter(|(s, _)| s == "robot/result")
+        .map(|(_, p)| decode(p).unwrap())
+        .collect();
+    let summary: Vec<(u64, Option<CommandFailure>)> =
+        results.iter().map(|r| (r.command_id, r.failure)).collect();
     assert_eq!(
         summary,
-        vec![(1, None), (3, Some(CommandFailure::Busy)), (2, None), (4, None), (5, Some(CommandFailure::OutOfWorkspace))]
+        vec![
+            (1, None),
+            (3, Some(CommandFailure::Busy)),
+            (2, None),
+            (4, None),
+            (5, Some(CommandFailure::OutOfWorkspace))
+        ]
     );
-    let states: Vec<RobotState> = a.iter().filter(|(s, _)| s == "robot/state").map(|(_, p)| decode(p).unwrap()).collect();
+    let states: Vec<RobotState> = a
+        .iter()
+        .filter(|(s, _)| s == "robot/state")
+        .map(|(_, p)| decode(p).unwrap())
+        .collect();
     // 100 Hz over 15 s of virtual time, plus the first state at start.
     assert_eq!(states.len(), 1501);
-    assert!(states.iter().any(|s| s.held_object.as_deref() == Some("obj-5")));
+    assert!(states
+        .iter()
+        .any(|s| s.held_object.as_deref() == Some("obj-5")));
     assert_eq!(states.last().unwrap().held_object, None);
-    assert!(states.windows(2).all(|w| w[1].envelope.stamp_ns - w[0].envelope.stamp_ns == 10_000_000));
+    assert!(states
+        .windows(2)
+        .all(|w| w[1].envelope.stamp_ns - w[0].envelope.stamp_ns == 10_000_000));
     assert!(a.iter().any(|(s, _)| s == "robot/say"));
 }
 
 #[test]
 fn malformed_command_is_an_error_not_a_panic() {
     let mut sim = SimDriver::new(1, 0);
-    sim.add(Box::new(RobotAgent::new(World::empty(), Safety::default()))).unwrap();
-    let envelope = Envelope { source: "planner".into(), build: "t".into(), stream: "robot/command".into(), seq: 0, stamp_ns: 0, causes: vec![] };
+    sim.add(Box::new(RobotAgent::new(World::empty(), Safety::default())))
+        .unwrap();
+    let envelope = Envelope {
+        source: "planner".into(),
+        build: "t".into(),
+        stream: "robot/command".into(),
+        seq: 0,
+        stamp_ns: 0,
+        causes: vec![],
+    };
     let bad = serde_json::json!({"envelope": envelope, "command_id": 1, "primitive": {"primitive": "fly"}});
-    sim.inject("robot/command", serde_json::to_vec(&bad).unwrap(), 5).unwrap();
+    sim.inject("robot/command", serde_json::to_vec(&bad).unwrap(), 5)
+        .unwrap();
     sim.run_until(100_000_000, &mut |_| {});
     assert_eq!(sim.errors().len(), 1);
-    assert!(sim.errors()[0].reason.contains("robot/command"), "{}", sim.errors()[0]);
+    assert!(
+        sim.errors()[0].reason.contains("robot/command"),
+        "{}",
+        sim.errors()[0]
+    );
 }

@@ -2,7 +2,7 @@
 
 use deixis_panda::kinematics::{forward, READY};
 use deixis_panda::render::{project, render, View, ARM, BACKGROUND, FIXTURE, VIEW_H, VIEW_W};
-use deixis_panda::world::{DEFAULT_TOOLS, World};
+use deixis_panda::world::{World, DEFAULT_TOOLS};
 use deixis_panda::ArmState;
 use nalgebra::Vector3;
 
@@ -35,6 +35,10 @@ fn ready_pose_renders_where_forward_kinematics_puts_it() {
     let info = reader.next_frame(&mut buf).unwrap();
     assert_eq!(&buf[..info.buffer_size()], &img.rgb[..]);
     if let Ok(dir) = std::env::var("DEIXIS_RENDER_DIR") {
-        std::fs::write(std::path::Path::new(&dir).join("panda_ready.png"), img.to_png().unwrap()).unwrap();
+        std::fs::write(
+            std::path::Path::new(&dir).join("panda_ready.png"),
+            img.to_png().unwrap(),
+        )
+        .unwrap();
     }
 }

@@ -12,7 +12,9 @@ use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Duration;
 
-use deixis_recordings::{ChannelClass, RecordingError, SessionWriter, WriteOptions, RECORDER_METADATA, SESSION_METADATA};
+use deixis_recordings::{
+    ChannelClass, RecordingError, SessionWriter, WriteOptions, RECORDER_METADATA, SESSION_METADATA,
+};
 use deixis_runtime::{wall_clock_ns, StopFlag};
 use deixis_schemas::{EventKind, Key};
 use zenoh::Wait as _;
@@ -98,12 +100,18 @@ struct Tracker {
 
 impl Tracker {
     fn classify(&mut self, key: &str, payload: &[u8]) -> (ChannelClass, u64, u64) {
-        let Ok(parsed) = Key::parse(key) else { return (ChannelClass::Unknown, 0, 0) };
-        let Some(kind) = EventKind::of_stream(&parsed.stream) else { return (ChannelClass::Unknown, 0, 0) };
+        let Ok(parsed) = Key::parse(key) else {
+            return (ChannelClass::Unknown, 0, 0);
+        };
+        let Some(kind) = EventKind::of_stream(&parsed.stream) else {
+            return (ChannelClass::Unknown, 0, 0);
+        };
         if kind.validate(payload).is_err() {
             return (ChannelClass::Unknown, 0, 0);
         }
-        let Ok(envelope) = deixis_schemas::decode_envelope(payload) else { return (ChannelClass::Unknown, 0, 0) };
+        let Ok(envelope) = deixis_schemas::decode_envelope(payload) else {
+            return (ChannelClass::Unknown, 0, 0);
+        };
         if kind == EventKind::Calibration {
             self.calibration = Some(payload.to_vec());
         }
@@ -113,7 +121,11 @@ impl Tracker {
                 if envelope.seq > *last + 1 {
                     let lost = envelope.seq - *last - 1;
                     self.report.gaps += lost;
-                    *self.report.gaps_by_publisher.entry(format!("{} {}", publisher.0, publisher.1)).or_insert(0) += lost;
+                    *self
+                        .report
+                        .gaps_by_publisher
+                        .entry(format!("{} {}", publisher.0, publisher.1))
+                        .or_insert(0) += lost;
                 }
                 if envelope.seq <= *last {
                     self.report.out_of_order += 1;
@@ -130,7 +142,11 @@ impl Tracker {
 }
 
 /// Records from `session` until `stop` is set or the duration passes, then closes the file.
-pub fn record(session: &zenoh::Session, config: &RecorderConfig, stop: &StopFlag) -> Result<RecordReport, RecorderError> {
+pub fn record(
+    session: &zenoh::Session,
+    config: &RecorderConfig,
+    stop: &StopFlag,
+) -> Result<RecordReport, RecorderError> {
     let mut writer = SessionWriter::create(&config.out, config.write.clone())?;
     let start_ns = wall_clock_ns();
     let mut session_meta = config.session.clone();
@@ -147,15 +163,29 @@ pub fn record(session: &zenoh::Session, config: &RecorderConfig, stop: &StopFlag
         .declare_subscriber(&config.key)
         .callback(move |sample| {
             let payload = sample.payload().to_bytes().into_owned();
-            producer.push(sample.key_expr().as_str().to_string(), payload, wall_clock_ns());
+            producer.push(
+                sample.key_expr().as_str().to_string(),
+                payload,
+                wall_clock_ns(),
+            );
         })
         .wait()
-        .map_err(|e| RecorderError::Subscribe { reason: e.to_string(), key: config.key.clone() })?;
-    let token = deixis_runtime::announce(session, "recorder")
-        .map_err(|e| RecorderError::Subscribe { reason: e.to_string(), key: config.key.clone() })?;
+        .map_err(|e| RecorderError::Subscribe {
+            reason: e.to_string(),
+            key: config.key.clone(),
+        })?;
+    let token =
+        deixis_runtime::announce(session, "recorder").map_err(|e| RecorderError::Subscribe {
+            reason: e.to_string(),
+            key: config.key.clone(),
+        })?;
 
     let end_ns = config.duration.map(|d| start_ns + d.as_nanos() as u64);
-    let mut tracker = Tracker { last: BTreeMap::new(), report: RecordReport::default(), calibration: None };
+    let mut tracker = Tracker {
+        last: BTreeMap::new(),
+        report: RecordReport::default(),
+        calibration: None,
+    };
     let mut batch = Vec::new();
     loop {
         let stopping = stop.is_set() || end_ns.is_some_and(|end| wall_clock_ns() >= end);
@@ -182,7 +212,12 @@ pub fn record(session: &zenoh::Session, config: &RecorderConfig, stop: &StopFlag
     report.publishers = tracker.last.len() as u64;
     report.span_ns = stats.start_ns.zip(stats.end_ns);
     if let Some(calibration) = &tracker.calibration {
-        writer.attach("calibration.json", "application/json", calibration, stats.end_ns.unwrap_or(start_ns))?;
+        writer.attach(
+            "calibration.json",
+            "application/json",
+            calibration,
+            stats.end_ns.unwrap_or(start_ns),
+        )?;
     }
     let mut closing = BTreeMap::new();
     closing.insert("messages".into(), report.messages.to_string());
@@ -206,8 +241,19 @@ fn write_batch(
 ) -> Result<(), RecorderError> {
     for item in batch.drain(..) {
         let (class, stamp_ns, seq) = tracker.classify(&item.key, &item.payload);
-        let publish_ns = if class == ChannelClass::Unknown { item.recv_ns } else { stamp_ns };
-        writer.write(&item.key, class, &item.payload, item.recv_ns, publish_ns, seq)?;
+        let publish_ns = if class == ChannelClass::Unknown {
+            item.recv_ns
+        } else {
+            stamp_ns
+        };
+        writer.write(
+            &item.key,
+            class,
+            &item.payload,
+            item.recv_ns,
+            publish_ns,
+            seq,
+        )?;
     }
     Ok(())
 }

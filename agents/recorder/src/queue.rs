@@ -27,7 +27,11 @@ pub(crate) struct ByteQueue {
 impl ByteQueue {
     pub(crate) fn new(budget: usize) -> Self {
         Self {
-            state: Mutex::new(State { items: VecDeque::new(), bytes: 0, closed: false }),
+            state: Mutex::new(State {
+                items: VecDeque::new(),
+                bytes: 0,
+                closed: false,
+            }),
             not_empty: Condvar::new(),
             not_full: Condvar::new(),
             budget,
@@ -38,13 +42,20 @@ impl ByteQueue {
     pub(crate) fn push(&self, key: String, payload: Vec<u8>, recv_ns: u64) {
         let mut state = self.state.lock().unwrap_or_else(PoisonError::into_inner);
         while state.bytes > 0 && state.bytes + payload.len() > self.budget && !state.closed {
-            state = self.not_full.wait(state).unwrap_or_else(PoisonError::into_inner);
+            state = self
+                .not_full
+                .wait(state)
+                .unwrap_or_else(PoisonError::into_inner);
         }
         if state.closed {
             return;
         }
         state.bytes += payload.len();
-        state.items.push_back(Item { key, payload, recv_ns });
+        state.items.push_back(Item {
+            key,
+            payload,
+            recv_ns,
+        });
         self.not_empty.notify_one();
     }
 
@@ -53,7 +64,11 @@ impl ByteQueue {
     pub(crate) fn pop_batch(&self, out: &mut Vec<Item>, timeout: Duration) -> bool {
         let mut state = self.state.lock().unwrap_or_else(PoisonError::into_inner);
         if state.items.is_empty() && !timeout.is_zero() && !state.closed {
-            state = self.not_empty.wait_timeout(state, timeout).unwrap_or_else(PoisonError::into_inner).0;
+            state = self
+                .not_empty
+                .wait_timeout(state, timeout)
+                .unwrap_or_else(PoisonError::into_inner)
+                .0;
         }
         if state.items.is_empty() {
             return false;

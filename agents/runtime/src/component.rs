@@ -19,7 +19,10 @@ pub struct ComponentError {
 impl ComponentError {
     /// Builds an error for a component.
     pub fn new(component: &str, reason: impl Into<String>) -> Self {
-        Self { component: component.to_string(), reason: reason.into() }
+        Self {
+            component: component.to_string(),
+            reason: reason.into(),
+        }
     }
 }
 
@@ -38,7 +41,11 @@ impl Incoming {
     /// Builds an incoming message from raw bytes, decoding the envelope.
     pub fn from_payload(stream: &str, payload: Vec<u8>) -> Result<Self, DecodeError> {
         let envelope = deixis_schemas::decode_envelope(&payload)?;
-        Ok(Self { stream: stream.to_string(), envelope, payload })
+        Ok(Self {
+            stream: stream.to_string(),
+            envelope,
+            payload,
+        })
     }
 
     /// Decodes the payload as a typed event.

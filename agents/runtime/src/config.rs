@@ -78,16 +78,29 @@ impl BusConfig {
             Mode::Client => "client",
             Mode::Router => "router",
         };
-        let json = |v: &[String]| format!("[{}]", v.iter().map(|s| format!("{s:?}")).collect::<Vec<_>>().join(","));
+        let json = |v: &[String]| {
+            format!(
+                "[{}]",
+                v.iter()
+                    .map(|s| format!("{s:?}"))
+                    .collect::<Vec<_>>()
+                    .join(",")
+            )
+        };
         for endpoint in self.listen.iter().chain(&self.connect) {
-            endpoint.parse::<zenoh::config::EndPoint>().map_err(|e| RuntimeError::Config {
-                key: "endpoint".into(),
-                reason: format!("`{endpoint}`: {e}"),
-            })?;
+            endpoint
+                .parse::<zenoh::config::EndPoint>()
+                .map_err(|e| RuntimeError::Config {
+                    key: "endpoint".into(),
+                    reason: format!("`{endpoint}`: {e}"),
+                })?;
         }
         let settings = [
             ("mode", format!("{mode:?}")),
-            ("scouting/multicast/enabled", self.multicast_scouting.to_string()),
+            (
+                "scouting/multicast/enabled",
+                self.multicast_scouting.to_string(),
+            ),
             ("listen/endpoints", json(&self.listen)),
             ("connect/endpoints", json(&self.connect)),
             ("connect/timeout_ms", self.connect_timeout_ms.to_string()),
@@ -95,10 +108,12 @@ impl BusConfig {
             ("timestamping/enabled", "true".into()),
         ];
         for (key, value) in settings {
-            config.insert_json5(key, &value).map_err(|e| RuntimeError::Config {
-                key: key.into(),
-                reason: e.to_string(),
-            })?;
+            config
+                .insert_json5(key, &value)
+                .map_err(|e| RuntimeError::Config {
+                    key: key.into(),
+                    reason: e.to_string(),
+                })?;
         }
         Ok(config)
     }
@@ -111,16 +126,25 @@ mod tests {
     #[test]
     fn parses_and_rejects_unknown_keys() {
         let path = std::path::Path::new("bus.toml");
-        let config = BusConfig::from_toml("mode = \"client\"\nconnect = [\"tcp/127.0.0.1:7447\"]", path).unwrap();
+        let config = BusConfig::from_toml(
+            "mode = \"client\"\nconnect = [\"tcp/127.0.0.1:7447\"]",
+            path,
+        )
+        .unwrap();
         assert_eq!(config.mode, Mode::Client);
         assert!(config.to_zenoh().is_ok());
-        let err = BusConfig::from_toml("lisen = []", path).unwrap_err().to_string();
+        let err = BusConfig::from_toml("lisen = []", path)
+            .unwrap_err()
+            .to_string();
         assert!(err.contains("bus.toml") && err.contains("lisen"), "{err}");
     }
 
     #[test]
     fn bad_endpoint_is_named() {
-        let config = BusConfig { connect: vec!["nonsense".into()], ..BusConfig::default() };
+        let config = BusConfig {
+            connect: vec!["nonsense".into()],
+            ..BusConfig::default()
+        };
         let err = config.to_zenoh().unwrap_err().to_string();
         assert!(err.contains("nonsense"), "{err}");
     }

@@ -16,6 +16,8 @@ mod sim;
 pub use component::{Component, ComponentError, Context, Incoming, Outgoing};
 pub use config::{BusConfig, Mode};
 pub use error::RuntimeError;
-pub use live::{announce, open_session, wait_for_role, wall_clock_ns, LiveDriver, LiveStats, StopFlag};
+pub use live::{
+    announce, open_session, wait_for_role, wall_clock_ns, LiveDriver, LiveStats, StopFlag,
+};
 pub use seed::{component_rng, stable_hash};
 pub use sim::{SimDriver, SimError};

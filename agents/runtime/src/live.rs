@@ -12,35 +12,52 @@ use zenoh::qos::CongestionControl;
 use zenoh::Wait as _;
 
 use crate::component::PublisherState;
-use crate::{component_rng, BusConfig, Component, ComponentError, Context, Incoming, Outgoing, RuntimeError};
+use crate::{
+    component_rng, BusConfig, Component, ComponentError, Context, Incoming, Outgoing, RuntimeError,
+};
 
 /// Unix time in ns: the live clock.
 pub fn wall_clock_ns() -> u64 {
-    SystemTime::now().duration_since(UNIX_EPOCH).map_or(0, |d| d.as_nanos() as u64)
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos() as u64)
 }
 
 /// Opens a zenoh session for an agent.
 pub fn open_session(config: &BusConfig) -> Result<zenoh::Session, RuntimeError> {
     let zenoh_config = config.to_zenoh()?;
-    zenoh::open(zenoh_config).wait().map_err(|e| RuntimeError::Open {
-        reason: e.to_string().lines().next().unwrap_or_default().to_string(),
-        endpoints: config.describe(),
-    })
+    zenoh::open(zenoh_config)
+        .wait()
+        .map_err(|e| RuntimeError::Open {
+            reason: e.to_string().lines().next().unwrap_or_default().to_string(),
+            endpoints: config.describe(),
+        })
 }
 
 /// Announces a named role (`recorder`) on the bus with a liveliness token; agents can wait
 /// for it before they publish, so nothing is sent before anyone records.
-pub fn announce(session: &zenoh::Session, role: &str) -> Result<zenoh::liveliness::LivelinessToken, RuntimeError> {
+pub fn announce(
+    session: &zenoh::Session,
+    role: &str,
+) -> Result<zenoh::liveliness::LivelinessToken, RuntimeError> {
     let key = format!("deixis/@{role}/{}", session.zid());
     session
         .liveliness()
         .declare_token(&key)
         .wait()
-        .map_err(|e| RuntimeError::Declare { what: "liveliness token", reason: e.to_string(), key })
+        .map_err(|e| RuntimeError::Declare {
+            what: "liveliness token",
+            reason: e.to_string(),
+            key,
+        })
 }
 
 /// Waits until some session announced `role`, up to `timeout`; returns whether one did.
-pub fn wait_for_role(session: &zenoh::Session, role: &str, timeout: Duration) -> Result<bool, RuntimeError> {
+pub fn wait_for_role(
+    session: &zenoh::Session,
+    role: &str,
+    timeout: Duration,
+) -> Result<bool, RuntimeError> {
     let key = format!("deixis/@{role}/*");
     let deadline = wall_clock_ns() + timeout.as_nanos() as u64;
     loop {
@@ -49,7 +66,11 @@ pub fn wait_for_role(session: &zenoh::Session, role: &str, timeout: Duration) ->
             .get(&key)
             .timeout(Duration::from_millis(500))
             .wait()
-            .map_err(|e| RuntimeError::Declare { what: "liveliness query", reason: e.to_string(), key: key.clone() })?;
+            .map_err(|e| RuntimeError::Declare {
+                what: "liveliness query",
+                reason: e.to_string(),
+                key: key.clone(),
+            })?;
         if replies.iter().any(|reply| reply.result().is_ok()) {
             return Ok(true);
         }
@@ -113,9 +134,20 @@ struct LiveInput {
 
 impl LiveDriver {
     /// A driver publishing under `deixis/<study>/<session>/`.
-    pub fn new(session: zenoh::Session, study: &str, session_name: &str, seed: u64) -> Result<Self, RuntimeError> {
+    pub fn new(
+        session: zenoh::Session,
+        study: &str,
+        session_name: &str,
+        seed: u64,
+    ) -> Result<Self, RuntimeError> {
         Key::session_wildcard(study, session_name)?;
-        Ok(Self { session, study: study.into(), session_name: session_name.into(), components: Vec::new(), seed })
+        Ok(Self {
+            session,
+            study: study.into(),
+            session_name: session_name.into(),
+            components: Vec::new(),
+            seed,
+        })
     }
 
     /// Adds a component.
@@ -124,7 +156,11 @@ impl LiveDriver {
     }
 
     /// Runs until `stop` is set, `duration` passes, or every component is finished.
-    pub fn run(mut self, stop: &StopFlag, duration: Option<Duration>) -> Result<LiveStats, RuntimeError> {
+    pub fn run(
+        mut self,
+        stop: &StopFlag,
+        duration: Option<Duration>,
+    ) -> Result<LiveStats, RuntimeError> {
         let (tx, rx) = sync_channel::<LiveInput>(1024);
         let mut subscribers = Vec::new();
         for (index, component) in self.components.iter().enumerate() {
@@ -135,13 +171,23 @@ impl LiveDriver {
                     .session
                     .declare_subscriber(&key)
                     .callback(move |sample| {
-                        let Ok(parsed) = Key::parse(sample.key_expr().as_str()) else { return };
+                        let Ok(parsed) = Key::parse(sample.key_expr().as_str()) else {
+                            return;
+                        };
                         let payload = sample.payload().to_bytes().into_owned();
                         // The loop may have ended; then the input is not wanted.
-                        let _ = tx.send(LiveInput { component: index, stream: parsed.stream, payload });
+                        let _ = tx.send(LiveInput {
+                            component: index,
+                            stream: parsed.stream,
+                            payload,
+                        });
                     })
                     .wait()
-                    .map_err(|e| RuntimeError::Declare { what: "subscriber", reason: e.to_string(), key: key.clone() })?;
+                    .map_err(|e| RuntimeError::Declare {
+                        what: "subscriber",
+                        reason: e.to_string(),
+                        key: key.clone(),
+                    })?;
                 subscribers.push(subscriber);
             }
         }
@@ -159,10 +205,16 @@ impl LiveDriver {
         let end_ns = duration.map(|d| wall_clock_ns() + d.as_nanos() as u64);
 
         let mut outputs = Vec::new();
-        for index in 0..self.components.len() {
+        for (index, (component, state)) in self.components.iter_mut().zip(states.iter_mut()).enumerate() {
             let mut new_timers = Vec::new();
-            let mut ctx = Context { now_ns: wall_clock_ns(), state: &mut states[index], out: &mut outputs, timers: &mut new_timers, cause: None };
-            if let Err(e) = self.components[index].start(&mut ctx) {
+            let mut ctx = Context {
+                now_ns: wall_clock_ns(),
+                state,
+                out: &mut outputs,
+                timers: &mut new_timers,
+                cause: None,
+            };
+            if let Err(e) = component.start(&mut ctx) {
                 report(&mut stats, e);
             }
             for (at, token) in new_timers {
@@ -174,17 +226,30 @@ impl LiveDriver {
 
         loop {
             let now = wall_clock_ns();
-            if stop.is_set() || end_ns.is_some_and(|end| now >= end) || self.components.iter().all(|c| c.finished()) {
+            if stop.is_set()
+                || end_ns.is_some_and(|end| now >= end)
+                || self.components.iter().all(|c| c.finished())
+            {
                 break;
             }
             let next_timer = timers.peek().map(|Reverse((at, ..))| *at);
-            let wait_ns = next_timer.map_or(50_000_000, |at| at.saturating_sub(now)).min(50_000_000);
+            let wait_ns = next_timer
+                .map_or(50_000_000, |at| at.saturating_sub(now))
+                .min(50_000_000);
             let mut new_timers = Vec::new();
             let index;
             if wait_ns == 0 {
-                let Some(Reverse((_, component, _, token))) = timers.pop() else { continue };
+                let Some(Reverse((_, component, _, token))) = timers.pop() else {
+                    continue;
+                };
                 index = component;
-                let mut ctx = Context { now_ns: now, state: &mut states[index], out: &mut outputs, timers: &mut new_timers, cause: None };
+                let mut ctx = Context {
+                    now_ns: now,
+                    state: &mut states[index],
+                    out: &mut outputs,
+                    timers: &mut new_timers,
+                    cause: None,
+                };
                 if let Err(e) = self.components[index].on_timer(token, &mut ctx) {
                     report(&mut stats, e);
                 }
@@ -192,7 +257,8 @@ impl LiveDriver {
                 match rx.recv_timeout(Duration::from_nanos(wait_ns)) {
                     Ok(input) => {
                         index = input.component;
-                        let Ok(incoming) = Incoming::from_payload(&input.stream, input.payload) else {
+                        let Ok(incoming) = Incoming::from_payload(&input.stream, input.payload)
+                        else {
                             stats.malformed += 1;
                             continue;
                         };
@@ -237,7 +303,10 @@ impl LiveDriver {
         stats: &mut LiveStats,
     ) -> Result<(), RuntimeError> {
         for message in outputs.drain(..) {
-            let key = format!("deixis/{}/{}/{}", self.study, self.session_name, message.stream);
+            let key = format!(
+                "deixis/{}/{}/{}",
+                self.study, self.session_name, message.stream
+            );
             if !publishers.contains_key(&key) {
                 let publisher = self
                     .session
@@ -245,14 +314,22 @@ impl LiveDriver {
                     .congestion_control(CongestionControl::Block)
                     .encoding(zenoh::bytes::Encoding::APPLICATION_JSON)
                     .wait()
-                    .map_err(|e| RuntimeError::Declare { what: "publisher", reason: e.to_string(), key: key.clone() })?;
+                    .map_err(|e| RuntimeError::Declare {
+                        what: "publisher",
+                        reason: e.to_string(),
+                        key: key.clone(),
+                    })?;
                 publishers.insert(key.clone(), publisher);
             }
             if let Some(publisher) = publishers.get(&key) {
                 publisher
                     .put(message.payload)
                     .wait()
-                    .map_err(|e| RuntimeError::Declare { what: "publisher", reason: e.to_string(), key })?;
+                    .map_err(|e| RuntimeError::Declare {
+                        what: "publisher",
+                        reason: e.to_string(),
+                        key,
+                    })?;
                 stats.published += 1;
             }
         }

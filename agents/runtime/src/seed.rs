@@ -5,7 +5,9 @@ use rand_chacha::ChaCha8Rng;
 
 /// FNV-1a over bytes: a hash that is the same on every machine and run.
 pub fn stable_hash(bytes: &[u8]) -> u64 {
-    bytes.iter().fold(0xcbf2_9ce4_8422_2325_u64, |h, b| (h ^ u64::from(*b)).wrapping_mul(0x0100_0000_01b3))
+    bytes.iter().fold(0xcbf2_9ce4_8422_2325_u64, |h, b| {
+        (h ^ u64::from(*b)).wrapping_mul(0x0100_0000_01b3)
+    })
 }
 
 /// The RNG of one component: seeded from the run's seed and the component's id, so adding a

@@ -29,7 +29,10 @@ pub enum SimError {
 #[derive(Debug, PartialEq, Eq, PartialOrd, Ord)]
 enum Work {
     /// Deliver a message to subscribers (the index of its publisher, if a component).
-    Message { publisher: Option<usize>, payload: Vec<u8> },
+    Message {
+        publisher: Option<usize>,
+        payload: Vec<u8>,
+    },
     /// Fire a component's timer.
     Timer { component: usize, token: u64 },
 }
@@ -76,7 +79,10 @@ impl SimDriver {
         if self.components.iter().any(|c| c.id() == component.id()) {
             return Err(SimError::DuplicateId(component.id().to_string()));
         }
-        self.states.push(PublisherState::new(component.as_ref(), component_rng(self.seed, component.id())));
+        self.states.push(PublisherState::new(
+            component.as_ref(),
+            component_rng(self.seed, component.id()),
+        ));
         self.timer_seq.push(0);
         self.components.push(component);
         Ok(())
@@ -84,17 +90,21 @@ impl SimDriver {
 
     /// Schedules a recorded message for delivery at `at_ns`.
     pub fn inject(&mut self, stream: &str, payload: Vec<u8>, at_ns: u64) -> Result<(), SimError> {
-        let envelope = deixis_schemas::decode_envelope(&payload).map_err(|e| SimError::BadInput {
-            stream: stream.to_string(),
-            at_ns,
-            reason: e.to_string(),
-        })?;
+        let envelope =
+            deixis_schemas::decode_envelope(&payload).map_err(|e| SimError::BadInput {
+                stream: stream.to_string(),
+                at_ns,
+                reason: e.to_string(),
+            })?;
         self.queue.push(Reverse(Scheduled {
             at_ns,
             source: envelope.source,
             stream: stream.to_string(),
             seq: envelope.seq,
-            work: Work::Message { publisher: None, payload },
+            work: Work::Message {
+                publisher: None,
+                payload,
+            },
         }));
         Ok(())
     }
@@ -127,14 +137,18 @@ impl SimDriver {
             if next.at_ns > end_ns {
                 break;
             }
-            let Some(Reverse(item)) = self.queue.pop() else { break };
+            let Some(Reverse(item)) = self.queue.pop() else {
+                break;
+            };
             self.now_ns = self.now_ns.max(item.at_ns);
             match item.work {
                 Work::Timer { component, token } => {
                     self.call(component, None, sink, |c, ctx| c.on_timer(token, ctx));
                 }
                 Work::Message { publisher, payload } => {
-                    let Ok(input) = Incoming::from_payload(&item.stream, payload) else { continue };
+                    let Ok(input) = Incoming::from_payload(&item.stream, payload) else {
+                        continue;
+                    };
                     for index in 0..self.components.len() {
                         let wants = Some(index) != publisher
                             && self.components[index]
@@ -179,7 +193,10 @@ impl SimDriver {
                 source: source.clone(),
                 stream: String::new(),
                 seq,
-                work: Work::Timer { component: index, token },
+                work: Work::Timer {
+                    component: index,
+                    token,
+                },
             }));
         }
         for message in out {
@@ -189,7 +206,10 @@ impl SimDriver {
                 source: source.clone(),
                 stream: message.stream,
                 seq: message.id.seq,
-                work: Work::Message { publisher: Some(index), payload: message.payload },
+                work: Work::Message {
+                    publisher: Some(index),
+                    payload: message.payload,
+                },
             }));
         }
     }
@@ -226,7 +246,14 @@ mod tests {
         }
         fn on_timer(&mut self, _: u64, ctx: &mut Context<'_>) -> Result<(), ComponentError> {
             let n: u32 = ctx.rng().gen_range(0..1000);
-            ctx.publish("robot/say", RobotSay { envelope: Envelope::default(), text: n.to_string(), kind: SayKind::Statement });
+            ctx.publish(
+                "robot/say",
+                RobotSay {
+                    envelope: Envelope::default(),
+                    text: n.to_string(),
+                    kind: SayKind::Statement,
+                },
+            );
             self.left -= 1;
             if self.left > 0 {
                 ctx.set_timer(ctx.now_ns() + 10_000_000, 0);
@@ -251,10 +278,23 @@ mod tests {
         fn subscriptions(&self) -> Vec<String> {
             vec!["robot/*".into()]
         }
-        fn handle(&mut self, input: &Incoming, ctx: &mut Context<'_>) -> Result<(), ComponentError> {
-            let say: RobotSay = input.decode().map_err(|e| ComponentError::new("echo", e.to_string()))?;
+        fn handle(
+            &mut self,
+            input: &Incoming,
+            ctx: &mut Context<'_>,
+        ) -> Result<(), ComponentError> {
+            let say: RobotSay = input
+                .decode()
+                .map_err(|e| ComponentError::new("echo", e.to_string()))?;
             if say.kind == SayKind::Statement {
-                ctx.publish("robot/say", RobotSay { envelope: Envelope::default(), text: say.text, kind: SayKind::Question });
+                ctx.publish(
+                    "robot/say",
+                    RobotSay {
+                        envelope: Envelope::default(),
+                        text: say.text,
+                        kind: SayKind::Question,
+                    },
+                );
             }
             Ok(())
         }
@@ -285,7 +325,11 @@ mod tests {
         assert_eq!(say.kind, SayKind::Question);
         assert_eq!(say.envelope.causes, vec![log[0].id.clone()]);
         assert_eq!(say.envelope.stamp_ns, 10_001_000);
-        let talker_seqs: Vec<u64> = log.iter().filter(|m| m.id.source == "talker").map(|m| m.id.seq).collect();
+        let talker_seqs: Vec<u64> = log
+            .iter()
+            .filter(|m| m.id.source == "talker")
+            .map(|m| m.id.seq)
+            .collect();
         assert_eq!(talker_seqs, vec![0, 1, 2]);
     }
 
@@ -293,6 +337,9 @@ mod tests {
     fn duplicate_ids_are_refused() {
         let mut sim = SimDriver::new(0, 0);
         sim.add(Box::new(Echo)).unwrap();
-        assert_eq!(sim.add(Box::new(Echo)), Err(SimError::DuplicateId("echo".into())));
+        assert_eq!(
+            sim.add(Box::new(Echo)),
+            Err(SimError::DuplicateId("echo".into()))
+        );
     }
 }

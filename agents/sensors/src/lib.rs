@@ -7,8 +7,9 @@
 
 use deixis_runtime::{Component, ComponentError, Context, Incoming};
 use deixis_schemas::{
-    CameraCalibration, CameraHands, CameraImage, Calibration, Envelope, FoxgloveTime, Gesture, Hand2D, Hand3D, HandState,
-    Handedness, Intrinsics, Landmark2D, Pose, SpeechWords, Word, DEPTH_ENCODING, LANDMARK_COUNT, RGB_ENCODING,
+    Calibration, CameraCalibration, CameraHands, CameraImage, Envelope, FoxgloveTime, Gesture,
+    Hand2D, Hand3D, HandState, Handedness, Intrinsics, Landmark2D, Pose, SpeechWords, Word,
+    DEPTH_ENCODING, LANDMARK_COUNT, RGB_ENCODING,
 };
 use rand::RngCore;
 
@@ -31,7 +32,14 @@ pub struct FakeSensorsConfig {
 
 impl Default for FakeSensorsConfig {
     fn default() -> Self {
-        Self { cameras: 3, width: 320, height: 240, rate_hz: 30.0, frames: None, utterance_every_s: 4.0 }
+        Self {
+            cameras: 3,
+            width: 320,
+            height: 240,
+            rate_hz: 30.0,
+            frames: None,
+            utterance_every_s: 4.0,
+        }
     }
 }
 
@@ -49,12 +57,25 @@ const TOKEN_FRAME: u64 = 0;
 impl FakeSensors {
     /// A generator with this configuration.
     pub fn new(config: FakeSensorsConfig) -> Self {
-        Self { config, frame: 0, started_ns: 0, rgb: Vec::new(), depth: Vec::new() }
+        Self {
+            config,
+            frame: 0,
+            started_ns: 0,
+            rgb: Vec::new(),
+            depth: Vec::new(),
+        }
     }
 
     fn intrinsics(&self) -> Intrinsics {
         let (w, h) = (f64::from(self.config.width), f64::from(self.config.height));
-        Intrinsics { width: self.config.width, height: self.config.height, fx: w * 0.9, fy: w * 0.9, cx: w / 2.0, cy: h / 2.0 }
+        Intrinsics {
+            width: self.config.width,
+            height: self.config.height,
+            fx: w * 0.9,
+            fy: w * 0.9,
+            cx: w / 2.0,
+            cy: h / 2.0,
+        }
     }
 
     fn period_ns(&self) -> u64 {
@@ -82,13 +103,22 @@ impl FakeSensors {
                 let (r, g, b) = if in_blob {
                     (210, 160, 130)
                 } else {
-                    ((60 + y * 120 / h) as u8, (80 + x * 100 / w) as u8, 90 + (camera as u8) * 30)
+                    (
+                        (60 + y * 120 / h) as u8,
+                        (80 + x * 100 / w) as u8,
+                        90 + (camera as u8) * 30,
+                    )
                 };
                 self.rgb[i] = r.saturating_add(n);
                 self.rgb[i + 1] = g.saturating_add(n);
                 self.rgb[i + 2] = b.saturating_add(n);
-                let depth_mm: u16 = if in_blob { 700 } else { 1200 + (y * 600 / h) as u16 } + u16::from(n);
-                self.depth[(y * w + x) * 2..(y * w + x) * 2 + 2].copy_from_slice(&depth_mm.to_le_bytes());
+                let depth_mm: u16 = if in_blob {
+                    700
+                } else {
+                    1200 + (y * 600 / h) as u16
+                } + u16::from(n);
+                self.depth[(y * w + x) * 2..(y * w + x) * 2 + 2]
+                    .copy_from_slice(&depth_mm.to_le_bytes());
             }
         }
     }
@@ -142,7 +172,11 @@ impl FakeSensors {
                 envelope: Envelope::default(),
                 camera_id: camera.to_string(),
                 frame_stamp_ns: stamp,
-                hands: vec![Hand2D { handedness: Handedness::Right, score: 0.95, landmarks }],
+                hands: vec![Hand2D {
+                    handedness: Handedness::Right,
+                    score: 0.95,
+                    landmarks,
+                }],
             };
             ctx.publish(&format!("camera/{camera}/hands"), hands);
         }
@@ -170,7 +204,16 @@ impl FakeSensors {
                 })
                 .collect();
             let text = "give me that tool".to_string();
-            ctx.publish("speech/words", SpeechWords { envelope: Envelope::default(), utterance: self.frame / every, words, text, is_final: true });
+            ctx.publish(
+                "speech/words",
+                SpeechWords {
+                    envelope: Envelope::default(),
+                    utterance: self.frame / every,
+                    words,
+                    text,
+                    is_final: true,
+                },
+            );
             ctx.publish(
                 "hand/gesture",
                 Gesture {
@@ -205,7 +248,8 @@ impl Component for FakeSensors {
         let intrinsics = self.intrinsics();
         let cameras = (0..self.config.cameras)
             .map(|c| {
-                let angle = f64::from(c) * 2.0 * std::f64::consts::PI / f64::from(self.config.cameras.max(1));
+                let angle = f64::from(c) * 2.0 * std::f64::consts::PI
+                    / f64::from(self.config.cameras.max(1));
                 CameraCalibration {
                     camera_id: c.to_string(),
                     frame_id: format!("camera_{c}"),
@@ -217,7 +261,13 @@ impl Component for FakeSensors {
                 }
             })
             .collect();
-        ctx.publish("calibration", Calibration { envelope: Envelope::default(), cameras });
+        ctx.publish(
+            "calibration",
+            Calibration {
+                envelope: Envelope::default(),
+                cameras,
+            },
+        );
         ctx.set_timer(ctx.now_ns(), TOKEN_FRAME);
         Ok(())
     }
@@ -250,7 +300,12 @@ mod tests {
 
     fn run(seed: u64) -> Vec<deixis_runtime::Outgoing> {
         let mut sim = SimDriver::new(seed, 0);
-        let config = FakeSensorsConfig { width: 32, height: 24, frames: Some(150), ..FakeSensorsConfig::default() };
+        let config = FakeSensorsConfig {
+            width: 32,
+            height: 24,
+            frames: Some(150),
+            ..FakeSensorsConfig::default()
+        };
         sim.add(Box::new(FakeSensors::new(config))).unwrap();
         let mut out = Vec::new();
         sim.run_until(u64::MAX, &mut |m| out.push(m.clone()));
@@ -265,7 +320,11 @@ mod tests {
         for message in &out {
             deixis_schemas::validate(&message.stream, &message.payload).unwrap();
         }
-        let rgb: Vec<u64> = out.iter().filter(|m| m.stream == "camera/0/rgb").map(|m| m.stamp_ns).collect();
+        let rgb: Vec<u64> = out
+            .iter()
+            .filter(|m| m.stream == "camera/0/rgb")
+            .map(|m| m.stamp_ns)
+            .collect();
         assert_eq!(rgb[1] - rgb[0], 33_333_333);
         assert_eq!(rgb.len(), 150);
     }

@@ -15,10 +15,19 @@ pub enum ViewError {
 }
 
 /// Opens a recording stream that saves to an `.rrd` file.
-pub fn save_to(application: &str, path: &std::path::Path) -> Result<rerun::RecordingStream, ViewError> {
-    let id = rerun::ApplicationId::try_from(application.to_string())
-        .map_err(|e| ViewError::Sink { reason: format!("application id {application:?}: {e}"), path: path.to_path_buf() })?;
+pub fn save_to(
+    application: &str,
+    path: &std::path::Path,
+) -> Result<rerun::RecordingStream, ViewError> {
+    let id =
+        rerun::ApplicationId::try_from(application.to_string()).map_err(|e| ViewError::Sink {
+            reason: format!("application id {application:?}: {e}"),
+            path: path.to_path_buf(),
+        })?;
     rerun::RecordingStreamBuilder::new(id)
         .save(path)
-        .map_err(|e| ViewError::Sink { reason: e.to_string(), path: path.to_path_buf() })
+        .map_err(|e| ViewError::Sink {
+            reason: e.to_string(),
+            path: path.to_path_buf(),
+        })
 }

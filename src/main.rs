@@ -36,7 +36,8 @@ fn main() -> ExitCode {
         Err(e) => {
             let mut line = format!("error: {e}");
             for cause in e.chain().skip(1) {
-                line.push_str(&format!(": {cause}"));
+                use std::fmt::Write as _;
+                let _ = write!(line, ": {cause}");
             }
             eprintln!("{}", line.replace('\n', " "));
             ExitCode::FAILURE

@@ -91,8 +91,8 @@ pub fn info(path: &Path) -> Result<FileInfo, RecordingError> {
         Err(e) => {
             return scan(bytes, path)
                 .map(|mut info| {
-                    info.library = header.library.clone();
-                    info.profile = header.profile.clone();
+                    info.library.clone_from(&header.library);
+                    info.profile.clone_from(&header.profile);
                     info.bytes = bytes.len() as u64;
                     info.gaps = gaps(&info);
                     info
@@ -120,7 +120,7 @@ fn gaps(info: &FileInfo) -> Option<u64> {
         .iter()
         .filter(|(name, _)| name == RECORDER_METADATA || name == RECOVER_METADATA)
         .filter_map(|(_, values)| values.get("gaps").and_then(|g| g.parse().ok()))
-        .last()
+        .next_back()
 }
 
 fn summary_is_complete(summary: &mcap::Summary) -> bool {

@@ -5,7 +5,7 @@
 //! schema and channel ids, into a complete file with a summary.
 
 use std::borrow::Cow;
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
@@ -39,7 +39,7 @@ pub struct RecoverReport {
 struct Rewriter {
     out: mcap::Writer<BufWriter<File>>,
     path: PathBuf,
-    schemas: BTreeMap<u16, ()>,
+    schemas: BTreeSet<u16>,
     channels: BTreeMap<u16, (String, bool)>,
     last_seq: BTreeMap<(String, String), u64>,
     report: RecoverReport,
@@ -56,32 +56,31 @@ impl Rewriter {
     /// Copies one record; returns false at the end of the data section.
     fn copy(&mut self, record: Record<'_>) -> Result<bool, RecordingError> {
         match record {
-            Record::Schema { header, data } => {
-                if header.id != 0 && !self.schemas.contains_key(&header.id) {
-                    self.out
-                        .add_schema_with_id(header.id, &header.name, &header.encoding, &data)
-                        .map_err(|e| self.fail(&e))?;
-                    self.schemas.insert(header.id, ());
-                }
+            Record::Schema { header, data }
+                if header.id != 0 && !self.schemas.contains(&header.id) =>
+            {
+                self.out
+                    .add_schema_with_id(header.id, &header.name, &header.encoding, &data)
+                    .map_err(|e| self.fail(&e))?;
+                self.schemas.insert(header.id);
             }
-            Record::Channel(channel) => {
+            Record::Channel(channel)
                 if !self.channels.contains_key(&channel.id)
-                    && (channel.schema_id == 0 || self.schemas.contains_key(&channel.schema_id))
-                {
-                    self.out
-                        .add_channel_with_id(
-                            channel.id,
-                            channel.schema_id,
-                            &channel.topic,
-                            &channel.message_encoding,
-                            &channel.metadata,
-                        )
-                        .map_err(|e| self.fail(&e))?;
-                    let deixis_json =
-                        channel.message_encoding == "json" && channel.topic.starts_with("deixis/");
-                    self.channels
-                        .insert(channel.id, (channel.topic, deixis_json));
-                }
+                    && (channel.schema_id == 0 || self.schemas.contains(&channel.schema_id)) =>
+            {
+                self.out
+                    .add_channel_with_id(
+                        channel.id,
+                        channel.schema_id,
+                        &channel.topic,
+                        &channel.message_encoding,
+                        &channel.metadata,
+                    )
+                    .map_err(|e| self.fail(&e))?;
+                let deixis_json =
+                    channel.message_encoding == "json" && channel.topic.starts_with("deixis/");
+                self.channels
+                    .insert(channel.id, (channel.topic, deixis_json));
             }
             Record::Message { header, data } => {
                 let Some((_, deixis_json)) = self.channels.get(&header.channel_id) else {
@@ -170,7 +169,7 @@ pub fn recover(input: &Path, output: &Path) -> Result<RecoverReport, RecordingEr
     let mut rewriter = Rewriter {
         out,
         path: tmp.clone(),
-        schemas: BTreeMap::new(),
+        schemas: BTreeSet::new(),
         channels: BTreeMap::new(),
         last_seq: BTreeMap::new(),
         report: RecoverReport {

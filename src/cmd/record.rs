@@ -96,7 +96,10 @@ pub fn run(args: &RecordArgs) -> anyhow::Result<ExitCode> {
         let name = path
             .file_name()
             .map_or_else(|| "attachment".into(), |n| n.to_string_lossy().to_string());
-        let media_type = if name.ends_with(".json") {
+        let media_type = if path
+            .extension()
+            .is_some_and(|e| e.eq_ignore_ascii_case("json"))
+        {
             "application/json"
         } else {
             "application/octet-stream"

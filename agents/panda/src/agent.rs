@@ -175,13 +175,13 @@ impl Component for RobotAgent {
                             self.active = Some(Active {
                                 command_id: cmd.command_id,
                                 cause,
-                            })
+                            });
                         }
                         Ok(()) => {
-                            Self::result(ctx, cause, cmd.command_id, Ok("nothing to do".into()))
+                            Self::result(ctx, cause, cmd.command_id, Ok("nothing to do".into()));
                         }
                         Err(f) => {
-                            Self::result(ctx, cause, cmd.command_id, Err((f.reason, f.detail)))
+                            Self::result(ctx, cause, cmd.command_id, Err((f.reason, f.detail)));
                         }
                     }
                 }

@@ -115,10 +115,8 @@ fn solve_from(
         let mut dq = SVector::<f64, 7>::zeros();
         for _pass in 0..DOF {
             let mut jm = j;
-            for i in 0..DOF {
-                if !free[i] {
-                    jm.column_mut(i).fill(0.0);
-                }
+            for (i, _) in free.iter().enumerate().filter(|(_, f)| !**f) {
+                jm.column_mut(i).fill(0.0);
             }
             let jt = jm.transpose();
             let jjt = jm * jt + SMatrix::<f64, 6, 6>::identity() * (lambda * lambda);

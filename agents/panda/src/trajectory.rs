@@ -229,7 +229,12 @@ mod tests {
         let to = [1.0, 0.2, -0.5, -1.5, 0.7, 2.5, 0.0];
         let limits = SpeedLimits::default();
         let s = joint_line(&READY, &to, &limits);
-        assert_eq!(*s.last().unwrap(), to);
+        assert!(s
+            .last()
+            .unwrap()
+            .iter()
+            .zip(to.iter())
+            .all(|(a, b)| a.to_bits() == b.to_bits()));
         check_limits(&READY, &s, &limits);
         // Synchronised: every joint is at the same fraction of its distance at every sample.
         let mid = s[s.len() / 2];
@@ -255,7 +260,12 @@ mod tests {
             assert!((p - prev).norm() / DT_S <= 0.1 * 1.01);
             prev = p;
         }
-        assert_eq!(*s.last().unwrap(), to);
+        assert!(s
+            .last()
+            .unwrap()
+            .iter()
+            .zip(to.iter())
+            .all(|(a, b)| a.to_bits() == b.to_bits()));
     }
 
     #[test]

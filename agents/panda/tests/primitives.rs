@@ -19,8 +19,8 @@ fn object_pos(p: &Panda, id: &str) -> [f64; 3] {
     p.state.world.object(id).unwrap().center
 }
 
-fn run(p: &mut Panda, primitive: Primitive) -> Result<usize, CommandFailure> {
-    p.start(&primitive).map_err(|f| {
+fn run(p: &mut Panda, primitive: &Primitive) -> Result<usize, CommandFailure> {
+    p.start(primitive).map_err(|f| {
         eprintln!("{primitive:?}: {}", f.detail);
         f.reason
     })?;
@@ -28,8 +28,8 @@ fn run(p: &mut Panda, primitive: Primitive) -> Result<usize, CommandFailure> {
 }
 
 /// Steps a primitive, checking joint and TCP speeds on every period.
-fn run_checked(p: &mut Panda, primitive: Primitive) -> Result<usize, CommandFailure> {
-    p.start(&primitive).map_err(|f| {
+fn run_checked(p: &mut Panda, primitive: &Primitive) -> Result<usize, CommandFailure> {
+    p.start(primitive).map_err(|f| {
         eprintln!("{primitive:?}: {}", f.detail);
         f.reason
     })?;
@@ -58,7 +58,7 @@ fn run_checked(p: &mut Panda, primitive: Primitive) -> Result<usize, CommandFail
 fn pick_up_and_hand_over() {
     let mut p = tools();
     let pos = object_pos(&p, "obj-2");
-    run_checked(&mut p, Primitive::PickUpObjAtPos { pos_m: pos }).unwrap();
+    run_checked(&mut p, &Primitive::PickUpObjAtPos { pos_m: pos }).unwrap();
     assert!(Goal::ObjectHeld {
         object: "obj-2".into()
     }
@@ -66,7 +66,7 @@ fn pick_up_and_hand_over() {
     // The object moved up with the hand.
     assert!(object_pos(&p, "obj-2")[2] > pos[2] + 0.05);
     let hand = [0.55, -0.3, 0.3];
-    run_checked(&mut p, Primitive::HandOverAtPos { pos_m: hand }).unwrap();
+    run_checked(&mut p, &Primitive::HandOverAtPos { pos_m: hand }).unwrap();
     assert!(Goal::HandedOver {
         object: "obj-2".into(),
         hand_m: hand,
@@ -89,9 +89,9 @@ fn pick_up_and_hand_over() {
 fn place_settles_on_the_table() {
     let mut p = tools();
     let pos = object_pos(&p, "obj-1");
-    run(&mut p, Primitive::PickUpObjAtPos { pos_m: pos }).unwrap();
+    run(&mut p, &Primitive::PickUpObjAtPos { pos_m: pos }).unwrap();
     let target = [0.35, -0.40, 0.0];
-    run_checked(&mut p, Primitive::PlaceObjAtPos { pos_m: target }).unwrap();
+    run_checked(&mut p, &Primitive::PlaceObjAtPos { pos_m: target }).unwrap();
     let o = p.state.world.object("obj-1").unwrap();
     assert!(
         (o.center[2] - o.half_extents[2]).abs() < 1e-9,
@@ -113,7 +113,7 @@ fn grasp_failures() {
     assert_eq!(
         run(
             &mut p,
-            Primitive::PickUpObjAtPos {
+            &Primitive::PickUpObjAtPos {
                 pos_m: [0.3, -0.5, 0.01]
             }
         ),
@@ -122,7 +122,7 @@ fn grasp_failures() {
     assert_eq!(
         run(
             &mut p,
-            Primitive::PlaceObjAtPos {
+            &Primitive::PlaceObjAtPos {
                 pos_m: [0.3, -0.5, 0.0]
             }
         ),
@@ -131,17 +131,17 @@ fn grasp_failures() {
     assert_eq!(
         run(
             &mut p,
-            Primitive::HandOverAtPos {
+            &Primitive::HandOverAtPos {
                 pos_m: [0.5, 0.0, 0.3]
             }
         ),
         Err(CommandFailure::GripperEmpty)
     );
     let pos = object_pos(&p, "obj-3");
-    run(&mut p, Primitive::PickUpObjAtPos { pos_m: pos }).unwrap();
+    run(&mut p, &Primitive::PickUpObjAtPos { pos_m: pos }).unwrap();
     let other = object_pos(&p, "obj-1");
     assert_eq!(
-        run(&mut p, Primitive::PickUpObjAtPos { pos_m: other }),
+        run(&mut p, &Primitive::PickUpObjAtPos { pos_m: other }),
         Err(CommandFailure::GripperNotEmpty)
     );
 }
@@ -153,7 +153,7 @@ fn failures_leave_the_arm_where_it_was() {
     assert_eq!(
         run(
             &mut p,
-            Primitive::MoveGripperToPos {
+            &Primitive::MoveGripperToPos {
                 pos_m: [2.0, 0.0, 0.3]
             }
         ),
@@ -162,7 +162,7 @@ fn failures_leave_the_arm_where_it_was() {
     assert_eq!(
         run(
             &mut p,
-            Primitive::MoveGripperToPos {
+            &Primitive::MoveGripperToPos {
                 pos_m: [0.85, 0.7, 0.95]
             }
         ),
@@ -172,7 +172,7 @@ fn failures_leave_the_arm_where_it_was() {
     assert_eq!(
         run(
             &mut p,
-            Primitive::MoveGripperToPos {
+            &Primitive::MoveGripperToPos {
                 pos_m: [0.3, -0.4, 0.0]
             }
         ),
@@ -181,7 +181,7 @@ fn failures_leave_the_arm_where_it_was() {
     assert_eq!(
         run(
             &mut p,
-            Primitive::MoveGripperToPos {
+            &Primitive::MoveGripperToPos {
                 pos_m: [f64::NAN, 0.0, 0.3]
             }
         ),
@@ -190,7 +190,7 @@ fn failures_leave_the_arm_where_it_was() {
     assert_eq!(
         run(
             &mut p,
-            Primitive::MoveInDirection {
+            &Primitive::MoveInDirection {
                 direction: [0.0, 0.0, 0.0],
                 distance_m: 0.1
             }
@@ -205,7 +205,7 @@ fn moves_and_gripper() {
     let mut p = tools();
     run_checked(
         &mut p,
-        Primitive::MoveGripperToPos {
+        &Primitive::MoveGripperToPos {
             pos_m: [0.45, 0.2, 0.3],
         },
     )
@@ -216,16 +216,16 @@ fn moves_and_gripper() {
     assert!((p.state.tcp().rotation * nalgebra::Vector3::z()).z < -0.999);
     run_checked(
         &mut p,
-        Primitive::MoveInDirection {
+        &Primitive::MoveInDirection {
             direction: [0.0, 0.0, 2.0],
             distance_m: 0.1,
         },
     )
     .unwrap();
     assert!((p.state.tcp().translation.vector.z - 0.4).abs() < 1e-3);
-    run(&mut p, Primitive::CloseGripper).unwrap();
+    run(&mut p, &Primitive::CloseGripper).unwrap();
     assert!(p.state.gripper < 1e-9);
-    run(&mut p, Primitive::OpenGripper).unwrap();
+    run(&mut p, &Primitive::OpenGripper).unwrap();
     assert!((p.state.gripper - 0.08).abs() < 1e-9);
 }
 
@@ -235,7 +235,7 @@ fn close_gripper_over_an_object_grasps_it() {
     let pos = object_pos(&p, "obj-2");
     run(
         &mut p,
-        Primitive::MoveGripperToPos {
+        &Primitive::MoveGripperToPos {
             pos_m: [pos[0], pos[1], 0.15],
         },
     )
@@ -244,17 +244,17 @@ fn close_gripper_over_an_object_grasps_it() {
     // with pick_up_obj_at_pos; here the primitives one by one).
     p.start(&Primitive::PickUpObjAtPos { pos_m: pos }).unwrap();
     p.run_to_end();
-    run(&mut p, Primitive::PlaceObjAtPos { pos_m: pos }).unwrap();
+    run(&mut p, &Primitive::PlaceObjAtPos { pos_m: pos }).unwrap();
     assert_eq!(p.state.held_id(), None);
     run(
         &mut p,
-        Primitive::MoveInDirection {
+        &Primitive::MoveInDirection {
             direction: [0.0, 0.0, -1.0],
             distance_m: 0.1 - 0.0,
         },
     )
     .unwrap();
-    run(&mut p, Primitive::CloseGripper).unwrap();
+    run(&mut p, &Primitive::CloseGripper).unwrap();
     assert_eq!(p.state.held_id(), Some("obj-2"));
     assert!(
         (p.state.gripper - 0.025).abs() < 1e-4,
@@ -270,7 +270,7 @@ fn open_drawer_opens_only_that_drawer() {
         let handle = p.state.world.drawer(row, col).unwrap().handle();
         run_checked(
             &mut p,
-            Primitive::OpenDrawerAtPos {
+            &Primitive::OpenDrawerAtPos {
                 pos_m: handle.into(),
             },
         )
@@ -292,7 +292,7 @@ fn open_drawer_opens_only_that_drawer() {
     assert_eq!(
         run(
             &mut p,
-            Primitive::OpenDrawerAtPos {
+            &Primitive::OpenDrawerAtPos {
                 pos_m: [0.3, 0.0, 0.3]
             }
         ),
@@ -309,7 +309,7 @@ fn open_drawer_opens_only_that_drawer() {
 fn point_at_closes_the_gripper_above_the_target() {
     let mut p = tools();
     let pos = object_pos(&p, "obj-4");
-    run_checked(&mut p, Primitive::PointAtPos { pos_m: pos }).unwrap();
+    run_checked(&mut p, &Primitive::PointAtPos { pos_m: pos }).unwrap();
     assert!(p.state.gripper < 1e-9);
     let t = p.state.tcp().translation.vector;
     assert!((t.x - pos[0]).abs() < 1e-3 && (t.y - pos[1]).abs() < 1e-3 && t.z > pos[2] + 0.1);
@@ -318,7 +318,7 @@ fn point_at_closes_the_gripper_above_the_target() {
     let handle = d.state.world.drawer(3, 3).unwrap().handle();
     run_checked(
         &mut d,
-        Primitive::PointAtPos {
+        &Primitive::PointAtPos {
             pos_m: handle.into(),
         },
     )
@@ -430,7 +430,7 @@ fn agent_run() -> Vec<(String, Vec<u8>)> {
     .unwrap();
     let mut out = Vec::new();
     sim.run_until(15 * s, &mut |m| {
-        out.push((m.stream.clone(), m.payload.clone()))
+        out.push((m.stream.clone(), m.payload.clone()));
     });
     assert!(sim.errors().is_empty(), "{:?}", sim.errors());
     out

@@ -205,7 +205,12 @@ impl LiveDriver {
         let end_ns = duration.map(|d| wall_clock_ns() + d.as_nanos() as u64);
 
         let mut outputs = Vec::new();
-        for (index, (component, state)) in self.components.iter_mut().zip(states.iter_mut()).enumerate() {
+        for (index, (component, state)) in self
+            .components
+            .iter_mut()
+            .zip(states.iter_mut())
+            .enumerate()
+        {
             let mut new_timers = Vec::new();
             let mut ctx = Context {
                 now_ns: wall_clock_ns(),

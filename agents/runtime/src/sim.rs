@@ -228,7 +228,7 @@ mod tests {
     }
 
     impl Component for Talker {
-        fn id(&self) -> &str {
+        fn id(&self) -> &'static str {
             "talker"
         }
         fn build(&self) -> String {
@@ -269,7 +269,7 @@ mod tests {
     struct Echo;
 
     impl Component for Echo {
-        fn id(&self) -> &str {
+        fn id(&self) -> &'static str {
             "echo"
         }
         fn build(&self) -> String {

@@ -123,7 +123,7 @@ impl FakeSensors {
         }
     }
 
-    fn hand(&self, t: f64) -> [[f64; 3]; LANDMARK_COUNT] {
+    fn hand(t: f64) -> [[f64; 3]; LANDMARK_COUNT] {
         let mut points = [[0.0; 3]; LANDMARK_COUNT];
         for (i, p) in points.iter_mut().enumerate() {
             let finger = i.saturating_sub(1) / 4;
@@ -186,7 +186,7 @@ impl FakeSensors {
             hands: vec![Hand3D {
                 handedness: Handedness::Right,
                 score: 0.9,
-                landmarks_base_m: self.hand(t),
+                landmarks_base_m: Self::hand(t),
                 cameras: (0..self.config.cameras).map(|c| c.to_string()).collect(),
             }],
         };
@@ -231,7 +231,7 @@ impl FakeSensors {
 }
 
 impl Component for FakeSensors {
-    fn id(&self) -> &str {
+    fn id(&self) -> &'static str {
         "fake-sensors"
     }
 

@@ -13,6 +13,47 @@ use crate::bus::{stop_on_signals, BusArgs};
 pub enum AgentCommand {
     /// Publish realistic sensor load: RGB-D cameras, hand landmarks, speech and gestures.
     FakeSensors(FakeSensorsArgs),
+    /// The robot agent on the simulated Panda: executes `robot/command`, publishes
+    /// `robot/state` (100 Hz), `robot/result` and `robot/say`.
+    Panda(PandaArgs),
+}
+
+/// Which world the simulated arm works in.
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+pub enum Task {
+    /// The table and the 8 x 8 drawer cabinet.
+    OpenDrawers,
+    /// The table, a tool rack and six similar tools.
+    FetchTools,
+}
+
+impl Task {
+    pub fn world(self) -> deixis_panda::World {
+        match self {
+            Self::OpenDrawers => deixis_panda::World::open_drawers_task(),
+            Self::FetchTools => {
+                deixis_panda::World::fetch_tools_task(&deixis_panda::world::DEFAULT_TOOLS)
+            }
+        }
+    }
+}
+
+#[derive(Args, Debug)]
+pub struct PandaArgs {
+    /// The world.
+    #[arg(long, value_enum, default_value = "fetch-tools")]
+    task: Task,
+    /// Stop after this many seconds.
+    #[arg(long, value_name = "SECS")]
+    duration: Option<f64>,
+    /// Study name (key expressions deixis/<study>/<session>/...).
+    #[arg(long)]
+    study: Option<String>,
+    /// Session name.
+    #[arg(long)]
+    session: Option<String>,
+    #[command(flatten)]
+    bus: BusArgs,
 }
 
 #[derive(Args, Debug)]
@@ -54,6 +95,7 @@ pub struct FakeSensorsArgs {
 pub fn run(command: AgentCommand) -> anyhow::Result<ExitCode> {
     match command {
         AgentCommand::FakeSensors(args) => fake_sensors(&args),
+        AgentCommand::Panda(args) => panda(&args),
     }
 }
 
@@ -106,5 +148,27 @@ fn fake_sensors(args: &FakeSensorsArgs) -> anyhow::Result<ExitCode> {
     })));
     let stats = driver.run(&stop, args.duration.map(Duration::from_secs_f64))?;
     println!("fake-sensors published {} messages", stats.published);
+    Ok(ExitCode::SUCCESS)
+}
+
+fn panda(args: &PandaArgs) -> anyhow::Result<ExitCode> {
+    if let Some(d) = args.duration {
+        positive("--duration", d)?;
+    }
+    let config = args.bus.resolve()?;
+    let stop = stop_on_signals()?;
+    let study = args.study.clone().unwrap_or(config.session.study.clone());
+    let session_name = args
+        .session
+        .clone()
+        .unwrap_or(config.session.session.clone());
+    let session = deixis_runtime::open_session(&config.bus)?;
+    let mut driver = LiveDriver::new(session, &study, &session_name, 0)?;
+    driver.add(Box::new(deixis_panda::RobotAgent::new(
+        args.task.world(),
+        deixis_panda::Safety::default(),
+    )));
+    let stats = driver.run(&stop, args.duration.map(Duration::from_secs_f64))?;
+    println!("panda published {} messages", stats.published);
     Ok(ExitCode::SUCCESS)
 }

@@ -7,6 +7,7 @@ mod demo;
 mod info;
 mod record;
 mod recover;
+mod render;
 mod schemas;
 
 use std::process::ExitCode;
@@ -34,6 +35,8 @@ enum Command {
     Agent(agent::AgentCommand),
     /// Write the JSON Schemas of every event type.
     Schemas(schemas::SchemasArgs),
+    /// Draw the simulated Panda and its world (side and top views) as a PNG.
+    Render(render::RenderArgs),
     /// Record a short live session of publishing agents and print its summary.
     Demo(demo::DemoArgs),
     /// Benchmark helpers (used by `just bench`).
@@ -49,6 +52,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Recover(args) => recover::run(&args),
         Command::Agent(command) => agent::run(command),
         Command::Schemas(args) => schemas::run(&args),
+        Command::Render(args) => render::run(&args),
         Command::Demo(args) => demo::run(&args),
         Command::Bench(command) => bench::run(command),
     }

@@ -18,8 +18,10 @@ pub const VIEW_H: usize = 300;
 pub const BACKGROUND: [u8; 3] = [250, 250, 250];
 /// Colour of the arm.
 pub const ARM: [u8; 3] = [230, 120, 30];
-/// Colour of fixtures (table, cabinet, rack).
+/// Colour of fixtures (cabinet, rack).
 pub const FIXTURE: [u8; 3] = [170, 170, 170];
+/// Colour of the table.
+pub const TABLE: [u8; 3] = [228, 218, 196];
 /// Colour of drawers and handles.
 pub const DRAWER: [u8; 3] = [120, 80, 40];
 /// Colour of objects.
@@ -148,8 +150,13 @@ pub fn render(state: &ArmState) -> Image {
             rgb: BACKGROUND.repeat(width * VIEW_H),
         },
     };
-    for f in &state.world.fixtures {
-        canvas.boxed(f.center, f.half_extents, 0.0, FIXTURE);
+    for (i, f) in state.world.fixtures.iter().enumerate() {
+        canvas.boxed(
+            f.center,
+            f.half_extents,
+            0.0,
+            if i == 0 { TABLE } else { FIXTURE },
+        );
     }
     for d in &state.world.drawers {
         for (center, half) in d.boxes() {
@@ -159,13 +166,21 @@ pub fn render(state: &ArmState) -> Image {
     for o in &state.world.objects {
         match o.placement {
             Placement::Resting => canvas.boxed(o.center, o.half_extents, o.yaw, OBJECT),
-            Placement::Held => canvas.boxed(o.center, o.half_extents, o.yaw, HELD),
-            Placement::WithPerson { .. } => {}
+            Placement::Held | Placement::WithPerson { .. } => {}
         }
     }
     let caps = arm_capsules(&forward(&state.q), state.gripper);
     for c in caps.iter().take(ARM_CAPSULES) {
         canvas.capsule(&c.a, &c.b, c.radius, ARM);
+    }
+    // The held object in front of the gripper that holds it.
+    for o in state
+        .world
+        .objects
+        .iter()
+        .filter(|o| o.placement == Placement::Held)
+    {
+        canvas.boxed(o.center, o.half_extents, o.yaw, HELD);
     }
     canvas.img
 }

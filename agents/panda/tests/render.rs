@@ -1,7 +1,7 @@
 //! The visual check: render a known pose and check where the arm and the world land.
 
 use deixis_panda::kinematics::{forward, READY};
-use deixis_panda::render::{project, render, View, ARM, BACKGROUND, FIXTURE, VIEW_H, VIEW_W};
+use deixis_panda::render::{project, render, View, ARM, BACKGROUND, TABLE, VIEW_H, VIEW_W};
 use deixis_panda::world::{World, DEFAULT_TOOLS};
 use deixis_panda::ArmState;
 use nalgebra::Vector3;
@@ -20,7 +20,7 @@ fn ready_pose_renders_where_forward_kinematics_puts_it() {
     }
     // The table below the arm, empty space above and behind it.
     let (c, r) = project(View::Side, &Vector3::new(0.8, 0.0, -0.02));
-    assert_eq!(img.at(c as usize, r as usize), FIXTURE);
+    assert_eq!(img.at(c as usize, r as usize), TABLE);
     let (c, r) = project(View::Side, &Vector3::new(-0.2, 0.0, 0.9));
     assert_eq!(img.at(c as usize, r as usize), BACKGROUND);
     // A raised joint moves the arm in the picture.

@@ -47,8 +47,7 @@ pub fn validate(stream: &str, payload: &[u8]) -> Result<Envelope, DecodeError> {
         type_name: "event",
         reason: format!("no event kind is carried on stream `{stream}`"),
     })?;
-    kind.validate(payload)?;
-    decode_envelope(payload)
+    kind.validate(payload)
 }
 
 fn short_type_name<T>() -> &'static str {

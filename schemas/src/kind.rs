@@ -38,9 +38,12 @@ macro_rules! kinds {
                 }
             }
 
-            /// Checks that `payload` decodes as this kind's type.
-            pub fn validate(self, payload: &[u8]) -> Result<(), crate::DecodeError> {
-                match self { $(EventKind::$kind => crate::decode::<$ty>(payload).map(|_| ()),)* }
+            /// Checks that `payload` decodes as this kind's type and returns its envelope.
+            pub fn validate(self, payload: &[u8]) -> Result<crate::Envelope, crate::DecodeError> {
+                match self {
+                    $(EventKind::$kind => crate::decode::<$ty>(payload)
+                        .map(|event| <$ty as Event>::envelope(&event).clone()),)*
+                }
             }
         }
 

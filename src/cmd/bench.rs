@@ -319,7 +319,9 @@ fn one_run(
     } else {
         json["span_ns"].as_u64().unwrap_or(0)
     };
-    let _ = std::fs::remove_file(&file);
+    if !(recorder && size == "frame") {
+        let _ = std::fs::remove_file(&file);
+    }
     Ok(Run {
         messages,
         bytes: json["payload_bytes"].as_u64().unwrap_or(0),
@@ -347,8 +349,31 @@ fn suite(args: &SuiteArgs) -> anyhow::Result<ExitCode> {
             "ratio": recorder.rate() / ceiling.rate().max(1e-9),
         }));
     }
+    // `deixis info` on the largest file (the frame run's recording): it reads only the summary.
+    let big = dir.join("bench-frame.mcap");
+    let big_bytes = std::fs::metadata(&big).map_or(0, |m| m.len());
+    let mut info_ms = Vec::new();
+    for _ in 0..7 {
+        let start = wall_clock_ns();
+        let status = Command::new(&exe)
+            .arg("info")
+            .arg(&big)
+            .stdout(Stdio::null())
+            .status()
+            .context("cannot run deixis info")?;
+        anyhow::ensure!(status.success(), "deixis info failed on {}", big.display());
+        info_ms.push((wall_clock_ns() - start) as f64 / 1e6);
+    }
+    info_ms.sort_by(f64::total_cmp);
+    let info = serde_json::json!({
+        "file_mb": big_bytes as f64 / 1e6,
+        "median_ms": info_ms[info_ms.len() / 2],
+        "max_ms": info_ms[info_ms.len() - 1],
+        "note": "whole process: start, map the file, read the summary, print",
+    });
     let result = serde_json::json!({
         "command": "just bench-record",
+        "info": info,
         "machine": format!("{} cores", std::thread::available_parallelism().map_or(0, std::num::NonZero::get)),
         "runs": rows,
     });

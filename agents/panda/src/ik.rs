@@ -186,9 +186,19 @@ pub fn solve(target: &IkTarget, seed: &Joints, opts: &IkOptions) -> Option<IkSol
         return None;
     }
     let mut iters = 0;
+    // Last resort: the same postures turned by joint 1 to face the target.
+    let heading = target.position.y.atan2(target.position.x);
+    let turned: Vec<Joints> = std::iter::once(READY)
+        .chain(RESTARTS)
+        .map(|mut q| {
+            q[0] = (q[0] + heading).clamp(Q_MIN[0], Q_MAX[0]);
+            q
+        })
+        .collect();
     std::iter::once(seed)
         .chain(std::iter::once(&READY))
         .chain(RESTARTS.iter())
+        .chain(turned.iter())
         .find_map(|s| {
             solve_from(s, target, opts, &mut iters).or_else(|| staged(s, target, opts, &mut iters))
         })

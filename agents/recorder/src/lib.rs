@@ -106,10 +106,9 @@ impl Tracker {
         let Some(kind) = EventKind::of_stream(&parsed.stream) else {
             return (ChannelClass::Unknown, 0, 0);
         };
-        if kind.validate(payload).is_err() {
-            return (ChannelClass::Unknown, 0, 0);
-        }
-        let Ok(envelope) = deixis_schemas::decode_envelope(payload) else {
+        // One parse: the full decode that proves the payload is its stream's type also yields
+        // the envelope.
+        let Ok(envelope) = kind.validate(payload) else {
             return (ChannelClass::Unknown, 0, 0);
         };
         if kind == EventKind::Calibration {

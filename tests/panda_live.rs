@@ -81,7 +81,7 @@ fn panda_agent_executes_commands_over_zenoh() {
     let mut last_stamp = 0;
     while results.len() < 2 {
         let sample = subscriber
-            .recv_timeout(Duration::from_secs(60))
+            .recv_timeout(Duration::from_mins(1))
             .unwrap()
             .expect("results within 60 s");
         let key = sample.key_expr().as_str().to_string();

@@ -199,10 +199,30 @@ pub fn solve(target: &IkTarget, seed: &Joints, opts: &IkOptions) -> Option<IkSol
         .chain(std::iter::once(&READY))
         .chain(RESTARTS.iter())
         .chain(turned.iter())
+        .chain(SPREAD.iter())
         .find_map(|s| {
             solve_from(s, target, opts, &mut iters).or_else(|| staged(s, target, opts, &mut iters))
         })
 }
+
+/// Sixteen fixed postures spread over the joint space (a Halton sequence over the limits):
+/// deterministic restarts for targets no posture above converges from.
+static SPREAD: std::sync::LazyLock<Vec<Joints>> = std::sync::LazyLock::new(|| {
+    const PRIMES: [u32; DOF] = [2, 3, 5, 7, 11, 13, 17];
+    (1..=16_u32)
+        .map(|n| {
+            std::array::from_fn(|i| {
+                let (mut f, mut r, mut k) = (1.0, 0.0, n);
+                while k > 0 {
+                    f /= f64::from(PRIMES[i]);
+                    r += f * f64::from(k % PRIMES[i]);
+                    k /= PRIMES[i];
+                }
+                Q_MIN[i] + (Q_MAX[i] - Q_MIN[i]) * r
+            })
+        })
+        .collect()
+});
 
 /// For a seed whose orientation is far from the target's: reach the target orientation in
 /// stages (a homotopy along the slerp), so no step asks for a rotation near pi, where the

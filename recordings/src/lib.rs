@@ -12,6 +12,8 @@ mod map;
 mod recover;
 mod writer;
 
+mod canonical;
+pub use canonical::canonicalize_summary;
 pub use error::RecordingError;
 pub use info::{info, AttachmentInfo, ChannelInfo, FileInfo};
 pub use map::MappedFile;

@@ -207,6 +207,7 @@ pub fn recover(input: &Path, output: &Path) -> Result<RecoverReport, RecordingEr
     drop(rewriter);
     match finished {
         Ok(()) => {
+            crate::canonical::canonicalize_summary(&tmp)?;
             std::fs::rename(&tmp, output).map_err(|e| io(e, output))?;
             Ok(report)
         }

@@ -74,6 +74,7 @@ pub struct SessionWriter<W: Write + Seek> {
     chunk_opened_ns: Option<u64>,
     chunk_bytes: u64,
     stats: WriterStats,
+    owns_file: bool,
 }
 
 impl SessionWriter<BufWriter<File>> {
@@ -83,7 +84,9 @@ impl SessionWriter<BufWriter<File>> {
             source,
             path: path.to_path_buf(),
         })?;
-        Self::new(BufWriter::with_capacity(1 << 20, file), path, options)
+        let mut writer = Self::new(BufWriter::with_capacity(1 << 20, file), path, options)?;
+        writer.owns_file = true;
+        Ok(writer)
     }
 }
 
@@ -111,6 +114,7 @@ impl<W: Write + Seek> SessionWriter<W> {
             chunk_opened_ns: None,
             chunk_bytes: 0,
             stats: WriterStats::default(),
+            owns_file: false,
         })
     }
 
@@ -274,6 +278,11 @@ impl<W: Write + Seek> SessionWriter<W> {
             source,
             path: self.path.clone(),
         })?;
+        drop(inner);
+        // Byte-stable output: the same session gives the same file.
+        if self.owns_file {
+            crate::canonical::canonicalize_summary(&self.path)?;
+        }
         Ok(self.stats)
     }
 }

@@ -9,6 +9,7 @@ mod record;
 mod recover;
 mod render;
 mod schemas;
+mod study;
 
 use std::process::ExitCode;
 
@@ -35,6 +36,9 @@ enum Command {
     Agent(agent::AgentCommand),
     /// Write the JSON Schemas of every event type.
     Schemas(schemas::SchemasArgs),
+    /// Synthetic user studies.
+    #[command(subcommand)]
+    Study(study::StudyCommand),
     /// Draw the simulated Panda and its world (side and top views) as a PNG.
     Render(render::RenderArgs),
     /// Record a short live session of publishing agents and print its summary.
@@ -53,6 +57,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Agent(command) => agent::run(command),
         Command::Schemas(args) => schemas::run(&args),
         Command::Render(args) => render::run(&args),
+        Command::Study(command) => study::run(&command),
         Command::Demo(args) => demo::run(&args),
         Command::Bench(command) => bench::run(command),
     }

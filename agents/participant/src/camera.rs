@@ -1,0 +1,466 @@
+//! Calibrated pinhole RGB-D cameras and a ray-casting renderer over the shared geometry.
+//!
+//! Camera frames are optical frames: x right, y down, z forward. Depth is the z coordinate in
+//! that frame, in millimetres (0: no return). Static geometry is rendered once per camera and
+//! cached; each frame re-renders only the pixels that the moving bodies (the person's arm and
+//! hand, the robot) can cover.
+
+use deixis_schemas::{CameraCalibration, Intrinsics, Pose};
+use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
+use parry3d::math::{Pose as PPose, Vector};
+use parry3d::query::{Ray, RayCast};
+use parry3d::shape::{Capsule, Cuboid};
+
+/// A calibrated camera.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Camera {
+    /// Id (`0`), also the stream name's part (`camera/0/rgb`).
+    pub id: String,
+    /// Pinhole intrinsics.
+    pub intrinsics: Intrinsics,
+    /// Camera (optical frame) pose in the robot base frame.
+    pub base_from_camera: Isometry3<f64>,
+}
+
+impl Camera {
+    /// A camera at `eye` looking at `target` (z up in the world), with a horizontal field of
+    /// view in radians.
+    pub fn look_at(
+        id: &str,
+        eye: [f64; 3],
+        target: [f64; 3],
+        width: u32,
+        height: u32,
+        hfov: f64,
+    ) -> Self {
+        let eye = Vector3::from(eye);
+        let z = (Vector3::from(target) - eye).normalize();
+        let x = z.cross(&Vector3::z()).normalize();
+        let y = z.cross(&x);
+        let rot = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(
+            Matrix3::from_columns(&[x, y, z]),
+        ));
+        let fx = f64::from(width) / 2.0 / (hfov / 2.0).tan();
+        Self {
+            id: id.into(),
+            intrinsics: Intrinsics {
+                width,
+                height,
+                fx,
+                fy: fx,
+                cx: f64::from(width) / 2.0,
+                cy: f64::from(height) / 2.0,
+            },
+            base_from_camera: Isometry3::from_parts(Translation3::from(eye), rot),
+        }
+    }
+
+    /// The three cameras of a study, placed around the workspace.
+    pub fn study_rig(width: u32, height: u32) -> Vec<Self> {
+        let hfov = 69_f64.to_radians();
+        vec![
+            Self::look_at(
+                "0",
+                [0.75, 1.10, 0.80],
+                [0.75, 0.0, 0.15],
+                width,
+                height,
+                hfov,
+            ),
+            Self::look_at(
+                "1",
+                [0.75, -1.10, 0.80],
+                [0.75, 0.0, 0.15],
+                width,
+                height,
+                hfov,
+            ),
+            Self::look_at(
+                "2",
+                [0.85, 0.02, 1.45],
+                [0.75, 0.0, 0.0],
+                width,
+                height,
+                hfov,
+            ),
+        ]
+    }
+
+    /// A point in the base frame to (u, v) pixels and depth (metres), if in front.
+    pub fn project(&self, p: &Vector3<f64>) -> Option<(f64, f64, f64)> {
+        let c = self.base_from_camera.inverse_transform_point(&(*p).into());
+        if c.z <= 1e-6 {
+            return None;
+        }
+        let k = &self.intrinsics;
+        Some((k.fx * c.x / c.z + k.cx, k.fy * c.y / c.z + k.cy, c.z))
+    }
+
+    /// A pixel and its depth (metres) back to a point in the base frame.
+    pub fn deproject(&self, u: f64, v: f64, depth: f64) -> Vector3<f64> {
+        let k = &self.intrinsics;
+        let c = Vector3::new((u - k.cx) / k.fx * depth, (v - k.cy) / k.fy * depth, depth);
+        self.base_from_camera.transform_point(&c.into()).coords
+    }
+
+    /// The ray through a pixel centre: (origin, unit direction) in the base frame.
+    pub fn ray(&self, u: f64, v: f64) -> (Vector3<f64>, Vector3<f64>) {
+        let k = &self.intrinsics;
+        let d = Vector3::new((u - k.cx) / k.fx, (v - k.cy) / k.fy, 1.0);
+        (
+            self.base_from_camera.translation.vector,
+            (self.base_from_camera.rotation * d).normalize(),
+        )
+    }
+
+    /// Whether a pixel position is inside the image.
+    pub fn contains(&self, u: f64, v: f64) -> bool {
+        u >= 0.0
+            && v >= 0.0
+            && u < f64::from(self.intrinsics.width)
+            && v < f64::from(self.intrinsics.height)
+    }
+
+    /// The calibration record of this camera.
+    pub fn calibration(&self) -> CameraCalibration {
+        let q = self.base_from_camera.rotation.quaternion();
+        CameraCalibration {
+            camera_id: self.id.clone(),
+            frame_id: format!("camera_{}", self.id),
+            intrinsics: self.intrinsics.clone(),
+            base_from_camera: Pose {
+                translation_m: self.base_from_camera.translation.vector.into(),
+                rotation_xyzw: [q.i, q.j, q.k, q.w],
+            },
+        }
+    }
+}
+
+/// A shape to render.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Shape {
+    /// A box: centre, half extents, yaw about z.
+    Box {
+        /// Centre, metres.
+        center: [f64; 3],
+        /// Half extents, metres.
+        half: [f64; 3],
+        /// Rotation about z, radians.
+        yaw: f64,
+    },
+    /// A capsule between two points.
+    Capsule {
+        /// End, metres.
+        a: [f64; 3],
+        /// End, metres.
+        b: [f64; 3],
+        /// Radius, metres.
+        radius: f64,
+    },
+}
+
+/// A coloured shape.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Body {
+    /// Geometry.
+    pub shape: Shape,
+    /// Colour.
+    pub color: [u8; 3],
+}
+
+impl Body {
+    fn corners(&self) -> Vec<Vector3<f64>> {
+        match self.shape {
+            Shape::Box { center, half, yaw } => {
+                let (s, c) = yaw.sin_cos();
+                let mut out = Vec::with_capacity(8);
+                for sx in [-1.0, 1.0] {
+                    for sy in [-1.0, 1.0] {
+                        for sz in [-1.0, 1.0] {
+                            let (x, y) = (sx * half[0], sy * half[1]);
+                            out.push(Vector3::new(
+                                center[0] + c * x - s * y,
+                                center[1] + s * x + c * y,
+                                center[2] + sz * half[2],
+                            ));
+                        }
+                    }
+                }
+                out
+            }
+            Shape::Capsule { a, b, radius } => {
+                let (a, b) = (Vector3::from(a), Vector3::from(b));
+                let lo = a.inf(&b) - Vector3::repeat(radius);
+                let hi = a.sup(&b) + Vector3::repeat(radius);
+                let mut out = Vec::with_capacity(8);
+                for x in [lo.x, hi.x] {
+                    for y in [lo.y, hi.y] {
+                        for z in [lo.z, hi.z] {
+                            out.push(Vector3::new(x, y, z));
+                        }
+                    }
+                }
+                out
+            }
+        }
+    }
+
+    /// Ray cast: distance along the ray and the surface normal.
+    fn cast(
+        &self,
+        origin: &Vector3<f64>,
+        dir: &Vector3<f64>,
+        max: f64,
+    ) -> Option<(f64, Vector3<f64>)> {
+        let v = |p: &Vector3<f64>| Vector::new(p.x as f32, p.y as f32, p.z as f32);
+        let ray = Ray::new(v(origin), v(dir));
+        let hit = match self.shape {
+            Shape::Box { center, half, yaw } => {
+                let shape =
+                    Cuboid::new(Vector::new(half[0] as f32, half[1] as f32, half[2] as f32));
+                let pose = PPose::new(
+                    Vector::new(center[0] as f32, center[1] as f32, center[2] as f32),
+                    Vector::new(0.0, 0.0, yaw as f32),
+                );
+                shape.cast_ray_and_get_normal(&pose, &ray, max as f32, true)
+            }
+            Shape::Capsule { a, b, radius } => {
+                let shape = Capsule::new(v(&Vector3::from(a)), v(&Vector3::from(b)), radius as f32);
+                shape.cast_ray_and_get_normal(&PPose::IDENTITY, &ray, max as f32, true)
+            }
+        }?;
+        let n = hit.normal;
+        Some((
+            f64::from(hit.time_of_impact),
+            Vector3::new(f64::from(n.x), f64::from(n.y), f64::from(n.z)),
+        ))
+    }
+}
+
+/// Screen rectangle (u0, v0, u1, v1), clamped, that a body can cover; the whole image when a
+/// corner is behind the camera.
+fn screen_rect(cam: &Camera, body: &Body) -> (usize, usize, usize, usize) {
+    let (w, h) = (
+        cam.intrinsics.width as usize,
+        cam.intrinsics.height as usize,
+    );
+    let mut rect = (
+        f64::INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::NEG_INFINITY,
+    );
+    for c in body.corners() {
+        let Some((u, v, _)) = cam.project(&c) else {
+            return (0, 0, w, h);
+        };
+        rect = (rect.0.min(u), rect.1.min(v), rect.2.max(u), rect.3.max(v));
+    }
+    let clamp = |x: f64, hi: usize| (x.max(0.0) as usize).min(hi);
+    (
+        clamp(rect.0.floor(), w),
+        clamp(rect.1.floor(), h),
+        clamp(rect.2.ceil() + 1.0, w),
+        clamp(rect.3.ceil() + 1.0, h),
+    )
+}
+
+/// One camera's images.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Frame {
+    /// Row-major RGB8.
+    pub rgb: Vec<u8>,
+    /// Row-major 16-bit depth, millimetres, 0 where nothing was hit.
+    pub depth_mm: Vec<u16>,
+}
+
+const MAX_RANGE_M: f64 = 6.0;
+const SKY: [u8; 3] = [235, 235, 240];
+
+/// Renders static geometry once and moving bodies over it every frame.
+pub struct Renderer {
+    camera: Camera,
+    rays: Vec<Vector3<f64>>,
+    static_depth: Vec<f64>,
+    static_frame: Frame,
+}
+
+fn shade(color: [u8; 3], normal: &Vector3<f64>, dir: &Vector3<f64>) -> [u8; 3] {
+    // A head light: surfaces facing the camera are brightest.
+    let lambert = (-normal.dot(dir)).clamp(0.0, 1.0);
+    let f = 0.35 + 0.65 * lambert;
+    color.map(|c| (f64::from(c) * f).round().min(255.0) as u8)
+}
+
+impl Renderer {
+    /// A renderer for a camera over static bodies.
+    pub fn new(camera: Camera, statics: &[Body]) -> Self {
+        let (w, h) = (
+            camera.intrinsics.width as usize,
+            camera.intrinsics.height as usize,
+        );
+        let rays = (0..h)
+            .flat_map(|v| (0..w).map(move |u| (u, v)))
+            .map(|(u, v)| camera.ray(u as f64 + 0.5, v as f64 + 0.5).1)
+            .collect();
+        let mut r = Self {
+            camera,
+            rays,
+            static_depth: vec![f64::INFINITY; w * h],
+            static_frame: Frame {
+                rgb: SKY.repeat(w * h),
+                depth_mm: vec![0; w * h],
+            },
+        };
+        r.set_static(statics);
+        r
+    }
+
+    /// The camera.
+    pub fn camera(&self) -> &Camera {
+        &self.camera
+    }
+
+    /// Re-renders the static layer (after a drawer opened or an object moved).
+    pub fn set_static(&mut self, statics: &[Body]) {
+        let w = self.camera.intrinsics.width as usize;
+        self.static_depth.fill(f64::INFINITY);
+        self.static_frame
+            .rgb
+            .chunks_exact_mut(3)
+            .for_each(|p| p.copy_from_slice(&SKY));
+        self.static_frame.depth_mm.fill(0);
+        let origin = self.camera.base_from_camera.translation.vector;
+        for body in statics {
+            let (u0, v0, u1, v1) = screen_rect(&self.camera, body);
+            for v in v0..v1 {
+                for u in u0..u1 {
+                    let i = v * w + u;
+                    let dir = self.rays[i];
+                    if let Some((t, n)) =
+                        body.cast(&origin, &dir, self.static_depth[i].min(MAX_RANGE_M))
+                    {
+                        if t < self.static_depth[i] {
+                            self.static_depth[i] = t;
+                            self.static_frame.rgb[i * 3..i * 3 + 3]
+                                .copy_from_slice(&shade(body.color, &n, &dir));
+                        }
+                    }
+                }
+            }
+        }
+        let rot = self.camera.base_from_camera.rotation;
+        for (i, t) in self.static_depth.iter().enumerate() {
+            self.static_frame.depth_mm[i] = depth_mm(*t, &(rot.inverse() * self.rays[i]));
+        }
+    }
+
+    /// A frame: the static layer with the moving bodies drawn over it.
+    pub fn render(&self, moving: &[Body]) -> Frame {
+        let w = self.camera.intrinsics.width as usize;
+        let mut frame = self.static_frame.clone();
+        let mut nearest = self.static_depth.clone();
+        let origin = self.camera.base_from_camera.translation.vector;
+        let rot_inv = self.camera.base_from_camera.rotation.inverse();
+        for body in moving {
+            let (u0, v0, u1, v1) = screen_rect(&self.camera, body);
+            for v in v0..v1 {
+                for u in u0..u1 {
+                    let i = v * w + u;
+                    let dir = self.rays[i];
+                    if let Some((t, n)) = body.cast(&origin, &dir, nearest[i].min(MAX_RANGE_M)) {
+                        if t < nearest[i] {
+                            nearest[i] = t;
+                            frame.rgb[i * 3..i * 3 + 3]
+                                .copy_from_slice(&shade(body.color, &n, &dir));
+                            frame.depth_mm[i] = depth_mm(t, &(rot_inv * dir));
+                        }
+                    }
+                }
+            }
+        }
+        frame
+    }
+
+    /// The first static surface along the ray from the camera to `p`, nearer than `p`
+    /// (occlusion), as the distance along the ray.
+    pub fn occluded(&self, p: &Vector3<f64>, statics: &[Body]) -> bool {
+        let origin = self.camera.base_from_camera.translation.vector;
+        let to = p - origin;
+        let dist = to.norm();
+        let dir = to / dist;
+        statics
+            .iter()
+            .any(|b| b.cast(&origin, &dir, dist - 0.02).is_some())
+    }
+}
+
+fn depth_mm(t: f64, dir_cam: &Vector3<f64>) -> u16 {
+    if !t.is_finite() {
+        return 0;
+    }
+    (t * dir_cam.z * 1000.0)
+        .round()
+        .clamp(0.0, f64::from(u16::MAX)) as u16
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn project_and_deproject_round_trip() {
+        let cam = Camera::study_rig(320, 240).remove(0);
+        let p = Vector3::new(0.5, 0.1, 0.05);
+        let (u, v, z) = cam.project(&p).unwrap();
+        assert!(cam.contains(u, v));
+        let back = cam.deproject(u, v, z);
+        assert!((back - p).norm() < 1e-9);
+        // The point the camera looks at lands on the image centre.
+        let (u, v, _) = cam.project(&Vector3::new(0.75, 0.0, 0.15)).unwrap();
+        assert!((u - 160.0).abs() < 1e-6 && (v - 120.0).abs() < 1e-6);
+        // Behind the camera: none.
+        assert!(cam.project(&Vector3::new(0.55, 3.0, 2.0)).is_none());
+    }
+
+    #[test]
+    fn rendered_depth_matches_the_geometry() {
+        let cam = Camera::look_at("t", [0.0, 0.0, 1.0], [0.0001, 0.0, 0.0], 64, 48, 1.0);
+        let floor = Body {
+            shape: Shape::Box {
+                center: [0.0, 0.0, -0.05],
+                half: [2.0, 2.0, 0.05],
+                yaw: 0.0,
+            },
+            color: [100, 100, 100],
+        };
+        let r = Renderer::new(cam.clone(), &[floor]);
+        let f = r.render(&[]);
+        // Looking straight down from 1 m: every pixel's deprojection lies on the floor plane.
+        for v in (0..48).step_by(7) {
+            for u in (0..64).step_by(9) {
+                let d = f64::from(f.depth_mm[v * 64 + u]) / 1000.0;
+                let p = cam.deproject(u as f64 + 0.5, v as f64 + 0.5, d);
+                assert!(p.z.abs() < 1e-3, "pixel ({u}, {v}) at z {}", p.z);
+            }
+        }
+        // A ball-ended capsule in front covers the centre and is nearer.
+        let stick = Body {
+            shape: Shape::Capsule {
+                a: [-0.1, 0.0, 0.5],
+                b: [0.1, 0.0, 0.5],
+                radius: 0.05,
+            },
+            color: [255, 0, 0],
+        };
+        let g = r.render(&[stick]);
+        let centre = 24 * 64 + 32;
+        assert!(
+            (f64::from(g.depth_mm[centre]) - 450.0).abs() <= 2.0,
+            "{}",
+            g.depth_mm[centre]
+        );
+        assert!(g.rgb[centre * 3] > 200 && g.rgb[centre * 3 + 1] < 10);
+        assert_eq!(f.depth_mm[centre], 1000);
+    }
+}

@@ -1,0 +1,13 @@
+//! Synthetic user studies: scenes shared with the simulated Panda, three calibrated RGB-D
+//! cameras rendered by ray casting, an articulated hand with MediaPipe's landmarks and the
+//! detector's failure modes, the participant agent, and the study generator.
+
+pub mod camera;
+pub mod hand;
+pub mod participant;
+pub mod scene;
+pub mod study;
+
+pub use participant::{Participant, Person, Protocol};
+pub use scene::{Scene, SceneError, Task};
+pub use study::{generate, StudyConfig, StudyError, StudyReport};

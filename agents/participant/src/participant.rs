@@ -1,0 +1,685 @@
+//! The simulated participant: runs the protocol, speaks (with ASR errors), moves and points
+//! with a person-specific error, is seen by three calibrated RGB-D cameras, and answers the
+//! robot's confirmation questions from the trial's ground truth.
+
+use deixis_panda::collision::arm_capsules;
+use deixis_panda::kinematics::{forward, Joints, READY};
+use deixis_panda::world::{Drawer, World};
+use deixis_runtime::{Component, ComponentError, Context, Incoming};
+use deixis_schemas::{
+    Answer, Calibration, CameraHands, CameraImage, Condition, Envelope, FoxgloveTime, Handedness,
+    ParticipantAnswer, RobotSay, RobotState, SayKind, SpeechWords, StudyTrial, Target, TrialPhase,
+    Word, DEPTH_ENCODING, RGB_ENCODING,
+};
+use nalgebra::{Rotation3, Unit, Vector3};
+use rand::Rng;
+use rand_chacha::ChaCha8Rng;
+
+use crate::camera::{Body, Camera, Renderer, Shape};
+use crate::hand::{detect, DetectorModel, Hand, HandShape};
+use crate::scene::{HandSide, Scene, Task};
+
+/// Version of the participant's behaviour, part of its build id.
+pub const COMPONENT_VERSION: u32 = 1;
+
+/// Who the participant is: drawn once per participant from the study seed.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Person {
+    /// Pseudonym (`P03`).
+    pub pseudonym: String,
+    /// Native English speaker.
+    pub native: bool,
+    /// Pointing error (standard deviation of the ray's angle), radians, late in the session.
+    pub pointing_std_rad: f64,
+    /// A vague pointer points roughly and relies on language.
+    pub vague: bool,
+}
+
+/// The protocol and the rates to reproduce.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Protocol {
+    /// Condition of this session.
+    pub condition: Condition,
+    /// Targets, in order.
+    pub targets: Vec<Target>,
+    /// Trials per target at most.
+    pub max_trials: u32,
+    /// Probability that an instruction is misrecognised, native speakers.
+    pub asr_error_native: f64,
+    /// Same, non-native speakers.
+    pub asr_error_non_native: f64,
+    /// Camera frame rate, Hz.
+    pub rate_hz: f64,
+    /// How long the participant waits for the robot's question before the trial ends, s.
+    pub response_timeout_s: f64,
+    /// The detector's noise and failure model.
+    pub detector: DetectorModel,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Phase {
+    Idle,
+    Instructing,
+    Waiting,
+    Done,
+}
+
+const TIMER_FRAME: u64 = 1;
+const TIMER_TRIAL: u64 = 2;
+const TIMER_TIMEOUT: u64 = 3;
+const TIMER_SPEECH_END: u64 = 4;
+const SKIN: [u8; 3] = [224, 172, 140];
+const SLEEVE: [u8; 3] = [60, 90, 150];
+
+/// The participant agent.
+pub struct Participant {
+    id: String,
+    scene: Scene,
+    world: World,
+    person: Person,
+    protocol: Protocol,
+    cameras: Vec<Renderer>,
+    statics: Vec<Body>,
+    robot_q: Joints,
+    robot_gripper: f64,
+    target_index: usize,
+    attempt: u32,
+    trial: u64,
+    utterance: u64,
+    phase: Phase,
+    trial_start_ns: u64,
+    aim: Vector3<f64>,
+    robot_tcp: Option<(Vector3<f64>, Vector3<f64>)>,
+    pending_words: Option<SpeechWords>,
+    answered: Option<Answer>,
+    frame_period_ns: u64,
+}
+
+/// Static bodies of a world, coloured from its scene.
+pub fn static_bodies(scene: &Scene, world: &World) -> Vec<Body> {
+    let mut out = Vec::new();
+    for (i, f) in world.fixtures.iter().enumerate() {
+        let color = if i == 0 {
+            [205, 190, 160]
+        } else {
+            [150, 150, 155]
+        };
+        out.push(Body {
+            shape: Shape::Box {
+                center: f.center,
+                half: f.half_extents,
+                yaw: 0.0,
+            },
+            color,
+        });
+    }
+    for d in &world.drawers {
+        for (center, half) in d.boxes() {
+            out.push(Body {
+                shape: Shape::Box {
+                    center,
+                    half,
+                    yaw: 0.0,
+                },
+                color: [110, 75, 40],
+            });
+        }
+    }
+    for o in &world.objects {
+        out.push(Body {
+            shape: Shape::Box {
+                center: o.center,
+                half: o.half_extents,
+                yaw: o.yaw,
+            },
+            color: scene.color(&o.id),
+        });
+    }
+    out
+}
+
+/// Where a target is, metres.
+pub fn target_position(world: &World, target: &Target) -> Option<Vector3<f64>> {
+    match target {
+        Target::Drawer { row, col } => world
+            .drawer(*row as usize, *col as usize)
+            .map(Drawer::handle),
+        Target::Object { id, .. } => world.object(id).map(|o| Vector3::from(o.center)),
+    }
+}
+
+fn ordinal(n: u32) -> &'static str {
+    [
+        "one", "two", "three", "four", "five", "six", "seven", "eight",
+    ]
+    .get(n as usize)
+    .copied()
+    .unwrap_or("many")
+}
+
+/// Words a recogniser mishears, as Whisper did on espeak's voice and on real speech.
+const CONFUSIONS: [(&str, &str); 10] = [
+    ("drawer", "door"),
+    ("screwdriver", "crew driver"),
+    ("row", "rose"),
+    ("column", "calm"),
+    ("three", "tree"),
+    ("tool", "two"),
+    ("that", "the"),
+    ("pliers", "players"),
+    ("hammer", "hammock"),
+    ("open", "hope"),
+];
+
+impl Participant {
+    /// A participant in a scene, seen by cameras.
+    pub fn new(scene: Scene, person: Person, protocol: Protocol, cameras: Vec<Camera>) -> Self {
+        let world = scene.world();
+        let statics = static_bodies(&scene, &world);
+        let renderers = cameras
+            .into_iter()
+            .map(|c| Renderer::new(c, &statics))
+            .collect();
+        let frame_period_ns = (1e9 / protocol.rate_hz).round() as u64;
+        Self {
+            id: "participant".into(),
+            scene,
+            world,
+            person,
+            protocol,
+            cameras: renderers,
+            statics,
+            robot_q: READY,
+            robot_gripper: 0.08,
+            target_index: 0,
+            attempt: 0,
+            trial: 0,
+            utterance: 0,
+            phase: Phase::Idle,
+            trial_start_ns: 0,
+            aim: Vector3::zeros(),
+            robot_tcp: None,
+            pending_words: None,
+            answered: None,
+            frame_period_ns,
+        }
+    }
+
+    fn target(&self) -> &Target {
+        &self.protocol.targets[self.target_index]
+    }
+
+    fn shoulder(&self) -> Vector3<f64> {
+        let p = &self.scene.person;
+        let side = if p.hand == HandSide::Right {
+            -0.18
+        } else {
+            0.18
+        };
+        // Facing the robot's workspace: the right shoulder is to the person's right.
+        let to_work = (Vector3::new(0.5, 0.0, 0.0)
+            - Vector3::new(p.standing_m[0], p.standing_m[1], 0.0))
+        .normalize();
+        let right = to_work.cross(&Vector3::z());
+        Vector3::new(p.standing_m[0], p.standing_m[1], p.shoulder_height_m) - right * side
+    }
+
+    /// The hand at time `t` into the trial: at rest, reaching, holding, retracting.
+    fn hand_at(&self, t: f64) -> Hand {
+        let shoulder = self.shoulder();
+        let side = if self.scene.person.hand == HandSide::Right {
+            Handedness::Right
+        } else {
+            Handedness::Left
+        };
+        let rest = shoulder + Vector3::new(0.0, 0.0, -0.55);
+        let pointing = self.protocol.condition == Condition::N && self.phase != Phase::Idle;
+        let dir = (self.aim - shoulder).normalize();
+        let extended = shoulder + dir * 0.55;
+        // Reach 0.6..1.4 s, hold to 3.4 s, retract to 4.2 s.
+        let s = if !pointing {
+            0.0
+        } else if t < 0.6 {
+            0.0
+        } else if t < 1.4 {
+            smooth((t - 0.6) / 0.8)
+        } else if t < 3.4 {
+            1.0
+        } else {
+            1.0 - smooth(((t - 3.4) / 0.8).min(1.0))
+        };
+        let wrist = rest + (extended - rest) * s;
+        let forward = (Vector3::new(0.0, 0.0, -1.0) * (1.0 - s) + dir * s).normalize();
+        let sideways = forward.cross(&Vector3::z());
+        let sideways = if sideways.norm() < 1e-6 {
+            Vector3::y()
+        } else {
+            sideways.normalize()
+        };
+        let normal = sideways.cross(&forward).normalize() * -1.0;
+        let shape = if s > 0.3 {
+            HandShape::Pointing
+        } else {
+            HandShape::Relaxed
+        };
+        Hand {
+            wrist,
+            forward,
+            normal,
+            shape,
+            side,
+        }
+    }
+
+    fn person_bodies(&self, hand: &Hand) -> Vec<Body> {
+        let shoulder = self.shoulder();
+        let elbow = (shoulder + hand.wrist) / 2.0 + Vector3::new(0.0, 0.0, -0.06);
+        let p = &self.scene.person;
+        let torso_top = Vector3::new(p.standing_m[0], p.standing_m[1], p.shoulder_height_m - 0.05);
+        let mut out = vec![
+            Body {
+                shape: Shape::Capsule {
+                    a: torso_top.into(),
+                    b: [p.standing_m[0], p.standing_m[1], 0.3],
+                    radius: 0.17,
+                },
+                color: SLEEVE,
+            },
+            Body {
+                shape: Shape::Capsule {
+                    a: shoulder.into(),
+                    b: elbow.into(),
+                    radius: 0.045,
+                },
+                color: SLEEVE,
+            },
+            Body {
+                shape: Shape::Capsule {
+                    a: elbow.into(),
+                    b: hand.wrist.into(),
+                    radius: 0.035,
+                },
+                color: SKIN,
+            },
+        ];
+        out.extend(hand.bodies(SKIN));
+        out
+    }
+
+    fn robot_bodies(&self) -> Vec<Body> {
+        arm_capsules(&forward(&self.robot_q), self.robot_gripper)
+            .iter()
+            .map(|c| Body {
+                shape: Shape::Capsule {
+                    a: c.a.into(),
+                    b: c.b.into(),
+                    radius: c.radius,
+                },
+                color: [235, 235, 235],
+            })
+            .collect()
+    }
+
+    fn publish_frames(&self, ctx: &mut Context<'_>) {
+        let now = ctx.now_ns();
+        let t = now.saturating_sub(self.trial_start_ns) as f64 / 1e9;
+        let hand = self.hand_at(t);
+        let mut moving = self.person_bodies(&hand);
+        moving.extend(self.robot_bodies());
+        for r in &self.cameras {
+            let cam = r.camera();
+            let frame = r.render(&moving);
+            let k = cam.intrinsics.clone();
+            let image = |encoding: &str, step: u32, data: Vec<u8>| CameraImage {
+                envelope: Envelope::default(),
+                timestamp: FoxgloveTime::from_ns(now),
+                frame_id: format!("camera_{}", cam.id),
+                width: k.width,
+                height: k.height,
+                encoding: encoding.into(),
+                step,
+                data,
+                intrinsics: k.clone(),
+            };
+            let depth: Vec<u8> = frame
+                .depth_mm
+                .iter()
+                .flat_map(|d| d.to_le_bytes())
+                .collect();
+            ctx.publish(
+                &format!("camera/{}/rgb", cam.id),
+                image(RGB_ENCODING, k.width * 3, frame.rgb),
+            );
+            ctx.publish(
+                &format!("camera/{}/depth", cam.id),
+                image(DEPTH_ENCODING, k.width * 2, depth),
+            );
+            let statics = &self.statics;
+            let occluded = |p: &Vector3<f64>| r.occluded(p, statics);
+            let seen =
+                if hand.shape == HandShape::Relaxed && self.protocol.condition == Condition::M {
+                    None
+                } else {
+                    detect(cam, &hand, &self.protocol.detector, &occluded, ctx.rng())
+                };
+            ctx.publish(
+                &format!("camera/{}/hands", cam.id),
+                CameraHands {
+                    envelope: Envelope::default(),
+                    camera_id: cam.id.clone(),
+                    frame_stamp_ns: now,
+                    hands: seen.into_iter().collect(),
+                },
+            );
+        }
+    }
+
+    fn instruction(&self) -> Vec<String> {
+        let words: &str = match (self.protocol.condition, self.target(), self.scene.task) {
+            (Condition::N, Target::Drawer { .. }, _) => "open that drawer",
+            (Condition::N, Target::Object { .. }, Task::FetchTools) => "give me that tool",
+            (Condition::N, Target::Object { .. }, _) => "give me that one",
+            (Condition::M, Target::Drawer { row, col }, _) => {
+                return format!(
+                    "open the drawer in row {} column {}",
+                    ordinal(*row),
+                    ordinal(*col)
+                )
+                .split(' ')
+                .map(str::to_string)
+                .collect();
+            }
+            (Condition::M, Target::Object { id, .. }, _) => {
+                let d = self
+                    .scene
+                    .objects
+                    .iter()
+                    .find(|o| &o.id == id)
+                    .map_or("the thing", |o| o.description.as_str());
+                return format!("give me {d}")
+                    .split(' ')
+                    .map(str::to_string)
+                    .collect();
+            }
+        };
+        words.split(' ').map(str::to_string).collect()
+    }
+
+    fn start_trial(&mut self, ctx: &mut Context<'_>) {
+        let now = ctx.now_ns();
+        self.trial_start_ns = now;
+        self.phase = Phase::Instructing;
+        self.answered = None;
+        let target = self.target().clone();
+        let truth =
+            target_position(&self.world, &target).unwrap_or_else(|| Vector3::new(0.5, 0.0, 0.0));
+        // Aim with the person's error: larger early in the session and for vague pointers.
+        let early = 1.0 + 0.5 * (-(self.trial as f64) / 6.0).exp();
+        let std = self.person.pointing_std_rad * early * if self.person.vague { 3.0 } else { 1.0 };
+        let shoulder = self.shoulder();
+        let dir = (truth - shoulder).normalize();
+        let (a, b): (f64, f64) = (gaussian(ctx.rng()) * std, gaussian(ctx.rng()) * std);
+        let up = Vector3::z();
+        let side = dir.cross(&up).normalize();
+        let down = side.cross(&dir).normalize();
+        let aimed = (Rotation3::from_axis_angle(&Unit::new_normalize(down), a)
+            * Rotation3::from_axis_angle(&Unit::new_normalize(side), b))
+            * dir;
+        self.aim = shoulder + aimed * (truth - shoulder).norm();
+        ctx.publish(
+            "study/trial",
+            StudyTrial {
+                envelope: Envelope::default(),
+                trial: self.trial,
+                task: self.scene.task.name().into(),
+                condition: self.protocol.condition,
+                target_index: self.target_index as u32,
+                attempt: self.attempt,
+                target,
+                phase: TrialPhase::Start,
+                planning_ok: None,
+                execution_ok: None,
+            },
+        );
+        // Speech: the words, with a mishearing at the speaker's rate.
+        let mut words = self.instruction();
+        let rate = if self.person.native {
+            self.protocol.asr_error_native
+        } else {
+            self.protocol.asr_error_non_native
+        };
+        let misheard = ctx.rng().gen_range(0.0..1.0) < rate;
+        let pick: usize = ctx.rng().gen_range(0..words.len().max(1));
+        if misheard {
+            let swap = words
+                .iter()
+                .position(|w| CONFUSIONS.iter().any(|(a, _)| a == w))
+                .unwrap_or(pick);
+            let replacement = CONFUSIONS
+                .iter()
+                .find(|(a, _)| *a == words[swap])
+                .map_or("uh", |(_, b)| *b);
+            words[swap] = replacement.to_string();
+        }
+        let start = now + 500_000_000;
+        let per_word = 320_000_000_u64;
+        let timed: Vec<Word> = words
+            .iter()
+            .enumerate()
+            .map(|(i, w)| Word {
+                text: w.clone(),
+                start_ns: start + i as u64 * per_word,
+                end_ns: start + i as u64 * per_word + per_word - 60_000_000,
+                confidence: if misheard && i == pick { 0.55 } else { 0.93 },
+            })
+            .collect();
+        let end = timed.last().map_or(start, |w| w.end_ns);
+        self.utterance += 1;
+        // The recogniser reports when the utterance ends.
+        let text = words.join(" ");
+        self.pending_words = Some(SpeechWords {
+            envelope: Envelope::default(),
+            utterance: self.utterance,
+            words: timed,
+            text,
+            is_final: true,
+        });
+        ctx.set_timer(end, TIMER_SPEECH_END);
+        let wait = (self.protocol.response_timeout_s * 1e9) as u64;
+        ctx.set_timer(end.max(now + 4_200_000_000) + wait, TIMER_TIMEOUT);
+    }
+
+    fn end_trial(&mut self, ctx: &mut Context<'_>) {
+        let planning_ok = self.answered.map(|a| a == Answer::Yes);
+        ctx.publish(
+            "study/trial",
+            StudyTrial {
+                envelope: Envelope::default(),
+                trial: self.trial,
+                task: self.scene.task.name().into(),
+                condition: self.protocol.condition,
+                target_index: self.target_index as u32,
+                attempt: self.attempt,
+                target: self.target().clone(),
+                phase: TrialPhase::End,
+                planning_ok,
+                execution_ok: None,
+            },
+        );
+        self.trial += 1;
+        if planning_ok == Some(true) || self.attempt + 1 >= self.protocol.max_trials {
+            self.target_index += 1;
+            self.attempt = 0;
+        } else {
+            self.attempt += 1;
+        }
+        if self.target_index >= self.protocol.targets.len() {
+            self.phase = Phase::Done;
+        } else {
+            self.phase = Phase::Idle;
+            ctx.set_timer(ctx.now_ns() + 1_000_000_000, TIMER_TRIAL);
+        }
+    }
+
+    /// Which candidate the robot's gripper points at: the one nearest the line along the
+    /// gripper's z axis, in front of it.
+    fn pointed_at(&self, tcp: &Vector3<f64>, axis: &Vector3<f64>) -> Option<Target> {
+        let mut candidates: Vec<(Target, Vector3<f64>)> = self
+            .world
+            .objects
+            .iter()
+            .map(|o| {
+                (
+                    Target::Object {
+                        id: o.id.clone(),
+                        label: o.label.clone(),
+                    },
+                    Vector3::from(o.center),
+                )
+            })
+            .collect();
+        candidates.extend(self.world.drawers.iter().map(|d| {
+            (
+                Target::Drawer {
+                    row: d.row as u32,
+                    col: d.col as u32,
+                },
+                d.handle(),
+            )
+        }));
+        let mut best: Option<(f64, Target)> = None;
+        for (t, p) in candidates {
+            let along = (p - tcp).dot(axis);
+            if along <= 0.0 {
+                continue;
+            }
+            let off = ((p - tcp) - axis * along).norm();
+            if best.as_ref().is_none_or(|(d, _)| off < *d) {
+                best = Some((off, t));
+            }
+        }
+        best.map(|(_, t)| t)
+    }
+}
+
+impl Component for Participant {
+    fn id(&self) -> &str {
+        &self.id
+    }
+
+    fn build(&self) -> String {
+        format!(
+            "deixis-participant/{}+c{COMPONENT_VERSION}",
+            env!("CARGO_PKG_VERSION")
+        )
+    }
+
+    fn subscriptions(&self) -> Vec<String> {
+        vec!["robot/state".into(), "robot/say".into()]
+    }
+
+    fn start(&mut self, ctx: &mut Context<'_>) -> Result<(), ComponentError> {
+        let calibration = Calibration {
+            envelope: Envelope::default(),
+            cameras: self
+                .cameras
+                .iter()
+                .map(|r| r.camera().calibration())
+                .collect(),
+        };
+        ctx.publish("calibration", calibration);
+        if self.protocol.targets.is_empty() {
+            self.phase = Phase::Done;
+            return Ok(());
+        }
+        ctx.set_timer(ctx.now_ns() + 1_000_000_000, TIMER_TRIAL);
+        ctx.set_timer(ctx.now_ns() + self.frame_period_ns, TIMER_FRAME);
+        Ok(())
+    }
+
+    fn handle(&mut self, input: &Incoming, ctx: &mut Context<'_>) -> Result<(), ComponentError> {
+        if input.stream == "robot/state" {
+            let s: RobotState = input.decode().map_err(|e| {
+                ComponentError::new(
+                    &self.id,
+                    format!("robot/state message {}: {e}", input.envelope.seq),
+                )
+            })?;
+            if s.joint_pos_rad.iter().all(|v| v.is_finite()) {
+                self.robot_q = s.joint_pos_rad;
+                self.robot_gripper = s.gripper_width_m;
+                let f = forward(&self.robot_q).tcp;
+                self.robot_tcp = Some((f.translation.vector, f.rotation * Vector3::z()));
+            }
+        } else if input.stream == "robot/say" {
+            let say: RobotSay = input.decode().map_err(|e| {
+                ComponentError::new(
+                    &self.id,
+                    format!("robot/say message {}: {e}", input.envelope.seq),
+                )
+            })?;
+            if say.kind == SayKind::Question
+                && self.phase == Phase::Waiting
+                && self.answered.is_none()
+            {
+                // The robot points, then asks: answer from the ground truth.
+                let pointed = self.robot_tcp.and_then(|(p, z)| self.pointed_at(&p, &z));
+                let answer = if pointed.as_ref() == Some(self.target()) {
+                    Answer::Yes
+                } else {
+                    Answer::No
+                };
+                self.answered = Some(answer);
+                ctx.publish(
+                    "participant/answer",
+                    ParticipantAnswer {
+                        envelope: Envelope::default(),
+                        answer,
+                        counterfactual: false,
+                    },
+                );
+            }
+        }
+        Ok(())
+    }
+
+    fn on_timer(&mut self, token: u64, ctx: &mut Context<'_>) -> Result<(), ComponentError> {
+        match token {
+            TIMER_FRAME => {
+                self.publish_frames(ctx);
+                if self.phase != Phase::Done {
+                    ctx.set_timer(ctx.now_ns() + self.frame_period_ns, TIMER_FRAME);
+                }
+            }
+            TIMER_TRIAL if self.phase == Phase::Idle => self.start_trial(ctx),
+            TIMER_SPEECH_END => {
+                if let Some(words) = self.pending_words.take() {
+                    ctx.publish("speech/words", words);
+                }
+                if self.phase == Phase::Instructing {
+                    self.phase = Phase::Waiting;
+                }
+            }
+            TIMER_TIMEOUT if self.phase == Phase::Waiting || self.phase == Phase::Instructing => {
+                self.end_trial(ctx)
+            }
+            _ => {}
+        }
+        Ok(())
+    }
+
+    fn finished(&self) -> bool {
+        self.phase == Phase::Done
+    }
+}
+
+fn smooth(x: f64) -> f64 {
+    let x = x.clamp(0.0, 1.0);
+    x * x * (3.0 - 2.0 * x)
+}
+
+fn gaussian(rng: &mut ChaCha8Rng) -> f64 {
+    let u1: f64 = rng.gen_range(f64::EPSILON..1.0);
+    let u2: f64 = rng.gen_range(0.0..1.0);
+    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+}

@@ -1,0 +1,309 @@
+//! Scenes: the data files (TOML) that say what is on the table, where the person stands, and
+//! what they look like. The same file builds the simulated Panda's world model, so the robot,
+//! the cameras and the participant share one geometry.
+
+use std::path::Path;
+
+use deixis_panda::world::{Object, Placement, World, TABLE_TOP_Z};
+use serde::{Deserialize, Serialize};
+
+/// Which study task a scene is for.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Task {
+    /// The 8 x 8 drawer cabinet.
+    OpenDrawers,
+    /// Similar, specialised tools on the table.
+    FetchTools,
+    /// Three identical targets for the referent-detection experiment.
+    Referent,
+}
+
+impl Task {
+    /// The name used in trial markers.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::OpenDrawers => "open_drawers",
+            Self::FetchTools => "fetch_tools",
+            Self::Referent => "referent",
+        }
+    }
+}
+
+/// Which hand the person points with.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum HandSide {
+    /// Left hand.
+    Left,
+    /// Right hand.
+    Right,
+}
+
+/// Where the person is.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PersonSpec {
+    /// Standing position on the floor (x, y), base frame, metres.
+    pub standing_m: [f64; 2],
+    /// Shoulder height above the table top, metres.
+    pub shoulder_height_m: f64,
+    /// The pointing hand.
+    pub hand: HandSide,
+}
+
+/// One object on the table.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ObjectSpec {
+    /// Stable id (`obj-3`).
+    pub id: String,
+    /// Label from the study's object list.
+    pub label: String,
+    /// How a person would describe it without knowing its name.
+    pub description: String,
+    /// Centre of its footprint on the table, metres.
+    pub xy_m: [f64; 2],
+    /// Full size along its own axes (x, y, z), metres.
+    pub size_m: [f64; 3],
+    /// Rotation about z, radians.
+    pub yaw_rad: f64,
+    /// Colour (RGB).
+    pub color: [u8; 3],
+}
+
+/// A scene file.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scene {
+    /// Name.
+    pub name: String,
+    /// Task.
+    pub task: Task,
+    /// The person.
+    pub person: PersonSpec,
+    /// Objects on the table (none for the drawers task).
+    #[serde(default)]
+    pub objects: Vec<ObjectSpec>,
+}
+
+/// Why a scene was refused.
+#[derive(Debug, thiserror::Error)]
+pub enum SceneError {
+    /// The file could not be read.
+    #[error("cannot read scene {path}: {reason}")]
+    Read {
+        /// Path.
+        path: String,
+        /// Why.
+        reason: String,
+    },
+    /// The TOML is malformed or has unknown keys.
+    #[error("scene {path}: {reason}")]
+    Parse {
+        /// Path.
+        path: String,
+        /// The parser's message (names the key).
+        reason: String,
+    },
+    /// The scene is impossible.
+    #[error("scene {path}: {reason}")]
+    Invalid {
+        /// Path.
+        path: String,
+        /// What is wrong, naming the object.
+        reason: String,
+    },
+}
+
+/// The scenes shipped with deixis, by name.
+pub const BUILT_IN: [(&str, &str); 5] = [
+    ("fetch_tools", include_str!("../scenes/fetch_tools.toml")),
+    ("open_drawers", include_str!("../scenes/open_drawers.toml")),
+    (
+        "referent_compact",
+        include_str!("../scenes/referent_compact.toml"),
+    ),
+    (
+        "referent_neutral",
+        include_str!("../scenes/referent_neutral.toml"),
+    ),
+    (
+        "referent_sparse",
+        include_str!("../scenes/referent_sparse.toml"),
+    ),
+];
+
+/// Corners of a rotated footprint.
+fn corners(o: &ObjectSpec) -> [[f64; 2]; 4] {
+    let (s, c) = o.yaw_rad.sin_cos();
+    let (hx, hy) = (o.size_m[0] / 2.0, o.size_m[1] / 2.0);
+    [[hx, hy], [-hx, hy], [-hx, -hy], [hx, -hy]]
+        .map(|[x, y]| [o.xy_m[0] + c * x - s * y, o.xy_m[1] + s * x + c * y])
+}
+
+/// Whether two rotated footprints overlap (separating axis test).
+fn footprints_overlap(a: &ObjectSpec, b: &ObjectSpec) -> bool {
+    let (ca, cb) = (corners(a), corners(b));
+    for yaw in [a.yaw_rad, b.yaw_rad] {
+        for axis in [[yaw.cos(), yaw.sin()], [-yaw.sin(), yaw.cos()]] {
+            let proj = |pts: &[[f64; 2]; 4]| {
+                let v: Vec<f64> = pts
+                    .iter()
+                    .map(|p| p[0] * axis[0] + p[1] * axis[1])
+                    .collect();
+                (
+                    v.iter().copied().fold(f64::INFINITY, f64::min),
+                    v.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+                )
+            };
+            let ((a0, a1), (b0, b1)) = (proj(&ca), proj(&cb));
+            if a1 <= b0 || b1 <= a0 {
+                return false;
+            }
+        }
+    }
+    true
+}
+
+impl Scene {
+    /// Parses a scene; `path` names it in errors.
+    pub fn parse(text: &str, path: &str) -> Result<Self, SceneError> {
+        let scene: Self = toml::from_str(text).map_err(|e| SceneError::Parse {
+            path: path.into(),
+            reason: e.to_string().replace('\n', " "),
+        })?;
+        scene.validate(path)?;
+        Ok(scene)
+    }
+
+    /// Reads a scene file.
+    pub fn load(path: &Path) -> Result<Self, SceneError> {
+        let text = std::fs::read_to_string(path).map_err(|e| SceneError::Read {
+            path: path.display().to_string(),
+            reason: e.to_string(),
+        })?;
+        Self::parse(&text, &path.display().to_string())
+    }
+
+    /// A scene shipped with deixis.
+    pub fn built_in(name: &str) -> Option<Self> {
+        BUILT_IN
+            .iter()
+            .find(|(n, _)| *n == name)
+            .and_then(|(n, text)| Self::parse(text, n).ok())
+    }
+
+    fn validate(&self, path: &str) -> Result<(), SceneError> {
+        let bad = |reason: String| {
+            Err(SceneError::Invalid {
+                path: path.into(),
+                reason,
+            })
+        };
+        let table = World::empty().fixtures[0].clone();
+        for (i, o) in self.objects.iter().enumerate() {
+            if o.size_m.iter().any(|s| !s.is_finite() || *s <= 0.0)
+                || !o.xy_m.iter().all(|v| v.is_finite())
+            {
+                return bad(format!(
+                    "objects[{i}] ({}): size_m and xy_m must be finite and sizes positive",
+                    o.id
+                ));
+            }
+            let on_table = corners(o).iter().all(|c| {
+                (c[0] - table.center[0]).abs() <= table.half_extents[0]
+                    && (c[1] - table.center[1]).abs() <= table.half_extents[1]
+            });
+            if !on_table {
+                return bad(format!("objects[{i}] ({}) is not on the table", o.id));
+            }
+            if self.objects[..i].iter().any(|p| p.id == o.id) {
+                return bad(format!("objects[{i}]: id {} is used twice", o.id));
+            }
+            if let Some(other) = self.objects[..i].iter().find(|p| footprints_overlap(p, o)) {
+                return bad(format!("objects[{i}] ({}) overlaps {}", o.id, other.id));
+            }
+        }
+        if self.task == Task::OpenDrawers && !self.objects.is_empty() {
+            return bad("objects: the open-drawers scene has the cabinet in front of the robot, not objects".into());
+        }
+        if self.task != Task::OpenDrawers && self.objects.is_empty() {
+            return bad("objects: the scene has nothing to point at".into());
+        }
+        if !(0.3..=1.2).contains(&self.person.shoulder_height_m) {
+            return bad(format!("person.shoulder_height_m = {} is not a person's (0.3 to 1.2 m above the table top)", self.person.shoulder_height_m));
+        }
+        Ok(())
+    }
+
+    /// The simulated Panda's world for this scene.
+    pub fn world(&self) -> World {
+        let mut world = match self.task {
+            Task::OpenDrawers => World::open_drawers_task(),
+            Task::FetchTools | Task::Referent => World::fetch_tools_task(&[]),
+        };
+        for o in &self.objects {
+            world.objects.push(Object {
+                id: o.id.clone(),
+                label: o.label.clone(),
+                center: [o.xy_m[0], o.xy_m[1], TABLE_TOP_Z + o.size_m[2] / 2.0],
+                yaw: o.yaw_rad,
+                half_extents: [o.size_m[0] / 2.0, o.size_m[1] / 2.0, o.size_m[2] / 2.0],
+                placement: Placement::Resting,
+            });
+        }
+        world.objects.sort_by(|a, b| a.id.cmp(&b.id));
+        world
+    }
+
+    /// The colour of an object by id.
+    pub fn color(&self, id: &str) -> [u8; 3] {
+        self.objects
+            .iter()
+            .find(|o| o.id == id)
+            .map_or([128, 128, 128], |o| o.color)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn built_in_scenes_parse_and_build_worlds() {
+        for (name, _) in BUILT_IN {
+            let scene = Scene::built_in(name).unwrap_or_else(|| panic!("{name}"));
+            let world = scene.world();
+            assert_eq!(world.objects.len(), scene.objects.len());
+            assert_eq!(
+                world.drawers.len(),
+                if scene.task == Task::OpenDrawers {
+                    64
+                } else {
+                    0
+                }
+            );
+        }
+    }
+
+    #[test]
+    fn unknown_keys_and_impossible_scenes_are_refused() {
+        let text = BUILT_IN[0].1.replace(
+            "yaw_rad = 0.0\ncolor = [200, 60, 40]",
+            "yaw_rad = 0.0\ncolour = [200, 60, 40]",
+        );
+        let e = Scene::parse(&text, "s.toml").unwrap_err().to_string();
+        assert!(e.contains("s.toml") && e.contains("colour"), "{e}");
+        let text = BUILT_IN[0]
+            .1
+            .replace("xy_m = [0.42, 0.12]", "xy_m = [0.42, 0.27]");
+        let e = Scene::parse(&text, "s.toml").unwrap_err().to_string();
+        assert!(e.contains("obj-2") && e.contains("overlaps obj-1"), "{e}");
+        let text = BUILT_IN[0]
+            .1
+            .replace("xy_m = [0.42, 0.12]", "xy_m = [3.0, 0.12]");
+        let e = Scene::parse(&text, "s.toml").unwrap_err().to_string();
+        assert!(e.contains("not on the table"), "{e}");
+    }
+}

@@ -1,0 +1,397 @@
+//! Study configs and the generator: a whole synthetic study under the deterministic driver,
+//! one MCAP file per session.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use deixis_recordings::{ChannelClass, SessionWriter, WriteOptions};
+use deixis_runtime::SimDriver;
+use deixis_schemas::{Condition, EventKind, Target};
+use rand::seq::SliceRandom as _;
+use rand::{Rng as _, SeedableRng as _};
+use serde::{Deserialize, Serialize};
+
+use crate::camera::Camera;
+use crate::hand::DetectorModel;
+use crate::participant::{Participant, Person, Protocol};
+use crate::scene::{Scene, Task};
+
+/// The default study: the paper's protocol (11 participants, 6 native speakers, 2 tasks, 2
+/// conditions, 3 targets, up to 3 trials each).
+pub const DEFAULT_STUDY: &str = include_str!("../study/giraf.toml");
+
+/// Camera settings.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CameraConfig {
+    /// Image width, pixels.
+    pub width: u32,
+    /// Image height, pixels.
+    pub height: u32,
+    /// Frame rate, Hz.
+    pub rate_hz: f64,
+}
+
+/// Speech recognition error rates per instruction.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SpeechConfig {
+    /// Native speakers.
+    pub asr_error_native: f64,
+    /// Non-native speakers.
+    pub asr_error_non_native: f64,
+}
+
+/// How people point.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PointingConfig {
+    /// Smallest per-person angular error (standard deviation), degrees.
+    pub std_deg_min: f64,
+    /// Largest, degrees.
+    pub std_deg_max: f64,
+    /// Fraction of participants who point only vaguely.
+    pub vague_fraction: f64,
+}
+
+/// A study config file.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StudyConfig {
+    /// Study name (key expressions `deixis/<name>/<session>/...`).
+    pub name: String,
+    /// Seed of everything random in the study.
+    pub seed: u64,
+    /// Participants.
+    pub participants: u32,
+    /// How many of them are native English speakers.
+    pub native_speakers: u32,
+    /// Scenes (built-in names), one task each.
+    pub tasks: Vec<String>,
+    /// Conditions: M (language only), N (language and pointing).
+    pub conditions: Vec<Condition>,
+    /// Targets per task.
+    pub targets_per_task: u32,
+    /// Trials per target at most.
+    pub max_trials_per_target: u32,
+    /// How long the participant waits for the robot's confirmation question, seconds.
+    pub response_timeout_s: f64,
+    /// Cameras.
+    pub cameras: CameraConfig,
+    /// Speech.
+    pub speech: SpeechConfig,
+    /// Pointing.
+    pub pointing: PointingConfig,
+}
+
+/// Why a study could not be generated.
+#[derive(Debug, thiserror::Error)]
+pub enum StudyError {
+    /// The config is malformed, has unknown keys, or an impossible value.
+    #[error("study config {path}: {reason}")]
+    Config {
+        /// Path.
+        path: String,
+        /// What, naming the key.
+        reason: String,
+    },
+    /// A session failed.
+    #[error("session {session}: {reason}")]
+    Session {
+        /// Session name.
+        session: String,
+        /// Why.
+        reason: String,
+    },
+}
+
+/// What a generated study holds.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct StudyReport {
+    /// Session files, in order.
+    pub sessions: Vec<SessionReport>,
+}
+
+/// One generated session.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct SessionReport {
+    /// Session name.
+    pub session: String,
+    /// File.
+    pub path: PathBuf,
+    /// Messages written.
+    pub messages: u64,
+    /// Trials run.
+    pub trials: u64,
+    /// Virtual duration, seconds.
+    pub duration_s: f64,
+}
+
+impl StudyConfig {
+    /// Parses and checks a config; `path` names it in errors.
+    pub fn parse(text: &str, path: &str) -> Result<Self, StudyError> {
+        let config: Self = toml::from_str(text).map_err(|e| StudyError::Config {
+            path: path.into(),
+            reason: e.to_string().replace('\n', " "),
+        })?;
+        let bad = |reason: String| {
+            Err(StudyError::Config {
+                path: path.into(),
+                reason,
+            })
+        };
+        if config.participants == 0 || config.participants > 999 {
+            return bad(format!(
+                "participants = {}: must be 1..=999",
+                config.participants
+            ));
+        }
+        if config.native_speakers > config.participants {
+            return bad(format!(
+                "native_speakers = {} exceeds participants = {}",
+                config.native_speakers, config.participants
+            ));
+        }
+        if config.tasks.is_empty() || config.conditions.is_empty() {
+            return bad("tasks and conditions must not be empty".into());
+        }
+        for (i, t) in config.tasks.iter().enumerate() {
+            let Some(scene) = Scene::built_in(t) else {
+                return bad(format!("tasks[{i}] = {t:?}: no such scene (built in: fetch_tools, open_drawers, referent_compact, referent_neutral, referent_sparse)"));
+            };
+            let available = if scene.task == Task::OpenDrawers {
+                64
+            } else {
+                scene.objects.len()
+            };
+            if config.targets_per_task == 0 || config.targets_per_task as usize > available {
+                return bad(format!(
+                    "targets_per_task = {}: scene {t} has {available} targets",
+                    config.targets_per_task
+                ));
+            }
+        }
+        if config.max_trials_per_target == 0 {
+            return bad("max_trials_per_target must be at least 1".into());
+        }
+        let c = &config.cameras;
+        if !(8..=1920).contains(&c.width)
+            || !(8..=1080).contains(&c.height)
+            || !(c.rate_hz > 0.0 && c.rate_hz <= 120.0)
+        {
+            return bad("cameras: width 8..=1920, height 8..=1080, rate_hz in (0, 120]".into());
+        }
+        for (key, v) in [
+            ("speech.asr_error_native", config.speech.asr_error_native),
+            (
+                "speech.asr_error_non_native",
+                config.speech.asr_error_non_native,
+            ),
+            ("pointing.vague_fraction", config.pointing.vague_fraction),
+        ] {
+            if !(0.0..=1.0).contains(&v) {
+                return bad(format!("{key} = {v}: must be a probability"));
+            }
+        }
+        let p = &config.pointing;
+        if !(p.std_deg_min >= 0.0 && p.std_deg_min <= p.std_deg_max && p.std_deg_max < 90.0) {
+            return bad("pointing: need 0 <= std_deg_min <= std_deg_max < 90".into());
+        }
+        if !(config.response_timeout_s > 0.0 && config.response_timeout_s < 600.0) {
+            return bad("response_timeout_s must be in (0, 600)".into());
+        }
+        Ok(config)
+    }
+
+    /// Reads a config file.
+    pub fn load(path: &Path) -> Result<Self, StudyError> {
+        let text = std::fs::read_to_string(path).map_err(|e| StudyError::Config {
+            path: path.display().to_string(),
+            reason: e.to_string(),
+        })?;
+        Self::parse(&text, &path.display().to_string())
+    }
+
+    /// The participants, drawn from the seed.
+    pub fn people(&self) -> Vec<Person> {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(self.seed ^ 0x7065_6f70_6c65);
+        (0..self.participants)
+            .map(|i| {
+                let std_deg = rng.gen_range(self.pointing.std_deg_min..=self.pointing.std_deg_max);
+                let vague = rng.gen_range(0.0..1.0) < self.pointing.vague_fraction;
+                Person {
+                    pseudonym: format!("P{:02}", i + 1),
+                    native: i < self.native_speakers,
+                    pointing_std_rad: std_deg.to_radians(),
+                    vague,
+                }
+            })
+            .collect()
+    }
+}
+
+fn targets(scene: &Scene, n: u32, rng: &mut rand_chacha::ChaCha8Rng) -> Vec<Target> {
+    if scene.task == Task::OpenDrawers {
+        // Three distinct drawers inside the highlighted area (rows and columns 2..=5).
+        let mut cells: Vec<(u32, u32)> =
+            (2..=5).flat_map(|r| (2..=5).map(move |c| (r, c))).collect();
+        cells.shuffle(rng);
+        cells
+            .into_iter()
+            .take(n as usize)
+            .map(|(row, col)| Target::Drawer { row, col })
+            .collect()
+    } else {
+        let mut objects = scene.objects.clone();
+        objects.shuffle(rng);
+        objects
+            .into_iter()
+            .take(n as usize)
+            .map(|o| Target::Object {
+                id: o.id,
+                label: o.label,
+            })
+            .collect()
+    }
+}
+
+/// Virtual start time of every session (2023-11-06, the conference).
+pub const START_NS: u64 = 1_699_228_800_000_000_000;
+
+/// Generates the study into `out`, one `<session>.mcap` per participant, task and condition.
+/// `progress(done, total, line)` is called after each session.
+pub fn generate(
+    config: &StudyConfig,
+    config_text: &str,
+    out: &Path,
+    progress: &mut dyn FnMut(usize, usize, &SessionReport),
+) -> Result<StudyReport, StudyError> {
+    std::fs::create_dir_all(out).map_err(|e| StudyError::Session {
+        session: out.display().to_string(),
+        reason: e.to_string(),
+    })?;
+    let people = config.people();
+    let mut plan = Vec::new();
+    for person in &people {
+        for task in &config.tasks {
+            for condition in &config.conditions {
+                plan.push((person.clone(), task.clone(), *condition));
+            }
+        }
+    }
+    let total = plan.len();
+    let mut sessions = Vec::new();
+    for (index, (person, task, condition)) in plan.into_iter().enumerate() {
+        let name = format!(
+            "{}-{}-{:?}",
+            person.pseudonym.to_lowercase(),
+            task.replace('_', "-"),
+            condition
+        )
+        .to_lowercase();
+        let fail = |reason: String| StudyError::Session {
+            session: name.clone(),
+            reason,
+        };
+        let scene = Scene::built_in(&task).ok_or_else(|| fail(format!("no scene {task}")))?;
+        let session_seed = deixis_runtime::stable_hash(
+            &[&config.seed.to_le_bytes()[..], name.as_bytes()].concat(),
+        );
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(session_seed);
+        let protocol = Protocol {
+            condition,
+            targets: targets(&scene, config.targets_per_task, &mut rng),
+            max_trials: config.max_trials_per_target,
+            asr_error_native: config.speech.asr_error_native,
+            asr_error_non_native: config.speech.asr_error_non_native,
+            rate_hz: config.cameras.rate_hz,
+            response_timeout_s: config.response_timeout_s,
+            detector: DetectorModel::default(),
+        };
+        let cameras = Camera::study_rig(config.cameras.width, config.cameras.height);
+        let mut sim = SimDriver::new(session_seed, START_NS);
+        sim.add(Box::new(Participant::new(
+            scene.clone(),
+            person.clone(),
+            protocol,
+            cameras,
+        )))
+        .map_err(|e| fail(e.to_string()))?;
+        let path = out.join(format!("{name}.mcap"));
+        let partial = out.join(format!("{name}.mcap.partial"));
+        let mut writer = SessionWriter::create(&partial, WriteOptions::default())
+            .map_err(|e| fail(e.to_string()))?;
+        let mut meta = BTreeMap::new();
+        meta.insert("study".to_string(), config.name.clone());
+        meta.insert("session".to_string(), name.clone());
+        meta.insert("participant".to_string(), person.pseudonym.clone());
+        meta.insert("native_speaker".to_string(), person.native.to_string());
+        meta.insert("condition".to_string(), format!("{condition:?}"));
+        meta.insert("task".to_string(), scene.task.name().to_string());
+        meta.insert("scene".to_string(), scene.name.clone());
+        meta.insert("seed".to_string(), session_seed.to_string());
+        meta.insert(
+            "generator".to_string(),
+            format!("deixis-participant/{}", env!("CARGO_PKG_VERSION")),
+        );
+        meta.insert(
+            "schema_version".to_string(),
+            deixis_schemas::SCHEMA_VERSION.to_string(),
+        );
+        meta.insert("config".to_string(), config_text.to_string());
+        writer
+            .metadata(deixis_recordings::SESSION_METADATA, meta)
+            .map_err(|e| fail(e.to_string()))?;
+        let mut messages = 0_u64;
+        let mut trials = 0_u64;
+        let mut calibration: Option<(Vec<u8>, u64)> = None;
+        let mut last_ns = START_NS;
+        let mut write_error = None;
+        sim.run_until(u64::MAX, &mut |m| {
+            if write_error.is_some() {
+                return;
+            }
+            let topic = format!("deixis/{}/{name}/{}", config.name, m.stream);
+            let class =
+                EventKind::of_stream(&m.stream).map_or(ChannelClass::Unknown, ChannelClass::Known);
+            if m.stream == "calibration" && calibration.is_none() {
+                calibration = Some((m.payload.clone(), m.stamp_ns));
+            }
+            if m.stream == "study/trial" && m.payload.windows(13).any(|w| w == b"\"phase\":\"end\"")
+            {
+                trials += 1;
+            }
+            if let Err(e) = writer
+                .write(&topic, class, &m.payload, m.stamp_ns, m.stamp_ns, m.id.seq)
+                .and_then(|()| writer.tick(m.stamp_ns))
+            {
+                write_error = Some(e.to_string());
+            }
+            messages += 1;
+            last_ns = m.stamp_ns;
+        });
+        if let Some(e) = write_error {
+            return Err(fail(e));
+        }
+        if let Some(e) = sim.errors().first() {
+            return Err(fail(e.to_string()));
+        }
+        if let Some((payload, at)) = calibration {
+            writer
+                .attach("calibration.json", "application/json", &payload, at)
+                .map_err(|e| fail(e.to_string()))?;
+        }
+        writer.finish().map_err(|e| fail(e.to_string()))?;
+        std::fs::rename(&partial, &path).map_err(|e| fail(e.to_string()))?;
+        let report = SessionReport {
+            session: name,
+            path,
+            messages,
+            trials,
+            duration_s: (last_ns - START_NS) as f64 / 1e9,
+        };
+        progress(index + 1, total, &report);
+        sessions.push(report);
+    }
+    Ok(StudyReport { sessions })
+}

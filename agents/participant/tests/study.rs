@@ -1,0 +1,176 @@
+//! The synthetic study end to end: camera geometry against rendered depth, determinism of
+//! whole session files, and failure rates over a large generated study.
+
+use deixis_participant::camera::{Body, Camera, Renderer};
+use deixis_participant::participant::static_bodies;
+use deixis_participant::study::DEFAULT_STUDY;
+use deixis_participant::{generate, Scene, StudyConfig};
+use deixis_schemas::{decode, SpeechWords};
+use nalgebra::Vector3;
+
+fn small(
+    participants: u32,
+    width: u32,
+    rate: f64,
+    targets: u32,
+    trials: u32,
+) -> (StudyConfig, String) {
+    let text = DEFAULT_STUDY
+        .replace(
+            "participants = 11",
+            &format!("participants = {participants}"),
+        )
+        .replace(
+            "native_speakers = 6",
+            &format!("native_speakers = {}", participants / 2),
+        )
+        .replace("width = 320", &format!("width = {width}"))
+        .replace("height = 240", &format!("height = {}", width * 3 / 4))
+        .replace("rate_hz = 15.0", &format!("rate_hz = {rate}"))
+        .replace(
+            "targets_per_task = 3",
+            &format!("targets_per_task = {targets}"),
+        )
+        .replace(
+            "max_trials_per_target = 3",
+            &format!("max_trials_per_target = {trials}"),
+        );
+    (StudyConfig::parse(&text, "test").unwrap(), text)
+}
+
+#[test]
+fn depth_images_deproject_onto_the_scene() {
+    let scene = Scene::built_in("fetch_tools").unwrap();
+    let world = scene.world();
+    let statics: Vec<Body> = static_bodies(&scene, &world);
+    for cam in Camera::study_rig(320, 240) {
+        let r = Renderer::new(cam.clone(), &statics);
+        let frame = r.render(&[]);
+        // The top face centre of every tool: its pixel's depth deprojects back onto it.
+        for o in &world.objects {
+            let top = Vector3::new(o.center[0], o.center[1], o.center[2] + o.half_extents[2]);
+            let (u, v, z) = cam.project(&top).unwrap();
+            let (pu, pv) = (u.floor(), v.floor());
+            let d = f64::from(frame.depth_mm[pv as usize * 320 + pu as usize]) / 1000.0;
+            let back = cam.deproject(pu + 0.5, pv + 0.5, d);
+            // Within a pixel's footprint and a millimetre of depth.
+            assert!(
+                (d - z).abs() < 0.012,
+                "camera {} object {}: depth {d} vs {z}",
+                cam.id,
+                o.id
+            );
+            assert!(
+                (back.z - top.z).abs() < 0.004,
+                "camera {} object {}: z {}",
+                cam.id,
+                o.id,
+                back.z
+            );
+        }
+        // Table pixels far from everything deproject to the table top within a millimetre.
+        let p = Vector3::new(1.05, 0.5, 0.0);
+        if let Some((u, v, _)) = cam.project(&p) {
+            if cam.contains(u, v) {
+                let i = v.floor() as usize * 320 + u.floor() as usize;
+                let d = f64::from(frame.depth_mm[i]) / 1000.0;
+                let back = cam.deproject(u.floor() + 0.5, v.floor() + 0.5, d);
+                assert!(
+                    back.z.abs() < 0.0015,
+                    "camera {}: table at z {}",
+                    cam.id,
+                    back.z
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn same_seed_gives_byte_identical_session_files() {
+    let (config, text) = small(2, 32, 5.0, 1, 1);
+    let a = tempfile::tempdir().unwrap();
+    let b = tempfile::tempdir().unwrap();
+    let ra = generate(&config, &text, a.path(), &mut |_, _, _| {}).unwrap();
+    let rb = generate(&config, &text, b.path(), &mut |_, _, _| {}).unwrap();
+    assert_eq!(ra.sessions.len(), 2 * 2 * 2);
+    for (x, y) in ra.sessions.iter().zip(&rb.sessions) {
+        let (bx, by) = (
+            std::fs::read(&x.path).unwrap(),
+            std::fs::read(&y.path).unwrap(),
+        );
+        assert!(bx == by, "{} differs", x.session);
+        assert!(x.messages > 10);
+    }
+    // Another seed, other bytes.
+    let (mut other, text) = small(2, 32, 5.0, 1, 1);
+    other.seed += 1;
+    let c = tempfile::tempdir().unwrap();
+    let rc = generate(&other, &text, c.path(), &mut |_, _, _| {}).unwrap();
+    assert_ne!(
+        std::fs::read(&rc.sessions[0].path).unwrap(),
+        std::fs::read(&ra.sessions[0].path).unwrap()
+    );
+}
+
+#[test]
+fn misrecognition_rates_match_the_configured_ones() {
+    // 60 participants (30 native), both tasks, both conditions, 3 targets, one trial each.
+    let (config, text) = small(60, 16, 1.0, 3, 1);
+    let dir = tempfile::tempdir().unwrap();
+    let report = generate(&config, &text, dir.path(), &mut |_, _, _| {}).unwrap();
+    let (mut counts, mut errors) = ([0_u32; 2], [0_u32; 2]);
+    for s in &report.sessions {
+        let native = s
+            .session
+            .trim_start_matches('p')
+            .split('-')
+            .next()
+            .unwrap()
+            .parse::<u32>()
+            .unwrap()
+            <= 30;
+        let bytes = std::fs::read(&s.path).unwrap();
+        for m in mcap::MessageStream::new(&bytes).unwrap() {
+            let m = m.unwrap();
+            if m.channel.topic.ends_with("speech/words") {
+                let words: SpeechWords = decode(&m.data).unwrap();
+                counts[usize::from(native)] += 1;
+                errors[usize::from(native)] +=
+                    u32::from(words.words.iter().any(|w| w.confidence < 0.6));
+            }
+        }
+    }
+    for (i, expected) in [(0, 0.46), (1, 0.27)] {
+        let n = f64::from(counts[i]);
+        let rate = f64::from(errors[i]) / n;
+        let sigma = (expected * (1.0 - expected) / n).sqrt();
+        assert!(n >= 300.0, "{n} utterances");
+        assert!(
+            (rate - expected).abs() < 3.5 * sigma,
+            "native={i}: {rate:.3} vs {expected} (n {n})"
+        );
+    }
+}
+
+#[test]
+fn bad_configs_name_the_key_and_write_nothing() {
+    let text = DEFAULT_STUDY.replace("seed = 2023", "seed = 2023\nsed = 1");
+    let e = StudyConfig::parse(&text, "study.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("study.toml") && e.contains("sed"), "{e}");
+    let text = DEFAULT_STUDY.replace("targets_per_task = 3", "targets_per_task = 9");
+    let e = StudyConfig::parse(&text, "study.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("targets_per_task") && e.contains("fetch_tools"),
+        "{e}"
+    );
+    let text = DEFAULT_STUDY.replace("\"fetch_tools\"]", "\"kitchen\"]");
+    let e = StudyConfig::parse(&text, "study.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("tasks[1]") && e.contains("kitchen"), "{e}");
+}

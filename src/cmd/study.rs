@@ -1,0 +1,67 @@
+//! `deixis study generate`: a whole synthetic study under the deterministic driver.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Args, Subcommand};
+use deixis_participant::study::DEFAULT_STUDY;
+use deixis_participant::StudyConfig;
+
+#[derive(Subcommand, Debug)]
+pub enum StudyCommand {
+    /// Generate a synthetic study: one MCAP per participant, task and condition.
+    Generate(GenerateArgs),
+    /// Print the default study config (the paper's protocol).
+    DefaultConfig,
+}
+
+#[derive(Args, Debug)]
+pub struct GenerateArgs {
+    /// Study config (TOML); the paper's protocol when omitted.
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Output directory.
+    #[arg(long)]
+    out: PathBuf,
+    /// Print the report as JSON.
+    #[arg(long)]
+    json: bool,
+}
+
+pub fn run(command: &StudyCommand) -> anyhow::Result<ExitCode> {
+    match command {
+        StudyCommand::DefaultConfig => {
+            print!("{DEFAULT_STUDY}");
+            Ok(ExitCode::SUCCESS)
+        }
+        StudyCommand::Generate(args) => {
+            let (config, text) = match &args.config {
+                Some(path) => {
+                    let config = StudyConfig::load(path)?;
+                    (config, std::fs::read_to_string(path)?)
+                }
+                None => (
+                    StudyConfig::parse(DEFAULT_STUDY, "default study")?,
+                    DEFAULT_STUDY.to_string(),
+                ),
+            };
+            let report =
+                deixis_participant::generate(&config, &text, &args.out, &mut |done, total, s| {
+                    eprintln!(
+                        "[{done}/{total}] {}: {} trials, {} messages, {:.1} s",
+                        s.session, s.trials, s.messages, s.duration_s
+                    );
+                })?;
+            if args.json {
+                println!("{}", serde_json::to_string_pretty(&report)?);
+            } else {
+                println!(
+                    "wrote {} sessions into {}",
+                    report.sessions.len(),
+                    args.out.display()
+                );
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+    }
+}

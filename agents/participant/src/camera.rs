@@ -127,7 +127,7 @@ impl Camera {
         CameraCalibration {
             camera_id: self.id.clone(),
             frame_id: format!("camera_{}", self.id),
-            intrinsics: self.intrinsics.clone(),
+            intrinsics: self.intrinsics,
             base_from_camera: Pose {
                 translation_m: self.base_from_camera.translation.vector.into(),
                 rotation_xyzw: [q.i, q.j, q.k, q.w],

@@ -237,9 +237,7 @@ impl Participant {
         let dir = (self.aim - shoulder).normalize();
         let extended = shoulder + dir * 0.55;
         // Reach 0.6..1.4 s, hold to 3.4 s, retract to 4.2 s.
-        let s = if !pointing {
-            0.0
-        } else if t < 0.6 {
+        let s = if !pointing || t < 0.6 {
             0.0
         } else if t < 1.4 {
             smooth((t - 0.6) / 0.8)
@@ -329,7 +327,7 @@ impl Participant {
         for r in &self.cameras {
             let cam = r.camera();
             let frame = r.render(&moving);
-            let k = cam.intrinsics.clone();
+            let k = cam.intrinsics;
             let image = |encoding: &str, step: u32, data: Vec<u8>| CameraImage {
                 envelope: Envelope::default(),
                 timestamp: FoxgloveTime::from_ns(now),
@@ -339,7 +337,7 @@ impl Participant {
                 encoding: encoding.into(),
                 step,
                 data,
-                intrinsics: k.clone(),
+                intrinsics: k,
             };
             let depth: Vec<u8> = frame
                 .depth_mm
@@ -661,7 +659,7 @@ impl Component for Participant {
                 }
             }
             TIMER_TIMEOUT if self.phase == Phase::Waiting || self.phase == Phase::Instructing => {
-                self.end_trial(ctx)
+                self.end_trial(ctx);
             }
             _ => {}
         }

@@ -177,7 +177,9 @@ impl StudyConfig {
         let c = &config.cameras;
         if !(8..=1920).contains(&c.width)
             || !(8..=1080).contains(&c.height)
-            || !(c.rate_hz > 0.0 && c.rate_hz <= 120.0)
+            || c.rate_hz.is_nan()
+            || c.rate_hz <= 0.0
+            || c.rate_hz > 120.0
         {
             return bad("cameras: width 8..=1920, height 8..=1080, rate_hz in (0, 120]".into());
         }

@@ -170,3 +170,56 @@ pub fn write_small_recording(path: &std::path::Path) {
     }
     writer.finish().unwrap();
 }
+
+#[test]
+fn study_generate_with_a_bad_config_writes_nothing() {
+    let dir = scratch();
+    let config = path_in(&dir, "study.toml");
+    let out = path_in(&dir, "out");
+    let text = String::from_utf8(run(&["study", "default-config"]).stdout).unwrap();
+    std::fs::write(
+        &config,
+        text.replace("seed = 2023", "seed = 2023\nseeed = 4"),
+    )
+    .unwrap();
+    let result = run(&[
+        "study",
+        "generate",
+        "--config",
+        config.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_one_line_error(&result, "seeed");
+    assert!(!out.exists(), "nothing written");
+    // A scene file with overlapping objects: named with the scene's path.
+    let scene = path_in(&dir, "bad_scene.toml");
+    std::fs::write(&scene, "name = \"x\"\ntask = \"fetch_tools\"\n[person]\nstanding_m = [1.3, 0.0]\nshoulder_height_m = 0.65\nhand = \"right\"\n[[objects]]\nid = \"a\"\nlabel = \"cup\"\ndescription = \"a cup\"\nxy_m = [0.5, 0.0]\nsize_m = [0.1, 0.1, 0.1]\nyaw_rad = 0.0\ncolor = [1, 2, 3]\n[[objects]]\nid = \"b\"\nlabel = \"cup\"\ndescription = \"a cup\"\nxy_m = [0.55, 0.0]\nsize_m = [0.1, 0.1, 0.1]\nyaw_rad = 0.0\ncolor = [1, 2, 3]\n").unwrap();
+    std::fs::write(
+        &config,
+        text.replace(
+            "tasks = [\"open_drawers\", \"fetch_tools\"]",
+            "tasks = [\"bad_scene.toml\"]",
+        )
+        .replace("targets_per_task = 3", "targets_per_task = 1"),
+    )
+    .unwrap();
+    let result = run(&[
+        "study",
+        "generate",
+        "--config",
+        config.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_one_line_error(&result, "overlaps a");
+    assert!(!out.exists(), "nothing written");
+}
+
+#[test]
+fn frame_of_a_missing_camera_is_an_error() {
+    assert_one_line_error(
+        &run(&["frame", "/nonexistent.mcap", "--out", "/tmp/x.png"]),
+        "/nonexistent.mcap",
+    );
+}

@@ -4,6 +4,7 @@ mod agent;
 mod bench;
 mod bench_panda;
 mod demo;
+mod frame;
 mod info;
 mod record;
 mod recover;
@@ -36,6 +37,8 @@ enum Command {
     Agent(agent::AgentCommand),
     /// Write the JSON Schemas of every event type.
     Schemas(schemas::SchemasArgs),
+    /// One camera image of a recording as a PNG.
+    Frame(frame::FrameArgs),
     /// Synthetic user studies.
     #[command(subcommand)]
     Study(study::StudyCommand),
@@ -58,6 +61,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Schemas(args) => schemas::run(&args),
         Command::Render(args) => render::run(&args),
         Command::Study(command) => study::run(&command),
+        Command::Frame(args) => frame::run(&args),
         Command::Demo(args) => demo::run(&args),
         Command::Bench(command) => bench::run(command),
     }

@@ -90,6 +90,8 @@ pub struct Participant {
     trial_start_ns: u64,
     aim: Vector3<f64>,
     robot_tcp: Option<(Vector3<f64>, Vector3<f64>)>,
+    robot_static_q: Option<Joints>,
+    robot_moved_ns: u64,
     pending_words: Option<SpeechWords>,
     answered: Option<Answer>,
     frame_period_ns: u64,
@@ -181,7 +183,7 @@ impl Participant {
             .map(|c| Renderer::new(c, &statics))
             .collect();
         let frame_period_ns = (1e9 / protocol.rate_hz).round() as u64;
-        Self {
+        let mut participant = Self {
             id: "participant".into(),
             scene,
             world,
@@ -199,10 +201,14 @@ impl Participant {
             trial_start_ns: 0,
             aim: Vector3::zeros(),
             robot_tcp: None,
+            robot_static_q: None,
+            robot_moved_ns: 0,
             pending_words: None,
             answered: None,
             frame_period_ns,
-        }
+        };
+        participant.refresh_static(true);
+        participant
     }
 
     fn target(&self) -> &Target {
@@ -272,17 +278,7 @@ impl Participant {
     fn person_bodies(&self, hand: &Hand) -> Vec<Body> {
         let shoulder = self.shoulder();
         let elbow = (shoulder + hand.wrist) / 2.0 + Vector3::new(0.0, 0.0, -0.06);
-        let p = &self.scene.person;
-        let torso_top = Vector3::new(p.standing_m[0], p.standing_m[1], p.shoulder_height_m - 0.05);
         let mut out = vec![
-            Body {
-                shape: Shape::Capsule {
-                    a: torso_top.into(),
-                    b: [p.standing_m[0], p.standing_m[1], 0.3],
-                    radius: 0.17,
-                },
-                color: SLEEVE,
-            },
             Body {
                 shape: Shape::Capsule {
                     a: shoulder.into(),
@@ -304,6 +300,33 @@ impl Participant {
         out
     }
 
+    /// The torso: it stands still, so it is part of the static layer.
+    fn torso(&self) -> Body {
+        let p = &self.scene.person;
+        Body {
+            shape: Shape::Capsule {
+                a: [p.standing_m[0], p.standing_m[1], p.shoulder_height_m - 0.05],
+                b: [p.standing_m[0], p.standing_m[1], -0.4],
+                radius: 0.17,
+            },
+            color: SLEEVE,
+        }
+    }
+
+    /// The static layer: the world, the torso and, while it stands still, the robot.
+    fn refresh_static(&mut self, with_robot: bool) {
+        let mut statics = static_bodies(&self.scene, &self.world);
+        statics.push(self.torso());
+        if with_robot {
+            statics.extend(self.robot_bodies());
+        }
+        for r in &mut self.cameras {
+            r.set_static(&statics);
+        }
+        self.statics = statics;
+        self.robot_static_q = with_robot.then_some(self.robot_q);
+    }
+
     fn robot_bodies(&self) -> Vec<Body> {
         arm_capsules(&forward(&self.robot_q), self.robot_gripper)
             .iter()
@@ -318,12 +341,23 @@ impl Participant {
             .collect()
     }
 
-    fn publish_frames(&self, ctx: &mut Context<'_>) {
+    fn publish_frames(&mut self, ctx: &mut Context<'_>) {
         let now = ctx.now_ns();
+        // The robot is drawn with the static layer while it stands still, and over it while it
+        // moves (re-rendering the static layer every frame would cost a full ray cast).
+        match self.robot_static_q {
+            Some(q) if q != self.robot_q => self.refresh_static(false),
+            None if now.saturating_sub(self.robot_moved_ns) > 1_000_000_000 => {
+                self.refresh_static(true)
+            }
+            _ => {}
+        }
         let t = now.saturating_sub(self.trial_start_ns) as f64 / 1e9;
         let hand = self.hand_at(t);
         let mut moving = self.person_bodies(&hand);
-        moving.extend(self.robot_bodies());
+        if self.robot_static_q.is_none() {
+            moving.extend(self.robot_bodies());
+        }
         for r in &self.cameras {
             let cam = r.camera();
             let frame = r.render(&moving);
@@ -604,6 +638,9 @@ impl Component for Participant {
                 )
             })?;
             if s.joint_pos_rad.iter().all(|v| v.is_finite()) {
+                if s.joint_pos_rad != self.robot_q {
+                    self.robot_moved_ns = ctx.now_ns();
+                }
                 self.robot_q = s.joint_pos_rad;
                 self.robot_gripper = s.gripper_width_m;
                 let f = forward(&self.robot_q).tcp;

@@ -82,6 +82,9 @@ pub struct StudyConfig {
     pub speech: SpeechConfig,
     /// Pointing.
     pub pointing: PointingConfig,
+    /// The scenes of `tasks`, resolved when the config is parsed.
+    #[serde(skip)]
+    pub scenes: Vec<Scene>,
 }
 
 /// Why a study could not be generated.
@@ -155,9 +158,20 @@ impl StudyConfig {
         if config.tasks.is_empty() || config.conditions.is_empty() {
             return bad("tasks and conditions must not be empty".into());
         }
+        let base = Path::new(path).parent().unwrap_or_else(|| Path::new("."));
+        let mut scenes = Vec::new();
         for (i, t) in config.tasks.iter().enumerate() {
-            let Some(scene) = Scene::built_in(t) else {
-                return bad(format!("tasks[{i}] = {t:?}: no such scene (built in: fetch_tools, open_drawers, referent_compact, referent_neutral, referent_sparse)"));
+            // A built-in scene by name, or a scene file relative to the config.
+            let scene = if t.ends_with(".toml") {
+                Scene::load(&base.join(t)).map_err(|e| StudyError::Config {
+                    path: path.into(),
+                    reason: format!("tasks[{i}]: {e}"),
+                })?
+            } else {
+                let Some(scene) = Scene::built_in(t) else {
+                    return bad(format!("tasks[{i}] = {t:?}: no such scene (built in: fetch_tools, open_drawers, referent_compact, referent_neutral, referent_sparse; or a path ending in .toml)"));
+                };
+                scene
             };
             let available = if scene.task == Task::OpenDrawers {
                 64
@@ -170,7 +184,10 @@ impl StudyConfig {
                     config.targets_per_task
                 ));
             }
+            scenes.push(scene);
         }
+        let mut config = config;
+        config.scenes = scenes;
         if config.max_trials_per_target == 0 {
             return bad("max_trials_per_target must be at least 1".into());
         }
@@ -275,15 +292,16 @@ pub fn generate(
     let people = config.people();
     let mut plan = Vec::new();
     for person in &people {
-        for task in &config.tasks {
+        for scene in &config.scenes {
             for condition in &config.conditions {
-                plan.push((person.clone(), task.clone(), *condition));
+                plan.push((person.clone(), scene.clone(), *condition));
             }
         }
     }
     let total = plan.len();
     let mut sessions = Vec::new();
-    for (index, (person, task, condition)) in plan.into_iter().enumerate() {
+    for (index, (person, scene, condition)) in plan.into_iter().enumerate() {
+        let task = scene.name.clone();
         let name = format!(
             "{}-{}-{:?}",
             person.pseudonym.to_lowercase(),
@@ -295,7 +313,6 @@ pub fn generate(
             session: name.clone(),
             reason,
         };
-        let scene = Scene::built_in(&task).ok_or_else(|| fail(format!("no scene {task}")))?;
         let session_seed = deixis_runtime::stable_hash(
             &[&config.seed.to_le_bytes()[..], name.as_bytes()].concat(),
         );

@@ -38,7 +38,7 @@ schemas: build
     "{{bin}}" schemas --out schemas/json
 
 # All benchmarks (release build), results under bench/results.
-bench: bench-record bench-panda
+bench: bench-record bench-panda bench-study
 
 # Recorder vs raw subscriber on loopback, 64 B-class events and 300 KB frames.
 bench-record:
@@ -49,3 +49,8 @@ bench-record:
 bench-panda:
     cargo build --release -p deixis
     "{{release_bin}}" bench panda --out bench/results/panda.json
+
+# Synthetic study: 3-camera rendering throughput and the time to generate the default study.
+bench-study:
+    cargo build --release -p deixis
+    "{{release_bin}}" bench study --out bench/results/study.json

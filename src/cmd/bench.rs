@@ -27,6 +27,8 @@ pub enum BenchCommand {
     Record(SuiteArgs),
     /// Run the simulated Panda's benchmarks and write the results.
     Panda(super::bench_panda::PandaArgs),
+    /// Run the synthetic-study benchmarks and write the results.
+    Study(super::bench_study::StudyBenchArgs),
 }
 
 #[derive(Clone, Copy, Debug, ValueEnum)]
@@ -77,6 +79,7 @@ pub fn run(command: BenchCommand) -> anyhow::Result<ExitCode> {
         BenchCommand::Count(args) => count(&args),
         BenchCommand::Record(args) => suite(&args),
         BenchCommand::Panda(args) => super::bench_panda::run(&args),
+        BenchCommand::Study(args) => super::bench_study::run(&args),
     }
 }
 

@@ -346,9 +346,9 @@ impl Participant {
         // The robot is drawn with the static layer while it stands still, and over it while it
         // moves (re-rendering the static layer every frame would cost a full ray cast).
         match self.robot_static_q {
-            Some(q) if q != self.robot_q => self.refresh_static(false),
+            Some(q) if !same_joints(&q, &self.robot_q) => self.refresh_static(false),
             None if now.saturating_sub(self.robot_moved_ns) > 1_000_000_000 => {
-                self.refresh_static(true)
+                self.refresh_static(true);
             }
             _ => {}
         }
@@ -638,7 +638,7 @@ impl Component for Participant {
                 )
             })?;
             if s.joint_pos_rad.iter().all(|v| v.is_finite()) {
-                if s.joint_pos_rad != self.robot_q {
+                if !same_joints(&s.joint_pos_rad, &self.robot_q) {
                     self.robot_moved_ns = ctx.now_ns();
                 }
                 self.robot_q = s.joint_pos_rad;
@@ -706,6 +706,11 @@ impl Component for Participant {
     fn finished(&self) -> bool {
         self.phase == Phase::Done
     }
+}
+
+/// Exactly the same joint values (bit for bit: the state stream is deterministic).
+fn same_joints(a: &Joints, b: &Joints) -> bool {
+    a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
 }
 
 fn smooth(x: f64) -> f64 {

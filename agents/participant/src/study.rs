@@ -162,7 +162,10 @@ impl StudyConfig {
         let mut scenes = Vec::new();
         for (i, t) in config.tasks.iter().enumerate() {
             // A built-in scene by name, or a scene file relative to the config.
-            let scene = if t.ends_with(".toml") {
+            let is_file = Path::new(t)
+                .extension()
+                .is_some_and(|e| e.eq_ignore_ascii_case("toml"));
+            let scene = if is_file {
                 Scene::load(&base.join(t)).map_err(|e| StudyError::Config {
                     path: path.into(),
                     reason: format!("tasks[{i}]: {e}"),

@@ -302,118 +302,171 @@ pub fn generate(
         }
     }
     let total = plan.len();
-    let mut sessions = Vec::new();
-    for (index, (person, scene, condition)) in plan.into_iter().enumerate() {
-        let task = scene.name.clone();
-        let name = format!(
-            "{}-{}-{:?}",
-            person.pseudonym.to_lowercase(),
-            task.replace('_', "-"),
-            condition
-        )
-        .to_lowercase();
-        let fail = |reason: String| StudyError::Session {
-            session: name.clone(),
-            reason,
-        };
-        let session_seed = deixis_runtime::stable_hash(
-            &[&config.seed.to_le_bytes()[..], name.as_bytes()].concat(),
-        );
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(session_seed);
-        let protocol = Protocol {
-            condition,
-            targets: targets(&scene, config.targets_per_task, &mut rng),
-            max_trials: config.max_trials_per_target,
-            asr_error_native: config.speech.asr_error_native,
-            asr_error_non_native: config.speech.asr_error_non_native,
-            rate_hz: config.cameras.rate_hz,
-            response_timeout_s: config.response_timeout_s,
-            detector: DetectorModel::default(),
-        };
-        let cameras = Camera::study_rig(config.cameras.width, config.cameras.height);
-        let mut sim = SimDriver::new(session_seed, START_NS);
-        sim.add(Box::new(Participant::new(
-            scene.clone(),
-            person.clone(),
-            protocol,
-            cameras,
-        )))
-        .map_err(|e| fail(e.to_string()))?;
-        let path = out.join(format!("{name}.mcap"));
-        let partial = out.join(format!("{name}.mcap.partial"));
-        let mut writer = SessionWriter::create(&partial, WriteOptions::default())
-            .map_err(|e| fail(e.to_string()))?;
-        let mut meta = BTreeMap::new();
-        meta.insert("study".to_string(), config.name.clone());
-        meta.insert("session".to_string(), name.clone());
-        meta.insert("participant".to_string(), person.pseudonym.clone());
-        meta.insert("native_speaker".to_string(), person.native.to_string());
-        meta.insert("condition".to_string(), format!("{condition:?}"));
-        meta.insert("task".to_string(), scene.task.name().to_string());
-        meta.insert("scene".to_string(), scene.name.clone());
-        meta.insert("seed".to_string(), session_seed.to_string());
-        meta.insert(
-            "generator".to_string(),
-            format!("deixis-participant/{}", env!("CARGO_PKG_VERSION")),
-        );
-        meta.insert(
-            "schema_version".to_string(),
-            deixis_schemas::SCHEMA_VERSION.to_string(),
-        );
-        meta.insert("config".to_string(), config_text.to_string());
-        writer
-            .metadata(deixis_recordings::SESSION_METADATA, meta)
-            .map_err(|e| fail(e.to_string()))?;
-        let mut messages = 0_u64;
-        let mut trials = 0_u64;
-        let mut calibration: Option<(Vec<u8>, u64)> = None;
-        let mut last_ns = START_NS;
-        let mut write_error = None;
-        sim.run_until(u64::MAX, &mut |m| {
-            if write_error.is_some() {
-                return;
-            }
-            let topic = format!("deixis/{}/{name}/{}", config.name, m.stream);
-            let class =
-                EventKind::of_stream(&m.stream).map_or(ChannelClass::Unknown, ChannelClass::Known);
-            if m.stream == "calibration" && calibration.is_none() {
-                calibration = Some((m.payload.clone(), m.stamp_ns));
-            }
-            if m.stream == "study/trial" && m.payload.windows(13).any(|w| w == b"\"phase\":\"end\"")
-            {
-                trials += 1;
-            }
-            if let Err(e) = writer
-                .write(&topic, class, &m.payload, m.stamp_ns, m.stamp_ns, m.id.seq)
-                .and_then(|()| writer.tick(m.stamp_ns))
-            {
-                write_error = Some(e.to_string());
-            }
-            messages += 1;
-            last_ns = m.stamp_ns;
-        });
-        if let Some(e) = write_error {
-            return Err(fail(e));
+    let workers = std::thread::available_parallelism()
+        .map_or(1, std::num::NonZero::get)
+        .min(total.max(1));
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let (tx, rx) = std::sync::mpsc::channel::<(usize, Result<SessionReport, StudyError>)>();
+    let mut results: Vec<Option<SessionReport>> = vec![None; total];
+    let mut first_error: Option<(usize, StudyError)> = None;
+    std::thread::scope(|scope| {
+        for _ in 0..workers {
+            let tx = tx.clone();
+            let (plan, next) = (&plan, &next);
+            scope.spawn(move || loop {
+                let index = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                let Some((person, scene, condition)) = plan.get(index) else {
+                    break;
+                };
+                let result = session(config, config_text, out, person, scene, *condition);
+                let failed = result.is_err();
+                if tx.send((index, result)).is_err() || failed {
+                    // Stop taking work; sessions already running finish.
+                    next.store(usize::MAX / 2, std::sync::atomic::Ordering::Relaxed);
+                    break;
+                }
+            });
         }
-        if let Some(e) = sim.errors().first() {
-            return Err(fail(e.to_string()));
+        drop(tx);
+        let mut done = 0;
+        for (index, result) in rx {
+            match result {
+                Ok(report) => {
+                    done += 1;
+                    progress(done, total, &report);
+                    results[index] = Some(report);
+                }
+                Err(e) => {
+                    if first_error.as_ref().is_none_or(|(i, _)| index < *i) {
+                        first_error = Some((index, e));
+                    }
+                }
+            }
         }
-        if let Some((payload, at)) = calibration {
-            writer
-                .attach("calibration.json", "application/json", &payload, at)
-                .map_err(|e| fail(e.to_string()))?;
-        }
-        writer.finish().map_err(|e| fail(e.to_string()))?;
-        std::fs::rename(&partial, &path).map_err(|e| fail(e.to_string()))?;
-        let report = SessionReport {
-            session: name,
-            path,
-            messages,
-            trials,
-            duration_s: (last_ns - START_NS) as f64 / 1e9,
-        };
-        progress(index + 1, total, &report);
-        sessions.push(report);
+    });
+    if let Some((_, e)) = first_error {
+        return Err(e);
     }
-    Ok(StudyReport { sessions })
+    // Sessions run in parallel but each is seeded and written on its own: the files do not
+    // depend on the number of workers, and the report is in plan order.
+    Ok(StudyReport {
+        sessions: results.into_iter().flatten().collect(),
+    })
+}
+
+/// Generates one session file.
+fn session(
+    config: &StudyConfig,
+    config_text: &str,
+    out: &Path,
+    person: &Person,
+    scene: &Scene,
+    condition: Condition,
+) -> Result<SessionReport, StudyError> {
+    let task = scene.name.clone();
+    let name = format!(
+        "{}-{}-{:?}",
+        person.pseudonym.to_lowercase(),
+        task.replace('_', "-"),
+        condition
+    )
+    .to_lowercase();
+    let fail = |reason: String| StudyError::Session {
+        session: name.clone(),
+        reason,
+    };
+    let session_seed =
+        deixis_runtime::stable_hash(&[&config.seed.to_le_bytes()[..], name.as_bytes()].concat());
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(session_seed);
+    let protocol = Protocol {
+        condition,
+        targets: targets(scene, config.targets_per_task, &mut rng),
+        max_trials: config.max_trials_per_target,
+        asr_error_native: config.speech.asr_error_native,
+        asr_error_non_native: config.speech.asr_error_non_native,
+        rate_hz: config.cameras.rate_hz,
+        response_timeout_s: config.response_timeout_s,
+        detector: DetectorModel::default(),
+    };
+    let cameras = Camera::study_rig(config.cameras.width, config.cameras.height);
+    let mut sim = SimDriver::new(session_seed, START_NS);
+    sim.add(Box::new(Participant::new(
+        scene.clone(),
+        person.clone(),
+        protocol,
+        cameras,
+    )))
+    .map_err(|e| fail(e.to_string()))?;
+    let path = out.join(format!("{name}.mcap"));
+    let partial = out.join(format!("{name}.mcap.partial"));
+    let mut writer = SessionWriter::create(&partial, WriteOptions::default())
+        .map_err(|e| fail(e.to_string()))?;
+    let mut meta = BTreeMap::new();
+    meta.insert("study".to_string(), config.name.clone());
+    meta.insert("session".to_string(), name.clone());
+    meta.insert("participant".to_string(), person.pseudonym.clone());
+    meta.insert("native_speaker".to_string(), person.native.to_string());
+    meta.insert("condition".to_string(), format!("{condition:?}"));
+    meta.insert("task".to_string(), scene.task.name().to_string());
+    meta.insert("scene".to_string(), scene.name.clone());
+    meta.insert("seed".to_string(), session_seed.to_string());
+    meta.insert(
+        "generator".to_string(),
+        format!("deixis-participant/{}", env!("CARGO_PKG_VERSION")),
+    );
+    meta.insert(
+        "schema_version".to_string(),
+        deixis_schemas::SCHEMA_VERSION.to_string(),
+    );
+    meta.insert("config".to_string(), config_text.to_string());
+    writer
+        .metadata(deixis_recordings::SESSION_METADATA, meta)
+        .map_err(|e| fail(e.to_string()))?;
+    let mut messages = 0_u64;
+    let mut trials = 0_u64;
+    let mut calibration: Option<(Vec<u8>, u64)> = None;
+    let mut last_ns = START_NS;
+    let mut write_error = None;
+    sim.run_until(u64::MAX, &mut |m| {
+        if write_error.is_some() {
+            return;
+        }
+        let topic = format!("deixis/{}/{name}/{}", config.name, m.stream);
+        let class =
+            EventKind::of_stream(&m.stream).map_or(ChannelClass::Unknown, ChannelClass::Known);
+        if m.stream == "calibration" && calibration.is_none() {
+            calibration = Some((m.payload.clone(), m.stamp_ns));
+        }
+        if m.stream == "study/trial" && m.payload.windows(13).any(|w| w == b"\"phase\":\"end\"") {
+            trials += 1;
+        }
+        if let Err(e) = writer
+            .write(&topic, class, &m.payload, m.stamp_ns, m.stamp_ns, m.id.seq)
+            .and_then(|()| writer.tick(m.stamp_ns))
+        {
+            write_error = Some(e.to_string());
+        }
+        messages += 1;
+        last_ns = m.stamp_ns;
+    });
+    if let Some(e) = write_error {
+        return Err(fail(e));
+    }
+    if let Some(e) = sim.errors().first() {
+        return Err(fail(e.to_string()));
+    }
+    if let Some((payload, at)) = calibration {
+        writer
+            .attach("calibration.json", "application/json", &payload, at)
+            .map_err(|e| fail(e.to_string()))?;
+    }
+    writer.finish().map_err(|e| fail(e.to_string()))?;
+    std::fs::rename(&partial, &path).map_err(|e| fail(e.to_string()))?;
+    Ok(SessionReport {
+        session: name,
+        path,
+        messages,
+        trials,
+        duration_s: (last_ns - START_NS) as f64 / 1e9,
+    })
 }

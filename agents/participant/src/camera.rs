@@ -225,7 +225,16 @@ impl Body {
                 shape.cast_ray_and_get_normal(&pose, &ray, max as f32, true)
             }
             Shape::Capsule { a, b, radius } => {
-                let shape = Capsule::new(v(&Vector3::from(a)), v(&Vector3::from(b)), radius as f32);
+                // Cheap rejection first: the ray must pass within the capsule's bounding sphere.
+                let (a3, b3) = (Vector3::from(a), Vector3::from(b));
+                let centre = (a3 + b3) / 2.0;
+                let bound = (b3 - a3).norm() / 2.0 + radius;
+                let to = centre - origin;
+                let along = to.dot(dir);
+                if (to - dir * along).norm_squared() > bound * bound || along + bound < 0.0 {
+                    return None;
+                }
+                let shape = Capsule::new(v(&a3), v(&b3), radius as f32);
                 shape.cast_ray_and_get_normal(&PPose::IDENTITY, &ray, max as f32, true)
             }
         }?;

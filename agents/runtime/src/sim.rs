@@ -57,6 +57,8 @@ pub struct SimDriver {
     seed: u64,
     started: bool,
     errors: Vec<ComponentError>,
+    /// Each component's subscriptions, read once when it is added.
+    subscriptions: Vec<Vec<String>>,
 }
 
 impl SimDriver {
@@ -71,6 +73,7 @@ impl SimDriver {
             seed,
             started: false,
             errors: Vec::new(),
+            subscriptions: Vec::new(),
         }
     }
 
@@ -84,6 +87,7 @@ impl SimDriver {
             component_rng(self.seed, component.id()),
         ));
         self.timer_seq.push(0);
+        self.subscriptions.push(component.subscriptions());
         self.components.push(component);
         Ok(())
     }
@@ -151,8 +155,7 @@ impl SimDriver {
                     };
                     for index in 0..self.components.len() {
                         let wants = Some(index) != publisher
-                            && self.components[index]
-                                .subscriptions()
+                            && self.subscriptions[index]
                                 .iter()
                                 .any(|pattern| key::matches(pattern, &input.stream));
                         if wants {
@@ -201,6 +204,17 @@ impl SimDriver {
         }
         for message in out {
             sink(&message);
+            // A message no other component subscribes to changes nothing: it is not queued
+            // (nor decoded again), which keeps big camera frames cheap.
+            let wanted = self.subscriptions.iter().enumerate().any(|(i, subs)| {
+                i != index
+                    && subs
+                        .iter()
+                        .any(|pattern| key::matches(pattern, &message.stream))
+            });
+            if !wanted {
+                continue;
+            }
             self.queue.push(Reverse(Scheduled {
                 at_ns: message.stamp_ns,
                 source: source.clone(),

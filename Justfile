@@ -38,7 +38,7 @@ schemas: build
     "{{bin}}" schemas --out schemas/json
 
 # All benchmarks (release build), results under bench/results.
-bench: bench-record bench-panda bench-study
+bench: bench-record bench-panda bench-study bench-planner
 
 # Recorder vs raw subscriber on loopback, 64 B-class events and 300 KB frames.
 bench-record:
@@ -54,3 +54,8 @@ bench-panda:
 bench-study:
     cargo build --release -p deixis
     "{{release_bin}}" bench study --out bench/results/study.json
+
+# Planner: interpreter overhead for a typical 10-line robot program.
+bench-planner:
+    cargo build --release -p deixis
+    "{{release_bin}}" bench planner --out bench/results/planner.json

@@ -29,6 +29,8 @@ pub enum BenchCommand {
     Panda(super::bench_panda::PandaArgs),
     /// Run the synthetic-study benchmarks and write the results.
     Study(super::bench_study::StudyBenchArgs),
+    /// Run the planner's benchmark and write the results.
+    Planner(super::bench_planner::PlannerBenchArgs),
 }
 
 #[derive(Clone, Copy, Debug, ValueEnum)]
@@ -80,6 +82,7 @@ pub fn run(command: BenchCommand) -> anyhow::Result<ExitCode> {
         BenchCommand::Record(args) => suite(&args),
         BenchCommand::Panda(args) => super::bench_panda::run(&args),
         BenchCommand::Study(args) => super::bench_study::run(&args),
+        BenchCommand::Planner(args) => super::bench_planner::run(&args),
     }
 }
 

@@ -3,6 +3,7 @@
 mod agent;
 mod bench;
 mod bench_panda;
+mod bench_planner;
 mod bench_study;
 mod demo;
 mod frame;

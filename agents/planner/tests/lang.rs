@@ -109,7 +109,10 @@ fn loops_conditions_lists_tuples_and_keywords() {
 fn prose_and_syntax_errors_say_where() {
     let (e, host) =
         fails("Sure! Here is the code you asked for:\nmove_gripper_to_pos([0.4, 0, 0.1])");
-    assert!(e.starts_with("line 1, column 5") && e.contains("`!`"), "{e}");
+    assert!(
+        e.starts_with("line 1, column 5") && e.contains("`!`"),
+        "{e}"
+    );
     assert!(host.calls.is_empty());
     let (e, _) = fails("move_gripper_to_pos([0.4, 0, 0.1]\n");
     assert!(e.contains("not closed"), "{e}");

@@ -366,13 +366,13 @@ impl<'h> Interpreter<'h> {
                             .get(n)
                             .cloned()
                             .ok_or_else(|| at(*pos, format!("`{n}` is not defined")))?;
-                        let current = self.index(&old, &i, *pos)?;
+                        let current = Self::index(&old, &i, *pos)?;
                         let new = if op.is_empty() {
                             v
                         } else {
                             self.binary(op, current, v, *pos)?
                         };
-                        let k = self.index_of(&old, &i, *pos)?;
+                        let k = Self::index_of(&old, &i, *pos)?;
                         let updated = match old {
                             Value::List(mut items) => {
                                 items[k] = new;
@@ -442,7 +442,7 @@ impl<'h> Interpreter<'h> {
         }
     }
 
-    fn index_of(&self, base: &Value, i: &Value, pos: Pos) -> Result<usize, LangError> {
+    fn index_of(base: &Value, i: &Value, pos: Pos) -> Result<usize, LangError> {
         let len = match base {
             Value::List(v) | Value::Tuple(v) => v.len(),
             Value::Vec3(_) => 3,
@@ -470,8 +470,8 @@ impl<'h> Interpreter<'h> {
         Ok(k as usize)
     }
 
-    fn index(&self, base: &Value, i: &Value, pos: Pos) -> Result<Value, LangError> {
-        let k = self.index_of(base, i, pos)?;
+    fn index(base: &Value, i: &Value, pos: Pos) -> Result<Value, LangError> {
+        let k = Self::index_of(base, i, pos)?;
         Ok(match base {
             Value::List(v) | Value::Tuple(v) => v[k].clone(),
             Value::Vec3(p) => Value::Float(p[k]),
@@ -507,7 +507,7 @@ impl<'h> Interpreter<'h> {
                 self.step(*pos)?;
                 let b = self.eval(base)?;
                 let i = self.eval(index)?;
-                self.index(&b, &i, *pos)
+                Self::index(&b, &i, *pos)
             }
             Expr::Unary(op, inner, pos) => {
                 self.step(*pos)?;
@@ -671,6 +671,8 @@ impl<'h> Interpreter<'h> {
         }))
     }
 
+    // Operands are taken by value: most arms build the result from them.
+    #[allow(clippy::needless_pass_by_value)]
     fn binary(&self, op: &str, l: Value, r: Value, pos: Pos) -> Result<Value, LangError> {
         use Value::{Bool, Float, Int, List, Str, Tuple, Vec3};
         let type_error = |l: &Value, r: &Value| {
@@ -789,31 +791,16 @@ impl<'h> Interpreter<'h> {
         }
         if let (Int(a), Int(b)) = (&l, &r) {
             let (a, b) = (*a, *b);
+            if b == 0 && matches!(op, "//" | "%" | "/") {
+                return Err(at(pos, "division by zero"));
+            }
             return match op {
                 "+" => a.checked_add(b).map(Int),
                 "-" => a.checked_sub(b).map(Int),
                 "*" => a.checked_mul(b).map(Int),
-                "//" => {
-                    if b == 0 {
-                        return Err(at(pos, "division by zero"));
-                    } else {
-                        Some(Int(a.div_euclid(b)))
-                    }
-                }
-                "%" => {
-                    if b == 0 {
-                        return Err(at(pos, "division by zero"));
-                    } else {
-                        Some(Int(a.rem_euclid(b)))
-                    }
-                }
-                "/" => {
-                    if b == 0 {
-                        return Err(at(pos, "division by zero"));
-                    } else {
-                        Some(Float(a as f64 / b as f64))
-                    }
-                }
+                "//" => Some(Int(a.div_euclid(b))),
+                "%" => Some(Int(a.rem_euclid(b))),
+                "/" => Some(Float(a as f64 / b as f64)),
                 "**" if (0..=64).contains(&b) => a.checked_pow(b as u32).map(Int),
                 "**" => Some(Float((a as f64).powf(b as f64))),
                 _ => None,

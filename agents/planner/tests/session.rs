@@ -1,0 +1,175 @@
+//! The confirmation protocol in a session: the simulated participant asks for a drawer in
+//! words, the language-only planner repeats it, the simulated Panda points at it, asks, hears
+//! "yes" and opens it.
+
+use deixis_panda::{RobotAgent, Safety};
+use deixis_participant::camera::Camera;
+use deixis_participant::hand::DetectorModel;
+use deixis_participant::{Participant, Person, Protocol, Scene};
+use deixis_planner::PlannerAgent;
+use deixis_runtime::SimDriver;
+use deixis_schemas::{
+    decode, Answer, Condition, ParticipantAnswer, PlanProgram, RobotCommand, RobotResult, RobotSay,
+    StudyTrial, Target, TrialPhase,
+};
+
+#[test]
+fn language_only_trial_opens_the_named_drawer() {
+    let scene = Scene::built_in("open_drawers").unwrap();
+    let world = scene.world();
+    let person = Person {
+        pseudonym: "P01".into(),
+        native: true,
+        pointing_std_rad: 0.03,
+        vague: false,
+    };
+    let protocol = Protocol {
+        condition: Condition::M,
+        targets: vec![
+            Target::Drawer { row: 2, col: 4 },
+            Target::Drawer { row: 5, col: 1 },
+        ],
+        max_trials: 3,
+        asr_error_native: 0.0,
+        asr_error_non_native: 0.0,
+        rate_hz: 1.0,
+        response_timeout_s: 30.0,
+        detector: DetectorModel::default(),
+    };
+    let mut sim = SimDriver::new(11, 0);
+    sim.add(Box::new(Participant::new(
+        scene,
+        person,
+        protocol,
+        Camera::study_rig(16, 12),
+    )))
+    .unwrap();
+    sim.add(Box::new(RobotAgent::new(world, Safety::default())))
+        .unwrap();
+    sim.add(Box::new(PlannerAgent::new())).unwrap();
+    let mut out = Vec::new();
+    // The robot publishes its state forever: run two minutes of virtual time.
+    sim.run_until(120_000_000_000, &mut |m| {
+        if m.stream != "robot/state" && !m.stream.starts_with("camera/") {
+            out.push((m.stream.clone(), m.payload.clone()));
+        }
+    });
+    assert!(sim.errors().is_empty(), "{:?}", sim.errors());
+    let said: Vec<String> = out
+        .iter()
+        .filter(|(s, _)| s == "robot/say")
+        .map(|(_, p)| decode::<RobotSay>(p).unwrap().text)
+        .collect();
+    assert_eq!(
+        said[0],
+        "You asked me to open the drawer in row 3, column 5."
+    );
+    assert_eq!(said[1], "Is this the drawer you mean?");
+    assert!(
+        said.contains(&"You asked me to open the drawer in row 6, column 2.".to_string()),
+        "{said:?}"
+    );
+    let answers: Vec<Answer> = out
+        .iter()
+        .filter(|(s, _)| s == "participant/answer")
+        .map(|(_, p)| decode::<ParticipantAnswer>(p).unwrap().answer)
+        .collect();
+    assert_eq!(answers, vec![Answer::Yes, Answer::Yes]);
+    // The drawer commands all succeeded.
+    let commands: Vec<RobotCommand> = out
+        .iter()
+        .filter(|(s, _)| s == "robot/command")
+        .map(|(_, p)| decode(p).unwrap())
+        .collect();
+    let results: Vec<RobotResult> = out
+        .iter()
+        .filter(|(s, _)| s == "robot/result")
+        .map(|(_, p)| decode(p).unwrap())
+        .collect();
+    let opens: Vec<u64> = commands
+        .iter()
+        .filter(|c| {
+            matches!(
+                c.primitive,
+                deixis_schemas::Primitive::OpenDrawerAtPos { .. }
+            )
+        })
+        .map(|c| c.command_id)
+        .collect();
+    assert_eq!(opens.len(), 2);
+    for id in opens {
+        let r = results
+            .iter()
+            .find(|r| r.command_id == id)
+            .expect("a result");
+        assert!(r.ok, "open drawer failed: {}", r.detail);
+    }
+    let ends: Vec<Option<bool>> = out
+        .iter()
+        .filter(|(s, _)| s == "study/trial")
+        .map(|(_, p)| decode::<StudyTrial>(p).unwrap())
+        .filter(|t| t.phase == TrialPhase::End)
+        .map(|t| t.planning_ok)
+        .collect();
+    assert_eq!(ends, vec![Some(true), Some(true)]);
+    let programs = out.iter().filter(|(s, _)| s == "plan/program").count();
+    assert_eq!(programs, 2);
+    let p: PlanProgram = decode(&out.iter().find(|(s, _)| s == "plan/program").unwrap().1).unwrap();
+    assert_eq!(p.planner, "language-baseline");
+}
+
+#[test]
+fn an_instruction_without_row_and_column_is_answered_aloud() {
+    use deixis_runtime::{Component, Context, Incoming};
+    use deixis_schemas::{Envelope, SpeechWords};
+    struct Speaker;
+    impl Component for Speaker {
+        fn id(&self) -> &'static str {
+            "speech"
+        }
+        fn build(&self) -> String {
+            "t".into()
+        }
+        fn subscriptions(&self) -> Vec<String> {
+            Vec::new()
+        }
+        fn start(&mut self, ctx: &mut Context<'_>) -> Result<(), deixis_runtime::ComponentError> {
+            ctx.publish(
+                "speech/words",
+                SpeechWords {
+                    envelope: Envelope::default(),
+                    utterance: 1,
+                    words: Vec::new(),
+                    text: "open that one please".into(),
+                    is_final: true,
+                },
+            );
+            Ok(())
+        }
+        fn handle(
+            &mut self,
+            _: &Incoming,
+            _: &mut Context<'_>,
+        ) -> Result<(), deixis_runtime::ComponentError> {
+            Ok(())
+        }
+    }
+    let mut sim = SimDriver::new(1, 0);
+    sim.add(Box::new(Speaker)).unwrap();
+    sim.add(Box::new(PlannerAgent::new())).unwrap();
+    let mut said = Vec::new();
+    sim.run_until(1_000_000_000, &mut |m| {
+        if m.stream == "robot/command" {
+            if let deixis_schemas::Primitive::Say { text } =
+                decode::<RobotCommand>(&m.payload).unwrap().primitive
+            {
+                said.push(text);
+            }
+        }
+    });
+    assert_eq!(said.len(), 1);
+    assert!(
+        said[0].starts_with("Sorry, I did not understand."),
+        "{said:?}"
+    );
+}

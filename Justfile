@@ -20,9 +20,12 @@ setup:
 build:
     cargo build --workspace --all-targets
 
-# Record a short live session of publishing agents and print its summary.
+# Record a short live session of publishing agents and print its summary; then a simulated
+# study session in which the planner and the simulated Panda answer the participant.
 demo: build
     "{{bin}}" demo --out out/demo
+    "{{bin}}" study generate --config config/demo-study.toml --planner language-baseline --out out/demo/study
+    "{{bin}}" info out/demo/study/p01-open-drawers-m.mcap
 
 # Every test: unit, integration over Zenoh, schema freshness, MCAP conformance, Python reader.
 test: setup build

@@ -26,6 +26,18 @@ pub struct GenerateArgs {
     /// Print the report as JSON.
     #[arg(long)]
     json: bool,
+    /// Run a planner and the simulated Panda in every session, so the robot answers the
+    /// participant (the confirmation protocol). Without it the sessions hold the participant's
+    /// side only.
+    #[arg(long, value_enum)]
+    planner: Option<PlannerChoice>,
+}
+
+/// Planners that can run in a generated study.
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+pub enum PlannerChoice {
+    /// Deterministic and language-only (the paper's baseline condition).
+    LanguageBaseline,
 }
 
 pub fn run(command: &StudyCommand) -> anyhow::Result<ExitCode> {
@@ -45,13 +57,31 @@ pub fn run(command: &StudyCommand) -> anyhow::Result<ExitCode> {
                     DEFAULT_STUDY.to_string(),
                 ),
             };
-            let report =
-                deixis_participant::generate(&config, &text, &args.out, &mut |done, total, s| {
+            let extra =
+                |scene: &deixis_participant::Scene| -> Vec<Box<dyn deixis_runtime::Component>> {
+                    match args.planner {
+                        Some(PlannerChoice::LanguageBaseline) => vec![
+                            Box::new(deixis_panda::RobotAgent::new(
+                                scene.world(),
+                                deixis_panda::Safety::default(),
+                            )),
+                            Box::new(deixis_planner::PlannerAgent::new()),
+                        ],
+                        None => Vec::new(),
+                    }
+                };
+            let report = deixis_participant::generate_with(
+                &config,
+                &text,
+                &args.out,
+                &extra,
+                &mut |done, total, s| {
                     eprintln!(
                         "[{done}/{total}] {}: {} trials, {} messages, {:.1} s",
                         s.session, s.trials, s.messages, s.duration_s
                     );
-                })?;
+                },
+            )?;
             if args.json {
                 println!("{}", serde_json::to_string_pretty(&report)?);
             } else {

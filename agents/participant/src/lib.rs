@@ -10,4 +10,4 @@ pub mod study;
 
 pub use participant::{Participant, Person, Protocol};
 pub use scene::{Scene, SceneError, Task};
-pub use study::{generate, StudyConfig, StudyError, StudyReport};
+pub use study::{generate, generate_with, StudyConfig, StudyError, StudyReport};

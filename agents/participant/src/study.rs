@@ -288,6 +288,23 @@ pub fn generate(
     out: &Path,
     progress: &mut dyn FnMut(usize, usize, &SessionReport),
 ) -> Result<StudyReport, StudyError> {
+    generate_with(config, config_text, out, &|_| Vec::new(), progress)
+}
+
+/// Components to run beside the participant in each session (a robot and a planner), made
+/// for the session's scene.
+pub type Extra<'a> = dyn Fn(&Scene) -> Vec<Box<dyn deixis_runtime::Component>> + Sync + 'a;
+
+/// [`generate`], with more components in every session. Sessions with extra components run for
+/// a bounded virtual time (the robot publishes its state for ever): long enough for every trial
+/// the protocol allows.
+pub fn generate_with(
+    config: &StudyConfig,
+    config_text: &str,
+    out: &Path,
+    extra: &Extra<'_>,
+    progress: &mut dyn FnMut(usize, usize, &SessionReport),
+) -> Result<StudyReport, StudyError> {
     std::fs::create_dir_all(out).map_err(|e| StudyError::Session {
         session: out.display().to_string(),
         reason: e.to_string(),
@@ -318,7 +335,7 @@ pub fn generate(
                 let Some((person, scene, condition)) = plan.get(index) else {
                     break;
                 };
-                let result = session(config, config_text, out, person, scene, *condition);
+                let result = session(config, config_text, out, person, scene, *condition, extra);
                 let failed = result.is_err();
                 if tx.send((index, result)).is_err() || failed {
                     // Stop taking work; sessions already running finish.
@@ -362,6 +379,7 @@ fn session(
     person: &Person,
     scene: &Scene,
     condition: Condition,
+    extra: &Extra<'_>,
 ) -> Result<SessionReport, StudyError> {
     let task = scene.name.clone();
     let name = format!(
@@ -397,6 +415,19 @@ fn session(
         cameras,
     )))
     .map_err(|e| fail(e.to_string()))?;
+    let others = extra(scene);
+    let bounded = !others.is_empty();
+    for c in others {
+        sim.add(c).map_err(|e| fail(e.to_string()))?;
+    }
+    // Each trial: a second's pause, about four seconds of instruction, then the wait.
+    let per_trial_s = 6.0 + config.response_timeout_s;
+    let trials = f64::from(config.targets_per_task * config.max_trials_per_target);
+    let end_ns = if bounded {
+        START_NS + ((trials * per_trial_s + 2.0) * 1e9) as u64
+    } else {
+        u64::MAX
+    };
     let path = out.join(format!("{name}.mcap"));
     let partial = out.join(format!("{name}.mcap.partial"));
     let mut writer = SessionWriter::create(&partial, WriteOptions::default())
@@ -427,7 +458,7 @@ fn session(
     let mut calibration: Option<(Vec<u8>, u64)> = None;
     let mut last_ns = START_NS;
     let mut write_error = None;
-    sim.run_until(u64::MAX, &mut |m| {
+    sim.run_until(end_ns, &mut |m| {
         if write_error.is_some() {
             return;
         }

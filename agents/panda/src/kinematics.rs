@@ -196,6 +196,53 @@ mod tests {
         assert!(close(f.tcp.translation.vector.z, p.z - TCP_D, 1e-9));
     }
 
+    /// The same arm in franka_description's URDF form (each joint: translate, roll-pitch-yaw,
+    /// then rotate about z): a second, independent formulation of the kinematics.
+    fn urdf_flange(q: &Joints) -> Isometry3<f64> {
+        use std::f64::consts::FRAC_PI_2 as H;
+        const JOINTS: [([f64; 3], f64); 7] = [
+            ([0.0, 0.0, 0.333], 0.0),
+            ([0.0, 0.0, 0.0], -H),
+            ([0.0, -0.316, 0.0], H),
+            ([0.0825, 0.0, 0.0], H),
+            ([-0.0825, 0.384, 0.0], -H),
+            ([0.0, 0.0, 0.0], H),
+            ([0.088, 0.0, 0.0], H),
+        ];
+        let mut t = Isometry3::identity();
+        for (i, (xyz, roll)) in JOINTS.iter().enumerate() {
+            t = t
+                * Isometry3::translation(xyz[0], xyz[1], xyz[2])
+                * Isometry3::from_parts(
+                    Translation3::identity(),
+                    UnitQuaternion::from_euler_angles(*roll, 0.0, 0.0),
+                )
+                * Isometry3::from_parts(
+                    Translation3::identity(),
+                    UnitQuaternion::from_axis_angle(&Vector3::z_axis(), q[i]),
+                );
+        }
+        t * Isometry3::translation(0.0, 0.0, FLANGE_D)
+    }
+
+    #[test]
+    fn agrees_with_the_urdf_formulation_on_many_poses() {
+        // A deterministic spread of poses within the limits.
+        for k in 0..50 {
+            let q: Joints = std::array::from_fn(|i| {
+                let f = ((k * 7 + i * 13) % 17) as f64 / 16.0;
+                Q_MIN[i] + (Q_MAX[i] - Q_MIN[i]) * f
+            });
+            let a = forward(&q).flange;
+            let b = urdf_flange(&q);
+            assert!(
+                (a.translation.vector - b.translation.vector).norm() < 1e-9,
+                "pose {k}: {q:?}"
+            );
+            assert!(a.rotation.angle_to(&b.rotation) < 1e-9, "pose {k}");
+        }
+    }
+
     #[test]
     fn joint_one_rotates_the_whole_arm_about_z() {
         let mut q = READY;

@@ -225,13 +225,9 @@ impl Body {
                 shape.cast_ray_and_get_normal(&pose, &ray, max as f32, true)
             }
             Shape::Capsule { a, b, radius } => {
-                // Cheap rejection first: the ray must pass within the capsule's bounding sphere.
+                // Cheap exact rejection first: the ray must pass within `radius` of the segment.
                 let (a3, b3) = (Vector3::from(a), Vector3::from(b));
-                let centre = (a3 + b3) / 2.0;
-                let bound = (b3 - a3).norm() / 2.0 + radius;
-                let to = centre - origin;
-                let along = to.dot(dir);
-                if (to - dir * along).norm_squared() > bound * bound || along + bound < 0.0 {
+                if ray_segment_distance_sq(origin, dir, &a3, &b3) > radius * radius {
                     return None;
                 }
                 let shape = Capsule::new(v(&a3), v(&b3), radius as f32);
@@ -244,6 +240,42 @@ impl Body {
             Vector3::new(f64::from(n.x), f64::from(n.y), f64::from(n.z)),
         ))
     }
+}
+
+/// Squared distance between a ray (unit `dir`) and the segment `a`-`b` (Ericson, Real-Time
+/// Collision Detection, 5.1.9, with the ray's parameter kept non-negative).
+fn ray_segment_distance_sq(
+    origin: &Vector3<f64>,
+    dir: &Vector3<f64>,
+    a: &Vector3<f64>,
+    b: &Vector3<f64>,
+) -> f64 {
+    let d2 = b - a;
+    let r = origin - a;
+    let e = d2.norm_squared();
+    let f = d2.dot(&r);
+    let c = dir.dot(&r);
+    let bb = dir.dot(&d2);
+    let (s, t) = if e <= 1e-12 {
+        ((-c).max(0.0), 0.0)
+    } else {
+        let denom = e - bb * bb;
+        let mut s = if denom > 1e-12 {
+            ((bb * f - c * e) / denom).max(0.0)
+        } else {
+            0.0
+        };
+        let mut t = (bb * s + f) / e;
+        if t < 0.0 {
+            t = 0.0;
+            s = (-c).max(0.0);
+        } else if t > 1.0 {
+            t = 1.0;
+            s = (bb - c).max(0.0);
+        }
+        (s, t)
+    };
+    ((origin + dir * s) - (a + d2 * t)).norm_squared()
 }
 
 /// Screen rectangle (u0, v0, u1, v1), clamped, that a body can cover; the whole image when a
@@ -430,6 +462,54 @@ mod tests {
         assert!((u - 160.0).abs() < 1e-6 && (v - 120.0).abs() < 1e-6);
         // Behind the camera: none.
         assert!(cam.project(&Vector3::new(0.55, 3.0, 2.0)).is_none());
+    }
+
+    #[test]
+    fn ray_segment_distance_matches_brute_force() {
+        let cases = [
+            (
+                [0.0, 0.0, 0.0],
+                [1.0, 0.0, 0.0],
+                [2.0, -1.0, 0.5],
+                [2.0, 1.0, 0.5],
+            ),
+            (
+                [0.0, 0.0, 0.0],
+                [0.0, 1.0, 0.0],
+                [1.0, -3.0, 0.0],
+                [2.0, -2.0, 1.0],
+            ),
+            (
+                [0.5, 0.2, 0.1],
+                [0.6, 0.0, 0.8],
+                [0.5, 0.2, 0.1],
+                [0.5, 0.2, 0.1],
+            ),
+            (
+                [0.0, 0.0, 0.0],
+                [1.0, 0.0, 0.0],
+                [3.0, 0.2, 0.0],
+                [5.0, 0.2, 0.0],
+            ),
+        ];
+        for (o, d, a, b) in cases {
+            let (o, d, a, b) = (
+                Vector3::from(o),
+                Vector3::from(d).normalize(),
+                Vector3::from(a),
+                Vector3::from(b),
+            );
+            let mut best = f64::INFINITY;
+            for i in 0..=400 {
+                for j in 0..=200 {
+                    let p = o + d * (f64::from(i) * 0.02);
+                    let q = a + (b - a) * (f64::from(j) / 200.0);
+                    best = best.min((p - q).norm_squared());
+                }
+            }
+            let got = ray_segment_distance_sq(&o, &d, &a, &b);
+            assert!(got <= best + 1e-9 && got >= best - 1e-3, "{got} vs {best}");
+        }
     }
 
     #[test]

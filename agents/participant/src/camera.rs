@@ -400,18 +400,35 @@ impl Renderer {
     pub fn render(&self, moving: &[Body]) -> Frame {
         let w = self.camera.intrinsics.width as usize;
         let mut frame = self.static_frame.clone();
-        let mut nearest = self.static_depth.clone();
         let origin = self.camera.base_from_camera.translation.vector;
         let rot_inv = self.camera.base_from_camera.rotation.inverse();
-        for body in moving {
-            let (u0, v0, u1, v1) = screen_rect(&self.camera, body);
+        let rects: Vec<(usize, usize, usize, usize)> = moving
+            .iter()
+            .map(|b| screen_rect(&self.camera, b))
+            .collect();
+        // Nearest hits so far, only over the rectangle the moving bodies can cover.
+        let (x0, y0) = (
+            rects.iter().map(|r| r.0).min().unwrap_or(0),
+            rects.iter().map(|r| r.1).min().unwrap_or(0),
+        );
+        let (x1, y1) = (
+            rects.iter().map(|r| r.2).max().unwrap_or(0),
+            rects.iter().map(|r| r.3).max().unwrap_or(0),
+        );
+        let span = x1.saturating_sub(x0);
+        let mut nearest: Vec<f64> = (y0..y1.max(y0))
+            .flat_map(|v| (x0..x1.max(x0)).map(move |u| (u, v)))
+            .map(|(u, v)| self.static_depth[v * w + u])
+            .collect();
+        for (body, &(u0, v0, u1, v1)) in moving.iter().zip(&rects) {
             for v in v0..v1 {
                 for u in u0..u1 {
                     let i = v * w + u;
+                    let k = (v - y0) * span + (u - x0);
                     let dir = self.rays[i];
-                    if let Some((t, n)) = body.cast(&origin, &dir, nearest[i].min(MAX_RANGE_M)) {
-                        if t < nearest[i] {
-                            nearest[i] = t;
+                    if let Some((t, n)) = body.cast(&origin, &dir, nearest[k].min(MAX_RANGE_M)) {
+                        if t < nearest[k] {
+                            nearest[k] = t;
                             frame.rgb[i * 3..i * 3 + 3]
                                 .copy_from_slice(&shade(body.color, &n, &dir));
                             frame.depth_mm[i] = depth_mm(t, &(rot_inv * dir));

@@ -20,7 +20,11 @@ pub enum DecodeError {
 /// Encodes an event as the bytes that go on the wire and into recordings.
 pub fn encode<T: Event>(event: &T) -> Vec<u8> {
     // Serialising plain structs of numbers, strings and vectors into a Vec cannot fail.
-    serde_json::to_vec(event).unwrap_or_default()
+    let mut out = Vec::with_capacity(4096);
+    match serde_json::to_writer(&mut out, event) {
+        Ok(()) => out,
+        Err(_) => Vec::new(),
+    }
 }
 
 /// Decodes an event of type `T`.
@@ -61,7 +65,11 @@ pub(crate) mod base64_bytes {
     use serde::{Deserialize, Deserializer, Serializer};
 
     pub fn serialize<S: Serializer>(bytes: &[u8], s: S) -> Result<S::Ok, S::Error> {
-        s.serialize_str(&base64::engine::general_purpose::STANDARD.encode(bytes))
+        // Streamed into the serializer: no intermediate copy of a whole image as text.
+        s.collect_str(&base64::display::Base64Display::new(
+            bytes,
+            &base64::engine::general_purpose::STANDARD,
+        ))
     }
 
     pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<u8>, D::Error> {

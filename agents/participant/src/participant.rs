@@ -373,11 +373,10 @@ impl Participant {
                 data,
                 intrinsics: k,
             };
-            let depth: Vec<u8> = frame
-                .depth_mm
-                .iter()
-                .flat_map(|d| d.to_le_bytes())
-                .collect();
+            let mut depth = Vec::with_capacity(frame.depth_mm.len() * 2);
+            for d in &frame.depth_mm {
+                depth.extend_from_slice(&d.to_le_bytes());
+            }
             ctx.publish(
                 &format!("camera/{}/rgb", cam.id),
                 image(RGB_ENCODING, k.width * 3, frame.rgb),

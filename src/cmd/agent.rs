@@ -99,6 +99,22 @@ pub fn run(command: AgentCommand) -> anyhow::Result<ExitCode> {
     }
 }
 
+/// Study and session names: the flags, else the config's.
+fn names(
+    study: Option<&String>,
+    session: Option<&String>,
+    config: &crate::config::Config,
+) -> (String, String) {
+    (
+        study
+            .cloned()
+            .unwrap_or_else(|| config.session.study.clone()),
+        session
+            .cloned()
+            .unwrap_or_else(|| config.session.session.clone()),
+    )
+}
+
 fn positive(name: &str, value: f64) -> anyhow::Result<()> {
     anyhow::ensure!(
         value.is_finite() && value > 0.0,
@@ -118,11 +134,7 @@ fn fake_sensors(args: &FakeSensorsArgs) -> anyhow::Result<ExitCode> {
     );
     let config = args.bus.resolve()?;
     let stop = stop_on_signals()?;
-    let study = args.study.clone().unwrap_or(config.session.study.clone());
-    let session_name = args
-        .session
-        .clone()
-        .unwrap_or(config.session.session.clone());
+    let (study, session_name) = names(args.study.as_ref(), args.session.as_ref(), &config);
     let session = deixis_runtime::open_session(&config.bus)?;
     if args.wait_for_recorder > 0.0 {
         let found = deixis_runtime::wait_for_role(
@@ -157,11 +169,7 @@ fn panda(args: &PandaArgs) -> anyhow::Result<ExitCode> {
     }
     let config = args.bus.resolve()?;
     let stop = stop_on_signals()?;
-    let study = args.study.clone().unwrap_or(config.session.study.clone());
-    let session_name = args
-        .session
-        .clone()
-        .unwrap_or(config.session.session.clone());
+    let (study, session_name) = names(args.study.as_ref(), args.session.as_ref(), &config);
     let session = deixis_runtime::open_session(&config.bus)?;
     let mut driver = LiveDriver::new(session, &study, &session_name, 0)?;
     driver.add(Box::new(deixis_panda::RobotAgent::new(

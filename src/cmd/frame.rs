@@ -69,13 +69,12 @@ pub fn run(args: &FrameArgs) -> anyhow::Result<ExitCode> {
                 image.data.len()
             ),
         };
-        let mut png_bytes = Vec::new();
-        let mut encoder = png::Encoder::new(&mut png_bytes, image.width, image.height);
-        encoder.set_color(png::ColorType::Rgb);
-        encoder.set_depth(png::BitDepth::Eight);
-        let mut writer = encoder.write_header()?;
-        writer.write_image_data(&rgb)?;
-        writer.finish()?;
+        let png_bytes = deixis_panda::render::Image {
+            width: w,
+            height: h,
+            rgb,
+        }
+        .to_png()?;
         std::fs::write(&args.out, png_bytes)
             .with_context(|| format!("cannot write {}", args.out.display()))?;
         println!(

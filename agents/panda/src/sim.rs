@@ -296,6 +296,13 @@ impl<'a> Planner<'a> {
         Ok(self.steps)
     }
 
+    /// Undoes a failed attempt: the scratch state and the steps as they were before it.
+    fn rewind(&mut self, to: &ArmState, steps: usize) {
+        self.scratch = to.clone();
+        self.steps.truncate(steps);
+        self.collisions = CollisionWorld::new(&self.scratch.world);
+    }
+
     fn push(&mut self, step: Step) {
         self.scratch.apply(&step);
         if matches!(step, Step::Release | Step::HandOver(_) | Step::Grasp(_)) {
@@ -393,8 +400,7 @@ impl<'a> Planner<'a> {
                 // Around the obstacle: back off toward the robot, cross over, come in straight.
                 let (start, steps_before) = (self.scratch.clone(), self.steps.len());
                 self.detour(target, rotation).map_err(|_| {
-                    self.scratch = start;
-                    self.steps.truncate(steps_before);
+                    self.rewind(&start, steps_before);
                     direct
                 })
             }
@@ -596,10 +602,8 @@ impl<'a> Planner<'a> {
                 Ok(()) => return Ok(()),
                 Err(f) => {
                     first_failure.get_or_insert(f);
-                    self.scratch = start.clone();
-                    self.steps.truncate(steps_before);
+                    self.rewind(&start, steps_before);
                     self.ignore.clear();
-                    self.collisions = CollisionWorld::new(&self.scratch.world);
                 }
             }
         }
@@ -657,9 +661,7 @@ impl<'a> Planner<'a> {
                 Ok(()) => return Ok(()),
                 Err(f) => {
                     first_failure.get_or_insert(f);
-                    self.scratch = start.clone();
-                    self.steps.truncate(steps_before);
-                    self.collisions = CollisionWorld::new(&self.scratch.world);
+                    self.rewind(&start, steps_before);
                 }
             }
         }

@@ -209,7 +209,8 @@ impl Default for DetectorModel {
     }
 }
 
-fn gaussian(rng: &mut impl Rng) -> f64 {
+/// A standard normal draw (Box-Muller).
+pub(crate) fn gaussian(rng: &mut impl Rng) -> f64 {
     // Box-Muller.
     let u1: f64 = rng.gen_range(f64::EPSILON..1.0);
     let u2: f64 = rng.gen_range(0.0..1.0);

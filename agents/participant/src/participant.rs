@@ -13,10 +13,9 @@ use deixis_schemas::{
 };
 use nalgebra::{Rotation3, Unit, Vector3};
 use rand::Rng;
-use rand_chacha::ChaCha8Rng;
 
 use crate::camera::{Body, Camera, Renderer, Shape};
-use crate::hand::{detect, DetectorModel, Hand, HandShape};
+use crate::hand::{detect, gaussian, DetectorModel, Hand, HandShape};
 use crate::scene::{HandSide, Scene, Task};
 
 /// Version of the participant's behaviour, part of its build id.
@@ -457,21 +456,8 @@ impl Participant {
             * Rotation3::from_axis_angle(&Unit::new_normalize(side), b))
             * dir;
         self.aim = shoulder + aimed * (truth - shoulder).norm();
-        ctx.publish(
-            "study/trial",
-            StudyTrial {
-                envelope: Envelope::default(),
-                trial: self.trial,
-                task: self.scene.task.name().into(),
-                condition: self.protocol.condition,
-                target_index: self.target_index as u32,
-                attempt: self.attempt,
-                target,
-                phase: TrialPhase::Start,
-                planning_ok: None,
-                execution_ok: None,
-            },
-        );
+        let marker = self.trial_marker(target, TrialPhase::Start, None);
+        ctx.publish("study/trial", marker);
         // Speech: the words, with a mishearing at the speaker's rate.
         let mut words = self.instruction();
         let rate = if self.person.native {
@@ -520,23 +506,30 @@ impl Participant {
         ctx.set_timer(end.max(now + 4_200_000_000) + wait, TIMER_TIMEOUT);
     }
 
+    fn trial_marker(
+        &self,
+        target: Target,
+        phase: TrialPhase,
+        planning_ok: Option<bool>,
+    ) -> StudyTrial {
+        StudyTrial {
+            envelope: Envelope::default(),
+            trial: self.trial,
+            task: self.scene.task.name().into(),
+            condition: self.protocol.condition,
+            target_index: self.target_index as u32,
+            attempt: self.attempt,
+            target,
+            phase,
+            planning_ok,
+            execution_ok: None,
+        }
+    }
+
     fn end_trial(&mut self, ctx: &mut Context<'_>) {
         let planning_ok = self.answered.map(|a| a == Answer::Yes);
-        ctx.publish(
-            "study/trial",
-            StudyTrial {
-                envelope: Envelope::default(),
-                trial: self.trial,
-                task: self.scene.task.name().into(),
-                condition: self.protocol.condition,
-                target_index: self.target_index as u32,
-                attempt: self.attempt,
-                target: self.target().clone(),
-                phase: TrialPhase::End,
-                planning_ok,
-                execution_ok: None,
-            },
-        );
+        let marker = self.trial_marker(self.target().clone(), TrialPhase::End, planning_ok);
+        ctx.publish("study/trial", marker);
         self.trial += 1;
         if planning_ok == Some(true) || self.attempt + 1 >= self.protocol.max_trials {
             self.target_index += 1;
@@ -715,10 +708,4 @@ fn same_joints(a: &Joints, b: &Joints) -> bool {
 fn smooth(x: f64) -> f64 {
     let x = x.clamp(0.0, 1.0);
     x * x * (3.0 - 2.0 * x)
-}
-
-fn gaussian(rng: &mut ChaCha8Rng) -> f64 {
-    let u1: f64 = rng.gen_range(f64::EPSILON..1.0);
-    let u2: f64 = rng.gen_range(0.0..1.0);
-    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
 }

@@ -29,6 +29,11 @@ impl FoxgloveTime {
             nsec: (stamp_ns % 1_000_000_000) as u32,
         }
     }
+
+    /// The timestamp in nanoseconds.
+    pub fn to_ns(self) -> u64 {
+        u64::from(self.sec) * 1_000_000_000 + u64::from(self.nsec)
+    }
 }
 
 /// Pinhole intrinsics of a camera, in pixels.

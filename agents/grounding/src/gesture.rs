@@ -1,0 +1,150 @@
+//! Gesture classification over 3D landmarks.
+//!
+//! [`features`] turns a hand into a pose-invariant feature vector (the input of the ONNX
+//! classifiers too); [`classify_rules`] is the fixed gesture library of prior work: finger
+//! extension from joint angles, the palm's facing, the thumb's direction and the
+//! thumb-to-index gap.
+
+use nalgebra::Vector3;
+
+/// Labels the classifiers report (besides `unknown`).
+pub const LABELS: [&str; 9] = [
+    "pointing",
+    "palm_up",
+    "stop",
+    "fist",
+    "thumbs_up",
+    "thumbs_down",
+    "ok",
+    "pinch",
+    "none",
+];
+
+/// Fingers: landmark indices of (MCP, PIP, DIP, tip) for index, middle, ring, pinky.
+const FINGERS: [[usize; 4]; 4] = [
+    [5, 6, 7, 8],
+    [9, 10, 11, 12],
+    [13, 14, 15, 16],
+    [17, 18, 19, 20],
+];
+
+fn v(p: &[f64; 3]) -> Vector3<f64> {
+    Vector3::from(*p)
+}
+
+fn angle(a: &Vector3<f64>, b: &Vector3<f64>) -> f64 {
+    let n = a.norm() * b.norm();
+    if n < 1e-12 {
+        return 0.0;
+    }
+    (a.dot(b) / n).clamp(-1.0, 1.0).acos()
+}
+
+/// How far each finger is folded (radians): the angle between the knuckle-to-tip vector and
+/// the palm's direction to that knuckle (wrist to MCP) for index, middle, ring, pinky; for the
+/// thumb, between its MCP-to-tip vector and its CMC-to-MCP bone. A straight finger is near 0,
+/// a relaxed one near 0.9, a curled one past 2. Measured over whole fingers (not single
+/// bones), so a landmark's noise moves it little.
+pub fn bends(l: &[[f64; 3]; 21]) -> [f64; 5] {
+    let mut out = [0.0; 5];
+    let w = v(&l[0]);
+    for (k, f) in FINGERS.iter().enumerate() {
+        let palm = v(&l[f[0]]) - w;
+        let finger = v(&l[f[3]]) - v(&l[f[0]]);
+        out[k] = angle(&palm, &finger);
+    }
+    out[4] = angle(&(v(&l[2]) - v(&l[1])), &(v(&l[4]) - v(&l[2])));
+    out
+}
+
+/// The palm's normal (out of the palm, toward what the palm faces), from the wrist and the
+/// index and pinky knuckles; `right` says which hand.
+pub fn palm_normal(l: &[[f64; 3]; 21], right: bool) -> Vector3<f64> {
+    let (w, i, p) = (v(&l[0]), v(&l[5]), v(&l[17]));
+    let n = (i - w).cross(&(p - w));
+    let n = if n.norm() < 1e-12 {
+        Vector3::z()
+    } else {
+        n.normalize()
+    };
+    if right {
+        -n
+    } else {
+        n
+    }
+}
+
+/// A pose-invariant feature vector: finger bends, tip distances to the wrist relative to palm
+/// size, the thumb-index gap, and the palm normal's and thumb's vertical components.
+pub fn features(l: &[[f64; 3]; 21], right: bool) -> Vec<f32> {
+    let w = v(&l[0]);
+    let palm = (v(&l[9]) - w).norm().max(1e-3);
+    let mut out: Vec<f32> = bends(l).iter().map(|b| *b as f32).collect();
+    for tip in [4, 8, 12, 16, 20] {
+        out.push(((v(&l[tip]) - w).norm() / palm) as f32);
+    }
+    out.push(((v(&l[4]) - v(&l[8])).norm() / palm) as f32);
+    out.push(palm_normal(l, right).z as f32);
+    let thumb = v(&l[4]) - v(&l[2]);
+    out.push(if thumb.norm() > 1e-9 {
+        (thumb.z / thumb.norm()) as f32
+    } else {
+        0.0
+    });
+    out
+}
+
+/// The rule classifier: a label and a confidence in [0, 1] for one hand. `toward_robot` is the
+/// horizontal unit direction from the hand to the robot (a raised palm facing it is "stop").
+pub fn classify_rules(
+    l: &[[f64; 3]; 21],
+    right: bool,
+    toward_robot: &Vector3<f64>,
+) -> (&'static str, f32) {
+    let b = bends(l);
+    let straight = |x: f64| x < 0.5;
+    let curled = |x: f64| x > 1.7;
+    let w = v(&l[0]);
+    let palm = (v(&l[9]) - w).norm().max(1e-3);
+    let gap = (v(&l[4]) - v(&l[8])).norm() / palm;
+    let n = palm_normal(l, right);
+    let thumb = v(&l[4]) - v(&l[2]);
+    let thumb_up = if thumb.norm() > 1e-9 {
+        thumb.z / thumb.norm()
+    } else {
+        0.0
+    };
+    let others_curled = curled(b[1]) && curled(b[2]) && curled(b[3]);
+    let others_straight = straight(b[1]) && straight(b[2]) && straight(b[3]);
+    // Margins: how far the deciding quantities are from their thresholds, for a confidence.
+    let label = if straight(b[0]) && others_curled {
+        "pointing"
+    } else if straight(b[0]) && others_straight {
+        if n.z > 0.6 {
+            "palm_up"
+        } else if n.dot(toward_robot) > 0.6 {
+            "stop"
+        } else {
+            "none"
+        }
+    } else if gap < 0.35 && others_straight {
+        "ok"
+    } else if gap < 0.6 && others_curled && !curled(b[0]) {
+        "pinch"
+    } else if curled(b[0]) && others_curled {
+        if thumb_up > 0.7 && straight(b[4]) {
+            "thumbs_up"
+        } else if thumb_up < -0.7 && straight(b[4]) {
+            "thumbs_down"
+        } else {
+            "fist"
+        }
+    } else {
+        "none"
+    };
+    let margin = b[..4]
+        .iter()
+        .map(|x| (x - 0.5).abs().min((x - 1.7).abs()))
+        .fold(f64::INFINITY, f64::min);
+    (label, (0.5 + margin).min(1.0) as f32)
+}

@@ -21,11 +21,16 @@ build:
     cargo build --workspace --all-targets
 
 # Record a short live session of publishing agents and print its summary; then a simulated
-# study session in which the planner and the simulated Panda answer the participant.
+# study (participant, grounding, rules planner, simulated Panda), replayed through the
+# language-only baseline, and both evaluated.
 demo: build
     "{{bin}}" demo --out out/demo
-    "{{bin}}" study generate --config config/demo-study.toml --planner language-baseline --out out/demo/study
-    "{{bin}}" info out/demo/study/p01-open-drawers-m.mcap
+    "{{bin}}" study generate --config config/demo-study.toml --out out/demo/study
+    "{{bin}}" replay out/demo/study --swap planner=language-baseline --out out/demo/replay-baseline --check
+    @echo "== evaluation: recorded (rules planner) =="
+    "{{bin}}" eval out/demo/study
+    @echo "== evaluation: replayed through the language-only baseline =="
+    "{{bin}}" eval out/demo/replay-baseline
 
 # Every test: unit, integration over Zenoh, schema freshness, MCAP conformance, Python reader.
 test: setup build

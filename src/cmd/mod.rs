@@ -6,11 +6,13 @@ mod bench_panda;
 mod bench_planner;
 mod bench_study;
 mod demo;
+mod eval;
 mod frame;
 mod info;
 mod record;
 mod recover;
 mod render;
+mod replay;
 mod schemas;
 mod study;
 
@@ -44,6 +46,10 @@ enum Command {
     /// Synthetic user studies.
     #[command(subcommand)]
     Study(study::StudyCommand),
+    /// Re-run recorded sessions through swapped components; diff against the recording.
+    Replay(replay::ReplayArgs),
+    /// The paper's measures (planning and execution success, trials, failure causes).
+    Eval(eval::EvalArgs),
     /// Draw the simulated Panda and its world (side and top views) as a PNG.
     Render(render::RenderArgs),
     /// Record a short live session of publishing agents and print its summary.
@@ -64,6 +70,8 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Render(args) => render::run(&args),
         Command::Study(command) => study::run(&command),
         Command::Frame(args) => frame::run(&args),
+        Command::Replay(args) => replay::run(&args),
+        Command::Eval(args) => eval::run(&args),
         Command::Demo(args) => demo::run(&args),
         Command::Bench(command) => bench::run(command),
     }

@@ -26,16 +26,20 @@ pub struct GenerateArgs {
     /// Print the report as JSON.
     #[arg(long)]
     json: bool,
-    /// Run a planner and the simulated Panda in every session, so the robot answers the
-    /// participant (the confirmation protocol). Without it the sessions hold the participant's
-    /// side only.
-    #[arg(long, value_enum)]
-    planner: Option<PlannerChoice>,
+    /// The planner of the pipeline that runs in every session (grounding, planner, simulated
+    /// Panda), so a generated session looks like a live one.
+    #[arg(long, value_enum, default_value = "rules")]
+    planner: PlannerChoice,
+    /// Keep only the sensor streams and the ground truth (no pipeline).
+    #[arg(long)]
+    raw: bool,
 }
 
 /// Planners that can run in a generated study.
 #[derive(Clone, Copy, Debug, clap::ValueEnum)]
 pub enum PlannerChoice {
+    /// The fixed gesture library (offline default).
+    Rules,
     /// Deterministic and language-only (the paper's baseline condition).
     LanguageBaseline,
 }
@@ -59,16 +63,20 @@ pub fn run(command: &StudyCommand) -> anyhow::Result<ExitCode> {
             };
             let extra =
                 |scene: &deixis_participant::Scene| -> Vec<Box<dyn deixis_runtime::Component>> {
-                    match args.planner {
-                        Some(PlannerChoice::LanguageBaseline) => vec![
-                            Box::new(deixis_panda::RobotAgent::new(
-                                scene.world(),
-                                deixis_panda::Safety::default(),
-                            )),
-                            Box::new(deixis_planner::PlannerAgent::new()),
-                        ],
-                        None => Vec::new(),
+                    if args.raw {
+                        return Vec::new();
                     }
+                    let planner = match args.planner {
+                        PlannerChoice::Rules => deixis_replay::PlannerImpl::Rules,
+                        PlannerChoice::LanguageBaseline => {
+                            deixis_replay::PlannerImpl::LanguageBaseline
+                        }
+                    };
+                    deixis_replay::pipeline::components(
+                        scene,
+                        planner,
+                        deixis_grounding::referent::Method::Paper,
+                    )
                 };
             let report = deixis_participant::generate_with(
                 &config,

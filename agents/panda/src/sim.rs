@@ -15,6 +15,9 @@ use crate::kinematics::{forward, top_down, Joints, FINGER_MAX, GRIPPER_SPEED, RE
 use crate::trajectory::{cartesian_line, joint_line, SpeedLimits, DT_S};
 use crate::world::{Placement, World, CABINET_FRONT_X, DRAWER_TRAVEL, HANDLE_DEPTH, TABLE_TOP_Z};
 
+/// How far from the base (horizontally) the robot reaches out to hand an object over.
+const HAND_OVER_REACH_M: f64 = 0.75;
+
 /// The box no TCP target or trajectory may leave, and the speed limits, whatever the planner
 /// asks.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -556,6 +559,7 @@ impl<'a> Planner<'a> {
         Ok(())
     }
 
+    #[allow(clippy::needless_range_loop)] // x, y, z of three arrays at once
     fn hand_over(&mut self, pos: &Vector3<f64>) -> Result<(), Failure> {
         if self.scratch.held.is_none() {
             return fail(
@@ -563,6 +567,23 @@ impl<'a> Planner<'a> {
                 "the gripper holds nothing to hand over",
             );
         }
+        // The robot meets the person's hand: a hand beyond the robot's reach or the workspace
+        // box is met at the edge (5 cm inside the box, at most 0.75 m out from the base); the
+        // person reaches the rest of the way.
+        let mut meet = *pos;
+        for i in 0..3 {
+            meet[i] = meet[i].clamp(
+                self.safety.workspace_min[i] + 0.05,
+                self.safety.workspace_max[i] - 0.05,
+            );
+        }
+        let out = Vector3::new(meet.x, meet.y, 0.0);
+        if out.norm() > HAND_OVER_REACH_M {
+            let scaled = out.normalize() * HAND_OVER_REACH_M;
+            meet.x = scaled.x;
+            meet.y = scaled.y;
+        }
+        let pos = &meet;
         let rot = self.scratch.tcp().rotation;
         self.move_joint(pos, rot)?;
         let from = self.scratch.gripper;

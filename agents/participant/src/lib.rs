@@ -5,6 +5,7 @@
 pub mod camera;
 pub mod hand;
 pub mod participant;
+pub mod responder;
 pub mod scene;
 pub mod study;
 

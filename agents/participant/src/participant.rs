@@ -8,8 +8,8 @@ use deixis_panda::world::{Drawer, World};
 use deixis_runtime::{Component, ComponentError, Context, Incoming};
 use deixis_schemas::{
     Answer, Calibration, CameraHands, CameraImage, Condition, Envelope, FoxgloveTime, Handedness,
-    ParticipantAnswer, RobotSay, RobotState, SayKind, SpeechWords, StudyTrial, Target, TrialPhase,
-    Word, DEPTH_ENCODING, RGB_ENCODING,
+    ParticipantAnswer, Primitive, RobotCommand, RobotResult, RobotSay, RobotState, SayKind,
+    SpeechWords, StudyTrial, Target, TrialPhase, Word, DEPTH_ENCODING, RGB_ENCODING,
 };
 use nalgebra::{Rotation3, Unit, Vector3};
 use rand::Rng;
@@ -93,6 +93,8 @@ pub struct Participant {
     robot_moved_ns: u64,
     pending_words: Option<SpeechWords>,
     answered: Option<Answer>,
+    /// The command that carries out the goal after a "yes", and how it went.
+    outcome: Outcome,
     frame_period_ns: u64,
 }
 
@@ -204,6 +206,7 @@ impl Participant {
             robot_moved_ns: 0,
             pending_words: None,
             answered: None,
+            outcome: Outcome::default(),
             frame_period_ns,
         };
         participant.refresh_static(true);
@@ -440,6 +443,7 @@ impl Participant {
         self.trial_start_ns = now;
         self.phase = Phase::Instructing;
         self.answered = None;
+        self.outcome = Outcome::default();
         let target = self.target().clone();
         let truth =
             target_position(&self.world, &target).unwrap_or_else(|| Vector3::new(0.5, 0.0, 0.0));
@@ -528,7 +532,8 @@ impl Participant {
 
     fn end_trial(&mut self, ctx: &mut Context<'_>) {
         let planning_ok = self.answered.map(|a| a == Answer::Yes);
-        let marker = self.trial_marker(self.target().clone(), TrialPhase::End, planning_ok);
+        let mut marker = self.trial_marker(self.target().clone(), TrialPhase::End, planning_ok);
+        marker.execution_ok = self.outcome.execution_ok();
         ctx.publish("study/trial", marker);
         self.trial += 1;
         if planning_ok == Some(true) || self.attempt + 1 >= self.protocol.max_trials {
@@ -543,46 +548,6 @@ impl Participant {
             self.phase = Phase::Idle;
             ctx.set_timer(ctx.now_ns() + 1_000_000_000, TIMER_TRIAL);
         }
-    }
-
-    /// Which candidate the robot's gripper points at: the one nearest the line along the
-    /// gripper's z axis, in front of it.
-    fn pointed_at(&self, tcp: &Vector3<f64>, axis: &Vector3<f64>) -> Option<Target> {
-        let mut candidates: Vec<(Target, Vector3<f64>)> = self
-            .world
-            .objects
-            .iter()
-            .map(|o| {
-                (
-                    Target::Object {
-                        id: o.id.clone(),
-                        label: o.label.clone(),
-                    },
-                    Vector3::from(o.center),
-                )
-            })
-            .collect();
-        candidates.extend(self.world.drawers.iter().map(|d| {
-            (
-                Target::Drawer {
-                    row: d.row as u32,
-                    col: d.col as u32,
-                },
-                d.handle(),
-            )
-        }));
-        let mut best: Option<(f64, Target)> = None;
-        for (t, p) in candidates {
-            let along = (p - tcp).dot(axis);
-            if along <= 0.0 {
-                continue;
-            }
-            let off = ((p - tcp) - axis * along).norm();
-            if best.as_ref().is_none_or(|(d, _)| off < *d) {
-                best = Some((off, t));
-            }
-        }
-        best.map(|(_, t)| t)
     }
 }
 
@@ -599,7 +564,12 @@ impl Component for Participant {
     }
 
     fn subscriptions(&self) -> Vec<String> {
-        vec!["robot/state".into(), "robot/say".into()]
+        vec![
+            "robot/state".into(),
+            "robot/say".into(),
+            "robot/command".into(),
+            "robot/result".into(),
+        ]
     }
 
     fn start(&mut self, ctx: &mut Context<'_>) -> Result<(), ComponentError> {
@@ -638,6 +608,8 @@ impl Component for Participant {
                 let f = forward(&self.robot_q).tcp;
                 self.robot_tcp = Some((f.translation.vector, f.rotation * Vector3::z()));
             }
+        } else if input.stream == "robot/command" || input.stream == "robot/result" {
+            self.outcome.observe(input);
         } else if input.stream == "robot/say" {
             let say: RobotSay = input.decode().map_err(|e| {
                 ComponentError::new(
@@ -650,13 +622,16 @@ impl Component for Participant {
                 && self.answered.is_none()
             {
                 // The robot points, then asks: answer from the ground truth.
-                let pointed = self.robot_tcp.and_then(|(p, z)| self.pointed_at(&p, &z));
+                let pointed = self
+                    .robot_tcp
+                    .and_then(|(p, z)| pointed_at(&self.world, &p, &z));
                 let answer = if pointed.as_ref() == Some(self.target()) {
                     Answer::Yes
                 } else {
                     Answer::No
                 };
                 self.answered = Some(answer);
+                self.outcome.answer(answer);
                 ctx.publish(
                     "participant/answer",
                     ParticipantAnswer {
@@ -697,6 +672,86 @@ impl Component for Participant {
 
     fn finished(&self) -> bool {
         self.phase == Phase::Done
+    }
+}
+
+/// Which candidate the robot's gripper points at: the one nearest the line along the
+/// gripper's z axis, in front of it.
+pub fn pointed_at(world: &World, tcp: &Vector3<f64>, axis: &Vector3<f64>) -> Option<Target> {
+    let mut candidates: Vec<(Target, Vector3<f64>)> = world
+        .objects
+        .iter()
+        .map(|o| {
+            (
+                Target::Object {
+                    id: o.id.clone(),
+                    label: o.label.clone(),
+                },
+                Vector3::from(o.center),
+            )
+        })
+        .collect();
+    candidates.extend(world.drawers.iter().map(|d| {
+        (
+            Target::Drawer {
+                row: d.row as u32,
+                col: d.col as u32,
+            },
+            d.handle(),
+        )
+    }));
+    let mut best: Option<(f64, Target)> = None;
+    for (t, p) in candidates {
+        let along = (p - tcp).dot(axis);
+        if along <= 0.0 {
+            continue;
+        }
+        let off = ((p - tcp) - axis * along).norm();
+        if best.as_ref().is_none_or(|(d, _)| off < *d) {
+            best = Some((off, t));
+        }
+    }
+    best.map(|(_, t)| t)
+}
+
+/// What became of a trial's request once the person said "yes": the command that carries
+/// out the goal (opening the drawer, handing the object over) and whether it succeeded.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Outcome {
+    answered_yes: bool,
+    goal: Option<u64>,
+    executed: Option<bool>,
+}
+
+impl Outcome {
+    /// The person answered.
+    pub fn answer(&mut self, answer: Answer) {
+        self.answered_yes = answer == Answer::Yes;
+    }
+
+    /// A robot command or result (other streams and undecodable messages are ignored).
+    pub fn observe(&mut self, input: &Incoming) {
+        if input.stream == "robot/command" {
+            if let Ok(c) = input.decode::<RobotCommand>() {
+                let goal = matches!(
+                    c.primitive,
+                    Primitive::OpenDrawerAtPos { .. } | Primitive::HandOverAtPos { .. }
+                );
+                if self.answered_yes && goal {
+                    self.goal = Some(c.command_id);
+                    self.executed = None;
+                }
+            }
+        } else if let Ok(r) = input.decode::<RobotResult>() {
+            if self.goal == Some(r.command_id) {
+                self.executed = Some(r.ok);
+            }
+        }
+    }
+
+    /// Execution success: `None` unless the person said "yes".
+    pub fn execution_ok(&self) -> Option<bool> {
+        self.answered_yes.then_some(self.executed == Some(true))
     }
 }
 

@@ -1,6 +1,9 @@
-//! The planner agent: turns each final instruction into a program (here from the
-//! language-only baseline), runs it in the sandboxed interpreter, and drives the robot through
-//! the confirmation protocol.
+//! The planner agent: turns each final instruction into a program (from its backend), runs
+//! it in the sandboxed interpreter against the perception and motion API, and drives the
+//! robot through the confirmation protocol.
+//!
+//! An instruction is planned a moment after the recogniser's final words
+//! ([`GROUNDING_DELAY_NS`]), so the pointing hold that goes with it has been seen.
 //!
 //! Programs block on the robot (a motion's result) and on the person (an answer). The
 //! interpreter does not suspend; instead every call's result is journaled, and when the awaited
@@ -8,12 +11,14 @@
 //! before. Perception and `say` run once; each blocking call is issued once. Deterministic,
 //! and a replay with the same events takes the same path.
 
-use deixis_panda::world::Drawer;
+use deixis_grounding::referent::Method;
 use deixis_runtime::{Component, ComponentError, Context, Incoming};
 use deixis_schemas::{
-    Answer, Envelope, ParticipantAnswer, PlanProgram, Primitive, RobotCommand, RobotResult,
-    SpeechWords,
+    Answer, Envelope, Gesture, HandState, ParticipantAnswer, PlanProgram, PlanRequest, PointingRay,
+    Primitive, RobotCommand, RobotResult, SceneObjects, SpeechWords,
 };
+
+use crate::perception::{Perception, World};
 
 use crate::lang::{check, parse, parser::Stmt, Host, Interpreter, Limits, Signature, Value};
 
@@ -34,14 +39,19 @@ enum Waiting {
 }
 
 struct JournalHost<'a> {
+    perception: Perception<'a>,
     journal: &'a mut Vec<Value>,
     index: usize,
     effects: Vec<Effect>,
     blocked: bool,
 }
 
-const API: [(&str, usize, usize); 14] = [
-    ("get_drawer_pos", 2, 2),
+/// Time between an instruction's final words and planning, ns.
+pub const GROUNDING_DELAY_NS: u64 = 800_000_000;
+const TIMER_PLAN: u64 = 1;
+
+/// Motion functions: name, fewest and most arguments.
+const MOTION: [(&str, usize, usize); 13] = [
     ("say", 1, 1),
     ("ask", 1, 1),
     ("point_at_pos", 1, 1),
@@ -65,11 +75,15 @@ fn pos_arg(args: &[Value], name: &str) -> Result<[f64; 3], String> {
 
 impl Host for JournalHost<'_> {
     fn signature(&self, name: &str) -> Option<Signature> {
-        API.iter().find(|a| a.0 == name).map(|a| Signature {
-            min_args: a.1,
-            max_args: a.2,
-            keywords: Vec::new(),
-        })
+        MOTION
+            .iter()
+            .chain(crate::perception::API.iter())
+            .find(|a| a.0 == name)
+            .map(|a| Signature {
+                min_args: a.1,
+                max_args: a.2,
+                keywords: Vec::new(),
+            })
     }
 
     fn call(
@@ -87,27 +101,13 @@ impl Host for JournalHost<'_> {
             Some(other) => Err(format!("needs a string, not a {}", other.type_name())),
             None => Err("needs a string".to_string()),
         };
+        if let Some(result) = self.perception.call(name, args) {
+            let value = result?;
+            self.journal.push(value.clone());
+            self.index += 1;
+            return Ok(value);
+        }
         let value = match name {
-            "get_drawer_pos" => {
-                let (Some(r), Some(c)) = (args[0].as_f64(), args[1].as_f64()) else {
-                    return Err("row and column must be numbers".into());
-                };
-                if !(1.0..=8.0).contains(&r)
-                    || !(1.0..=8.0).contains(&c)
-                    || r.fract() != 0.0
-                    || c.fract() != 0.0
-                {
-                    return Err(format!(
-                        "there is no drawer at row {r}, column {c} (1 to 8)"
-                    ));
-                }
-                let d = Drawer {
-                    row: r as usize - 1,
-                    col: c as usize - 1,
-                    opening: 0.0,
-                };
-                Value::Vec3(d.handle().into())
-            }
             "say" => {
                 self.effects.push(Effect::Say(text(args)?));
                 Value::None
@@ -165,13 +165,46 @@ struct Run {
     program: Vec<Stmt>,
     journal: Vec<Value>,
     waiting: Option<Waiting>,
+    words: SpeechWords,
 }
 
-/// The planner agent (backend: the language-only baseline).
+/// Where programs come from.
+pub enum Backend {
+    /// The deterministic language-only baseline ([`crate::baseline`]).
+    LanguageBaseline,
+    /// The fixed gesture library ([`crate::rules`]).
+    Rules,
+    /// Another source (an LLM, recorded answers): given the request, the program or why not.
+    Other(Box<dyn ProgramSource>),
+}
+
+/// A source of programs other than the built-in planners.
+pub trait ProgramSource: Send {
+    /// Name recorded in plan events and build ids (`llm:model`, `recorded`).
+    fn name(&self) -> String;
+    /// The program for a request; may publish events (an LLM exchange) on `ctx`.
+    fn program(&mut self, request: &PlanRequest, ctx: &mut Context<'_>) -> Result<String, String>;
+}
+
+impl Backend {
+    /// The backend's name.
+    pub fn name(&self) -> String {
+        match self {
+            Self::LanguageBaseline => "language-baseline".into(),
+            Self::Rules => "rules".into(),
+            Self::Other(s) => s.name(),
+        }
+    }
+}
+
+/// The planner agent.
 pub struct PlannerAgent {
     id: String,
+    backend: Backend,
+    world: World,
     next_command: u64,
     utterances: u64,
+    pending: Option<SpeechWords>,
     run: Option<Run>,
 }
 
@@ -182,12 +215,20 @@ impl Default for PlannerAgent {
 }
 
 impl PlannerAgent {
-    /// A planner with id `planner`.
+    /// A planner with id `planner` and the language-only baseline.
     pub fn new() -> Self {
+        Self::with_backend(Backend::LanguageBaseline, Method::Paper)
+    }
+
+    /// A planner with a backend and a referent detection method.
+    pub fn with_backend(backend: Backend, method: Method) -> Self {
         Self {
             id: "planner".into(),
+            backend,
+            world: World::new(true, method),
             next_command: 1,
             utterances: 0,
+            pending: None,
             run: None,
         }
     }
@@ -216,6 +257,10 @@ impl PlannerAgent {
             return;
         };
         let mut host = JournalHost {
+            perception: Perception {
+                world: &self.world,
+                words: &run.words,
+            },
             journal: &mut run.journal,
             index: 0,
             effects: Vec::new(),
@@ -245,6 +290,72 @@ impl PlannerAgent {
     }
 }
 
+impl PlannerAgent {
+    /// Plans the pending instruction: request, program, check, run.
+    fn plan(&mut self, ctx: &mut Context<'_>) {
+        let Some(words) = self.pending.take() else {
+            return;
+        };
+        self.utterances += 1;
+        let gesture = self.world.gesture_for(&words).map(|g| g.label.clone());
+        let request = PlanRequest {
+            envelope: Envelope::default(),
+            trial: self.utterances,
+            instruction: words.text.clone(),
+            gesture: gesture.clone(),
+            scene_labels: self.world.labels(),
+        };
+        ctx.publish("plan/request", request.clone());
+        let program = match &mut self.backend {
+            Backend::LanguageBaseline => crate::baseline::program(&words.text),
+            Backend::Rules => crate::rules::program(&words.text, gesture.as_deref()),
+            Backend::Other(source) => source.program(&request, ctx),
+        };
+        let text = match program {
+            Ok(text) => text,
+            Err(reason) => {
+                self.say(ctx, format!("Sorry, I did not understand. {reason}"));
+                return;
+            }
+        };
+        ctx.publish(
+            "plan/program",
+            PlanProgram {
+                envelope: Envelope::default(),
+                trial: self.utterances,
+                planner: self.backend.name(),
+                program: text.clone(),
+            },
+        );
+        let checked = parse(&text).and_then(|p| {
+            let mut journal = Vec::new();
+            let host = JournalHost {
+                perception: Perception {
+                    world: &self.world,
+                    words: &words,
+                },
+                journal: &mut journal,
+                index: 0,
+                effects: Vec::new(),
+                blocked: false,
+            };
+            check(&p, &host).map(|()| p)
+        });
+        match checked {
+            Ok(program) => {
+                self.run = Some(Run {
+                    program,
+                    journal: Vec::new(),
+                    waiting: None,
+                    words,
+                });
+                self.advance(ctx);
+            }
+            Err(e) => self.say(ctx, format!("Sorry, my program is wrong at {e}.")),
+        }
+    }
+}
+
 impl Component for PlannerAgent {
     fn id(&self) -> &str {
         &self.id
@@ -252,8 +363,9 @@ impl Component for PlannerAgent {
 
     fn build(&self) -> String {
         format!(
-            "deixis-planner/{}+language-baseline+c{COMPONENT_VERSION}",
-            env!("CARGO_PKG_VERSION")
+            "deixis-planner/{}+{}+c{COMPONENT_VERSION}",
+            env!("CARGO_PKG_VERSION"),
+            self.backend.name()
         )
     }
 
@@ -262,6 +374,10 @@ impl Component for PlannerAgent {
             "speech/words".into(),
             "robot/result".into(),
             "participant/answer".into(),
+            "scene/objects".into(),
+            "hand/ray".into(),
+            "hand/gesture".into(),
+            "hand/state".into(),
         ]
     }
 
@@ -275,46 +391,17 @@ impl Component for PlannerAgent {
         match input.stream.as_str() {
             "speech/words" => {
                 let words: SpeechWords = input.decode().map_err(bad)?;
-                if !words.is_final {
-                    return Ok(());
-                }
-                self.utterances += 1;
-                match crate::baseline::program(&words.text) {
-                    Ok(text) => {
-                        ctx.publish(
-                            "plan/program",
-                            PlanProgram {
-                                envelope: Envelope::default(),
-                                trial: self.utterances,
-                                planner: "language-baseline".into(),
-                                program: text.clone(),
-                            },
-                        );
-                        let checked = parse(&text).and_then(|p| {
-                            let mut journal = Vec::new();
-                            let host = JournalHost {
-                                journal: &mut journal,
-                                index: 0,
-                                effects: Vec::new(),
-                                blocked: false,
-                            };
-                            check(&p, &host).map(|()| p)
-                        });
-                        match checked {
-                            Ok(program) => {
-                                self.run = Some(Run {
-                                    program,
-                                    journal: Vec::new(),
-                                    waiting: None,
-                                });
-                                self.advance(ctx);
-                            }
-                            Err(e) => self.say(ctx, format!("Sorry, my program is wrong at {e}.")),
-                        }
-                    }
-                    Err(reason) => self.say(ctx, format!("Sorry, I did not understand. {reason}")),
+                if words.is_final {
+                    self.pending = Some(words);
+                    ctx.set_timer(ctx.now_ns() + GROUNDING_DELAY_NS, TIMER_PLAN);
                 }
             }
+            "scene/objects" => {
+                self.world.objects = Some(input.decode::<SceneObjects>().map_err(bad)?);
+            }
+            "hand/state" => self.world.hands = Some(input.decode::<HandState>().map_err(bad)?),
+            "hand/ray" => self.world.ray(input.decode::<PointingRay>().map_err(bad)?),
+            "hand/gesture" => self.world.gesture(input.decode::<Gesture>().map_err(bad)?),
             "robot/result" => {
                 let result: RobotResult = input.decode().map_err(bad)?;
                 let waiting_for = self.run.as_ref().and_then(|r| r.waiting);
@@ -345,6 +432,13 @@ impl Component for PlannerAgent {
                 }
             }
             _ => {}
+        }
+        Ok(())
+    }
+
+    fn on_timer(&mut self, token: u64, ctx: &mut Context<'_>) -> Result<(), ComponentError> {
+        if token == TIMER_PLAN {
+            self.plan(ctx);
         }
         Ok(())
     }

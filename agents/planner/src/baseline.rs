@@ -65,22 +65,26 @@ pub fn row_and_column(text: &str) -> Option<(u32, u32)> {
     Some((after(&ROW)?, after(&COLUMN)?))
 }
 
-/// The program for an instruction, or the reason there is none.
-pub fn program(instruction: &str) -> Result<String, String> {
-    let Some((row, col)) = row_and_column(instruction) else {
-        return Err(format!(
-            "I heard \"{instruction}\" but no row and column in it."
-        ));
-    };
-    if !(1..=8).contains(&row) || !(1..=8).contains(&col) {
-        return Err(format!(
-            "The cabinet has rows and columns one to eight; I heard row {row}, column {col}."
-        ));
-    }
-    let heard = instruction.replace(['\'', '\\'], "");
-    Ok(format!(
+/// Verbs that ask for an object.
+const FETCH: [&str; 7] = ["give", "hand", "pass", "fetch", "bring", "get", "take"];
+
+/// The instruction without characters that would end a program's string literal.
+pub fn quoted(instruction: &str) -> String {
+    instruction.replace(['\'', '\\', '\n'], "")
+}
+
+/// Whether an instruction asks for an object ("give me ...").
+pub fn asks_for_object(instruction: &str) -> bool {
+    words(instruction)
+        .iter()
+        .any(|w| FETCH.contains(&w.as_str()))
+}
+
+/// The program for a drawer named by row and column, with the confirmation protocol.
+pub fn drawer_program(heard: &str, gesture: &str, row: u32, col: u32) -> String {
+    format!(
         "# Instruction: {heard}\n\
-         # Gesture: (ignored by the language-only baseline)\n\
+         # Gesture: {gesture}\n\
          say('You asked me to open the drawer in row {row}, column {col}.')\n\
          pos = get_drawer_pos({row}, {col})\n\
          point_at_pos(pos)\n\
@@ -88,6 +92,49 @@ pub fn program(instruction: &str) -> Result<String, String> {
          \x20   open_drawer_at_pos(pos)\n\
          else:\n\
          \x20   say('Sorry, I will not open it.')\n"
+    )
+}
+
+/// The hand-over program for an object found by `find` (a perception call), with the
+/// confirmation protocol.
+pub fn fetch_program(heard: &str, gesture: &str, find: &str) -> String {
+    format!(
+        "# Instruction: {heard}\n\
+         # Gesture: {gesture}\n\
+         hand = detect_hand_center_pos()\n\
+         pos = {find}\n\
+         say('You asked: {heard}.')\n\
+         point_at_pos(pos)\n\
+         if ask('Is this the one you mean?'):\n\
+         \x20   pick_up_obj_at_pos(pos)\n\
+         \x20   hand_over_at_pos(hand)\n\
+         else:\n\
+         \x20   say('Sorry, I will not take it.')\n"
+    )
+}
+
+/// The program for an instruction, or the reason there is none. Drawers by row and column;
+/// objects by what is said of them (name, colour, parts), found with `detect_obj_pos`.
+pub fn program(instruction: &str) -> Result<String, String> {
+    const IGNORED: &str = "(ignored by the language-only baseline)";
+    let heard = quoted(instruction);
+    if let Some((row, col)) = row_and_column(instruction) {
+        if !(1..=8).contains(&row) || !(1..=8).contains(&col) {
+            return Err(format!(
+                "The cabinet has rows and columns one to eight; I heard row {row}, column {col}."
+            ));
+        }
+        return Ok(drawer_program(&heard, IGNORED, row, col));
+    }
+    if asks_for_object(instruction) {
+        return Ok(fetch_program(
+            &heard,
+            IGNORED,
+            &format!("detect_obj_pos('{heard}')"),
+        ));
+    }
+    Err(format!(
+        "I heard \"{instruction}\" but no row and column, and no object asked for."
     ))
 }
 

@@ -1,0 +1,114 @@
+//! The `rules` planner: a fixed gesture library, the kind of prior work the paper argues
+//! against. Each known gesture maps to one program template; the language fills in what it
+//! can (a row and column, the noun of the thing asked for). It is deterministic and offline,
+//! the default for demos and CI.
+//!
+//! The library: pointing with "that drawer" opens the drawer pointed at; pointing with a
+//! request for an object hands over the object pointed at (of the kind named); a raised palm
+//! (stop) stops the arm. A row and column in the words open that drawer whatever the hand
+//! does. A deictic word ("that", "this", "there") with no pointing seen is an error the robot
+//! says aloud; anything else is not understood.
+
+use crate::baseline::{asks_for_object, drawer_program, fetch_program, quoted, row_and_column};
+
+/// Words that need a pointing gesture to mean anything.
+const DEICTIC: [&str; 6] = ["that", "this", "there", "here", "those", "these"];
+
+fn words(text: &str) -> Vec<String> {
+    text.to_lowercase()
+        .split(|c: char| !c.is_alphanumeric())
+        .filter(|w| !w.is_empty())
+        .map(str::to_string)
+        .collect()
+}
+
+/// What an instruction asks for: the words after the deictic word or article ("give me
+/// that crew driver" -> "crew driver"), or "one".
+fn noun(instruction: &str) -> String {
+    let w = words(instruction);
+    let after = w
+        .iter()
+        .position(|x| DEICTIC.contains(&x.as_str()) || x == "the")
+        .map_or(&w[..], |i| &w[i + 1..]);
+    let kept: Vec<&str> = after
+        .iter()
+        .map(String::as_str)
+        .filter(|x| !["please", "now"].contains(x))
+        .collect();
+    if kept.is_empty() {
+        "one".into()
+    } else {
+        kept.join(" ")
+    }
+}
+
+/// The program for an instruction and the gesture seen with it, or the reason there is none.
+pub fn program(instruction: &str, gesture: Option<&str>) -> Result<String, String> {
+    let heard = quoted(instruction);
+    let label = gesture.unwrap_or("none");
+    if let Some((row, col)) = row_and_column(instruction) {
+        if (1..=8).contains(&row) && (1..=8).contains(&col) {
+            return Ok(drawer_program(&heard, label, row, col));
+        }
+    }
+    let w = words(instruction);
+    let deictic = w.iter().any(|x| DEICTIC.contains(&x.as_str()));
+    let drawer = w
+        .iter()
+        .any(|x| x.starts_with("drawer") || x.starts_with("door"));
+    match label {
+        "pointing" if drawer => Ok(format!(
+            "# Instruction: {heard}\n\
+             # Gesture: pointing\n\
+             pos = detect_referred_obj_pos('drawer')\n\
+             say('You asked me to open that drawer.')\n\
+             point_at_pos(pos)\n\
+             if ask('Is this the drawer you mean?'):\n\
+             \x20   open_drawer_at_pos(pos)\n\
+             else:\n\
+             \x20   say('Sorry, I will not open it.')\n"
+        )),
+        "pointing" if asks_for_object(instruction) || deictic => Ok(fetch_program(
+            &heard,
+            "pointing",
+            &format!("detect_referred_obj_pos('{}')", quoted(&noun(instruction))),
+        )),
+        "stop" => Ok(format!(
+            "# Instruction: {heard}\n# Gesture: stop\nstop()\nsay('Stopping.')\n"
+        )),
+        _ if asks_for_object(instruction) && !deictic => Ok(fetch_program(
+            &heard,
+            label,
+            &format!("detect_obj_pos('{heard}')"),
+        )),
+        _ if deictic => Err(format!(
+            "You said \"{instruction}\", but I did not see where you pointed."
+        )),
+        _ => Err(format!(
+            "I heard \"{instruction}\" but I do not know what to do."
+        )),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn library() {
+        let p = program("give me that tool", Some("pointing")).unwrap();
+        assert!(p.contains("detect_referred_obj_pos('tool')"), "{p}");
+        crate::lang::parse(&p).unwrap();
+        let p = program("open that door", Some("pointing")).unwrap();
+        assert!(p.contains("detect_referred_obj_pos('drawer')"));
+        crate::lang::parse(&p).unwrap();
+        assert!(program("open that drawer", None)
+            .unwrap_err()
+            .contains("did not see where you pointed"));
+        assert!(program("open the drawer in row 2 column 3", Some("fist"))
+            .unwrap()
+            .contains("get_drawer_pos(2, 3)"));
+        assert!(program("sing a song", None).is_err());
+        assert_eq!(noun("give me that crew driver please"), "crew driver");
+    }
+}

@@ -1,0 +1,243 @@
+//! The paper's measures over sessions: per task and condition, planning and execution success
+//! within the trials allowed, mean trials, and failure causes.
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::Path;
+
+use deixis_recordings::{MappedFile, SESSION_METADATA};
+use deixis_schemas::{
+    decode, Answer, ParticipantAnswer, RobotSay, SpeechWords, StudyTrial, TrialPhase,
+};
+use serde::Serialize;
+
+use crate::rerun::ReplayError;
+
+/// Why a trial failed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Cause {
+    /// The recogniser misheard and the planner could not use the words.
+    Asr,
+    /// The speech needed a gesture that was not detected.
+    GestureNotDetected,
+    /// The robot pointed at the wrong thing.
+    WrongReferent,
+    /// The program failed or did not parse.
+    ProgramError,
+    /// Confirmed, but the robot could not carry it out.
+    ExecutionFailure,
+    /// The robot never asked (no plan).
+    NoPlan,
+}
+
+/// One trial as evaluated.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Trial {
+    /// Participant.
+    pub participant: String,
+    /// Task.
+    pub task: String,
+    /// Condition (M language only, N language and gesture).
+    pub condition: String,
+    /// Target index.
+    pub target_index: u32,
+    /// Attempt.
+    pub attempt: u32,
+    /// Planning success.
+    pub planning_ok: bool,
+    /// Execution success.
+    pub execution_ok: bool,
+    /// Why it failed.
+    pub cause: Option<Cause>,
+}
+
+/// Per task and condition.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct Cell {
+    /// Targets.
+    pub targets: u32,
+    /// Targets planned right within the trials allowed.
+    pub planning_success: u32,
+    /// Targets carried out within the trials allowed.
+    pub execution_success: u32,
+    /// Trials used.
+    pub trials: u32,
+    /// Failed trials by cause.
+    pub causes: BTreeMap<String, u32>,
+}
+
+impl Cell {
+    /// Planning success rate.
+    pub fn planning_rate(&self) -> f64 {
+        f64::from(self.planning_success) / f64::from(self.targets.max(1))
+    }
+    /// Execution success rate.
+    pub fn execution_rate(&self) -> f64 {
+        f64::from(self.execution_success) / f64::from(self.targets.max(1))
+    }
+    /// Mean trials per target.
+    pub fn mean_trials(&self) -> f64 {
+        f64::from(self.trials) / f64::from(self.targets.max(1))
+    }
+}
+
+/// The evaluation of a set of sessions.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct Evaluation {
+    /// (task, condition) -> measures.
+    pub cells: BTreeMap<String, Cell>,
+    /// Every trial.
+    pub trials: Vec<Trial>,
+}
+
+/// (participant, task, condition, target index).
+type TargetKey = (String, String, String, u32);
+
+/// Reads one session's trials.
+pub fn session_trials(path: &Path) -> Result<Vec<Trial>, ReplayError> {
+    let info = deixis_recordings::info(path)?;
+    let meta = info
+        .metadata
+        .iter()
+        .find(|(n, _)| n == SESSION_METADATA)
+        .map(|(_, m)| m.clone())
+        .unwrap_or_default();
+    let file = MappedFile::open(path)?;
+    let mut out = Vec::new();
+    let mut said: Vec<String> = Vec::new();
+    let mut answer: Option<Answer> = None;
+    let mut low_confidence = false;
+    let bad = |e: mcap::McapError| ReplayError::Input {
+        path: path.into(),
+        reason: format!("{e} (a cut file can be recovered with `deixis recover`)"),
+    };
+    for m in mcap::MessageStream::new(file.bytes()).map_err(bad)? {
+        let m = m.map_err(bad)?;
+        let stream = m.channel.topic.splitn(4, '/').nth(3).unwrap_or("");
+        match stream {
+            "robot/say" => {
+                if let Ok(s) = decode::<RobotSay>(&m.data) {
+                    said.push(s.text);
+                }
+            }
+            "participant/answer" => {
+                if let Ok(a) = decode::<ParticipantAnswer>(&m.data) {
+                    answer.get_or_insert(a.answer);
+                }
+            }
+            "speech/words" => {
+                if let Ok(w) = decode::<SpeechWords>(&m.data) {
+                    low_confidence = w.words.iter().any(|x| x.confidence < 0.6);
+                }
+            }
+            "study/trial" => {
+                let Ok(t) = decode::<StudyTrial>(&m.data) else {
+                    continue;
+                };
+                if t.phase == TrialPhase::Start {
+                    said.clear();
+                    answer = None;
+                    low_confidence = false;
+                    continue;
+                }
+                let planning_ok = t.planning_ok == Some(true);
+                let execution_ok = t.execution_ok == Some(true);
+                let text = said.join(" ");
+                let cause = if planning_ok && execution_ok {
+                    None
+                } else if planning_ok {
+                    Some(Cause::ExecutionFailure)
+                } else if answer == Some(Answer::No) {
+                    Some(Cause::WrongReferent)
+                } else if text.contains("did not see where you pointed") {
+                    Some(Cause::GestureNotDetected)
+                } else if text.contains("program failed") || text.contains("program is wrong") {
+                    Some(Cause::ProgramError)
+                } else if low_confidence {
+                    Some(Cause::Asr)
+                } else {
+                    Some(Cause::NoPlan)
+                };
+                out.push(Trial {
+                    participant: meta.get("participant").cloned().unwrap_or_default(),
+                    task: t.task.clone(),
+                    condition: format!("{:?}", t.condition),
+                    target_index: t.target_index,
+                    attempt: t.attempt,
+                    planning_ok,
+                    execution_ok,
+                    cause,
+                });
+            }
+            _ => {}
+        }
+    }
+    Ok(out)
+}
+
+/// Evaluates sessions: a target succeeds if any of its trials does.
+pub fn evaluate(paths: &[std::path::PathBuf]) -> Result<Evaluation, ReplayError> {
+    let mut e = Evaluation::default();
+    for p in paths {
+        let trials = session_trials(p)?;
+        let mut targets: BTreeMap<TargetKey, (bool, bool, u32)> = BTreeMap::new();
+        for t in &trials {
+            let key = (
+                t.participant.clone(),
+                t.task.clone(),
+                t.condition.clone(),
+                t.target_index,
+            );
+            let entry = targets.entry(key).or_default();
+            // Trials after the first success do not count (the protocol moves on).
+            if !entry.0 {
+                entry.2 += 1;
+                if let Some(c) = t.cause {
+                    let cell = e
+                        .cells
+                        .entry(format!("{} {}", t.task, t.condition))
+                        .or_default();
+                    let name = serde_json::to_value(c)
+                        .ok()
+                        .and_then(|v| v.as_str().map(str::to_string))
+                        .unwrap_or_default();
+                    *cell.causes.entry(name).or_default() += 1;
+                }
+            }
+            entry.0 |= t.planning_ok;
+            entry.1 |= t.execution_ok;
+        }
+        for ((_, task, condition, _), (planned, executed, n)) in targets {
+            let cell = e.cells.entry(format!("{task} {condition}")).or_default();
+            cell.targets += 1;
+            cell.planning_success += u32::from(planned);
+            cell.execution_success += u32::from(executed);
+            cell.trials += n;
+        }
+        e.trials.extend(trials);
+    }
+    Ok(e)
+}
+
+/// The evaluation as a text table.
+pub fn table(e: &Evaluation) -> String {
+    let mut s = format!(
+        "{:<22} {:>7} {:>9} {:>9} {:>7}  failure causes\n",
+        "task condition", "targets", "planning", "execution", "trials"
+    );
+    for (k, c) in &e.cells {
+        let causes: Vec<String> = c.causes.iter().map(|(n, v)| format!("{n} {v}")).collect();
+        let _ = writeln!(
+            s,
+            "{:<22} {:>7} {:>8.0}% {:>8.0}% {:>7.2}  {}",
+            k,
+            c.targets,
+            100.0 * c.planning_rate(),
+            100.0 * c.execution_rate(),
+            c.mean_trials(),
+            causes.join(", ")
+        );
+    }
+    s
+}

@@ -1,0 +1,14 @@
+//! Replay: recorded sessions run again through new versions of their components.
+//!
+//! - [`pipeline`]: the agents of a session (grounding, planner, simulated Panda) for a scene,
+//!   shared by the study generator and the re-run.
+//! - [`rerun`]: the deterministic re-run of one session through swapped components, written
+//!   to a new session file with its provenance, and compared with the recording per trial.
+//! - [`eval`]: the paper's measures over sessions.
+
+pub mod eval;
+pub mod pipeline;
+pub mod rerun;
+
+pub use pipeline::{PlannerImpl, Swaps};
+pub use rerun::{replay_session, ReplayError, SessionDiff, TrialDiff};

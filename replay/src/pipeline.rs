@@ -1,0 +1,173 @@
+//! The agents of a session and what a re-run swaps.
+
+use deixis_grounding::referent::Method;
+use deixis_grounding::scene::{KnownObject, SceneConfig};
+use deixis_grounding::{HandAgent, SceneAgent};
+use deixis_panda::{RobotAgent, Safety};
+use deixis_participant::Scene;
+use deixis_planner::{Backend, PlannerAgent};
+use deixis_runtime::Component;
+
+/// Planner implementations a session can run.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+pub enum PlannerImpl {
+    /// The fixed gesture library (the offline default).
+    Rules,
+    /// Language only.
+    LanguageBaseline,
+}
+
+impl PlannerImpl {
+    /// Its name, as in plan events.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Rules => "rules",
+            Self::LanguageBaseline => "language-baseline",
+        }
+    }
+
+    /// Parses a name.
+    pub fn parse(s: &str) -> Option<Self> {
+        match s {
+            "rules" => Some(Self::Rules),
+            "language-baseline" => Some(Self::LanguageBaseline),
+            _ => None,
+        }
+    }
+}
+
+/// Components chosen to run anew with a given implementation.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct Swaps {
+    /// `planner=rules|language-baseline`.
+    pub planner: Option<PlannerImpl>,
+    /// `referent=paper|raycast` (the planner's referent detection; runs the planner anew).
+    pub referent: Option<Method>,
+    /// `hand=rules`: the hand agent anew.
+    pub hand: bool,
+    /// `scene=depth`: the scene agent anew.
+    pub scene: bool,
+}
+
+impl Swaps {
+    /// Adds one `COMPONENT=IMPL` swap.
+    pub fn add(&mut self, spec: &str) -> Result<(), String> {
+        let (component, implementation) = spec
+            .split_once('=')
+            .ok_or_else(|| format!("swap {spec:?}: expected COMPONENT=IMPL"))?;
+        match component {
+            "planner" => {
+                self.planner = Some(PlannerImpl::parse(implementation).ok_or_else(|| {
+                    format!(
+                        "swap {spec:?}: unknown planner {implementation:?} (rules, language-baseline)"
+                    )
+                })?);
+            }
+            "referent" => {
+                self.referent = Some(
+                    implementation
+                        .parse()
+                        .map_err(|e: String| format!("swap {spec:?}: {e}"))?,
+                );
+            }
+            "hand" if implementation == "rules" => self.hand = true,
+            "hand" => {
+                return Err(format!(
+                    "swap {spec:?}: unknown hand classifier {implementation:?} (rules)"
+                ))
+            }
+            "scene" if implementation == "depth" => self.scene = true,
+            "scene" => {
+                return Err(format!(
+                    "swap {spec:?}: unknown scene agent {implementation:?} (depth)"
+                ))
+            }
+            other => {
+                return Err(format!(
+                    "swap {spec:?}: unknown component {other:?} (planner, referent, hand, scene)"
+                ))
+            }
+        }
+        Ok(())
+    }
+
+    /// What was swapped, as `component=impl` strings.
+    pub fn describe(&self) -> Vec<String> {
+        let mut out = Vec::new();
+        if let Some(p) = self.planner {
+            out.push(format!("planner={}", p.name()));
+        }
+        if let Some(m) = self.referent {
+            out.push(format!(
+                "referent={}",
+                if m == Method::Paper {
+                    "paper"
+                } else {
+                    "raycast"
+                }
+            ));
+        }
+        if self.hand {
+            out.push("hand=rules".into());
+        }
+        if self.scene {
+            out.push("scene=depth".into());
+        }
+        out
+    }
+}
+
+/// What the scene agent knows: the scene's objects (the paper also used ground-truth lists).
+pub fn scene_config(scene: &Scene) -> SceneConfig {
+    SceneConfig::with_objects(
+        scene
+            .objects
+            .iter()
+            .map(|o| KnownObject {
+                id: o.id.clone(),
+                label: o.label.clone(),
+                size_m: o.size_m,
+                color: o.color,
+                xy_m: None,
+            })
+            .collect(),
+    )
+}
+
+/// The hand agent.
+pub fn hand() -> Box<dyn Component> {
+    Box::new(HandAgent::new())
+}
+
+/// The scene agent for a scene.
+pub fn scene_agent(scene: &Scene) -> Box<dyn Component> {
+    Box::new(SceneAgent::new(scene_config(scene)))
+}
+
+/// The planner.
+pub fn planner(implementation: PlannerImpl, method: Method) -> Box<dyn Component> {
+    let backend = match implementation {
+        PlannerImpl::Rules => Backend::Rules,
+        PlannerImpl::LanguageBaseline => Backend::LanguageBaseline,
+    };
+    Box::new(PlannerAgent::with_backend(backend, method))
+}
+
+/// The simulated Panda in a scene's world.
+pub fn robot(scene: &Scene) -> Box<dyn Component> {
+    Box::new(RobotAgent::new(scene.world(), Safety::default()))
+}
+
+/// Every agent of a live session beside the participant: hand, scene, planner, robot.
+pub fn components(
+    scene: &Scene,
+    implementation: PlannerImpl,
+    method: Method,
+) -> Vec<Box<dyn Component>> {
+    vec![
+        hand(),
+        scene_agent(scene),
+        planner(implementation, method),
+        robot(scene),
+    ]
+}

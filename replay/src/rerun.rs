@@ -1,0 +1,636 @@
+//! The deterministic re-run of one recorded session.
+//!
+//! The recording is read in order and its messages are sorted into three kinds:
+//! - inputs kept as recorded (sensor frames, calibration, speech, and the outputs of
+//!   components that are not re-run): fed to the re-run components at their recorded times
+//!   and copied into the output byte for byte;
+//! - trial markers: fed to the replay-mode participant ([`Responder`]), which republishes them
+//!   and decides each trial's outcome anew;
+//! - outputs of components that run anew (and the participant's answers): dropped, to be
+//!   produced again.
+//!
+//! A component runs anew when it is swapped, when anything upstream of it runs anew (hand and
+//! scene feed the planner, the planner feeds the robot), or when the recording lacks its
+//! outputs (a raw session). The simulated Panda and the responder always run. Everything runs
+//! on the virtual-clock driver, one session on one thread: the output bytes depend only on the
+//! inputs and the components.
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::io::Read;
+use std::path::{Path, PathBuf};
+
+use deixis_grounding::referent::Method;
+use deixis_participant::responder::{Responder, RECORDED_TRIALS};
+use deixis_participant::{Scene, StudyConfig};
+use deixis_recordings::{ChannelClass, MappedFile, SessionWriter, WriteOptions, SESSION_METADATA};
+use deixis_runtime::{Component, SimDriver};
+use deixis_schemas::{
+    decode, Answer, EventKind, ParticipantAnswer, PlanProgram, Primitive, RobotCommand, StudyTrial,
+    TrialPhase,
+};
+use serde::Serialize;
+use sha2::Digest;
+
+use crate::pipeline::{self, PlannerImpl, Swaps};
+
+/// Metadata record holding a re-run's provenance.
+pub const REPLAY_METADATA: &str = "deixis.replay";
+
+/// Why a re-run could not be done.
+#[derive(Debug, thiserror::Error)]
+pub enum ReplayError {
+    /// The input is not a readable session.
+    #[error(transparent)]
+    Recording(#[from] deixis_recordings::RecordingError),
+    /// The input lacks what a re-run needs.
+    #[error("{path}: {reason}")]
+    Input {
+        /// The input.
+        path: PathBuf,
+        /// What is wrong.
+        reason: String,
+    },
+    /// The output could not be written.
+    #[error("{path}: {reason}")]
+    Output {
+        /// The output.
+        path: PathBuf,
+        /// What went wrong.
+        reason: String,
+    },
+}
+
+/// What one trial did in the recording or the re-run.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct TrialSummary {
+    /// The program planned.
+    pub program: Option<String>,
+    /// Where the robot pointed to confirm (the referent).
+    pub pointed_m: Option<[f64; 3]>,
+    /// The person confirmed the referent.
+    pub planning_ok: Option<bool>,
+    /// The goal was carried out.
+    pub execution_ok: Option<bool>,
+    /// An answer in the trial is counterfactual.
+    pub counterfactual: bool,
+}
+
+/// One trial compared.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct TrialDiff {
+    /// Trial number in the session.
+    pub trial: u64,
+    /// Target index and attempt.
+    pub target_index: u32,
+    /// Attempt at this target (0-based).
+    pub attempt: u32,
+    /// In the recording.
+    pub recorded: TrialSummary,
+    /// In the re-run.
+    pub replayed: TrialSummary,
+    /// The program changed.
+    pub program_changed: bool,
+    /// The referent changed (the robot pointed elsewhere, by more than 1 cm).
+    pub referent_changed: bool,
+    /// The outcome changed.
+    pub outcome_changed: bool,
+}
+
+impl TrialDiff {
+    /// Succeeded in the recording, fails now.
+    pub fn regressed(&self) -> bool {
+        self.recorded.planning_ok == Some(true) && self.replayed.planning_ok != Some(true)
+            || self.recorded.execution_ok == Some(true) && self.replayed.execution_ok != Some(true)
+    }
+
+    /// Failed in the recording, succeeds now.
+    pub fn improved(&self) -> bool {
+        !self.regressed()
+            && (self.recorded.planning_ok != Some(true) && self.replayed.planning_ok == Some(true)
+                || self.recorded.execution_ok != Some(true)
+                    && self.replayed.execution_ok == Some(true))
+    }
+}
+
+/// The first event of the re-run that differs from the recording.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Divergence {
+    /// Stream.
+    pub stream: String,
+    /// Time, ns.
+    pub stamp_ns: u64,
+    /// The ids of the events that caused it (`stream#seq`).
+    pub causes: Vec<String>,
+    /// The recorded event's content at that position (no envelope), if any.
+    pub recorded: Option<String>,
+    /// The re-run's.
+    pub replayed: String,
+}
+
+/// A session's re-run compared with its recording.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct SessionDiff {
+    /// Session name.
+    pub session: String,
+    /// The input file.
+    pub input: PathBuf,
+    /// The output file.
+    pub output: PathBuf,
+    /// Components that ran anew, with their implementations.
+    pub anew: Vec<String>,
+    /// Per trial.
+    pub trials: Vec<TrialDiff>,
+    /// The first diverging event, if any.
+    pub first_divergence: Option<Divergence>,
+}
+
+/// Streams each component publishes.
+fn producer(stream: &str) -> &'static str {
+    match stream {
+        "hand/state" | "hand/gesture" | "hand/ray" => "hand",
+        "scene/objects" => "scene",
+        "plan/request" | "plan/program" | "llm/exchange" | "robot/command" => "planner",
+        "robot/result" | "robot/state" | "robot/say" => "robot",
+        "participant/answer" | "study/trial" => "responder",
+        _ => "sensors",
+    }
+}
+
+/// Streams compared for the first divergence (robot state is implied by commands).
+fn compared(stream: &str) -> bool {
+    !matches!(stream, "robot/state" | "hand/state") && producer(stream) != "sensors"
+}
+
+fn content(payload: &[u8]) -> String {
+    let mut v: serde_json::Value = serde_json::from_slice(payload).unwrap_or_default();
+    if let Some(o) = v.as_object_mut() {
+        o.remove("envelope");
+    }
+    v.to_string()
+}
+
+#[derive(Default)]
+struct Collector {
+    trials: BTreeMap<u64, (StudyTrial, TrialSummary)>,
+    current: Option<u64>,
+    events: Vec<(String, u64, Vec<String>, String)>,
+}
+
+impl Collector {
+    fn see(&mut self, stream: &str, payload: &[u8], stamp_ns: u64) {
+        if compared(stream) {
+            let causes = deixis_schemas::decode_envelope(payload)
+                .map(|e| {
+                    e.causes
+                        .iter()
+                        .map(|c| format!("{}#{}", c.stream, c.seq))
+                        .collect()
+                })
+                .unwrap_or_default();
+            self.events
+                .push((stream.to_string(), stamp_ns, causes, content(payload)));
+        }
+        match stream {
+            "study/trial" => {
+                if let Ok(m) = decode::<StudyTrial>(payload) {
+                    let key = m.trial;
+                    match m.phase {
+                        TrialPhase::Start => {
+                            self.current = Some(key);
+                            self.trials.insert(key, (m, TrialSummary::default()));
+                        }
+                        TrialPhase::End => {
+                            if let Some((_, s)) = self.trials.get_mut(&key) {
+                                s.planning_ok = m.planning_ok;
+                                s.execution_ok = m.execution_ok;
+                            }
+                            self.current = None;
+                        }
+                    }
+                }
+            }
+            "plan/program" => {
+                if let (Some(k), Ok(p)) = (self.current, decode::<PlanProgram>(payload)) {
+                    if let Some((_, s)) = self.trials.get_mut(&k) {
+                        s.program.get_or_insert(p.program);
+                    }
+                }
+            }
+            "robot/command" => {
+                if let (Some(k), Ok(c)) = (self.current, decode::<RobotCommand>(payload)) {
+                    if let (Some((_, s)), Primitive::PointAtPos { pos_m }) =
+                        (self.trials.get_mut(&k), c.primitive)
+                    {
+                        s.pointed_m.get_or_insert(pos_m);
+                    }
+                }
+            }
+            "participant/answer" => {
+                if let (Some(k), Ok(a)) = (self.current, decode::<ParticipantAnswer>(payload)) {
+                    if let Some((_, s)) = self.trials.get_mut(&k) {
+                        s.counterfactual |= a.counterfactual;
+                    }
+                }
+            }
+            _ => {}
+        }
+    }
+}
+
+/// The output file and what the re-run produced.
+struct Out {
+    writer: SessionWriter<std::io::BufWriter<std::fs::File>>,
+    replayed: Collector,
+    error: Option<String>,
+    prefix: String,
+}
+
+impl Out {
+    fn component(&mut self, m: &deixis_runtime::Outgoing) {
+        self.replayed.see(&m.stream, &m.payload, m.stamp_ns);
+        let class =
+            EventKind::of_stream(&m.stream).map_or(ChannelClass::Unknown, ChannelClass::Known);
+        let topic = format!("{}{}", self.prefix, m.stream);
+        self.kept(&topic, class, &m.payload, m.stamp_ns, m.stamp_ns, m.id.seq);
+    }
+
+    fn kept(
+        &mut self,
+        topic: &str,
+        class: ChannelClass,
+        data: &[u8],
+        publish: u64,
+        log: u64,
+        seq: u64,
+    ) {
+        if self.error.is_some() {
+            return;
+        }
+        if let Err(e) = self
+            .writer
+            .write(topic, class, data, log, publish, seq)
+            .and_then(|()| self.writer.tick(log))
+        {
+            self.error = Some(e.to_string());
+        }
+    }
+}
+
+/// The session's stream of a topic `deixis/<study>/<session>/<stream>`.
+fn stream_of(topic: &str) -> Option<&str> {
+    let mut parts = topic.splitn(4, '/');
+    (parts.next()? == "deixis").then_some(())?;
+    parts.next()?;
+    parts.next()?;
+    parts.next()
+}
+
+fn sha256(path: &Path) -> std::io::Result<String> {
+    let mut f = std::fs::File::open(path)?;
+    let mut h = sha2::Sha256::new();
+    let mut buf = vec![0; 1 << 20];
+    loop {
+        let n = f.read(&mut buf)?;
+        if n == 0 {
+            break;
+        }
+        h.update(&buf[..n]);
+    }
+    Ok(h.finalize().iter().fold(String::new(), |mut s, b| {
+        let _ = write!(s, "{b:02x}");
+        s
+    }))
+}
+
+fn scene_of(meta: &BTreeMap<String, String>, path: &Path) -> Result<Scene, ReplayError> {
+    let name = meta.get("scene").ok_or_else(|| ReplayError::Input {
+        path: path.into(),
+        reason: "no scene in the session metadata: not a deixis study session".into(),
+    })?;
+    if let Some(config) = meta.get("config") {
+        if let Ok(c) = StudyConfig::parse(config, "recorded study config") {
+            if let Some(s) = c.scenes.into_iter().find(|s| &s.name == name) {
+                return Ok(s);
+            }
+        }
+    }
+    Scene::built_in(name).ok_or_else(|| ReplayError::Input {
+        path: path.into(),
+        reason: format!("scene {name:?} is neither in the recorded config nor built in"),
+    })
+}
+
+/// Re-runs one session into `out_dir` (same file name); compares it with the recording.
+pub fn replay_session(
+    input: &Path,
+    out_dir: &Path,
+    swaps: &Swaps,
+) -> Result<SessionDiff, ReplayError> {
+    let info = deixis_recordings::info(input)?;
+    info.check_schema_versions(input)?;
+    let meta: BTreeMap<String, String> = info
+        .metadata
+        .iter()
+        .find(|(n, _)| n == SESSION_METADATA)
+        .map(|(_, m)| m.clone())
+        .ok_or_else(|| ReplayError::Input {
+            path: input.into(),
+            reason: "no deixis.session metadata".into(),
+        })?;
+    let scene = scene_of(&meta, input)?;
+    let study = meta.get("study").cloned().unwrap_or_else(|| "study".into());
+    let session = meta.get("session").cloned().unwrap_or_else(|| {
+        input
+            .file_stem()
+            .map_or("session".into(), |s| s.to_string_lossy().into_owned())
+    });
+    let seed: u64 = meta.get("seed").and_then(|s| s.parse().ok()).unwrap_or(0);
+    let streams: Vec<String> = info
+        .channels
+        .iter()
+        .filter(|c| c.messages > 0)
+        .filter_map(|c| stream_of(&c.topic).map(str::to_string))
+        .collect();
+    let has = |p: &str| streams.iter().any(|s| producer(s) == p);
+    // What runs anew.
+    let hand = swaps.hand || !has("hand");
+    let scene_anew = swaps.scene || !has("scene");
+    let planner = swaps.planner.is_some()
+        || swaps.referent.is_some()
+        || hand
+        || scene_anew
+        || !has("planner");
+    let file = MappedFile::open(input)?;
+    // The recorded planner, when it is re-run without being swapped; and the recorded answers.
+    let mut recorded_planner: Option<String> = None;
+    let mut answers: BTreeMap<u64, Answer> = BTreeMap::new();
+    {
+        let mut trial = None;
+        for m in mcap::MessageStream::new(file.bytes()).map_err(|e| ReplayError::Input {
+            path: input.into(),
+            reason: e.to_string(),
+        })? {
+            let Ok(m) = m else { break };
+            match stream_of(&m.channel.topic) {
+                Some("study/trial") => {
+                    if let Ok(t) = decode::<StudyTrial>(&m.data) {
+                        trial = (t.phase == TrialPhase::Start).then_some(t.trial);
+                    }
+                }
+                Some("participant/answer") => {
+                    if let (Some(t), Ok(a)) = (trial, decode::<ParticipantAnswer>(&m.data)) {
+                        answers.entry(t).or_insert(a.answer);
+                    }
+                }
+                Some("plan/program") if recorded_planner.is_none() => {
+                    recorded_planner = decode::<PlanProgram>(&m.data).ok().map(|p| p.planner);
+                }
+                _ => {}
+            }
+        }
+    }
+    let planner_impl = swaps
+        .planner
+        .or_else(|| recorded_planner.as_deref().and_then(PlannerImpl::parse))
+        .unwrap_or(PlannerImpl::Rules);
+    let method = swaps.referent.unwrap_or(Method::Paper);
+    let mut anew = vec!["participant=responder".to_string(), "robot=sim".to_string()];
+    let mut components: Vec<Box<dyn Component>> = vec![
+        Box::new(Responder::new(scene.world(), answers)),
+        pipeline::robot(&scene),
+    ];
+    if hand {
+        anew.push("hand=rules".into());
+        components.push(pipeline::hand());
+    }
+    if scene_anew {
+        anew.push("scene=depth".into());
+        components.push(pipeline::scene_agent(&scene));
+    }
+    if planner {
+        anew.push(format!(
+            "planner={}{}",
+            planner_impl.name(),
+            if method == Method::Raycast {
+                "+raycast"
+            } else {
+                ""
+            }
+        ));
+        components.push(pipeline::planner(planner_impl, method));
+    }
+    let runs = |stream: &str| match producer(stream) {
+        "hand" => hand,
+        "scene" => scene_anew,
+        "planner" => planner,
+        "robot" | "responder" => true,
+        _ => false,
+    };
+    let mut builds = BTreeMap::new();
+    // The virtual clock starts at the recording's first message.
+    let mut sim = SimDriver::new(seed, info.start_ns.unwrap_or(0));
+    for c in components {
+        builds.insert(c.id().to_string(), c.build());
+        sim.add(c).map_err(|e| ReplayError::Input {
+            path: input.into(),
+            reason: e.to_string(),
+        })?;
+    }
+    std::fs::create_dir_all(out_dir).map_err(|e| ReplayError::Output {
+        path: out_dir.into(),
+        reason: e.to_string(),
+    })?;
+    let name = input.file_name().map_or_else(
+        || format!("{session}.mcap"),
+        |n| n.to_string_lossy().into_owned(),
+    );
+    let output = out_dir.join(&name);
+    if output.canonicalize().ok() == input.canonicalize().ok() {
+        return Err(ReplayError::Output {
+            path: output,
+            reason: "the output would overwrite the input".into(),
+        });
+    }
+    let partial = out_dir.join(format!("{name}.partial"));
+    let fail = |reason: String| ReplayError::Output {
+        path: partial.clone(),
+        reason,
+    };
+    let mut writer = SessionWriter::create(&partial, WriteOptions::default())
+        .map_err(|e| fail(e.to_string()))?;
+    writer
+        .metadata(SESSION_METADATA, meta.clone())
+        .map_err(|e| fail(e.to_string()))?;
+    let mut provenance = BTreeMap::new();
+    provenance.insert(
+        "input".to_string(),
+        input
+            .file_name()
+            .map_or(String::new(), |n| n.to_string_lossy().into_owned()),
+    );
+    provenance.insert(
+        "input_sha256".to_string(),
+        sha256(input).map_err(|e| ReplayError::Input {
+            path: input.into(),
+            reason: e.to_string(),
+        })?,
+    );
+    provenance.insert("swapped".to_string(), swaps.describe().join(","));
+    provenance.insert("anew".to_string(), anew.join(","));
+    for (id, build) in &builds {
+        provenance.insert(format!("build.{id}"), build.clone());
+    }
+    provenance.insert(
+        "replayer".to_string(),
+        format!("deixis-replay/{}", env!("CARGO_PKG_VERSION")),
+    );
+    writer
+        .metadata(REPLAY_METADATA, provenance)
+        .map_err(|e| fail(e.to_string()))?;
+
+    let prefix = format!("deixis/{study}/{session}/");
+    let mut recorded = Collector::default();
+    let mut out = Out {
+        writer,
+        replayed: Collector::default(),
+        error: None,
+        prefix,
+    };
+    let mut calibration: Option<(Vec<u8>, u64)> = None;
+    let mut last_ns = 0_u64;
+    for m in mcap::MessageStream::new(file.bytes()).map_err(|e| ReplayError::Input {
+        path: input.into(),
+        reason: e.to_string(),
+    })? {
+        let m = match m {
+            Ok(m) => m,
+            Err(e) => {
+                let _ = std::fs::remove_file(&partial);
+                return Err(ReplayError::Input {
+                    path: input.into(),
+                    reason: format!("{e} (a cut file can be recovered with `deixis recover`)"),
+                });
+            }
+        };
+        let Some(stream) = stream_of(&m.channel.topic).map(str::to_string) else {
+            continue;
+        };
+        let unknown = m
+            .channel
+            .metadata
+            .contains_key(deixis_recordings::UNKNOWN_KEY);
+        recorded.see(&stream, &m.data, m.log_time);
+        let at = m.log_time;
+        sim.run_until(at.saturating_sub(1), &mut |o| out.component(o));
+        last_ns = last_ns.max(at);
+        if stream == "study/trial" {
+            let _ = sim.inject(RECORDED_TRIALS, m.data.to_vec(), at);
+            continue;
+        }
+        if runs(&stream) {
+            continue;
+        }
+        if stream == "calibration" && calibration.is_none() {
+            calibration = Some((m.data.to_vec(), at));
+        }
+        // Kept: fed to the components that run, and copied as recorded.
+        if !unknown {
+            let _ = sim.inject(&stream, m.data.to_vec(), at);
+        }
+        let class = if unknown {
+            ChannelClass::Unknown
+        } else {
+            EventKind::of_stream(&stream).map_or(ChannelClass::Unknown, ChannelClass::Known)
+        };
+        out.replayed.see(&stream, &m.data, at);
+        out.kept(
+            &m.channel.topic,
+            class,
+            &m.data,
+            m.publish_time,
+            at,
+            u64::from(m.sequence),
+        );
+    }
+    // Let the last trial's robot finish what it was doing.
+    sim.run_until(last_ns + 2_000_000_000, &mut |o| out.component(o));
+    let Out {
+        mut writer,
+        replayed,
+        error: write_error,
+        ..
+    } = out;
+    if let Some(e) = write_error {
+        let _ = std::fs::remove_file(&partial);
+        return Err(fail(e));
+    }
+    if let Some(e) = sim.errors().first() {
+        let _ = std::fs::remove_file(&partial);
+        return Err(ReplayError::Input {
+            path: input.into(),
+            reason: e.to_string(),
+        });
+    }
+    if let Some((payload, at)) = calibration {
+        writer
+            .attach("calibration.json", "application/json", &payload, at)
+            .map_err(|e| fail(e.to_string()))?;
+    }
+    writer.finish().map_err(|e| fail(e.to_string()))?;
+    std::fs::rename(&partial, &output).map_err(|e| fail(e.to_string()))?;
+
+    let trials = recorded
+        .trials
+        .iter()
+        .map(|(k, (marker, rec))| {
+            let rep = replayed
+                .trials
+                .get(k)
+                .map(|x| x.1.clone())
+                .unwrap_or_default();
+            let moved = match (rec.pointed_m, rep.pointed_m) {
+                (Some(a), Some(b)) => {
+                    (0..3).map(|i| (a[i] - b[i]).powi(2)).sum::<f64>().sqrt() > 0.01
+                }
+                (a, b) => a.is_some() != b.is_some(),
+            };
+            TrialDiff {
+                trial: *k,
+                target_index: marker.target_index,
+                attempt: marker.attempt,
+                program_changed: rec.program != rep.program,
+                referent_changed: moved,
+                outcome_changed: rec.planning_ok != rep.planning_ok
+                    || rec.execution_ok != rep.execution_ok,
+                recorded: rec.clone(),
+                replayed: rep,
+            }
+        })
+        .collect();
+    // Compared: the streams of the components that ran anew (kept ones are equal by
+    // construction).
+    let first_divergence = recorded
+        .events
+        .iter()
+        .filter(|e| runs(&e.0))
+        .map(Some)
+        .chain(std::iter::repeat(None))
+        .zip(replayed.events.iter().filter(|e| runs(&e.0)))
+        .find(|(r, p)| r.is_none_or(|r| r.0 != p.0 || r.3 != p.3))
+        .map(|(r, p)| Divergence {
+            stream: p.0.clone(),
+            stamp_ns: p.1,
+            causes: p.2.clone(),
+            recorded: r.map(|r| format!("{}: {}", r.0, r.3)),
+            replayed: p.3.clone(),
+        });
+    Ok(SessionDiff {
+        session,
+        input: input.into(),
+        output,
+        anew,
+        trials,
+        first_divergence,
+    })
+}

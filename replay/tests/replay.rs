@@ -1,0 +1,152 @@
+//! Re-runs of generated sessions: byte-identical outputs across runs and thread counts, per
+//! trial diffs, raw sessions run the whole pipeline, and bad inputs.
+
+use std::path::{Path, PathBuf};
+
+use deixis_grounding::referent::Method;
+use deixis_participant::StudyConfig;
+use deixis_replay::pipeline::components;
+use deixis_replay::{replay_session, PlannerImpl, Swaps};
+
+const CONFIG: &str = r#"
+name = "replaytest"
+seed = 3
+participants = 1
+native_speakers = 1
+tasks = ["open_drawers"]
+conditions = ["M"]
+targets_per_task = 2
+max_trials_per_target = 1
+response_timeout_s = 25.0
+
+[cameras]
+width = 96
+height = 72
+rate_hz = 4.0
+
+[speech]
+asr_error_native = 0.0
+asr_error_non_native = 0.0
+
+[pointing]
+std_deg_min = 2.0
+std_deg_max = 2.0
+vague_fraction = 0.0
+"#;
+
+fn generate(out: &Path, pipeline: bool) -> PathBuf {
+    let config = StudyConfig::parse(CONFIG, "test").unwrap();
+    let extra = |scene: &deixis_participant::Scene| {
+        if pipeline {
+            components(scene, PlannerImpl::Rules, Method::Paper)
+        } else {
+            Vec::new()
+        }
+    };
+    let report =
+        deixis_participant::generate_with(&config, CONFIG, out, &extra, &mut |_, _, _| {}).unwrap();
+    report.sessions[0].path.clone()
+}
+
+#[test]
+fn replay_is_byte_identical_and_diffs_per_trial() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = generate(&dir.path().join("rec"), true);
+    let mut swaps = Swaps::default();
+    swaps.add("planner=language-baseline").unwrap();
+    let a = replay_session(&input, &dir.path().join("a"), &swaps).unwrap();
+    let b = replay_session(&input, &dir.path().join("b"), &swaps).unwrap();
+    let (ba, bb) = (
+        std::fs::read(&a.output).unwrap(),
+        std::fs::read(&b.output).unwrap(),
+    );
+    assert!(ba == bb, "two replays differ");
+    // In parallel with another session on a second thread: still the same bytes.
+    let c = std::thread::scope(|s| {
+        let h = s.spawn(|| replay_session(&input, &dir.path().join("c"), &swaps).unwrap());
+        let _other = replay_session(&input, &dir.path().join("d"), &Swaps::default()).unwrap();
+        h.join().unwrap()
+    });
+    assert!(
+        std::fs::read(&c.output).unwrap() == ba,
+        "replay on a second thread differs"
+    );
+    assert_eq!(a.trials.len(), 2);
+    for t in &a.trials {
+        // Both planners open a drawer named by row and column; the programs differ (the
+        // baseline ignores gestures and says so).
+        assert_eq!(t.recorded.planning_ok, Some(true), "{t:?}");
+        assert_eq!(t.replayed.planning_ok, Some(true), "{t:?}");
+        assert_eq!(t.replayed.execution_ok, Some(true), "{t:?}");
+        assert!(t.program_changed);
+        assert!(!t.referent_changed && !t.outcome_changed);
+        assert!(!t.regressed() && !t.improved());
+    }
+    assert!(a.anew.iter().any(|x| x == "planner=language-baseline"));
+    let first = a.first_divergence.as_ref().expect("the plan changed");
+    assert_eq!(first.stream, "plan/program", "{first:?}");
+    // Provenance: the input's hash and the swap.
+    let info = deixis_recordings::info(&a.output).unwrap();
+    let prov = &info
+        .metadata
+        .iter()
+        .find(|(n, _)| n == deixis_replay::rerun::REPLAY_METADATA)
+        .unwrap()
+        .1;
+    assert_eq!(prov["swapped"], "planner=language-baseline");
+    assert_eq!(prov["input_sha256"].len(), 64);
+    // Replaying with nothing swapped keeps the recorded planner and reproduces its outcomes.
+    let same = replay_session(&input, &dir.path().join("e"), &Swaps::default()).unwrap();
+    assert!(
+        same.trials
+            .iter()
+            .all(|t| !t.program_changed && !t.outcome_changed),
+        "{:?}",
+        same.trials
+    );
+}
+
+#[test]
+fn raw_session_runs_the_whole_pipeline() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = generate(&dir.path().join("raw"), false);
+    let d = replay_session(&input, &dir.path().join("out"), &Swaps::default()).unwrap();
+    for c in ["hand=rules", "scene=depth", "planner=rules"] {
+        assert!(d.anew.iter().any(|x| x == c), "{:?}", d.anew);
+    }
+    assert_eq!(d.trials.len(), 2);
+    for t in &d.trials {
+        assert_eq!(t.recorded.planning_ok, None);
+        assert_eq!(t.replayed.planning_ok, Some(true), "{t:?}");
+        assert!(t.improved());
+        assert!(t
+            .replayed
+            .program
+            .as_deref()
+            .unwrap()
+            .contains("get_drawer_pos"));
+    }
+    let e = deixis_replay::eval::evaluate(&[d.output.clone()]).unwrap();
+    let cell = &e.cells["open_drawers M"];
+    assert_eq!(
+        (cell.targets, cell.planning_success, cell.execution_success),
+        (2, 2, 2)
+    );
+}
+
+#[test]
+fn bad_inputs_are_clear_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let junk = dir.path().join("junk.mcap");
+    std::fs::write(&junk, b"not an mcap file at all").unwrap();
+    let e = replay_session(&junk, &dir.path().join("out"), &Swaps::default()).unwrap_err();
+    assert!(e.to_string().contains("junk.mcap"), "{e}");
+    assert!(!dir.path().join("out").join("junk.mcap").exists());
+    let mut s = Swaps::default();
+    assert!(s
+        .add("planner=gpt5")
+        .unwrap_err()
+        .contains("unknown planner"));
+    assert!(s.add("arm=ur5").unwrap_err().contains("unknown component"));
+    assert!(s.add("planner").unwrap_err().contains("COMPONENT=IMPL"));
+}

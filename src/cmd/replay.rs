@@ -1,0 +1,189 @@
+//! `deixis replay`: re-run recorded sessions through swapped components; diff and check.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use anyhow::Context as _;
+use clap::Args;
+use deixis_replay::{replay_session, SessionDiff, Swaps};
+
+#[derive(Args, Debug)]
+pub struct ReplayArgs {
+    /// Session files, or folders of them.
+    #[arg(required = true)]
+    inputs: Vec<PathBuf>,
+    /// Output folder (one file per session, same names).
+    #[arg(long)]
+    out: PathBuf,
+    /// Run a component anew with another implementation: planner=rules|language-baseline,
+    /// referent=paper|raycast, hand=rules, scene=depth.
+    #[arg(long = "swap", value_name = "COMPONENT=IMPL")]
+    swaps: Vec<String>,
+    /// Worker threads (sessions run in parallel; each session is single-threaded).
+    #[arg(long, default_value_t = 1)]
+    threads: usize,
+    /// Exit 1 when a trial that succeeded in the recording fails now.
+    #[arg(long)]
+    check: bool,
+    /// Print the per-trial diff as JSON.
+    #[arg(long)]
+    json: bool,
+}
+
+/// Session files named by the inputs (folders are listed, sorted).
+pub(crate) fn session_files(inputs: &[PathBuf]) -> anyhow::Result<Vec<PathBuf>> {
+    let mut files = Vec::new();
+    for input in inputs {
+        if input.is_dir() {
+            let mut found: Vec<PathBuf> = std::fs::read_dir(input)
+                .with_context(|| format!("{}", input.display()))?
+                .filter_map(Result::ok)
+                .map(|e| e.path())
+                .filter(|p| p.extension().is_some_and(|e| e == "mcap"))
+                .collect();
+            found.sort();
+            if found.is_empty() {
+                anyhow::bail!("{}: no .mcap files in this folder", input.display());
+            }
+            files.extend(found);
+        } else if input.exists() {
+            files.push(input.clone());
+        } else {
+            anyhow::bail!("{}: no such file or folder", input.display());
+        }
+    }
+    Ok(files)
+}
+
+/// Replays `files` on `threads` workers; results in input order.
+pub(crate) fn replay_all(
+    files: &[PathBuf],
+    out: &Path,
+    swaps: &Swaps,
+    threads: usize,
+) -> anyhow::Result<Vec<SessionDiff>> {
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let results: std::sync::Mutex<Vec<Option<Result<SessionDiff, String>>>> =
+        std::sync::Mutex::new(vec![None; files.len()]);
+    let total = files.len();
+    let done = std::sync::atomic::AtomicUsize::new(0);
+    std::thread::scope(|scope| {
+        for _ in 0..threads.clamp(1, total.max(1)) {
+            scope.spawn(|| loop {
+                let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                let Some(file) = files.get(i) else { break };
+                let r = replay_session(file, out, swaps).map_err(|e| e.to_string());
+                let n = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+                if let Ok(d) = &r {
+                    eprintln!("[{n}/{total}] {}: {} trials", d.session, d.trials.len());
+                }
+                if let Ok(mut all) = results.lock() {
+                    all[i] = Some(r);
+                }
+            });
+        }
+    });
+    let all = results
+        .into_inner()
+        .map_err(|_| anyhow::anyhow!("a replay worker failed"))?;
+    all.into_iter()
+        .map(|r| match r {
+            Some(Ok(d)) => Ok(d),
+            Some(Err(e)) => Err(anyhow::anyhow!(e)),
+            None => Err(anyhow::anyhow!("a session was not replayed")),
+        })
+        .collect()
+}
+
+fn yes(v: Option<bool>) -> &'static str {
+    match v {
+        Some(true) => "ok",
+        Some(false) => "fail",
+        None => "-",
+    }
+}
+
+pub fn run(args: &ReplayArgs) -> anyhow::Result<ExitCode> {
+    let mut swaps = Swaps::default();
+    for s in &args.swaps {
+        if let Err(e) = swaps.add(s) {
+            eprintln!("error: {e}");
+            return Ok(ExitCode::from(2));
+        }
+    }
+    let files = session_files(&args.inputs)?;
+    let diffs = replay_all(&files, &args.out, &swaps, args.threads)?;
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&diffs)?);
+    }
+    let (mut regressions, mut improvements, mut changed) = (Vec::new(), Vec::new(), 0);
+    for d in &diffs {
+        for t in &d.trials {
+            if t.program_changed || t.referent_changed || t.outcome_changed {
+                changed += 1;
+            }
+            if t.regressed() {
+                regressions.push((d, t));
+            } else if t.improved() {
+                improvements.push((d, t));
+            }
+        }
+    }
+    let trials: usize = diffs.iter().map(|d| d.trials.len()).sum();
+    if !args.json {
+        for d in &diffs {
+            let c = d
+                .trials
+                .iter()
+                .filter(|t| t.program_changed || t.referent_changed || t.outcome_changed)
+                .count();
+            println!(
+                "{}: {} trials, {c} changed -> {}",
+                d.session,
+                d.trials.len(),
+                d.output.display()
+            );
+            if let Some(first) = &d.first_divergence {
+                println!(
+                    "  first divergence: {} at {} s, caused by [{}]",
+                    first.stream,
+                    super::secs(first.stamp_ns),
+                    first.causes.join(", ")
+                );
+            }
+        }
+        println!(
+            "{} sessions, {trials} trials: {changed} changed, {} regressions, {} improvements",
+            diffs.len(),
+            regressions.len(),
+            improvements.len()
+        );
+        if !regressions.is_empty() || !improvements.is_empty() {
+            println!(
+                "{:<40} {:>5} {:>9} {:>9}",
+                "session trial", "", "recorded", "replayed"
+            );
+            for (kind, list) in [("regression", &regressions), ("improvement", &improvements)] {
+                for (d, t) in list {
+                    println!(
+                        "{:<40} {:>5} {:>4}/{:<4} {:>4}/{:<4}  {kind}",
+                        format!("{} #{}", d.session, t.trial),
+                        "",
+                        yes(t.recorded.planning_ok),
+                        yes(t.recorded.execution_ok),
+                        yes(t.replayed.planning_ok),
+                        yes(t.replayed.execution_ok)
+                    );
+                }
+            }
+        }
+    }
+    if args.check && !regressions.is_empty() {
+        eprintln!(
+            "check failed: {} trials that succeeded in the recording fail now",
+            regressions.len()
+        );
+        return Ok(ExitCode::FAILURE);
+    }
+    Ok(ExitCode::SUCCESS)
+}

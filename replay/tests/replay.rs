@@ -126,7 +126,7 @@ fn raw_session_runs_the_whole_pipeline() {
             .unwrap()
             .contains("get_drawer_pos"));
     }
-    let e = deixis_replay::eval::evaluate(&[d.output.clone()]).unwrap();
+    let e = deixis_replay::eval::evaluate(std::slice::from_ref(&d.output)).unwrap();
     let cell = &e.cells["open_drawers M"];
     assert_eq!(
         (cell.targets, cell.planning_success, cell.execution_success),

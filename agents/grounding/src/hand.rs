@@ -108,7 +108,10 @@ fn lift(
     camera: &Camera,
     depth: &DepthView<'_>,
     hand: &Hand2D,
-) -> [Option<Vector3<f64>>; LANDMARK_COUNT] {
+) -> (
+    [Option<Vector3<f64>>; LANDMARK_COUNT],
+    [bool; LANDMARK_COUNT],
+) {
     let (w, h) = (
         f64::from(camera.intrinsics.width),
         f64::from(camera.intrinsics.height),
@@ -124,17 +127,27 @@ fn lift(
     // the background behind it, not the hand.
     let mut ds: Vec<f64> = depths.iter().flatten().map(|x| x.2).collect();
     ds.sort_by(f64::total_cmp);
-    let median = ds.get(ds.len() / 2).copied().unwrap_or(0.0);
+    let median = ds.get(ds.len() / 2).copied();
     let mut out = [None; LANDMARK_COUNT];
+    let mut estimated = [false; LANDMARK_COUNT];
     for (i, d) in depths.iter().enumerate() {
-        if let Some((u, v, d)) = *d {
-            if (d - median).abs() <= HAND_DEPTH_SPAN_M {
-                let (_, dir) = camera.ray(u, v);
-                out[i] = Some(camera.deproject(u, v, d) + dir * FINGER_RADIUS_M);
+        let l = &hand.landmarks[i];
+        let (u, v) = (f64::from(l.x) * w, f64::from(l.y) * h);
+        let good = d.filter(|x| median.is_some_and(|m| (x.2 - m).abs() <= HAND_DEPTH_SPAN_M));
+        let z = match (good, median) {
+            (Some(x), _) => x.2,
+            // No usable depth at this landmark (a thin finger at low resolution, an occluder):
+            // the detector's relative depth from the hand's median depth, marked as estimated.
+            (None, Some(m)) if l.x.is_finite() && l.y.is_finite() && camera.contains(u, v) => {
+                estimated[i] = true;
+                m + f64::from(l.z) * w * m / camera.intrinsics.fx
             }
-        }
+            _ => continue,
+        };
+        let (_, dir) = camera.ray(u, v);
+        out[i] = Some(camera.deproject(u, v, z) + dir * FINGER_RADIUS_M);
     }
-    out
+    (out, estimated)
 }
 
 /// Pixel distance between `p` projected into `camera` and a 2D landmark.
@@ -325,10 +338,12 @@ pub fn fuse_hands(
         let Some(cam) = cameras.get(ci) else {
             continue;
         };
-        let points = lift(cam, depth, h);
+        let (points, estimated) = lift(cam, depth, h);
         let mut weights = [0.0; LANDMARK_COUNT];
-        for (w, l) in weights.iter_mut().zip(&h.landmarks) {
-            *w = f64::from(l.score.max(0.0)) * f64::from(h.score.max(0.0));
+        for ((w, l), e) in weights.iter_mut().zip(&h.landmarks).zip(estimated) {
+            *w = f64::from(l.score.max(0.0))
+                * f64::from(h.score.max(0.0))
+                * if e { 0.3 } else { 1.0 };
         }
         let entry = by_side.entry(h.handedness).or_default();
         entry.0.push(Lifted {

@@ -204,7 +204,8 @@ pub struct PlannerAgent {
     world: World,
     next_command: u64,
     utterances: u64,
-    pending: Option<SpeechWords>,
+    pending: Option<(SpeechWords, deixis_schemas::EventId)>,
+    last_motion: Option<Primitive>,
     run: Option<Run>,
 }
 
@@ -229,6 +230,7 @@ impl PlannerAgent {
             next_command: 1,
             utterances: 0,
             pending: None,
+            last_motion: None,
             run: None,
         }
     }
@@ -276,7 +278,10 @@ impl PlannerAgent {
                     self.say(ctx, question);
                     waiting = Some(Waiting::Answer);
                 }
-                Effect::Command(p) => waiting = Some(Waiting::Command(self.command(ctx, p))),
+                Effect::Command(p) => {
+                    self.last_motion = Some(p.clone());
+                    waiting = Some(Waiting::Command(self.command(ctx, p)));
+                }
             }
         }
         match result {
@@ -293,13 +298,18 @@ impl PlannerAgent {
 impl PlannerAgent {
     /// Plans the pending instruction: request, program, check, run.
     fn plan(&mut self, ctx: &mut Context<'_>) {
-        let Some(words) = self.pending.take() else {
+        let Some((words, heard)) = self.pending.take() else {
             return;
+        };
+        // Planned on a timer: the plan's cause is the instruction.
+        let caused = || Envelope {
+            causes: vec![heard.clone()],
+            ..Envelope::default()
         };
         self.utterances += 1;
         let gesture = self.world.gesture_for(&words).map(|g| g.label.clone());
         let request = PlanRequest {
-            envelope: Envelope::default(),
+            envelope: caused(),
             trial: self.utterances,
             instruction: words.text.clone(),
             gesture: gesture.clone(),
@@ -321,7 +331,7 @@ impl PlannerAgent {
         ctx.publish(
             "plan/program",
             PlanProgram {
-                envelope: Envelope::default(),
+                envelope: caused(),
                 trial: self.utterances,
                 planner: self.backend.name(),
                 program: text.clone(),
@@ -392,7 +402,7 @@ impl Component for PlannerAgent {
             "speech/words" => {
                 let words: SpeechWords = input.decode().map_err(bad)?;
                 if words.is_final {
-                    self.pending = Some(words);
+                    self.pending = Some((words, input.envelope.id()));
                     ctx.set_timer(ctx.now_ns() + GROUNDING_DELAY_NS, TIMER_PLAN);
                 }
             }
@@ -418,6 +428,15 @@ impl Component for PlannerAgent {
                             ctx,
                             format!("Sorry, I could not do that: {}.", result.detail),
                         );
+                        // An object still in the gripper after a failed hand-over or place is
+                        // let go where the arm is (it settles below), so the next request
+                        // starts with an empty gripper.
+                        if matches!(
+                            self.last_motion,
+                            Some(Primitive::HandOverAtPos { .. } | Primitive::PlaceObjAtPos { .. })
+                        ) {
+                            self.command(ctx, Primitive::OpenGripper);
+                        }
                     }
                 }
             }

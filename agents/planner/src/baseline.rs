@@ -96,18 +96,18 @@ pub fn drawer_program(heard: &str, gesture: &str, row: u32, col: u32) -> String 
 }
 
 /// The hand-over program for an object found by `find` (a perception call), with the
-/// confirmation protocol.
+/// confirmation protocol. The object is handed over in front of the person, at the edge of
+/// the robot's workspace (the person reaches for it there).
 pub fn fetch_program(heard: &str, gesture: &str, find: &str) -> String {
     format!(
         "# Instruction: {heard}\n\
          # Gesture: {gesture}\n\
-         hand = detect_hand_center_pos()\n\
          pos = {find}\n\
          say('You asked: {heard}.')\n\
          point_at_pos(pos)\n\
          if ask('Is this the one you mean?'):\n\
          \x20   pick_up_obj_at_pos(pos)\n\
-         \x20   hand_over_at_pos(hand)\n\
+         \x20   hand_over_at_pos([0.7, 0.0, 0.45])\n\
          else:\n\
          \x20   say('Sorry, I will not take it.')\n"
     )

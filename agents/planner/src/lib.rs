@@ -7,6 +7,7 @@
 pub mod agent;
 pub mod baseline;
 pub mod lang;
+pub mod llm;
 pub mod perception;
 pub mod rules;
 

@@ -21,3 +21,21 @@ pub use live::{
 };
 pub use seed::{component_rng, stable_hash};
 pub use sim::{SimDriver, SimError};
+
+/// Wall-clock time for measurements that are recorded as data, never used for decisions (an
+/// LLM call's latency). The only clock outside the live driver.
+#[derive(Clone, Copy, Debug)]
+pub struct Stopwatch(std::time::Instant);
+
+impl Stopwatch {
+    /// Starts now.
+    #[allow(clippy::disallowed_methods)] // the runtime owns the wall clock
+    pub fn start() -> Self {
+        Self(std::time::Instant::now())
+    }
+
+    /// Milliseconds since the start.
+    pub fn elapsed_ms(&self) -> f64 {
+        self.0.elapsed().as_secs_f64() * 1e3
+    }
+}

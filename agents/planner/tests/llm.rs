@@ -1,0 +1,233 @@
+//! The `llm` backend against a local HTTP server that speaks the OpenAI API, the `recorded`
+//! backend serving its exchanges again, and hostile answers.
+
+use std::io::{BufRead, BufReader, Read, Write};
+use std::net::TcpListener;
+use std::sync::{Arc, Mutex};
+
+use deixis_grounding::referent::Method;
+use deixis_planner::llm::{Fidelity, Llm, LlmConfig, Prompt, Recorded, GIRAF_PROMPT};
+use deixis_planner::{Backend, PlannerAgent};
+use deixis_runtime::SimDriver;
+use deixis_schemas::{
+    decode, encode, Envelope, LlmExchange, PlanProgram, RobotCommand, SpeechWords, Word,
+};
+
+/// Serves scripted answers: (HTTP status, chat content) per request, in order; records the
+/// request bodies.
+fn server(script: Vec<(u16, String)>) -> (String, Arc<Mutex<Vec<String>>>) {
+    let listener = TcpListener::bind("127.0.0.1:0").unwrap();
+    let url = format!("http://{}/v1", listener.local_addr().unwrap());
+    let bodies = Arc::new(Mutex::new(Vec::new()));
+    let seen = bodies.clone();
+    std::thread::spawn(move || {
+        for (status, content) in script {
+            let Ok((mut stream, _)) = listener.accept() else {
+                return;
+            };
+            let mut reader = BufReader::new(stream.try_clone().unwrap());
+            let mut length = 0;
+            loop {
+                let mut line = String::new();
+                reader.read_line(&mut line).unwrap();
+                if line == "\r\n" || line.is_empty() {
+                    break;
+                }
+                if let Some(v) = line.to_lowercase().strip_prefix("content-length:") {
+                    length = v.trim().parse().unwrap();
+                }
+            }
+            let mut body = vec![0; length];
+            reader.read_exact(&mut body).unwrap();
+            seen.lock().unwrap().push(String::from_utf8(body).unwrap());
+            let answer = serde_json::json!({"choices": [{"message": {"role": "assistant", "content": content}}]}).to_string();
+            let _ = write!(
+                stream,
+                "HTTP/1.1 {status} X\r\ncontent-type: application/json\r\ncontent-length: {}\r\nconnection: close\r\n\r\n{answer}",
+                answer.len()
+            );
+        }
+    });
+    (url, bodies)
+}
+
+fn words(text: &str) -> Vec<u8> {
+    encode(&SpeechWords {
+        envelope: Envelope {
+            source: "participant".into(),
+            ..Envelope::default()
+        },
+        utterance: 1,
+        words: text
+            .split(' ')
+            .enumerate()
+            .map(|(i, w)| Word {
+                text: w.into(),
+                start_ns: 1_000_000_000 + i as u64 * 300_000_000,
+                end_ns: 1_250_000_000 + i as u64 * 300_000_000,
+                confidence: 0.9,
+            })
+            .collect(),
+        text: text.into(),
+        is_final: true,
+    })
+}
+
+/// Runs a planner on one instruction; returns every (stream, payload) it published.
+fn run(backend: Backend, instruction: &str) -> Vec<(String, Vec<u8>)> {
+    let mut sim = SimDriver::new(1, 0);
+    sim.add(Box::new(PlannerAgent::with_backend(backend, Method::Paper)))
+        .unwrap();
+    sim.inject("speech/words", words(instruction), 2_000_000_000)
+        .unwrap();
+    let mut out = Vec::new();
+    sim.run_until(10_000_000_000, &mut |m| {
+        out.push((m.stream.clone(), m.payload.clone()));
+    });
+    assert!(sim.errors().is_empty(), "{:?}", sim.errors());
+    out
+}
+
+fn said(out: &[(String, Vec<u8>)]) -> Vec<String> {
+    out.iter()
+        .filter(|(s, _)| s == "robot/command")
+        .filter_map(
+            |(_, p)| match decode::<RobotCommand>(p).unwrap().primitive {
+                deixis_schemas::Primitive::Say { text } => Some(text),
+                _ => None,
+            },
+        )
+        .collect()
+}
+
+fn prompt() -> Prompt {
+    Prompt {
+        template: GIRAF_PROMPT.into(),
+        fidelity: Fidelity::Label,
+    }
+}
+
+#[test]
+fn llm_backend_plans_records_and_replays() {
+    let code = "```python\nsay('I will point.')\npoint_at_pos([0.4, 0.0, 0.1])\n```";
+    let (url, bodies) = server(vec![(500, String::new()), (200, code.into())]);
+    let mut config = LlmConfig::new(&url, "test-model");
+    config.retries = 1;
+    let llm = Llm::new(config.clone(), prompt()).unwrap();
+    let out = run(
+        Backend::Other(Box::new(llm)),
+        "open the drawer in row two column five",
+    );
+    // The request: the few-shot prompt with the instruction, temperature 0, the stop lines.
+    let body: serde_json::Value = serde_json::from_str(&bodies.lock().unwrap()[1]).unwrap();
+    assert_eq!(body["model"], "test-model");
+    assert_eq!(body["temperature"], 0.0);
+    let content = body["messages"][1]["content"].as_str().unwrap();
+    assert!(
+        content.contains("# Instruction: open the drawer in row two column five\n# Gesture: none"),
+        "{content}"
+    );
+    assert!(!content.contains("#!"));
+    // The exchange is published; the program ran (said, then pointed).
+    let exchanges: Vec<LlmExchange> = out
+        .iter()
+        .filter(|(s, _)| s == "llm/exchange")
+        .map(|(_, p)| decode(p).unwrap())
+        .collect();
+    assert_eq!(exchanges.len(), 1);
+    assert_eq!(exchanges[0].response, code);
+    assert_eq!(exchanges[0].request_hash.len(), 64);
+    let program: PlanProgram = out
+        .iter()
+        .find(|(s, _)| s == "plan/program")
+        .map(|(_, p)| decode(p).unwrap())
+        .unwrap();
+    assert_eq!(program.planner, "llm:test-model");
+    assert!(program.program.starts_with("say('I will point.')"));
+    assert_eq!(said(&out), vec!["I will point."]);
+    assert!(out.iter().any(|(s, p)| s == "robot/command"
+        && matches!(
+            decode::<RobotCommand>(p).unwrap().primitive,
+            deixis_schemas::Primitive::PointAtPos { .. }
+        )));
+
+    // Recorded: the same request is served without any LLM, the exchange republished.
+    let recorded = Recorded::new(&config, prompt(), exchanges.clone(), None);
+    let again = run(
+        Backend::Other(Box::new(recorded)),
+        "open the drawer in row two column five",
+    );
+    let p2: PlanProgram = again
+        .iter()
+        .find(|(s, _)| s == "plan/program")
+        .map(|(_, p)| decode(p).unwrap())
+        .unwrap();
+    assert_eq!(p2.program, program.program);
+    // A changed request misses: a clear error, said aloud; nothing moves.
+    let recorded = Recorded::new(&config, prompt(), exchanges, None);
+    let miss = run(
+        Backend::Other(Box::new(recorded)),
+        "open the drawer in row three column one",
+    );
+    let s = said(&miss);
+    assert_eq!(s.len(), 1);
+    assert!(s[0].contains("no recorded LLM answer for request"), "{s:?}");
+}
+
+#[test]
+fn hostile_answers_stop_before_the_robot_moves() {
+    let answers = [
+        ("", "empty"),
+        ("I am sorry, I cannot help with robots today.", "prose"),
+        (
+            "```python\nimport os\nos.system('rm -rf /')\n```",
+            "program is wrong",
+        ),
+        ("pos = exec('1')\npoint_at_pos(pos)", "program is wrong"),
+    ];
+    let (url, _) = server(
+        answers
+            .iter()
+            .map(|(a, _)| (200, (*a).to_string()))
+            .collect(),
+    );
+    for (answer, expect) in answers {
+        let mut config = LlmConfig::new(&url, "m");
+        config.retries = 0;
+        let out = run(
+            Backend::Other(Box::new(Llm::new(config, prompt()).unwrap())),
+            "give me that tool",
+        );
+        let s = said(&out);
+        assert_eq!(s.len(), 1, "{answer:?}: {s:?}");
+        assert!(s[0].contains(expect), "{answer:?}: {s:?}");
+        assert!(
+            out.iter().filter(|(st, _)| st == "robot/command").count() == 1,
+            "{answer:?} moved the robot"
+        );
+        // The exchange is recorded even when the answer is refused.
+        assert!(out.iter().any(|(st, _)| st == "llm/exchange"));
+    }
+}
+
+#[test]
+fn unreachable_endpoint_is_an_error_naming_it() {
+    let listener = TcpListener::bind("127.0.0.1:0").unwrap();
+    let url = format!("http://{}/v1", listener.local_addr().unwrap());
+    drop(listener);
+    let mut config = LlmConfig::new(&url, "m");
+    config.retries = 0;
+    config.timeout_s = 2.0;
+    let out = run(
+        Backend::Other(Box::new(Llm::new(config, prompt()).unwrap())),
+        "give me that tool",
+    );
+    let s = said(&out);
+    assert!(s[0].contains(&url), "{s:?}");
+    let e: LlmExchange = out
+        .iter()
+        .find(|(st, _)| st == "llm/exchange")
+        .map(|(_, p)| decode(p).unwrap())
+        .unwrap();
+    assert!(e.error.is_some());
+}

@@ -37,8 +37,13 @@ impl PlannerImpl {
 }
 
 /// Components chosen to run anew with a given implementation.
-#[derive(Clone, Debug, Default, PartialEq, Eq)]
+#[derive(Clone, Debug, Default, PartialEq)]
 pub struct Swaps {
+    /// `planner=llm`: the endpoint (from `--llm FILE`).
+    pub llm: Option<deixis_planner::llm::LlmConfig>,
+    /// `planner=recorded`: serve the recording's LLM answers (a miss is an error, or goes to
+    /// `planner=recorded+rules`'s fallback).
+    pub recorded: Option<Option<PlannerImpl>>,
     /// `planner=rules|language-baseline`.
     pub planner: Option<PlannerImpl>,
     /// `referent=paper|raycast` (the planner's referent detection; runs the planner anew).
@@ -56,10 +61,32 @@ impl Swaps {
             .split_once('=')
             .ok_or_else(|| format!("swap {spec:?}: expected COMPONENT=IMPL"))?;
         match component {
+            "planner" if implementation == "llm" => {
+                if self.llm.is_none() {
+                    return Err(format!(
+                        "swap {spec:?}: planner=llm needs the endpoint (--llm FILE)"
+                    ));
+                }
+            }
+            "planner" if implementation.starts_with("recorded") => {
+                let fallback =
+                    match implementation.strip_prefix("recorded+") {
+                        Some(f) => Some(PlannerImpl::parse(f).ok_or_else(|| {
+                            format!("swap {spec:?}: unknown fallback planner {f:?}")
+                        })?),
+                        None if implementation == "recorded" => None,
+                        None => {
+                            return Err(format!(
+                                "swap {spec:?}: expected recorded or recorded+PLANNER"
+                            ))
+                        }
+                    };
+                self.recorded = Some(fallback);
+            }
             "planner" => {
                 self.planner = Some(PlannerImpl::parse(implementation).ok_or_else(|| {
                     format!(
-                        "swap {spec:?}: unknown planner {implementation:?} (rules, language-baseline)"
+                        "swap {spec:?}: unknown planner {implementation:?} (rules, language-baseline, llm, recorded, recorded+rules)"
                     )
                 })?);
             }
@@ -96,6 +123,15 @@ impl Swaps {
         let mut out = Vec::new();
         if let Some(p) = self.planner {
             out.push(format!("planner={}", p.name()));
+        }
+        if let Some(c) = &self.llm {
+            out.push(format!("planner=llm:{}", c.model));
+        }
+        if let Some(f) = self.recorded {
+            out.push(format!(
+                "planner=recorded{}",
+                f.map_or(String::new(), |f| format!("+{}", f.name()))
+            ));
         }
         if let Some(m) = self.referent {
             out.push(format!(
@@ -151,6 +187,22 @@ pub fn planner(implementation: PlannerImpl, method: Method) -> Box<dyn Component
         PlannerImpl::LanguageBaseline => Backend::LanguageBaseline,
     };
     Box::new(PlannerAgent::with_backend(backend, method))
+}
+
+/// The planner with an LLM (or its recorded answers) as the program source.
+pub fn planner_source(
+    source: Box<dyn deixis_planner::ProgramSource>,
+    method: Method,
+) -> Box<dyn Component> {
+    Box::new(PlannerAgent::with_backend(Backend::Other(source), method))
+}
+
+/// The built-in backend of an implementation.
+pub fn backend(implementation: PlannerImpl) -> Backend {
+    match implementation {
+        PlannerImpl::Rules => Backend::Rules,
+        PlannerImpl::LanguageBaseline => Backend::LanguageBaseline,
+    }
 }
 
 /// The simulated Panda in a scene's world.

@@ -238,6 +238,27 @@ impl Collector {
     }
 }
 
+/// A built-in planner as a fallback program source.
+struct BuiltIn(deixis_planner::Backend);
+
+impl deixis_planner::ProgramSource for BuiltIn {
+    fn name(&self) -> String {
+        self.0.name()
+    }
+    fn program(
+        &mut self,
+        request: &deixis_schemas::PlanRequest,
+        _ctx: &mut deixis_runtime::Context<'_>,
+    ) -> Result<String, String> {
+        match &self.0 {
+            deixis_planner::Backend::Rules => {
+                deixis_planner::rules::program(&request.instruction, request.gesture.as_deref())
+            }
+            _ => deixis_planner::baseline::program(&request.instruction),
+        }
+    }
+}
+
 /// The output file and what the re-run produced.
 struct Out {
     writer: SessionWriter<std::io::BufWriter<std::fs::File>>,
@@ -357,6 +378,8 @@ pub fn replay_session(
     let hand = swaps.hand || !has("hand");
     let scene_anew = swaps.scene || !has("scene");
     let planner = swaps.planner.is_some()
+        || swaps.llm.is_some()
+        || swaps.recorded.is_some()
         || swaps.referent.is_some()
         || hand
         || scene_anew
@@ -365,6 +388,7 @@ pub fn replay_session(
     // The recorded planner, when it is re-run without being swapped; and the recorded answers.
     let mut recorded_planner: Option<String> = None;
     let mut answers: BTreeMap<u64, Answer> = BTreeMap::new();
+    let mut exchanges: Vec<deixis_schemas::LlmExchange> = Vec::new();
     {
         let mut trial = None;
         for m in mcap::MessageStream::new(file.bytes()).map_err(|e| ReplayError::Input {
@@ -381,6 +405,11 @@ pub fn replay_session(
                 Some("participant/answer") => {
                     if let (Some(t), Ok(a)) = (trial, decode::<ParticipantAnswer>(&m.data)) {
                         answers.entry(t).or_insert(a.answer);
+                    }
+                }
+                Some("llm/exchange") => {
+                    if let Ok(e) = decode::<deixis_schemas::LlmExchange>(&m.data) {
+                        exchanges.push(e);
                     }
                 }
                 Some("plan/program") if recorded_planner.is_none() => {
@@ -409,16 +438,40 @@ pub fn replay_session(
         components.push(pipeline::scene_agent(&scene));
     }
     if planner {
-        anew.push(format!(
-            "planner={}{}",
-            planner_impl.name(),
-            if method == Method::Raycast {
-                "+raycast"
-            } else {
-                ""
-            }
-        ));
-        components.push(pipeline::planner(planner_impl, method));
+        let prompt = deixis_planner::llm::Prompt {
+            template: deixis_planner::llm::GIRAF_PROMPT.to_string(),
+            fidelity: deixis_planner::llm::Fidelity::Label,
+        };
+        let raycast = if method == Method::Raycast {
+            "+raycast"
+        } else {
+            ""
+        };
+        if let Some(config) = &swaps.llm {
+            let llm = deixis_planner::llm::Llm::new(config.clone(), prompt).map_err(|reason| {
+                ReplayError::Input {
+                    path: input.into(),
+                    reason,
+                }
+            })?;
+            anew.push(format!("planner=llm:{}{raycast}", config.model));
+            components.push(pipeline::planner_source(Box::new(llm), method));
+        } else if let Some(fallback) = swaps.recorded {
+            let fallback_source = fallback.map(|f| {
+                Box::new(BuiltIn(pipeline::backend(f))) as Box<dyn deixis_planner::ProgramSource>
+            });
+            let recorded =
+                deixis_planner::llm::Recorded::from_exchanges(prompt, exchanges, fallback_source)
+                    .ok_or_else(|| ReplayError::Input {
+                    path: input.into(),
+                    reason: "planner=recorded: the recording holds no llm/exchange events".into(),
+                })?;
+            anew.push(format!("planner=recorded{raycast}"));
+            components.push(pipeline::planner_source(Box::new(recorded), method));
+        } else {
+            anew.push(format!("planner={}{raycast}", planner_impl.name()));
+            components.push(pipeline::planner(planner_impl, method));
+        }
     }
     let runs = |stream: &str| match producer(stream) {
         "hand" => hand,

@@ -150,3 +150,70 @@ fn bad_inputs_are_clear_errors() {
     assert!(s.add("arm=ur5").unwrap_err().contains("unknown component"));
     assert!(s.add("planner").unwrap_err().contains("COMPONENT=IMPL"));
 }
+
+/// An OpenAI-style server that answers every request with `program`.
+fn llm_server(program: &'static str) -> String {
+    use std::io::{BufRead, BufReader, Read, Write};
+    let listener = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let url = format!("http://{}/v1", listener.local_addr().unwrap());
+    std::thread::spawn(move || {
+        for stream in listener.incoming() {
+            let Ok(mut stream) = stream else { return };
+            let mut reader = BufReader::new(stream.try_clone().unwrap());
+            let mut length = 0;
+            loop {
+                let mut line = String::new();
+                if reader.read_line(&mut line).unwrap_or(0) == 0 || line == "\r\n" {
+                    break;
+                }
+                if let Some(v) = line.to_lowercase().strip_prefix("content-length:") {
+                    length = v.trim().parse().unwrap();
+                }
+            }
+            let mut body = vec![0; length];
+            let _ = reader.read_exact(&mut body);
+            let answer =
+                serde_json::json!({"choices": [{"message": {"content": program}}]}).to_string();
+            let _ = write!(
+                stream,
+                "HTTP/1.1 200 OK\r\ncontent-type: application/json\r\ncontent-length: {}\r\nconnection: close\r\n\r\n{answer}",
+                answer.len()
+            );
+        }
+    });
+    url
+}
+
+#[test]
+fn llm_replay_is_served_again_from_the_recording() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = generate(&dir.path().join("rec"), true);
+    // No LLM answers in a rules session: planner=recorded is a clear error.
+    let mut recorded = Swaps::default();
+    recorded.add("planner=recorded").unwrap();
+    let e = replay_session(&input, &dir.path().join("x"), &recorded).unwrap_err();
+    assert!(e.to_string().contains("no llm/exchange"), "{e}");
+    // Through an LLM (a local OpenAI-style server), then again from its recorded answers.
+    let url =
+        llm_server("```python\nsay('Opening it.')\nopen_drawer_at_pos(get_drawer_pos(1, 1))\n```");
+    let mut llm = Swaps {
+        llm: Some(deixis_planner::llm::LlmConfig::new(&url, "fake")),
+        ..Swaps::default()
+    };
+    llm.add("planner=llm").unwrap();
+    let a = replay_session(&input, &dir.path().join("llm"), &llm).unwrap();
+    assert!(
+        a.anew.iter().any(|x| x == "planner=llm:fake"),
+        "{:?}",
+        a.anew
+    );
+    assert!(a.trials.iter().all(|t| t
+        .replayed
+        .program
+        .as_deref()
+        .is_some_and(|p| p.contains("get_drawer_pos(1, 1)"))));
+    let b = replay_session(&a.output, &dir.path().join("again"), &recorded).unwrap();
+    for t in &b.trials {
+        assert!(!t.program_changed && !t.outcome_changed, "{t:?}");
+    }
+}

@@ -19,6 +19,10 @@ pub struct ReplayArgs {
     /// referent=paper|raycast, hand=rules, scene=depth.
     #[arg(long = "swap", value_name = "COMPONENT=IMPL")]
     swaps: Vec<String>,
+    /// The LLM endpoint for `--swap planner=llm` (TOML: base_url, model, api_key_file, api,
+    /// temperature, max_tokens, stop, timeout_s, retries).
+    #[arg(long, value_name = "FILE")]
+    llm: Option<PathBuf>,
     /// Worker threads (sessions run in parallel; each session is single-threaded).
     #[arg(long, default_value_t = 1)]
     threads: usize,
@@ -105,6 +109,13 @@ fn yes(v: Option<bool>) -> &'static str {
 
 pub fn run(args: &ReplayArgs) -> anyhow::Result<ExitCode> {
     let mut swaps = Swaps::default();
+    if let Some(path) = &args.llm {
+        let text = std::fs::read_to_string(path).with_context(|| format!("{}", path.display()))?;
+        swaps.llm = Some(
+            toml::from_str(&text)
+                .map_err(|e| anyhow::anyhow!("{}: {}", path.display(), e.message()))?,
+        );
+    }
     for s in &args.swaps {
         if let Err(e) = swaps.add(s) {
             eprintln!("error: {e}");

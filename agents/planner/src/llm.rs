@@ -398,6 +398,29 @@ impl Recorded {
     }
 }
 
+impl Recorded {
+    /// Serves `exchanges` with the model and parameters they were made with (the first
+    /// exchange's); `None` when there are none.
+    pub fn from_exchanges(
+        prompt: Prompt,
+        exchanges: Vec<LlmExchange>,
+        fallback: Option<Box<dyn ProgramSource>>,
+    ) -> Option<Self> {
+        let first = exchanges.first()?.clone();
+        Some(Self {
+            model: first.model.clone(),
+            parameters: first.parameters.clone(),
+            prompt,
+            answers: exchanges
+                .into_iter()
+                .filter(|e| e.error.is_none())
+                .map(|e| (e.request_hash.clone(), e))
+                .collect(),
+            fallback,
+        })
+    }
+}
+
 impl ProgramSource for Recorded {
     fn name(&self) -> String {
         format!("recorded:{}", self.model)

@@ -46,7 +46,7 @@ schemas: build
     "{{bin}}" schemas --out schemas/json
 
 # All benchmarks (release build), results under bench/results.
-bench: bench-record bench-panda bench-study bench-planner
+bench: bench-record bench-panda bench-study bench-planner bench-grounding bench-replay
 
 # Recorder vs raw subscriber on loopback, 64 B-class events and 300 KB frames.
 bench-record:
@@ -67,3 +67,13 @@ bench-study:
 bench-planner:
     cargo build --release -p deixis
     "{{release_bin}}" bench planner --out bench/results/planner.json
+
+# Referent detection: the paper's spacing x distance experiment, paper heuristic vs ray cast.
+bench-grounding:
+    cargo build --release -p deixis
+    "{{release_bin}}" bench referent --out bench/results/referent.json
+
+# Re-run the default study (generated with the whole pipeline) through planner=rules.
+bench-replay:
+    cargo build --release -p deixis
+    "{{release_bin}}" bench replay --out bench/results/replay.json

@@ -31,6 +31,10 @@ pub enum BenchCommand {
     Study(super::bench_study::StudyBenchArgs),
     /// Run the planner's benchmark and write the results.
     Planner(super::bench_planner::PlannerBenchArgs),
+    /// Referent detection over the paper's spacing x distance experiment.
+    Referent(super::bench_replay::ReferentBenchArgs),
+    /// Re-run the default study through planner=rules.
+    Replay(super::bench_replay::ReplayBenchArgs),
 }
 
 #[derive(Clone, Copy, Debug, ValueEnum)]
@@ -83,6 +87,8 @@ pub fn run(command: BenchCommand) -> anyhow::Result<ExitCode> {
         BenchCommand::Panda(args) => super::bench_panda::run(&args),
         BenchCommand::Study(args) => super::bench_study::run(&args),
         BenchCommand::Planner(args) => super::bench_planner::run(&args),
+        BenchCommand::Referent(args) => super::bench_replay::run_referent(&args),
+        BenchCommand::Replay(args) => super::bench_replay::run_replay(&args),
     }
 }
 

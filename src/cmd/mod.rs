@@ -4,6 +4,7 @@ mod agent;
 mod bench;
 mod bench_panda;
 mod bench_planner;
+mod bench_replay;
 mod bench_study;
 mod demo;
 mod eval;

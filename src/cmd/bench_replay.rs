@@ -1,0 +1,197 @@
+//! Grounding and replay benchmarks (`just bench-grounding`, `just bench-replay`).
+//!
+//! - referent: the referent-detection experiment of the paper (3 targets; spacing compact /
+//!   neutral / sparse from the referent scenes; the person close / neutral / far), many
+//!   trials per cell, for the paper's heuristic and the ray-cast method. Each trial draws the
+//!   person's aim error (the study config's per-person spread) and the hand agent's held-ray
+//!   error (its measured spread), and starts the ray at the fingertip, beside the aim line.
+//! - replay: the default study generated once with the whole pipeline, then re-run through
+//!   `planner=rules`; the ratio of virtual to wall time.
+//!
+//! Timing uses the monotonic clock; nothing timed here reaches a recording.
+#![allow(clippy::disallowed_methods)]
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Instant;
+
+use clap::Args;
+use deixis_grounding::referent::{choose, Candidate, Method};
+use deixis_schemas::{Envelope, Handedness, PointingRay};
+use nalgebra::{Rotation3, Unit, Vector3};
+use rand::{Rng, SeedableRng};
+
+#[derive(Args, Debug)]
+pub struct ReferentBenchArgs {
+    /// Where to write the JSON results.
+    #[arg(long, default_value = "bench/results/referent.json")]
+    out: PathBuf,
+    /// Trials per cell.
+    #[arg(long, default_value_t = 2000)]
+    trials: usize,
+}
+
+fn gaussian(rng: &mut impl Rng) -> f64 {
+    let u1: f64 = rng.gen_range(f64::EPSILON..1.0);
+    let u2: f64 = rng.gen_range(0.0..1.0);
+    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+}
+
+/// The held pointing ray's error of the hand agent, per axis (median 3.3 degrees measured by
+/// the grounding test `pointing_direction_median_error_is_small`).
+const SENSING_STD_RAD: f64 = 0.049;
+
+pub fn run_referent(args: &ReferentBenchArgs) -> anyhow::Result<ExitCode> {
+    let spacings = [("compact", 0.06), ("neutral", 0.12), ("sparse", 0.20)];
+    let distances = [("close", 0.45), ("neutral", 0.80), ("far", 1.30)];
+    let paper = serde_json::json!({
+        "compact": {"close": "2/3", "neutral": "2/3", "far": "2/3"},
+        "neutral": {"close": "2/3", "neutral": "3/3", "far": "3/3"},
+        "sparse": {"close": "3/3", "neutral": "3/3", "far": "3/3"},
+    });
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2023);
+    let mut rows = serde_json::Map::new();
+    let start = Instant::now();
+    for (sname, spacing) in spacings {
+        let mut row = serde_json::Map::new();
+        for (dname, distance) in distances {
+            let candidates: Vec<Candidate> = [-1.0, 0.0, 1.0]
+                .iter()
+                .enumerate()
+                .map(|(i, k)| Candidate {
+                    id: format!("cup-{i}"),
+                    label: "cup".into(),
+                    center: [0.5, k * spacing, 0.045],
+                    extent: [0.045, 0.045, 0.09],
+                    yaw: 0.0,
+                })
+                .collect();
+            let mut correct = [0_usize; 2];
+            for _ in 0..args.trials {
+                let target = rng.gen_range(0..3);
+                let t = Vector3::from(candidates[target].center);
+                // A person of the study: aim spread 2-6 degrees, standing across the table.
+                let person_std = rng.gen_range(2.0_f64..6.0).to_radians();
+                let shoulder = Vector3::new(0.5 + distance + 0.25, 0.18, 0.65);
+                let aim = (t - shoulder).normalize();
+                let side = aim.cross(&Vector3::z()).normalize();
+                let down = side.cross(&aim).normalize();
+                let std = (person_std.powi(2) + SENSING_STD_RAD.powi(2)).sqrt();
+                let dir = Rotation3::from_axis_angle(
+                    &Unit::new_normalize(down),
+                    gaussian(&mut rng) * std,
+                ) * Rotation3::from_axis_angle(
+                    &Unit::new_normalize(side),
+                    gaussian(&mut rng) * std,
+                ) * aim;
+                // The fingertip: at arm's length along the aim, the index 2.5 cm to the side.
+                let tip = shoulder + aim * 0.62 + side * 0.025;
+                let ray = PointingRay {
+                    envelope: Envelope::default(),
+                    handedness: Handedness::Right,
+                    frame_stamp_ns: 0,
+                    origin_base_m: tip.into(),
+                    direction_base: dir.into(),
+                    angular_std_rad: SENSING_STD_RAD,
+                };
+                for (k, method) in [Method::Paper, Method::Raycast].into_iter().enumerate() {
+                    if choose(&candidates, &ray, method).is_some_and(|c| c.index == target) {
+                        correct[k] += 1;
+                    }
+                }
+            }
+            let n = args.trials as f64;
+            row.insert(
+                dname.into(),
+                serde_json::json!({
+                    "paper_heuristic": correct[0] as f64 / n,
+                    "raycast": correct[1] as f64 / n,
+                    "paper_reported": paper[sname][dname],
+                }),
+            );
+        }
+        rows.insert(sname.into(), serde_json::Value::Object(row));
+    }
+    let result = serde_json::json!({
+        "command": "just bench-grounding",
+        "trials_per_cell": args.trials,
+        "sensing_std_deg": SENSING_STD_RAD.to_degrees(),
+        "person_std_deg": [2.0, 6.0],
+        "accuracy": rows,
+        "seconds": start.elapsed().as_secs_f64(),
+    });
+    if let Some(parent) = args.out.parent() {
+        std::fs::create_dir_all(parent)?;
+    }
+    std::fs::write(&args.out, serde_json::to_string_pretty(&result)? + "\n")?;
+    println!("{}", serde_json::to_string_pretty(&result)?);
+    Ok(ExitCode::SUCCESS)
+}
+
+#[derive(Args, Debug)]
+pub struct ReplayBenchArgs {
+    /// Where to write the JSON results.
+    #[arg(long, default_value = "bench/results/replay.json")]
+    out: PathBuf,
+    /// Study config (the default study when omitted).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Worker threads for the re-run.
+    #[arg(long, default_value_t = 2)]
+    threads: usize,
+}
+
+pub fn run_replay(args: &ReplayBenchArgs) -> anyhow::Result<ExitCode> {
+    let text = match &args.config {
+        Some(p) => std::fs::read_to_string(p)?,
+        None => deixis_participant::study::DEFAULT_STUDY.to_string(),
+    };
+    let config = deixis_participant::StudyConfig::parse(&text, "study")?;
+    let dir = std::env::temp_dir().join(format!("deixis-bench-replay-{}", std::process::id()));
+    let recorded = dir.join("recorded");
+    let start = Instant::now();
+    let extra = |scene: &deixis_participant::Scene| {
+        deixis_replay::pipeline::components(scene, deixis_replay::PlannerImpl::Rules, Method::Paper)
+    };
+    let report =
+        deixis_participant::generate_with(&config, &text, &recorded, &extra, &mut |d, t, s| {
+            eprintln!("bench replay: generated [{d}/{t}] {}", s.session);
+        })?;
+    let generate_s = start.elapsed().as_secs_f64();
+    let virtual_s: f64 = report.sessions.iter().map(|s| s.duration_s).sum();
+    let files: Vec<PathBuf> = report.sessions.iter().map(|s| s.path.clone()).collect();
+    let bytes: u64 = files
+        .iter()
+        .filter_map(|f| std::fs::metadata(f).ok())
+        .map(|m| m.len())
+        .sum();
+    let mut swaps = deixis_replay::Swaps::default();
+    swaps.add("planner=rules").map_err(|e| anyhow::anyhow!(e))?;
+    let start = Instant::now();
+    let diffs = super::replay::replay_all(&files, &dir.join("replayed"), &swaps, args.threads)?;
+    let replay_s = start.elapsed().as_secs_f64();
+    let changed: usize = diffs
+        .iter()
+        .flat_map(|d| &d.trials)
+        .filter(|t| t.program_changed || t.outcome_changed)
+        .count();
+    let _ = std::fs::remove_dir_all(&dir);
+    let result = serde_json::json!({
+        "command": "just bench-replay",
+        "profile": if cfg!(debug_assertions) { "debug" } else { "release" },
+        "sessions": files.len(),
+        "bytes": bytes,
+        "virtual_s": virtual_s,
+        "generate_with_pipeline_s": generate_s,
+        "replay_planner_rules_s": replay_s,
+        "replay_threads": args.threads,
+        "realtime_factor": virtual_s / replay_s,
+        "trials_changed": changed,
+    });
+    if let Some(parent) = args.out.parent() {
+        std::fs::create_dir_all(parent)?;
+    }
+    std::fs::write(&args.out, serde_json::to_string_pretty(&result)? + "\n")?;
+    println!("{}", serde_json::to_string_pretty(&result)?);
+    Ok(ExitCode::SUCCESS)
+}

@@ -9,6 +9,7 @@ mod bench_study;
 mod demo;
 mod eval;
 mod frame;
+mod gesture_instruct;
 mod info;
 mod record;
 mod recover;
@@ -51,6 +52,8 @@ enum Command {
     Replay(replay::ReplayArgs),
     /// The paper's measures (planning and execution success, trials, failure causes).
     Eval(eval::EvalArgs),
+    /// Score a planner on the 36 GestureInstruct scenarios (the paper's rule).
+    GestureInstruct(gesture_instruct::GestureInstructArgs),
     /// Draw the simulated Panda and its world (side and top views) as a PNG.
     Render(render::RenderArgs),
     /// Record a short live session of publishing agents and print its summary.
@@ -73,6 +76,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Frame(args) => frame::run(&args),
         Command::Replay(args) => replay::run(&args),
         Command::Eval(args) => eval::run(&args),
+        Command::GestureInstruct(args) => gesture_instruct::run(&args),
         Command::Demo(args) => demo::run(&args),
         Command::Bench(command) => bench::run(command),
     }

@@ -51,7 +51,7 @@ pub const GROUNDING_DELAY_NS: u64 = 800_000_000;
 const TIMER_PLAN: u64 = 1;
 
 /// Motion functions: name, fewest and most arguments.
-const MOTION: [(&str, usize, usize); 13] = [
+pub const MOTION: [(&str, usize, usize); 13] = [
     ("say", 1, 1),
     ("ask", 1, 1),
     ("point_at_pos", 1, 1),

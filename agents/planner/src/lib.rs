@@ -6,6 +6,7 @@
 
 pub mod agent;
 pub mod baseline;
+pub mod gesture_instruct;
 pub mod lang;
 pub mod llm;
 pub mod perception;

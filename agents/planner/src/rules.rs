@@ -4,8 +4,11 @@
 //! the default for demos and CI.
 //!
 //! The library: pointing with "that drawer" opens the drawer pointed at; pointing with a
-//! request for an object hands over the object pointed at (of the kind named); a raised palm
-//! (stop) stops the arm. A row and column in the words open that drawer whatever the hand
+//! request for an object hands over the object pointed at (of the kind named); pointing with
+//! "pick up", "put" or "move" picks up the object, places at the location, or moves in the
+//! direction pointed at; a raised palm (stop) stops the arm; a thumbs up, OK or pinch closes
+//! the gripper (grasp what is below); a thumbs down asks for a correction; an open palm up
+//! takes what the robot holds. A row and column in the words open that drawer whatever the hand
 //! does. A deictic word ("that", "this", "there") with no pointing seen is an error the robot
 //! says aloud; anything else is not understood.
 
@@ -68,6 +71,27 @@ pub fn program(instruction: &str, gesture: Option<&str>) -> Result<String, Strin
              else:\n\
              \x20   say('Sorry, I will not open it.')\n"
         )),
+        "pointing" if ["pick", "grab", "grasp"].iter().any(|v| w.iter().any(|x| x == v)) => {
+            Ok(format!(
+                "# Instruction: {heard}\n# Gesture: pointing\n\
+                 pos = detect_referred_obj_pos('{}')\n\
+                 point_at_pos(pos)\n\
+                 if ask('Is this the one you mean?'):\n\
+                 \x20   pick_up_obj_at_pos(pos)\n",
+                quoted(&noun(instruction))
+            ))
+        }
+        "pointing" if ["put", "place", "drop"].iter().any(|v| w.iter().any(|x| x == v)) => Ok(format!(
+            "# Instruction: {heard}\n# Gesture: pointing\n\
+             pos = detect_referred_pos()\n\
+             point_at_pos(pos)\n\
+             if ask('Here?'):\n\
+             \x20   place_obj_at_pos(pos)\n"
+        )),
+        "pointing" if w.iter().any(|x| x == "move") => Ok(format!(
+            "# Instruction: {heard}\n# Gesture: pointing\n\
+             move_in_direction(detect_referred_direction(), 0.05)\n"
+        )),
         "pointing" if asks_for_object(instruction) || deictic => Ok(fetch_program(
             &heard,
             "pointing",
@@ -75,6 +99,16 @@ pub fn program(instruction: &str, gesture: Option<&str>) -> Result<String, Strin
         )),
         "stop" => Ok(format!(
             "# Instruction: {heard}\n# Gesture: stop\nstop()\nsay('Stopping.')\n"
+        )),
+        // The rest of the library: hand shapes that need no words.
+        "thumbs_up" | "ok" | "pinch" => Ok(format!(
+            "# Instruction: {heard}\n# Gesture: {label}\nclose_gripper()\n"
+        )),
+        "thumbs_down" => Ok(format!(
+            "# Instruction: {heard}\n# Gesture: thumbs_down\nask('What should I do instead?')\n"
+        )),
+        "palm_up" => Ok(format!(
+            "# Instruction: {heard}\n# Gesture: palm_up\nhand_over_at_pos(detect_hand_center_pos())\n"
         )),
         _ if asks_for_object(instruction) && !deictic => Ok(fetch_program(
             &heard,

@@ -11,6 +11,7 @@ mod eval;
 mod frame;
 mod gesture_instruct;
 mod info;
+mod play;
 mod record;
 mod recover;
 mod render;
@@ -48,6 +49,8 @@ enum Command {
     /// Synthetic user studies.
     #[command(subcommand)]
     Study(study::StudyCommand),
+    /// Republish recorded sessions on Zenoh with their original timing.
+    Play(play::PlayArgs),
     /// Re-run recorded sessions through swapped components; diff against the recording.
     Replay(replay::ReplayArgs),
     /// The paper's measures (planning and execution success, trials, failure causes).
@@ -75,6 +78,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Study(command) => study::run(&command),
         Command::Frame(args) => frame::run(&args),
         Command::Replay(args) => replay::run(&args),
+        Command::Play(args) => play::run(&args),
         Command::Eval(args) => eval::run(&args),
         Command::GestureInstruct(args) => gesture_instruct::run(&args),
         Command::Demo(args) => demo::run(&args),

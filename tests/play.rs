@@ -1,0 +1,115 @@
+//! `deixis play` over Zenoh: a recording played into a second recorder arrives byte for byte,
+//! in order, remapped to another session key, filtered by topic.
+
+mod common;
+
+use std::time::Duration;
+
+use common::{deixis, endpoint, messages, path_in, publisher_session, run, scratch, Guard};
+use deixis_runtime::SimDriver;
+use deixis_sensors::{FakeSensors, FakeSensorsConfig};
+use zenoh::qos::CongestionControl;
+use zenoh::Wait as _;
+
+fn recorder(endpoint: &str, file: &std::path::Path) -> Guard {
+    Guard::spawn(
+        deixis()
+            .args(["record", "--json", "--listen", endpoint, "--out"])
+            .arg(file)
+            .stdout(std::process::Stdio::piped()),
+    )
+}
+
+fn stop(g: Guard) {
+    std::thread::sleep(Duration::from_millis(500));
+    g.signal("INT");
+    let out = g.wait_output();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+#[test]
+fn play_republishes_byte_for_byte_in_order() {
+    let dir = scratch();
+    let original = path_in(&dir, "a.mcap");
+    let ep = endpoint();
+    let r = recorder(&ep, &original);
+    let session = publisher_session(&ep);
+    let mut sim = SimDriver::new(3, 1_700_000_000_000_000_000);
+    sim.add(Box::new(FakeSensors::new(FakeSensorsConfig {
+        width: 32,
+        height: 24,
+        frames: Some(20),
+        ..FakeSensorsConfig::default()
+    })))
+    .unwrap();
+    let mut out = Vec::new();
+    sim.run_until(u64::MAX, &mut |m| out.push(m.clone()));
+    for m in &out {
+        let p = session
+            .declare_publisher(format!("deixis/t/s/{}", m.stream))
+            .congestion_control(CongestionControl::Block)
+            .wait()
+            .unwrap();
+        p.put(m.payload.clone()).wait().unwrap();
+    }
+    stop(r);
+    drop(session);
+    let recorded = messages(&original);
+    assert_eq!(recorded.len(), out.len());
+
+    // Played (as fast as possible) into a second recorder, under another session key, with
+    // the depth images left out.
+    let copy = path_in(&dir, "b.mcap");
+    let ep2 = endpoint();
+    let r2 = recorder(&ep2, &copy);
+    std::thread::sleep(Duration::from_millis(300));
+    let played = run(&[
+        "play",
+        original.to_str().unwrap(),
+        "--rate",
+        "0",
+        "--session",
+        "s2",
+        "--exclude",
+        "/depth$",
+        "--connect",
+        &ep2,
+    ]);
+    assert!(
+        played.status.success(),
+        "{}",
+        String::from_utf8_lossy(&played.stderr)
+    );
+    stop(r2);
+    let again = messages(&copy);
+    let want: Vec<_> = recorded
+        .iter()
+        .filter(|m| !m.0.ends_with("/depth"))
+        .collect();
+    assert_eq!(again.len(), want.len());
+    for (got, want) in again.iter().zip(&want) {
+        assert_eq!(got.0, want.0.replacen("/s/", "/s2/", 1));
+        assert!(got.3 == want.3, "bytes differ on {}", want.0);
+    }
+}
+
+#[test]
+fn play_refuses_bad_input() {
+    let dir = scratch();
+    let junk = path_in(&dir, "junk.mcap");
+    std::fs::write(&junk, b"nope").unwrap();
+    let out = run(&["play", junk.to_str().unwrap(), "--rate", "0"]);
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("junk.mcap") && err.lines().count() == 1,
+        "{err}"
+    );
+    let out = run(&["play", junk.to_str().unwrap(), "--rate=-1"]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--rate"));
+}

@@ -46,7 +46,7 @@ schemas: build
     "{{bin}}" schemas --out schemas/json
 
 # All benchmarks (release build), results under bench/results.
-bench: bench-record bench-panda bench-study bench-planner bench-grounding bench-replay
+bench: bench-record bench-panda bench-study bench-planner bench-grounding bench-replay bench-play
 
 # Recorder vs raw subscriber on loopback, 64 B-class events and 300 KB frames.
 bench-record:
@@ -77,3 +77,8 @@ bench-grounding:
 bench-replay:
     cargo build --release -p deixis
     "{{release_bin}}" bench replay --out bench/results/replay.json
+
+# deixis play: lateness against the recorded times for a 1 kHz stream (p50, p99, max).
+bench-play:
+    cargo build --release -p deixis
+    "{{release_bin}}" bench play --out bench/results/play.json

@@ -35,6 +35,8 @@ pub enum BenchCommand {
     Referent(super::bench_replay::ReferentBenchArgs),
     /// Re-run the default study through planner=rules.
     Replay(super::bench_replay::ReplayBenchArgs),
+    /// `play` timing at 1 kHz.
+    Play(super::bench_replay::PlayBenchArgs),
 }
 
 #[derive(Clone, Copy, Debug, ValueEnum)]
@@ -89,6 +91,7 @@ pub fn run(command: BenchCommand) -> anyhow::Result<ExitCode> {
         BenchCommand::Planner(args) => super::bench_planner::run(&args),
         BenchCommand::Referent(args) => super::bench_replay::run_referent(&args),
         BenchCommand::Replay(args) => super::bench_replay::run_replay(&args),
+        BenchCommand::Play(args) => super::bench_replay::run_play(&args),
     }
 }
 

@@ -195,3 +195,79 @@ pub fn run_replay(args: &ReplayBenchArgs) -> anyhow::Result<ExitCode> {
     println!("{}", serde_json::to_string_pretty(&result)?);
     Ok(ExitCode::SUCCESS)
 }
+
+#[derive(Args, Debug)]
+pub struct PlayBenchArgs {
+    /// Where to write the JSON results.
+    #[arg(long, default_value = "bench/results/play.json")]
+    out: PathBuf,
+    /// Seconds of 1 kHz messages.
+    #[arg(long, default_value_t = 5.0)]
+    seconds: f64,
+}
+
+/// `play` timing against the recorded inter-message times: a 1 kHz stream of small events
+/// played at rate 1 by the `deixis play` process; each message's lateness against its due time.
+pub fn run_play(args: &PlayBenchArgs) -> anyhow::Result<ExitCode> {
+    use deixis_recordings::{ChannelClass, SessionWriter, WriteOptions};
+    use deixis_schemas::{EventKind, RobotSay, SayKind};
+    let dir = std::env::temp_dir().join(format!("deixis-bench-play-{}", std::process::id()));
+    std::fs::create_dir_all(&dir)?;
+    let file = dir.join("khz.mcap");
+    let mut w = SessionWriter::create(&file, WriteOptions::default())?;
+    let n = (args.seconds * 1000.0) as u64;
+    let t0 = 1_700_000_000_000_000_000_u64;
+    for i in 0..n {
+        let at = t0 + i * 1_000_000;
+        let payload = deixis_schemas::encode(&RobotSay {
+            envelope: Envelope {
+                source: "bench".into(),
+                seq: i,
+                stamp_ns: at,
+                ..Envelope::default()
+            },
+            text: format!("message {i}"),
+            kind: SayKind::Statement,
+        });
+        w.write(
+            "deixis/bench/play/robot/say",
+            ChannelClass::Known(EventKind::RobotSay),
+            &payload,
+            at,
+            at,
+            i,
+        )?;
+        w.tick(at)?;
+    }
+    w.finish()?;
+    let timing = dir.join("timing.txt");
+    let exe = std::env::current_exe()?;
+    let status = std::process::Command::new(exe)
+        .arg("play")
+        .arg(&file)
+        .args(["--rate", "1", "--timing-out"])
+        .arg(&timing)
+        .stdin(std::process::Stdio::null())
+        .status()?;
+    anyhow::ensure!(status.success(), "deixis play failed");
+    let mut late: Vec<f64> = std::fs::read_to_string(&timing)?
+        .lines()
+        .filter_map(|l| l.parse::<f64>().ok())
+        .map(|ns| ns / 1e6)
+        .collect();
+    late.sort_by(f64::total_cmp);
+    let q = |p: f64| late[((late.len() as f64 - 1.0) * p).round() as usize];
+    let _ = std::fs::remove_dir_all(&dir);
+    let result = serde_json::json!({
+        "command": "just bench-play",
+        "messages": late.len(),
+        "rate_hz": 1000,
+        "lateness_ms": {"p50": q(0.5), "p99": q(0.99), "max": q(1.0)},
+    });
+    if let Some(parent) = args.out.parent() {
+        std::fs::create_dir_all(parent)?;
+    }
+    std::fs::write(&args.out, serde_json::to_string_pretty(&result)? + "\n")?;
+    println!("{}", serde_json::to_string_pretty(&result)?);
+    Ok(ExitCode::SUCCESS)
+}

@@ -26,7 +26,7 @@ build:
 demo: build
     "{{bin}}" demo --out out/demo
     "{{bin}}" study generate --config config/demo-study.toml --out out/demo/study
-    "{{bin}}" replay out/demo/study --swap planner=language-baseline --out out/demo/replay-baseline --check
+    "{{bin}}" replay out/demo/study --swap planner=language-baseline --out out/demo/replay-baseline
     @echo "== evaluation: recorded (rules planner) =="
     "{{bin}}" eval out/demo/study
     @echo "== evaluation: replayed through the language-only baseline =="

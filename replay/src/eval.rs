@@ -241,3 +241,129 @@ pub fn table(e: &Evaluation) -> String {
     }
     s
 }
+
+fn esc(s: &str) -> String {
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+}
+
+/// A bar chart (SVG) of planning and execution success per task and condition, like the
+/// paper's figure.
+pub fn success_svg(e: &Evaluation) -> String {
+    let (bar, gap, h) = (28.0, 36.0, 200.0);
+    let width = 60.0 + e.cells.len() as f64 * (2.0 * bar + gap) + 160.0;
+    let mut s = format!(
+        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{width:.0}\" height=\"270\" font-family=\"sans-serif\" font-size=\"12\">\n<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n"
+    );
+    for k in 0..=4 {
+        let y = 20.0 + h - h * f64::from(k) / 4.0;
+        let _ = writeln!(
+            s,
+            "<line x1=\"50\" x2=\"{:.0}\" y1=\"{y:.1}\" y2=\"{y:.1}\" stroke=\"#ddd\"/><text x=\"44\" y=\"{:.1}\" text-anchor=\"end\">{}%</text>",
+            width - 150.0,
+            y + 4.0,
+            k * 25
+        );
+    }
+    for (i, (name, c)) in e.cells.iter().enumerate() {
+        let x = 60.0 + i as f64 * (2.0 * bar + gap);
+        for (j, (rate, colour)) in [
+            (c.planning_rate(), "#4878d0"),
+            (c.execution_rate(), "#ee854a"),
+        ]
+        .iter()
+        .enumerate()
+        {
+            let bh = h * rate;
+            let _ = writeln!(
+                s,
+                "<rect x=\"{:.1}\" y=\"{:.1}\" width=\"{bar}\" height=\"{bh:.1}\" fill=\"{colour}\"><title>{} {:.0}%</title></rect>",
+                x + j as f64 * bar,
+                20.0 + h - bh,
+                esc(name),
+                rate * 100.0
+            );
+        }
+        let _ = writeln!(
+            s,
+            "<text x=\"{:.1}\" y=\"{:.0}\" text-anchor=\"middle\">{}</text>",
+            x + bar,
+            20.0 + h + 18.0,
+            esc(name)
+        );
+    }
+    let lx = width - 140.0;
+    let _ = writeln!(
+        s,
+        "<rect x=\"{lx}\" y=\"30\" width=\"12\" height=\"12\" fill=\"#4878d0\"/><text x=\"{}\" y=\"40\">planning success</text><rect x=\"{lx}\" y=\"50\" width=\"12\" height=\"12\" fill=\"#ee854a\"/><text x=\"{}\" y=\"60\">execution success</text>",
+        lx + 18.0,
+        lx + 18.0
+    );
+    s.push_str("</svg>\n");
+    s
+}
+
+/// The evaluation as one self-contained HTML file (inline SVG, no scripts, opens offline):
+/// success bars per task and condition, failure causes, per-participant spread.
+pub fn html(e: &Evaluation, title: &str) -> String {
+    let mut s = format!(
+        "<!doctype html>\n<html><head><meta charset=\"utf-8\"><title>{t}</title><style>body{{font-family:sans-serif;max-width:960px;margin:2em auto}}table{{border-collapse:collapse}}td,th{{border:1px solid #ccc;padding:4px 8px;text-align:right}}th:first-child,td:first-child{{text-align:left}}</style></head><body>\n<h1>{t}</h1>\n<h2>Success within the trials allowed</h2>\n",
+        t = esc(title)
+    );
+    s.push_str(&success_svg(e));
+    s.push_str("<h2>Measures</h2>\n<table><tr><th>task, condition</th><th>targets</th><th>planning</th><th>execution</th><th>mean trials</th></tr>\n");
+    for (k, c) in &e.cells {
+        let _ = writeln!(
+            s,
+            "<tr><td>{}</td><td>{}</td><td>{:.0}%</td><td>{:.0}%</td><td>{:.2}</td></tr>",
+            esc(k),
+            c.targets,
+            100.0 * c.planning_rate(),
+            100.0 * c.execution_rate(),
+            c.mean_trials()
+        );
+    }
+    s.push_str("</table>\n<h2>Failure causes (failed trials)</h2>\n");
+    let mut causes: BTreeMap<String, u32> = BTreeMap::new();
+    for c in e.cells.values() {
+        for (n, v) in &c.causes {
+            *causes.entry(n.clone()).or_default() += v;
+        }
+    }
+    let most = causes.values().copied().max().unwrap_or(1).max(1);
+    let _ = writeln!(
+        s,
+        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"600\" height=\"{}\" font-family=\"sans-serif\" font-size=\"12\">",
+        20 + causes.len() * 24
+    );
+    for (i, (n, v)) in causes.iter().enumerate() {
+        let y = 10 + i * 24;
+        let w = 380.0 * f64::from(*v) / f64::from(most);
+        let _ = writeln!(
+            s,
+            "<text x=\"150\" y=\"{}\" text-anchor=\"end\">{}</text><rect x=\"160\" y=\"{y}\" width=\"{w:.1}\" height=\"16\" fill=\"#d65f5f\"/><text x=\"{:.1}\" y=\"{}\">{v}</text>",
+            y + 12,
+            esc(n),
+            165.0 + w,
+            y + 12
+        );
+    }
+    s.push_str("</svg>\n<h2>Per participant</h2>\n<table><tr><th>participant</th><th>trials</th><th>planning success</th><th>execution success</th></tr>\n");
+    let mut per: BTreeMap<&str, (u32, u32, u32)> = BTreeMap::new();
+    for t in &e.trials {
+        let p = per.entry(t.participant.as_str()).or_default();
+        p.0 += 1;
+        p.1 += u32::from(t.planning_ok);
+        p.2 += u32::from(t.execution_ok);
+    }
+    for (p, (n, ok, ex)) in per {
+        let _ = writeln!(
+            s,
+            "<tr><td>{}</td><td>{n}</td><td>{ok}</td><td>{ex}</td></tr>",
+            esc(p)
+        );
+    }
+    s.push_str("</table>\n</body></html>\n");
+    s
+}

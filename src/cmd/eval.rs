@@ -13,6 +13,9 @@ pub struct EvalArgs {
     /// Print the evaluation as JSON.
     #[arg(long)]
     json: bool,
+    /// Also write a self-contained HTML report with plots.
+    #[arg(long, value_name = "REPORT.html")]
+    html: Option<PathBuf>,
 }
 
 pub fn run(args: &EvalArgs) -> anyhow::Result<ExitCode> {
@@ -22,6 +25,19 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<ExitCode> {
         println!("{}", serde_json::to_string_pretty(&e)?);
     } else {
         print!("{}", deixis_replay::eval::table(&e));
+    }
+    if let Some(path) = &args.html {
+        let title = format!(
+            "deixis evaluation: {}",
+            args.inputs
+                .iter()
+                .map(|p| p.display().to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
+        std::fs::write(path, deixis_replay::eval::html(&e, &title))
+            .map_err(|err| anyhow::anyhow!("{}: {err}", path.display()))?;
+        eprintln!("report: {}", path.display());
     }
     Ok(ExitCode::SUCCESS)
 }

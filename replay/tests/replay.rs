@@ -132,6 +132,9 @@ fn raw_session_runs_the_whole_pipeline() {
         (cell.targets, cell.planning_success, cell.execution_success),
         (2, 2, 2)
     );
+    let html = deixis_replay::eval::html(&e, "t");
+    assert!(html.contains("<svg") && html.contains("open_drawers M") && html.contains("100%"));
+    assert!(!html.contains("<script"), "the report runs no scripts");
 }
 
 #[test]

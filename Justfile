@@ -83,3 +83,9 @@ bench-replay:
 bench-play:
     cargo build --release -p deixis
     "{{release_bin}}" bench play --out bench/results/play.json
+
+# Regenerate the golden recordings (after an intended change to a component).
+golden: build
+    rm -rf recordings/golden/input recordings/golden/expected
+    "{{bin}}" study generate --config recordings/golden/study.toml --out recordings/golden/input
+    "{{bin}}" replay recordings/golden/input --swap planner=language-baseline --out recordings/golden/expected

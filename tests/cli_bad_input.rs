@@ -223,3 +223,69 @@ fn frame_of_a_missing_camera_is_an_error() {
         "/nonexistent.mcap",
     );
 }
+
+#[test]
+fn replay_and_eval_refuse_bad_input() {
+    let dir = scratch();
+    let junk = path_in(&dir, "junk.mcap");
+    std::fs::write(&junk, "not a recording").unwrap();
+    let out = path_in(&dir, "out");
+    let o = run(&[
+        "replay",
+        junk.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(1));
+    assert_one_line_error(&o, "not an MCAP file");
+    assert!(!out.join("junk.mcap").exists() && !out.join("junk.mcap.partial").exists());
+    let o = run(&[
+        "replay",
+        junk.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--swap",
+        "arm=ur5",
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert_one_line_error(&o, "unknown component");
+    let o = run(&[
+        "replay",
+        junk.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--swap",
+        "planner=llm",
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert_one_line_error(&o, "--llm FILE");
+    let o = run(&["eval", junk.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(1));
+    assert_one_line_error(&o, "not an MCAP file");
+    let o = run(&[
+        "replay",
+        path_in(&dir, "nowhere").to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_one_line_error(&o, "no such file or folder");
+    // A cut recording: the error offers recover; nothing is written.
+    let golden = std::fs::read(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/recordings/golden/input/p01-open-drawers-m.mcap"
+    ))
+    .unwrap();
+    let cut = path_in(&dir, "cut.mcap");
+    std::fs::write(&cut, &golden[..golden.len() / 2]).unwrap();
+    let o = run(&[
+        "replay",
+        cut.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_one_line_error(&o, "deixis recover");
+    assert!(!out.join("cut.mcap").exists());
+    let o = run(&["gesture-instruct", "--planner", "llm"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert_one_line_error(&o, "--llm FILE");
+}

@@ -18,6 +18,7 @@ mod render;
 mod replay;
 mod schemas;
 mod study;
+mod view;
 
 use std::process::ExitCode;
 
@@ -51,6 +52,8 @@ enum Command {
     Study(study::StudyCommand),
     /// Republish recorded sessions on Zenoh with their original timing.
     Play(play::PlayArgs),
+    /// A session in the rerun viewer (or an .rrd file): cameras, hands, rays, objects, the arm, text.
+    View(view::ViewArgs),
     /// Re-run recorded sessions through swapped components; diff against the recording.
     Replay(replay::ReplayArgs),
     /// The paper's measures (planning and execution success, trials, failure causes).
@@ -79,6 +82,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Frame(args) => frame::run(&args),
         Command::Replay(args) => replay::run(&args),
         Command::Play(args) => play::run(&args),
+        Command::View(args) => view::run(&args),
         Command::Eval(args) => eval::run(&args),
         Command::GestureInstruct(args) => gesture_instruct::run(&args),
         Command::Demo(args) => demo::run(&args),

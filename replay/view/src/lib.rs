@@ -31,3 +31,184 @@ pub fn save_to(
             path: path.to_path_buf(),
         })
 }
+
+/// What was sent.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct ViewStats {
+    /// Messages read.
+    pub messages: u64,
+    /// Entities logged.
+    pub logged: u64,
+}
+
+fn stream_of(topic: &str) -> &str {
+    topic.splitn(4, '/').nth(3).unwrap_or(topic)
+}
+
+/// Sends a session to a recording stream, on the recording's timeline (`time`, the log time):
+/// the cameras' RGB and depth images, 3D hand landmarks, pointing rays, scene objects, the
+/// Panda's links and gripper, and text events (speech, plans, robot speech, answers, trials).
+pub fn log_session(
+    rec: &rerun::RecordingStream,
+    path: &std::path::Path,
+) -> Result<ViewStats, String> {
+    use deixis_schemas::{
+        decode, CameraImage, HandState, ParticipantAnswer, PlanProgram, PointingRay, RobotSay,
+        RobotState, SceneObjects, SpeechWords, StudyTrial,
+    };
+    let file = deixis_recordings::MappedFile::open(path).map_err(|e| e.to_string())?;
+    let mut stats = ViewStats::default();
+    let stream =
+        mcap::MessageStream::new(file.bytes()).map_err(|e| format!("{}: {e}", path.display()))?;
+    let text = |rec: &rerun::RecordingStream, entity: &str, t: String| {
+        rec.log(entity, &rerun::TextLog::new(t))
+            .map_err(|e| e.to_string())
+    };
+    for m in stream {
+        let m = m.map_err(|e| {
+            format!(
+                "{}: {e} (a cut file can be recovered with `deixis recover`)",
+                path.display()
+            )
+        })?;
+        stats.messages += 1;
+        let s = stream_of(&m.channel.topic);
+        rec.set_timestamp_nanos_since_epoch("time", m.log_time as i64);
+        let logged = if s.starts_with("camera/") && (s.ends_with("/rgb") || s.ends_with("/depth")) {
+            let Ok(img) = decode::<CameraImage>(&m.data) else {
+                continue;
+            };
+            let size = [img.width, img.height];
+            let entity = s.replace('/', "_");
+            let r = if img.encoding == "rgb8" {
+                rec.log(
+                    format!("cameras/{entity}"),
+                    &rerun::Image::from_rgb24(img.data, size),
+                )
+            } else if img.encoding == "16UC1" {
+                rec.log(
+                    format!("cameras/{entity}"),
+                    &rerun::DepthImage::from_gray16(img.data, size).with_meter(1000.0),
+                )
+            } else {
+                continue;
+            };
+            r.map_err(|e| e.to_string())
+        } else {
+            match s {
+                "hand/state" => {
+                    let Ok(h) = decode::<HandState>(&m.data) else {
+                        continue;
+                    };
+                    let points: Vec<[f32; 3]> = h
+                        .hands
+                        .iter()
+                        .flat_map(|x| x.landmarks_base_m.iter().map(|p| p.map(|v| v as f32)))
+                        .collect();
+                    rec.log(
+                        "world/hand/landmarks",
+                        &rerun::Points3D::new(points).with_radii([0.006]),
+                    )
+                    .map_err(|e| e.to_string())
+                }
+                "hand/ray" => {
+                    let Ok(r) = decode::<PointingRay>(&m.data) else {
+                        continue;
+                    };
+                    let d = r.direction_base.map(|v| (v * 0.6) as f32);
+                    rec.log(
+                        "world/hand/ray",
+                        &rerun::Arrows3D::from_vectors([d])
+                            .with_origins([r.origin_base_m.map(|v| v as f32)]),
+                    )
+                    .map_err(|e| e.to_string())
+                }
+                "scene/objects" => {
+                    let Ok(o) = decode::<SceneObjects>(&m.data) else {
+                        continue;
+                    };
+                    let centers: Vec<[f32; 3]> = o
+                        .objects
+                        .iter()
+                        .map(|x| x.center_base_m.map(|v| v as f32))
+                        .collect();
+                    let halves: Vec<[f32; 3]> = o
+                        .objects
+                        .iter()
+                        .map(|x| x.extent_m.map(|v| (v / 2.0) as f32))
+                        .collect();
+                    let labels: Vec<String> = o.objects.iter().map(|x| x.label.clone()).collect();
+                    rec.log(
+                        "world/objects",
+                        &rerun::Boxes3D::from_centers_and_half_sizes(centers, halves)
+                            .with_labels(labels),
+                    )
+                    .map_err(|e| e.to_string())
+                }
+                "robot/state" => {
+                    let Ok(st) = decode::<RobotState>(&m.data) else {
+                        continue;
+                    };
+                    if !st.joint_pos_rad.iter().all(|v| v.is_finite()) {
+                        continue;
+                    }
+                    let f = deixis_panda::kinematics::forward(&st.joint_pos_rad);
+                    let mut strip: Vec<[f32; 3]> = vec![[0.0, 0.0, 0.0]];
+                    strip.extend(f.links.iter().map(|l| {
+                        let v = l.translation.vector;
+                        [v.x as f32, v.y as f32, v.z as f32]
+                    }));
+                    let t = f.tcp.translation.vector;
+                    strip.push([t.x as f32, t.y as f32, t.z as f32]);
+                    rec.log(
+                        "world/panda/links",
+                        &rerun::LineStrips3D::new([strip]).with_radii([0.02]),
+                    )
+                    .and_then(|()| {
+                        let y = f.tcp.rotation * nalgebra::Vector3::y();
+                        let w = st.gripper_width_m / 2.0;
+                        let a = t + y * w;
+                        let b = t - y * w;
+                        rec.log(
+                            "world/panda/gripper",
+                            &rerun::Points3D::new([
+                                [a.x as f32, a.y as f32, a.z as f32],
+                                [b.x as f32, b.y as f32, b.z as f32],
+                            ])
+                            .with_radii([0.01]),
+                        )
+                    })
+                    .map_err(|e| e.to_string())
+                }
+                "speech/words" => match decode::<SpeechWords>(&m.data) {
+                    Ok(w) => text(rec, "text/speech", w.text),
+                    Err(_) => continue,
+                },
+                "plan/program" => match decode::<PlanProgram>(&m.data) {
+                    Ok(p) => text(rec, "text/plan", p.program),
+                    Err(_) => continue,
+                },
+                "robot/say" => match decode::<RobotSay>(&m.data) {
+                    Ok(r) => text(rec, "text/robot", r.text),
+                    Err(_) => continue,
+                },
+                "participant/answer" => match decode::<ParticipantAnswer>(&m.data) {
+                    Ok(a) => text(rec, "text/answer", format!("{:?}", a.answer)),
+                    Err(_) => continue,
+                },
+                "study/trial" => match decode::<StudyTrial>(&m.data) {
+                    Ok(t) => text(
+                        rec,
+                        "text/trial",
+                        format!("trial {} {:?} {:?}", t.trial, t.phase, t.target),
+                    ),
+                    Err(_) => continue,
+                },
+                _ => continue,
+            }
+        };
+        logged?;
+        stats.logged += 1;
+    }
+    Ok(stats)
+}

@@ -206,6 +206,8 @@ pub struct PlannerAgent {
     utterances: u64,
     pending: Option<(SpeechWords, deixis_schemas::EventId)>,
     last_motion: Option<Primitive>,
+    /// The instruction being planned (the cause of what planning publishes).
+    planning: Option<deixis_schemas::EventId>,
     run: Option<Run>,
 }
 
@@ -231,6 +233,7 @@ impl PlannerAgent {
             utterances: 0,
             pending: None,
             last_motion: None,
+            planning: None,
             run: None,
         }
     }
@@ -238,10 +241,19 @@ impl PlannerAgent {
     fn command(&mut self, ctx: &mut Context<'_>, primitive: Primitive) -> u64 {
         let id = self.next_command;
         self.next_command += 1;
+        // Commands issued while planning (on a timer) are caused by the instruction.
+        let causes = if ctx.cause().is_none() {
+            self.planning.iter().cloned().collect()
+        } else {
+            Vec::new()
+        };
         ctx.publish(
             "robot/command",
             RobotCommand {
-                envelope: Envelope::default(),
+                envelope: Envelope {
+                    causes,
+                    ..Envelope::default()
+                },
                 command_id: id,
                 primitive,
             },
@@ -301,6 +313,7 @@ impl PlannerAgent {
         let Some((words, heard)) = self.pending.take() else {
             return;
         };
+        self.planning = Some(heard.clone());
         // Planned on a timer: the plan's cause is the instruction.
         let caused = || Envelope {
             causes: vec![heard.clone()],

@@ -250,12 +250,9 @@ impl deixis_planner::ProgramSource for BuiltIn {
         request: &deixis_schemas::PlanRequest,
         _ctx: &mut deixis_runtime::Context<'_>,
     ) -> Result<String, String> {
-        match &self.0 {
-            deixis_planner::Backend::Rules => {
-                deixis_planner::rules::program(&request.instruction, request.gesture.as_deref())
-            }
-            _ => deixis_planner::baseline::program(&request.instruction),
-        }
+        self.0
+            .built_in_program(request)
+            .unwrap_or_else(|| Err("not a built-in planner".into()))
     }
 }
 

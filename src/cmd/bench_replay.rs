@@ -17,6 +17,7 @@ use std::time::Instant;
 
 use clap::Args;
 use deixis_grounding::referent::{choose, Candidate, Method};
+use deixis_participant::hand::gaussian;
 use deixis_schemas::{Envelope, Handedness, PointingRay};
 use nalgebra::{Rotation3, Unit, Vector3};
 use rand::{Rng, SeedableRng};
@@ -31,10 +32,15 @@ pub struct ReferentBenchArgs {
     trials: usize,
 }
 
-fn gaussian(rng: &mut impl Rng) -> f64 {
-    let u1: f64 = rng.gen_range(f64::EPSILON..1.0);
-    let u2: f64 = rng.gen_range(0.0..1.0);
-    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+/// Writes a benchmark's JSON result (and prints it).
+fn write_result(out: &std::path::Path, result: &serde_json::Value) -> anyhow::Result<ExitCode> {
+    if let Some(parent) = out.parent() {
+        std::fs::create_dir_all(parent)?;
+    }
+    let text = serde_json::to_string_pretty(result)?;
+    std::fs::write(out, text.clone() + "\n")?;
+    println!("{text}");
+    Ok(ExitCode::SUCCESS)
 }
 
 /// The held pointing ray's error of the hand agent, per axis (median 3.3 degrees measured by
@@ -120,12 +126,7 @@ pub fn run_referent(args: &ReferentBenchArgs) -> anyhow::Result<ExitCode> {
         "accuracy": rows,
         "seconds": start.elapsed().as_secs_f64(),
     });
-    if let Some(parent) = args.out.parent() {
-        std::fs::create_dir_all(parent)?;
-    }
-    std::fs::write(&args.out, serde_json::to_string_pretty(&result)? + "\n")?;
-    println!("{}", serde_json::to_string_pretty(&result)?);
-    Ok(ExitCode::SUCCESS)
+    write_result(&args.out, &result)
 }
 
 #[derive(Args, Debug)]
@@ -188,12 +189,7 @@ pub fn run_replay(args: &ReplayBenchArgs) -> anyhow::Result<ExitCode> {
         "realtime_factor": virtual_s / replay_s,
         "trials_changed": changed,
     });
-    if let Some(parent) = args.out.parent() {
-        std::fs::create_dir_all(parent)?;
-    }
-    std::fs::write(&args.out, serde_json::to_string_pretty(&result)? + "\n")?;
-    println!("{}", serde_json::to_string_pretty(&result)?);
-    Ok(ExitCode::SUCCESS)
+    write_result(&args.out, &result)
 }
 
 #[derive(Args, Debug)]
@@ -264,10 +260,5 @@ pub fn run_play(args: &PlayBenchArgs) -> anyhow::Result<ExitCode> {
         "rate_hz": 1000,
         "lateness_ms": {"p50": q(0.5), "p99": q(0.99), "max": q(1.0)},
     });
-    if let Some(parent) = args.out.parent() {
-        std::fs::create_dir_all(parent)?;
-    }
-    std::fs::write(&args.out, serde_json::to_string_pretty(&result)? + "\n")?;
-    println!("{}", serde_json::to_string_pretty(&result)?);
-    Ok(ExitCode::SUCCESS)
+    write_result(&args.out, &result)
 }

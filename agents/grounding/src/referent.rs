@@ -132,13 +132,13 @@ pub fn deictic_time(words: &[Word]) -> Option<u64> {
 /// The ray that goes with a word said at `t_ns`: among the rays from `before_ns` before it to
 /// `after_ns` after it (the pointing stroke's apex often lags the word), the steadiest (the
 /// hold, not the reach), then the nearest in time.
-pub fn ray_at(
-    rays: &[PointingRay],
+pub fn ray_at<'a>(
+    rays: impl IntoIterator<Item = &'a PointingRay>,
     t_ns: u64,
     before_ns: u64,
     after_ns: u64,
-) -> Option<&PointingRay> {
-    rays.iter()
+) -> Option<&'a PointingRay> {
+    rays.into_iter()
         .filter(|r| {
             r.frame_stamp_ns + before_ns >= t_ns
                 && r.frame_stamp_ns <= t_ns.saturating_add(after_ns)

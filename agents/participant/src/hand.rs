@@ -210,7 +210,7 @@ impl Default for DetectorModel {
 }
 
 /// A standard normal draw (Box-Muller).
-pub(crate) fn gaussian(rng: &mut impl Rng) -> f64 {
+pub fn gaussian(rng: &mut impl Rng) -> f64 {
     // Box-Muller.
     let u1: f64 = rng.gen_range(f64::EPSILON..1.0);
     let u2: f64 = rng.gen_range(0.0..1.0);

@@ -73,17 +73,22 @@ fn pos_arg(args: &[Value], name: &str) -> Result<[f64; 3], String> {
         .ok_or_else(|| format!("{name} needs a position [x, y, z]"))
 }
 
+/// The signature of an API function (motion or perception), if `name` is one.
+pub fn api_signature(name: &str) -> Option<Signature> {
+    MOTION
+        .iter()
+        .chain(crate::perception::API.iter())
+        .find(|a| a.0 == name)
+        .map(|a| Signature {
+            min_args: a.1,
+            max_args: a.2,
+            keywords: Vec::new(),
+        })
+}
+
 impl Host for JournalHost<'_> {
     fn signature(&self, name: &str) -> Option<Signature> {
-        MOTION
-            .iter()
-            .chain(crate::perception::API.iter())
-            .find(|a| a.0 == name)
-            .map(|a| Signature {
-                min_args: a.1,
-                max_args: a.2,
-                keywords: Vec::new(),
-            })
+        api_signature(name)
     }
 
     fn call(
@@ -187,6 +192,18 @@ pub trait ProgramSource: Send {
 }
 
 impl Backend {
+    /// The program of a built-in planner for a request (`None` for other sources).
+    pub fn built_in_program(&self, request: &PlanRequest) -> Option<Result<String, String>> {
+        match self {
+            Self::LanguageBaseline => Some(crate::baseline::program(&request.instruction)),
+            Self::Rules => Some(crate::rules::program(
+                &request.instruction,
+                request.gesture.as_deref(),
+            )),
+            Self::Other(_) => None,
+        }
+    }
+
     /// The backend's name.
     pub fn name(&self) -> String {
         match self {
@@ -330,9 +347,10 @@ impl PlannerAgent {
         };
         ctx.publish("plan/request", request.clone());
         let program = match &mut self.backend {
-            Backend::LanguageBaseline => crate::baseline::program(&words.text),
-            Backend::Rules => crate::rules::program(&words.text, gesture.as_deref()),
             Backend::Other(source) => source.program(&request, ctx),
+            built_in => built_in
+                .built_in_program(&request)
+                .unwrap_or_else(|| Err("not a built-in planner".into())),
         };
         let text = match program {
             Ok(text) => text,

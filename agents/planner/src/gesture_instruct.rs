@@ -178,16 +178,7 @@ impl ScenarioHost<'_> {
 
 impl Host for ScenarioHost<'_> {
     fn signature(&self, name: &str) -> Option<Signature> {
-        crate::agent::MOTION
-            .iter()
-            .chain(crate::perception::API.iter())
-            .chain([("ask", 1, 1)].iter())
-            .find(|a| a.0 == name)
-            .map(|a| Signature {
-                min_args: a.1,
-                max_args: a.2,
-                keywords: Vec::new(),
-            })
+        crate::agent::api_signature(name)
     }
 
     fn call(

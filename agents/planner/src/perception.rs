@@ -185,14 +185,7 @@ impl Perception<'_> {
 
     fn ray(&self) -> Result<&PointingRay, String> {
         let t = referent::deictic_time(&self.words.words).ok_or("the instruction has no words")?;
-        let rays: Vec<PointingRay> = self.world.rays.iter().cloned().collect();
-        referent::ray_at(&rays, t, RAY_BEFORE_NS, RAY_AFTER_NS)
-            .and_then(|r| {
-                self.world
-                    .rays
-                    .iter()
-                    .find(|x| x.frame_stamp_ns == r.frame_stamp_ns && x.handedness == r.handedness)
-            })
+        referent::ray_at(&self.world.rays, t, RAY_BEFORE_NS, RAY_AFTER_NS)
             .ok_or_else(|| "I did not see where you pointed".to_string())
     }
 

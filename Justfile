@@ -14,7 +14,7 @@ default:
 # Install what the recipes need beyond the Rust toolchain (idempotent).
 setup:
     @test -x "{{venv}}/bin/python" || python3 -m venv "{{venv}}"
-    @"{{venv}}/bin/python" -c "import mcap" 2>/dev/null || "{{venv}}/bin/pip" install --quiet --disable-pip-version-check "mcap==1.6.0"
+    @"{{venv}}/bin/pip" install --quiet --disable-pip-version-check -r scripts/requirements.txt
 
 # Build the CLI (debug profile: tests and CI run it).
 build:
@@ -37,6 +37,12 @@ demo: build
 test: setup build
     DEIXIS_PYTHON="{{venv}}/bin/python" cargo test --workspace --no-fail-fast
 
+# Train the static-gesture classifier on the hand model's poses and export models/gesture_static.onnx
+# (with its held-out accuracy in models/gesture_static.json).
+train-gesture: setup build
+    "{{bin}}" gesture data --out out/gesture/hands.csv --samples 18000 --seed 1 --noise-mm 6
+    "{{venv}}/bin/python" scripts/train_gesture.py --data out/gesture/hands.csv --out models/gesture_static.onnx
+
 # fmt and clippy with warnings denied.
 lint:
     cargo fmt --all -- --check
@@ -47,7 +53,7 @@ schemas: build
     "{{bin}}" schemas --out schemas/json
 
 # All benchmarks (release build), results under bench/results.
-bench: bench-record bench-panda bench-study bench-planner bench-grounding bench-replay bench-play
+bench: bench-record bench-panda bench-study bench-planner bench-grounding bench-gesture bench-replay bench-play
 
 # Recorder vs raw subscriber on loopback, 64 B-class events and 300 KB frames.
 bench-record:
@@ -73,6 +79,11 @@ bench-planner:
 bench-grounding:
     cargo build --release -p deixis
     "{{release_bin}}" bench referent --out bench/results/referent.json
+
+# Gesture classifiers on unseen hands: the rule library vs the ONNX model (accuracy, ort time per hand).
+bench-gesture: setup
+    cargo build --release -p deixis
+    "{{release_bin}}" gesture eval --model models/gesture_static.onnx --out bench/results/gesture.json
 
 # Re-run the default study (generated with the whole pipeline) through planner=rules.
 bench-replay:

@@ -1,5 +1,8 @@
 //! The agents of a session and what a re-run swaps.
 
+use std::path::PathBuf;
+
+use deixis_grounding::learned::OnnxClassifier;
 use deixis_grounding::referent::Method;
 use deixis_grounding::scene::{KnownObject, SceneConfig};
 use deixis_grounding::{HandAgent, SceneAgent};
@@ -48,8 +51,8 @@ pub struct Swaps {
     pub planner: Option<PlannerImpl>,
     /// `referent=paper|raycast` (the planner's referent detection; runs the planner anew).
     pub referent: Option<Method>,
-    /// `hand=rules`: the hand agent anew.
-    pub hand: bool,
+    /// `hand=rules` or `hand=MODEL.onnx`: the hand agent anew, with that gesture classifier.
+    pub hand: Option<HandImpl>,
     /// `scene=depth`: the scene agent anew.
     pub scene: bool,
 }
@@ -97,10 +100,20 @@ impl Swaps {
                         .map_err(|e: String| format!("swap {spec:?}: {e}"))?,
                 );
             }
-            "hand" if implementation == "rules" => self.hand = true,
+            "hand" if implementation == "rules" => self.hand = Some(HandImpl::Rules),
+            "hand"
+                if std::path::Path::new(implementation)
+                    .extension()
+                    .is_some_and(|e| e.eq_ignore_ascii_case("onnx")) =>
+            {
+                // Loaded now, so a missing or misshapen model stops the replay before it starts.
+                let path = PathBuf::from(implementation);
+                OnnxClassifier::load(&path).map_err(|e| format!("swap {spec:?}: {e}"))?;
+                self.hand = Some(HandImpl::Onnx(path));
+            }
             "hand" => {
                 return Err(format!(
-                    "swap {spec:?}: unknown hand classifier {implementation:?} (rules)"
+                    "swap {spec:?}: unknown hand classifier {implementation:?} (rules, or a gesture model FILE.onnx)"
                 ))
             }
             "scene" if implementation == "depth" => self.scene = true,
@@ -143,8 +156,8 @@ impl Swaps {
                 }
             ));
         }
-        if self.hand {
-            out.push("hand=rules".into());
+        if let Some(h) = &self.hand {
+            out.push(format!("hand={}", h.name()));
         }
         if self.scene {
             out.push("scene=depth".into());
@@ -170,9 +183,38 @@ pub fn scene_config(scene: &Scene) -> SceneConfig {
     )
 }
 
-/// The hand agent.
+/// The hand agent's gesture classifier.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum HandImpl {
+    /// The fixed gesture library.
+    Rules,
+    /// A learned classifier (ONNX, `scripts/train_gesture.py`).
+    Onnx(PathBuf),
+}
+
+impl HandImpl {
+    /// `rules` or the model's path.
+    pub fn name(&self) -> String {
+        match self {
+            Self::Rules => "rules".into(),
+            Self::Onnx(path) => path.display().to_string(),
+        }
+    }
+}
+
+/// The hand agent (with the rule classifier).
 pub fn hand() -> Box<dyn Component> {
     Box::new(HandAgent::new())
+}
+
+/// The hand agent with a chosen classifier.
+pub fn hand_with(implementation: &HandImpl) -> Result<Box<dyn Component>, String> {
+    Ok(match implementation {
+        HandImpl::Rules => hand(),
+        HandImpl::Onnx(path) => Box::new(HandAgent::with_classifier(Box::new(
+            OnnxClassifier::load(path)?,
+        ))),
+    })
 }
 
 /// The scene agent for a scene.

@@ -372,7 +372,7 @@ pub fn replay_session(
         .collect();
     let has = |p: &str| streams.iter().any(|s| producer(s) == p);
     // What runs anew.
-    let hand = swaps.hand || !has("hand");
+    let hand = swaps.hand.is_some() || !has("hand");
     let scene_anew = swaps.scene || !has("scene");
     let planner = swaps.planner.is_some()
         || swaps.llm.is_some()
@@ -427,8 +427,14 @@ pub fn replay_session(
         pipeline::robot(&scene),
     ];
     if hand {
-        anew.push("hand=rules".into());
-        components.push(pipeline::hand());
+        let implementation = swaps.hand.clone().unwrap_or(pipeline::HandImpl::Rules);
+        anew.push(format!("hand={}", implementation.name()));
+        components.push(pipeline::hand_with(&implementation).map_err(|reason| {
+            ReplayError::Input {
+                path: input.into(),
+                reason,
+            }
+        })?);
     }
     if scene_anew {
         anew.push("scene=depth".into());

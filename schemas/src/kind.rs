@@ -62,6 +62,7 @@ kinds! {
     PointingRay: crate::PointingRay, "deixis.PointingRay", "hand/ray";
     SceneObjects: crate::SceneObjects, "deixis.SceneObjects", "scene/objects";
     SpeechWords: crate::SpeechWords, "deixis.SpeechWords", "speech/words";
+    AudioChunk: crate::AudioChunk, "deixis.AudioChunk", "audio/*";
     PlanRequest: crate::PlanRequest, "deixis.PlanRequest", "plan/request";
     PlanProgram: crate::PlanProgram, "deixis.PlanProgram", "plan/program";
     LlmExchange: crate::LlmExchange, "deixis.LlmExchange", "llm/exchange";

@@ -35,7 +35,7 @@ pub use robot::{
     CommandFailure, Primitive, RobotCommand, RobotResult, RobotSay, RobotState, SayKind,
 };
 pub use scene::{SceneObject, SceneObjects};
-pub use speech::{SpeechWords, Word};
+pub use speech::{AudioChunk, SpeechWords, Word};
 pub use study::{Answer, Condition, ParticipantAnswer, StudyTrial, Target, TrialPhase};
 
 /// Version of the event schemas. Recorded in every channel's metadata; a reader refuses a

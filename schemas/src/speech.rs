@@ -37,3 +37,23 @@ pub struct SpeechWords {
 }
 
 impl_event!(SpeechWords => SpeechWords);
+
+/// A stretch of microphone audio (stream `audio/<mic>`): 16-bit little-endian PCM.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct AudioChunk {
+    /// Message envelope.
+    pub envelope: Envelope,
+    /// Capture time of the first sample, ns on the session clock.
+    pub stamp_ns: u64,
+    /// Samples per second (per channel).
+    pub sample_rate_hz: u32,
+    /// Interleaved channels.
+    pub channels: u16,
+    /// Samples, signed 16-bit little-endian, interleaved; base64 in JSON.
+    #[serde(with = "crate::codec::base64_bytes")]
+    #[schemars(with = "String", extend("contentEncoding" = "base64"))]
+    pub data: Vec<u8>,
+}
+
+impl_event!(AudioChunk => AudioChunk);

@@ -54,6 +54,7 @@ pub fn run(args: &StudyBenchArgs) -> anyhow::Result<ExitCode> {
             normal: Vector3::new(0.0, 0.0, -1.0),
             shape: HandShape::Pointing,
             side: Handedness::Right,
+            flex: [0.0; 5],
         };
         let mut moving = hand.bodies([224, 172, 140]);
         moving.push(Body {

@@ -9,6 +9,7 @@ mod bench_study;
 mod demo;
 mod eval;
 mod frame;
+mod gesture;
 mod gesture_instruct;
 mod info;
 mod play;
@@ -58,6 +59,9 @@ enum Command {
     Replay(replay::ReplayArgs),
     /// The paper's measures (planning and execution success, trials, failure causes).
     Eval(eval::EvalArgs),
+    /// Data for the learned gesture classifier, and its evaluation.
+    #[command(subcommand)]
+    Gesture(gesture::GestureCommand),
     /// Score a planner on the 36 GestureInstruct scenarios (the paper's rule).
     GestureInstruct(gesture_instruct::GestureInstructArgs),
     /// Draw the simulated Panda and its world (side and top views) as a PNG.
@@ -84,6 +88,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Play(args) => play::run(&args),
         Command::View(args) => view::run(&args),
         Command::Eval(args) => eval::run(&args),
+        Command::Gesture(command) => gesture::run(&command),
         Command::GestureInstruct(args) => gesture_instruct::run(&args),
         Command::Demo(args) => demo::run(&args),
         Command::Bench(command) => bench::run(command),

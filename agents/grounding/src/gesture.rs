@@ -67,10 +67,12 @@ pub fn palm_normal(l: &[[f64; 3]; 21], right: bool) -> Vector3<f64> {
     } else {
         n.normalize()
     };
+    // For a right hand, (index - wrist) x (pinky - wrist) leaves the palm; a left hand is the
+    // mirror image.
     if right {
-        -n
-    } else {
         n
+    } else {
+        -n
     }
 }
 
@@ -132,9 +134,9 @@ pub fn classify_rules(
     } else if gap < 0.6 && others_curled && !curled(b[0]) {
         "pinch"
     } else if curled(b[0]) && others_curled {
-        if thumb_up > 0.7 && straight(b[4]) {
+        if thumb_up > 0.5 && straight(b[4]) {
             "thumbs_up"
-        } else if thumb_up < -0.7 && straight(b[4]) {
+        } else if thumb_up < -0.5 && straight(b[4]) {
             "thumbs_down"
         } else {
             "fist"
@@ -147,4 +149,35 @@ pub fn classify_rules(
         .map(|x| (x - 0.5).abs().min((x - 1.7).abs()))
         .fold(f64::INFINITY, f64::min);
     (label, (0.5 + margin).min(1.0) as f32)
+}
+
+/// Length of [`model_features`]: the input width of the ONNX gesture classifiers.
+pub const MODEL_FEATURES: usize = 77;
+
+/// The learned classifiers' input for one hand: [`features`] (13), then the 21 landmarks
+/// relative to the wrist in units of palm length, in a frame turned about the vertical so the
+/// wrist-to-middle-knuckle direction points along +x (a left hand mirrored onto a right one),
+/// then the detector's score. Vertical stays vertical, so "thumbs up" and "thumbs down", or a
+/// palm up and one facing the robot, remain apart.
+pub fn model_features(l: &[[f64; 3]; 21], right: bool, score: f32) -> [f32; MODEL_FEATURES] {
+    let mut out = [0.0f32; MODEL_FEATURES];
+    let base = features(l, right);
+    out[..base.len()].copy_from_slice(&base);
+    let w = v(&l[0]);
+    let palm = (v(&l[9]) - w).norm().max(1e-3);
+    let ahead = v(&l[9]) - w;
+    let yaw = ahead.y.atan2(ahead.x);
+    let (s, c) = (-yaw).sin_cos();
+    let mirror = if right { 1.0 } else { -1.0 };
+    for (k, p) in l.iter().enumerate() {
+        let d = (v(p) - w) / palm;
+        let x = c * d.x - s * d.y;
+        let y = (s * d.x + c * d.y) * mirror;
+        let at = base.len() + 3 * k;
+        out[at] = x as f32;
+        out[at + 1] = y as f32;
+        out[at + 2] = d.z as f32;
+    }
+    out[MODEL_FEATURES - 1] = score;
+    out
 }

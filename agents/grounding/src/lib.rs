@@ -6,8 +6,12 @@
 //! - [`hand`]: the hand agent: per-camera 2D landmarks lifted to 3D through depth, fused across
 //!   cameras, the gesture classified, the pointing ray published.
 //! - [`gesture`]: the gesture classifier's features and the geometric (rule) classifier.
+//! - [`learned`]: the learned (ONNX) static-gesture classifier.
+//! - [`onnx`]: ONNX models on ONNX Runtime (ort, loaded from the onnxruntime wheel).
 //! - [`scene`]: the scene agent: table plane removed, points clustered and fused, labelled
 //!   from the study's known object list.
+//! - [`speech`]: the speech agent: audio cut into utterances, offline Whisper or an HTTP
+//!   transcription endpoint, words with times.
 //! - [`referent`]: referent detection, the perception API's core: the semantic filter, the
 //!   paper's closest-to-the-ray heuristic and a ray-cast variant with a confidence and a
 //!   runner-up.
@@ -16,8 +20,12 @@ pub mod camera;
 pub mod depth;
 pub mod gesture;
 pub mod hand;
+pub mod learned;
+pub mod onnx;
 pub mod referent;
 pub mod scene;
+pub mod speech;
 
 pub use hand::HandAgent;
 pub use scene::SceneAgent;
+pub use speech::SpeechAgent;

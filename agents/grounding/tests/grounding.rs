@@ -80,6 +80,7 @@ fn pointing_direction_median_error_is_small() {
             normal: (normal * 0.3 + side * 0.95).normalize(),
             shape: HandShape::Pointing,
             side: Handedness::Right,
+            flex: [0.0; 5],
         };
         let bodies = hand.bodies([220, 180, 150]);
         let frames: Vec<_> = renderers.iter().map(|r| r.render(&bodies)).collect();

@@ -95,6 +95,9 @@ pub struct Hand {
     pub shape: HandShape,
     /// Which hand.
     pub side: Handedness,
+    /// Extra flexion (radians) of index, middle, ring, pinky and thumb beyond the shape's own:
+    /// how one person's gesture differs from another's.
+    pub flex: [f64; 5],
 }
 
 impl Hand {
@@ -115,7 +118,14 @@ impl Hand {
         let f = self.forward.normalize();
         let n = self.normal.normalize();
         let s = self.thumb_side();
-        let (curls, thumb) = self.shape.curls();
+        let (mut curls, thumb) = self.shape.curls();
+        for (finger, extra) in curls.iter_mut().zip(self.flex) {
+            for (k, joint) in finger.iter_mut().enumerate() {
+                // Spread over the joints as a finger bends: most at the knuckle.
+                *joint = (*joint + extra * [0.5, 0.35, 0.15][k]).max(-0.1);
+            }
+        }
+        let thumb = thumb + self.flex[4];
         let mut out = [self.wrist; LANDMARK_COUNT];
         // Flexion turns a finger from `forward` toward the palm side (-normal).
         let axis = Unit::new_normalize(f.cross(&-n));
@@ -147,7 +157,26 @@ impl Hand {
             p += dir * *len;
             out[2 + k] = p;
         }
+        // OK and pinch: the thumb's tip goes to the index tip (OK: touching; pinch: a gap, as
+        // when showing a size with two fingers, wider the less the thumb flexes), bowing out to
+        // the thumb side on the way.
+        if let Some(gap) = self.thumb_gap_m() {
+            let tip = out[8] + s * gap;
+            let bow = s * 0.018 - n * 0.008;
+            out[2] = cmc + (tip - cmc) * 0.38 + bow;
+            out[3] = cmc + (tip - cmc) * 0.70 + bow * 0.6;
+            out[4] = tip;
+        }
         out
+    }
+
+    /// The gap between thumb and index tips for OK and pinch (None for other shapes).
+    pub fn thumb_gap_m(&self) -> Option<f64> {
+        match self.shape {
+            HandShape::Ok => Some((0.008 - self.flex[4] * 0.01).clamp(0.0, 0.015)),
+            HandShape::Pinch => Some((0.035 - self.flex[4] * 0.1).clamp(0.012, 0.09)),
+            _ => None,
+        }
     }
 
     /// The pointing ray as the hand defines it: origin at the index tip, direction from the
@@ -291,6 +320,7 @@ mod tests {
             normal: Vector3::new(0.0, 0.0, -1.0),
             shape: HandShape::Pointing,
             side: Handedness::Right,
+            flex: [0.0; 5],
         }
     }
 

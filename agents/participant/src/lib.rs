@@ -3,6 +3,7 @@
 //! detector's failure modes, the participant agent, and the study generator.
 
 pub mod camera;
+pub mod gesture_data;
 pub mod hand;
 pub mod participant;
 pub mod responder;

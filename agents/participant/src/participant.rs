@@ -274,6 +274,7 @@ impl Participant {
             normal,
             shape,
             side,
+            flex: [0.0; 5],
         }
     }
 

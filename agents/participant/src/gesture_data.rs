@@ -1,0 +1,223 @@
+//! Training and test data for the learned gesture classifiers: the participant's hand model
+//! posed for every static gesture, at random places and orientations a person would use, with
+//! person-to-person variation in how far each finger bends, and the fused landmarks' noise.
+//!
+//! The label of a sample is the shape the hand was told to make, not what a classifier thinks
+//! it looks like: a flat hand is `palm_up` only when its palm faces up and `stop` only when it
+//! faces the robot.
+
+use deixis_grounding::gesture::{model_features, MODEL_FEATURES};
+use deixis_schemas::Handedness;
+use nalgebra::{Rotation3, Unit, Vector3};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use crate::hand::{gaussian, Hand, HandShape};
+
+/// Every static shape, in the order of their class indices.
+pub const SHAPES: [HandShape; 9] = [
+    HandShape::Pointing,
+    HandShape::PalmUp,
+    HandShape::PalmOut,
+    HandShape::Fist,
+    HandShape::ThumbsUp,
+    HandShape::ThumbsDown,
+    HandShape::Ok,
+    HandShape::Pinch,
+    HandShape::Relaxed,
+];
+
+/// One labelled hand.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Sample {
+    /// The shape the hand makes.
+    pub shape: HandShape,
+    /// Which hand.
+    pub side: Handedness,
+    /// The fused landmarks (with noise), base frame, metres.
+    pub landmarks: [[f64; 3]; 21],
+    /// The detector's score.
+    pub score: f32,
+}
+
+impl Sample {
+    /// The classifier input ([`model_features`]).
+    pub fn features(&self) -> [f32; MODEL_FEATURES] {
+        model_features(&self.landmarks, self.side == Handedness::Right, self.score)
+    }
+}
+
+fn unit_random(rng: &mut impl Rng) -> Vector3<f64> {
+    loop {
+        let v = Vector3::new(gaussian(rng), gaussian(rng), gaussian(rng));
+        if v.norm() > 1e-6 {
+            return v.normalize();
+        }
+    }
+}
+
+/// `v` turned by a random angle of up to `max_deg` about a random axis.
+fn wobble(v: Vector3<f64>, max_deg: f64, rng: &mut impl Rng) -> Vector3<f64> {
+    let axis = Unit::new_normalize(unit_random(rng));
+    let angle = rng.gen_range(-max_deg..max_deg).to_radians();
+    Rotation3::from_axis_angle(&axis, angle) * v
+}
+
+/// An orthonormal (forward, normal) pair with `forward` near `f`, `normal` near `n`.
+fn frame(f: Vector3<f64>, n: Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
+    let f = f.normalize();
+    let n = n - f * n.dot(&f);
+    let n = if n.norm() < 1e-6 {
+        f.cross(&Vector3::z()).normalize()
+    } else {
+        n.normalize()
+    };
+    (f, n)
+}
+
+/// A hand posed as `shape` at a random place and orientation a person would use for it.
+pub fn pose(shape: HandShape, side: Handedness, rng: &mut impl Rng) -> Hand {
+    let wrist = Vector3::new(
+        rng.gen_range(0.45..0.95),
+        rng.gen_range(-0.5..0.5),
+        rng.gen_range(0.15..0.5),
+    );
+    // The robot is at the origin: "toward the robot" is horizontal, from the wrist.
+    let toward = Vector3::new(-wrist.x, -wrist.y, 0.0).normalize();
+    let yaw = rng.gen_range(-std::f64::consts::PI..std::f64::consts::PI);
+    let horizontal = Vector3::new(yaw.cos(), yaw.sin(), 0.0);
+    let mut flex = [0.0; 5];
+    for f in &mut flex {
+        *f = gaussian(rng) * 0.12;
+    }
+    let (forward, normal) = match shape {
+        // Down toward the table, the palm facing down or turned to the side.
+        HandShape::Pointing => {
+            let f = (horizontal + Vector3::z() * -rng.gen_range(0.1..1.2)).normalize();
+            let side_v = f.cross(&Vector3::z()).normalize();
+            let roll: f64 = rng.gen_range(0.0..1.2);
+            let down = -side_v.cross(&f).normalize();
+            frame(f, down * roll.cos() + side_v * roll.sin())
+        }
+        HandShape::PalmUp => frame(
+            wobble(horizontal, 25.0, rng),
+            wobble(Vector3::z(), 25.0, rng),
+        ),
+        HandShape::PalmOut => frame(wobble(Vector3::z(), 30.0, rng), wobble(toward, 25.0, rng)),
+        // A thumb up or down: the fist tilted and rolled so the thumb points up (or down) as
+        // far as it can, then a person's few degrees either way.
+        HandShape::ThumbsUp | HandShape::ThumbsDown => {
+            let up = if shape == HandShape::ThumbsUp {
+                1.0
+            } else {
+                -1.0
+            };
+            let across = horizontal.cross(&Vector3::z()).normalize();
+            let orient = |elevation: f64, roll: f64| {
+                let f = horizontal * elevation.cos() + Vector3::z() * elevation.sin();
+                let lift = f.cross(&across).normalize();
+                (f, across * roll.cos() + lift * roll.sin())
+            };
+            let thumb_z = |(f, n): (Vector3<f64>, Vector3<f64>)| {
+                let l = Hand {
+                    wrist,
+                    forward: f,
+                    normal: n,
+                    shape,
+                    side,
+                    flex,
+                }
+                .landmarks();
+                (l[4] - l[2]).normalize().z * up
+            };
+            let mut best = (0.0, 0.0, f64::NEG_INFINITY);
+            for e in -12..=8 {
+                for r in 0..36 {
+                    let (elevation, roll) = (
+                        f64::from(e * 5).to_radians(),
+                        f64::from(r * 10).to_radians(),
+                    );
+                    let z = thumb_z(orient(elevation, roll));
+                    if z > best.2 {
+                        best = (elevation, roll, z);
+                    }
+                }
+            }
+            let e = best.0 + rng.gen_range(-12_f64..12.0).to_radians();
+            let r = best.1 + rng.gen_range(-12_f64..12.0).to_radians();
+            orient(e, r)
+        }
+        _ => frame(unit_random(rng), unit_random(rng)),
+    };
+    Hand {
+        wrist,
+        forward,
+        normal,
+        shape,
+        side,
+        flex,
+    }
+}
+
+/// `n` labelled samples, the classes in turn, both hands; the same seed gives the same samples.
+/// `noise_m` is the standard deviation of the fused landmarks' error (the hand agent's is a
+/// few millimetres).
+pub fn samples(n: usize, seed: u64, noise_m: f64) -> Vec<Sample> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    (0..n)
+        .map(|k| {
+            let shape = SHAPES[k % SHAPES.len()];
+            let side = if rng.gen_bool(0.8) {
+                Handedness::Right
+            } else {
+                Handedness::Left
+            };
+            let hand = pose(shape, side, &mut rng);
+            let sigma = noise_m * rng.gen_range(0.5..1.5);
+            let mut landmarks = [[0.0; 3]; 21];
+            for (out, p) in landmarks.iter_mut().zip(hand.landmarks()) {
+                for (o, c) in out.iter_mut().zip(p.iter()) {
+                    *o = c + gaussian(&mut rng) * sigma;
+                }
+            }
+            Sample {
+                shape,
+                side,
+                landmarks,
+                score: rng.gen_range(0.6..0.95),
+            }
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn samples_are_reproducible_and_cover_every_class() {
+        let a = samples(90, 7, 0.004);
+        assert_eq!(a, samples(90, 7, 0.004));
+        assert_ne!(a, samples(90, 8, 0.004));
+        for shape in SHAPES {
+            assert_eq!(a.iter().filter(|s| s.shape == shape).count(), 10);
+        }
+    }
+
+    #[test]
+    fn poses_show_what_their_label_says() {
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        for _ in 0..50 {
+            for side in [Handedness::Right, Handedness::Left] {
+                let up = pose(HandShape::ThumbsUp, side, &mut rng).landmarks();
+                assert!((up[4] - up[2]).normalize().z > 0.5, "{side:?} {up:?}");
+                let down = pose(HandShape::ThumbsDown, side, &mut rng).landmarks();
+                assert!((down[4] - down[2]).normalize().z < -0.5, "{side:?}");
+            }
+            let palm = pose(HandShape::PalmUp, Handedness::Left, &mut rng);
+            assert!(palm.normal.z > 0.7);
+            let point = pose(HandShape::Pointing, Handedness::Right, &mut rng);
+            assert!(point.forward.z < 0.0);
+        }
+    }
+}

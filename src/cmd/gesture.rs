@@ -1,0 +1,187 @@
+//! `deixis gesture ...`: data for the learned gesture classifier, and its evaluation against
+//! the rule classifier on fresh hands.
+
+// The evaluation times inference on the wall clock; nothing it measures is recorded.
+#![allow(clippy::disallowed_methods)]
+
+use std::io::Write as _;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Instant;
+
+use anyhow::Context as _;
+use clap::{Args, Subcommand};
+use deixis_grounding::gesture::MODEL_FEATURES;
+use deixis_grounding::hand::{GestureClassifier, RulesClassifier};
+use deixis_grounding::learned::OnnxClassifier;
+use deixis_participant::gesture_data::{samples, Sample, SHAPES};
+use deixis_schemas::Hand3D;
+
+#[derive(Subcommand, Debug)]
+pub enum GestureCommand {
+    /// Labelled hands from the participant's hand model (CSV: label, then 77 features).
+    Data(DataArgs),
+    /// Accuracy per class of the rule classifier and an ONNX model on fresh hands, and the
+    /// model's inference time per hand.
+    Eval(EvalArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct DataArgs {
+    /// Output CSV.
+    #[arg(long)]
+    out: PathBuf,
+    /// Number of hands (the classes in turn).
+    #[arg(long, default_value_t = 18_000)]
+    samples: usize,
+    /// Seed.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Standard deviation of the fused landmarks' error, millimetres.
+    #[arg(long, default_value_t = 4.0)]
+    noise_mm: f64,
+}
+
+#[derive(Args, Debug)]
+pub struct EvalArgs {
+    /// The ONNX model.
+    #[arg(long, default_value = "models/gesture_static.onnx")]
+    model: PathBuf,
+    /// Number of fresh hands.
+    #[arg(long, default_value_t = 4500)]
+    samples: usize,
+    /// Seed (the training data uses 1; a different seed gives unseen hands).
+    #[arg(long, default_value_t = 99)]
+    seed: u64,
+    /// Standard deviation of the fused landmarks' error, millimetres.
+    #[arg(long, default_value_t = 4.0)]
+    noise_mm: f64,
+    /// Also write the results as JSON here.
+    #[arg(long)]
+    out: Option<PathBuf>,
+}
+
+pub fn run(command: &GestureCommand) -> anyhow::Result<ExitCode> {
+    match command {
+        GestureCommand::Data(args) => data(args),
+        GestureCommand::Eval(args) => eval(args),
+    }
+}
+
+fn data(args: &DataArgs) -> anyhow::Result<ExitCode> {
+    anyhow::ensure!(
+        args.noise_mm.is_finite() && args.noise_mm >= 0.0,
+        "--noise-mm {}: must be a finite, non-negative number",
+        args.noise_mm
+    );
+    if let Some(parent) = args.out.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent)
+            .with_context(|| format!("{}: cannot create", parent.display()))?;
+    }
+    let file = std::fs::File::create(&args.out)
+        .with_context(|| format!("{}: cannot create", args.out.display()))?;
+    let mut w = std::io::BufWriter::new(file);
+    write!(w, "label")?;
+    for k in 0..MODEL_FEATURES {
+        write!(w, ",f{k}")?;
+    }
+    writeln!(w)?;
+    for s in samples(args.samples, args.seed, args.noise_mm / 1000.0) {
+        write!(w, "{}", s.shape.label())?;
+        for f in s.features() {
+            write!(w, ",{f}")?;
+        }
+        writeln!(w)?;
+    }
+    w.flush()?;
+    println!("{}: {} hands", args.out.display(), args.samples);
+    Ok(ExitCode::SUCCESS)
+}
+
+fn hand(s: &Sample) -> Hand3D {
+    Hand3D {
+        handedness: s.side,
+        score: s.score,
+        landmarks_base_m: s.landmarks,
+        cameras: Vec::new(),
+    }
+}
+
+fn eval(args: &EvalArgs) -> anyhow::Result<ExitCode> {
+    let mut model = OnnxClassifier::load(&args.model).map_err(anyhow::Error::msg)?;
+    let hands = samples(args.samples, args.seed, args.noise_mm / 1000.0);
+    let mut rules = RulesClassifier;
+    let mut rows = serde_json::Map::new();
+    let (mut rules_right, mut model_right, mut unknown) = (0usize, 0usize, 0usize);
+    println!(
+        "{:<12} {:>7} {:>7} {:>7}",
+        "class", "hands", "rules", "onnx"
+    );
+    for shape in SHAPES {
+        let of: Vec<&Sample> = hands.iter().filter(|s| s.shape == shape).collect();
+        let features: Vec<[f32; MODEL_FEATURES]> = of.iter().map(|s| s.features()).collect();
+        let predicted = model
+            .classify_features(&features)
+            .map_err(anyhow::Error::msg)?;
+        let m = predicted.iter().filter(|(l, _)| l == shape.label()).count();
+        unknown += predicted.iter().filter(|(l, _)| l == "unknown").count();
+        let r = of
+            .iter()
+            .filter(|s| {
+                rules
+                    .classify(&hand(s))
+                    .is_ok_and(|(l, _)| l == shape.label())
+            })
+            .count();
+        rules_right += r;
+        model_right += m;
+        let n = of.len().max(1) as f64;
+        println!(
+            "{:<12} {:>7} {:>7.3} {:>7.3}",
+            shape.label(),
+            of.len(),
+            r as f64 / n,
+            m as f64 / n
+        );
+        rows.insert(
+            shape.label().into(),
+            serde_json::json!({"hands": of.len(), "rules": r as f64 / n, "onnx": m as f64 / n}),
+        );
+    }
+    let n = hands.len().max(1) as f64;
+    // Inference time per hand, one hand per call (as the agent calls it).
+    let one: Vec<[f32; MODEL_FEATURES]> = hands.iter().take(2000).map(Sample::features).collect();
+    let start = Instant::now();
+    for f in &one {
+        model
+            .classify_features(std::slice::from_ref(f))
+            .map_err(anyhow::Error::msg)?;
+    }
+    let per_hand_us = start.elapsed().as_secs_f64() * 1e6 / one.len().max(1) as f64;
+    println!(
+        "{:<12} {:>7} {:>7.3} {:>7.3}   (unknown: {unknown}; onnx {per_hand_us:.1} us per hand)",
+        "all",
+        hands.len(),
+        rules_right as f64 / n,
+        model_right as f64 / n
+    );
+    if let Some(out) = &args.out {
+        let result = serde_json::json!({
+            "command": format!("deixis gesture eval --model {} --samples {} --seed {}", args.model.display(), args.samples, args.seed),
+            "model": args.model.display().to_string(),
+            "model_hash": model.hash(),
+            "hands": hands.len(),
+            "noise_mm": args.noise_mm,
+            "rules_accuracy": rules_right as f64 / n,
+            "onnx_accuracy": model_right as f64 / n,
+            "onnx_unknown": unknown,
+            "onnx_us_per_hand": per_hand_us,
+            "classes": rows,
+        });
+        if let Some(parent) = out.parent() {
+            std::fs::create_dir_all(parent)?;
+        }
+        std::fs::write(out, serde_json::to_string_pretty(&result)? + "\n")?;
+    }
+    Ok(ExitCode::SUCCESS)
+}

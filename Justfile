@@ -7,6 +7,9 @@ export CARGO_TARGET_DIR := env_var_or_default("CARGO_TARGET_DIR", home_directory
 venv := home_directory() / ".cache/deixis/venv"
 bin := CARGO_TARGET_DIR / "debug/deixis"
 release_bin := CARGO_TARGET_DIR / "release/deixis"
+# espeak-ng (Debian) speaks the ASR tests' phrases; installed as root or through sudo.
+apt := if `id -u` == "0" { "DEBIAN_FRONTEND=noninteractive apt-get install -y -q" } else { "sudo DEBIAN_FRONTEND=noninteractive apt-get install -y -q" }
+apt_update := if `id -u` == "0" { "apt-get update -q" } else { "sudo apt-get update -q" }
 
 default:
     @just --list
@@ -15,6 +18,8 @@ default:
 setup:
     @test -x "{{venv}}/bin/python" || python3 -m venv "{{venv}}"
     @"{{venv}}/bin/pip" install --quiet --disable-pip-version-check -r scripts/requirements.txt
+    @scripts/setup-mediapipe.sh "{{venv}}"
+    @command -v espeak-ng >/dev/null || {{apt}} espeak-ng >/dev/null || ({{apt_update}} && {{apt}} espeak-ng >/dev/null)
 
 # Build the CLI (debug profile: tests and CI run it).
 build:
@@ -53,7 +58,7 @@ schemas: build
     "{{bin}}" schemas --out schemas/json
 
 # All benchmarks (release build), results under bench/results.
-bench: bench-record bench-panda bench-study bench-planner bench-grounding bench-gesture bench-replay bench-play
+bench: bench-record bench-panda bench-study bench-planner bench-grounding bench-gesture bench-landmarks bench-replay bench-play
 
 # Recorder vs raw subscriber on loopback, 64 B-class events and 300 KB frames.
 bench-record:
@@ -84,6 +89,11 @@ bench-grounding:
 bench-gesture: setup
     cargo build --release -p deixis
     "{{release_bin}}" gesture eval --model models/gesture_static.onnx --out bench/results/gesture.json
+
+# MediaPipe's palm and landmark models (ONNX, ort) per frame at 320x240 and 640x480.
+bench-landmarks: setup
+    cargo build --release -p deixis
+    "{{release_bin}}" bench landmarks --out bench/results/landmarks.json
 
 # Re-run the default study (generated with the whole pipeline) through planner=rules.
 bench-replay:

@@ -1,5 +1,6 @@
 //! `deixis agent ...`: run one agent as its own process.
 
+use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
 
@@ -16,6 +17,123 @@ pub enum AgentCommand {
     /// The robot agent on the simulated Panda: executes `robot/command`, publishes
     /// `robot/state` (100 Hz), `robot/result` and `robot/say`.
     Panda(PandaArgs),
+    /// The hand agent: per-camera landmarks and depth in, `hand/state`, `hand/gesture` and
+    /// `hand/ray` out.
+    Hand(HandArgs),
+    /// MediaPipe's hand landmark detector on real RGB frames: `camera/*/rgb` in,
+    /// `camera/*/hands` out (the hand agent's input).
+    Landmarks(LandmarksArgs),
+    /// The scene agent: depth and calibration in, `scene/objects` out.
+    Scene(SceneArgs),
+    /// The speech agent: `audio/*` in, `speech/words` out (offline Whisper or an HTTP
+    /// transcription endpoint).
+    Speech(SpeechArgs),
+    /// A microphone from a WAV file: publishes it as `audio/<mic>` in real time.
+    Mic(MicArgs),
+    /// The planner: `speech/words` and the grounding streams in, programs and robot commands out.
+    Planner(PlannerArgs),
+}
+
+/// What every agent takes: where it runs and for how long.
+#[derive(Args, Debug)]
+pub struct RunArgs {
+    /// Stop after this many seconds.
+    #[arg(long, value_name = "SECS")]
+    duration: Option<f64>,
+    /// Study name (key expressions deixis/<study>/<session>/...).
+    #[arg(long)]
+    study: Option<String>,
+    /// Session name.
+    #[arg(long)]
+    session: Option<String>,
+    #[command(flatten)]
+    bus: BusArgs,
+}
+
+#[derive(Args, Debug)]
+pub struct HandArgs {
+    /// Gesture classifier: `rules`, or a model FILE.onnx (scripts/train_gesture.py).
+    #[arg(long, default_value = "rules")]
+    classifier: String,
+    #[command(flatten)]
+    run: RunArgs,
+}
+
+#[derive(Args, Debug)]
+pub struct LandmarksArgs {
+    /// Folder with palm_detection_full.onnx and hand_landmark_full.onnx (default: where
+    /// `just setup` converts them, ~/.cache/deixis/models/mediapipe).
+    #[arg(long)]
+    models: Option<PathBuf>,
+    #[command(flatten)]
+    run: RunArgs,
+}
+
+#[derive(Args, Debug)]
+pub struct SceneArgs {
+    /// The scene whose known objects label the clusters: a built-in name (fetch_tools,
+    /// open_drawers, referent_*) or a scene file.
+    #[arg(long, default_value = "fetch_tools")]
+    scene: String,
+    #[command(flatten)]
+    run: RunArgs,
+}
+
+/// Speech recognisers.
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+pub enum Asr {
+    /// Whisper tiny.en, offline (faster-whisper in the project's venv).
+    Whisper,
+    /// An OpenAI-compatible transcription endpoint (`--url`).
+    Http,
+}
+
+#[derive(Args, Debug)]
+pub struct SpeechArgs {
+    /// The recogniser.
+    #[arg(long, value_enum, default_value = "whisper")]
+    asr: Asr,
+    /// Python with faster-whisper (default: the project's venv, or DEIXIS_PYTHON).
+    #[arg(long)]
+    python: Option<PathBuf>,
+    /// Base URL of the transcription endpoint (for example http://127.0.0.1:8000/v1).
+    #[arg(long)]
+    url: Option<String>,
+    /// Model name sent to the endpoint.
+    #[arg(long, default_value = "whisper-1")]
+    model: String,
+    /// File holding the endpoint's API key.
+    #[arg(long, value_name = "FILE")]
+    api_key_file: Option<PathBuf>,
+    /// Seconds before a transcription request is given up.
+    #[arg(long, default_value_t = 30.0)]
+    timeout_s: f64,
+    #[command(flatten)]
+    run: RunArgs,
+}
+
+#[derive(Args, Debug)]
+pub struct MicArgs {
+    /// The WAV file (16-bit PCM).
+    #[arg(long)]
+    wav: PathBuf,
+    /// Microphone name: the stream is `audio/<mic>`.
+    #[arg(long, default_value = "mic0")]
+    mic: String,
+    #[command(flatten)]
+    run: RunArgs,
+}
+
+#[derive(Args, Debug)]
+pub struct PlannerArgs {
+    /// The built-in planner.
+    #[arg(long, default_value = "rules")]
+    planner: String,
+    /// Referent detection: paper or raycast.
+    #[arg(long, default_value = "paper")]
+    referent: String,
+    #[command(flatten)]
+    run: RunArgs,
 }
 
 /// Which world the simulated arm works in.
@@ -96,7 +214,136 @@ pub fn run(command: AgentCommand) -> anyhow::Result<ExitCode> {
     match command {
         AgentCommand::FakeSensors(args) => fake_sensors(&args),
         AgentCommand::Panda(args) => panda(&args),
+        AgentCommand::Hand(args) => {
+            let implementation = if args.classifier == "rules" {
+                deixis_replay::pipeline::HandImpl::Rules
+            } else {
+                deixis_replay::pipeline::HandImpl::Onnx(PathBuf::from(&args.classifier))
+            };
+            let agent = deixis_replay::pipeline::hand_with(&implementation)
+                .map_err(|e| anyhow::anyhow!("--classifier {}: {e}", args.classifier))?;
+            serve("hand", agent, &args.run)
+        }
+        AgentCommand::Scene(args) => {
+            let scene = match deixis_participant::Scene::built_in(&args.scene) {
+                Some(scene) => scene,
+                None => deixis_participant::Scene::load(std::path::Path::new(&args.scene))
+                    .map_err(|e| anyhow::anyhow!("--scene {}: {e}", args.scene))?,
+            };
+            serve(
+                "scene",
+                deixis_replay::pipeline::scene_agent(&scene),
+                &args.run,
+            )
+        }
+        AgentCommand::Speech(args) => speech(&args),
+        AgentCommand::Landmarks(args) => {
+            let dir = args
+                .models
+                .clone()
+                .unwrap_or_else(deixis_grounding::mediapipe::default_dir);
+            let detector = deixis_grounding::mediapipe::MediaPipeHands::load(&dir)
+                .map_err(anyhow::Error::msg)?;
+            serve(
+                "landmarks",
+                Box::new(deixis_grounding::mediapipe::LandmarkAgent::new(detector)),
+                &args.run,
+            )
+        }
+        AgentCommand::Mic(args) => {
+            let bytes = std::fs::read(&args.wav)
+                .map_err(|e| anyhow::anyhow!("{}: {e}", args.wav.display()))?;
+            let wav = deixis_grounding::speech::read_wav(&bytes)
+                .map_err(|e| anyhow::anyhow!("{}: {e}", args.wav.display()))?;
+            serve(
+                "mic",
+                Box::new(deixis_grounding::speech::WavSource::new(wav, &args.mic)),
+                &args.run,
+            )
+        }
+        AgentCommand::Planner(args) => {
+            let implementation = deixis_replay::pipeline::PlannerImpl::parse(&args.planner)
+                .ok_or_else(|| {
+                    anyhow::anyhow!(
+                        "--planner {}: unknown (rules, language-baseline)",
+                        args.planner
+                    )
+                })?;
+            let method = args
+                .referent
+                .parse()
+                .map_err(|e: String| anyhow::anyhow!("--referent {}: {e}", args.referent))?;
+            serve(
+                "planner",
+                deixis_replay::pipeline::planner(implementation, method),
+                &args.run,
+            )
+        }
     }
+}
+
+/// Runs one component on the bus until stopped, its duration passes or it is finished.
+fn serve(
+    name: &str,
+    component: Box<dyn deixis_runtime::Component>,
+    run: &RunArgs,
+) -> anyhow::Result<ExitCode> {
+    if let Some(d) = run.duration {
+        positive("--duration", d)?;
+    }
+    let config = run.bus.resolve()?;
+    let stop = stop_on_signals()?;
+    let (study, session_name) = names(run.study.as_ref(), run.session.as_ref(), &config);
+    let session = deixis_runtime::open_session(&config.bus)?;
+    let mut driver = LiveDriver::new(session, &study, &session_name, 0)?;
+    driver.add(component);
+    let stats = driver.run(&stop, run.duration.map(Duration::from_secs_f64))?;
+    println!(
+        "{name} published {} messages ({} errors)",
+        stats.published,
+        stats.errors.len()
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+fn speech(args: &SpeechArgs) -> anyhow::Result<ExitCode> {
+    use deixis_grounding::speech::{default_python, HttpRecogniser, Recogniser, WhisperWorker};
+    positive("--timeout-s", args.timeout_s)?;
+    let recogniser: Box<dyn Recogniser> = match args.asr {
+        Asr::Whisper => {
+            let python = args.python.clone().unwrap_or_else(default_python);
+            Box::new(WhisperWorker::start(&python).map_err(anyhow::Error::msg)?)
+        }
+        Asr::Http => {
+            let url = args
+                .url
+                .as_deref()
+                .ok_or_else(|| anyhow::anyhow!("--asr http needs --url"))?;
+            let key = match &args.api_key_file {
+                Some(path) => Some(
+                    std::fs::read_to_string(path)
+                        .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?
+                        .trim()
+                        .to_string(),
+                ),
+                None => None,
+            };
+            Box::new(
+                HttpRecogniser::new(
+                    url,
+                    &args.model,
+                    key,
+                    Duration::from_secs_f64(args.timeout_s),
+                )
+                .map_err(anyhow::Error::msg)?,
+            )
+        }
+    };
+    serve(
+        "speech",
+        Box::new(deixis_grounding::SpeechAgent::new(recogniser)),
+        &args.run,
+    )
 }
 
 /// Study and session names: the flags, else the config's.

@@ -33,6 +33,8 @@ pub enum BenchCommand {
     Planner(super::bench_planner::PlannerBenchArgs),
     /// Referent detection over the paper's spacing x distance experiment.
     Referent(super::bench_replay::ReferentBenchArgs),
+    /// MediaPipe's hand models (ONNX, ort) per frame.
+    Landmarks(super::bench_landmarks::LandmarksBenchArgs),
     /// Re-run the default study through planner=rules.
     Replay(super::bench_replay::ReplayBenchArgs),
     /// `play` timing at 1 kHz.
@@ -90,6 +92,7 @@ pub fn run(command: BenchCommand) -> anyhow::Result<ExitCode> {
         BenchCommand::Study(args) => super::bench_study::run(&args),
         BenchCommand::Planner(args) => super::bench_planner::run(&args),
         BenchCommand::Referent(args) => super::bench_replay::run_referent(&args),
+        BenchCommand::Landmarks(args) => super::bench_landmarks::run(&args),
         BenchCommand::Replay(args) => super::bench_replay::run_replay(&args),
         BenchCommand::Play(args) => super::bench_replay::run_play(&args),
     }

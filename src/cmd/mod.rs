@@ -2,6 +2,7 @@
 
 mod agent;
 mod bench;
+mod bench_landmarks;
 mod bench_panda;
 mod bench_planner;
 mod bench_replay;

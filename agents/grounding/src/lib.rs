@@ -7,6 +7,7 @@
 //!   cameras, the gesture classified, the pointing ray published.
 //! - [`gesture`]: the gesture classifier's features and the geometric (rule) classifier.
 //! - [`learned`]: the learned (ONNX) static-gesture classifier.
+//! - [`mediapipe`]: MediaPipe's palm and hand landmark models (ONNX) on RGB frames.
 //! - [`onnx`]: ONNX models on ONNX Runtime (ort, loaded from the onnxruntime wheel).
 //! - [`scene`]: the scene agent: table plane removed, points clustered and fused, labelled
 //!   from the study's known object list.
@@ -21,6 +22,7 @@ pub mod depth;
 pub mod gesture;
 pub mod hand;
 pub mod learned;
+pub mod mediapipe;
 pub mod onnx;
 pub mod referent;
 pub mod scene;

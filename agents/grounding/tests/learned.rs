@@ -10,10 +10,9 @@ use deixis_grounding::hand::GestureClassifier;
 use deixis_grounding::learned::OnnxClassifier;
 use deixis_grounding::HandAgent;
 use deixis_participant::gesture_data::{samples, Sample, SHAPES};
-use deixis_participant::hand::DetectorModel;
 use deixis_participant::{Participant, Person, Protocol, Scene};
 use deixis_runtime::SimDriver;
-use deixis_schemas::{decode, Condition, Gesture, Hand3D, PointingRay, Target};
+use deixis_schemas::{decode, Gesture, Hand3D, PointingRay, Target};
 
 fn model_path() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../models/gesture_static.onnx")
@@ -106,25 +105,14 @@ fn unusable_models_are_clear_errors() {
 #[test]
 fn hand_agent_runs_the_model_in_a_session() {
     let scene = Scene::built_in("fetch_tools").unwrap();
-    let protocol = Protocol {
-        condition: Condition::N,
-        targets: vec![Target::Object {
+    let protocol = Protocol::pointing_at(
+        Target::Object {
             id: "obj-2".into(),
             label: "cross_screwdriver".into(),
-        }],
-        max_trials: 1,
-        asr_error_native: 0.0,
-        asr_error_non_native: 0.0,
-        rate_hz: 15.0,
-        response_timeout_s: 2.0,
-        detector: DetectorModel::default(),
-    };
-    let person = Person {
-        pseudonym: "P01".into(),
-        native: true,
-        pointing_std_rad: 0.02,
-        vague: false,
-    };
+        },
+        2.0,
+    );
+    let person = Person::steady("P01");
     let mut sim = SimDriver::new(3, 0);
     sim.add(Box::new(Participant::new(
         scene,

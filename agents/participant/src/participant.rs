@@ -55,6 +55,35 @@ pub struct Protocol {
     pub detector: DetectorModel,
 }
 
+impl Protocol {
+    /// One pointing trial (condition N) at `target` with a perfect recogniser: the fixture of
+    /// grounding tests and benchmarks.
+    pub fn pointing_at(target: Target, response_timeout_s: f64) -> Self {
+        Self {
+            condition: Condition::N,
+            targets: vec![target],
+            max_trials: 1,
+            asr_error_native: 0.0,
+            asr_error_non_native: 0.0,
+            rate_hz: 15.0,
+            response_timeout_s,
+            detector: DetectorModel::default(),
+        }
+    }
+}
+
+impl Person {
+    /// A native speaker who points steadily (2 degrees).
+    pub fn steady(pseudonym: &str) -> Self {
+        Self {
+            pseudonym: pseudonym.into(),
+            native: true,
+            pointing_std_rad: 0.02,
+            vague: false,
+        }
+    }
+}
+
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 enum Phase {
     Idle,

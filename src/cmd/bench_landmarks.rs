@@ -1,0 +1,95 @@
+//! `deixis bench landmarks`: MediaPipe's palm detection and hand landmark models (ONNX, ort)
+//! per frame, on the synthetic cameras' RGB frames at 320 x 240 and 640 x 480.
+
+// Timing on the wall clock is what a benchmark measures; nothing here is recorded.
+#![allow(clippy::disallowed_methods)]
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Instant;
+
+use clap::Args;
+use deixis_grounding::mediapipe::{default_dir, MediaPipeHands};
+use deixis_participant::{Participant, Person, Protocol, Scene};
+use deixis_runtime::SimDriver;
+use deixis_schemas::{decode, CameraImage, Target};
+
+#[derive(Args, Debug)]
+pub struct LandmarksBenchArgs {
+    /// Where to write the JSON results.
+    #[arg(long, default_value = "bench/results/landmarks.json")]
+    out: PathBuf,
+    /// Frames per size.
+    #[arg(long, default_value_t = 60)]
+    frames: usize,
+}
+
+fn frames(width: u32, height: u32, n: usize) -> Vec<CameraImage> {
+    let scene = Scene::built_in("fetch_tools").expect("built-in scene");
+    let protocol = Protocol::pointing_at(
+        Target::Object {
+            id: "obj-2".into(),
+            label: "cross_screwdriver".into(),
+        },
+        1.0,
+    );
+    let person = Person::steady("P01");
+    let mut sim = SimDriver::new(3, 0);
+    let _ = sim.add(Box::new(Participant::new(
+        scene,
+        person,
+        protocol,
+        deixis_grounding::camera::Camera::study_rig(width, height),
+    )));
+    let mut out = Vec::new();
+    sim.run_until(u64::MAX, &mut |m| {
+        if m.stream.ends_with("/rgb") {
+            if let Ok(image) = decode::<CameraImage>(&m.payload) {
+                out.push(image);
+            }
+        }
+    });
+    let step = (out.len() / n.max(1)).max(1);
+    out.into_iter().step_by(step).take(n).collect()
+}
+
+pub fn run(args: &LandmarksBenchArgs) -> anyhow::Result<ExitCode> {
+    let mut detector = MediaPipeHands::load(&default_dir()).map_err(anyhow::Error::msg)?;
+    detector.min_palm_score = 0.3;
+    let mut rows = serde_json::Map::new();
+    for (w, h) in [(320u32, 240u32), (640, 480)] {
+        let images = frames(w, h, args.frames);
+        let (mut palm_ms, mut total_ms, mut hands) = (Vec::new(), Vec::new(), 0usize);
+        for image in &images {
+            let start = Instant::now();
+            detector.palms(image).map_err(anyhow::Error::msg)?;
+            palm_ms.push(start.elapsed().as_secs_f64() * 1e3);
+            let start = Instant::now();
+            hands += detector.detect(image).map_err(anyhow::Error::msg)?.len();
+            total_ms.push(start.elapsed().as_secs_f64() * 1e3);
+        }
+        let median = |v: &mut Vec<f64>| {
+            v.sort_by(f64::total_cmp);
+            v.get(v.len() / 2).copied().unwrap_or(0.0)
+        };
+        let (p, t) = (median(&mut palm_ms), median(&mut total_ms));
+        println!(
+            "{w}x{h}: palm detection {p:.1} ms, palm + landmarks {t:.1} ms per frame (median of {}), {hands} hands found",
+            images.len()
+        );
+        rows.insert(
+            format!("{w}x{h}"),
+            serde_json::json!({"frames": images.len(), "palm_ms_median": p, "palm_and_landmarks_ms_median": t, "hands_found": hands}),
+        );
+    }
+    let result = serde_json::json!({
+        "command": "deixis bench landmarks",
+        "models": "MediaPipe palm_detection_full + hand_landmark_full (mediapipe 0.10.21), ONNX via tflite2onnx, ort 2.0.0-rc.15 on ONNX Runtime 1.32.0, 1 thread",
+        "sizes": rows,
+    });
+    if let Some(parent) = args.out.parent() {
+        std::fs::create_dir_all(parent)?;
+    }
+    std::fs::write(&args.out, serde_json::to_string_pretty(&result)? + "\n")?;
+    Ok(ExitCode::SUCCESS)
+}

@@ -42,11 +42,14 @@ demo: build
 test: setup build
     DEIXIS_PYTHON="{{venv}}/bin/python" cargo test --workspace --no-fail-fast
 
-# Train the static-gesture classifier on the hand model's poses and export models/gesture_static.onnx
-# (with its held-out accuracy in models/gesture_static.json).
+# Train the gesture classifiers on the hand model's poses and motions: the static MLP
+# (models/gesture_static.onnx) and the recurrent model of moving gestures
+# (models/gesture_dynamic.onnx), each with its held-out accuracy beside it (.json).
 train-gesture: setup build
     "{{bin}}" gesture data --out out/gesture/hands.csv --samples 18000 --seed 1 --noise-mm 6
     "{{venv}}/bin/python" scripts/train_gesture.py --data out/gesture/hands.csv --out models/gesture_static.onnx
+    "{{bin}}" gesture motions --out out/gesture/motions.csv --samples 6000 --seed 1 --noise-mm 6
+    "{{venv}}/bin/python" scripts/train_motion.py --data out/gesture/motions.csv --out models/gesture_dynamic.onnx
 
 # fmt and clippy with warnings denied.
 lint:

@@ -55,6 +55,10 @@ pub struct HandArgs {
     /// Gesture classifier: `rules`, or a model FILE.onnx (scripts/train_gesture.py).
     #[arg(long, default_value = "rules")]
     classifier: String,
+    /// Also classify moving gestures with this recurrent model (FILE.onnx,
+    /// scripts/train_motion.py), for example models/gesture_dynamic.onnx.
+    #[arg(long, value_name = "FILE")]
+    dynamic: Option<PathBuf>,
     #[command(flatten)]
     run: RunArgs,
 }
@@ -220,9 +224,24 @@ pub fn run(command: AgentCommand) -> anyhow::Result<ExitCode> {
             } else {
                 deixis_replay::pipeline::HandImpl::Onnx(PathBuf::from(&args.classifier))
             };
-            let agent = deixis_replay::pipeline::hand_with(&implementation)
-                .map_err(|e| anyhow::anyhow!("--classifier {}: {e}", args.classifier))?;
-            serve("hand", agent, &args.run)
+            let classifier: Box<dyn deixis_grounding::hand::GestureClassifier> =
+                match implementation {
+                    deixis_replay::pipeline::HandImpl::Rules => {
+                        Box::new(deixis_grounding::hand::RulesClassifier)
+                    }
+                    deixis_replay::pipeline::HandImpl::Onnx(path) => Box::new(
+                        deixis_grounding::learned::OnnxClassifier::load(&path)
+                            .map_err(|e| anyhow::anyhow!("--classifier: {e}"))?,
+                    ),
+                };
+            let mut agent = deixis_grounding::HandAgent::with_classifier(classifier);
+            if let Some(path) = &args.dynamic {
+                agent = agent.with_dynamic(
+                    deixis_grounding::learned::OnnxSequenceClassifier::load(path)
+                        .map_err(|e| anyhow::anyhow!("--dynamic: {e}"))?,
+                );
+            }
+            serve("hand", Box::new(agent), &args.run)
         }
         AgentCommand::Scene(args) => {
             let scene = match deixis_participant::Scene::built_in(&args.scene) {

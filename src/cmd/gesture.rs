@@ -21,6 +21,9 @@ use deixis_schemas::Hand3D;
 pub enum GestureCommand {
     /// Labelled hands from the participant's hand model (CSV: label, then 77 features).
     Data(DataArgs),
+    /// Labelled windows of moving hands for the recurrent classifier (CSV: label, then 16
+    /// frames x 80 features).
+    Motions(DataArgs),
     /// Accuracy per class of the rule classifier and an ONNX model on fresh hands, and the
     /// model's inference time per hand.
     Eval(EvalArgs),
@@ -56,6 +59,9 @@ pub struct EvalArgs {
     /// Standard deviation of the fused landmarks' error, millimetres.
     #[arg(long, default_value_t = 4.0)]
     noise_mm: f64,
+    /// The recurrent model of moving gestures.
+    #[arg(long, default_value = "models/gesture_dynamic.onnx")]
+    dynamic: PathBuf,
     /// Also write the results as JSON here.
     #[arg(long)]
     out: Option<PathBuf>,
@@ -64,6 +70,7 @@ pub struct EvalArgs {
 pub fn run(command: &GestureCommand) -> anyhow::Result<ExitCode> {
     match command {
         GestureCommand::Data(args) => data(args),
+        GestureCommand::Motions(args) => motion_data(args),
         GestureCommand::Eval(args) => eval(args),
     }
 }
@@ -95,6 +102,42 @@ fn data(args: &DataArgs) -> anyhow::Result<ExitCode> {
     }
     w.flush()?;
     println!("{}: {} hands", args.out.display(), args.samples);
+    Ok(ExitCode::SUCCESS)
+}
+
+fn motion_data(args: &DataArgs) -> anyhow::Result<ExitCode> {
+    use deixis_grounding::gesture::SEQUENCE_FEATURES;
+    use deixis_participant::gesture_data::{motions, DYNAMIC, WINDOW};
+    anyhow::ensure!(
+        args.noise_mm.is_finite() && args.noise_mm >= 0.0,
+        "--noise-mm {}: must be a finite, non-negative number",
+        args.noise_mm
+    );
+    if let Some(parent) = args.out.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent)
+            .with_context(|| format!("{}: cannot create", parent.display()))?;
+    }
+    let file = std::fs::File::create(&args.out)
+        .with_context(|| format!("{}: cannot create", args.out.display()))?;
+    let mut w = std::io::BufWriter::new(file);
+    write!(w, "label")?;
+    for t in 0..WINDOW {
+        for k in 0..SEQUENCE_FEATURES {
+            write!(w, ",t{t}f{k}")?;
+        }
+    }
+    writeln!(w)?;
+    for m in motions(args.samples, args.seed, args.noise_mm / 1000.0) {
+        write!(w, "{}", DYNAMIC[m.label])?;
+        for frame in m.features() {
+            for f in frame {
+                write!(w, ",{f}")?;
+            }
+        }
+        writeln!(w)?;
+    }
+    w.flush()?;
+    println!("{}: {} windows", args.out.display(), args.samples);
     Ok(ExitCode::SUCCESS)
 }
 
@@ -165,6 +208,7 @@ fn eval(args: &EvalArgs) -> anyhow::Result<ExitCode> {
         rules_right as f64 / n,
         model_right as f64 / n
     );
+    let dynamic = eval_dynamic(args)?;
     if let Some(out) = &args.out {
         let result = serde_json::json!({
             "command": format!("deixis gesture eval --model {} --samples {} --seed {}", args.model.display(), args.samples, args.seed),
@@ -177,6 +221,7 @@ fn eval(args: &EvalArgs) -> anyhow::Result<ExitCode> {
             "onnx_unknown": unknown,
             "onnx_us_per_hand": per_hand_us,
             "classes": rows,
+            "dynamic": dynamic,
         });
         if let Some(parent) = out.parent() {
             std::fs::create_dir_all(parent)?;
@@ -184,4 +229,53 @@ fn eval(args: &EvalArgs) -> anyhow::Result<ExitCode> {
         std::fs::write(out, serde_json::to_string_pretty(&result)? + "\n")?;
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// The recurrent model on fresh windows of moving hands: accuracy per class and time per window.
+fn eval_dynamic(args: &EvalArgs) -> anyhow::Result<serde_json::Value> {
+    use deixis_grounding::learned::{OnnxSequenceClassifier, Window};
+    use deixis_participant::gesture_data::{motions, Motion, DYNAMIC};
+    let mut model = OnnxSequenceClassifier::load(&args.dynamic).map_err(anyhow::Error::msg)?;
+    let windows = motions(args.samples / 3, args.seed, args.noise_mm / 1000.0);
+    let features: Vec<Window> = windows.iter().map(Motion::features).collect();
+    let predicted = model
+        .classify_windows(&features)
+        .map_err(anyhow::Error::msg)?;
+    let mut rows = serde_json::Map::new();
+    let mut all_right = 0;
+    println!("{:<20} {:>7} {:>7}", "moving gesture", "windows", "onnx");
+    for (k, name) in DYNAMIC.iter().enumerate() {
+        let of: Vec<usize> = (0..windows.len())
+            .filter(|i| windows[*i].label == k)
+            .collect();
+        let right = of.iter().filter(|i| predicted[**i].0 == *name).count();
+        all_right += right;
+        let a = right as f64 / of.len().max(1) as f64;
+        println!("{name:<20} {:>7} {a:>7.3}", of.len());
+        rows.insert(
+            (*name).into(),
+            serde_json::json!({"windows": of.len(), "onnx": a}),
+        );
+    }
+    let start = Instant::now();
+    for f in features.iter().take(300) {
+        model
+            .classify_windows(std::slice::from_ref(f))
+            .map_err(anyhow::Error::msg)?;
+    }
+    let per_window_us = start.elapsed().as_secs_f64() * 1e6 / features.len().clamp(1, 300) as f64;
+    let accuracy = all_right as f64 / windows.len().max(1) as f64;
+    println!(
+        "{:<20} {:>7} {accuracy:>7.3}   (onnx {per_window_us:.1} us per window of 16 frames)",
+        "all",
+        windows.len()
+    );
+    Ok(serde_json::json!({
+        "model": args.dynamic.display().to_string(),
+        "model_hash": model.hash(),
+        "windows": windows.len(),
+        "accuracy": accuracy,
+        "us_per_window": per_window_us,
+        "classes": rows,
+    }))
 }

@@ -181,3 +181,58 @@ pub fn model_features(l: &[[f64; 3]; 21], right: bool, score: f32) -> [f32; MODE
     out[MODEL_FEATURES - 1] = score;
     out
 }
+
+/// Labels of the dynamic (moving) gestures the recurrent classifier knows, and `static` (a
+/// hand held still, whatever its shape).
+pub const DYNAMIC_LABELS: [&str; 12] = [
+    "static",
+    "beckoning",
+    "circling_horizontal",
+    "circling_vertical",
+    "pushing",
+    "lifting",
+    "hammering",
+    "screwing",
+    "pick_up",
+    "release",
+    "pinching",
+    "spreading",
+];
+
+/// Frames in the recurrent classifier's window (15 Hz: about a second).
+pub const WINDOW: usize = 16;
+
+/// Width of one frame of [`sequence_features`].
+pub const SEQUENCE_FEATURES: usize = MODEL_FEATURES + 3;
+
+/// The recurrent classifier's input for a window of frames of one hand: each frame's
+/// [`model_features`] and the wrist's displacement from the window's first frame, in palm
+/// lengths, in the first frame's turned frame (so motion toward the robot reads the same
+/// wherever the person stands, and up stays up).
+pub fn sequence_features(
+    frames: &[[[f64; 3]; 21]],
+    right: bool,
+    score: f32,
+) -> Vec<[f32; SEQUENCE_FEATURES]> {
+    let Some(first) = frames.first() else {
+        return Vec::new();
+    };
+    let w0 = v(&first[0]);
+    let palm = (v(&first[9]) - w0).norm().max(1e-3);
+    let ahead = v(&first[9]) - w0;
+    let yaw = ahead.y.atan2(ahead.x);
+    let (s, c) = (-yaw).sin_cos();
+    let mirror = if right { 1.0 } else { -1.0 };
+    frames
+        .iter()
+        .map(|l| {
+            let mut out = [0.0f32; SEQUENCE_FEATURES];
+            out[..MODEL_FEATURES].copy_from_slice(&model_features(l, right, score));
+            let d = (v(&l[0]) - w0) / palm;
+            out[MODEL_FEATURES] = (c * d.x - s * d.y) as f32;
+            out[MODEL_FEATURES + 1] = ((s * d.x + c * d.y) * mirror) as f32;
+            out[MODEL_FEATURES + 2] = d.z as f32;
+            out
+        })
+        .collect()
+}

@@ -22,7 +22,8 @@ use nalgebra::Vector3;
 
 use crate::camera::Camera;
 use crate::depth::DepthView;
-use crate::gesture::{classify_rules, palm_normal};
+use crate::gesture::{classify_rules, palm_normal, WINDOW};
+use crate::learned::OnnxSequenceClassifier;
 
 /// Version of the hand agent's behaviour, part of its build id.
 pub const COMPONENT_VERSION: u32 = 1;
@@ -437,6 +438,9 @@ struct Track {
     size_m: Option<f64>,
 }
 
+/// A hand's recent fused frames, with their stamps.
+type FrameWindow = std::collections::VecDeque<(u64, [[f64; 3]; LANDMARK_COUNT])>;
+
 /// The hand agent.
 pub struct HandAgent {
     id: String,
@@ -448,6 +452,11 @@ pub struct HandAgent {
     pending: BTreeMap<String, CameraHands>,
     tracks: BTreeMap<Handedness, Track>,
     steady: BTreeMap<Handedness, Steadier>,
+    /// The recurrent classifier of moving gestures, with each hand's recent fused frames and
+    /// the moving gesture it is making (label, start).
+    dynamic: Option<OnnxSequenceClassifier>,
+    windows: BTreeMap<Handedness, FrameWindow>,
+    moving: BTreeMap<Handedness, String>,
     /// Problems seen (for tests and logs): bad images, no calibration.
     pub problems: u64,
 }
@@ -468,7 +477,57 @@ impl HandAgent {
             pending: BTreeMap::new(),
             tracks: BTreeMap::new(),
             steady: BTreeMap::new(),
+            dynamic: None,
+            windows: BTreeMap::new(),
+            moving: BTreeMap::new(),
             problems: 0,
+        }
+    }
+
+    /// The same agent also classifying moving gestures over the last second of each hand
+    /// (a recurrent ONNX model, `scripts/train_motion.py`).
+    pub fn with_dynamic(mut self, classifier: OnnxSequenceClassifier) -> Self {
+        self.dynamic = Some(classifier);
+        self
+    }
+
+    /// Feeds one fused frame of a hand to the dynamic classifier; announces a moving gesture
+    /// when one starts (its start is the window's first frame).
+    fn track_motion(&mut self, ctx: &mut Context<'_>, hand: &Hand3D, stamp: u64) {
+        let Some(classifier) = self.dynamic.as_mut() else {
+            return;
+        };
+        let window = self.windows.entry(hand.handedness).or_default();
+        window.push_back((stamp, hand.landmarks_base_m));
+        while window.len() > WINDOW {
+            window.pop_front();
+        }
+        if window.len() < WINDOW {
+            return;
+        }
+        let frames: Vec<[[f64; 3]; LANDMARK_COUNT]> = window.iter().map(|(_, l)| *l).collect();
+        let start_ns = window.front().map_or(stamp, |(t, _)| *t);
+        let (label, p) = classifier
+            .classify_hand(&frames, hand.handedness == Handedness::Right, hand.score)
+            .unwrap_or_else(|_| ("unknown".to_string(), 0.0));
+        if label == "static" || label == "unknown" {
+            self.moving.remove(&hand.handedness);
+            return;
+        }
+        if self.moving.get(&hand.handedness) != Some(&label) {
+            self.moving.insert(hand.handedness, label.clone());
+            ctx.publish(
+                "hand/gesture",
+                Gesture {
+                    envelope: Envelope::default(),
+                    handedness: hand.handedness,
+                    label,
+                    confidence: p,
+                    start_ns,
+                    end_ns: stamp,
+                    size_m: None,
+                },
+            );
         }
     }
 
@@ -517,6 +576,7 @@ impl HandAgent {
         let mut present = Vec::new();
         for hand in &fused {
             present.push(hand.handedness);
+            self.track_motion(ctx, hand, stamp);
             let (steady, frames) = self
                 .steady
                 .entry(hand.handedness)
@@ -557,6 +617,8 @@ impl HandAgent {
             if let Some(s) = self.steady.get_mut(&side) {
                 s.clear();
             }
+            self.windows.remove(&side);
+            self.moving.remove(&side);
             self.track(ctx, side, "none", 1.0, stamp, 0.0);
         }
     }
@@ -626,9 +688,12 @@ impl Component for HandAgent {
 
     fn build(&self) -> String {
         format!(
-            "deixis-grounding/{}+hand+{}+c{COMPONENT_VERSION}",
+            "deixis-grounding/{}+hand+{}{}+c{COMPONENT_VERSION}",
             env!("CARGO_PKG_VERSION"),
-            self.classifier.name()
+            self.classifier.name(),
+            self.dynamic
+                .as_ref()
+                .map_or(String::new(), |d| format!("+onnx-{}", d.hash()))
         )
     }
 

@@ -6,7 +6,10 @@ use std::path::Path;
 
 use deixis_schemas::{Hand3D, Handedness};
 
-use crate::gesture::{model_features, LABELS, MODEL_FEATURES};
+use crate::gesture::{
+    model_features, sequence_features, DYNAMIC_LABELS, LABELS, MODEL_FEATURES, SEQUENCE_FEATURES,
+    WINDOW,
+};
 use crate::hand::GestureClassifier;
 use crate::onnx::Model;
 
@@ -98,23 +101,7 @@ impl OnnxClassifier {
         }
         Ok(probs
             .chunks(width)
-            .map(|row| {
-                let (best, p) =
-                    row.iter()
-                        .enumerate()
-                        .fold((0, f32::NEG_INFINITY), |acc, (k, p)| {
-                            if *p > acc.1 {
-                                (k, *p)
-                            } else {
-                                acc
-                            }
-                        });
-                if p.is_finite() && p >= self.threshold {
-                    (self.labels[best].clone(), p)
-                } else {
-                    ("unknown".to_string(), if p.is_finite() { p } else { 0.0 })
-                }
-            })
+            .map(|row| best(row, &self.labels, self.threshold))
             .collect())
     }
 }
@@ -133,5 +120,129 @@ impl GestureClassifier for OnnxClassifier {
         self.classify_features(&[f])?
             .pop()
             .ok_or_else(|| "no result".to_string())
+    }
+}
+
+/// The dynamic-gesture classifier: a recurrent model over a window of [`WINDOW`] frames
+/// ([`sequence_features`]), input `[N, 16, 80]`, output `[N, labels]` probabilities;
+/// `scripts/train_motion.py` trains and exports it.
+pub struct OnnxSequenceClassifier {
+    model: Model,
+    labels: Vec<String>,
+    threshold: f32,
+}
+
+/// One window's frames, per frame `SEQUENCE_FEATURES` wide.
+pub type Window = Vec<[f32; SEQUENCE_FEATURES]>;
+
+impl OnnxSequenceClassifier {
+    /// Loads a model, checking its shape and labels.
+    pub fn load(path: &Path) -> Result<Self, String> {
+        let model = Model::load(
+            path,
+            &[&[-1, WINDOW as i64, SEQUENCE_FEATURES as i64]],
+            &[&[-1, -1]],
+        )?;
+        let labels: Vec<String> = model
+            .metadata("labels")
+            .ok_or_else(|| format!("{}: no `labels` in the model's metadata", path.display()))?
+            .split(',')
+            .map(|l| l.trim().to_string())
+            .collect();
+        if let Some(bad) = labels
+            .iter()
+            .find(|l| !DYNAMIC_LABELS.contains(&l.as_str()))
+        {
+            return Err(format!(
+                "{}: label {bad:?} is not a dynamic gesture deixis knows ({})",
+                path.display(),
+                DYNAMIC_LABELS.join(", ")
+            ));
+        }
+        Ok(Self {
+            model,
+            labels,
+            threshold: DEFAULT_THRESHOLD,
+        })
+    }
+
+    /// The labels, in output order.
+    pub fn labels(&self) -> &[String] {
+        &self.labels
+    }
+
+    /// The model's build id: the file's hash.
+    pub fn hash(&self) -> &str {
+        &self.model.hash
+    }
+
+    /// Classifies windows: (label, probability), `unknown` below the threshold.
+    pub fn classify_windows(&mut self, windows: &[Window]) -> Result<Vec<(String, f32)>, String> {
+        if windows.is_empty() {
+            return Ok(Vec::new());
+        }
+        if let Some(bad) = windows.iter().find(|w| w.len() != WINDOW) {
+            return Err(format!(
+                "a window of {} frames, expected {WINDOW}",
+                bad.len()
+            ));
+        }
+        let data: Vec<f32> = windows.iter().flatten().flatten().copied().collect();
+        let out = self.model.run(vec![(
+            vec![
+                windows.len() as i64,
+                WINDOW as i64,
+                SEQUENCE_FEATURES as i64,
+            ],
+            data,
+        )])?;
+        let (shape, probs) = out
+            .into_iter()
+            .next()
+            .ok_or_else(|| format!("{}: no output", self.model.path.display()))?;
+        let width = self.labels.len();
+        if shape != [windows.len() as i64, width as i64] {
+            return Err(format!(
+                "{}: output has shape {shape:?}, expected [{}, {width}]",
+                self.model.path.display(),
+                windows.len()
+            ));
+        }
+        Ok(probs
+            .chunks(width)
+            .map(|row| best(row, &self.labels, self.threshold))
+            .collect())
+    }
+
+    /// Classifies one hand's last [`WINDOW`] fused frames.
+    pub fn classify_hand(
+        &mut self,
+        frames: &[[[f64; 3]; 21]],
+        right: bool,
+        score: f32,
+    ) -> Result<(String, f32), String> {
+        let window = sequence_features(frames, right, score);
+        self.classify_windows(&[window])?
+            .pop()
+            .ok_or_else(|| "no result".to_string())
+    }
+}
+
+/// The most probable label, or `unknown` below the threshold (or for a non-finite row).
+fn best(row: &[f32], labels: &[String], threshold: f32) -> (String, f32) {
+    let (k, p) = row
+        .iter()
+        .enumerate()
+        .fold((0, f32::NEG_INFINITY), |acc, (k, p)| {
+            if *p > acc.1 {
+                (k, *p)
+            } else {
+                acc
+            }
+        });
+    if p.is_finite() && p >= threshold {
+        (labels[k].clone(), p)
+    } else {
+        ("unknown".to_string(), if p.is_finite() { p } else { 0.0 })
     }
 }

@@ -221,3 +221,136 @@ mod tests {
         }
     }
 }
+
+/// Frames in a dynamic gesture's window, and the dynamic labels (shared with the classifier).
+pub use deixis_grounding::gesture::{DYNAMIC_LABELS as DYNAMIC, WINDOW};
+
+/// One labelled window of a moving hand.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Motion {
+    /// Index into [`DYNAMIC`].
+    pub label: usize,
+    /// Which hand.
+    pub side: Handedness,
+    /// The fused landmarks (with noise) of each frame, base frame, metres.
+    pub frames: Vec<[[f64; 3]; 21]>,
+    /// The detector's score.
+    pub score: f32,
+}
+
+impl Motion {
+    /// The recurrent classifier's input ([`sequence_features`]).
+    pub fn features(&self) -> Vec<[f32; deixis_grounding::gesture::SEQUENCE_FEATURES]> {
+        deixis_grounding::gesture::sequence_features(
+            &self.frames,
+            self.side == Handedness::Right,
+            self.score,
+        )
+    }
+}
+
+/// The hand at phase `t` (0..1 over the window) of a dynamic gesture that starts as `base`;
+/// `cycles` repetitions (for the repeated ones) and `amplitude` metres of motion.
+pub fn moving(label: &str, base: &Hand, t: f64, cycles: f64, amplitude: f64) -> Hand {
+    let mut h = base.clone();
+    let wave = (std::f64::consts::TAU * cycles * t).sin();
+    let toward = Vector3::new(-base.wrist.x, -base.wrist.y, 0.0).normalize();
+    let across = toward.cross(&Vector3::z());
+    let turn = |v: Vector3<f64>, axis: Vector3<f64>, angle: f64| {
+        Rotation3::from_axis_angle(&Unit::new_normalize(axis), angle) * v
+    };
+    match label {
+        "beckoning" => {
+            h.wrist -=
+                toward * (amplitude * 0.5 * (1.0 - (std::f64::consts::TAU * cycles * t).cos()));
+            for f in &mut h.flex[..4] {
+                *f += 1.2 * wave.abs();
+            }
+        }
+        "circling_horizontal" | "circling_vertical" => {
+            let (a, b) = if label == "circling_horizontal" {
+                (toward, across)
+            } else {
+                (Vector3::z(), across)
+            };
+            let phase = std::f64::consts::TAU * cycles * t;
+            h.wrist += (a * phase.cos() + b * phase.sin()) * amplitude * 0.6;
+        }
+        "pushing" => h.wrist += toward * amplitude * 2.0 * t,
+        "lifting" => h.wrist += Vector3::z() * amplitude * 2.0 * t,
+        "hammering" => h.wrist += Vector3::z() * amplitude * wave,
+        "screwing" => {
+            let angle = std::f64::consts::PI * t;
+            h.normal = turn(base.normal, base.forward, angle);
+        }
+        "pick_up" => {
+            for f in &mut h.flex[..4] {
+                *f += 2.0 * t;
+            }
+        }
+        "release" => {
+            for f in &mut h.flex[..4] {
+                *f -= 2.4 * t;
+            }
+        }
+        "pinching" => h.flex[4] += 0.35 * t,
+        "spreading" => h.flex[4] -= 0.35 * t,
+        _ => {
+            // Held still: a slow drift of a few millimetres.
+            h.wrist += across * 0.004 * wave;
+        }
+    }
+    h
+}
+
+/// The shape a dynamic gesture starts from.
+fn start_shape(label: &str, rng: &mut impl Rng) -> HandShape {
+    match label {
+        "circling_horizontal" | "circling_vertical" => HandShape::Pointing,
+        "pushing" => HandShape::PalmOut,
+        "beckoning" | "lifting" | "pick_up" => HandShape::PalmUp,
+        "hammering" | "screwing" | "release" => HandShape::Fist,
+        "pinching" | "spreading" => HandShape::Pinch,
+        _ => SHAPES[rng.gen_range(0..SHAPES.len())],
+    }
+}
+
+/// `n` labelled windows, the classes in turn; the same seed gives the same windows.
+pub fn motions(n: usize, seed: u64, noise_m: f64) -> Vec<Motion> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    (0..n)
+        .map(|k| {
+            let label = k % DYNAMIC.len();
+            let side = if rng.gen_bool(0.8) {
+                Handedness::Right
+            } else {
+                Handedness::Left
+            };
+            let base = pose(start_shape(DYNAMIC[label], &mut rng), side, &mut rng);
+            let cycles = rng.gen_range(0.8..1.6);
+            let amplitude = rng.gen_range(0.04..0.09);
+            // The window catches the gesture at any point of its course.
+            let offset = rng.gen_range(0.0..0.25);
+            let sigma = noise_m * rng.gen_range(0.5..1.5);
+            let frames = (0..WINDOW)
+                .map(|f| {
+                    let t = (offset + f as f64 / (WINDOW - 1) as f64 * 0.75).min(1.0);
+                    let hand = moving(DYNAMIC[label], &base, t, cycles, amplitude);
+                    let mut l = [[0.0; 3]; 21];
+                    for (out, p) in l.iter_mut().zip(hand.landmarks()) {
+                        for (o, c) in out.iter_mut().zip(p.iter()) {
+                            *o = c + gaussian(&mut rng) * sigma;
+                        }
+                    }
+                    l
+                })
+                .collect();
+            Motion {
+                label,
+                side,
+                frames,
+                score: rng.gen_range(0.6..0.95),
+            }
+        })
+        .collect()
+}

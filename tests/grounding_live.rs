@@ -242,3 +242,73 @@ fn speech_agent_hears_espeak_over_zenoh() {
     assert!(g < t && t < l, "{text:?}");
     assert!(heard.words[g].start_ns >= t0 && heard.words[g].start_ns < heard.words[l].start_ns);
 }
+
+#[test]
+fn landmark_agent_finds_hands_in_rgb_over_zenoh() {
+    let scene = Scene::built_in("fetch_tools").unwrap();
+    let protocol = Protocol::pointing_at(
+        Target::Object {
+            id: "obj-2".into(),
+            label: "cross_screwdriver".into(),
+        },
+        1.0,
+    );
+    let mut sim = SimDriver::new(3, 0);
+    sim.add(Box::new(Participant::new(
+        scene,
+        Person::steady("P01"),
+        protocol,
+        deixis_grounding::camera::Camera::study_rig(640, 480),
+    )))
+    .unwrap();
+    let mut frames = Vec::new();
+    sim.run_until(u64::MAX, &mut |m| {
+        if m.stream.ends_with("/rgb") {
+            frames.push((m.stream.clone(), m.payload.clone()));
+        }
+    });
+    let ep = endpoint();
+    let session = listening(&ep);
+    let _agent = agent(&["agent", "landmarks"], &ep);
+    let (tx, out) = std::sync::mpsc::channel::<Vec<u8>>();
+    let _sub = session
+        .declare_subscriber("deixis/t/s/camera/*/hands")
+        .callback(move |s| {
+            let _ = tx.send(s.payload().to_bytes().into_owned());
+        })
+        .wait()
+        .unwrap();
+    let publishers: std::collections::BTreeMap<String, zenoh::pubsub::Publisher<'_>> = (0..3)
+        .map(|c| {
+            let stream = format!("camera/{c}/rgb");
+            let p = session
+                .declare_publisher(format!("deixis/t/s/{stream}"))
+                .congestion_control(CongestionControl::Block)
+                .wait()
+                .unwrap();
+            (stream, p)
+        })
+        .collect();
+    wait_for_subscriber(&publishers["camera/0/rgb"], "the landmark agent");
+    std::thread::sleep(Duration::from_millis(500));
+    // The pointing part of the trial (the middle of the session), every other frame.
+    let middle = &frames[frames.len() / 3..frames.len() * 2 / 3];
+    for (stream, payload) in middle.iter().step_by(2) {
+        publishers[stream].put(payload.clone()).wait().unwrap();
+    }
+    let start = Instant::now();
+    let (mut answered, mut found) = (0, 0);
+    while answered < middle.len() / 2 && found == 0 {
+        assert!(
+            start.elapsed() < Duration::from_mins(3),
+            "{answered} frames answered, no hand found"
+        );
+        let Ok(bytes) = out.recv_timeout(Duration::from_secs(1)) else {
+            continue;
+        };
+        let hands: deixis_schemas::CameraHands = decode(&bytes).unwrap();
+        answered += 1;
+        found += hands.hands.len();
+    }
+    assert!(found > 0, "MediaPipe found no hand in {answered} frames");
+}

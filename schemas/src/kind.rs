@@ -61,6 +61,7 @@ kinds! {
     Gesture: crate::Gesture, "deixis.Gesture", "hand/gesture";
     PointingRay: crate::PointingRay, "deixis.PointingRay", "hand/ray";
     SceneObjects: crate::SceneObjects, "deixis.SceneObjects", "scene/objects";
+    DetectedObjects: crate::SceneObjects, "deixis.SceneObjects", "detector/objects";
     SpeechWords: crate::SpeechWords, "deixis.SpeechWords", "speech/words";
     AudioChunk: crate::AudioChunk, "deixis.AudioChunk", "audio/*";
     PlanRequest: crate::PlanRequest, "deixis.PlanRequest", "plan/request";

@@ -379,6 +379,8 @@ pub struct SceneAgent {
     depth: BTreeMap<String, (u64, CameraImage)>,
     rgb: BTreeMap<String, (u64, CameraImage)>,
     robot: Option<RobotState>,
+    /// The latest object list from a detector on the bus (`detector/objects`).
+    detected: Option<SceneObjects>,
     last_ns: Option<u64>,
     /// Frames that could not be used (wrong size or encoding).
     pub problems: u64,
@@ -394,6 +396,7 @@ impl SceneAgent {
             depth: BTreeMap::new(),
             rgb: BTreeMap::new(),
             robot: None,
+            detected: None,
             last_ns: None,
             problems: 0,
         }
@@ -426,7 +429,11 @@ impl SceneAgent {
                     .collect()
             });
         let clusters = cluster(&all, table, &self.config, &arm);
-        Some(label(&clusters, &self.config.objects))
+        let mut objects = label(&clusters, &self.config.objects);
+        if let Some(detected) = &self.detected {
+            relabel(&mut objects, &detected.objects);
+        }
+        Some(objects)
     }
 }
 
@@ -447,6 +454,7 @@ impl Component for SceneAgent {
             "calibration".into(),
             "camera/*/depth".into(),
             "camera/*/rgb".into(),
+            "detector/objects".into(),
             "robot/state".into(),
         ]
     }
@@ -461,6 +469,11 @@ impl Component for SceneAgent {
         if input.stream == "calibration" {
             let c: Calibration = input.decode().map_err(bad)?;
             self.cameras = c.cameras.iter().map(Camera::from_calibration).collect();
+            return Ok(());
+        }
+        if input.stream == "detector/objects" {
+            let d: SceneObjects = input.decode().map_err(bad)?;
+            self.detected = Some(d);
             return Ok(());
         }
         if input.stream == "robot/state" {
@@ -513,5 +526,70 @@ impl Component for SceneAgent {
             }
         }
         Ok(())
+    }
+}
+
+/// Takes a detector's labels for the clusters it agrees with: each seen object whose centre
+/// lies within its extent (at least 5 cm) of a detected object's takes that object's label and
+/// confidence. A detected object no cluster matches is not added: what the cameras cannot see
+/// is not invented.
+pub fn relabel(objects: &mut [SceneObject], detected: &[SceneObject]) {
+    for o in objects {
+        let reach = (o.extent_m[0].max(o.extent_m[1]) / 2.0).max(0.05);
+        let nearest = detected
+            .iter()
+            .map(|d| {
+                let dx = d.center_base_m[0] - o.center_base_m[0];
+                let dy = d.center_base_m[1] - o.center_base_m[1];
+                (dx.hypot(dy), d)
+            })
+            .filter(|(dist, d)| *dist <= reach && d.confidence.is_finite() && !d.label.is_empty())
+            .min_by(|a, b| a.0.total_cmp(&b.0));
+        if let Some((_, d)) = nearest {
+            o.label.clone_from(&d.label);
+            o.confidence = d.confidence.clamp(0.0, 1.0);
+        }
+    }
+}
+
+#[cfg(test)]
+mod detector_tests {
+    use super::*;
+
+    fn object(id: &str, label: &str, x: f64, y: f64) -> SceneObject {
+        SceneObject {
+            id: id.into(),
+            label: label.into(),
+            center_base_m: [x, y, 0.02],
+            extent_m: [0.16, 0.03, 0.03],
+            yaw_rad: 0.0,
+            color_rgb: None,
+            confidence: 0.5,
+        }
+    }
+
+    #[test]
+    fn a_detectors_labels_name_the_clusters_it_agrees_with_and_invent_nothing() {
+        let mut seen = vec![
+            object("obj-1", "hammer", 0.40, 0.10),
+            object("obj-2", "pliers", 0.55, -0.10),
+        ];
+        let detected = vec![
+            object("d-1", "cross_screwdriver", 0.42, 0.11),
+            object("d-2", "ghost", 1.5, 1.5),
+            SceneObject {
+                confidence: 0.9,
+                ..object("d-3", "wire_cutter", 0.56, -0.09)
+            },
+        ];
+        relabel(&mut seen, &detected);
+        assert_eq!(seen.len(), 2, "nothing added");
+        assert_eq!(seen[0].label, "cross_screwdriver");
+        assert_eq!(seen[1].label, "wire_cutter");
+        assert!((seen[1].confidence - 0.9).abs() < 1e-6);
+        // Too far from any detection: the label stays.
+        let mut lonely = vec![object("obj-3", "hammer", 0.2, 0.3)];
+        relabel(&mut lonely, &detected);
+        assert_eq!(lonely[0].label, "hammer");
     }
 }

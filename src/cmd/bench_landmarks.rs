@@ -60,26 +60,36 @@ pub fn run(args: &LandmarksBenchArgs) -> anyhow::Result<ExitCode> {
     for (w, h) in [(320u32, 240u32), (640, 480)] {
         let images = frames(w, h, args.frames);
         let (mut palm_ms, mut total_ms, mut hands) = (Vec::new(), Vec::new(), 0usize);
+        let mut with_palm_ms = Vec::new();
         for image in &images {
             let start = Instant::now();
-            detector.palms(image).map_err(anyhow::Error::msg)?;
+            let palms = detector.palms(image).map_err(anyhow::Error::msg)?.len();
             palm_ms.push(start.elapsed().as_secs_f64() * 1e3);
             let start = Instant::now();
             hands += detector.detect(image).map_err(anyhow::Error::msg)?.len();
-            total_ms.push(start.elapsed().as_secs_f64() * 1e3);
+            let ms = start.elapsed().as_secs_f64() * 1e3;
+            total_ms.push(ms);
+            if palms > 0 {
+                with_palm_ms.push(ms);
+            }
         }
         let median = |v: &mut Vec<f64>| {
             v.sort_by(f64::total_cmp);
             v.get(v.len() / 2).copied().unwrap_or(0.0)
         };
-        let (p, t) = (median(&mut palm_ms), median(&mut total_ms));
+        let (p, t, f) = (
+            median(&mut palm_ms),
+            median(&mut total_ms),
+            median(&mut with_palm_ms),
+        );
         println!(
-            "{w}x{h}: palm detection {p:.1} ms, palm + landmarks {t:.1} ms per frame (median of {}), {hands} hands found",
-            images.len()
+            "{w}x{h}: palm detection {p:.1} ms, whole detector {t:.1} ms per frame (median of {}); {f:.1} ms on the {} frames with a palm; {hands} hands found",
+            images.len(),
+            with_palm_ms.len()
         );
         rows.insert(
             format!("{w}x{h}"),
-            serde_json::json!({"frames": images.len(), "palm_ms_median": p, "palm_and_landmarks_ms_median": t, "hands_found": hands}),
+            serde_json::json!({"frames": images.len(), "palm_ms_median": p, "detector_ms_median": t, "frames_with_palm": with_palm_ms.len(), "detector_ms_median_with_palm": f, "hands_found": hands}),
         );
     }
     let result = serde_json::json!({

@@ -117,6 +117,10 @@ pub enum SceneError {
 }
 
 /// The scenes shipped with deixis, by name.
+/// The person's distance from the objects in the referent-detection experiment, metres (the
+/// same as `deixis bench referent` uses).
+pub const PERSON_DISTANCES: [(&str, f64); 3] = [("close", 0.45), ("neutral", 0.80), ("far", 1.30)];
+
 pub const BUILT_IN: [(&str, &str); 5] = [
     ("fetch_tools", include_str!("../scenes/fetch_tools.toml")),
     ("open_drawers", include_str!("../scenes/open_drawers.toml")),
@@ -186,12 +190,33 @@ impl Scene {
         Self::parse(&text, &path.display().to_string())
     }
 
-    /// A scene shipped with deixis.
+    /// A scene shipped with deixis. The referent scenes also come with the person standing at
+    /// one of the experiment's distances from the objects: `referent_<spacing>_<distance>`,
+    /// distance `close`, `neutral` or `far` ([`PERSON_DISTANCES`]).
     pub fn built_in(name: &str) -> Option<Self> {
+        if let Some((base, distance)) = name.rsplit_once('_') {
+            if let Some((_, d)) = PERSON_DISTANCES.iter().find(|(n, _)| *n == distance) {
+                if base.starts_with("referent_") {
+                    let mut scene = Self::built_in(base)?;
+                    scene.stand_at(*d);
+                    scene.name = name.to_string();
+                    return Some(scene);
+                }
+            }
+        }
         BUILT_IN
             .iter()
             .find(|(n, _)| *n == name)
             .and_then(|(n, text)| Self::parse(text, n).ok())
+    }
+
+    /// Moves the person to stand `distance_m` from the objects' centre, facing them across
+    /// the table (along +x, as in every scene here).
+    pub fn stand_at(&mut self, distance_m: f64) {
+        let n = self.objects.len().max(1) as f64;
+        let cx = self.objects.iter().map(|o| o.xy_m[0]).sum::<f64>() / n;
+        let cy = self.objects.iter().map(|o| o.xy_m[1]).sum::<f64>() / n;
+        self.person.standing_m = [cx + distance_m, cy];
     }
 
     fn validate(&self, path: &str) -> Result<(), SceneError> {
@@ -285,6 +310,27 @@ mod tests {
                 }
             );
         }
+    }
+
+    #[test]
+    fn referent_scenes_come_at_every_distance() {
+        for spacing in ["compact", "neutral", "sparse"] {
+            let base = Scene::built_in(&format!("referent_{spacing}")).unwrap();
+            let mut gaps = Vec::new();
+            for (distance, d) in PERSON_DISTANCES {
+                let name = format!("referent_{spacing}_{distance}");
+                let scene = Scene::built_in(&name).unwrap_or_else(|| panic!("{name}"));
+                assert_eq!(scene.name, name);
+                assert_eq!(scene.objects, base.objects);
+                let middle = &scene.objects[1];
+                let gap = scene.person.standing_m[0] - middle.xy_m[0];
+                assert!((gap - d).abs() < 1e-9, "{name}: {gap}");
+                gaps.push(gap);
+            }
+            assert!(gaps[0] < gaps[1] && gaps[1] < gaps[2]);
+        }
+        assert!(Scene::built_in("referent_compact_nearby").is_none());
+        assert!(Scene::built_in("fetch_tools_far").is_none());
     }
 
     #[test]

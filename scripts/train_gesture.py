@@ -3,7 +3,8 @@
 to ONNX for the hand agent (which runs it with ONNX Runtime through ort).
 
 Data: `deixis gesture data` (the participant's hand model posed for every static gesture, with
-the fused landmarks' noise): a CSV of a label and 77 features per hand. 20% of the hands are
+the fused landmarks' noise and one camera's 2D detection): a CSV of a label and 140 features (world
+and image keypoints and scores) per hand. 20% of the hands are
 held out; the held-out accuracy is written beside the model.
 
     python scripts/train_gesture.py --data hands.csv --out models/gesture_static.onnx

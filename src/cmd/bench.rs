@@ -226,7 +226,7 @@ fn count(args: &CountArgs) -> anyhow::Result<ExitCode> {
 }
 
 /// Peak resident memory of a running process, bytes (Linux VmHWM).
-fn peak_rss(pid: u32) -> Option<u64> {
+pub(crate) fn peak_rss(pid: u32) -> Option<u64> {
     let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
     let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
     line.split_whitespace()

@@ -168,9 +168,14 @@ pub fn run_replay(args: &ReplayBenchArgs) -> anyhow::Result<ExitCode> {
         .sum();
     let mut swaps = deixis_replay::Swaps::default();
     swaps.add("planner=rules").map_err(|e| anyhow::anyhow!(e))?;
+    // Peak memory of the re-run alone: reset this process's high-water mark (Linux: writing
+    // 5 to clear_refs), then read VmHWM after.
+    let rss_before = super::bench::peak_rss(std::process::id());
+    let reset = std::fs::write("/proc/self/clear_refs", "5").is_ok();
     let start = Instant::now();
     let diffs = super::replay::replay_all(&files, &dir.join("replayed"), &swaps, args.threads)?;
     let replay_s = start.elapsed().as_secs_f64();
+    let replay_peak_rss = super::bench::peak_rss(std::process::id());
     let changed: usize = diffs
         .iter()
         .flat_map(|d| &d.trials)
@@ -188,6 +193,8 @@ pub fn run_replay(args: &ReplayBenchArgs) -> anyhow::Result<ExitCode> {
         "replay_threads": args.threads,
         "realtime_factor": virtual_s / replay_s,
         "trials_changed": changed,
+        "generate_peak_rss_mb": rss_before.map(|b| b as f64 / 1e6),
+        "replay_peak_rss_mb": if reset { replay_peak_rss.map(|b| b as f64 / 1e6) } else { None },
     });
     write_result(&args.out, &result)
 }

@@ -19,7 +19,8 @@ use deixis_schemas::Hand3D;
 
 #[derive(Subcommand, Debug)]
 pub enum GestureCommand {
-    /// Labelled hands from the participant's hand model (CSV: label, then 77 features).
+    /// Labelled hands from the participant's hand model (CSV: label, then 140 features: world
+    /// and image keypoints and scores).
     Data(DataArgs),
     /// Labelled windows of moving hands for the recurrent classifier (CSV: label, then 16
     /// frames x 80 features).
@@ -172,7 +173,7 @@ fn eval(args: &EvalArgs) -> anyhow::Result<ExitCode> {
             .iter()
             .filter(|s| {
                 rules
-                    .classify(&hand(s))
+                    .classify(&hand(s), s.image.as_ref())
                     .is_ok_and(|(l, _)| l == shape.label())
             })
             .count();

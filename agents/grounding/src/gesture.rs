@@ -151,16 +151,73 @@ pub fn classify_rules(
     (label, (0.5 + margin).min(1.0) as f32)
 }
 
-/// Length of [`model_features`]: the input width of the ONNX gesture classifiers.
-pub const MODEL_FEATURES: usize = 77;
+/// Length of [`world_features`].
+pub const WORLD_FEATURES: usize = 77;
 
-/// The learned classifiers' input for one hand: [`features`] (13), then the 21 landmarks
+/// Length of [`image_features`].
+pub const IMAGE_FEATURES: usize = 63;
+
+/// Length of [`model_features`]: the input width of the static ONNX gesture classifier.
+pub const MODEL_FEATURES: usize = WORLD_FEATURES + IMAGE_FEATURES;
+
+/// One camera's view of a hand: its 2D landmarks and the image's width over height.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ImageView {
+    /// The detector's landmarks (normalised image coordinates) and scores.
+    pub hand: deixis_schemas::Hand2D,
+    /// Image width / height (normalised x and y are not in the same units).
+    pub aspect: f32,
+}
+
+/// The image keypoints of one view: each landmark relative to the wrist in units of the 2D
+/// palm length, turned in the image plane so wrist-to-middle-knuckle points up, a left hand
+/// mirrored; then each landmark's score. All zeros where no camera saw the hand.
+pub fn image_features(view: Option<&ImageView>, right: bool) -> [f32; IMAGE_FEATURES] {
+    let mut out = [0.0f32; IMAGE_FEATURES];
+    let Some(view) = view else {
+        return out;
+    };
+    let l = &view.hand.landmarks;
+    let p = |k: usize| (l[k].x * view.aspect, l[k].y);
+    let (wx, wy) = p(0);
+    let (mx, my) = p(9);
+    let (dx, dy) = (mx - wx, my - wy);
+    let len = dx.hypot(dy).max(1e-4);
+    // Rotate (dx, dy) onto (0, -1): image up.
+    let angle = (-1.0f32).atan2(0.0) - dy.atan2(dx);
+    let (s, c) = angle.sin_cos();
+    let mirror = if right { 1.0 } else { -1.0 };
+    for k in 0..21 {
+        let (x, y) = p(k);
+        let (rx, ry) = ((x - wx) / len, (y - wy) / len);
+        out[2 * k] = (c * rx - s * ry) * mirror;
+        out[2 * k + 1] = s * rx + c * ry;
+        out[42 + k] = l[k].score;
+    }
+    out
+}
+
+/// The static classifier's input: [`world_features`] of the fused hand, then
+/// [`image_features`] of the camera that sees it best.
+pub fn model_features(
+    l: &[[f64; 3]; 21],
+    right: bool,
+    score: f32,
+    view: Option<&ImageView>,
+) -> [f32; MODEL_FEATURES] {
+    let mut out = [0.0f32; MODEL_FEATURES];
+    out[..WORLD_FEATURES].copy_from_slice(&world_features(l, right, score));
+    out[WORLD_FEATURES..].copy_from_slice(&image_features(view, right));
+    out
+}
+
+/// The world keypoints' part of the classifiers' input for one hand: [`features`] (13), then the 21 landmarks
 /// relative to the wrist in units of palm length, in a frame turned about the vertical so the
 /// wrist-to-middle-knuckle direction points along +x (a left hand mirrored onto a right one),
 /// then the detector's score. Vertical stays vertical, so "thumbs up" and "thumbs down", or a
 /// palm up and one facing the robot, remain apart.
-pub fn model_features(l: &[[f64; 3]; 21], right: bool, score: f32) -> [f32; MODEL_FEATURES] {
-    let mut out = [0.0f32; MODEL_FEATURES];
+pub fn world_features(l: &[[f64; 3]; 21], right: bool, score: f32) -> [f32; WORLD_FEATURES] {
+    let mut out = [0.0f32; WORLD_FEATURES];
     let base = features(l, right);
     out[..base.len()].copy_from_slice(&base);
     let w = v(&l[0]);
@@ -178,7 +235,7 @@ pub fn model_features(l: &[[f64; 3]; 21], right: bool, score: f32) -> [f32; MODE
         out[at + 1] = y as f32;
         out[at + 2] = d.z as f32;
     }
-    out[MODEL_FEATURES - 1] = score;
+    out[WORLD_FEATURES - 1] = score;
     out
 }
 
@@ -203,10 +260,10 @@ pub const DYNAMIC_LABELS: [&str; 12] = [
 pub const WINDOW: usize = 16;
 
 /// Width of one frame of [`sequence_features`].
-pub const SEQUENCE_FEATURES: usize = MODEL_FEATURES + 3;
+pub const SEQUENCE_FEATURES: usize = WORLD_FEATURES + 3;
 
 /// The recurrent classifier's input for a window of frames of one hand: each frame's
-/// [`model_features`] and the wrist's displacement from the window's first frame, in palm
+/// [`world_features`] and the wrist's displacement from the window's first frame, in palm
 /// lengths, in the first frame's turned frame (so motion toward the robot reads the same
 /// wherever the person stands, and up stays up).
 pub fn sequence_features(
@@ -227,11 +284,11 @@ pub fn sequence_features(
         .iter()
         .map(|l| {
             let mut out = [0.0f32; SEQUENCE_FEATURES];
-            out[..MODEL_FEATURES].copy_from_slice(&model_features(l, right, score));
+            out[..WORLD_FEATURES].copy_from_slice(&world_features(l, right, score));
             let d = (v(&l[0]) - w0) / palm;
-            out[MODEL_FEATURES] = (c * d.x - s * d.y) as f32;
-            out[MODEL_FEATURES + 1] = ((s * d.x + c * d.y) * mirror) as f32;
-            out[MODEL_FEATURES + 2] = d.z as f32;
+            out[WORLD_FEATURES] = (c * d.x - s * d.y) as f32;
+            out[WORLD_FEATURES + 1] = ((s * d.x + c * d.y) * mirror) as f32;
+            out[WORLD_FEATURES + 2] = d.z as f32;
             out
         })
         .collect()

@@ -22,7 +22,7 @@ use nalgebra::Vector3;
 
 use crate::camera::Camera;
 use crate::depth::DepthView;
-use crate::gesture::{classify_rules, palm_normal, WINDOW};
+use crate::gesture::{classify_rules, palm_normal, ImageView, WINDOW};
 use crate::learned::OnnxSequenceClassifier;
 
 /// Version of the hand agent's behaviour, part of its build id.
@@ -43,8 +43,12 @@ const STABLE_FRAMES: usize = 3;
 pub trait GestureClassifier: Send {
     /// Name recorded in the build id (`rules`, a model file's hash).
     fn name(&self) -> String;
-    /// Classifies one fused hand.
-    fn classify(&mut self, hand: &Hand3D) -> Result<(String, f32), String>;
+    /// Classifies one fused hand; `view` is the camera that sees it best (its 2D landmarks).
+    fn classify(
+        &mut self,
+        hand: &Hand3D,
+        view: Option<&ImageView>,
+    ) -> Result<(String, f32), String>;
 }
 
 /// The fixed gesture library ([`classify_rules`]).
@@ -55,7 +59,11 @@ impl GestureClassifier for RulesClassifier {
     fn name(&self) -> String {
         "rules".into()
     }
-    fn classify(&mut self, hand: &Hand3D) -> Result<(String, f32), String> {
+    fn classify(
+        &mut self,
+        hand: &Hand3D,
+        _view: Option<&ImageView>,
+    ) -> Result<(String, f32), String> {
         let w = Vector3::from(hand.landmarks_base_m[0]);
         let toward = Vector3::new(-w.x, -w.y, 0.0);
         let toward = if toward.norm() > 1e-9 {
@@ -565,6 +573,21 @@ impl HandAgent {
             .flat_map(|(ci, view, hands)| hands.hands.iter().map(move |h| (*ci, view, h)))
             .collect();
         let fused = fuse_hands(&self.cameras, &observations);
+        // Each hand's best single view: the highest-scoring detection of that hand.
+        let best_view = |side: Handedness| {
+            observations
+                .iter()
+                .filter(|(_, _, h)| h.handedness == side)
+                .max_by(|a, b| a.2.score.total_cmp(&b.2.score).then(b.0.cmp(&a.0)))
+                .map(|(ci, _, h)| {
+                    let k = &self.cameras[*ci].intrinsics;
+                    ImageView {
+                        hand: (*h).clone(),
+                        aspect: k.width as f32 / k.height.max(1) as f32,
+                    }
+                })
+        };
+        let views: Vec<Option<ImageView>> = fused.iter().map(|h| best_view(h.handedness)).collect();
         ctx.publish(
             "hand/state",
             HandState {
@@ -574,7 +597,7 @@ impl HandAgent {
             },
         );
         let mut present = Vec::new();
-        for hand in &fused {
+        for (hand, view) in fused.iter().zip(&views) {
             present.push(hand.handedness);
             self.track_motion(ctx, hand, stamp);
             let (steady, frames) = self
@@ -586,10 +609,13 @@ impl HandAgent {
                 landmarks_base_m: steady,
                 ..hand.clone()
             };
-            let (label, confidence) = self.classifier.classify(&held).unwrap_or_else(|_| {
-                self.problems += 1;
-                ("unknown".to_string(), 0.0)
-            });
+            let (label, confidence) = self
+                .classifier
+                .classify(&held, view.as_ref())
+                .unwrap_or_else(|_| {
+                    self.problems += 1;
+                    ("unknown".to_string(), 0.0)
+                });
             if label == "pointing" {
                 let (origin, direction, std) = pointing_ray(&steady, hand.cameras.len() * frames);
                 ctx.publish(

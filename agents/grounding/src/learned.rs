@@ -7,8 +7,8 @@ use std::path::Path;
 use deixis_schemas::{Hand3D, Handedness};
 
 use crate::gesture::{
-    model_features, sequence_features, DYNAMIC_LABELS, LABELS, MODEL_FEATURES, SEQUENCE_FEATURES,
-    WINDOW,
+    model_features, sequence_features, ImageView, DYNAMIC_LABELS, LABELS, MODEL_FEATURES,
+    SEQUENCE_FEATURES, WINDOW,
 };
 use crate::hand::GestureClassifier;
 use crate::onnx::Model;
@@ -16,8 +16,9 @@ use crate::onnx::Model;
 /// Below this probability the classifier says `unknown` rather than guess.
 pub const DEFAULT_THRESHOLD: f32 = 0.6;
 
-/// A static-gesture classifier loaded from an ONNX file: input `[N, 77]` features
-/// ([`model_features`]), output `[N, labels]` probabilities.
+/// A static-gesture classifier loaded from an ONNX file: input `[N, 140]` features
+/// ([`model_features`]: world and image keypoints and scores), output `[N, labels]`
+/// probabilities.
 pub struct OnnxClassifier {
     model: Model,
     labels: Vec<String>,
@@ -111,11 +112,16 @@ impl GestureClassifier for OnnxClassifier {
         format!("onnx-{}", self.model.hash)
     }
 
-    fn classify(&mut self, hand: &Hand3D) -> Result<(String, f32), String> {
+    fn classify(
+        &mut self,
+        hand: &Hand3D,
+        view: Option<&ImageView>,
+    ) -> Result<(String, f32), String> {
         let f = model_features(
             &hand.landmarks_base_m,
             hand.handedness == Handedness::Right,
             hand.score,
+            view,
         );
         self.classify_features(&[f])?
             .pop()

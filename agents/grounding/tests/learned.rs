@@ -52,7 +52,7 @@ fn static_gestures_are_recognised_on_unseen_hands() {
         landmarks_base_m: s.landmarks,
         cameras: vec![],
     };
-    let (label, p) = model.classify(&hand).unwrap();
+    let (label, p) = model.classify(&hand, s.image.as_ref()).unwrap();
     assert_eq!(label, s.shape.label());
     assert!(p > 0.6 && p <= 1.0);
     assert!(model.name().starts_with("onnx-"));
@@ -82,7 +82,7 @@ fn unusable_models_are_clear_errors() {
         .expect("wrong shape accepted");
     assert!(
         e.contains("wrong_input_shape.onnx")
-            && e.contains("input \"x\" has shape [N, 12], expected [N, 77]"),
+            && e.contains("input \"x\" has shape [N, 12], expected [N, 140]"),
         "{e}"
     );
     let dir = tempfile::tempdir().unwrap();

@@ -6,13 +6,14 @@
 //! it looks like: a flat hand is `palm_up` only when its palm faces up and `stop` only when it
 //! faces the robot.
 
-use deixis_grounding::gesture::{model_features, MODEL_FEATURES};
+use deixis_grounding::camera::Camera;
+use deixis_grounding::gesture::{model_features, ImageView, MODEL_FEATURES};
 use deixis_schemas::Handedness;
 use nalgebra::{Rotation3, Unit, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use crate::hand::{gaussian, Hand, HandShape};
+use crate::hand::{detect, gaussian, DetectorModel, Hand, HandShape};
 
 /// Every static shape, in the order of their class indices.
 pub const SHAPES: [HandShape; 9] = [
@@ -38,12 +39,20 @@ pub struct Sample {
     pub landmarks: [[f64; 3]; 21],
     /// The detector's score.
     pub score: f32,
+    /// What one of the study's cameras' detectors reports of the hand (None when none of them
+    /// sees it).
+    pub image: Option<ImageView>,
 }
 
 impl Sample {
     /// The classifier input ([`model_features`]).
     pub fn features(&self) -> [f32; MODEL_FEATURES] {
-        model_features(&self.landmarks, self.side == Handedness::Right, self.score)
+        model_features(
+            &self.landmarks,
+            self.side == Handedness::Right,
+            self.score,
+            self.image.as_ref(),
+        )
     }
 }
 
@@ -164,6 +173,8 @@ pub fn pose(shape: HandShape, side: Handedness, rng: &mut impl Rng) -> Hand {
 /// few millimetres).
 pub fn samples(n: usize, seed: u64, noise_m: f64) -> Vec<Sample> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let rig = Camera::study_rig(320, 240);
+    let detector = DetectorModel::default();
     (0..n)
         .map(|k| {
             let shape = SHAPES[k % SHAPES.len()];
@@ -180,11 +191,22 @@ pub fn samples(n: usize, seed: u64, noise_m: f64) -> Vec<Sample> {
                     *o = c + gaussian(&mut rng) * sigma;
                 }
             }
+            // One camera's 2D view, starting from a random one of the rig.
+            let first = rng.gen_range(0..rig.len());
+            let image = (0..rig.len())
+                .map(|k| &rig[(first + k) % rig.len()])
+                .find_map(|cam| {
+                    detect(cam, &hand, &detector, &|_| false, &mut rng).map(|h| ImageView {
+                        hand: h,
+                        aspect: 320.0 / 240.0,
+                    })
+                });
             Sample {
                 shape,
                 side,
                 landmarks,
                 score: rng.gen_range(0.6..0.95),
+                image,
             }
         })
         .collect()

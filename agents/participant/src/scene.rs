@@ -116,11 +116,11 @@ pub enum SceneError {
     },
 }
 
-/// The scenes shipped with deixis, by name.
 /// The person's distance from the objects in the referent-detection experiment, metres (the
 /// same as `deixis bench referent` uses).
 pub const PERSON_DISTANCES: [(&str, f64); 3] = [("close", 0.45), ("neutral", 0.80), ("far", 1.30)];
 
+/// The scenes shipped with deixis, by name.
 pub const BUILT_IN: [(&str, &str); 5] = [
     ("fetch_tools", include_str!("../scenes/fetch_tools.toml")),
     ("open_drawers", include_str!("../scenes/open_drawers.toml")),

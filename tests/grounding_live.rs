@@ -194,6 +194,8 @@ fn speech_agent_hears_espeak_over_zenoh() {
         .wait()
         .unwrap();
     wait_for_subscriber(&mic, "the speech agent");
+    // As with the calibration above: give the peer a moment to finish its declarations.
+    std::thread::sleep(Duration::from_millis(500));
     mic.put(b"not audio".to_vec()).wait().unwrap();
     // 100 ms chunks, then a second of silence so the utterance ends.
     let rate = wav.rate_hz as usize;

@@ -4,7 +4,11 @@
 use std::path::{Path, PathBuf};
 
 fn suite() -> Vec<PathBuf> {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/mcap-conformance");
+    // The package's folder at run time (cargo test sets it), so a test binary built from another
+    // clone of the repository still reads this clone's data.
+    let here =
+        std::env::var("CARGO_MANIFEST_DIR").unwrap_or_else(|_| env!("CARGO_MANIFEST_DIR").into());
+    let root = Path::new(&here).join("../../shared/data/mcap-conformance");
     let mut files = Vec::new();
     for dir in std::fs::read_dir(&root)
         .unwrap_or_else(|e| panic!("conformance data missing at {}: {e}", root.display()))

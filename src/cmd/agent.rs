@@ -165,17 +165,8 @@ pub struct PandaArgs {
     /// The world.
     #[arg(long, value_enum, default_value = "fetch-tools")]
     task: Task,
-    /// Stop after this many seconds.
-    #[arg(long, value_name = "SECS")]
-    duration: Option<f64>,
-    /// Study name (key expressions deixis/<study>/<session>/...).
-    #[arg(long)]
-    study: Option<String>,
-    /// Session name.
-    #[arg(long)]
-    session: Option<String>,
     #[command(flatten)]
-    bus: BusArgs,
+    run: RunArgs,
 }
 
 #[derive(Args, Debug)]
@@ -430,19 +421,12 @@ fn fake_sensors(args: &FakeSensorsArgs) -> anyhow::Result<ExitCode> {
 }
 
 fn panda(args: &PandaArgs) -> anyhow::Result<ExitCode> {
-    if let Some(d) = args.duration {
-        positive("--duration", d)?;
-    }
-    let config = args.bus.resolve()?;
-    let stop = stop_on_signals()?;
-    let (study, session_name) = names(args.study.as_ref(), args.session.as_ref(), &config);
-    let session = deixis_runtime::open_session(&config.bus)?;
-    let mut driver = LiveDriver::new(session, &study, &session_name, 0)?;
-    driver.add(Box::new(deixis_panda::RobotAgent::new(
-        args.task.world(),
-        deixis_panda::Safety::default(),
-    )));
-    let stats = driver.run(&stop, args.duration.map(Duration::from_secs_f64))?;
-    println!("panda published {} messages", stats.published);
-    Ok(ExitCode::SUCCESS)
+    serve(
+        "panda",
+        Box::new(deixis_panda::RobotAgent::new(
+            args.task.world(),
+            deixis_panda::Safety::default(),
+        )),
+        &args.run,
+    )
 }

@@ -76,12 +76,13 @@ pub fn run(command: &GestureCommand) -> anyhow::Result<ExitCode> {
     }
 }
 
-fn data(args: &DataArgs) -> anyhow::Result<ExitCode> {
-    anyhow::ensure!(
-        args.noise_mm.is_finite() && args.noise_mm >= 0.0,
-        "--noise-mm {}: must be a finite, non-negative number",
-        args.noise_mm
-    );
+/// Writes `rows` (a label, then its features) as CSV under `columns` to `--out`.
+fn write_csv(
+    args: &DataArgs,
+    columns: &[String],
+    rows: impl Iterator<Item = (&'static str, Vec<f32>)>,
+    what: &str,
+) -> anyhow::Result<ExitCode> {
     if let Some(parent) = args.out.parent().filter(|p| !p.as_os_str().is_empty()) {
         std::fs::create_dir_all(parent)
             .with_context(|| format!("{}: cannot create", parent.display()))?;
@@ -89,57 +90,49 @@ fn data(args: &DataArgs) -> anyhow::Result<ExitCode> {
     let file = std::fs::File::create(&args.out)
         .with_context(|| format!("{}: cannot create", args.out.display()))?;
     let mut w = std::io::BufWriter::new(file);
-    write!(w, "label")?;
-    for k in 0..MODEL_FEATURES {
-        write!(w, ",f{k}")?;
-    }
-    writeln!(w)?;
-    for s in samples(args.samples, args.seed, args.noise_mm / 1000.0) {
-        write!(w, "{}", s.shape.label())?;
-        for f in s.features() {
+    writeln!(w, "label,{}", columns.join(","))?;
+    for (label, features) in rows {
+        write!(w, "{label}")?;
+        for f in features {
             write!(w, ",{f}")?;
         }
         writeln!(w)?;
     }
     w.flush()?;
-    println!("{}: {} hands", args.out.display(), args.samples);
+    println!("{}: {} {what}", args.out.display(), args.samples);
     Ok(ExitCode::SUCCESS)
 }
 
-fn motion_data(args: &DataArgs) -> anyhow::Result<ExitCode> {
-    use deixis_grounding::gesture::SEQUENCE_FEATURES;
-    use deixis_participant::gesture_data::{motions, DYNAMIC, WINDOW};
+/// The landmarks' noise in metres, checked.
+fn noise_m(args: &DataArgs) -> anyhow::Result<f64> {
     anyhow::ensure!(
         args.noise_mm.is_finite() && args.noise_mm >= 0.0,
         "--noise-mm {}: must be a finite, non-negative number",
         args.noise_mm
     );
-    if let Some(parent) = args.out.parent().filter(|p| !p.as_os_str().is_empty()) {
-        std::fs::create_dir_all(parent)
-            .with_context(|| format!("{}: cannot create", parent.display()))?;
-    }
-    let file = std::fs::File::create(&args.out)
-        .with_context(|| format!("{}: cannot create", args.out.display()))?;
-    let mut w = std::io::BufWriter::new(file);
-    write!(w, "label")?;
-    for t in 0..WINDOW {
-        for k in 0..SEQUENCE_FEATURES {
-            write!(w, ",t{t}f{k}")?;
-        }
-    }
-    writeln!(w)?;
-    for m in motions(args.samples, args.seed, args.noise_mm / 1000.0) {
-        write!(w, "{}", DYNAMIC[m.label])?;
-        for frame in m.features() {
-            for f in frame {
-                write!(w, ",{f}")?;
-            }
-        }
-        writeln!(w)?;
-    }
-    w.flush()?;
-    println!("{}: {} windows", args.out.display(), args.samples);
-    Ok(ExitCode::SUCCESS)
+    Ok(args.noise_mm / 1000.0)
+}
+
+fn data(args: &DataArgs) -> anyhow::Result<ExitCode> {
+    let noise = noise_m(args)?;
+    let columns: Vec<String> = (0..MODEL_FEATURES).map(|k| format!("f{k}")).collect();
+    let rows = samples(args.samples, args.seed, noise)
+        .into_iter()
+        .map(|s| (s.shape.label(), s.features().to_vec()));
+    write_csv(args, &columns, rows, "hands")
+}
+
+fn motion_data(args: &DataArgs) -> anyhow::Result<ExitCode> {
+    use deixis_grounding::gesture::SEQUENCE_FEATURES;
+    use deixis_participant::gesture_data::{motions, DYNAMIC, WINDOW};
+    let noise = noise_m(args)?;
+    let columns: Vec<String> = (0..WINDOW)
+        .flat_map(|t| (0..SEQUENCE_FEATURES).map(move |k| format!("t{t}f{k}")))
+        .collect();
+    let rows = motions(args.samples, args.seed, noise)
+        .into_iter()
+        .map(|m| (DYNAMIC[m.label], m.features().concat()));
+    write_csv(args, &columns, rows, "windows")
 }
 
 fn hand(s: &Sample) -> Hand3D {

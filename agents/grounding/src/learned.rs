@@ -1,6 +1,7 @@
-//! The learned gesture classifier (the paper's MLP over landmark features), an ONNX model run
-//! with ONNX Runtime. `scripts/train_gesture.py` trains and exports it; its labels travel in the
-//! model's metadata (`labels`, comma-separated, in output order).
+//! The learned gesture classifiers (the paper's MLP over landmark features for static gestures,
+//! a recurrent network for moving ones), ONNX models run with ONNX Runtime.
+//! `scripts/train_gesture.py` and `scripts/train_motion.py` train and export them; their labels
+//! travel in the model's metadata (`labels`, comma-separated, in output order).
 
 use std::path::Path;
 
@@ -16,36 +17,34 @@ use crate::onnx::Model;
 /// Below this probability the classifier says `unknown` rather than guess.
 pub const DEFAULT_THRESHOLD: f32 = 0.6;
 
-/// A static-gesture classifier loaded from an ONNX file: input `[N, 140]` features
-/// ([`model_features`]: world and image keypoints and scores), output `[N, labels]`
-/// probabilities.
-pub struct OnnxClassifier {
+/// A model whose output is one probability per label: what both classifiers share.
+struct Labelled {
     model: Model,
     labels: Vec<String>,
     threshold: f32,
 }
 
-impl OnnxClassifier {
-    /// Loads a model; its shape and labels are checked here, not at the first hand.
-    pub fn load(path: &Path) -> Result<Self, String> {
-        let model = Model::load(path, &[&[-1, MODEL_FEATURES as i64]], &[&[-1, -1]])?;
+impl Labelled {
+    /// Loads `path` with input shape `input`, its labels from the metadata, each one of `known`.
+    fn load(path: &Path, input: &[i64], known: &[&str]) -> Result<Self, String> {
+        let model = Model::load(path, &[input], &[&[-1, -1]])?;
         let labels: Vec<String> = model
             .metadata("labels")
             .ok_or_else(|| format!("{}: no `labels` in the model's metadata", path.display()))?
             .split(',')
             .map(|l| l.trim().to_string())
             .collect();
-        if let Some(bad) = labels.iter().find(|l| !LABELS.contains(&l.as_str())) {
+        if let Some(bad) = labels.iter().find(|l| !known.contains(&l.as_str())) {
             return Err(format!(
                 "{}: label {bad:?} is not a gesture deixis knows ({})",
                 path.display(),
-                LABELS.join(", ")
+                known.join(", ")
             ));
         }
         let width = model.outputs[0].shape[1];
         if width != -1 && width != labels.len() as i64 {
             return Err(format!(
-                "{}: {} outputs per hand but {} labels",
+                "{}: {} outputs per input but {} labels",
                 path.display(),
                 width,
                 labels.len()
@@ -58,46 +57,28 @@ impl OnnxClassifier {
         })
     }
 
-    /// The same classifier with another `unknown` threshold.
-    pub fn with_threshold(mut self, threshold: f32) -> Self {
-        self.threshold = threshold;
-        self
-    }
-
-    /// The labels, in output order.
-    pub fn labels(&self) -> &[String] {
-        &self.labels
-    }
-
-    /// The model's build id: the file's hash.
-    pub fn hash(&self) -> &str {
-        &self.model.hash
-    }
-
-    /// Classifies a batch of feature vectors: (label, probability) for each, `unknown` where
-    /// the best probability is below the threshold.
-    pub fn classify_features(
+    /// Runs `n` inputs of `shape` (the first dimension being `n`): (label, probability) each,
+    /// `unknown` where the best probability is below the threshold.
+    fn classify(
         &mut self,
-        batch: &[[f32; MODEL_FEATURES]],
+        shape: Vec<i64>,
+        data: Vec<f32>,
+        n: usize,
     ) -> Result<Vec<(String, f32)>, String> {
-        if batch.is_empty() {
+        if n == 0 {
             return Ok(Vec::new());
         }
-        let data: Vec<f32> = batch.iter().flatten().copied().collect();
-        let out = self.model.run(vec![(
-            vec![batch.len() as i64, MODEL_FEATURES as i64],
-            data,
-        )])?;
-        let (shape, probs) = out
+        let (out_shape, probs) = self
+            .model
+            .run(vec![(shape, data)])?
             .into_iter()
             .next()
             .ok_or_else(|| format!("{}: no output", self.model.path.display()))?;
         let width = self.labels.len();
-        if shape != [batch.len() as i64, width as i64] {
+        if out_shape != [n as i64, width as i64] {
             return Err(format!(
-                "{}: output has shape {shape:?}, expected [{}, {width}]",
+                "{}: output has shape {out_shape:?}, expected [{n}, {width}]",
                 self.model.path.display(),
-                batch.len()
             ));
         }
         Ok(probs
@@ -107,9 +88,51 @@ impl OnnxClassifier {
     }
 }
 
+/// A static-gesture classifier loaded from an ONNX file: input `[N, 140]` features
+/// ([`model_features`]: world and image keypoints and scores), output `[N, labels]`
+/// probabilities.
+pub struct OnnxClassifier(Labelled);
+
+impl OnnxClassifier {
+    /// Loads a model; its shape and labels are checked here, not at the first hand.
+    pub fn load(path: &Path) -> Result<Self, String> {
+        Labelled::load(path, &[-1, MODEL_FEATURES as i64], &LABELS).map(Self)
+    }
+
+    /// The same classifier with another `unknown` threshold.
+    pub fn with_threshold(mut self, threshold: f32) -> Self {
+        self.0.threshold = threshold;
+        self
+    }
+
+    /// The labels, in output order.
+    pub fn labels(&self) -> &[String] {
+        &self.0.labels
+    }
+
+    /// The model's build id: the file's hash.
+    pub fn hash(&self) -> &str {
+        &self.0.model.hash
+    }
+
+    /// Classifies a batch of feature vectors: (label, probability) for each, `unknown` where
+    /// the best probability is below the threshold.
+    pub fn classify_features(
+        &mut self,
+        batch: &[[f32; MODEL_FEATURES]],
+    ) -> Result<Vec<(String, f32)>, String> {
+        let data: Vec<f32> = batch.iter().flatten().copied().collect();
+        self.0.classify(
+            vec![batch.len() as i64, MODEL_FEATURES as i64],
+            data,
+            batch.len(),
+        )
+    }
+}
+
 impl GestureClassifier for OnnxClassifier {
     fn name(&self) -> String {
-        format!("onnx-{}", self.model.hash)
+        format!("onnx-{}", self.hash())
     }
 
     fn classify(
@@ -132,11 +155,7 @@ impl GestureClassifier for OnnxClassifier {
 /// The dynamic-gesture classifier: a recurrent model over a window of [`WINDOW`] frames
 /// ([`sequence_features`]), input `[N, 16, 80]`, output `[N, labels]` probabilities;
 /// `scripts/train_motion.py` trains and exports it.
-pub struct OnnxSequenceClassifier {
-    model: Model,
-    labels: Vec<String>,
-    threshold: f32,
-}
+pub struct OnnxSequenceClassifier(Labelled);
 
 /// One window's frames, per frame `SEQUENCE_FEATURES` wide.
 pub type Window = Vec<[f32; SEQUENCE_FEATURES]>;
@@ -144,49 +163,26 @@ pub type Window = Vec<[f32; SEQUENCE_FEATURES]>;
 impl OnnxSequenceClassifier {
     /// Loads a model, checking its shape and labels.
     pub fn load(path: &Path) -> Result<Self, String> {
-        let model = Model::load(
+        Labelled::load(
             path,
-            &[&[-1, WINDOW as i64, SEQUENCE_FEATURES as i64]],
-            &[&[-1, -1]],
-        )?;
-        let labels: Vec<String> = model
-            .metadata("labels")
-            .ok_or_else(|| format!("{}: no `labels` in the model's metadata", path.display()))?
-            .split(',')
-            .map(|l| l.trim().to_string())
-            .collect();
-        if let Some(bad) = labels
-            .iter()
-            .find(|l| !DYNAMIC_LABELS.contains(&l.as_str()))
-        {
-            return Err(format!(
-                "{}: label {bad:?} is not a dynamic gesture deixis knows ({})",
-                path.display(),
-                DYNAMIC_LABELS.join(", ")
-            ));
-        }
-        Ok(Self {
-            model,
-            labels,
-            threshold: DEFAULT_THRESHOLD,
-        })
+            &[-1, WINDOW as i64, SEQUENCE_FEATURES as i64],
+            &DYNAMIC_LABELS,
+        )
+        .map(Self)
     }
 
     /// The labels, in output order.
     pub fn labels(&self) -> &[String] {
-        &self.labels
+        &self.0.labels
     }
 
     /// The model's build id: the file's hash.
     pub fn hash(&self) -> &str {
-        &self.model.hash
+        &self.0.model.hash
     }
 
     /// Classifies windows: (label, probability), `unknown` below the threshold.
     pub fn classify_windows(&mut self, windows: &[Window]) -> Result<Vec<(String, f32)>, String> {
-        if windows.is_empty() {
-            return Ok(Vec::new());
-        }
         if let Some(bad) = windows.iter().find(|w| w.len() != WINDOW) {
             return Err(format!(
                 "a window of {} frames, expected {WINDOW}",
@@ -194,30 +190,15 @@ impl OnnxSequenceClassifier {
             ));
         }
         let data: Vec<f32> = windows.iter().flatten().flatten().copied().collect();
-        let out = self.model.run(vec![(
+        self.0.classify(
             vec![
                 windows.len() as i64,
                 WINDOW as i64,
                 SEQUENCE_FEATURES as i64,
             ],
             data,
-        )])?;
-        let (shape, probs) = out
-            .into_iter()
-            .next()
-            .ok_or_else(|| format!("{}: no output", self.model.path.display()))?;
-        let width = self.labels.len();
-        if shape != [windows.len() as i64, width as i64] {
-            return Err(format!(
-                "{}: output has shape {shape:?}, expected [{}, {width}]",
-                self.model.path.display(),
-                windows.len()
-            ));
-        }
-        Ok(probs
-            .chunks(width)
-            .map(|row| best(row, &self.labels, self.threshold))
-            .collect())
+            windows.len(),
+        )
     }
 
     /// Classifies one hand's last [`WINDOW`] fused frames.

@@ -836,11 +836,10 @@ mod tests {
         let mut got = Vec::new();
         // Fed in uneven chunks, as a bus delivers them.
         let mut at = 0;
-        for (k, piece) in audio.chunks(1234).enumerate() {
+        for piece in audio.chunks(1234) {
             let stamp = 7_000_000_000 + (at as u64 * 1_000_000_000 / rate as u64);
             got.extend(e.push(stamp, piece));
             at += piece.len();
-            let _ = k;
         }
         assert_eq!(
             got.len(),

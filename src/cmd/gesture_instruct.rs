@@ -140,17 +140,27 @@ pub fn run(args: &GestureInstructArgs) -> anyhow::Result<ExitCode> {
         };
         let o = score(scenario, setup, program);
         if !args.json {
+            let mark = |b: bool| if b { "ok" } else { "fail" };
             println!(
-                "{:<7} {:<9} {:<28} {}",
+                "{:<7} {:<5} rule {:<5} goal {:<5} {:<28} {}{}",
                 o.id,
-                if o.success { "ok" } else { "fail" },
+                mark(o.success),
+                mark(o.rule),
+                o.goal.map_or("-", mark),
                 scenario.label,
-                o.calls.join("; ")
+                o.calls.join("; "),
+                o.robot
+                    .as_ref()
+                    .map(|r| format!("  [robot: {r}]"))
+                    .unwrap_or_default()
             );
         }
         outcomes.push(o);
     }
     let (by_kind, overall) = summary(&outcomes);
+    let rule_only =
+        outcomes.iter().filter(|o| o.rule).count() as f64 / outcomes.len().max(1) as f64;
+    let with_goal = outcomes.iter().filter(|o| o.goal.is_some()).count();
     if args.json {
         println!(
             "{}",
@@ -159,6 +169,8 @@ pub fn run(args: &GestureInstructArgs) -> anyhow::Result<ExitCode> {
                 "fidelity": format!("{:?}", args.fidelity),
                 "by_type": by_kind.iter().map(|(k, (ok, n))| (k.clone(), serde_json::json!({"success": ok, "scenarios": n}))).collect::<serde_json::Map<_, _>>(),
                 "overall": overall,
+                "overall_rule_only": rule_only,
+                "scenarios_with_goal_state": with_goal,
                 "paper_overall": PAPER_SUCCESS,
                 "scenarios": outcomes,
             }))?
@@ -168,8 +180,10 @@ pub fn run(args: &GestureInstructArgs) -> anyhow::Result<ExitCode> {
             println!("{k:<10} {ok}/{n}");
         }
         println!(
-            "overall    {:.1}% (paper, GPT-3.5 with gesture labels: {:.1}%)",
+            "overall    {:.1}% (the call rule alone: {:.1}%; {with_goal} of {} scenarios also checked on the simulated Panda; paper, GPT-3.5 with gesture labels: {:.1}%)",
             overall * 100.0,
+            rule_only * 100.0,
+            outcomes.len(),
             PAPER_SUCCESS * 100.0
         );
     }

@@ -40,12 +40,61 @@ pub enum Goal {
         /// How close the release had to be, metres.
         radius_m: f64,
     },
+    /// The robot took the object: it is in the gripper or was handed to the person.
+    ObjectTaken {
+        /// Object id.
+        object: String,
+    },
+    /// The object was let go of and rests in the world (not held, not with the person).
+    Released {
+        /// Object id.
+        object: String,
+    },
+    /// The TCP is within `radius_m` of a point.
+    GripperNear {
+        /// The point, metres.
+        point_m: [f64; 3],
+        /// Radius, metres.
+        radius_m: f64,
+    },
+    /// The TCP moved at least `min_m` along a direction from where it started.
+    GripperMoved {
+        /// The direction (normalised here).
+        direction: [f64; 3],
+        /// Least displacement along it, metres.
+        min_m: f64,
+    },
 }
 
 impl Goal {
-    /// Whether the goal holds in a state.
+    /// Whether the goal was reached by going from `start` to `end` (the goals about motion
+    /// compare the two; the others look at `end` only).
+    pub fn achieved(&self, start: &ArmState, end: &ArmState) -> bool {
+        match self {
+            Self::GripperMoved { direction, min_m } => {
+                let d = Vector3::from(*direction);
+                let moved = end.tcp().translation.vector - start.tcp().translation.vector;
+                d.norm() > 1e-9 && moved.dot(&d.normalize()) >= *min_m
+            }
+            other => other.holds(end),
+        }
+    }
+
+    /// Whether the goal holds in a state. A [`Goal::GripperMoved`] needs a start: it never
+    /// holds on one state alone (see [`Goal::achieved`]).
     pub fn holds(&self, state: &ArmState) -> bool {
         match self {
+            Self::ObjectTaken { object } => state.world.object(object).is_some_and(|o| {
+                matches!(o.placement, Placement::Held | Placement::WithPerson { .. })
+            }),
+            Self::Released { object } => state
+                .world
+                .object(object)
+                .is_some_and(|o| o.placement == Placement::Resting),
+            Self::GripperNear { point_m, radius_m } => {
+                (state.tcp().translation.vector - Vector3::from(*point_m)).norm() <= *radius_m
+            }
+            Self::GripperMoved { .. } => false,
             Self::DrawerOpen { row, col } => state
                 .world
                 .drawer(*row, *col)

@@ -47,6 +47,10 @@ impl Safety {
     }
 }
 
+/// How far below its top a tall object is grasped, metres: the hand's body is 26 mm above the
+/// TCP, so the object's top stays clear of it.
+pub const GRASP_DEPTH: f64 = 0.02;
+
 /// A grasped object and where it sits relative to the TCP.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Grasp {
@@ -520,7 +524,13 @@ impl<'a> Planner<'a> {
         }
         let rot = top_down(wrap_half_pi(yaw));
         let center = Vector3::from(o.center);
-        let grasp = Vector3::new(center.x, center.y, (center.z).max(TABLE_TOP_Z + 0.012));
+        // Low objects are taken at their middle; a tall one (a jug, a bottle) near its top,
+        // so no more than the fingers' length of it is between them.
+        let grasp_z = center
+            .z
+            .max(center.z + o.half_extents[2] - GRASP_DEPTH)
+            .max(TABLE_TOP_Z + 0.012);
+        let grasp = Vector3::new(center.x, center.y, grasp_z);
         let above = grasp + Vector3::new(0.0, 0.0, 0.10 + o.half_extents[2]);
         self.gripper_to(2.0 * FINGER_MAX, false);
         self.move_joint(&above, rot)?;
@@ -670,14 +680,23 @@ impl<'a> Planner<'a> {
             Vector3::x()
         };
         let [a, b] = approach(dir);
+        // A held object stays in the gripper and keeps its length clear of the target.
+        let held = self
+            .scratch
+            .held
+            .as_ref()
+            .map(|g| 2.0 * self.scratch.world.objects[g.object].half_extents[2]);
+        let standoff = 0.15 + held.unwrap_or(0.0);
         let tries = [
-            (pos + Vector3::new(0.0, 0.0, 0.15), top_down(yaw)),
-            (pos - (a * Vector3::z()) * 0.15, a),
-            (pos - (b * Vector3::z()) * 0.15, b),
+            (pos + Vector3::new(0.0, 0.0, standoff), top_down(yaw)),
+            (pos - (a * Vector3::z()) * standoff, a),
+            (pos - (b * Vector3::z()) * standoff, b),
         ];
         let mut first_failure = None;
         for (at, rot) in tries {
-            self.gripper_to(0.0, false);
+            if held.is_none() {
+                self.gripper_to(0.0, false);
+            }
             match self.move_joint(&at, rot) {
                 Ok(()) => return Ok(()),
                 Err(f) => {

@@ -73,6 +73,42 @@ fn pos_arg(args: &[Value], name: &str) -> Result<[f64; 3], String> {
         .ok_or_else(|| format!("{name} needs a position [x, y, z]"))
 }
 
+/// The robot primitive a motion call asks for: `None` for calls that are not motions (`wait`,
+/// perception), an error when the arguments are not what the primitive takes.
+pub fn primitive(name: &str, args: &[Value]) -> Result<Option<Primitive>, String> {
+    Ok(Some(match name {
+        "point_at_pos" => Primitive::PointAtPos {
+            pos_m: pos_arg(args, name)?,
+        },
+        "open_drawer_at_pos" => Primitive::OpenDrawerAtPos {
+            pos_m: pos_arg(args, name)?,
+        },
+        "move_gripper_to_pos" => Primitive::MoveGripperToPos {
+            pos_m: pos_arg(args, name)?,
+        },
+        "pick_up_obj_at_pos" => Primitive::PickUpObjAtPos {
+            pos_m: pos_arg(args, name)?,
+        },
+        "place_obj_at_pos" => Primitive::PlaceObjAtPos {
+            pos_m: pos_arg(args, name)?,
+        },
+        "hand_over_at_pos" => Primitive::HandOverAtPos {
+            pos_m: pos_arg(args, name)?,
+        },
+        "open_gripper" => Primitive::OpenGripper,
+        "close_gripper" => Primitive::CloseGripper,
+        "stop" => Primitive::Stop,
+        "move_in_direction" => Primitive::MoveInDirection {
+            direction: pos_arg(args, name)?,
+            distance_m: args
+                .get(1)
+                .and_then(Value::as_f64)
+                .ok_or("distance must be a number")?,
+        },
+        _ => return Ok(None),
+    }))
+}
+
 /// The signature of an API function (motion or perception), if `name` is one.
 pub fn api_signature(name: &str) -> Option<Signature> {
     MOTION
@@ -127,33 +163,8 @@ impl Host for JournalHost<'_> {
                 return Err("waiting for the answer".into());
             }
             _ => {
-                let primitive = match name {
-                    "point_at_pos" => Primitive::PointAtPos {
-                        pos_m: pos_arg(args, name)?,
-                    },
-                    "open_drawer_at_pos" => Primitive::OpenDrawerAtPos {
-                        pos_m: pos_arg(args, name)?,
-                    },
-                    "move_gripper_to_pos" => Primitive::MoveGripperToPos {
-                        pos_m: pos_arg(args, name)?,
-                    },
-                    "pick_up_obj_at_pos" => Primitive::PickUpObjAtPos {
-                        pos_m: pos_arg(args, name)?,
-                    },
-                    "place_obj_at_pos" => Primitive::PlaceObjAtPos {
-                        pos_m: pos_arg(args, name)?,
-                    },
-                    "hand_over_at_pos" => Primitive::HandOverAtPos {
-                        pos_m: pos_arg(args, name)?,
-                    },
-                    "open_gripper" => Primitive::OpenGripper,
-                    "close_gripper" => Primitive::CloseGripper,
-                    "stop" => Primitive::Stop,
-                    "move_in_direction" => Primitive::MoveInDirection {
-                        direction: pos_arg(args, name)?,
-                        distance_m: args[1].as_f64().ok_or("distance must be a number")?,
-                    },
-                    _ => return Ok(Value::None),
+                let Some(primitive) = primitive(name, args)? else {
+                    return Ok(Value::None);
                 };
                 self.effects.push(Effect::Command(primitive));
                 self.blocked = true;

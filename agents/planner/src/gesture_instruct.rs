@@ -4,10 +4,21 @@
 //! in `data/gesture_instruct_expected.toml`. Programs run in the sandboxed interpreter against
 //! a host that answers perception from the scenario and records every motion call (`ask`
 //! answers yes).
+//!
+//! Where the scenario allows, the result is also checked against the simulated Panda's goal
+//! state: the scenario's world (its objects on the table) and robot (the context's "gripper
+//! open and above the cup", "robot is holding a water jug") are built, the program's motion
+//! calls run on the arm in order until one fails, and the scenario's goals (the cup held, the
+//! jug at the pointed place, the tool handed over) must hold at the end. A scenario whose goal
+//! the simulation cannot show (pouring, twisting, drawing) is scored by the rule alone.
 
 use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
+
+use deixis_panda::world::{Object as WorldObject, Placement};
+use deixis_panda::{Goal, Panda, Safety, World};
+use deixis_schemas::Primitive;
 
 use crate::lang::{check, parse, Host, Interpreter, Limits, Signature, Value};
 use crate::perception::describe_score;
@@ -43,13 +54,28 @@ struct Dataset {
     scenarios: Vec<Scenario>,
 }
 
-/// An object of a scenario's scene.
+/// An object of a scenario's scene (its label is its id in the simulated world).
 #[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Object {
     /// Label.
     pub label: String,
-    /// Position, metres.
+    /// Centre, metres.
     pub pos: [f64; 3],
+    /// Full size along x, y, z, metres.
+    pub size: [f64; 3],
+}
+
+/// How the robot starts (the scenario's context).
+#[derive(Clone, Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RobotStart {
+    /// The open gripper straddles this object (a close takes it).
+    #[serde(default)]
+    pub gripper_on: Option<String>,
+    /// The gripper holds this object (picked up before the scenario starts).
+    #[serde(default)]
+    pub holding: Option<String>,
 }
 
 /// A call that satisfies a scenario.
@@ -97,6 +123,111 @@ pub struct Setup {
     pub size: Option<f64>,
     /// Calls that satisfy it.
     pub expected: Vec<Expected>,
+    /// How the robot starts.
+    #[serde(default)]
+    pub robot: RobotStart,
+    /// What must hold on the simulated Panda after the program's motions (all of them); empty
+    /// where the simulation cannot show the scenario's goal.
+    #[serde(default)]
+    pub goals: Vec<Goal>,
+}
+
+impl Setup {
+    /// Checks that every object a goal or the robot's start names is in the scene.
+    fn validate(&self) -> Result<(), String> {
+        let known = |label: &str, key: &str| {
+            if self.objects.iter().any(|o| o.label == label) {
+                Ok(())
+            } else {
+                Err(format!(
+                    "gesture_instruct_expected.toml: scenario {} {key} names {label}, which is not among its objects",
+                    self.id
+                ))
+            }
+        };
+        for (i, o) in self.objects.iter().enumerate() {
+            if self.objects[..i].iter().any(|p| p.label == o.label) {
+                return Err(format!(
+                    "gesture_instruct_expected.toml: scenario {} has two objects labelled {}",
+                    self.id, o.label
+                ));
+            }
+            if o.size.iter().any(|v| !(v.is_finite() && *v > 0.0)) {
+                return Err(format!(
+                    "gesture_instruct_expected.toml: scenario {} object {} has size {:?}",
+                    self.id, o.label, o.size
+                ));
+            }
+        }
+        if let Some(l) = &self.robot.gripper_on {
+            known(l, "robot.gripper_on")?;
+        }
+        if let Some(l) = &self.robot.holding {
+            known(l, "robot.holding")?;
+        }
+        for g in &self.goals {
+            match g {
+                Goal::ObjectHeld { object }
+                | Goal::ObjectNear { object, .. }
+                | Goal::HandedOver { object, .. }
+                | Goal::Released { object }
+                | Goal::ObjectTaken { object } => known(object, "goals")?,
+                Goal::DrawerOpen { .. } | Goal::GripperNear { .. } | Goal::GripperMoved { .. } => {}
+            }
+        }
+        Ok(())
+    }
+
+    /// The scenario's world: the table and its objects.
+    pub fn world(&self) -> World {
+        let mut world = World::empty();
+        for o in &self.objects {
+            world.objects.push(WorldObject {
+                id: o.label.clone(),
+                label: o.label.clone(),
+                center: o.pos,
+                yaw: 0.0,
+                half_extents: [o.size[0] / 2.0, o.size[1] / 2.0, o.size[2] / 2.0],
+                placement: Placement::Resting,
+            });
+        }
+        world.objects.sort_by(|a, b| a.id.cmp(&b.id));
+        world
+    }
+
+    /// The simulated Panda as the scenario starts.
+    pub fn robot(&self) -> Result<Panda, String> {
+        let mut panda = Panda::new(self.world(), Safety::default());
+        let center = |label: &str| {
+            self.objects
+                .iter()
+                .find(|o| o.label == label)
+                .map(|o| o.pos)
+                .ok_or_else(|| format!("no {label}"))
+        };
+        if let Some(label) = &self.robot.gripper_on {
+            // Plan the approach without the object, then put it between the open fingers.
+            let world = panda.state.world.clone();
+            panda.state.world.objects.retain(|o| &o.id != label);
+            run(&mut panda, &Primitive::MoveGripperToPos { pos_m: center(label)? })
+                .map_err(|e| format!("scenario {}: the start pose: {e}", self.id))?;
+            panda.state.world = world;
+        }
+        if let Some(label) = &self.robot.holding {
+            run(&mut panda, &Primitive::PickUpObjAtPos { pos_m: center(label)? })
+                .map_err(|e| format!("scenario {}: the start grasp: {e}", self.id))?;
+        }
+        Ok(panda)
+    }
+}
+
+/// Plans and runs one primitive to its end.
+fn run(panda: &mut Panda, primitive: &Primitive) -> Result<(), String> {
+    panda
+        .start(primitive)
+        .map_err(|f| format!("{:?}: {}", f.reason, f.detail))?;
+    panda.run_to_end();
+    Ok(())
 }
 
 #[derive(Deserialize)]
@@ -121,6 +252,7 @@ pub fn load() -> Result<Vec<(Scenario, Setup)>, String> {
             let setup = by_id.remove(&s.id).ok_or_else(|| {
                 format!("gesture_instruct_expected.toml has no scenario {}", s.id)
             })?;
+            setup.validate()?;
             Ok((s, setup))
         })
         .collect()
@@ -288,8 +420,15 @@ pub struct Outcome {
     pub id: String,
     /// Gesture type.
     pub kind: String,
-    /// Success by the paper's rule.
+    /// Success: the paper's rule, and the goal state where the scenario has one.
     pub success: bool,
+    /// The paper's rule: the right primitive with the right arguments.
+    pub rule: bool,
+    /// Whether the scenario's goals held on the simulated Panda after the program's motions
+    /// (`None` where the simulation cannot show the goal).
+    pub goal: Option<bool>,
+    /// What the simulated Panda reported when a motion failed.
+    pub robot: Option<String>,
     /// The program, or why there is none.
     pub program: Result<String, String>,
     /// Where it stopped, if it failed to run.
@@ -314,11 +453,20 @@ pub fn score(scenario: &Scenario, setup: &Setup, program: Result<String, String>
                 .map(|e| e.to_string()),
         },
     };
-    let success = satisfied(&host.calls, setup);
+    let rule = satisfied(&host.calls, setup);
+    let (goal, robot) = if setup.goals.is_empty() {
+        (None, None)
+    } else {
+        let (held, robot) = execute(&host.calls, setup);
+        (Some(held), robot)
+    };
     Outcome {
         id: scenario.id.clone(),
         kind: scenario.kind.clone(),
-        success,
+        success: rule && goal != Some(false),
+        rule,
+        goal,
+        robot,
         program,
         error,
         calls: host
@@ -337,6 +485,33 @@ pub fn score(scenario: &Scenario, setup: &Setup, program: Result<String, String>
             })
             .collect(),
     }
+}
+
+/// Runs the program's motion calls on the scenario's simulated Panda, in order, until one
+/// fails; returns whether every goal holds at the end, and the failure.
+fn execute(calls: &[(String, Vec<Value>)], setup: &Setup) -> (bool, Option<String>) {
+    let mut panda = match setup.robot() {
+        Ok(p) => p,
+        Err(e) => return (false, Some(e)),
+    };
+    let start = panda.state.clone();
+    let mut failure = None;
+    for (name, args) in calls {
+        let step = match crate::agent::primitive(name, args) {
+            Ok(None | Some(Primitive::Stop | Primitive::Say { .. })) => continue,
+            Ok(Some(p)) => run(&mut panda, &p),
+            Err(e) => Err(e),
+        };
+        if let Err(e) = step {
+            failure = Some(format!("{name}: {e}"));
+            break;
+        }
+    }
+    let held = setup
+        .goals
+        .iter()
+        .all(|g| g.achieved(&start, &panda.state));
+    (held, failure)
 }
 
 /// Success per gesture type and overall.

@@ -8,7 +8,7 @@
 use nalgebra::Vector3;
 use parry3d::math::{Pose as PPose, Vector};
 use parry3d::query::{Ray, RayCast};
-use parry3d::shape::{Capsule, Cuboid};
+use parry3d::shape::Cuboid;
 
 pub use deixis_grounding::camera::Camera;
 
@@ -81,77 +81,149 @@ impl Body {
         }
     }
 
-    /// Ray cast: distance along the ray and the surface normal.
-    fn cast(
-        &self,
-        origin: &Vector3<f64>,
-        dir: &Vector3<f64>,
-        max: f64,
-    ) -> Option<(f64, Vector3<f64>)> {
-        let v = |p: &Vector3<f64>| Vector::new(p.x as f32, p.y as f32, p.z as f32);
-        let ray = Ray::new(v(origin), v(dir));
-        let hit = match self.shape {
-            Shape::Box { center, half, yaw } => {
-                let shape =
-                    Cuboid::new(Vector::new(half[0] as f32, half[1] as f32, half[2] as f32));
-                let pose = PPose::new(
+    /// The body prepared for rays from `origin`.
+    fn caster(&self, origin: &Vector3<f64>) -> Caster {
+        match self.shape {
+            Shape::Box { center, half, yaw } => Caster::Box {
+                shape: Cuboid::new(Vector::new(half[0] as f32, half[1] as f32, half[2] as f32)),
+                pose: PPose::new(
                     Vector::new(center[0] as f32, center[1] as f32, center[2] as f32),
                     Vector::new(0.0, 0.0, yaw as f32),
-                );
-                shape.cast_ray_and_get_normal(&pose, &ray, max as f32, true)
-            }
-            Shape::Capsule { a, b, radius } => {
-                // Cheap exact rejection first: the ray must pass within `radius` of the segment.
-                let (a3, b3) = (Vector3::from(a), Vector3::from(b));
-                if ray_segment_distance_sq(origin, dir, &a3, &b3) > radius * radius {
-                    return None;
-                }
-                let shape = Capsule::new(v(&a3), v(&b3), radius as f32);
-                shape.cast_ray_and_get_normal(&PPose::IDENTITY, &ray, max as f32, true)
-            }
-        }?;
-        let n = hit.normal;
-        Some((
-            f64::from(hit.time_of_impact),
-            Vector3::new(f64::from(n.x), f64::from(n.y), f64::from(n.z)),
-        ))
+                ),
+                origin: Vector::new(origin.x as f32, origin.y as f32, origin.z as f32),
+            },
+            Shape::Capsule { a, b, radius } => Caster::Capsule(CapsuleCast::new(
+                &Vector3::from(a),
+                &Vector3::from(b),
+                radius,
+                origin,
+            )),
+        }
     }
 }
 
-/// Squared distance between a ray (unit `dir`) and the segment `a`-`b` (Ericson, Real-Time
-/// Collision Detection, 5.1.9, with the ray's parameter kept non-negative).
-fn ray_segment_distance_sq(
-    origin: &Vector3<f64>,
-    dir: &Vector3<f64>,
-    a: &Vector3<f64>,
-    b: &Vector3<f64>,
-) -> f64 {
-    let d2 = b - a;
-    let r = origin - a;
-    let e = d2.norm_squared();
-    let f = d2.dot(&r);
-    let c = dir.dot(&r);
-    let bb = dir.dot(&d2);
-    let (s, t) = if e <= 1e-12 {
-        ((-c).max(0.0), 0.0)
-    } else {
-        let denom = e - bb * bb;
-        let mut s = if denom > 1e-12 {
-            ((bb * f - c * e) / denom).max(0.0)
+/// A body ready for rays from one origin.
+enum Caster {
+    Box {
+        shape: Cuboid,
+        pose: PPose,
+        origin: Vector,
+    },
+    Capsule(CapsuleCast),
+}
+
+impl Caster {
+    /// Ray cast along the unit `dir`: distance along the ray and the surface normal.
+    fn cast(&self, dir: &Vector3<f64>, max: f64) -> Option<(f64, Vector3<f64>)> {
+        match self {
+            Self::Box {
+                shape,
+                pose,
+                origin,
+            } => {
+                let ray = Ray::new(*origin, Vector::new(dir.x as f32, dir.y as f32, dir.z as f32));
+                let hit = shape.cast_ray_and_get_normal(pose, &ray, max as f32, true)?;
+                let n = hit.normal;
+                Some((
+                    f64::from(hit.time_of_impact),
+                    Vector3::new(f64::from(n.x), f64::from(n.y), f64::from(n.z)),
+                ))
+            }
+            Self::Capsule(c) => c.cast(dir, max),
+        }
+    }
+}
+
+/// A capsule prepared for rays from one origin (a camera): what does not depend on the ray's
+/// direction is computed once. The hit is exact (a cylinder between two spheres), in f64.
+struct CapsuleCast {
+    ba: Vector3<f64>,
+    oa: Vector3<f64>,
+    ob: Vector3<f64>,
+    radius: f64,
+    baba: f64,
+    baoa: f64,
+    /// |oa|^2 - r^2 and |ob|^2 - r^2: the end spheres' terms.
+    oa_c: f64,
+    ob_c: f64,
+    /// baba |oa|^2 - baoa^2 - r^2 baba: the cylinder's term.
+    cyl_c: f64,
+    /// The origin is inside the capsule.
+    inside: bool,
+}
+
+impl CapsuleCast {
+    fn new(a: &Vector3<f64>, b: &Vector3<f64>, radius: f64, origin: &Vector3<f64>) -> Self {
+        let ba = b - a;
+        let oa = origin - a;
+        let baba = ba.norm_squared();
+        let baoa = ba.dot(&oa);
+        let oaoa = oa.norm_squared();
+        let s = if baba > 0.0 {
+            (baoa / baba).clamp(0.0, 1.0)
         } else {
             0.0
         };
-        let mut t = (bb * s + f) / e;
-        if t < 0.0 {
-            t = 0.0;
-            s = (-c).max(0.0);
-        } else if t > 1.0 {
-            t = 1.0;
-            s = (bb - c).max(0.0);
+        Self {
+            ba,
+            oa,
+            ob: origin - b,
+            radius,
+            baba,
+            baoa,
+            oa_c: oaoa - radius * radius,
+            ob_c: (origin - b).norm_squared() - radius * radius,
+            cyl_c: baba * oaoa - baoa * baoa - radius * radius * baba,
+            inside: (oa - ba * s).norm_squared() <= radius * radius,
         }
-        (s, t)
-    };
-    ((origin + dir * s) - (a + d2 * t)).norm_squared()
+    }
+
+    /// The nearest hit along the unit ray `dir` no farther than `max`: distance and outward
+    /// normal. An origin inside the capsule hits at 0 (a solid, as parry's `solid` casts).
+    fn cast(&self, dir: &Vector3<f64>, max: f64) -> Option<(f64, Vector3<f64>)> {
+        if self.inside {
+            return (max >= 0.0).then(|| (0.0, -dir));
+        }
+        let bard = self.ba.dot(dir);
+        let mut t = None;
+        // The side: the first point within `radius` of the axis line comes before any point
+        // of the end spheres, so a side hit between the ends is the nearest hit.
+        let qa = self.baba - bard * bard;
+        if qa > 1e-12 {
+            let qb = self.baba * dir.dot(&self.oa) - self.baoa * bard;
+            let h = qb * qb - qa * self.cyl_c;
+            if h < 0.0 {
+                // The ray's line misses the infinite cylinder, so the capsule too.
+                return None;
+            }
+            let tc = (-qb - h.sqrt()) / qa;
+            let y = self.baoa + tc * bard;
+            if tc >= 0.0 && y > 0.0 && y < self.baba {
+                t = Some(tc);
+            }
+        }
+        if t.is_none() {
+            // Else an end sphere, the nearer entry in front of the origin.
+            let sphere = |oc: &Vector3<f64>, c: f64| {
+                let b = dir.dot(oc);
+                let h = b * b - c;
+                let t = -b - h.sqrt();
+                (h >= 0.0 && t >= 0.0).then_some(t)
+            };
+            t = match (sphere(&self.oa, self.oa_c), sphere(&self.ob, self.ob_c)) {
+                (Some(x), Some(y)) => Some(x.min(y)),
+                (x, y) => x.or(y),
+            };
+        }
+        let t = t.filter(|t| *t <= max)?;
+        let p = self.oa + dir * t;
+        let s = if self.baba > 0.0 {
+            (p.dot(&self.ba) / self.baba).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        Some((t, (p - self.ba * s) / self.radius))
+    }
 }
 
 /// Screen rectangle (u0, v0, u1, v1), clamped, that a body can cover; the whole image when a
@@ -250,12 +322,12 @@ impl Renderer {
         let origin = self.camera.base_from_camera.translation.vector;
         for body in statics {
             let (u0, v0, u1, v1) = screen_rect(&self.camera, body);
+            let caster = body.caster(&origin);
             for v in v0..v1 {
                 for u in u0..u1 {
                     let i = v * w + u;
                     let dir = self.rays[i];
-                    if let Some((t, n)) =
-                        body.cast(&origin, &dir, self.static_depth[i].min(MAX_RANGE_M))
+                    if let Some((t, n)) = caster.cast(&dir, self.static_depth[i].min(MAX_RANGE_M))
                     {
                         if t < self.static_depth[i] {
                             self.static_depth[i] = t;
@@ -297,12 +369,13 @@ impl Renderer {
             .map(|(u, v)| self.static_depth[v * w + u])
             .collect();
         for (body, &(u0, v0, u1, v1)) in moving.iter().zip(&rects) {
+            let caster = body.caster(&origin);
             for v in v0..v1 {
                 for u in u0..u1 {
                     let i = v * w + u;
                     let k = (v - y0) * span + (u - x0);
                     let dir = self.rays[i];
-                    if let Some((t, n)) = body.cast(&origin, &dir, nearest[k].min(MAX_RANGE_M)) {
+                    if let Some((t, n)) = caster.cast(&dir, nearest[k].min(MAX_RANGE_M)) {
                         if t < nearest[k] {
                             nearest[k] = t;
                             frame.rgb[i * 3..i * 3 + 3]
@@ -325,7 +398,7 @@ impl Renderer {
         let dir = to / dist;
         statics
             .iter()
-            .any(|b| b.cast(&origin, &dir, dist - 0.02).is_some())
+            .any(|b| b.caster(&origin).cast(&dir, dist - 0.02).is_some())
     }
 }
 
@@ -357,52 +430,64 @@ mod tests {
         assert!(cam.project(&Vector3::new(0.55, 3.0, 2.0)).is_none());
     }
 
+    /// The analytic capsule cast agrees with parry3d's on rays that hit the side, the end
+    /// spheres, graze, miss, start inside, and on a degenerate (ball) capsule.
     #[test]
-    fn ray_segment_distance_matches_brute_force() {
-        let cases = [
-            (
-                [0.0, 0.0, 0.0],
-                [1.0, 0.0, 0.0],
-                [2.0, -1.0, 0.5],
-                [2.0, 1.0, 0.5],
-            ),
-            (
-                [0.0, 0.0, 0.0],
-                [0.0, 1.0, 0.0],
-                [1.0, -3.0, 0.0],
-                [2.0, -2.0, 1.0],
-            ),
-            (
-                [0.5, 0.2, 0.1],
-                [0.6, 0.0, 0.8],
-                [0.5, 0.2, 0.1],
-                [0.5, 0.2, 0.1],
-            ),
-            (
-                [0.0, 0.0, 0.0],
-                [1.0, 0.0, 0.0],
-                [3.0, 0.2, 0.0],
-                [5.0, 0.2, 0.0],
-            ),
+    fn capsule_cast_matches_parry() {
+        use parry3d::shape::Capsule;
+        let v = |p: &Vector3<f64>| Vector::new(p.x as f32, p.y as f32, p.z as f32);
+        let capsules = [
+            ([0.3, -0.1, 0.2], [0.5, 0.2, 0.35], 0.03),
+            ([0.4, 0.0, 0.1], [0.4, 0.0, 0.1], 0.05),
+            ([0.0, 0.0, 0.5], [0.0, 0.0, 0.9], 0.2),
         ];
-        for (o, d, a, b) in cases {
-            let (o, d, a, b) = (
-                Vector3::from(o),
-                Vector3::from(d).normalize(),
-                Vector3::from(a),
-                Vector3::from(b),
-            );
-            let mut best = f64::INFINITY;
-            for i in 0..=400 {
-                for j in 0..=200 {
-                    let p = o + d * (f64::from(i) * 0.02);
-                    let q = a + (b - a) * (f64::from(j) / 200.0);
-                    best = best.min((p - q).norm_squared());
+        let origins = [[0.0, 0.0, 1.0], [1.2, 0.8, 0.6], [0.0, 0.0, 0.7]];
+        let (mut hits, mut misses, mut grazing) = (0, 0, 0);
+        for (a, b, r) in capsules {
+            let (a, b) = (Vector3::from(a), Vector3::from(b));
+            let parry = Capsule::new(v(&a), v(&b), r as f32);
+            for o in origins {
+                let o = Vector3::from(o);
+                let mine = CapsuleCast::new(&a, &b, r, &o);
+                for i in 0..40 {
+                    for j in 0..40 {
+                        // Directions around the one towards the capsule's middle.
+                        let mid = (a + b) / 2.0 - o;
+                        let dir = (mid.normalize()
+                            + Vector3::new(f64::from(i) - 19.5, f64::from(j) - 19.5, 3.0) * 0.004)
+                            .normalize();
+                        let ray = Ray::new(v(&o), v(&dir));
+                        let want = parry.cast_ray_and_get_normal(&PPose::IDENTITY, &ray, 10.0, true);
+                        let got = mine.cast(&dir, 10.0);
+                        match (want, got) {
+                            (Some(w), Some((t, n))) => {
+                                hits += 1;
+                                assert!((f64::from(w.time_of_impact) - t).abs() < 1e-4);
+                                if t > 0.0 {
+                                    let wn = Vector3::new(
+                                        f64::from(w.normal.x),
+                                        f64::from(w.normal.y),
+                                        f64::from(w.normal.z),
+                                    );
+                                    assert!((wn - n).norm() < 1e-2, "{wn:?} vs {n:?}");
+                                }
+                            }
+                            (None, None) => misses += 1,
+                            // A grazing ray may round either way in parry's f32.
+                            _ => grazing += 1,
+                        }
+                        // A limit nearer than the hit hides it.
+                        if let Some((t, _)) = got {
+                            if t > 0.01 {
+                                assert!(mine.cast(&dir, t - 0.01).is_none());
+                            }
+                        }
+                    }
                 }
             }
-            let got = ray_segment_distance_sq(&o, &d, &a, &b);
-            assert!(got <= best + 1e-9 && got >= best - 1e-3, "{got} vs {best}");
         }
+        assert!(hits > 1000 && misses > 1000, "{hits} hits, {misses} misses");
+        assert!(grazing * 500 < hits + misses, "{grazing} disagree");
     }
 
     #[test]

@@ -15,7 +15,7 @@
 //! on the virtual-clock driver, one session on one thread: the output bytes depend only on the
 //! inputs and the components.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::fmt::Write as _;
 use std::io::Read;
 use std::path::{Path, PathBuf};
@@ -339,6 +339,108 @@ fn scene_of(meta: &BTreeMap<String, String>, path: &Path) -> Result<Scene, Repla
     })
 }
 
+/// What a re-run needs to know before it starts: the recorded planner, the participant's
+/// recorded answers per trial and the recorded LLM exchanges.
+#[derive(Default)]
+struct Prescan {
+    recorded_planner: Option<String>,
+    answers: BTreeMap<u64, Answer>,
+    exchanges: Vec<deixis_schemas::LlmExchange>,
+}
+
+impl Prescan {
+    fn see(&mut self, trial: &mut Option<u64>, stream: &str, data: &[u8]) {
+        match stream {
+            "study/trial" => {
+                if let Ok(t) = decode::<StudyTrial>(data) {
+                    *trial = (t.phase == TrialPhase::Start).then_some(t.trial);
+                }
+            }
+            "participant/answer" => {
+                if let (Some(t), Ok(a)) = (*trial, decode::<ParticipantAnswer>(data)) {
+                    self.answers.entry(t).or_insert(a.answer);
+                }
+            }
+            "llm/exchange" => {
+                if let Ok(e) = decode::<deixis_schemas::LlmExchange>(data) {
+                    self.exchanges.push(e);
+                }
+            }
+            "plan/program" if self.recorded_planner.is_none() => {
+                self.recorded_planner = decode::<PlanProgram>(data).ok().map(|p| p.planner);
+            }
+            _ => {}
+        }
+    }
+}
+
+/// The streams [`Prescan`] reads.
+const PRESCANNED: [&str; 4] = [
+    "study/trial",
+    "participant/answer",
+    "llm/exchange",
+    "plan/program",
+];
+
+/// Reads what the re-run needs up front. With a chunk index (every file deixis writes), only
+/// the chunks that hold those sparse streams are decompressed; the camera frames in the rest
+/// are read once, by the re-run itself. Without one (a recovered or foreign file), the whole
+/// file is scanned.
+fn prescan(bytes: &[u8], input: &Path) -> Result<Prescan, ReplayError> {
+    let mut found = Prescan::default();
+    let mut trial = None;
+    let summary = mcap::Summary::read(bytes).ok().flatten();
+    if let Some(summary) = summary.filter(|s| {
+        !s.chunk_indexes.is_empty()
+            && s.chunk_indexes
+                .iter()
+                .all(|c| !c.message_index_offsets.is_empty())
+    }) {
+        let wanted: BTreeSet<u16> = summary
+            .channels
+            .values()
+            .filter(|c| stream_of(&c.topic).is_some_and(|s| PRESCANNED.contains(&s)))
+            .map(|c| c.id)
+            .collect();
+        let mut chunks: Vec<_> = summary
+            .chunk_indexes
+            .iter()
+            .filter(|c| c.message_index_offsets.keys().any(|id| wanted.contains(id)))
+            .collect();
+        chunks.sort_by_key(|c| c.chunk_start_offset);
+        for chunk in chunks {
+            let messages = summary
+                .stream_chunk(bytes, chunk)
+                .map_err(|e| ReplayError::Input {
+                    path: input.into(),
+                    reason: e.to_string(),
+                })?;
+            for m in messages {
+                let m = m.map_err(|e| ReplayError::Input {
+                    path: input.into(),
+                    reason: e.to_string(),
+                })?;
+                if wanted.contains(&m.channel.id) {
+                    if let Some(stream) = stream_of(&m.channel.topic) {
+                        found.see(&mut trial, stream, &m.data);
+                    }
+                }
+            }
+        }
+        return Ok(found);
+    }
+    for m in mcap::MessageStream::new(bytes).map_err(|e| ReplayError::Input {
+        path: input.into(),
+        reason: e.to_string(),
+    })? {
+        let Ok(m) = m else { break };
+        if let Some(stream) = stream_of(&m.channel.topic) {
+            found.see(&mut trial, stream, &m.data);
+        }
+    }
+    Ok(found)
+}
+
 /// Re-runs one session into `out_dir` (same file name); compares it with the recording.
 pub fn replay_session(
     input: &Path,
@@ -383,39 +485,11 @@ pub fn replay_session(
         || !has("planner");
     let file = MappedFile::open(input)?;
     // The recorded planner, when it is re-run without being swapped; and the recorded answers.
-    let mut recorded_planner: Option<String> = None;
-    let mut answers: BTreeMap<u64, Answer> = BTreeMap::new();
-    let mut exchanges: Vec<deixis_schemas::LlmExchange> = Vec::new();
-    {
-        let mut trial = None;
-        for m in mcap::MessageStream::new(file.bytes()).map_err(|e| ReplayError::Input {
-            path: input.into(),
-            reason: e.to_string(),
-        })? {
-            let Ok(m) = m else { break };
-            match stream_of(&m.channel.topic) {
-                Some("study/trial") => {
-                    if let Ok(t) = decode::<StudyTrial>(&m.data) {
-                        trial = (t.phase == TrialPhase::Start).then_some(t.trial);
-                    }
-                }
-                Some("participant/answer") => {
-                    if let (Some(t), Ok(a)) = (trial, decode::<ParticipantAnswer>(&m.data)) {
-                        answers.entry(t).or_insert(a.answer);
-                    }
-                }
-                Some("llm/exchange") => {
-                    if let Ok(e) = decode::<deixis_schemas::LlmExchange>(&m.data) {
-                        exchanges.push(e);
-                    }
-                }
-                Some("plan/program") if recorded_planner.is_none() => {
-                    recorded_planner = decode::<PlanProgram>(&m.data).ok().map(|p| p.planner);
-                }
-                _ => {}
-            }
-        }
-    }
+    let Prescan {
+        recorded_planner,
+        answers,
+        exchanges,
+    } = prescan(file.bytes(), input)?;
     let planner_impl = swaps
         .planner
         .or_else(|| recorded_planner.as_deref().and_then(PlannerImpl::parse))
@@ -591,7 +665,7 @@ pub fn replay_session(
             calibration = Some((m.data.to_vec(), at));
         }
         // Kept: fed to the components that run, and copied as recorded.
-        if !unknown {
+        if !unknown && sim.wanted(&stream) {
             let _ = sim.inject(&stream, m.data.to_vec(), at);
         }
         let class = if unknown {

@@ -35,13 +35,43 @@ pub fn decode<T: DeserializeOwned>(payload: &[u8]) -> Result<T, DecodeError> {
     })
 }
 
-/// Decodes only the envelope of any event, skipping the rest of the payload.
+/// Decodes only the envelope of any event. Events put it first, so parsing stops right after
+/// it: the rest of the payload (a camera frame's megabyte of base64) is neither read nor
+/// checked; whoever decodes the whole event checks it. A payload whose first field is not the
+/// envelope is parsed whole.
 pub fn decode_envelope(payload: &[u8]) -> Result<Envelope, DecodeError> {
     #[derive(Deserialize)]
     struct Probe {
         envelope: Envelope,
     }
+    if let Some(envelope) = leading_envelope(payload) {
+        return Ok(envelope);
+    }
     decode::<Probe>(payload).map(|p| p.envelope)
+}
+
+/// The envelope when it is the payload's first field, read without looking further.
+fn leading_envelope(payload: &[u8]) -> Option<Envelope> {
+    use serde::de::{Deserializer as _, MapAccess, Visitor};
+    struct First<'a>(&'a mut Option<Envelope>);
+    impl<'de> Visitor<'de> for First<'_> {
+        type Value = ();
+        fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+            f.write_str("an event object")
+        }
+        fn visit_map<A: MapAccess<'de>>(self, mut map: A) -> Result<(), A::Error> {
+            if map.next_key::<std::borrow::Cow<'de, str>>()?.as_deref() == Some("envelope") {
+                *self.0 = Some(map.next_value()?);
+            }
+            // Stop here: the parser then reports the fields not read as an error, which is
+            // ignored.
+            Ok(())
+        }
+    }
+    let mut found = None;
+    let mut de = serde_json::Deserializer::from_slice(payload);
+    let _ = de.deserialize_map(First(&mut found));
+    found
 }
 
 /// Checks that `payload` is a valid event for the session-relative `stream`; returns its

@@ -45,6 +45,22 @@ fn image_roundtrips_and_uses_foxglove_fields() {
     assert_eq!(decode::<CameraImage>(&bytes).unwrap(), image);
     assert_eq!(validate("camera/0/rgb", &bytes).unwrap(), image.envelope);
     assert_eq!(decode_envelope(&bytes).unwrap().seq, 7);
+    // The envelope is read without the rest: a frame cut after it still gives it, and the
+    // whole decode refuses the cut frame.
+    let cut = &bytes[..bytes.len() - 10];
+    assert_eq!(decode_envelope(cut).unwrap(), image.envelope);
+    assert!(decode::<CameraImage>(cut).is_err());
+    // An envelope that is not first is found by parsing the whole payload; a payload without
+    // one, or not JSON, is an error.
+    let mut json: serde_json::Map<String, serde_json::Value> = serde_json::from_slice(&bytes).unwrap();
+    let envelope = json.remove("envelope").unwrap();
+    json.insert("envelope".into(), envelope);
+    let moved = serde_json::to_vec(&json).unwrap();
+    assert!(!moved.starts_with(b"{\"envelope\""));
+    assert_eq!(decode_envelope(&moved).unwrap(), image.envelope);
+    assert!(decode_envelope(br#"{"data": 1}"#).is_err());
+    assert!(decode_envelope(b"not json").is_err());
+    assert!(decode_envelope(br#"{"envelope": {"source": 3}}"#).is_err());
 }
 
 #[test]

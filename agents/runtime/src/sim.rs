@@ -94,6 +94,10 @@ impl SimDriver {
 
     /// Schedules a recorded message for delivery at `at_ns`.
     pub fn inject(&mut self, stream: &str, payload: Vec<u8>, at_ns: u64) -> Result<(), SimError> {
+        if !self.wanted(stream) {
+            // No component subscribes: delivering it would change nothing.
+            return Ok(());
+        }
         let envelope =
             deixis_schemas::decode_envelope(&payload).map_err(|e| SimError::BadInput {
                 stream: stream.to_string(),
@@ -111,6 +115,14 @@ impl SimDriver {
             },
         }));
         Ok(())
+    }
+
+    /// Whether any component subscribes to `stream` (a caller can skip copying a message
+    /// nobody reads).
+    pub fn wanted(&self, stream: &str) -> bool {
+        self.subscriptions
+            .iter()
+            .any(|subs| subs.iter().any(|pattern| key::matches(pattern, stream)))
     }
 
     /// The virtual time now.

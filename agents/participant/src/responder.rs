@@ -13,7 +13,7 @@ use deixis_panda::kinematics::forward;
 use deixis_panda::world::World;
 use deixis_runtime::{Component, ComponentError, Context, Incoming};
 use deixis_schemas::{
-    Answer, Envelope, ParticipantAnswer, RobotSay, RobotState, SayKind, StudyTrial, TrialPhase,
+    Answer, Envelope, ParticipantAnswer, RobotSay, RobotState, SayKind, SpeechWords, StudyTrial, TrialPhase,
 };
 use nalgebra::Vector3;
 
@@ -31,6 +31,10 @@ pub struct Responder {
     recorded: BTreeMap<u64, Answer>,
     trial: Option<StudyTrial>,
     answered: Option<Answer>,
+    /// The participant has given this trial's instruction (its final words): as the live
+    /// participant, it answers only questions asked after that (a late question from the
+    /// previous trial's program goes unanswered).
+    spoken: bool,
     outcome: Outcome,
     tcp: Option<(Vector3<f64>, Vector3<f64>)>,
 }
@@ -44,6 +48,7 @@ impl Responder {
             recorded,
             trial: None,
             answered: None,
+            spoken: false,
             outcome: Outcome::default(),
             tcp: None,
         }
@@ -67,6 +72,7 @@ impl Component for Responder {
             RECORDED_TRIALS.into(),
             "robot/state".into(),
             "robot/say".into(),
+            "speech/words".into(),
             "robot/command".into(),
             "robot/result".into(),
         ]
@@ -86,6 +92,7 @@ impl Component for Responder {
                 match marker.phase {
                     TrialPhase::Start => {
                         self.answered = None;
+                        self.spoken = false;
                         self.outcome = Outcome::default();
                         self.trial = Some(marker.clone());
                     }
@@ -105,12 +112,16 @@ impl Component for Responder {
                 }
             }
             "robot/command" | "robot/result" => self.outcome.observe(input),
+            "speech/words" => {
+                let words: SpeechWords = input.decode().map_err(bad)?;
+                self.spoken |= self.trial.is_some() && words.is_final;
+            }
             "robot/say" => {
                 let say: RobotSay = input.decode().map_err(bad)?;
                 let Some(trial) = &self.trial else {
                     return Ok(());
                 };
-                if say.kind != SayKind::Question || self.answered.is_some() {
+                if say.kind != SayKind::Question || self.answered.is_some() || !self.spoken {
                     return Ok(());
                 }
                 let pointed = self.tcp.and_then(|(p, z)| pointed_at(&self.world, &p, &z));
@@ -134,5 +145,69 @@ impl Component for Responder {
             _ => {}
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use deixis_runtime::SimDriver;
+    use deixis_schemas::{encode, Condition, Target};
+
+    fn envelope(source: &str, stream: &str, seq: u64) -> Envelope {
+        Envelope {
+            source: source.into(),
+            stream: stream.into(),
+            seq,
+            ..Envelope::default()
+        }
+    }
+
+    /// Like the live participant, the responder answers only questions asked after it gave
+    /// the trial's instruction: a late question from the previous trial's program, asked
+    /// before the person spoke, goes unanswered.
+    #[test]
+    fn answers_only_after_the_instruction() {
+        let world = crate::Scene::built_in("open_drawers").unwrap().world();
+        let mut sim = SimDriver::new(1, 0);
+        sim.add(Box::new(Responder::new(world, BTreeMap::new())))
+            .unwrap();
+        let s = 1_000_000_000_u64;
+        let marker = StudyTrial {
+            envelope: envelope("participant", "study/trial", 0),
+            trial: 4,
+            task: "open_drawers".into(),
+            condition: Condition::M,
+            target_index: 2,
+            attempt: 1,
+            target: Target::Drawer { row: 2, col: 5 },
+            phase: TrialPhase::Start,
+            planning_ok: None,
+            execution_ok: None,
+        };
+        let question = |seq| RobotSay {
+            envelope: envelope("panda", "robot/say", seq),
+            text: "Is this the drawer you mean?".into(),
+            kind: SayKind::Question,
+        };
+        let words = SpeechWords {
+            envelope: envelope("participant", "speech/words", 0),
+            utterance: 5,
+            words: Vec::new(),
+            text: "open the drawer in row 3, column 6".into(),
+            is_final: true,
+        };
+        sim.inject(RECORDED_TRIALS, encode(&marker), s).unwrap();
+        sim.inject("robot/say", encode(&question(0)), 2 * s).unwrap();
+        sim.inject("speech/words", encode(&words), 3 * s).unwrap();
+        sim.inject("robot/say", encode(&question(1)), 4 * s).unwrap();
+        let mut answers = Vec::new();
+        sim.run_until(5 * s, &mut |o| {
+            if o.stream == "participant/answer" {
+                answers.push(o.stamp_ns);
+            }
+        });
+        assert!(sim.errors().is_empty(), "{:?}", sim.errors());
+        assert_eq!(answers, vec![4 * s]);
     }
 }

@@ -69,7 +69,8 @@ pub struct SessionWriter<W: Write + Seek> {
     path: PathBuf,
     options: WriteOptions,
     schemas: BTreeMap<&'static str, u16>,
-    channels: BTreeMap<(String, ChannelClass), u16>,
+    /// Channel ids per topic and class (by topic first, so a lookup allocates nothing).
+    channels: BTreeMap<String, Vec<(ChannelClass, u16)>>,
     unknown_seq: BTreeMap<u16, u32>,
     chunk_opened_ns: Option<u64>,
     chunk_bytes: u64,
@@ -124,7 +125,11 @@ impl<W: Write + Seek> SessionWriter<W> {
     }
 
     fn channel(&mut self, topic: &str, class: ChannelClass) -> Result<u16, RecordingError> {
-        if let Some(id) = self.channels.get(&(topic.to_string(), class)) {
+        if let Some((_, id)) = self
+            .channels
+            .get(topic)
+            .and_then(|ids| ids.iter().find(|(c, _)| *c == class))
+        {
             return Ok(*id);
         }
         let mut metadata = BTreeMap::new();
@@ -157,7 +162,10 @@ impl<W: Write + Seek> SessionWriter<W> {
             .mcap
             .add_channel(schema_id, topic, encoding, &metadata)
             .map_err(|e| write_error(&self.path, &e))?;
-        self.channels.insert((topic.to_string(), class), id);
+        self.channels
+            .entry(topic.to_string())
+            .or_default()
+            .push((class, id));
         Ok(id)
     }
 

@@ -84,6 +84,79 @@ pub fn validate(stream: &str, payload: &[u8]) -> Result<Envelope, DecodeError> {
     kind.validate(payload)
 }
 
+/// Payloads smaller than this are decoded whole when validated.
+const BINARY_SPLIT_MIN: usize = 16 * 1024;
+
+/// For validation: the payload with the contents of its `"data":"..."` string (the base64 of a
+/// frame or an audio chunk) removed, when those contents are valid standard base64; `None`
+/// otherwise (small payloads, no such field, other spacing, bad base64).
+///
+/// Exact: outside a JSON string a `"` is never preceded by a letter inside one, so the match
+/// is a string's end and the next string's start; base64 holds no `"` or `\`, so the next
+/// `"` ends it. Putting valid base64 back into the emptied string gives the original, so the
+/// original decodes exactly when the rest does (the caller decodes the whole payload when the
+/// rest does not).
+pub(crate) fn without_binary(payload: &[u8]) -> Option<Vec<u8>> {
+    const KEY: &[u8] = b"\"data\":\"";
+    if payload.len() < BINARY_SPLIT_MIN {
+        return None;
+    }
+    let start = memchr::memmem::find(payload, KEY)? + KEY.len();
+    // One pass: the run of base64 symbols, then at most two `=`, then the closing quote.
+    let body = symbol_run(&payload[start..]);
+    let mut end = start + body;
+    while end < payload.len() && payload[end] == b'=' && end - start - body < 2 {
+        end += 1;
+    }
+    if payload.get(end) != Some(&b'"') || !is_base64(&payload[start..end]) {
+        return None;
+    }
+    let mut rest = Vec::with_capacity(payload.len() - (end - start));
+    rest.extend_from_slice(&payload[..start]);
+    rest.extend_from_slice(&payload[end..]);
+    Some(rest)
+}
+
+/// A standard base64 symbol (`A-Z`, `a-z`, `0-9`, `+`, `/`), branch-free.
+#[inline]
+#[allow(clippy::needless_bitwise_bool)] // branch-free on purpose: it vectorises
+fn symbol(b: u8) -> bool {
+    // Letters fold onto lower case; `/` and the digits are one range.
+    ((b | 0x20).wrapping_sub(b'a') < 26) | (b.wrapping_sub(b'/') < 11) | (b == b'+')
+}
+
+/// How many leading bytes are base64 symbols. Whole blocks are checked without branches, so
+/// the compiler vectorises it.
+fn symbol_run(text: &[u8]) -> usize {
+    let mut n = 0;
+    for block in text.chunks(64) {
+        if block.iter().fold(true, |ok, &b| ok & symbol(b)) {
+            n += block.len();
+        } else {
+            return n + block.iter().take_while(|&&b| symbol(b)).count();
+        }
+    }
+    n
+}
+
+/// Whether `text` is what the standard base64 engine decodes (canonical padding), without
+/// decoding it: every quantum but the last holds only alphabet symbols; the engine checks the
+/// last (padding and trailing bits).
+fn is_base64(text: &[u8]) -> bool {
+    use base64::Engine as _;
+    if !text.len().is_multiple_of(4) {
+        return false;
+    }
+    if text.is_empty() {
+        return true;
+    }
+    let (body, last) = text.split_at(text.len() - 4);
+    symbol_run(body) == body.len()
+        && base64::engine::general_purpose::STANDARD
+            .decode(last)
+            .is_ok()
+}
+
 fn short_type_name<T>() -> &'static str {
     let full = std::any::type_name::<T>();
     full.rsplit("::").next().unwrap_or(full)
@@ -112,3 +185,65 @@ pub(crate) mod base64_bytes {
 
 #[allow(dead_code)]
 fn _assert_serialize<T: Serialize>() {}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use base64::Engine as _;
+
+    /// The check agrees with the engine's decoding on strings near and far from base64.
+    #[test]
+    fn base64_check_agrees_with_decoding() {
+        let alphabet = b"AZaz09+/=-_ *\"\\\n";
+        let mut state = 0x2545_f491_4f6c_dd1d_u64;
+        let mut next = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state
+        };
+        let (mut valid, mut total) = (0, 0);
+        for len in 0..90 {
+            for _ in 0..300 {
+                let good = base64::engine::general_purpose::STANDARD
+                    .encode((0..len).map(|_| next() as u8).collect::<Vec<u8>>());
+                let mut text = good.into_bytes();
+                // Mostly valid text, with a symbol or two changed now and then.
+                for _ in 0..(next() % 3) {
+                    if !text.is_empty() && next() % 2 == 0 {
+                        let i = (next() as usize) % text.len();
+                        text[i] = alphabet[(next() as usize) % alphabet.len()];
+                    }
+                }
+                let want = base64::engine::general_purpose::STANDARD
+                    .decode(&text)
+                    .is_ok();
+                assert_eq!(
+                    is_base64(&text),
+                    want,
+                    "{:?}",
+                    String::from_utf8_lossy(&text)
+                );
+                valid += usize::from(want);
+                total += 1;
+            }
+        }
+        assert!(valid > total / 3 && valid < total, "{valid} of {total}");
+    }
+
+    #[test]
+    fn binary_is_split_only_when_it_is_base64() {
+        let data = base64::engine::general_purpose::STANDARD.encode(vec![7_u8; 30_000]);
+        let payload = format!(r#"{{"envelope":{{"seq":1}},"data":"{data}","w":2}}"#);
+        let rest = without_binary(payload.as_bytes()).unwrap();
+        assert_eq!(rest, br#"{"envelope":{"seq":1},"data":"","w":2}"#);
+        // A bad symbol, an escape, a small payload or other spacing: no split.
+        let bad = payload.replacen("BwcH", "Bw*H", 1);
+        assert!(without_binary(bad.as_bytes()).is_none());
+        let escaped = payload.replacen("BwcH", "\\u0042wcH", 1);
+        assert!(without_binary(escaped.as_bytes()).is_none());
+        assert!(without_binary(br#"{"data":"AAAA"}"#).is_none());
+        let spaced = payload.replacen("\"data\":\"", "\"data\": \"", 1);
+        assert!(without_binary(spaced.as_bytes()).is_none());
+    }
+}

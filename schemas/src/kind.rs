@@ -40,6 +40,17 @@ macro_rules! kinds {
 
             /// Checks that `payload` decodes as this kind's type and returns its envelope.
             pub fn validate(self, payload: &[u8]) -> Result<crate::Envelope, crate::DecodeError> {
+                // A big binary field (a camera frame) is checked as base64 on its own and the
+                // rest of the event decoded without it (exact: see `codec::without_binary`).
+                if let Some(rest) = crate::codec::without_binary(payload) {
+                    if let Ok(envelope) = self.validate_whole(&rest) {
+                        return Ok(envelope);
+                    }
+                }
+                self.validate_whole(payload)
+            }
+
+            fn validate_whole(self, payload: &[u8]) -> Result<crate::Envelope, crate::DecodeError> {
                 match self {
                     $(EventKind::$kind => crate::decode::<$ty>(payload)
                         .map(|event| <$ty as Event>::envelope(&event).clone()),)*

@@ -52,7 +52,8 @@ fn image_roundtrips_and_uses_foxglove_fields() {
     assert!(decode::<CameraImage>(cut).is_err());
     // An envelope that is not first is found by parsing the whole payload; a payload without
     // one, or not JSON, is an error.
-    let mut json: serde_json::Map<String, serde_json::Value> = serde_json::from_slice(&bytes).unwrap();
+    let mut json: serde_json::Map<String, serde_json::Value> =
+        serde_json::from_slice(&bytes).unwrap();
     let envelope = json.remove("envelope").unwrap();
     json.insert("envelope".into(), envelope);
     let moved = serde_json::to_vec(&json).unwrap();
@@ -61,6 +62,46 @@ fn image_roundtrips_and_uses_foxglove_fields() {
     assert!(decode_envelope(br#"{"data": 1}"#).is_err());
     assert!(decode_envelope(b"not json").is_err());
     assert!(decode_envelope(br#"{"envelope": {"source": 3}}"#).is_err());
+}
+
+/// A frame-sized image validates through the split fast path exactly as through a whole
+/// decode: good data passes, a bad symbol or a cut fails, an escaped symbol still passes.
+#[test]
+fn big_frames_validate_exactly() {
+    let (w, h) = (320_u32, 240_u32);
+    let image = CameraImage {
+        envelope: envelope("camera/0/rgb"),
+        timestamp: FoxgloveTime::default(),
+        frame_id: "camera_0".into(),
+        width: w,
+        height: h,
+        encoding: "rgb8".into(),
+        step: w * 3,
+        data: (0..w * h * 3).map(|i| (i * 7) as u8).collect(),
+        intrinsics: Intrinsics {
+            width: w,
+            height: h,
+            fx: 288.0,
+            fy: 288.0,
+            cx: 160.0,
+            cy: 120.0,
+        },
+    };
+    let bytes = encode(&image);
+    assert_eq!(validate("camera/0/rgb", &bytes).unwrap(), image.envelope);
+    let text = String::from_utf8(bytes.clone()).unwrap();
+    let at = text.find("\"data\":\"").unwrap() + 100;
+    for (what, replacement, ok) in [("bad symbol", "*", false), ("escaped", "\\u0041", true)] {
+        let mut t = text.clone();
+        t.replace_range(at..=at, replacement);
+        assert_eq!(validate("camera/0/rgb", t.as_bytes()).is_ok(), ok, "{what}");
+        assert_eq!(decode::<CameraImage>(t.as_bytes()).is_ok(), ok, "{what}");
+    }
+    assert!(validate("camera/0/rgb", &bytes[..bytes.len() - 3]).is_err());
+    // The rest is still checked: a wrong type elsewhere fails.
+    let wrong = text.replacen("\"width\":320", "\"width\":\"320\"", 1);
+    assert_ne!(wrong, text);
+    assert!(validate("camera/0/rgb", wrong.as_bytes()).is_err());
 }
 
 #[test]

@@ -81,6 +81,9 @@ pub struct SuiteArgs {
     /// Messages per frame run.
     #[arg(long, default_value_t = 3_000)]
     frame_count: u64,
+    /// Alternating (raw subscriber, recorder) pairs per size; the median ratio is reported.
+    #[arg(long, default_value_t = 5)]
+    rounds: u32,
 }
 
 pub fn run(command: BenchCommand) -> anyhow::Result<ExitCode> {
@@ -354,17 +357,36 @@ fn suite(args: &SuiteArgs) -> anyhow::Result<ExitCode> {
     let dir = tempfile_dir()?;
     let mut rows = Vec::new();
     for (size, count) in [("small", args.small_count), ("frame", args.frame_count)] {
-        eprintln!("bench: {size} events x {count}: raw subscriber");
-        let ceiling = one_run(&exe, false, size, count, &dir)?;
-        eprintln!("bench: {size} events x {count}: recorder");
-        let recorder = one_run(&exe, true, size, count, &dir)?;
+        // Loopback throughput on a shared 2-core machine swings by half from one run to the
+        // next, so the two sinks run in alternating pairs and each pair gives a ratio; the
+        // figures reported are the pair with the median ratio, beside every pair's.
+        let mut pairs = Vec::new();
+        for round in 0..args.rounds.max(1) {
+            eprintln!("bench: {size} events x {count}, round {round}: raw subscriber");
+            let ceiling = one_run(&exe, false, size, count, &dir)?;
+            eprintln!("bench: {size} events x {count}, round {round}: recorder");
+            let recorder = one_run(&exe, true, size, count, &dir)?;
+            pairs.push((
+                recorder.rate() / ceiling.rate().max(1e-9),
+                ceiling,
+                recorder,
+            ));
+        }
+        let ratios: Vec<f64> = pairs.iter().map(|p| p.0).collect();
+        pairs.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let (ratio, ceiling, recorder) = &pairs[pairs.len() / 2];
+        let peak = pairs.iter().map(|p| p.2.peak_rss).max().unwrap_or(0);
+        let lost: u64 = pairs.iter().map(|p| p.1.lost + p.2.lost).sum();
         rows.push(serde_json::json!({
             "size": size,
             "payload_bytes": ceiling.bytes / ceiling.messages.max(1),
             "count": count,
             "ceiling": {"msgs_per_s": ceiling.rate(), "mb_per_s": ceiling.mb_s(), "lost": ceiling.lost, "peak_rss_mb": ceiling.peak_rss as f64 / 1e6},
             "recorder": {"msgs_per_s": recorder.rate(), "mb_per_s": recorder.mb_s(), "lost": recorder.lost, "peak_rss_mb": recorder.peak_rss as f64 / 1e6},
-            "ratio": recorder.rate() / ceiling.rate().max(1e-9),
+            "ratio": ratio,
+            "ratios_by_round": ratios,
+            "lost_all_rounds": lost,
+            "recorder_peak_rss_mb_all_rounds": peak as f64 / 1e6,
         }));
     }
     // `deixis info` on the largest file (the frame run's recording): it reads only the summary.

@@ -121,7 +121,10 @@ impl Caster {
                 pose,
                 origin,
             } => {
-                let ray = Ray::new(*origin, Vector::new(dir.x as f32, dir.y as f32, dir.z as f32));
+                let ray = Ray::new(
+                    *origin,
+                    Vector::new(dir.x as f32, dir.y as f32, dir.z as f32),
+                );
                 let hit = shape.cast_ray_and_get_normal(pose, &ray, max as f32, true)?;
                 let n = hit.normal;
                 Some((
@@ -327,8 +330,7 @@ impl Renderer {
                 for u in u0..u1 {
                     let i = v * w + u;
                     let dir = self.rays[i];
-                    if let Some((t, n)) = caster.cast(&dir, self.static_depth[i].min(MAX_RANGE_M))
-                    {
+                    if let Some((t, n)) = caster.cast(&dir, self.static_depth[i].min(MAX_RANGE_M)) {
                         if t < self.static_depth[i] {
                             self.static_depth[i] = t;
                             self.static_frame.rgb[i * 3..i * 3 + 3]
@@ -457,7 +459,8 @@ mod tests {
                             + Vector3::new(f64::from(i) - 19.5, f64::from(j) - 19.5, 3.0) * 0.004)
                             .normalize();
                         let ray = Ray::new(v(&o), v(&dir));
-                        let want = parry.cast_ray_and_get_normal(&PPose::IDENTITY, &ray, 10.0, true);
+                        let want =
+                            parry.cast_ray_and_get_normal(&PPose::IDENTITY, &ray, 10.0, true);
                         let got = mine.cast(&dir, 10.0);
                         match (want, got) {
                             (Some(w), Some((t, n))) => {

@@ -13,7 +13,8 @@ use deixis_panda::kinematics::forward;
 use deixis_panda::world::World;
 use deixis_runtime::{Component, ComponentError, Context, Incoming};
 use deixis_schemas::{
-    Answer, Envelope, ParticipantAnswer, RobotSay, RobotState, SayKind, SpeechWords, StudyTrial, TrialPhase,
+    Answer, Envelope, ParticipantAnswer, RobotSay, RobotState, SayKind, SpeechWords, StudyTrial,
+    TrialPhase,
 };
 use nalgebra::Vector3;
 
@@ -198,9 +199,11 @@ mod tests {
             is_final: true,
         };
         sim.inject(RECORDED_TRIALS, encode(&marker), s).unwrap();
-        sim.inject("robot/say", encode(&question(0)), 2 * s).unwrap();
+        sim.inject("robot/say", encode(&question(0)), 2 * s)
+            .unwrap();
         sim.inject("speech/words", encode(&words), 3 * s).unwrap();
-        sim.inject("robot/say", encode(&question(1)), 4 * s).unwrap();
+        sim.inject("robot/say", encode(&question(1)), 4 * s)
+            .unwrap();
         let mut answers = Vec::new();
         sim.run_until(5 * s, &mut |o| {
             if o.stream == "participant/answer" {

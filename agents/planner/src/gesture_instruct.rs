@@ -209,13 +209,23 @@ impl Setup {
             // Plan the approach without the object, then put it between the open fingers.
             let world = panda.state.world.clone();
             panda.state.world.objects.retain(|o| &o.id != label);
-            run(&mut panda, &Primitive::MoveGripperToPos { pos_m: center(label)? })
-                .map_err(|e| format!("scenario {}: the start pose: {e}", self.id))?;
+            run(
+                &mut panda,
+                &Primitive::MoveGripperToPos {
+                    pos_m: center(label)?,
+                },
+            )
+            .map_err(|e| format!("scenario {}: the start pose: {e}", self.id))?;
             panda.state.world = world;
         }
         if let Some(label) = &self.robot.holding {
-            run(&mut panda, &Primitive::PickUpObjAtPos { pos_m: center(label)? })
-                .map_err(|e| format!("scenario {}: the start grasp: {e}", self.id))?;
+            run(
+                &mut panda,
+                &Primitive::PickUpObjAtPos {
+                    pos_m: center(label)?,
+                },
+            )
+            .map_err(|e| format!("scenario {}: the start grasp: {e}", self.id))?;
         }
         Ok(panda)
     }
@@ -507,10 +517,7 @@ fn execute(calls: &[(String, Vec<Value>)], setup: &Setup) -> (bool, Option<Strin
             break;
         }
     }
-    let held = setup
-        .goals
-        .iter()
-        .all(|g| g.achieved(&start, &panda.state));
+    let held = setup.goals.iter().all(|g| g.achieved(&start, &panda.state));
     (held, failure)
 }
 

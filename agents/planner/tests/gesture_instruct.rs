@@ -88,18 +88,31 @@ fn goal_state_is_checked_on_the_simulated_panda() {
         setup,
         Ok("open_gripper()\nmove_in_direction([0, 0, 1], 0.1)\n".into()),
     );
-    assert!(dropped.rule && dropped.goal == Some(false) && !dropped.success, "{dropped:?}");
+    assert!(
+        dropped.rule && dropped.goal == Some(false) && !dropped.success,
+        "{dropped:?}"
+    );
     // A motion the arm refuses stops the run there, and says why.
     let (s, setup) = get("dei-01");
-    let o = score(s, setup, Ok("place_obj_at_pos(detect_referred_obj_pos('jug'))\n".into()));
+    let o = score(
+        s,
+        setup,
+        Ok("place_obj_at_pos(detect_referred_obj_pos('jug'))\n".into()),
+    );
     assert_eq!(o.goal, Some(false));
     assert!(
-        o.robot.as_deref().is_some_and(|r| r.starts_with("place_obj_at_pos: GripperEmpty")),
+        o.robot
+            .as_deref()
+            .is_some_and(|r| r.starts_with("place_obj_at_pos: GripperEmpty")),
         "{o:?}"
     );
     // dei-05: the held tool goes to the person's hand, not somewhere else.
     let (s, setup) = get("dei-05");
-    let o = score(s, setup, Ok("hand_over_at_pos(detect_hand_center_pos())\n".into()));
+    let o = score(
+        s,
+        setup,
+        Ok("hand_over_at_pos(detect_hand_center_pos())\n".into()),
+    );
     assert!(o.success && o.goal == Some(true), "{o:?}");
     let o = score(s, setup, Ok("hand_over_at_pos([0.5, -0.3, 0.3])\n".into()));
     assert!(!o.rule && o.goal == Some(false), "{o:?}");
@@ -135,7 +148,12 @@ fn every_goal_is_reachable_by_an_expected_call() {
             .iter()
             .map(|e| {
                 if let Some(label) = &e.pos_of {
-                    let pos = setup.objects.iter().find(|o| &o.label == label).unwrap().pos;
+                    let pos = setup
+                        .objects
+                        .iter()
+                        .find(|o| &o.label == label)
+                        .unwrap()
+                        .pos;
                     format!("{}({})\n", e.call, fmt(&pos))
                 } else if let Some(at) = &e.at {
                     format!("{}({})\n", e.call, fmt(at))

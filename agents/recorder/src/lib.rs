@@ -93,19 +93,39 @@ pub struct RecordReport {
 }
 
 struct Tracker {
-    last: BTreeMap<(String, String), u64>,
+    /// Last sequence number per stream and source (nested so a lookup allocates nothing).
+    last: BTreeMap<String, BTreeMap<String, u64>>,
+    /// What each key expression carries: its session stream and event kind, worked out once.
+    kinds: BTreeMap<String, Option<(String, EventKind)>>,
     report: RecordReport,
     calibration: Option<Vec<u8>>,
 }
 
 impl Tracker {
+    fn new() -> Self {
+        Self {
+            last: BTreeMap::new(),
+            kinds: BTreeMap::new(),
+            report: RecordReport::default(),
+            calibration: None,
+        }
+    }
+
+    fn publishers(&self) -> u64 {
+        self.last.values().map(|s| s.len() as u64).sum()
+    }
+
     fn classify(&mut self, key: &str, payload: &[u8]) -> (ChannelClass, u64, u64) {
-        let Ok(parsed) = Key::parse(key) else {
+        if !self.kinds.contains_key(key) {
+            let kind = Key::parse(key).ok().and_then(|parsed| {
+                EventKind::of_stream(&parsed.stream).map(|kind| (parsed.stream, kind))
+            });
+            self.kinds.insert(key.to_string(), kind);
+        }
+        let Some(Some((stream, kind))) = self.kinds.get(key) else {
             return (ChannelClass::Unknown, 0, 0);
         };
-        let Some(kind) = EventKind::of_stream(&parsed.stream) else {
-            return (ChannelClass::Unknown, 0, 0);
-        };
+        let kind = *kind;
         // One parse: the full decode that proves the payload is its stream's type also yields
         // the envelope.
         let Ok(envelope) = kind.validate(payload) else {
@@ -114,8 +134,14 @@ impl Tracker {
         if kind == EventKind::Calibration {
             self.calibration = Some(payload.to_vec());
         }
-        let publisher = (envelope.source.clone(), parsed.stream.clone());
-        match self.last.get_mut(&publisher) {
+        if !self.last.contains_key(stream.as_str()) {
+            self.last.insert(stream.clone(), BTreeMap::new());
+        }
+        let sources = self
+            .last
+            .get_mut(stream.as_str())
+            .unwrap_or_else(|| unreachable!());
+        match sources.get_mut(envelope.source.as_str()) {
             Some(last) => {
                 if envelope.seq > *last + 1 {
                     let lost = envelope.seq - *last - 1;
@@ -123,7 +149,7 @@ impl Tracker {
                     *self
                         .report
                         .gaps_by_publisher
-                        .entry(format!("{} {}", publisher.0, publisher.1))
+                        .entry(format!("{} {}", envelope.source, stream))
                         .or_insert(0) += lost;
                 }
                 if envelope.seq <= *last {
@@ -133,7 +159,7 @@ impl Tracker {
                 }
             }
             None => {
-                self.last.insert(publisher, envelope.seq);
+                sources.insert(envelope.source.clone(), envelope.seq);
             }
         }
         (ChannelClass::Known(kind), envelope.stamp_ns, envelope.seq)
@@ -180,11 +206,7 @@ pub fn record(
         })?;
 
     let end_ns = config.duration.map(|d| start_ns + d.as_nanos() as u64);
-    let mut tracker = Tracker {
-        last: BTreeMap::new(),
-        report: RecordReport::default(),
-        calibration: None,
-    };
+    let mut tracker = Tracker::new();
     let mut batch = Vec::new();
     loop {
         let stopping = stop.is_set() || end_ns.is_some_and(|end| wall_clock_ns() >= end);
@@ -204,11 +226,12 @@ pub fn record(
     }
 
     let stats = writer.stats().clone();
+    let publishers = tracker.publishers();
     let mut report = tracker.report;
     report.messages = stats.messages;
     report.unknown = stats.unknown;
     report.payload_bytes = stats.payload_bytes;
-    report.publishers = tracker.last.len() as u64;
+    report.publishers = publishers;
     report.span_ns = stats.start_ns.zip(stats.end_ns);
     if let Some(calibration) = &tracker.calibration {
         writer.attach(

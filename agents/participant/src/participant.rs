@@ -94,8 +94,13 @@ enum Phase {
 
 const TIMER_FRAME: u64 = 1;
 const TIMER_TRIAL: u64 = 2;
-const TIMER_TIMEOUT: u64 = 3;
 const TIMER_SPEECH_END: u64 = 4;
+/// Trial timeouts carry their trial's number above this, so a stale one is ignored.
+const TIMER_TIMEOUT_BASE: u64 = 1 << 32;
+/// The person waits at most this long after the instruction, however busy the robot is.
+const MAX_TRIAL_WAIT_NS: u64 = 40_000_000_000;
+/// After the robot reports the goal's result, the trial ends this much later.
+const END_AFTER_RESULT_NS: u64 = 500_000_000;
 const SKIN: [u8; 3] = [224, 172, 140];
 const SLEEVE: [u8; 3] = [60, 90, 150];
 
@@ -120,6 +125,10 @@ pub struct Participant {
     robot_tcp: Option<(Vector3<f64>, Vector3<f64>)>,
     robot_static_q: Option<Joints>,
     robot_moved_ns: u64,
+    /// When the robot last said something.
+    robot_said_ns: u64,
+    /// When this trial's instruction ended.
+    speech_end_ns: u64,
     pending_words: Option<SpeechWords>,
     answered: Option<Answer>,
     /// The command that carries out the goal after a "yes", and how it went.
@@ -233,6 +242,8 @@ impl Participant {
             robot_tcp: None,
             robot_static_q: None,
             robot_moved_ns: 0,
+            robot_said_ns: 0,
+            speech_end_ns: 0,
             pending_words: None,
             answered: None,
             outcome: Outcome::default(),
@@ -536,8 +547,31 @@ impl Participant {
             is_final: true,
         });
         ctx.set_timer(end, TIMER_SPEECH_END);
-        let wait = (self.protocol.response_timeout_s * 1e9) as u64;
-        ctx.set_timer(end.max(now + 4_200_000_000) + wait, TIMER_TIMEOUT);
+        self.speech_end_ns = end;
+        ctx.set_timer(
+            end.max(now + 4_200_000_000) + self.wait_ns(),
+            TIMER_TIMEOUT_BASE + self.trial,
+        );
+    }
+
+    fn wait_ns(&self) -> u64 {
+        (self.protocol.response_timeout_s * 1e9) as u64
+    }
+
+    /// A trial's timeout: the person waits while the robot is at work (it moved or spoke
+    /// within the response timeout), up to [`MAX_TRIAL_WAIT_NS`] after the instruction; the
+    /// trial ends once the robot has reported the goal's result, or has been idle that long
+    /// (without a robot, the response timeout after the instruction).
+    fn timeout(&mut self, ctx: &mut Context<'_>) {
+        let now = ctx.now_ns();
+        let done = self.outcome.finished();
+        let busy_until = self.robot_moved_ns.max(self.robot_said_ns) + self.wait_ns();
+        let cap = self.speech_end_ns + MAX_TRIAL_WAIT_NS;
+        if !done && now < busy_until && now < cap {
+            ctx.set_timer(busy_until.min(cap), TIMER_TIMEOUT_BASE + self.trial);
+        } else {
+            self.end_trial(ctx);
+        }
     }
 
     fn trial_marker(
@@ -639,8 +673,16 @@ impl Component for Participant {
                 self.robot_tcp = Some((f.translation.vector, f.rotation * Vector3::z()));
             }
         } else if input.stream == "robot/command" || input.stream == "robot/result" {
+            let was = self.outcome.finished();
             self.outcome.observe(input);
+            if !was && self.outcome.finished() && self.phase == Phase::Waiting {
+                ctx.set_timer(
+                    ctx.now_ns() + END_AFTER_RESULT_NS,
+                    TIMER_TIMEOUT_BASE + self.trial,
+                );
+            }
         } else if input.stream == "robot/say" {
+            self.robot_said_ns = ctx.now_ns();
             let say: RobotSay = input.decode().map_err(|e| {
                 ComponentError::new(
                     &self.id,
@@ -692,8 +734,11 @@ impl Component for Participant {
                     self.phase = Phase::Waiting;
                 }
             }
-            TIMER_TIMEOUT if self.phase == Phase::Waiting || self.phase == Phase::Instructing => {
-                self.end_trial(ctx);
+            t if t >= TIMER_TIMEOUT_BASE
+                && t - TIMER_TIMEOUT_BASE == self.trial
+                && (self.phase == Phase::Waiting || self.phase == Phase::Instructing) =>
+            {
+                self.timeout(ctx);
             }
             _ => {}
         }
@@ -777,6 +822,11 @@ impl Outcome {
                 self.executed = Some(r.ok);
             }
         }
+    }
+
+    /// The person said "yes" and the robot has reported the goal's result.
+    pub fn finished(&self) -> bool {
+        self.answered_yes && self.executed.is_some()
     }
 
     /// Execution success: `None` unless the person said "yes".

@@ -72,6 +72,23 @@ pub struct ObjectSpec {
     pub color: [u8; 3],
 }
 
+/// One calibrated camera of a scene's rig.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CameraSpec {
+    /// Where the camera is, base frame, metres.
+    pub eye_m: [f64; 3],
+    /// The point it looks at (the image centre), metres.
+    pub target_m: [f64; 3],
+    /// Horizontal field of view, degrees.
+    #[serde(default = "default_hfov")]
+    pub hfov_deg: f64,
+}
+
+fn default_hfov() -> f64 {
+    69.0
+}
+
 /// A scene file.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -85,6 +102,10 @@ pub struct Scene {
     /// Objects on the table (none for the drawers task).
     #[serde(default)]
     pub objects: Vec<ObjectSpec>,
+    /// The camera rig, placed where it sees the person's pointing hand in this scene; the
+    /// default rig ([`Camera::study_rig`](crate::camera::Camera::study_rig)) when empty.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub cameras: Vec<CameraSpec>,
 }
 
 /// Why a scene was refused.
@@ -256,6 +277,33 @@ impl Scene {
         if self.task != Task::OpenDrawers && self.objects.is_empty() {
             return bad("objects: the scene has nothing to point at".into());
         }
+        if self.cameras.len() > 8 {
+            return bad(format!(
+                "cameras: {} cameras; a rig has 1 to 8",
+                self.cameras.len()
+            ));
+        }
+        for (i, c) in self.cameras.iter().enumerate() {
+            let finite = c.eye_m.iter().chain(&c.target_m).all(|v| v.is_finite());
+            if !finite || !(20.0..=120.0).contains(&c.hfov_deg) {
+                return bad(format!(
+                    "cameras[{i}]: eye_m and target_m must be finite and hfov_deg in 20..=120"
+                ));
+            }
+            let d = (0..3)
+                .map(|k| (c.eye_m[k] - c.target_m[k]).powi(2))
+                .sum::<f64>()
+                .sqrt();
+            let in_workspace = (-0.5..=1.6).contains(&c.target_m[0])
+                && (-1.2..=1.2).contains(&c.target_m[1])
+                && (-0.1..=1.2).contains(&c.target_m[2]);
+            if d < 0.2 || !in_workspace {
+                return bad(format!(
+                    "cameras[{i}] sees nothing: it looks at ({:.2}, {:.2}, {:.2}) from {d:.2} m, which is not the workspace",
+                    c.target_m[0], c.target_m[1], c.target_m[2]
+                ));
+            }
+        }
         if !(0.3..=1.2).contains(&self.person.shoulder_height_m) {
             return bad(format!("person.shoulder_height_m = {} is not a person's (0.3 to 1.2 m above the table top)", self.person.shoulder_height_m));
         }
@@ -282,6 +330,27 @@ impl Scene {
         world
     }
 
+    /// The scene's cameras at an image size (ids "0", "1", ...).
+    pub fn cameras(&self, width: u32, height: u32) -> Vec<crate::camera::Camera> {
+        if self.cameras.is_empty() {
+            return crate::camera::Camera::study_rig(width, height);
+        }
+        self.cameras
+            .iter()
+            .enumerate()
+            .map(|(i, c)| {
+                crate::camera::Camera::look_at(
+                    &i.to_string(),
+                    c.eye_m,
+                    c.target_m,
+                    width,
+                    height,
+                    c.hfov_deg.to_radians(),
+                )
+            })
+            .collect()
+    }
+
     /// The colour of an object by id.
     pub fn color(&self, id: &str) -> [u8; 3] {
         self.objects
@@ -294,6 +363,7 @@ impl Scene {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use nalgebra::Vector3;
 
     #[test]
     fn built_in_scenes_parse_and_build_worlds() {
@@ -331,6 +401,36 @@ mod tests {
         }
         assert!(Scene::built_in("referent_compact_nearby").is_none());
         assert!(Scene::built_in("fetch_tools_far").is_none());
+    }
+
+    /// A scene may carry its own camera rig; a camera that looks at nothing is refused with
+    /// its index, and a scene without a rig gets the default one.
+    #[test]
+    fn scene_cameras_build_the_rig_or_are_refused() {
+        let base = Scene::built_in("open_drawers").unwrap();
+        let default = base.cameras(320, 240);
+        assert_eq!(default.len(), 3);
+        let text = format!(
+            "{}\n[[cameras]]\neye_m = [0.2, -1.1, 1.3]\ntarget_m = [0.6, -0.4, 0.45]\nhfov_deg = 60.0\n",
+            BUILT_IN.iter().find(|(n, _)| *n == "open_drawers").unwrap().1
+        );
+        let scene = Scene::parse(&text, "s.toml").unwrap();
+        let rig = scene.cameras(320, 240);
+        assert_eq!(rig.len(), 1);
+        let (u, v, _) = rig[0].project(&Vector3::new(0.6, -0.4, 0.45)).unwrap();
+        assert!((u - 160.0).abs() < 1e-6 && (v - 120.0).abs() < 1e-6);
+        let away = text.replace(
+            "target_m = [0.6, -0.4, 0.45]",
+            "target_m = [0.6, -0.4, 9.0]",
+        );
+        let e = Scene::parse(&away, "s.toml").unwrap_err().to_string();
+        assert!(
+            e.contains("s.toml") && e.contains("cameras[0] sees nothing"),
+            "{e}"
+        );
+        let typo = text.replace("hfov_deg", "fov_deg");
+        let e = Scene::parse(&typo, "s.toml").unwrap_err().to_string();
+        assert!(e.contains("fov_deg"), "{e}");
     }
 
     #[test]

@@ -11,7 +11,6 @@ use rand::seq::SliceRandom as _;
 use rand::{Rng as _, SeedableRng as _};
 use serde::{Deserialize, Serialize};
 
-use crate::camera::Camera;
 use crate::hand::DetectorModel;
 use crate::participant::{Participant, Person, Protocol};
 use crate::scene::{Scene, Task};
@@ -406,7 +405,7 @@ fn session(
         response_timeout_s: config.response_timeout_s,
         detector: DetectorModel::default(),
     };
-    let cameras = Camera::study_rig(config.cameras.width, config.cameras.height);
+    let cameras = scene.cameras(config.cameras.width, config.cameras.height);
     let mut sim = SimDriver::new(session_seed, START_NS);
     sim.add(Box::new(Participant::new(
         scene.clone(),
@@ -420,11 +419,12 @@ fn session(
     for c in others {
         sim.add(c).map_err(|e| fail(e.to_string()))?;
     }
-    // Each trial: a second's pause, about four seconds of instruction, then the wait.
-    let per_trial_s = 6.0 + config.response_timeout_s;
-    let trials = f64::from(config.targets_per_task * config.max_trials_per_target);
+    // With other components (a robot, which never finishes), the session runs until the
+    // participant has finished its last trial and the robot has had 2 s to finish what it was
+    // doing; at most 60 s per possible trial.
+    let trials = u64::from(config.targets_per_task * config.max_trials_per_target);
     let end_ns = if bounded {
-        START_NS + ((trials * per_trial_s + 2.0) * 1e9) as u64
+        START_NS + trials * 60_000_000_000
     } else {
         u64::MAX
     };
@@ -458,7 +458,7 @@ fn session(
     let mut calibration: Option<(Vec<u8>, u64)> = None;
     let mut last_ns = START_NS;
     let mut write_error = None;
-    sim.run_until(end_ns, &mut |m| {
+    let mut sink = |m: &deixis_runtime::Outgoing| {
         if write_error.is_some() {
             return;
         }
@@ -479,7 +479,18 @@ fn session(
         }
         messages += 1;
         last_ns = m.stamp_ns;
-    });
+    };
+    if bounded {
+        let step = 1_000_000_000;
+        let mut until = START_NS;
+        while until < end_ns && !sim.finished("participant") {
+            until = (until + step).min(end_ns);
+            sim.run_until(until, &mut sink);
+        }
+        sim.run_until((until + 2 * step).min(end_ns), &mut sink);
+    } else {
+        sim.run_until(end_ns, &mut sink);
+    }
     if let Some(e) = write_error {
         return Err(fail(e));
     }

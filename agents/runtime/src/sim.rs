@@ -135,6 +135,11 @@ impl SimDriver {
         &self.errors
     }
 
+    /// Whether the component with this id says it is finished (false when there is none).
+    pub fn finished(&self, id: &str) -> bool {
+        self.components.iter().any(|c| c.id() == id && c.finished())
+    }
+
     /// Whether nothing is queued.
     pub fn idle(&self) -> bool {
         self.queue.is_empty()

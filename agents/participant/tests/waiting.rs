@@ -30,7 +30,7 @@ struct SlowRobot {
 }
 
 impl SlowRobot {
-    fn state(&self, q: [f64; 7]) -> RobotState {
+    fn state(q: [f64; 7]) -> RobotState {
         RobotState {
             envelope: Envelope::default(),
             joint_pos_rad: q,
@@ -87,11 +87,11 @@ impl Component for SlowRobot {
                 // On the way: joints that change every tick.
                 let mut q = self.q;
                 q[0] += (self.until_ns - now) as f64 / S as f64 * 0.05;
-                ctx.publish("robot/state", self.state(q));
+                ctx.publish("robot/state", Self::state(q));
                 ctx.set_timer(now + S / 10, TICK);
             }
             ASK => {
-                ctx.publish("robot/state", self.state(self.q));
+                ctx.publish("robot/state", Self::state(self.q));
                 ctx.publish(
                     "robot/say",
                     RobotSay {
@@ -169,7 +169,7 @@ fn run(busy_s: u64, moving: bool) -> (Vec<Answer>, Vec<(StudyTrial, u64)>, Vec<u
     let (mut answers, mut ends, mut results) = (Vec::new(), Vec::new(), Vec::new());
     sim.run_until(120 * S, &mut |m| match m.stream.as_str() {
         "participant/answer" => {
-            answers.push(decode::<ParticipantAnswer>(&m.payload).unwrap().answer)
+            answers.push(decode::<ParticipantAnswer>(&m.payload).unwrap().answer);
         }
         "robot/result" => results.push(m.stamp_ns),
         "study/trial" => {

@@ -289,3 +289,42 @@ fn replay_and_eval_refuse_bad_input() {
     assert_eq!(o.status.code(), Some(2));
     assert_one_line_error(&o, "--llm FILE");
 }
+
+#[test]
+fn gesture_perform_refuses_unknown_gestures_and_sizes() {
+    let dir = scratch();
+    let out = path_in(&dir, "g.csv");
+    let o = run(&[
+        "gesture",
+        "perform",
+        "juggling",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert_one_line_error(&o, "\"juggling\" is not a GestureInstruct gesture");
+    let o = run(&[
+        "gesture",
+        "perform",
+        "measuring with two fingers",
+        "--size-m",
+        "5",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_one_line_error(&o, "--size-m 5");
+    assert!(!out.exists());
+    // A known one writes a header and a row per hand per frame.
+    let o = run(&[
+        "gesture",
+        "perform",
+        "opening a book",
+        "--frames",
+        "5",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = std::fs::read_to_string(&out).unwrap();
+    assert_eq!(text.lines().count(), 1 + 5 * 2);
+}

@@ -28,6 +28,25 @@ pub enum GestureCommand {
     /// Accuracy per class of the rule classifier and an ONNX model on fresh hands, and the
     /// model's inference time per hand.
     Eval(EvalArgs),
+    /// The hand model performing one of GestureInstruct's gestures (its dataset label, such as
+    /// "opening a book"): the 21 landmarks of each hand per frame (CSV: t, hand, side, then x,
+    /// y, z of each landmark, base frame, metres).
+    Perform(PerformArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct PerformArgs {
+    /// The gesture, as GestureInstruct labels it.
+    label: String,
+    /// Output CSV.
+    #[arg(long)]
+    out: PathBuf,
+    /// Frames over the gesture's course.
+    #[arg(long, default_value_t = 30)]
+    frames: usize,
+    /// The size a measuring gesture shows, metres.
+    #[arg(long)]
+    size_m: Option<f64>,
 }
 
 #[derive(Args, Debug)]
@@ -73,6 +92,7 @@ pub fn run(command: &GestureCommand) -> anyhow::Result<ExitCode> {
         GestureCommand::Data(args) => data(args),
         GestureCommand::Motions(args) => motion_data(args),
         GestureCommand::Eval(args) => eval(args),
+        GestureCommand::Perform(args) => perform(args),
     }
 }
 
@@ -100,6 +120,64 @@ fn write_csv(
     }
     w.flush()?;
     println!("{}: {} {what}", args.out.display(), args.samples);
+    Ok(ExitCode::SUCCESS)
+}
+
+fn perform(args: &PerformArgs) -> anyhow::Result<ExitCode> {
+    use deixis_participant::performance::{known, perform, Stance};
+    if !known(&args.label) {
+        eprintln!(
+            "error: gesture perform: {:?} is not a GestureInstruct gesture the hand model knows",
+            args.label
+        );
+        return Ok(ExitCode::from(2));
+    }
+    anyhow::ensure!(
+        (2..=10_000).contains(&args.frames),
+        "--frames {}: must be 2 to 10000",
+        args.frames
+    );
+    if let Some(size) = args.size_m {
+        anyhow::ensure!(
+            size.is_finite() && (0.0..=0.2).contains(&size),
+            "--size-m {size}: must be 0 to 0.2 m"
+        );
+    }
+    // A person across the table from the robot, as in the fetch-tools scene.
+    let stance = Stance::facing_robot(nalgebra::Vector3::new(1.25, 0.0, 0.45));
+    if let Some(parent) = args.out.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent)
+            .with_context(|| format!("{}: cannot create", parent.display()))?;
+    }
+    let file = std::fs::File::create(&args.out)
+        .with_context(|| format!("{}: cannot create", args.out.display()))?;
+    let mut w = std::io::BufWriter::new(file);
+    let coords: Vec<String> = (0..21)
+        .flat_map(|k| ["x", "y", "z"].map(|c| format!("{c}{k}")))
+        .collect();
+    writeln!(w, "t,hand,side,{}", coords.join(","))?;
+    let mut rows = 0;
+    for f in 0..args.frames {
+        let t = f as f64 / (args.frames - 1) as f64;
+        for (i, hand) in perform(&args.label, &stance, t, args.size_m)
+            .unwrap_or_default()
+            .iter()
+            .enumerate()
+        {
+            write!(w, "{t:.4},{i},{:?}", hand.side)?;
+            for p in hand.landmarks() {
+                write!(w, ",{:.5},{:.5},{:.5}", p.x, p.y, p.z)?;
+            }
+            writeln!(w)?;
+            rows += 1;
+        }
+    }
+    w.flush()?;
+    println!(
+        "{}: {rows} hands over {} frames",
+        args.out.display(),
+        args.frames
+    );
     Ok(ExitCode::SUCCESS)
 }
 

@@ -31,6 +31,10 @@ pub enum HandShape {
     Pinch,
     /// A relaxed, half-open hand (hanging at the side).
     Relaxed,
+    /// Index and middle finger straight (a V, scissors, a cigarette held), the others curled.
+    Scissors,
+    /// Fingers and thumb curved round a cylinder (a cup, a bottle, a door knob).
+    Cup,
 }
 
 impl HandShape {
@@ -45,7 +49,8 @@ impl HandShape {
             Self::ThumbsDown => "thumbs_down",
             Self::Ok => "ok",
             Self::Pinch => "pinch",
-            Self::Relaxed => "none",
+            // Shapes the static classifier has no class for.
+            Self::Relaxed | Self::Scissors | Self::Cup => "none",
         }
     }
 
@@ -63,6 +68,8 @@ impl HandShape {
             Self::Ok => ([[0.9, 1.0, 0.6], STRAIGHT, STRAIGHT, STRAIGHT], 0.7),
             Self::Pinch => ([[0.7, 0.8, 0.4], CURLED, CURLED, CURLED], 0.6),
             Self::Relaxed => ([HALF; 4], 0.3),
+            Self::Scissors => ([STRAIGHT, STRAIGHT, CURLED, CURLED], 1.0),
+            Self::Cup => ([[0.7, 0.9, 0.5]; 4], 0.1),
         }
     }
 }

@@ -6,6 +6,7 @@ pub mod camera;
 pub mod gesture_data;
 pub mod hand;
 pub mod participant;
+pub mod performance;
 pub mod responder;
 pub mod scene;
 pub mod study;

@@ -96,6 +96,17 @@ pub fn run(command: &GestureCommand) -> anyhow::Result<ExitCode> {
     }
 }
 
+/// Creates an output file (and its folder) for writing.
+fn create_csv(path: &std::path::Path) -> anyhow::Result<std::io::BufWriter<std::fs::File>> {
+    if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent)
+            .with_context(|| format!("{}: cannot create", parent.display()))?;
+    }
+    let file = std::fs::File::create(path)
+        .with_context(|| format!("{}: cannot create", path.display()))?;
+    Ok(std::io::BufWriter::new(file))
+}
+
 /// Writes `rows` (a label, then its features) as CSV under `columns` to `--out`.
 fn write_csv(
     args: &DataArgs,
@@ -103,13 +114,7 @@ fn write_csv(
     rows: impl Iterator<Item = (&'static str, Vec<f32>)>,
     what: &str,
 ) -> anyhow::Result<ExitCode> {
-    if let Some(parent) = args.out.parent().filter(|p| !p.as_os_str().is_empty()) {
-        std::fs::create_dir_all(parent)
-            .with_context(|| format!("{}: cannot create", parent.display()))?;
-    }
-    let file = std::fs::File::create(&args.out)
-        .with_context(|| format!("{}: cannot create", args.out.display()))?;
-    let mut w = std::io::BufWriter::new(file);
+    let mut w = create_csv(&args.out)?;
     writeln!(w, "label,{}", columns.join(","))?;
     for (label, features) in rows {
         write!(w, "{label}")?;
@@ -145,13 +150,7 @@ fn perform(args: &PerformArgs) -> anyhow::Result<ExitCode> {
     }
     // A person across the table from the robot, as in the fetch-tools scene.
     let stance = Stance::facing_robot(nalgebra::Vector3::new(1.25, 0.0, 0.45));
-    if let Some(parent) = args.out.parent().filter(|p| !p.as_os_str().is_empty()) {
-        std::fs::create_dir_all(parent)
-            .with_context(|| format!("{}: cannot create", parent.display()))?;
-    }
-    let file = std::fs::File::create(&args.out)
-        .with_context(|| format!("{}: cannot create", args.out.display()))?;
-    let mut w = std::io::BufWriter::new(file);
+    let mut w = create_csv(&args.out)?;
     let coords: Vec<String> = (0..21)
         .flat_map(|k| ["x", "y", "z"].map(|c| format!("{c}{k}")))
         .collect();

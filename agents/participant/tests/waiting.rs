@@ -2,15 +2,12 @@
 //! the question (past its response timeout), and once it said yes the trial ends shortly after
 //! the robot reports the goal's result; a silent robot gets the response timeout only.
 
-use deixis_panda::{Panda, Safety};
-use deixis_participant::camera::Camera;
-use deixis_participant::hand::DetectorModel;
-use deixis_participant::participant::target_position;
-use deixis_participant::{Participant, Person, Protocol, Scene};
+mod common;
+
 use deixis_runtime::{Component, ComponentError, Context, Incoming, SimDriver};
 use deixis_schemas::{
-    decode, Answer, Condition, Envelope, ParticipantAnswer, Primitive, RobotCommand, RobotResult,
-    RobotSay, RobotState, SayKind, StudyTrial, Target, TrialPhase,
+    decode, Answer, Envelope, ParticipantAnswer, Primitive, RobotCommand, RobotResult, RobotSay,
+    SayKind, StudyTrial, TrialPhase,
 };
 
 const S: u64 = 1_000_000_000;
@@ -27,20 +24,6 @@ struct SlowRobot {
     execute_s: u64,
     /// The arm moves until then.
     until_ns: u64,
-}
-
-impl SlowRobot {
-    fn state(q: [f64; 7]) -> RobotState {
-        RobotState {
-            envelope: Envelope::default(),
-            joint_pos_rad: q,
-            tcp_pos_base_m: [0.0; 3],
-            tcp_rot_base_xyzw: [0.0, 0.0, 0.0, 1.0],
-            gripper_width_m: 0.0,
-            held_object: None,
-            active_command: None,
-        }
-    }
 }
 
 impl Component for SlowRobot {
@@ -87,11 +70,11 @@ impl Component for SlowRobot {
                 // On the way: joints that change every tick.
                 let mut q = self.q;
                 q[0] += (self.until_ns - now) as f64 / S as f64 * 0.05;
-                ctx.publish("robot/state", Self::state(q));
+                ctx.publish("robot/state", common::robot_state(q));
                 ctx.set_timer(now + S / 10, TICK);
             }
             ASK => {
-                ctx.publish("robot/state", Self::state(self.q));
+                ctx.publish("robot/state", common::robot_state(self.q));
                 ctx.publish(
                     "robot/say",
                     RobotSay {
@@ -121,45 +104,11 @@ impl Component for SlowRobot {
 
 /// Answers, end markers and the end times relative to the last robot result.
 fn run(busy_s: u64, moving: bool) -> (Vec<Answer>, Vec<(StudyTrial, u64)>, Vec<u64>) {
-    let scene = Scene::built_in("fetch_tools").unwrap();
-    let world = scene.world();
-    let obj = world.object("obj-2").unwrap();
-    let target = Target::Object {
-        id: obj.id.clone(),
-        label: obj.label.clone(),
-    };
-    let mut panda = Panda::new(world.clone(), Safety::default());
-    let at = target_position(&world, &target).unwrap();
-    panda
-        .start(&Primitive::PointAtPos { pos_m: at.into() })
-        .unwrap();
-    panda.run_to_end();
-    let protocol = Protocol {
-        condition: Condition::N,
-        targets: vec![target],
-        max_trials: 1,
-        asr_error_native: 0.0,
-        asr_error_non_native: 0.0,
-        rate_hz: 2.0,
-        response_timeout_s: 2.0,
-        detector: DetectorModel::default(),
-    };
-    let person = Person {
-        pseudonym: "P01".into(),
-        native: true,
-        pointing_std_rad: 0.03,
-        vague: false,
-    };
+    let (participant, q) = common::participant_and_pointing_arm("obj-2", 1);
     let mut sim = SimDriver::new(3, 0);
-    sim.add(Box::new(Participant::new(
-        scene,
-        person,
-        protocol,
-        Camera::study_rig(16, 12),
-    )))
-    .unwrap();
+    sim.add(Box::new(participant)).unwrap();
     sim.add(Box::new(SlowRobot {
-        q: panda.state.q,
+        q,
         busy_s,
         moving,
         execute_s: 6,

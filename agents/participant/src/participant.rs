@@ -318,6 +318,37 @@ impl Participant {
         }
     }
 
+    /// What can hide the hand from a camera besides the scene: the person's upper arm, the
+    /// forearm short of the wrist, and the robot when it moves (the rest of `moving`).
+    fn arm_occluders(&self, hand: &Hand, moving: &[Body]) -> Vec<Body> {
+        let person = self.person_bodies(hand);
+        let mut out = Vec::new();
+        if let Some(upper) = person.first() {
+            out.push(*upper);
+        }
+        if let Some(Body {
+            shape: Shape::Capsule { a, b, radius },
+            color,
+        }) = person.get(1).copied()
+        {
+            let (a3, b3) = (Vector3::from(a), Vector3::from(b));
+            let len = (b3 - a3).norm();
+            if len > 0.07 {
+                let end = a3 + (b3 - a3) * ((len - 0.06) / len);
+                out.push(Body {
+                    shape: Shape::Capsule {
+                        a,
+                        b: end.into(),
+                        radius,
+                    },
+                    color,
+                });
+            }
+        }
+        out.extend(moving.iter().skip(person.len()).copied());
+        out
+    }
+
     fn person_bodies(&self, hand: &Hand) -> Vec<Body> {
         let shoulder = self.shoulder();
         let elbow = (shoulder + hand.wrist) / 2.0 + Vector3::new(0.0, 0.0, -0.06);
@@ -401,6 +432,7 @@ impl Participant {
         if self.robot_static_q.is_none() {
             moving.extend(self.robot_bodies());
         }
+        let occluders = self.arm_occluders(&hand, &moving);
         for r in &self.cameras {
             let cam = r.camera();
             let frame = r.render(&moving);
@@ -428,8 +460,11 @@ impl Participant {
                 &format!("camera/{}/depth", cam.id),
                 image(DEPTH_ENCODING, k.width * 2, depth),
             );
+            // Hidden from this camera by the scene, the robot, or the person's own arm (the
+            // forearm up to 6 cm short of the wrist, so it does not hide the wrist it ends at).
             let statics = &self.statics;
-            let occluded = |p: &Vector3<f64>| r.occluded(p, statics);
+            let arm = &occluders;
+            let occluded = |p: &Vector3<f64>| r.occluded(p, statics) || r.occluded(p, arm);
             let seen =
                 if hand.shape == HandShape::Relaxed && self.protocol.condition == Condition::M {
                     None

@@ -11,10 +11,10 @@ use std::time::{Duration, Instant};
 
 use common::{deixis, endpoint, Guard};
 use deixis_grounding::speech::read_wav;
-use deixis_participant::{Participant, Person, Protocol, Scene};
+use deixis_participant::{Participant, Scene};
 use deixis_runtime::SimDriver;
 use deixis_schemas::{
-    decode, encode, AudioChunk, Envelope, Gesture, PointingRay, SceneObjects, SpeechWords, Target,
+    decode, encode, AudioChunk, Envelope, Gesture, PointingRay, SceneObjects, SpeechWords,
 };
 use zenoh::qos::CongestionControl;
 use zenoh::Wait as _;
@@ -59,21 +59,10 @@ fn agent(args: &[&str], ep: &str) -> Guard {
 fn hand_and_scene_agents_ground_a_participant_over_zenoh() {
     // A synthetic pointing trial, generated up front (virtual time) and then sent over the bus.
     let scene = Scene::built_in("fetch_tools").unwrap();
-    let protocol = Protocol::pointing_at(
-        Target::Object {
-            id: "obj-5".into(),
-            label: "hammer".into(),
-        },
-        1.0,
-    );
-    let person = Person::steady("P01");
     let mut sim = SimDriver::new(7, 0);
-    sim.add(Box::new(Participant::new(
-        scene.clone(),
-        person,
-        protocol,
-        deixis_grounding::camera::Camera::study_rig(320, 240),
-    )))
+    sim.add(Box::new(
+        Participant::pointing_trial("obj-5", 320, 240, 1.0).unwrap(),
+    ))
     .unwrap();
     let mut messages = Vec::new();
     sim.run_until(u64::MAX, &mut |m| {
@@ -247,21 +236,10 @@ fn speech_agent_hears_espeak_over_zenoh() {
 
 #[test]
 fn landmark_agent_finds_hands_in_rgb_over_zenoh() {
-    let scene = Scene::built_in("fetch_tools").unwrap();
-    let protocol = Protocol::pointing_at(
-        Target::Object {
-            id: "obj-2".into(),
-            label: "cross_screwdriver".into(),
-        },
-        1.0,
-    );
     let mut sim = SimDriver::new(3, 0);
-    sim.add(Box::new(Participant::new(
-        scene,
-        Person::steady("P01"),
-        protocol,
-        deixis_grounding::camera::Camera::study_rig(640, 480),
-    )))
+    sim.add(Box::new(
+        Participant::pointing_trial("obj-2", 640, 480, 1.0).unwrap(),
+    ))
     .unwrap();
     let mut frames = Vec::new();
     sim.run_until(u64::MAX, &mut |m| {

@@ -10,9 +10,9 @@ use std::time::Instant;
 
 use clap::Args;
 use deixis_grounding::mediapipe::{default_dir, MediaPipeHands};
-use deixis_participant::{Participant, Person, Protocol, Scene};
+use deixis_participant::Participant;
 use deixis_runtime::SimDriver;
-use deixis_schemas::{decode, CameraImage, Target};
+use deixis_schemas::{decode, CameraImage};
 
 #[derive(Args, Debug)]
 pub struct LandmarksBenchArgs {
@@ -25,22 +25,10 @@ pub struct LandmarksBenchArgs {
 }
 
 fn frames(width: u32, height: u32, n: usize) -> Vec<CameraImage> {
-    let scene = Scene::built_in("fetch_tools").expect("built-in scene");
-    let protocol = Protocol::pointing_at(
-        Target::Object {
-            id: "obj-2".into(),
-            label: "cross_screwdriver".into(),
-        },
-        1.0,
-    );
-    let person = Person::steady("P01");
     let mut sim = SimDriver::new(3, 0);
-    let _ = sim.add(Box::new(Participant::new(
-        scene,
-        person,
-        protocol,
-        deixis_grounding::camera::Camera::study_rig(width, height),
-    )));
+    if let Some(participant) = Participant::pointing_trial("obj-2", width, height, 1.0) {
+        let _ = sim.add(Box::new(participant));
+    }
     let mut out = Vec::new();
     sim.run_until(u64::MAX, &mut |m| {
         if m.stream.ends_with("/rgb") {

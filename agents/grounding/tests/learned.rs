@@ -10,9 +10,9 @@ use deixis_grounding::hand::GestureClassifier;
 use deixis_grounding::learned::{OnnxClassifier, OnnxSequenceClassifier, Window};
 use deixis_grounding::HandAgent;
 use deixis_participant::gesture_data::{motions, moving, samples, Motion, Sample, DYNAMIC, SHAPES};
-use deixis_participant::{Participant, Person, Protocol, Scene};
+use deixis_participant::{Participant, Scene};
 use deixis_runtime::SimDriver;
-use deixis_schemas::{decode, Gesture, Hand3D, PointingRay, Target};
+use deixis_schemas::{decode, Gesture, Hand3D, PointingRay};
 
 fn model_path() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../models/gesture_static.onnx")
@@ -104,22 +104,10 @@ fn unusable_models_are_clear_errors() {
 
 #[test]
 fn hand_agent_runs_the_model_in_a_session() {
-    let scene = Scene::built_in("fetch_tools").unwrap();
-    let protocol = Protocol::pointing_at(
-        Target::Object {
-            id: "obj-2".into(),
-            label: "cross_screwdriver".into(),
-        },
-        2.0,
-    );
-    let person = Person::steady("P01");
     let mut sim = SimDriver::new(3, 0);
-    sim.add(Box::new(Participant::new(
-        scene,
-        person,
-        protocol,
-        deixis_grounding::camera::Camera::study_rig(320, 240),
-    )))
+    sim.add(Box::new(
+        Participant::pointing_trial("obj-2", 320, 240, 2.0).unwrap(),
+    ))
     .unwrap();
     sim.add(Box::new(HandAgent::with_classifier(Box::new(model()))))
         .unwrap();

@@ -4,9 +4,9 @@
 //! shape.
 
 use deixis_grounding::mediapipe::{default_dir, LandmarkAgent, MediaPipeHands};
-use deixis_participant::{Participant, Person, Protocol, Scene};
+use deixis_participant::Participant;
 use deixis_runtime::SimDriver;
-use deixis_schemas::{decode, encode, CameraHands, CameraImage, Envelope, FoxgloveTime, Target};
+use deixis_schemas::{decode, encode, CameraHands, CameraImage, Envelope, FoxgloveTime};
 
 fn detector() -> MediaPipeHands {
     MediaPipeHands::load(&default_dir()).unwrap_or_else(|e| panic!("{e} (run `just setup`)"))
@@ -140,22 +140,10 @@ fn models_of_the_wrong_shape_are_refused() {
 /// hand, and where it does, its wrist lies near the hand model's own.
 #[test]
 fn mediapipe_finds_the_synthetic_participants_hand() {
-    let scene = Scene::built_in("fetch_tools").unwrap();
-    let protocol = Protocol::pointing_at(
-        Target::Object {
-            id: "obj-2".into(),
-            label: "cross_screwdriver".into(),
-        },
-        1.0,
-    );
-    let person = Person::steady("P01");
     let mut sim = SimDriver::new(3, 0);
-    sim.add(Box::new(Participant::new(
-        scene,
-        person,
-        protocol,
-        deixis_grounding::camera::Camera::study_rig(640, 480),
-    )))
+    sim.add(Box::new(
+        Participant::pointing_trial("obj-2", 640, 480, 1.0).unwrap(),
+    ))
     .unwrap();
     let (mut frames, mut truth) = (Vec::new(), Vec::new());
     sim.run_until(u64::MAX, &mut |m| {

@@ -213,6 +213,30 @@ const CONFUSIONS: [(&str, &str); 10] = [
 ];
 
 impl Participant {
+    /// One pointing trial in the fetch-tools scene: a steady native speaker (P01) points at
+    /// the object `id` and the trial ends `response_timeout_s` after the instruction; the study
+    /// rig renders at `width` x `height`. The fixture of grounding tests and benchmarks; `None`
+    /// when the scene has no such object.
+    pub fn pointing_trial(
+        id: &str,
+        width: u32,
+        height: u32,
+        response_timeout_s: f64,
+    ) -> Option<Self> {
+        let scene = Scene::built_in("fetch_tools")?;
+        let object = scene.objects.iter().find(|o| o.id == id)?;
+        let target = Target::Object {
+            id: object.id.clone(),
+            label: object.label.clone(),
+        };
+        Some(Self::new(
+            scene,
+            Person::steady("P01"),
+            Protocol::pointing_at(target, response_timeout_s),
+            Camera::study_rig(width, height),
+        ))
+    }
+
     /// A participant in a scene, seen by cameras.
     pub fn new(scene: Scene, person: Person, protocol: Protocol, cameras: Vec<Camera>) -> Self {
         let world = scene.world();

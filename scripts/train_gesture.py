@@ -14,27 +14,16 @@ Deterministic: numpy with a fixed seed, float64 training, one thread of BLAS is 
 """
 
 import argparse
-import json
-import sys
 
 import numpy as np
 import onnx
 from onnx import TensorProto, helper, numpy_helper
 
+from gesture_training import load_csv, onnx_gap, per_class_accuracy, split, write_report
+
 
 def load(path):
-    with open(path) as f:
-        header = f.readline().strip().split(",")
-        if header[0] != "label":
-            sys.exit(f"{path}: first column must be 'label', found {header[0]!r}")
-        labels, rows = [], []
-        for n, line in enumerate(f, start=2):
-            parts = line.strip().split(",")
-            if len(parts) != len(header):
-                sys.exit(f"{path}:{n}: {len(parts)} columns, expected {len(header)}")
-            labels.append(parts[0])
-            rows.append([float(x) for x in parts[1:]])
-    return labels, np.array(rows, dtype=np.float64)
+    return load_csv(path)
 
 
 def forward(params, x):
@@ -131,12 +120,7 @@ def main():
     args = ap.parse_args()
 
     names, x = load(args.data)
-    labels = sorted(set(names), key=names.index)
-    y = np.array([labels.index(n) for n in names])
-    rng = np.random.default_rng(args.seed)
-    order = rng.permutation(len(x))
-    cut = int(len(x) * 0.8)
-    train_idx, test_idx = order[:cut], order[cut:]
+    labels, y, train_idx, test_idx = split(names, len(x), args.seed)
     mean = x[train_idx].mean(axis=0)
     std = x[train_idx].std(axis=0) + 1e-6
     xs = (x - mean) / std
@@ -146,24 +130,14 @@ def main():
     predicted = p.argmax(axis=1)
     truth = y[test_idx]
     accuracy = float((predicted == truth).mean())
-    per_class = {
-        labels[c]: float((predicted[truth == c] == c).mean()) for c in range(len(labels))
-    }
+    per_class = per_class_accuracy(labels, predicted, truth)
     confusion = [[int(((truth == a) & (predicted == b)).sum()) for b in range(len(labels))]
                  for a in range(len(labels))]
     metadata = {"held_out_accuracy": f"{accuracy:.4f}", "features": str(x.shape[1])}
     layers = export(params, mean, std, labels, args.out, metadata)
 
     # The exported graph must compute what was evaluated (float32 vs float64 aside).
-    try:
-        import onnxruntime as ort
-        session = ort.InferenceSession(args.out, providers=["CPUExecutionProvider"])
-        got = session.run(None, {"features": x[test_idx].astype(np.float32)})[0]
-        gap = float(np.abs(got - p).max())
-        if gap > 1e-3:
-            sys.exit(f"{args.out}: ONNX Runtime's output differs from training's by {gap}")
-    except ImportError:
-        gap = None
+    gap = onnx_gap(args.out, "features", x[test_idx], p)
     report = {
         "model": args.out,
         "data": args.data,
@@ -179,10 +153,7 @@ def main():
         "onnxruntime_max_gap": gap,
         "parameters": int(sum(w.size + b.size for w, b in layers)),
     }
-    out = args.report or args.out.rsplit(".", 1)[0] + ".json"
-    with open(out, "w") as f:
-        json.dump(report, f, indent=2)
-        f.write("\n")
+    write_report(args.out, report, args.report)
     print(f"{args.out}: held-out accuracy {accuracy:.4f} over {len(test_idx)} hands "
           f"({', '.join(f'{k} {v:.3f}' for k, v in per_class.items())})")
 

@@ -14,30 +14,24 @@ exported with ONNX's RNN operator.
 """
 
 import argparse
-import json
-import sys
 
 import numpy as np
 import onnx
 from onnx import TensorProto, helper, numpy_helper
 
+from gesture_training import load_csv, onnx_gap, per_class_accuracy, split, write_report
+
 WINDOW = 16
 
 
 def load(path):
-    with open(path) as f:
-        header = f.readline().strip().split(",")
-        if header[0] != "label" or (len(header) - 1) % WINDOW:
-            sys.exit(f"{path}: expected 'label' and {WINDOW} frames of features")
-        width = (len(header) - 1) // WINDOW
-        labels, rows = [], []
-        for n, line in enumerate(f, start=2):
-            parts = line.strip().split(",")
-            if len(parts) != len(header):
-                sys.exit(f"{path}:{n}: {len(parts)} columns, expected {len(header)}")
-            labels.append(parts[0])
-            rows.append([float(x) for x in parts[1:]])
-    return labels, np.array(rows, dtype=np.float64).reshape(len(rows), WINDOW, width)
+    def windows(header):
+        if (len(header) - 1) % WINDOW:
+            return f"expected 'label' and {WINDOW} frames of features"
+        return None
+
+    labels, rows = load_csv(path, windows)
+    return labels, rows.reshape(len(rows), WINDOW, rows.shape[1] // WINDOW)
 
 
 def forward(p, x):
@@ -134,12 +128,7 @@ def main():
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
     names, x = load(args.data)
-    labels = sorted(set(names), key=names.index)
-    y = np.array([labels.index(n) for n in names])
-    rng = np.random.default_rng(args.seed)
-    order = rng.permutation(len(x))
-    cut = int(len(x) * 0.8)
-    tr, te = order[:cut], order[cut:]
+    labels, y, tr, te = split(names, len(x), args.seed)
     flat = x[tr].reshape(-1, x.shape[2])
     mean, std = flat.mean(0), flat.std(0) + 1e-6
     xs = (x - mean) / std
@@ -147,22 +136,15 @@ def main():
     probs, _ = forward(p, xs[te])
     pred = probs.argmax(1)
     accuracy = float((pred == y[te]).mean())
-    per_class = {labels[c]: float((pred[y[te] == c] == c).mean()) for c in range(len(labels))}
+    per_class = per_class_accuracy(labels, pred, y[te])
     export(p, mean, std, labels, args.out, {"held_out_accuracy": f"{accuracy:.4f}",
                                             "window": str(WINDOW), "features": str(x.shape[2])})
-    import onnxruntime as ort
-    got = ort.InferenceSession(args.out, providers=["CPUExecutionProvider"]).run(
-        None, {"frames": x[te].astype(np.float32)})[0]
-    gap = float(np.abs(got - probs).max())
-    if gap > 1e-3:
-        sys.exit(f"{args.out}: ONNX Runtime's output differs from training's by {gap}")
+    gap = onnx_gap(args.out, "frames", x[te], probs)
     report = {"model": args.out, "data": args.data, "windows": len(x), "held_out": len(te),
               "held_out_accuracy": accuracy, "per_class": per_class, "labels": labels,
               "hidden": args.hidden, "epochs": args.epochs, "seed": args.seed,
               "onnxruntime_max_gap": gap}
-    with open(args.out.rsplit(".", 1)[0] + ".json", "w") as f:
-        json.dump(report, f, indent=2)
-        f.write("\n")
+    write_report(args.out, report)
     print(f"{args.out}: held-out accuracy {accuracy:.4f} over {len(te)} windows "
           f"({', '.join(f'{k} {v:.2f}' for k, v in per_class.items())})")
 

@@ -342,37 +342,6 @@ impl Participant {
         }
     }
 
-    /// What can hide the hand from a camera besides the scene: the person's upper arm, the
-    /// forearm short of the wrist, and the robot when it moves (the rest of `moving`).
-    fn arm_occluders(&self, hand: &Hand, moving: &[Body]) -> Vec<Body> {
-        let person = self.person_bodies(hand);
-        let mut out = Vec::new();
-        if let Some(upper) = person.first() {
-            out.push(*upper);
-        }
-        if let Some(Body {
-            shape: Shape::Capsule { a, b, radius },
-            color,
-        }) = person.get(1).copied()
-        {
-            let (a3, b3) = (Vector3::from(a), Vector3::from(b));
-            let len = (b3 - a3).norm();
-            if len > 0.07 {
-                let end = a3 + (b3 - a3) * ((len - 0.06) / len);
-                out.push(Body {
-                    shape: Shape::Capsule {
-                        a,
-                        b: end.into(),
-                        radius,
-                    },
-                    color,
-                });
-            }
-        }
-        out.extend(moving.iter().skip(person.len()).copied());
-        out
-    }
-
     fn person_bodies(&self, hand: &Hand) -> Vec<Body> {
         let shoulder = self.shoulder();
         let elbow = (shoulder + hand.wrist) / 2.0 + Vector3::new(0.0, 0.0, -0.06);
@@ -453,10 +422,11 @@ impl Participant {
         let t = now.saturating_sub(self.trial_start_ns) as f64 / 1e9;
         let hand = self.hand_at(t);
         let mut moving = self.person_bodies(&hand);
+        let person = moving.len();
         if self.robot_static_q.is_none() {
             moving.extend(self.robot_bodies());
         }
-        let occluders = self.arm_occluders(&hand, &moving);
+        let occluders = arm_occluders(&moving, person);
         for r in &self.cameras {
             let cam = r.camera();
             let frame = r.render(&moving);
@@ -892,6 +862,37 @@ impl Outcome {
     pub fn execution_ok(&self) -> Option<bool> {
         self.answered_yes.then_some(self.executed == Some(true))
     }
+}
+
+/// What can hide the hand from a camera besides the scene, from the frame's moving bodies (the
+/// first `person` of them the person's: upper arm, forearm, then the hand): the upper arm, the
+/// forearm short of the wrist, and the robot when it moves (the bodies after the person's).
+fn arm_occluders(moving: &[Body], person: usize) -> Vec<Body> {
+    let mut out = Vec::new();
+    if let Some(upper) = moving.first() {
+        out.push(*upper);
+    }
+    if let Some(Body {
+        shape: Shape::Capsule { a, b, radius },
+        color,
+    }) = moving.get(1).copied()
+    {
+        let (a3, b3) = (Vector3::from(a), Vector3::from(b));
+        let len = (b3 - a3).norm();
+        if len > 0.07 {
+            let end = a3 + (b3 - a3) * ((len - 0.06) / len);
+            out.push(Body {
+                shape: Shape::Capsule {
+                    a,
+                    b: end.into(),
+                    radius,
+                },
+                color,
+            });
+        }
+    }
+    out.extend(moving.iter().skip(person).copied());
+    out
 }
 
 /// Exactly the same joint values (bit for bit: the state stream is deterministic).

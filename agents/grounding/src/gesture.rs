@@ -118,9 +118,15 @@ pub fn classify_rules(
     };
     let others_curled = curled(b[1]) && curled(b[2]) && curled(b[3]);
     let others_straight = straight(b[1]) && straight(b[2]) && straight(b[3]);
+    // A hand whose knuckles hang below the wrist rests at the person's side: whatever its
+    // fingers seem to do (seen end-on from above they are the least reliable), it is no sign.
+    let axis = v(&l[9]) - w;
+    let hanging = axis.z < -0.85 * axis.norm();
     // Margins: how far the deciding quantities are from their thresholds, for a confidence.
     let label = if straight(b[0]) && others_curled {
         "pointing"
+    } else if hanging {
+        "none"
     } else if straight(b[0]) && others_straight {
         if n.z > 0.6 {
             "palm_up"

@@ -266,6 +266,102 @@ fn session_grounds_objects_gestures_and_referents() {
     }
 }
 
+/// Drawers a metre away, 7.5 cm wide, at a slant: a person who sights along the finger
+/// without error is seen pointing at the drawer meant (the ray held at the deictic word picks
+/// it among all 64 handles), and the resting hand between trials makes no sign (seen from
+/// above it once read as thumbs down).
+#[test]
+fn pointing_at_drawers_picks_the_drawer() {
+    let scene = Scene::built_in("open_drawers").unwrap();
+    let targets: Vec<Target> = [(0, 0), (1, 6), (3, 3), (5, 1), (6, 7), (7, 4)]
+        .into_iter()
+        .map(|(row, col)| Target::Drawer { row, col })
+        .collect();
+    let protocol = Protocol {
+        condition: Condition::N,
+        targets: targets.clone(),
+        max_trials: 1,
+        asr_error_native: 0.0,
+        asr_error_non_native: 0.0,
+        rate_hz: 15.0,
+        response_timeout_s: 2.0,
+        detector: DetectorModel::default(),
+    };
+    let mut steady = person();
+    steady.pointing_std_rad = 0.0;
+    let mut sim = SimDriver::new(3, 0);
+    sim.add(Box::new(Participant::new(
+        scene.clone(),
+        steady,
+        protocol,
+        scene.cameras(320, 240),
+    )))
+    .unwrap();
+    sim.add(Box::new(HandAgent::new())).unwrap();
+    let mut out = Vec::new();
+    sim.run_until(u64::MAX, &mut |m| {
+        if !m.stream.starts_with("camera/") {
+            out.push((m.stream.clone(), m.payload.clone()));
+        }
+    });
+    assert!(sim.errors().is_empty(), "{:?}", sim.errors());
+    let of = |stream: &str| -> Vec<&[u8]> {
+        out.iter()
+            .filter(|(s, _)| s == stream)
+            .map(|(_, p)| p.as_slice())
+            .collect()
+    };
+    let labels: Vec<String> = of("hand/gesture")
+        .into_iter()
+        .map(|p| decode::<Gesture>(p).unwrap().label)
+        .collect();
+    assert!(labels.iter().any(|l| l == "pointing"), "{labels:?}");
+    assert!(
+        labels
+            .iter()
+            .all(|l| l == "pointing" || l == "none" || l == "unknown"),
+        "signs besides pointing: {labels:?}"
+    );
+    let rays: Vec<PointingRay> = of("hand/ray")
+        .into_iter()
+        .map(|p| decode(p).unwrap())
+        .collect();
+    let words: Vec<deixis_schemas::SpeechWords> = of("speech/words")
+        .into_iter()
+        .map(|p| decode(p).unwrap())
+        .collect();
+    assert_eq!(words.len(), targets.len());
+    let world = scene.world();
+    let candidates: Vec<Candidate> = world
+        .drawers
+        .iter()
+        .map(|d| Candidate {
+            id: format!("{}-{}", d.row, d.col),
+            label: "drawer".into(),
+            center: d.handle().into(),
+            extent: [0.02, 0.07, 0.07],
+            yaw: 0.0,
+        })
+        .collect();
+    let mut hits = Vec::new();
+    for (target, said) in targets.iter().zip(&words) {
+        let t = deixis_grounding::referent::deictic_time(&said.words).unwrap();
+        let Some(ray) = deixis_grounding::referent::ray_at(&rays, t, 500_000_000, 2_000_000_000)
+        else {
+            hits.push(format!("{target:?}: no ray"));
+            continue;
+        };
+        let c = choose(&candidates, ray, Method::Paper).unwrap();
+        let Target::Drawer { row, col } = target else {
+            unreachable!()
+        };
+        if candidates[c.index].id != format!("{row}-{col}") {
+            hits.push(format!("{target:?}: chose {}", candidates[c.index].id));
+        }
+    }
+    assert!(hits.len() <= 1, "missed drawers: {hits:?}");
+}
+
 #[test]
 fn taxonomy_survives_mishearings() {
     let t = Taxonomy::built_in();

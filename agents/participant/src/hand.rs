@@ -60,7 +60,8 @@ impl HandShape {
         const CURLED: [f64; 3] = [1.5, 1.7, 1.0];
         const HALF: [f64; 3] = [0.5, 0.6, 0.3];
         match self {
-            Self::Pointing => ([STRAIGHT, CURLED, CURLED, CURLED], 0.9),
+            // The pointing index is held fully straight: sighting along it.
+            Self::Pointing => ([[0.0; 3], CURLED, CURLED, CURLED], 0.9),
             Self::PalmUp | Self::PalmOut => ([STRAIGHT; 4], 0.0),
             Self::Fist | Self::ThumbsUp | Self::ThumbsDown => {
                 ([CURLED; 4], if self == Self::Fist { 1.0 } else { -0.2 })

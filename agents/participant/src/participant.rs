@@ -122,6 +122,9 @@ pub struct Participant {
     phase: Phase,
     trial_start_ns: u64,
     aim: Vector3<f64>,
+    /// The hand's forward axis while pointing, turned so that the index finger's ray (PIP to
+    /// tip, what a detector sees) passes through `aim`, as a person sights along the finger.
+    point_axes: (Vector3<f64>, Vector3<f64>),
     robot_tcp: Option<(Vector3<f64>, Vector3<f64>)>,
     robot_static_q: Option<Joints>,
     robot_moved_ns: u64,
@@ -263,6 +266,7 @@ impl Participant {
             phase: Phase::Idle,
             trial_start_ns: 0,
             aim: Vector3::zeros(),
+            point_axes: (-Vector3::z(), Vector3::x()),
             robot_tcp: None,
             robot_static_q: None,
             robot_moved_ns: 0,
@@ -306,8 +310,7 @@ impl Participant {
         };
         let rest = shoulder + Vector3::new(0.0, 0.0, -0.55);
         let pointing = self.protocol.condition == Condition::N && self.phase != Phase::Idle;
-        let dir = (self.aim - shoulder).normalize();
-        let extended = shoulder + dir * 0.55;
+        let extended = self.extended_wrist();
         // Reach 0.6..1.4 s, hold to 3.4 s, retract to 4.2 s.
         let s = if !pointing || t < 0.6 {
             0.0
@@ -319,7 +322,38 @@ impl Participant {
             1.0 - smooth(((t - 3.4) / 0.8).min(1.0))
         };
         let wrist = rest + (extended - rest) * s;
-        let forward = (Vector3::new(0.0, 0.0, -1.0) * (1.0 - s) + dir * s).normalize();
+        let (aim_forward, aim_normal) = self.point_axes;
+        let forward = (Vector3::new(0.0, 0.0, -1.0) * (1.0 - s) + aim_forward * s).normalize();
+        let shape = if s > 0.3 {
+            HandShape::Pointing
+        } else {
+            HandShape::Relaxed
+        };
+        let mut hand = Self::hand_pose(wrist, forward, shape, side);
+        // Turn the palm with the reach into the sighted pose (exact once the arm is out).
+        let normal = hand.normal * (1.0 - s) + aim_normal * s;
+        let normal = normal - forward * normal.dot(&forward);
+        if normal.norm() > 1e-6 {
+            hand.normal = normal.normalize();
+        }
+        hand
+    }
+
+    /// Where the wrist is with the arm stretched towards the aim: fully (0.55 m), or bent so
+    /// that the fingertip stays short of a target within reach.
+    fn extended_wrist(&self) -> Vector3<f64> {
+        let shoulder = self.shoulder();
+        let to_aim = self.aim - shoulder;
+        shoulder + to_aim.normalize() * (to_aim.norm() - 0.35).clamp(0.3, 0.55)
+    }
+
+    /// A hand at `wrist` whose fingers point along `forward`, palm turned down and inwards.
+    fn hand_pose(
+        wrist: Vector3<f64>,
+        forward: Vector3<f64>,
+        shape: HandShape,
+        side: Handedness,
+    ) -> Hand {
         let sideways = forward.cross(&Vector3::z());
         let sideways = if sideways.norm() < 1e-6 {
             Vector3::y()
@@ -327,11 +361,6 @@ impl Participant {
             sideways.normalize()
         };
         let normal = sideways.cross(&forward).normalize() * -1.0;
-        let shape = if s > 0.3 {
-            HandShape::Pointing
-        } else {
-            HandShape::Relaxed
-        };
         Hand {
             wrist,
             forward,
@@ -339,6 +368,44 @@ impl Participant {
             shape,
             side,
             flex: [0.0; 5],
+        }
+    }
+
+    /// The hand's axes (forward, palm normal) for which the pointing hand's index ray (PIP to
+    /// tip) passes through the aim: the finger is offset from the hand's axis and not quite
+    /// parallel to it, so the whole hand is turned about the wrist until the finger's ray lands
+    /// where the person means. Exact in one step: the point of the finger's line (wrist-centred)
+    /// as far from the wrist as the aim is turned onto the aim.
+    fn sighted_axes(&self) -> (Vector3<f64>, Vector3<f64>) {
+        let wrist = self.extended_wrist();
+        let side = if self.scene.person.hand == HandSide::Right {
+            Handedness::Right
+        } else {
+            Handedness::Left
+        };
+        let hand = Self::hand_pose(
+            wrist,
+            (self.aim - self.shoulder()).normalize(),
+            HandShape::Pointing,
+            side,
+        );
+        let (tip, dir) = hand.pointing_ray();
+        let p = tip - wrist;
+        let a = self.aim - wrist;
+        // |p + t dir| = |a| for t > 0 (dir is a unit vector).
+        let b = p.dot(&dir);
+        let disc = b * b - (p.norm_squared() - a.norm_squared());
+        let on_line = if disc >= 0.0 {
+            p + dir * (-b + disc.sqrt()).max(0.0)
+        } else {
+            p + dir
+        };
+        match Rotation3::rotation_between(&on_line, &a) {
+            Some(r) => (
+                (r * hand.forward).normalize(),
+                (r * hand.normal).normalize(),
+            ),
+            None => (hand.forward, hand.normal),
         }
     }
 
@@ -517,19 +584,24 @@ impl Participant {
         let target = self.target().clone();
         let truth =
             target_position(&self.world, &target).unwrap_or_else(|| Vector3::new(0.5, 0.0, 0.0));
-        // Aim with the person's error: larger early in the session and for vague pointers.
+        // Sight the target along the finger, then turn the hand about the wrist by the
+        // person's error (larger early in the session and for vague pointers): the finger's
+        // ray misses by that angle, whatever the target's distance or the surface's slant.
+        self.aim = truth;
+        let (forward, normal) = self.sighted_axes();
         let early = 1.0 + 0.5 * (-(self.trial as f64) / 6.0).exp();
         let std = self.person.pointing_std_rad * early * if self.person.vague { 3.0 } else { 1.0 };
-        let shoulder = self.shoulder();
-        let dir = (truth - shoulder).normalize();
         let (a, b): (f64, f64) = (gaussian(ctx.rng()) * std, gaussian(ctx.rng()) * std);
-        let up = Vector3::z();
-        let side = dir.cross(&up).normalize();
-        let down = side.cross(&dir).normalize();
-        let aimed = (Rotation3::from_axis_angle(&Unit::new_normalize(down), a)
-            * Rotation3::from_axis_angle(&Unit::new_normalize(side), b))
-            * dir;
-        self.aim = shoulder + aimed * (truth - shoulder).norm();
+        let side = forward.cross(&Vector3::z());
+        let side = if side.norm() < 1e-6 {
+            Vector3::y()
+        } else {
+            side.normalize()
+        };
+        let down = side.cross(&forward).normalize();
+        let error = Rotation3::from_axis_angle(&Unit::new_normalize(down), a)
+            * Rotation3::from_axis_angle(&Unit::new_normalize(side), b);
+        self.point_axes = ((error * forward).normalize(), (error * normal).normalize());
         let marker = self.trial_marker(target, TrialPhase::Start, None);
         ctx.publish("study/trial", marker);
         // Speech: the words, with a mishearing at the speaker's rate.
@@ -903,4 +975,49 @@ fn same_joints(a: &Joints, b: &Joints) -> bool {
 fn smooth(x: f64) -> f64 {
     let x = x.clamp(0.0, 1.0);
     x * x * (3.0 - 2.0 * x)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// With no pointing error, the held hand's index ray (what a detector sees: PIP to tip)
+    /// passes through every drawer the person means, near and far; and the error turns the
+    /// ray by the angle drawn, whatever the drawer.
+    #[test]
+    fn the_index_ray_is_sighted_on_the_target() {
+        let scene = Scene::built_in("open_drawers").unwrap();
+        let target = Target::Drawer { row: 0, col: 0 };
+        let mut p = Participant::new(
+            scene.clone(),
+            Person::steady("P01"),
+            Protocol::pointing_at(target, 2.0),
+            scene.cameras(320, 240),
+        );
+        p.phase = Phase::Instructing;
+        for (row, col) in [(0, 0), (0, 7), (3, 4), (7, 0), (7, 7)] {
+            let truth = target_position(&p.world, &Target::Drawer { row, col }).unwrap();
+            p.aim = truth;
+            p.point_axes = p.sighted_axes();
+            let hand = p.hand_at(2.0);
+            let (tip, dir) = hand.pointing_ray();
+            let miss = dir.angle(&(truth - tip)).to_degrees();
+            assert!(
+                miss < 0.01,
+                "drawer ({row}, {col}): the ray misses by {miss} deg"
+            );
+            assert!(
+                (truth - tip).norm() > 0.1,
+                "the fingertip reaches the drawer"
+            );
+            // Half a degree of error about an axis across the ray: the ray turns by it.
+            let (f, n) = p.point_axes;
+            let across = Unit::new_normalize(dir.cross(&Vector3::z()));
+            let turn = Rotation3::from_axis_angle(&across, 0.5_f64.to_radians());
+            p.point_axes = (turn * f, turn * n);
+            let (_, turned) = p.hand_at(2.0).pointing_ray();
+            let off = turned.angle(&dir).to_degrees();
+            assert!((off - 0.5).abs() < 0.01, "turned by {off} deg");
+        }
+    }
 }

@@ -407,12 +407,16 @@ mod tests {
     /// its index, and a scene without a rig gets the default one.
     #[test]
     fn scene_cameras_build_the_rig_or_are_refused() {
-        let base = Scene::built_in("open_drawers").unwrap();
+        let base = Scene::built_in("fetch_tools").unwrap();
         let default = base.cameras(320, 240);
-        assert_eq!(default.len(), 3);
+        assert_eq!(default, crate::camera::Camera::study_rig(320, 240));
+        // The drawers task brings its own rig (the cabinet hides the hand from the default).
+        let drawers = Scene::built_in("open_drawers").unwrap().cameras(320, 240);
+        assert_eq!(drawers.len(), 3);
+        assert_ne!(drawers, default);
         let text = format!(
             "{}\n[[cameras]]\neye_m = [0.2, -1.1, 1.3]\ntarget_m = [0.6, -0.4, 0.45]\nhfov_deg = 60.0\n",
-            BUILT_IN.iter().find(|(n, _)| *n == "open_drawers").unwrap().1
+            BUILT_IN.iter().find(|(n, _)| *n == "fetch_tools").unwrap().1
         );
         let scene = Scene::parse(&text, "s.toml").unwrap();
         let rig = scene.cameras(320, 240);

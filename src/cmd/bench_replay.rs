@@ -55,6 +55,12 @@ pub fn run_referent(args: &ReferentBenchArgs) -> anyhow::Result<ExitCode> {
         "neutral": {"close": "2/3", "neutral": "3/3", "far": "3/3"},
         "sparse": {"close": "3/3", "neutral": "3/3", "far": "3/3"},
     });
+    // The people of the default study: their aim spread comes from its config.
+    let study = deixis_participant::study::StudyConfig::parse(
+        deixis_participant::study::DEFAULT_STUDY,
+        "agents/participant/study/giraf.toml",
+    )?;
+    let (std_min, std_max) = (study.pointing.std_deg_min, study.pointing.std_deg_max);
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2023);
     let mut rows = serde_json::Map::new();
     let start = Instant::now();
@@ -76,8 +82,8 @@ pub fn run_referent(args: &ReferentBenchArgs) -> anyhow::Result<ExitCode> {
             for _ in 0..args.trials {
                 let target = rng.gen_range(0..3);
                 let t = Vector3::from(candidates[target].center);
-                // A person of the study: aim spread 2-6 degrees, standing across the table.
-                let person_std = rng.gen_range(2.0_f64..6.0).to_radians();
+                // A person of the study, standing across the table.
+                let person_std = rng.gen_range(std_min..=std_max).to_radians();
                 let shoulder = Vector3::new(0.5 + distance + 0.25, 0.18, 0.65);
                 let aim = (t - shoulder).normalize();
                 let side = aim.cross(&Vector3::z()).normalize();
@@ -122,7 +128,7 @@ pub fn run_referent(args: &ReferentBenchArgs) -> anyhow::Result<ExitCode> {
         "command": "just bench-grounding",
         "trials_per_cell": args.trials,
         "sensing_std_deg": SENSING_STD_RAD.to_degrees(),
-        "person_std_deg": [2.0, 6.0],
+        "person_std_deg": [std_min, std_max],
         "accuracy": rows,
         "seconds": start.elapsed().as_secs_f64(),
     });

@@ -70,7 +70,7 @@ fn official_python_reader_accepts_our_files() {
     writer
         .metadata(
             "deixis.session",
-            [("study".to_string(), "py".to_string())].into(),
+            &[("study".to_string(), "py".to_string())].into(),
         )
         .unwrap();
     writer.finish().unwrap();
@@ -91,7 +91,7 @@ fn official_python_reader_accepts_our_files() {
     assert_eq!(report["messages"], expected + 1);
     assert_eq!(report["streamed_messages"], expected + 1);
     assert_eq!(report["has_summary"], true);
-    assert_eq!(report["library"], "deixis-recordings/1");
+    assert_eq!(report["library"], deixis_recordings::LIBRARY);
     assert_eq!(report["topics"]["deixis/py/s1/camera/2/depth"], 150);
     assert!(report["schemas"]
         .as_array()

@@ -110,7 +110,7 @@ fn records_every_message_byte_for_byte() {
     assert_eq!(info["messages"], expected.len() as u64 + 2);
     assert_eq!(info["unknown_messages"], 2);
     assert_eq!(info["gaps"], 0);
-    assert_eq!(info["library"], "deixis-recordings/1");
+    assert_eq!(info["library"], deixis_recordings::LIBRARY);
     let attachments = info["attachments"].as_array().unwrap();
     assert!(
         attachments.iter().any(|a| a["name"] == "calibration.json"),
@@ -198,18 +198,33 @@ fn kill_9_then_recover_loses_at_most_the_chunk_bound() {
     assert_eq!(report["gaps"], 0);
     let saved = messages(&fixed);
     assert!(!saved.is_empty());
-    // What was saved is exactly the start of what was published.
-    for (got, want) in saved.iter().zip(&expected) {
-        assert!(got.3 == want.payload);
+    // Camera images and the other events are chunked apart (two lanes), so a crash cuts each
+    // lane on its own: what was saved of a lane is exactly the start of what was published on
+    // it, and each lane loses at most the chunk bound.
+    let image = |stream: &str| stream.ends_with("/rgb") || stream.ends_with("/depth");
+    for lane in [true, false] {
+        let got: Vec<_> = saved.iter().filter(|m| image(&m.0) == lane).collect();
+        let want: Vec<_> = expected
+            .iter()
+            .filter(|m| image(&m.stream) == lane)
+            .collect();
+        assert!(
+            !got.is_empty(),
+            "nothing saved of the lane (images: {lane})"
+        );
+        for (got, want) in got.iter().zip(&want) {
+            assert_eq!(got.0, format!("deixis/t/s/{}", want.stream));
+            assert!(got.3 == want.payload, "bytes differ on {}", want.stream);
+        }
+        let last_log_ns = got.last().unwrap().1;
+        let lost_ns = killed_ns.saturating_sub(last_log_ns);
+        assert!(
+            lost_ns < 1_600_000_000,
+            "lost {} ms of data (images: {lane}; bound 1000 ms + scheduling)",
+            lost_ns / 1_000_000
+        );
     }
-    let last_log_ns = saved.last().unwrap().1;
-    let lost_ns = killed_ns.saturating_sub(last_log_ns);
-    assert!(
-        lost_ns < 1_600_000_000,
-        "lost {} ms of data (bound 1000 ms + scheduling)",
-        lost_ns / 1_000_000
-    );
-    assert!(last_log_ns > start);
+    assert!(saved.last().unwrap().1 > start);
 }
 
 #[test]

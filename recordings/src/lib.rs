@@ -9,6 +9,7 @@
 mod error;
 mod info;
 mod map;
+mod mcap_out;
 mod recover;
 mod writer;
 
@@ -18,7 +19,9 @@ pub use error::RecordingError;
 pub use info::{info, AttachmentInfo, ChannelInfo, FileInfo};
 pub use map::MappedFile;
 pub use recover::{recover, RecoverReport};
-pub use writer::{ChannelClass, SessionWriter, WriteOptions, WriterStats, LIBRARY, PROFILE};
+pub use writer::{
+    ChannelClass, RawChunk, SessionWriter, WriteOptions, WriterStats, LIBRARY, PROFILE,
+};
 
 /// Metadata record written when a session starts: study, session, participant, versions.
 pub const SESSION_METADATA: &str = "deixis.session";

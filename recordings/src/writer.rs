@@ -1,18 +1,16 @@
 //! Writing a session: channels per key, schemas per kind, time- and size-bounded chunks.
 
-use std::borrow::Cow;
 use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::{BufWriter, Seek, Write};
 use std::path::{Path, PathBuf};
 
-use deixis_schemas::EventKind;
-use mcap::records::{MessageHeader, Metadata};
-
+use crate::mcap_out::{self, op, Body, ChunkEntry, Fields, MAGIC};
 use crate::{RecordingError, SCHEMA_VERSION_KEY, UNKNOWN_KEY};
+use deixis_schemas::EventKind;
 
 /// The MCAP library identifier, pinned so golden files do not change with crate upgrades.
-pub const LIBRARY: &str = "deixis-recordings/1";
+pub const LIBRARY: &str = "deixis-recordings/2";
 /// The MCAP profile.
 pub const PROFILE: &str = "deixis";
 
@@ -63,19 +61,63 @@ pub struct WriterStats {
     pub end_ns: Option<u64>,
 }
 
+/// The chunk lanes: camera images go in chunks of their own, so a re-run that keeps them can
+/// copy their chunks whole (compressed) instead of decompressing and compressing them again.
+const EVENTS: usize = 0;
+const FRAMES: usize = 1;
+
+/// Which lane a channel's messages go to.
+fn lane_of(class: ChannelClass) -> usize {
+    match class {
+        ChannelClass::Known(
+            EventKind::CameraImage | EventKind::DepthImage | EventKind::CompressedImage,
+        ) => FRAMES,
+        _ => EVENTS,
+    }
+}
+
+/// One open chunk: its records (uncompressed) and message index.
+#[derive(Default)]
+struct Lane {
+    records: Vec<u8>,
+    index: BTreeMap<u16, Vec<u8>>,
+    start_ns: u64,
+    end_ns: u64,
+    opened_ns: Option<u64>,
+}
+
+/// A chunk of another deixis file, copied into this one as it is (see
+/// [`SessionWriter::copy_chunk`]).
+#[derive(Clone, Debug)]
+pub struct RawChunk<'a> {
+    /// The whole chunk record (opcode, length, body).
+    pub record: &'a [u8],
+    /// The whole message index records that follow it.
+    pub message_indexes: &'a [u8],
+}
+
 /// Writes one session to an MCAP file.
 pub struct SessionWriter<W: Write + Seek> {
-    mcap: mcap::Writer<W>,
+    out: W,
+    /// Bytes written so far: the next record's offset.
+    pos: u64,
+    data_crc: crc32fast::Hasher,
     path: PathBuf,
     options: WriteOptions,
+    compressor: zstd::bulk::Compressor<'static>,
     schemas: BTreeMap<&'static str, u16>,
+    schema_records: BTreeMap<u16, Vec<u8>>,
     /// Channel ids per topic and class (by topic first, so a lookup allocates nothing).
     channels: BTreeMap<String, Vec<(ChannelClass, u16)>>,
+    channel_records: BTreeMap<u16, Vec<u8>>,
+    next_channel: u16,
     unknown_seq: BTreeMap<u16, u32>,
-    chunk_opened_ns: Option<u64>,
-    chunk_bytes: u64,
+    lanes: [Lane; 2],
+    chunk_index: Vec<ChunkEntry>,
+    attachment_index: Vec<Vec<u8>>,
+    metadata_index: Vec<Vec<u8>>,
+    channel_counts: BTreeMap<u16, u64>,
     stats: WriterStats,
-    owns_file: bool,
 }
 
 impl SessionWriter<BufWriter<File>> {
@@ -85,38 +127,45 @@ impl SessionWriter<BufWriter<File>> {
             source,
             path: path.to_path_buf(),
         })?;
-        let mut writer = Self::new(BufWriter::with_capacity(1 << 20, file), path, options)?;
-        writer.owns_file = true;
-        Ok(writer)
+        Self::new(BufWriter::with_capacity(1 << 20, file), path, options)
     }
 }
 
 impl<W: Write + Seek> SessionWriter<W> {
     /// Starts a session file on any seekable writer; `path` names it in errors.
     pub fn new(writer: W, path: &Path, options: WriteOptions) -> Result<Self, RecordingError> {
-        let mcap = mcap::WriteOptions::new()
-            .library(LIBRARY)
-            .profile(PROFILE)
-            .compression(Some(mcap::Compression::Zstd))
-            .compression_level(options.zstd_level)
-            // One thread: output bytes must not depend on the machine's core count.
-            .compression_threads(0)
-            // Chunks are closed here, by size and by age.
-            .chunk_size(None)
-            .create(writer)
-            .map_err(|e| write_error(path, &e))?;
-        Ok(Self {
-            mcap,
+        let level = i32::try_from(options.zstd_level).unwrap_or(i32::MAX);
+        // One thread: output bytes must not depend on the machine's core count.
+        let compressor =
+            zstd::bulk::Compressor::new(level).map_err(|source| RecordingError::Io {
+                source,
+                path: path.to_path_buf(),
+            })?;
+        let mut w = Self {
+            out: writer,
+            pos: 0,
+            data_crc: crc32fast::Hasher::new(),
             path: path.to_path_buf(),
             options,
+            compressor,
             schemas: BTreeMap::new(),
+            schema_records: BTreeMap::new(),
             channels: BTreeMap::new(),
+            channel_records: BTreeMap::new(),
+            next_channel: 1,
             unknown_seq: BTreeMap::new(),
-            chunk_opened_ns: None,
-            chunk_bytes: 0,
+            lanes: [Lane::default(), Lane::default()],
+            chunk_index: Vec::new(),
+            attachment_index: Vec::new(),
+            metadata_index: Vec::new(),
+            channel_counts: BTreeMap::new(),
             stats: WriterStats::default(),
-            owns_file: false,
-        })
+        };
+        w.emit(MAGIC)?;
+        let mut header = Body::default();
+        header.str(PROFILE).str(LIBRARY);
+        w.emit_record(op::HEADER, &header.0)?;
+        Ok(w)
     }
 
     /// Counts so far.
@@ -124,14 +173,37 @@ impl<W: Write + Seek> SessionWriter<W> {
         &self.stats
     }
 
-    fn channel(&mut self, topic: &str, class: ChannelClass) -> Result<u16, RecordingError> {
-        if let Some((_, id)) = self
-            .channels
-            .get(topic)
-            .and_then(|ids| ids.iter().find(|(c, _)| *c == class))
-        {
-            return Ok(*id);
+    fn io(&self, source: std::io::Error) -> RecordingError {
+        RecordingError::Io {
+            source,
+            path: self.path.clone(),
         }
+    }
+
+    /// Writes bytes of the data section.
+    fn emit(&mut self, bytes: &[u8]) -> Result<(), RecordingError> {
+        self.out.write_all(bytes).map_err(|e| self.io(e))?;
+        self.data_crc.update(bytes);
+        self.pos += bytes.len() as u64;
+        Ok(())
+    }
+
+    fn emit_record(&mut self, opcode: u8, body: &[u8]) -> Result<u64, RecordingError> {
+        let at = self.pos;
+        let mut head = [0u8; 9];
+        head[0] = opcode;
+        head[1..].copy_from_slice(&(body.len() as u64).to_le_bytes());
+        self.emit(&head)?;
+        self.emit(body)?;
+        Ok(at)
+    }
+
+    fn new_channel(
+        &mut self,
+        id: u16,
+        topic: &str,
+        class: ChannelClass,
+    ) -> Result<u16, RecordingError> {
         let mut metadata = BTreeMap::new();
         let (schema_id, encoding) = match class {
             ChannelClass::Known(kind) => {
@@ -140,10 +212,10 @@ impl<W: Write + Seek> SessionWriter<W> {
                     *id
                 } else {
                     let data = serde_json::to_vec(&kind.json_schema()).unwrap_or_default();
-                    let id = self
-                        .mcap
-                        .add_schema(name, "jsonschema", &data)
-                        .map_err(|e| write_error(&self.path, &e))?;
+                    let id = self.schemas.len() as u16 + 1;
+                    let body = mcap_out::schema(id, name, "jsonschema", &data);
+                    self.emit_record(op::SCHEMA, &body)?;
+                    self.schema_records.insert(id, body);
                     self.schemas.insert(name, id);
                     id
                 };
@@ -158,15 +230,51 @@ impl<W: Write + Seek> SessionWriter<W> {
                 (0, "application/octet-stream")
             }
         };
-        let id = self
-            .mcap
-            .add_channel(schema_id, topic, encoding, &metadata)
-            .map_err(|e| write_error(&self.path, &e))?;
+        let body = mcap_out::channel(id, schema_id, topic, encoding, &metadata);
+        self.emit_record(op::CHANNEL, &body)?;
+        self.channel_records.insert(id, body);
+        self.next_channel = self.next_channel.max(id.saturating_add(1));
         self.channels
             .entry(topic.to_string())
             .or_default()
             .push((class, id));
         Ok(id)
+    }
+
+    fn channel(&mut self, topic: &str, class: ChannelClass) -> Result<u16, RecordingError> {
+        if let Some((_, id)) = self
+            .channels
+            .get(topic)
+            .and_then(|ids| ids.iter().find(|(c, _)| *c == class))
+        {
+            return Ok(*id);
+        }
+        let id = self.next_channel;
+        if id == u16::MAX {
+            return Err(RecordingError::Write {
+                reason: "more than 65534 channels".into(),
+                path: self.path.clone(),
+            });
+        }
+        self.new_channel(id, topic, class)
+    }
+
+    /// Declares a channel with the id another file gave it, so that file's chunks of it can
+    /// be copied here ([`copy_chunk`](Self::copy_chunk)). Call before writing anything else;
+    /// refused if the id is taken.
+    pub fn channel_with_id(
+        &mut self,
+        id: u16,
+        topic: &str,
+        class: ChannelClass,
+    ) -> Result<(), RecordingError> {
+        if id == 0 || self.channel_records.contains_key(&id) {
+            return Err(RecordingError::Write {
+                reason: format!("channel id {id} for {topic} is taken"),
+                path: self.path.clone(),
+            });
+        }
+        self.new_channel(id, topic, class).map(|_| ())
     }
 
     /// Writes one message as it came: `log_time_ns` is when it was received, `publish_time_ns`
@@ -188,57 +296,191 @@ impl<W: Write + Seek> SessionWriter<W> {
         } else {
             seq as u32
         };
-        self.mcap
-            .write_to_known_channel(
-                &MessageHeader {
-                    channel_id,
-                    sequence,
-                    log_time: log_time_ns,
-                    publish_time: publish_time_ns,
-                },
-                payload,
-            )
-            .map_err(|e| write_error(&self.path, &e))?;
-        self.stats.messages += 1;
+        let which = lane_of(class);
+        let lane = &mut self.lanes[which];
+        let offset = lane.records.len() as u64;
+        mcap_out::message(
+            &mut lane.records,
+            channel_id,
+            sequence,
+            log_time_ns,
+            publish_time_ns,
+            payload,
+        );
+        let entry = lane.index.entry(channel_id).or_default();
+        entry.extend_from_slice(&log_time_ns.to_le_bytes());
+        entry.extend_from_slice(&offset.to_le_bytes());
+        let opened = *lane.opened_ns.get_or_insert(log_time_ns);
+        if offset == 0 {
+            lane.start_ns = log_time_ns;
+            lane.end_ns = log_time_ns;
+        } else {
+            lane.start_ns = lane.start_ns.min(log_time_ns);
+            lane.end_ns = lane.end_ns.max(log_time_ns);
+        }
+        let full = lane.records.len() as u64 >= self.options.chunk_bytes
+            || log_time_ns.saturating_sub(opened) >= self.options.chunk_max_age_ns;
+        *self.channel_counts.entry(channel_id).or_insert(0) += 1;
+        self.count(1, payload.len() as u64, log_time_ns, log_time_ns);
         self.stats.unknown += u64::from(class == ChannelClass::Unknown);
-        self.stats.payload_bytes += payload.len() as u64;
-        self.stats.start_ns = Some(
-            self.stats
-                .start_ns
-                .map_or(log_time_ns, |s| s.min(log_time_ns)),
-        );
-        self.stats.end_ns = Some(
-            self.stats
-                .end_ns
-                .map_or(log_time_ns, |e| e.max(log_time_ns)),
-        );
-        self.chunk_bytes += payload.len() as u64 + 31;
-        let opened = *self.chunk_opened_ns.get_or_insert(log_time_ns);
-        if self.chunk_bytes >= self.options.chunk_bytes
-            || log_time_ns.saturating_sub(opened) >= self.options.chunk_max_age_ns
-        {
-            self.close_chunk()?;
+        if full {
+            self.close_lane(which)?;
         }
         Ok(())
     }
 
-    /// Closes the open chunk if it is older than the bound at `now_ns`; call when idle.
-    pub fn tick(&mut self, now_ns: u64) -> Result<(), RecordingError> {
-        match self.chunk_opened_ns {
-            Some(opened) if now_ns.saturating_sub(opened) >= self.options.chunk_max_age_ns => {
-                self.close_chunk()
-            }
-            _ => Ok(()),
-        }
+    fn count(&mut self, messages: u64, bytes: u64, start_ns: u64, end_ns: u64) {
+        self.stats.messages += messages;
+        self.stats.payload_bytes += bytes;
+        self.stats.start_ns = Some(self.stats.start_ns.map_or(start_ns, |s| s.min(start_ns)));
+        self.stats.end_ns = Some(self.stats.end_ns.map_or(end_ns, |e| e.max(end_ns)));
     }
 
-    /// Closes the open chunk and hands its bytes to the OS.
-    pub fn close_chunk(&mut self) -> Result<(), RecordingError> {
-        if self.chunk_opened_ns.take().is_some() {
-            self.mcap.flush().map_err(|e| write_error(&self.path, &e))?;
-            self.stats.chunks += 1;
-            self.chunk_bytes = 0;
+    /// Closes each open chunk that is older than the bound at `now_ns`; call when idle.
+    pub fn tick(&mut self, now_ns: u64) -> Result<(), RecordingError> {
+        for which in [EVENTS, FRAMES] {
+            if self.lanes[which]
+                .opened_ns
+                .is_some_and(|o| now_ns.saturating_sub(o) >= self.options.chunk_max_age_ns)
+            {
+                self.close_lane(which)?;
+            }
         }
+        Ok(())
+    }
+
+    /// Closes the open chunks and hands their bytes to the OS.
+    pub fn close_chunk(&mut self) -> Result<(), RecordingError> {
+        self.close_lane(EVENTS)?;
+        self.close_lane(FRAMES)
+    }
+
+    fn close_lane(&mut self, which: usize) -> Result<(), RecordingError> {
+        let lane = std::mem::take(&mut self.lanes[which]);
+        if lane.opened_ns.is_none() {
+            return Ok(());
+        }
+        let compressed = self
+            .compressor
+            .compress(&lane.records)
+            .map_err(|e| self.io(e))?;
+        let mut body = Body::default();
+        body.u64(lane.start_ns)
+            .u64(lane.end_ns)
+            .u64(lane.records.len() as u64)
+            .u32(crc32fast::hash(&lane.records))
+            .str("zstd")
+            .bytes64(&compressed);
+        let offset = self.emit_record(op::CHUNK, &body.0)?;
+        let length = self.pos - offset;
+        let mut message_index_offsets = BTreeMap::new();
+        let index_start = self.pos;
+        for (channel, entries) in &lane.index {
+            let mut b = Body::default();
+            b.u16(*channel).bytes32(entries);
+            message_index_offsets.insert(*channel, self.emit_record(op::MESSAGE_INDEX, &b.0)?);
+        }
+        self.chunk_index.push(ChunkEntry {
+            start_ns: lane.start_ns,
+            end_ns: lane.end_ns,
+            offset,
+            length,
+            message_index_offsets,
+            message_index_length: self.pos - index_start,
+            compression: "zstd".into(),
+            compressed_size: compressed.len() as u64,
+            uncompressed_size: lane.records.len() as u64,
+        });
+        self.stats.chunks += 1;
+        self.out.flush().map_err(|e| self.io(e))?;
+        // Keep the lane's buffers for the next chunk.
+        let mut records = lane.records;
+        records.clear();
+        self.lanes[which].records = records;
+        Ok(())
+    }
+
+    /// Copies a chunk of another deixis file whole, with its message indexes: every message
+    /// in it must be on a channel declared here with [`channel_with_id`](Self::channel_with_id)
+    /// under the same id. Refused (nothing written) if the records are malformed or name an
+    /// undeclared channel.
+    pub fn copy_chunk(&mut self, raw: &RawChunk<'_>) -> Result<(), RecordingError> {
+        let bad = |reason: String| RecordingError::Write {
+            reason: format!("copying a chunk: {reason}"),
+            path: self.path.clone(),
+        };
+        let (opcode, body, end) = mcap_out::record_at(raw.record, 0)
+            .ok_or_else(|| bad("the chunk record is cut".into()))?;
+        if opcode != op::CHUNK || end != raw.record.len() {
+            return Err(bad("not one chunk record".into()));
+        }
+        let mut f = Fields::new(body);
+        let (Some(start_ns), Some(end_ns), Some(uncompressed_size), Some(_crc)) =
+            (f.u64(), f.u64(), f.u64(), f.u32())
+        else {
+            return Err(bad("the chunk header is cut".into()));
+        };
+        let compression = f
+            .str()
+            .ok_or_else(|| bad("the chunk's compression is cut".into()))?
+            .to_string();
+        let compressed_size = f
+            .bytes64()
+            .ok_or_else(|| bad("the chunk's records are cut".into()))?
+            .len() as u64;
+        // The message indexes: which channels, how many messages.
+        let mut indexes = Vec::new();
+        let mut at = 0;
+        while at < raw.message_indexes.len() {
+            let (opcode, body, next) = mcap_out::record_at(raw.message_indexes, at)
+                .ok_or_else(|| bad("a message index is cut".into()))?;
+            if opcode != op::MESSAGE_INDEX {
+                return Err(bad(format!(
+                    "record 0x{opcode:02x} among the message indexes"
+                )));
+            }
+            let mut f = Fields::new(body);
+            let channel = f
+                .u16()
+                .ok_or_else(|| bad("a message index is cut".into()))?;
+            let entries = f
+                .u32()
+                .ok_or_else(|| bad("a message index is cut".into()))?;
+            if !self.channel_records.contains_key(&channel) {
+                return Err(bad(format!("channel {channel} is not declared")));
+            }
+            indexes.push((
+                channel,
+                u64::from(entries) / 16,
+                &raw.message_indexes[at..next],
+            ));
+            at = next;
+        }
+        let offset = self.pos;
+        self.emit(raw.record)?;
+        let mut message_index_offsets = BTreeMap::new();
+        let mut messages = 0;
+        for (channel, n, record) in indexes {
+            message_index_offsets.insert(channel, self.pos);
+            self.emit(record)?;
+            *self.channel_counts.entry(channel).or_insert(0) += n;
+            messages += n;
+        }
+        self.chunk_index.push(ChunkEntry {
+            start_ns,
+            end_ns,
+            offset,
+            length: raw.record.len() as u64,
+            message_index_offsets,
+            message_index_length: raw.message_indexes.len() as u64,
+            compression,
+            compressed_size,
+            uncompressed_size,
+        });
+        // A deixis chunk holds message records only: 31 bytes of record around each payload.
+        let payload = uncompressed_size.saturating_sub(31 * messages);
+        self.count(messages, payload, start_ns, end_ns);
+        self.stats.chunks += 1;
         Ok(())
     }
 
@@ -246,14 +488,15 @@ impl<W: Write + Seek> SessionWriter<W> {
     pub fn metadata(
         &mut self,
         name: &str,
-        values: BTreeMap<String, String>,
+        values: &BTreeMap<String, String>,
     ) -> Result<(), RecordingError> {
-        self.mcap
-            .write_metadata(&Metadata {
-                name: name.to_string(),
-                metadata: values,
-            })
-            .map_err(|e| write_error(&self.path, &e))
+        let mut body = Body::default();
+        body.str(name).str_map(values);
+        let offset = self.emit_record(op::METADATA, &body.0)?;
+        let mut index = Body::default();
+        index.u64(offset).u64(self.pos - offset).str(name);
+        self.metadata_index.push(index.0);
+        Ok(())
     }
 
     /// Writes an attachment (calibration, prompts, configuration).
@@ -264,40 +507,112 @@ impl<W: Write + Seek> SessionWriter<W> {
         data: &[u8],
         log_time_ns: u64,
     ) -> Result<(), RecordingError> {
-        self.mcap
-            .attach(&mcap::Attachment {
-                log_time: log_time_ns,
-                create_time: log_time_ns,
-                name: name.to_string(),
-                media_type: media_type.to_string(),
-                data: Cow::Borrowed(data),
-            })
-            .map_err(|e| write_error(&self.path, &e))
+        let mut body = Body::default();
+        body.u64(log_time_ns)
+            .u64(log_time_ns)
+            .str(name)
+            .str(media_type)
+            .bytes64(data);
+        let crc = crc32fast::hash(&body.0);
+        body.u32(crc);
+        let offset = self.emit_record(op::ATTACHMENT, &body.0)?;
+        let mut index = Body::default();
+        index
+            .u64(offset)
+            .u64(self.pos - offset)
+            .u64(log_time_ns)
+            .u64(log_time_ns)
+            .u64(data.len() as u64)
+            .str(name)
+            .str(media_type);
+        self.attachment_index.push(index.0);
+        Ok(())
     }
 
     /// Writes the summary and footer; the file is complete after this.
     pub fn finish(mut self) -> Result<WriterStats, RecordingError> {
         self.close_chunk()?;
-        self.mcap
-            .finish()
-            .map_err(|e| write_error(&self.path, &e))?;
-        let mut inner = self.mcap.into_inner();
-        inner.flush().map_err(|source| RecordingError::Io {
-            source,
-            path: self.path.clone(),
-        })?;
-        drop(inner);
-        // Byte-stable output: the same session gives the same file.
-        if self.owns_file {
-            crate::canonical::canonicalize_summary(&self.path)?;
+        let crc = std::mem::take(&mut self.data_crc).finalize();
+        let mut data_end = Body::default();
+        data_end.u32(crc);
+        self.emit_record(op::DATA_END, &data_end.0)?;
+        // The summary, each group in a fixed order (ids; chunks in file order).
+        let summary_start = self.pos;
+        let mut summary = Vec::new();
+        let mut groups: Vec<(u8, u64, u64)> = Vec::new();
+        let mut group =
+            |summary: &mut Vec<u8>, opcode: u8, bodies: &mut dyn Iterator<Item = Vec<u8>>| {
+                let start = summary.len();
+                for b in bodies {
+                    mcap_out::record(summary, opcode, &b);
+                }
+                if summary.len() > start {
+                    groups.push((
+                        opcode,
+                        summary_start + start as u64,
+                        (summary.len() - start) as u64,
+                    ));
+                }
+            };
+        group(
+            &mut summary,
+            op::SCHEMA,
+            &mut self.schema_records.values().cloned(),
+        );
+        group(
+            &mut summary,
+            op::CHANNEL,
+            &mut self.channel_records.values().cloned(),
+        );
+        let mut statistics = Body::default();
+        statistics
+            .u64(self.stats.messages)
+            .u16(self.schema_records.len() as u16)
+            .u32(self.channel_records.len() as u32)
+            .u32(self.attachment_index.len() as u32)
+            .u32(self.metadata_index.len() as u32)
+            .u32(self.chunk_index.len() as u32)
+            .u64(self.stats.start_ns.unwrap_or(0))
+            .u64(self.stats.end_ns.unwrap_or(0))
+            .id_map(&self.channel_counts);
+        group(
+            &mut summary,
+            op::STATISTICS,
+            &mut std::iter::once(statistics.0),
+        );
+        group(
+            &mut summary,
+            op::CHUNK_INDEX,
+            &mut self.chunk_index.iter().map(ChunkEntry::body),
+        );
+        group(
+            &mut summary,
+            op::ATTACHMENT_INDEX,
+            &mut self.attachment_index.iter().cloned(),
+        );
+        group(
+            &mut summary,
+            op::METADATA_INDEX,
+            &mut self.metadata_index.iter().cloned(),
+        );
+        let summary_offset_start = summary_start + summary.len() as u64;
+        for (opcode, start, length) in groups {
+            let mut b = Body::default();
+            b.u8(opcode).u64(start).u64(length);
+            mcap_out::record(&mut summary, op::SUMMARY_OFFSET, &b.0);
         }
+        let mut footer = vec![op::FOOTER];
+        footer.extend_from_slice(&20_u64.to_le_bytes());
+        footer.extend_from_slice(&summary_start.to_le_bytes());
+        footer.extend_from_slice(&summary_offset_start.to_le_bytes());
+        let mut hasher = crc32fast::Hasher::new();
+        hasher.update(&summary);
+        hasher.update(&footer);
+        footer.extend_from_slice(&hasher.finalize().to_le_bytes());
+        summary.extend_from_slice(&footer);
+        summary.extend_from_slice(MAGIC);
+        self.out.write_all(&summary).map_err(|e| self.io(e))?;
+        self.out.flush().map_err(|e| self.io(e))?;
         Ok(self.stats)
-    }
-}
-
-fn write_error(path: &Path, error: &mcap::McapError) -> RecordingError {
-    RecordingError::Write {
-        reason: error.to_string(),
-        path: path.to_path_buf(),
     }
 }

@@ -9,6 +9,7 @@
 pub mod eval;
 pub mod pipeline;
 pub mod rerun;
+mod source;
 
 pub use pipeline::{PlannerImpl, Swaps};
 pub use rerun::{replay_session, ReplayError, SessionDiff, TrialDiff};

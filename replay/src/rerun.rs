@@ -296,7 +296,7 @@ impl Out {
 }
 
 /// The session's stream of a topic `deixis/<study>/<session>/<stream>`.
-fn stream_of(topic: &str) -> Option<&str> {
+pub(crate) fn stream_of(topic: &str) -> Option<&str> {
     let mut parts = topic.splitn(4, '/');
     (parts.next()? == "deixis").then_some(())?;
     parts.next()?;
@@ -589,8 +589,26 @@ pub fn replay_session(
     };
     let mut writer = SessionWriter::create(&partial, WriteOptions::default())
         .map_err(|e| fail(e.to_string()))?;
+    // The recorded images go over whole when nothing that runs needs them (the common case:
+    // a planner or referent swap) and this version wrote the file (its image chunks hold
+    // image messages only).
+    let images_wanted = ["camera/0/rgb", "camera/0/depth", "camera/0/compressed"]
+        .iter()
+        .any(|s| sim.wanted(s));
+    let summary = mcap::Summary::read(file.bytes()).ok().flatten();
+    let copy_images = !images_wanted && info.library == deixis_recordings::LIBRARY;
+    let mut source = summary
+        .as_ref()
+        .and_then(|s| crate::source::Source::new(file.bytes(), s, copy_images));
+    if let Some((_, declared)) = &source {
+        for (id, topic, class) in declared {
+            writer
+                .channel_with_id(*id, topic, *class)
+                .map_err(|e| fail(e.to_string()))?;
+        }
+    }
     writer
-        .metadata(SESSION_METADATA, meta.clone())
+        .metadata(SESSION_METADATA, &meta)
         .map_err(|e| fail(e.to_string()))?;
     let mut provenance = BTreeMap::new();
     provenance.insert(
@@ -616,7 +634,7 @@ pub fn replay_session(
         format!("deixis-replay/{}", env!("CARGO_PKG_VERSION")),
     );
     writer
-        .metadata(REPLAY_METADATA, provenance)
+        .metadata(REPLAY_METADATA, &provenance)
         .map_err(|e| fail(e.to_string()))?;
 
     let prefix = format!("deixis/{study}/{session}/");
@@ -629,12 +647,38 @@ pub fn replay_session(
     };
     let mut calibration: Option<(Vec<u8>, u64)> = None;
     let mut last_ns = 0_u64;
-    for m in mcap::MessageStream::new(file.bytes()).map_err(|e| ReplayError::Input {
-        path: input.into(),
-        reason: e.to_string(),
-    })? {
-        let m = match m {
-            Ok(m) => m,
+    let mut stream_in_file_order = match &source {
+        Some(_) => None,
+        None => Some(
+            mcap::MessageStream::new(file.bytes()).map_err(|e| ReplayError::Input {
+                path: input.into(),
+                reason: e.to_string(),
+            })?,
+        ),
+    };
+    if let Some(end) = source.as_ref().and_then(|(s, _)| s.copied_end_ns()) {
+        last_ns = end;
+    }
+    loop {
+        let next = match (&mut source, &mut stream_in_file_order) {
+            (Some((s, _)), _) => s.next(),
+            (None, Some(stream)) => stream.next().map(|m| {
+                m.map(crate::source::Item::Message)
+                    .map_err(|e| e.to_string())
+            }),
+            (None, None) => None,
+        };
+        let Some(next) = next else { break };
+        let m = match next {
+            Ok(crate::source::Item::Message(m)) => m,
+            Ok(crate::source::Item::Copy(raw)) => {
+                if out.error.is_none() {
+                    if let Err(e) = out.writer.copy_chunk(&raw) {
+                        out.error = Some(e.to_string());
+                    }
+                }
+                continue;
+            }
             Err(e) => {
                 let _ = std::fs::remove_file(&partial);
                 return Err(ReplayError::Input {

@@ -83,6 +83,45 @@ fn replay_is_byte_identical_and_diffs_per_trial() {
         assert!(!t.regressed() && !t.improved());
     }
     assert!(a.anew.iter().any(|x| x == "planner=language-baseline"));
+    // The camera images were not re-encoded: each of the input's image chunks is in the
+    // output byte for byte, and the output holds the same images.
+    let bi = std::fs::read(&input).unwrap();
+    let si = mcap::Summary::read(&bi).unwrap().unwrap();
+    let image_ids: Vec<u16> = si
+        .channels
+        .values()
+        .filter(|c| c.topic.ends_with("/rgb") || c.topic.ends_with("/depth"))
+        .map(|c| c.id)
+        .collect();
+    let image_chunks: Vec<_> = si
+        .chunk_indexes
+        .iter()
+        .filter(|c| {
+            c.message_index_offsets
+                .keys()
+                .all(|id| image_ids.contains(id))
+        })
+        .collect();
+    assert!(!image_chunks.is_empty());
+    for c in &image_chunks {
+        let start = c.chunk_start_offset as usize;
+        let record = &bi[start..start + c.chunk_length as usize];
+        assert!(
+            ba.windows(record.len()).any(|w| w == record),
+            "a chunk was re-encoded"
+        );
+    }
+    let images = |bytes: &[u8]| -> Vec<(u64, String, Vec<u8>)> {
+        let mut v: Vec<_> = mcap::MessageStream::new(bytes)
+            .unwrap()
+            .map(Result::unwrap)
+            .filter(|m| m.channel.topic.ends_with("/rgb") || m.channel.topic.ends_with("/depth"))
+            .map(|m| (m.log_time, m.channel.topic.clone(), m.data.to_vec()))
+            .collect();
+        v.sort();
+        v
+    };
+    assert_eq!(images(&ba), images(&bi));
     let first = a.first_divergence.as_ref().expect("the plan changed");
     assert_eq!(first.stream, "plan/program", "{first:?}");
     // Provenance: the input's hash and the swap.

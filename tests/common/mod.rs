@@ -81,10 +81,12 @@ pub fn publisher_session(endpoint: &str) -> zenoh::Session {
     session
 }
 
-/// Every message of an MCAP file as (topic, log_time, publish_time, bytes), in file order.
+/// Every message of an MCAP file as (topic, log_time, publish_time, bytes), in log-time order
+/// (ties in file order): camera images have chunks of their own, so file order is not time
+/// order.
 pub fn messages(path: &Path) -> Vec<(String, u64, u64, Vec<u8>)> {
     let bytes = std::fs::read(path).unwrap();
-    mcap::MessageStream::new(&bytes)
+    let mut all: Vec<_> = mcap::MessageStream::new(&bytes)
         .unwrap()
         .map(|m| {
             let m = m.unwrap();
@@ -95,7 +97,9 @@ pub fn messages(path: &Path) -> Vec<(String, u64, u64, Vec<u8>)> {
                 m.data.to_vec(),
             )
         })
-        .collect()
+        .collect();
+    all.sort_by_key(|m| m.1);
+    all
 }
 
 /// A scratch directory that is removed at the end of the test.

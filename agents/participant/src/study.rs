@@ -451,7 +451,7 @@ fn session(
     );
     meta.insert("config".to_string(), config_text.to_string());
     writer
-        .metadata(deixis_recordings::SESSION_METADATA, meta)
+        .metadata(deixis_recordings::SESSION_METADATA, &meta)
         .map_err(|e| fail(e.to_string()))?;
     let mut messages = 0_u64;
     let mut trials = 0_u64;

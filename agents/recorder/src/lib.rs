@@ -177,7 +177,7 @@ pub fn record(
     let mut session_meta = config.session.clone();
     session_meta.insert("key".into(), config.key.clone());
     session_meta.insert("started_ns".into(), start_ns.to_string());
-    writer.metadata(SESSION_METADATA, session_meta)?;
+    writer.metadata(SESSION_METADATA, &session_meta)?;
     for (name, media_type, data) in &config.attachments {
         writer.attach(name, media_type, data, start_ns)?;
     }
@@ -251,7 +251,7 @@ pub fn record(
     for (publisher, gaps) in &report.gaps_by_publisher {
         closing.insert(format!("gaps/{publisher}"), gaps.to_string());
     }
-    writer.metadata(RECORDER_METADATA, closing)?;
+    writer.metadata(RECORDER_METADATA, &closing)?;
     writer.finish()?;
     Ok(report)
 }

@@ -1,0 +1,186 @@
+//! The writer's layout: camera images in chunks of their own, every record valid for the
+//! mcap crate's reader (CRCs checked), and image chunks copied whole from one file into
+//! another.
+
+use std::collections::BTreeMap;
+
+use deixis_recordings::{ChannelClass, RawChunk, SessionWriter, WriteOptions};
+use deixis_schemas::EventKind;
+
+const RGB: &str = "deixis/t/s/camera/0/rgb";
+const STATE: &str = "deixis/t/s/robot/state";
+
+/// A session of 3 s: an image every 100 ms and a robot state every 10 ms (payloads are not
+/// checked by the writer; their bytes just have to come back).
+fn write_session(path: &std::path::Path) -> Vec<(String, u64, Vec<u8>)> {
+    let mut w = SessionWriter::create(path, WriteOptions::default()).unwrap();
+    w.metadata(
+        "deixis.session",
+        &BTreeMap::from([("study".into(), "t".into())]),
+    )
+    .unwrap();
+    let mut sent = Vec::new();
+    for k in 0..300_u64 {
+        let t = 1_000_000_000 + k * 10_000_000;
+        if k % 10 == 0 {
+            let data = vec![(k % 251) as u8; 20_000];
+            w.write(
+                RGB,
+                ChannelClass::Known(EventKind::CameraImage),
+                &data,
+                t,
+                t,
+                k / 10,
+            )
+            .unwrap();
+            sent.push((RGB.to_string(), t, data));
+        }
+        let data = format!("{{\"k\":{k}}}").into_bytes();
+        w.write(
+            STATE,
+            ChannelClass::Known(EventKind::RobotState),
+            &data,
+            t,
+            t,
+            k,
+        )
+        .unwrap();
+        sent.push((STATE.to_string(), t, data));
+        w.tick(t).unwrap();
+    }
+    w.attach("calibration.json", "application/json", b"{}", 1_000_000_000)
+        .unwrap();
+    w.finish().unwrap();
+    sent
+}
+
+fn channel_id(summary: &mcap::Summary, topic: &str) -> u16 {
+    summary
+        .channels
+        .values()
+        .find(|c| c.topic == topic)
+        .unwrap()
+        .id
+}
+
+fn read_all(bytes: &[u8]) -> Vec<(String, u64, Vec<u8>)> {
+    let mut out: Vec<_> = mcap::MessageStream::new(bytes)
+        .unwrap()
+        .map(|m| {
+            let m = m.unwrap();
+            (m.channel.topic.clone(), m.log_time, m.data.to_vec())
+        })
+        .collect();
+    out.sort_by(|a, b| (a.1, &a.0).cmp(&(b.1, &b.0)));
+    out
+}
+
+#[test]
+fn images_are_chunked_apart_and_the_file_reads_back() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("a.mcap");
+    let mut sent = write_session(&path);
+    sent.sort_by(|a, b| (a.1, &a.0).cmp(&(b.1, &b.0)));
+    let bytes = std::fs::read(&path).unwrap();
+    assert_eq!(read_all(&bytes), sent);
+    let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+    let stats = summary.stats.as_ref().unwrap();
+    assert_eq!(stats.message_count, sent.len() as u64);
+    assert_eq!(stats.attachment_count, 1);
+    assert_eq!(stats.metadata_count, 1);
+    let rgb = channel_id(&summary, RGB);
+    let mut image_chunks = 0;
+    for c in &summary.chunk_indexes {
+        let channels: Vec<u16> = c.message_index_offsets.keys().copied().collect();
+        // A chunk holds images only or no images; 1 s bounds each.
+        assert!(
+            channels == [rgb] || !channels.contains(&rgb),
+            "{channels:?}"
+        );
+        image_chunks += usize::from(channels == [rgb]);
+        assert!(c.message_end_time - c.message_start_time <= 1_000_000_000);
+        // The indexed read of each chunk finds its messages.
+        assert!(summary.stream_chunk(&bytes, c).unwrap().count() > 0);
+    }
+    assert!(image_chunks >= 3, "{image_chunks} image chunks");
+    // The info reader agrees and reads only the summary.
+    let info = deixis_recordings::info(&path).unwrap();
+    assert!(info.from_summary);
+    assert_eq!(info.library, deixis_recordings::LIBRARY);
+    assert_eq!(info.messages, sent.len() as u64);
+}
+
+#[test]
+fn image_chunks_copy_whole_into_another_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let a = dir.path().join("a.mcap");
+    let sent = write_session(&a);
+    let bytes = std::fs::read(&a).unwrap();
+    let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+    let rgb = channel_id(&summary, RGB);
+    let b = dir.path().join("b.mcap");
+    let mut w = SessionWriter::create(&b, WriteOptions::default()).unwrap();
+    // A chunk naming a channel not declared with its id is refused.
+    let mut chunks: Vec<_> = summary
+        .chunk_indexes
+        .iter()
+        .filter(|c| c.message_index_offsets.keys().all(|id| *id == rgb))
+        .collect();
+    chunks.sort_by_key(|c| c.chunk_start_offset);
+    let raw = |c: &mcap::records::ChunkIndex| {
+        let start = c.chunk_start_offset as usize;
+        let end = start + c.chunk_length as usize;
+        RawChunk {
+            record: &bytes[start..end],
+            message_indexes: &bytes[end..end + c.message_index_length as usize],
+        }
+    };
+    let e = w.copy_chunk(&raw(chunks[0])).unwrap_err().to_string();
+    assert!(e.contains("not declared") && e.contains("b.mcap"), "{e}");
+    w.channel_with_id(rgb, RGB, ChannelClass::Known(EventKind::CameraImage))
+        .unwrap();
+    // Taken ids are refused.
+    assert!(w
+        .channel_with_id(rgb, RGB, ChannelClass::Known(EventKind::CameraImage))
+        .is_err());
+    // A cut record is refused with nothing written.
+    let cut = raw(chunks[0]);
+    let cut = RawChunk {
+        record: &cut.record[..cut.record.len() - 1],
+        message_indexes: cut.message_indexes,
+    };
+    assert!(w.copy_chunk(&cut).unwrap_err().to_string().contains("cut"));
+    for c in &chunks {
+        w.copy_chunk(&raw(c)).unwrap();
+    }
+    // New messages on other channels get ids of their own.
+    w.write(
+        STATE,
+        ChannelClass::Known(EventKind::RobotState),
+        b"{}",
+        5,
+        5,
+        0,
+    )
+    .unwrap();
+    w.finish().unwrap();
+    let copied = std::fs::read(&b).unwrap();
+    let got = read_all(&copied);
+    let images: Vec<_> = sent.iter().filter(|m| m.0 == RGB).cloned().collect();
+    assert_eq!(
+        got.iter()
+            .filter(|m| m.0 == RGB)
+            .cloned()
+            .collect::<Vec<_>>(),
+        images
+    );
+    assert_eq!(got.iter().filter(|m| m.0 == STATE).count(), 1);
+    let s = mcap::Summary::read(&copied).unwrap().unwrap();
+    assert_eq!(
+        s.stats.as_ref().unwrap().message_count,
+        images.len() as u64 + 1
+    );
+    // The copied chunk records are byte for byte the input's.
+    let first = raw(chunks[0]).record;
+    assert!(copied.windows(first.len()).any(|w| w == first));
+}

@@ -19,12 +19,59 @@ pub enum DecodeError {
 
 /// Encodes an event as the bytes that go on the wire and into recordings.
 pub fn encode<T: Event>(event: &T) -> Vec<u8> {
+    if let Some(bytes) = event.binary_field().filter(|b| b.len() >= SPLICE_MIN) {
+        if let Some(out) = encode_spliced(event, bytes) {
+            return out;
+        }
+    }
     // Serialising plain structs of numbers, strings and vectors into a Vec cannot fail.
     let mut out = Vec::with_capacity(4096);
     match serde_json::to_writer(&mut out, event) {
         Ok(()) => out,
         Err(_) => Vec::new(),
     }
+}
+
+/// Binary fields at least this long are spliced in (below, serde's path is as fast).
+const SPLICE_MIN: usize = 4096;
+
+std::thread_local! {
+    /// Set while [`encode_spliced`] serialises the rest of an event: the binary field is then
+    /// written as an empty string, to be filled in afterwards.
+    static BLANK_BINARY: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+/// The same bytes as serde_json's, faster for an image: the event is serialised with its
+/// binary field empty, then the field's base64 is written into the gap in one pass. serde_json
+/// would stream the base64 through its string escaping, which base64 never needs (its
+/// alphabet has no character JSON escapes), at a third of the speed. `None` if the gap is not
+/// found exactly once (then the caller serialises normally).
+fn encode_spliced<T: Event>(event: &T, bytes: &[u8]) -> Option<Vec<u8>> {
+    use base64::Engine as _;
+    BLANK_BINARY.with(|b| b.set(true));
+    let head = serde_json::to_vec(event);
+    BLANK_BINARY.with(|b| b.set(false));
+    let head = head.ok()?;
+    let key = br#""data":"""#;
+    let mut found = head
+        .windows(key.len())
+        .enumerate()
+        .filter(|(_, w)| w == key);
+    let (at, _) = found.next()?;
+    if found.next().is_some() {
+        return None;
+    }
+    let gap = at + key.len() - 1;
+    let engine = &base64::engine::general_purpose::STANDARD;
+    let len = base64::encoded_len(bytes.len(), true)?;
+    let mut out = Vec::with_capacity(head.len() + len);
+    out.extend_from_slice(&head[..gap]);
+    let start = out.len();
+    out.resize(start + len, 0);
+    let written = engine.encode_slice(bytes, &mut out[start..]).ok()?;
+    out.truncate(start + written);
+    out.extend_from_slice(&head[gap..]);
+    Some(out)
 }
 
 /// Decodes an event of type `T`.
@@ -168,6 +215,9 @@ pub(crate) mod base64_bytes {
     use serde::{Deserialize, Deserializer, Serializer};
 
     pub fn serialize<S: Serializer>(bytes: &[u8], s: S) -> Result<S::Ok, S::Error> {
+        if super::BLANK_BINARY.with(std::cell::Cell::get) {
+            return s.serialize_str("");
+        }
         // Streamed into the serializer: no intermediate copy of a whole image as text.
         s.collect_str(&base64::display::Base64Display::new(
             bytes,
@@ -190,6 +240,44 @@ fn _assert_serialize<T: Serialize>() {}
 mod tests {
     use super::*;
     use base64::Engine as _;
+
+    /// Images are encoded by splicing their base64 into the rest: byte for byte what
+    /// serde_json writes, for both image types, and for an image whose other strings hold the
+    /// key's text (escaped, so it cannot be mistaken for the key).
+    #[test]
+    fn spliced_encoding_equals_serde_json() {
+        let mut image = crate::CameraImage {
+            envelope: Envelope::default(),
+            timestamp: crate::FoxgloveTime::from_ns(5),
+            frame_id: r#"cam "data":"" 0"#.into(),
+            width: 64,
+            height: 48,
+            encoding: "rgb8".into(),
+            step: 192,
+            data: (0..64 * 48 * 3).map(|i| (i * 7 % 251) as u8).collect(),
+            intrinsics: crate::Intrinsics::default(),
+        };
+        assert_eq!(encode(&image), serde_json::to_vec(&image).unwrap());
+        image.envelope.source = "data".into();
+        assert_eq!(encode(&image), serde_json::to_vec(&image).unwrap());
+        let back: crate::CameraImage = decode(&encode(&image)).unwrap();
+        assert_eq!(back, image);
+        let compressed = crate::CompressedImage {
+            envelope: Envelope::default(),
+            timestamp: crate::FoxgloveTime::from_ns(5),
+            frame_id: "c".into(),
+            format: "png".into(),
+            data: vec![0xff; 10_000],
+            intrinsics: crate::Intrinsics::default(),
+        };
+        assert_eq!(
+            encode(&compressed),
+            serde_json::to_vec(&compressed).unwrap()
+        );
+        // Small images go the ordinary way, with the same result.
+        image.data.truncate(30);
+        assert_eq!(encode(&image), serde_json::to_vec(&image).unwrap());
+    }
 
     /// The check agrees with the engine's decoding on strings near and far from base64.
     #[test]

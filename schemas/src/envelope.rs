@@ -60,6 +60,10 @@ pub trait Event: Serialize + DeserializeOwned + JsonSchema {
     fn envelope(&self) -> &Envelope;
     /// The message's envelope, to be filled in by the publisher.
     fn envelope_mut(&mut self) -> &mut Envelope;
+    /// The big binary field (an image's `data`, base64 in JSON), if the type has one.
+    fn binary_field(&self) -> Option<&[u8]> {
+        None
+    }
 }
 
 /// Implements [`Event`] for types whose `envelope` field holds the envelope.

@@ -187,11 +187,11 @@ pub fn record(
     let subscriber = session
         .declare_subscriber(&config.key)
         .callback(move |sample| {
-            let payload = sample.payload().to_bytes().into_owned();
+            let recv_ns = wall_clock_ns();
             producer.push(
-                sample.key_expr().as_str().to_string(),
-                payload,
-                wall_clock_ns(),
+                sample.key_expr().as_str(),
+                &sample.payload().to_bytes(),
+                recv_ns,
             );
         })
         .wait()
@@ -207,7 +207,7 @@ pub fn record(
 
     let end_ns = config.duration.map(|d| start_ns + d.as_nanos() as u64);
     let mut tracker = Tracker::new();
-    let mut batch = Vec::new();
+    let mut batch = queue::Batch::default();
     loop {
         let stopping = stop.is_set() || end_ns.is_some_and(|end| wall_clock_ns() >= end);
         if stopping {
@@ -215,13 +215,13 @@ pub fn record(
             drop(token);
             drop(subscriber);
             while queue.pop_batch(&mut batch, Duration::from_millis(20)) {
-                write_batch(&mut writer, &mut tracker, &mut batch)?;
+                write_batch(&mut writer, &mut tracker, &batch)?;
             }
             queue.close();
             break;
         }
         queue.pop_batch(&mut batch, Duration::from_millis(100));
-        write_batch(&mut writer, &mut tracker, &mut batch)?;
+        write_batch(&mut writer, &mut tracker, &batch)?;
         writer.tick(wall_clock_ns())?;
     }
 
@@ -259,23 +259,16 @@ pub fn record(
 fn write_batch(
     writer: &mut SessionWriter<std::io::BufWriter<std::fs::File>>,
     tracker: &mut Tracker,
-    batch: &mut Vec<queue::Item>,
+    batch: &queue::Batch,
 ) -> Result<(), RecorderError> {
-    for item in batch.drain(..) {
-        let (class, stamp_ns, seq) = tracker.classify(&item.key, &item.payload);
+    for item in batch.items() {
+        let (class, stamp_ns, seq) = tracker.classify(item.key, item.payload);
         let publish_ns = if class == ChannelClass::Unknown {
             item.recv_ns
         } else {
             stamp_ns
         };
-        writer.write(
-            &item.key,
-            class,
-            &item.payload,
-            item.recv_ns,
-            publish_ns,
-            seq,
-        )?;
+        writer.write(item.key, class, item.payload, item.recv_ns, publish_ns, seq)?;
     }
     Ok(())
 }

@@ -328,3 +328,25 @@ fn gesture_perform_refuses_unknown_gestures_and_sizes() {
     let text = std::fs::read_to_string(&out).unwrap();
     assert_eq!(text.lines().count(), 1 + 5 * 2);
 }
+
+/// A reader that went away (`deixis info FILE | head`) ends the command quietly, with the
+/// status SIGPIPE gives, not with a panic.
+#[test]
+fn closed_stdout_is_not_a_panic() {
+    let (reader, writer) = std::io::pipe().unwrap();
+    drop(reader);
+    let golden = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/recordings/golden/input/p01-fetch-tools-m.mcap"
+    );
+    let out = common::deixis()
+        .args(["info", golden])
+        .stdin(std::process::Stdio::null())
+        .stdout(writer)
+        .stderr(std::process::Stdio::piped())
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    assert_eq!(out.status.code(), Some(141), "{stderr}");
+}

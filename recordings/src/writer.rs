@@ -69,9 +69,7 @@ const FRAMES: usize = 1;
 /// Which lane a channel's messages go to.
 fn lane_of(class: ChannelClass) -> usize {
     match class {
-        ChannelClass::Known(
-            EventKind::CameraImage | EventKind::DepthImage | EventKind::CompressedImage,
-        ) => FRAMES,
+        ChannelClass::Known(kind) if kind.is_image() => FRAMES,
         _ => EVENTS,
     }
 }

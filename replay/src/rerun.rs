@@ -386,10 +386,13 @@ const PRESCANNED: [&str; 4] = [
 /// the chunks that hold those sparse streams are decompressed; the camera frames in the rest
 /// are read once, by the re-run itself. Without one (a recovered or foreign file), the whole
 /// file is scanned.
-fn prescan(bytes: &[u8], input: &Path) -> Result<Prescan, ReplayError> {
+fn prescan(
+    bytes: &[u8],
+    summary: Option<&mcap::Summary>,
+    input: &Path,
+) -> Result<Prescan, ReplayError> {
     let mut found = Prescan::default();
     let mut trial = None;
-    let summary = mcap::Summary::read(bytes).ok().flatten();
     if let Some(summary) = summary.filter(|s| {
         !s.chunk_indexes.is_empty()
             && s.chunk_indexes
@@ -484,12 +487,14 @@ pub fn replay_session(
         || scene_anew
         || !has("planner");
     let file = MappedFile::open(input)?;
+    // Read once: the pre-scan and the ordered read both go by its chunk index.
+    let summary = mcap::Summary::read(file.bytes()).ok().flatten();
     // The recorded planner, when it is re-run without being swapped; and the recorded answers.
     let Prescan {
         recorded_planner,
         answers,
         exchanges,
-    } = prescan(file.bytes(), input)?;
+    } = prescan(file.bytes(), summary.as_ref(), input)?;
     let planner_impl = swaps
         .planner
         .or_else(|| recorded_planner.as_deref().and_then(PlannerImpl::parse))
@@ -595,7 +600,6 @@ pub fn replay_session(
     let images_wanted = ["camera/0/rgb", "camera/0/depth", "camera/0/compressed"]
         .iter()
         .any(|s| sim.wanted(s));
-    let summary = mcap::Summary::read(file.bytes()).ok().flatten();
     let copy_images = !images_wanted && info.library == deixis_recordings::LIBRARY;
     let mut source = summary
         .as_ref()

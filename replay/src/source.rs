@@ -62,16 +62,11 @@ pub struct Source<'a> {
 }
 
 /// Whether a channel's messages are camera images (the writer's image lane).
-pub fn is_image(topic: &str, metadata: &std::collections::BTreeMap<String, String>) -> bool {
+fn is_image(topic: &str, metadata: &std::collections::BTreeMap<String, String>) -> bool {
     !metadata.contains_key(deixis_recordings::UNKNOWN_KEY)
         && crate::rerun::stream_of(topic)
             .and_then(EventKind::of_stream)
-            .is_some_and(|k| {
-                matches!(
-                    k,
-                    EventKind::CameraImage | EventKind::DepthImage | EventKind::CompressedImage
-                )
-            })
+            .is_some_and(EventKind::is_image)
 }
 
 impl<'a> Source<'a> {

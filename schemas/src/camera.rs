@@ -147,29 +147,4 @@ pub struct Calibration {
 }
 
 impl_event!(Calibration => Calibration);
-
-impl crate::Event for CameraImage {
-    const KIND: crate::EventKind = crate::EventKind::CameraImage;
-    fn envelope(&self) -> &Envelope {
-        &self.envelope
-    }
-    fn envelope_mut(&mut self) -> &mut Envelope {
-        &mut self.envelope
-    }
-    fn binary_field(&self) -> Option<&[u8]> {
-        Some(&self.data)
-    }
-}
-
-impl crate::Event for CompressedImage {
-    const KIND: crate::EventKind = crate::EventKind::CompressedImage;
-    fn envelope(&self) -> &Envelope {
-        &self.envelope
-    }
-    fn envelope_mut(&mut self) -> &mut Envelope {
-        &mut self.envelope
-    }
-    fn binary_field(&self) -> Option<&[u8]> {
-        Some(&self.data)
-    }
-}
+impl_event!(binary CameraImage => CameraImage, CompressedImage => CompressedImage);

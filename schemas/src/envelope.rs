@@ -67,7 +67,16 @@ pub trait Event: Serialize + DeserializeOwned + JsonSchema {
 }
 
 /// Implements [`Event`] for types whose `envelope` field holds the envelope.
+/// `binary` marks types whose `data` field is their big binary field (an image).
 macro_rules! impl_event {
+    (binary $($ty:ty => $kind:ident),* $(,)?) => {
+        $(impl $crate::Event for $ty {
+            const KIND: $crate::EventKind = $crate::EventKind::$kind;
+            fn envelope(&self) -> &$crate::Envelope { &self.envelope }
+            fn envelope_mut(&mut self) -> &mut $crate::Envelope { &mut self.envelope }
+            fn binary_field(&self) -> Option<&[u8]> { Some(&self.data) }
+        })*
+    };
     ($($ty:ty => $kind:ident),* $(,)?) => {
         $(impl $crate::Event for $ty {
             const KIND: $crate::EventKind = $crate::EventKind::$kind;

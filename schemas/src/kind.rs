@@ -94,6 +94,14 @@ impl EventKind {
             .copied()
             .find(|kind| crate::key::matches(kind.stream_pattern(), stream))
     }
+
+    /// Whether this kind is a camera image (recordings keep images in chunks of their own).
+    pub fn is_image(self) -> bool {
+        matches!(
+            self,
+            EventKind::CameraImage | EventKind::DepthImage | EventKind::CompressedImage
+        )
+    }
 }
 
 #[cfg(test)]

@@ -139,6 +139,20 @@ fn pointing_direction_median_error_is_small() {
     );
 }
 
+/// Condition N, one trial per target, no mishearing, the default detector, 15 Hz.
+fn pointing_once(targets: &[Target]) -> Protocol {
+    Protocol {
+        condition: Condition::N,
+        targets: targets.to_vec(),
+        max_trials: 1,
+        asr_error_native: 0.0,
+        asr_error_non_native: 0.0,
+        rate_hz: 15.0,
+        response_timeout_s: 2.0,
+        detector: DetectorModel::default(),
+    }
+}
+
 fn person() -> Person {
     Person {
         pseudonym: "P01".into(),
@@ -163,16 +177,7 @@ fn session_grounds_objects_gestures_and_referents() {
             label: "hammer".into(),
         },
     ];
-    let protocol = Protocol {
-        condition: Condition::N,
-        targets: targets.clone(),
-        max_trials: 1,
-        asr_error_native: 0.0,
-        asr_error_non_native: 0.0,
-        rate_hz: 15.0,
-        response_timeout_s: 2.0,
-        detector: DetectorModel::default(),
-    };
+    let protocol = pointing_once(&targets);
     let mut sim = SimDriver::new(3, 0);
     sim.add(Box::new(Participant::new(
         scene.clone(),
@@ -277,16 +282,7 @@ fn pointing_at_drawers_picks_the_drawer() {
         .into_iter()
         .map(|(row, col)| Target::Drawer { row, col })
         .collect();
-    let protocol = Protocol {
-        condition: Condition::N,
-        targets: targets.clone(),
-        max_trials: 1,
-        asr_error_native: 0.0,
-        asr_error_non_native: 0.0,
-        rate_hz: 15.0,
-        response_timeout_s: 2.0,
-        detector: DetectorModel::default(),
-    };
+    let protocol = pointing_once(&targets);
     let mut steady = person();
     steady.pointing_std_rad = 0.0;
     let mut sim = SimDriver::new(3, 0);

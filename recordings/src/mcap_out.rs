@@ -122,13 +122,44 @@ pub(crate) fn message(
     publish_time: u64,
     data: &[u8],
 ) {
+    message_header(
+        out,
+        channel_id,
+        sequence,
+        log_time,
+        publish_time,
+        data.len(),
+    );
+    out.extend_from_slice(data);
+}
+
+/// The bytes of a message record before its data.
+pub(crate) const MESSAGE_HEADER: usize = 1 + 8 + 2 + 4 + 8 + 8;
+
+/// Appends a message record's header, for `data_len` bytes of data to follow.
+pub(crate) fn message_header(
+    out: &mut Vec<u8>,
+    channel_id: u16,
+    sequence: u32,
+    log_time: u64,
+    publish_time: u64,
+    data_len: usize,
+) {
     out.push(op::MESSAGE);
-    out.extend_from_slice(&((2 + 4 + 8 + 8 + data.len()) as u64).to_le_bytes());
+    out.extend_from_slice(&((MESSAGE_HEADER - 9 + data_len) as u64).to_le_bytes());
     out.extend_from_slice(&channel_id.to_le_bytes());
     out.extend_from_slice(&sequence.to_le_bytes());
     out.extend_from_slice(&log_time.to_le_bytes());
     out.extend_from_slice(&publish_time.to_le_bytes());
-    out.extend_from_slice(data);
+}
+
+/// Fills in the length, sequence and publish time of the message record at the start of
+/// `record` (its data is what follows the header).
+pub(crate) fn patch_message(record: &mut [u8], sequence: u32, publish_time: u64) {
+    let data_len = record.len() - MESSAGE_HEADER;
+    record[1..9].copy_from_slice(&((MESSAGE_HEADER - 9 + data_len) as u64).to_le_bytes());
+    record[11..15].copy_from_slice(&sequence.to_le_bytes());
+    record[23..31].copy_from_slice(&publish_time.to_le_bytes());
 }
 
 /// What the summary says of one chunk.

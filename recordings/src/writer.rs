@@ -78,6 +78,8 @@ fn lane_of(class: ChannelClass) -> usize {
 #[derive(Default)]
 struct Lane {
     records: Vec<u8>,
+    /// CRC of `records`, kept up as each record is added (while it is still in cache).
+    crc: crc32fast::Hasher,
     index: BTreeMap<u16, Vec<u8>>,
     start_ns: u64,
     end_ns: u64,
@@ -103,6 +105,8 @@ pub struct SessionWriter<W: Write + Seek> {
     path: PathBuf,
     options: WriteOptions,
     compressor: zstd::bulk::Compressor<'static>,
+    /// The last chunk's compressed bytes (the buffer is reused).
+    compressed: Vec<u8>,
     schemas: BTreeMap<&'static str, u16>,
     schema_records: BTreeMap<u16, Vec<u8>>,
     /// Channel ids per topic and class (by topic first, so a lookup allocates nothing).
@@ -146,6 +150,7 @@ impl<W: Write + Seek> SessionWriter<W> {
             path: path.to_path_buf(),
             options,
             compressor,
+            compressed: Vec::new(),
             schemas: BTreeMap::new(),
             schema_records: BTreeMap::new(),
             channels: BTreeMap::new(),
@@ -239,13 +244,17 @@ impl<W: Write + Seek> SessionWriter<W> {
         Ok(id)
     }
 
-    fn channel(&mut self, topic: &str, class: ChannelClass) -> Result<u16, RecordingError> {
-        if let Some((_, id)) = self
-            .channels
+    /// The id of a declared channel.
+    fn declared(&self, topic: &str, class: ChannelClass) -> Option<u16> {
+        self.channels
             .get(topic)
             .and_then(|ids| ids.iter().find(|(c, _)| *c == class))
-        {
-            return Ok(*id);
+            .map(|(_, id)| *id)
+    }
+
+    fn channel(&mut self, topic: &str, class: ChannelClass) -> Result<u16, RecordingError> {
+        if let Some(id) = self.declared(topic, class) {
+            return Ok(id);
         }
         let id = self.next_channel;
         if id == u16::MAX {
@@ -296,7 +305,7 @@ impl<W: Write + Seek> SessionWriter<W> {
         };
         let which = lane_of(class);
         let lane = &mut self.lanes[which];
-        let offset = lane.records.len() as u64;
+        let offset = lane.records.len();
         mcap_out::message(
             &mut lane.records,
             channel_id,
@@ -305,9 +314,83 @@ impl<W: Write + Seek> SessionWriter<W> {
             publish_time_ns,
             payload,
         );
+        self.added(which, channel_id, offset, log_time_ns, class)
+    }
+
+    /// Writes one message of a known kind, checked as its payload is copied into the chunk:
+    /// `fill` appends the payload to the buffer it is given and returns its (publish time,
+    /// sequence) when it is valid. An invalid one goes to the topic's unknown channel instead,
+    /// with its log time as publish time, and `fill`'s error is returned.
+    pub fn write_checked<E>(
+        &mut self,
+        topic: &str,
+        kind: EventKind,
+        log_time_ns: u64,
+        fill: impl FnOnce(&mut Vec<u8>) -> Result<(u64, u64), E>,
+    ) -> Result<Result<(), E>, RecordingError> {
+        let class = ChannelClass::Known(kind);
+        let Some(channel_id) = self.declared(topic, class) else {
+            // A channel's first message is checked apart, so an invalid one declares no
+            // channel of the kind.
+            let mut payload = Vec::new();
+            return match fill(&mut payload) {
+                Ok((publish_ns, seq)) => self
+                    .write(topic, class, &payload, log_time_ns, publish_ns, seq)
+                    .map(Ok),
+                Err(e) => self
+                    .write(
+                        topic,
+                        ChannelClass::Unknown,
+                        &payload,
+                        log_time_ns,
+                        log_time_ns,
+                        0,
+                    )
+                    .map(|()| Err(e)),
+            };
+        };
+        let which = lane_of(class);
+        let lane = &mut self.lanes[which];
+        let offset = lane.records.len();
+        mcap_out::message_header(&mut lane.records, channel_id, 0, log_time_ns, 0, 0);
+        match fill(&mut lane.records) {
+            Ok((publish_ns, seq)) => {
+                mcap_out::patch_message(&mut lane.records[offset..], seq as u32, publish_ns);
+                self.added(which, channel_id, offset, log_time_ns, class)
+                    .map(Ok)
+            }
+            Err(e) => {
+                let payload = lane.records.split_off(offset + mcap_out::MESSAGE_HEADER);
+                lane.records.truncate(offset);
+                self.write(
+                    topic,
+                    ChannelClass::Unknown,
+                    &payload,
+                    log_time_ns,
+                    log_time_ns,
+                    0,
+                )?;
+                Ok(Err(e))
+            }
+        }
+    }
+
+    /// The bookkeeping after a message record was appended to a lane at `offset`.
+    fn added(
+        &mut self,
+        which: usize,
+        channel_id: u16,
+        offset: usize,
+        log_time_ns: u64,
+        class: ChannelClass,
+    ) -> Result<(), RecordingError> {
+        let lane = &mut self.lanes[which];
+        let record = &lane.records[offset..];
+        lane.crc.update(record);
+        let payload_len = (record.len() - mcap_out::MESSAGE_HEADER) as u64;
         let entry = lane.index.entry(channel_id).or_default();
         entry.extend_from_slice(&log_time_ns.to_le_bytes());
-        entry.extend_from_slice(&offset.to_le_bytes());
+        entry.extend_from_slice(&(offset as u64).to_le_bytes());
         let opened = *lane.opened_ns.get_or_insert(log_time_ns);
         if offset == 0 {
             lane.start_ns = log_time_ns;
@@ -319,7 +402,7 @@ impl<W: Write + Seek> SessionWriter<W> {
         let full = lane.records.len() as u64 >= self.options.chunk_bytes
             || log_time_ns.saturating_sub(opened) >= self.options.chunk_max_age_ns;
         *self.channel_counts.entry(channel_id).or_insert(0) += 1;
-        self.count(1, payload.len() as u64, log_time_ns, log_time_ns);
+        self.count(1, payload_len, log_time_ns, log_time_ns);
         self.stats.unknown += u64::from(class == ChannelClass::Unknown);
         if full {
             self.close_lane(which)?;
@@ -354,22 +437,33 @@ impl<W: Write + Seek> SessionWriter<W> {
     }
 
     fn close_lane(&mut self, which: usize) -> Result<(), RecordingError> {
-        let lane = std::mem::take(&mut self.lanes[which]);
-        if lane.opened_ns.is_none() {
+        if self.lanes[which].opened_ns.is_none() {
             return Ok(());
         }
-        let compressed = self
-            .compressor
-            .compress(&lane.records)
+        let lane = std::mem::take(&mut self.lanes[which]);
+        // Into a buffer kept from chunk to chunk, written as it is after the chunk's header
+        // (no fresh pages, no copy into the record body).
+        let mut compressed = std::mem::take(&mut self.compressed);
+        compressed.clear();
+        compressed.reserve(zstd::zstd_safe::compress_bound(lane.records.len()));
+        self.compressor
+            .compress_to_buffer(&lane.records, &mut compressed)
             .map_err(|e| self.io(e))?;
-        let mut body = Body::default();
-        body.u64(lane.start_ns)
+        let mut head = Body::default();
+        head.u64(lane.start_ns)
             .u64(lane.end_ns)
             .u64(lane.records.len() as u64)
-            .u32(crc32fast::hash(&lane.records))
+            .u32(lane.crc.clone().finalize())
             .str("zstd")
-            .bytes64(&compressed);
-        let offset = self.emit_record(op::CHUNK, &body.0)?;
+            .u64(compressed.len() as u64);
+        let offset = self.pos;
+        let mut opcode_length = [0u8; 9];
+        opcode_length[0] = op::CHUNK;
+        opcode_length[1..]
+            .copy_from_slice(&((head.0.len() + compressed.len()) as u64).to_le_bytes());
+        self.emit(&opcode_length)?;
+        self.emit(&head.0)?;
+        self.emit(&compressed)?;
         let length = self.pos - offset;
         let mut message_index_offsets = BTreeMap::new();
         let index_start = self.pos;
@@ -391,6 +485,7 @@ impl<W: Write + Seek> SessionWriter<W> {
         });
         self.stats.chunks += 1;
         self.out.flush().map_err(|e| self.io(e))?;
+        self.compressed = compressed;
         // Keep the lane's buffers for the next chunk.
         let mut records = lane.records;
         records.clear();

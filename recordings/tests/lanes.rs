@@ -184,3 +184,96 @@ fn image_chunks_copy_whole_into_another_file() {
     let first = raw(chunks[0]).record;
     assert!(copied.windows(first.len()).any(|w| w == first));
 }
+
+/// `write_checked`: a valid message goes to its kind's channel with the sequence and publish
+/// time its check found; an invalid one goes whole to the topic's unknown channel; a topic
+/// whose first message is invalid gets no channel of its kind.
+#[test]
+fn checked_writes_fill_in_valid_and_divert_invalid() {
+    #[derive(Debug, PartialEq)]
+    struct Bad;
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("c.mcap");
+    let mut w = SessionWriter::create(&path, WriteOptions::default()).unwrap();
+    let kind = EventKind::CameraImage;
+    let frame = |n: u8| vec![n; 50_000];
+    let check = |payload: Vec<u8>, valid: Option<(u64, u64)>| {
+        move |out: &mut Vec<u8>| {
+            out.extend_from_slice(&payload);
+            valid.ok_or(Bad)
+        }
+    };
+    let other = "deixis/t/s/camera/1/rgb";
+    // The first (undeclared channel) and later messages, valid and not.
+    assert_eq!(
+        w.write_checked(RGB, kind, 10, check(frame(1), Some((7, 1))))
+            .unwrap(),
+        Ok(())
+    );
+    assert_eq!(
+        w.write_checked(RGB, kind, 20, check(frame(2), Some((17, 2))))
+            .unwrap(),
+        Ok(())
+    );
+    assert_eq!(
+        w.write_checked(RGB, kind, 30, check(frame(3), None))
+            .unwrap(),
+        Err(Bad)
+    );
+    assert_eq!(
+        w.write_checked(RGB, kind, 40, check(frame(4), Some((37, 4))))
+            .unwrap(),
+        Ok(())
+    );
+    assert_eq!(
+        w.write_checked(other, kind, 50, check(frame(5), None))
+            .unwrap(),
+        Err(Bad)
+    );
+    let stats = w.finish().unwrap();
+    assert_eq!((stats.messages, stats.unknown), (5, 2));
+    assert_eq!(stats.payload_bytes, 5 * 50_000);
+
+    let bytes = std::fs::read(&path).unwrap();
+    let mut got: Vec<_> = mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .map(|m| {
+            let m = m.unwrap();
+            let unknown = m
+                .channel
+                .metadata
+                .contains_key(deixis_recordings::UNKNOWN_KEY);
+            (
+                m.log_time,
+                m.channel.topic.clone(),
+                unknown,
+                m.sequence,
+                m.publish_time,
+                m.data[0],
+                m.data.len(),
+            )
+        })
+        .collect();
+    got.sort();
+    assert_eq!(
+        got,
+        [
+            (10, RGB.to_string(), false, 1, 7, 1, 50_000),
+            (20, RGB.to_string(), false, 2, 17, 2, 50_000),
+            (30, RGB.to_string(), true, 0, 30, 3, 50_000),
+            (40, RGB.to_string(), false, 4, 37, 4, 50_000),
+            (50, other.to_string(), true, 0, 50, 5, 50_000),
+        ]
+    );
+    let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+    let channels: Vec<_> = summary
+        .channels
+        .values()
+        .map(|c| (c.topic.clone(), c.schema.is_some()))
+        .collect();
+    assert_eq!(channels.len(), 3, "{channels:?}");
+    assert!(
+        !channels.contains(&(other.to_string(), true)),
+        "{channels:?}"
+    );
+}

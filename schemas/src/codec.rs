@@ -144,24 +144,68 @@ const BINARY_SPLIT_MIN: usize = 16 * 1024;
 /// original decodes exactly when the rest does (the caller decodes the whole payload when the
 /// rest does not).
 pub(crate) fn without_binary(payload: &[u8]) -> Option<Vec<u8>> {
-    const KEY: &[u8] = b"\"data\":\"";
     if payload.len() < BINARY_SPLIT_MIN {
         return None;
     }
-    let start = memchr::memmem::find(payload, KEY)? + KEY.len();
-    // One pass: the run of base64 symbols, then at most two `=`, then the closing quote.
-    let body = symbol_run(&payload[start..]);
-    let mut end = start + body;
-    while end < payload.len() && payload[end] == b'=' && end - start - body < 2 {
+    let start = binary_start(payload)?;
+    split_at_binary(payload, start, symbol_run(&payload[start..]))
+}
+
+/// [`without_binary`] while appending `payload` to `out` (always, whole, whatever it holds),
+/// in one pass over the binary: the recorder checks a frame as it copies it into a chunk.
+pub(crate) fn copy_without_binary(payload: &[u8], out: &mut Vec<u8>) -> Option<Vec<u8>> {
+    let start = (payload.len() >= BINARY_SPLIT_MIN)
+        .then(|| binary_start(payload))
+        .flatten();
+    let Some(start) = start else {
+        out.extend_from_slice(payload);
+        return None;
+    };
+    out.reserve(payload.len());
+    out.extend_from_slice(&payload[..start]);
+    let run = copy_symbol_run(&payload[start..], out);
+    split_at_binary(payload, start, run)
+}
+
+/// Where the contents of the `"data":"` string begin.
+fn binary_start(payload: &[u8]) -> Option<usize> {
+    const KEY: &[u8] = b"\"data\":\"";
+    Some(memchr::memmem::find(payload, KEY)? + KEY.len())
+}
+
+/// Given the run of base64 symbols at `start`: at most two `=`, then the closing quote, and
+/// the payload without the string's contents.
+fn split_at_binary(payload: &[u8], start: usize, run: usize) -> Option<Vec<u8>> {
+    let mut end = start + run;
+    while end < payload.len() && payload[end] == b'=' && end - start - run < 2 {
         end += 1;
     }
-    if payload.get(end) != Some(&b'"') || !is_base64(&payload[start..end]) {
+    if payload.get(end) != Some(&b'"') || !is_base64_tail(&payload[start..end], run) {
         return None;
     }
     let mut rest = Vec::with_capacity(payload.len() - (end - start));
     rest.extend_from_slice(&payload[..start]);
     rest.extend_from_slice(&payload[end..]);
     Some(rest)
+}
+
+/// Appends `text` to `out` and returns how many of its leading bytes are base64 symbols. Each
+/// span is copied, then checked in its copy while that is in the first-level cache: `text` is
+/// read from memory once, by the copy, which streams it faster than the check could.
+fn copy_symbol_run(text: &[u8], out: &mut Vec<u8>) -> usize {
+    const SPAN: usize = 4096;
+    let mut run = None;
+    for (i, span) in text.chunks(SPAN).enumerate() {
+        let at = out.len();
+        out.extend_from_slice(span);
+        if run.is_none() {
+            let n = symbol_run(&out[at..]);
+            if n < span.len() {
+                run = Some(i * SPAN + n);
+            }
+        }
+    }
+    run.unwrap_or(text.len())
 }
 
 /// A standard base64 symbol (`A-Z`, `a-z`, `0-9`, `+`, `/`), branch-free.
@@ -175,21 +219,29 @@ fn symbol(b: u8) -> bool {
 /// How many leading bytes are base64 symbols. Whole blocks are checked without branches, so
 /// the compiler vectorises it.
 fn symbol_run(text: &[u8]) -> usize {
+    let mut blocks = text.chunks_exact(64);
     let mut n = 0;
-    for block in text.chunks(64) {
-        if block.iter().fold(true, |ok, &b| ok & symbol(b)) {
-            n += block.len();
-        } else {
+    for block in &mut blocks {
+        let bad = block
+            .iter()
+            .fold(0_u8, |bad, &b| bad | u8::from(!symbol(b)));
+        if bad != 0 {
             return n + block.iter().take_while(|&&b| symbol(b)).count();
         }
+        n += 64;
     }
-    n
+    n + blocks
+        .remainder()
+        .iter()
+        .take_while(|&&b| symbol(b))
+        .count()
 }
 
-/// Whether `text` is what the standard base64 engine decodes (canonical padding), without
-/// decoding it: every quantum but the last holds only alphabet symbols; the engine checks the
-/// last (padding and trailing bits).
-fn is_base64(text: &[u8]) -> bool {
+/// Whether `text`, whose first `symbols` bytes are alphabet symbols, is what the standard
+/// base64 engine decodes (canonical padding), without decoding it: every quantum but the last
+/// holds only symbols (known from the one scan); the engine checks the last (padding and
+/// trailing bits).
+fn is_base64_tail(text: &[u8], symbols: usize) -> bool {
     use base64::Engine as _;
     if !text.len().is_multiple_of(4) {
         return false;
@@ -197,8 +249,8 @@ fn is_base64(text: &[u8]) -> bool {
     if text.is_empty() {
         return true;
     }
-    let (body, last) = text.split_at(text.len() - 4);
-    symbol_run(body) == body.len()
+    let last = &text[text.len() - 4..];
+    symbols >= text.len() - 4
         && base64::engine::general_purpose::STANDARD
             .decode(last)
             .is_ok()
@@ -307,7 +359,7 @@ mod tests {
                     .decode(&text)
                     .is_ok();
                 assert_eq!(
-                    is_base64(&text),
+                    is_base64_tail(&text, symbol_run(&text)),
                     want,
                     "{:?}",
                     String::from_utf8_lossy(&text)
@@ -317,6 +369,38 @@ mod tests {
             }
         }
         assert!(valid > total / 3 && valid < total, "{valid} of {total}");
+    }
+
+    /// The copying check splits exactly where the plain check does, and always appends the
+    /// whole payload, whatever is wrong with it and in whichever of its spans.
+    #[test]
+    fn copying_check_agrees_and_copies_everything() {
+        let data = base64::engine::general_purpose::STANDARD.encode(vec![7_u8; 30_001]);
+        let payload = format!(r#"{{"envelope":{{"seq":1}},"data":"{data}","w":2}}"#);
+        let at = payload.find("\"data\":\"").unwrap() + 8;
+        let mut cases = vec![payload.clone().into_bytes()];
+        // A bad symbol in the first span, at the spans' edges, in the last span.
+        for i in [0, 100, 4095, 4096, 4097, 8191, data.len() - 5] {
+            let mut bad = payload.clone().into_bytes();
+            bad[at + i] = b'*';
+            cases.push(bad);
+        }
+        // No closing quote, bad padding, an escape, no field, too small.
+        cases.push(payload.as_bytes()[..payload.len() - 10].to_vec());
+        cases.push(payload.replacen("=\"", "===\"", 1).into_bytes());
+        cases.push(payload.replacen("BwcH", "\\u0042", 1).into_bytes());
+        cases.push(payload.replacen("\"data\"", "\"dat\"", 1).into_bytes());
+        cases.push(br#"{"data":"AAAA"}"#.to_vec());
+        let mut splits = 0;
+        for case in &cases {
+            let mut out = b"prefix".to_vec();
+            let split = copy_without_binary(case, &mut out);
+            assert_eq!(split, without_binary(case));
+            assert_eq!(&out[..6], b"prefix");
+            assert_eq!(&out[6..], &case[..]);
+            splits += usize::from(split.is_some());
+        }
+        assert_eq!(splits, 1, "only the valid payload splits");
     }
 
     #[test]

@@ -50,10 +50,25 @@ macro_rules! kinds {
                 self.validate_whole(payload)
             }
 
+            /// [`validate`](Self::validate) while appending `payload` to `out`, always and
+            /// whole: a frame is checked and copied in one pass over its bytes.
+            pub fn validate_into(
+                self,
+                payload: &[u8],
+                out: &mut Vec<u8>,
+            ) -> Result<crate::Envelope, crate::DecodeError> {
+                if let Some(rest) = crate::codec::copy_without_binary(payload, out) {
+                    if let Ok(envelope) = self.validate_whole(&rest) {
+                        return Ok(envelope);
+                    }
+                }
+                self.validate_whole(payload)
+            }
+
             fn validate_whole(self, payload: &[u8]) -> Result<crate::Envelope, crate::DecodeError> {
                 match self {
                     $(EventKind::$kind => crate::decode::<$ty>(payload)
-                        .map(|event| <$ty as Event>::envelope(&event).clone()),)*
+                        .map(|event| event.envelope),)*
                 }
             }
         }

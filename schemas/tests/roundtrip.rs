@@ -64,8 +64,22 @@ fn image_roundtrips_and_uses_foxglove_fields() {
     assert!(decode_envelope(br#"{"envelope": {"source": 3}}"#).is_err());
 }
 
+/// Validates as `validate` does, and checks that `validate_into` (the recorder's copying
+/// check) agrees and copied the payload whole.
+fn validates(stream: &str, payload: &[u8]) -> bool {
+    let plain = validate(stream, payload);
+    let kind = deixis_schemas::EventKind::of_stream(stream).unwrap();
+    let mut out = vec![1, 2, 3];
+    let copying = kind.validate_into(payload, &mut out);
+    assert_eq!(&out[3..], payload);
+    assert_eq!(plain.as_ref().ok(), copying.as_ref().ok());
+    assert_eq!(plain.is_ok(), copying.is_ok());
+    plain.is_ok()
+}
+
 /// A frame-sized image validates through the split fast path exactly as through a whole
 /// decode: good data passes, a bad symbol or a cut fails, an escaped symbol still passes.
+/// The copying check agrees in every case.
 #[test]
 fn big_frames_validate_exactly() {
     let (w, h) = (320_u32, 240_u32);
@@ -89,19 +103,34 @@ fn big_frames_validate_exactly() {
     };
     let bytes = encode(&image);
     assert_eq!(validate("camera/0/rgb", &bytes).unwrap(), image.envelope);
+    assert!(validates("camera/0/rgb", &bytes));
     let text = String::from_utf8(bytes.clone()).unwrap();
-    let at = text.find("\"data\":\"").unwrap() + 100;
-    for (what, replacement, ok) in [("bad symbol", "*", false), ("escaped", "\\u0041", true)] {
-        let mut t = text.clone();
-        t.replace_range(at..=at, replacement);
-        assert_eq!(validate("camera/0/rgb", t.as_bytes()).is_ok(), ok, "{what}");
-        assert_eq!(decode::<CameraImage>(t.as_bytes()).is_ok(), ok, "{what}");
+    let data_at = text.find("\"data\":\"").unwrap() + 8;
+    // Near the start, across the copying check's 4 KiB spans, near the end.
+    for at in [
+        data_at + 100,
+        data_at + 4095,
+        data_at + 4096,
+        text.len() - 200,
+    ] {
+        for (what, replacement, ok) in [("bad symbol", "*", false), ("escaped", "\\u0041", true)] {
+            let mut t = text.clone();
+            t.replace_range(at..=at, replacement);
+            assert_eq!(
+                validates("camera/0/rgb", t.as_bytes()),
+                ok,
+                "{what} at {at}"
+            );
+            assert_eq!(decode::<CameraImage>(t.as_bytes()).is_ok(), ok, "{what}");
+        }
     }
-    assert!(validate("camera/0/rgb", &bytes[..bytes.len() - 3]).is_err());
+    assert!(!validates("camera/0/rgb", &bytes[..bytes.len() - 3]));
     // The rest is still checked: a wrong type elsewhere fails.
     let wrong = text.replacen("\"width\":320", "\"width\":\"320\"", 1);
     assert_ne!(wrong, text);
-    assert!(validate("camera/0/rgb", wrong.as_bytes()).is_err());
+    assert!(!validates("camera/0/rgb", wrong.as_bytes()));
+    // Small events go the ordinary way.
+    assert!(!validates("robot/state", b"{}"));
 }
 
 #[test]

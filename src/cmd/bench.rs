@@ -181,7 +181,7 @@ fn publish(args: &PublishArgs) -> anyhow::Result<ExitCode> {
     std::thread::sleep(Duration::from_millis(500));
     println!(
         "{}",
-        serde_json::json!({"published": args.count, "payload_bytes": payload.len()})
+        serde_json::json!({"published": args.count, "payload_bytes": payload.len(), "cpu_s": cpu_seconds("self")})
     );
     Ok(ExitCode::SUCCESS)
 }
@@ -223,9 +223,21 @@ fn count(args: &CountArgs) -> anyhow::Result<ExitCode> {
         .saturating_sub(first.load(Ordering::SeqCst));
     println!(
         "{}",
-        serde_json::json!({"received": received.load(Ordering::SeqCst), "payload_bytes": bytes.load(Ordering::SeqCst), "span_ns": span})
+        serde_json::json!({"received": received.load(Ordering::SeqCst), "payload_bytes": bytes.load(Ordering::SeqCst), "span_ns": span, "cpu_s": cpu_seconds("self")})
     );
     Ok(ExitCode::SUCCESS)
+}
+
+/// CPU time a process has used so far, all its threads, user and system, seconds (Linux:
+/// `/proc/PID/stat`, in the kernel's fixed 100 ticks a second). `pid` may be `self`.
+pub(crate) fn cpu_seconds(pid: &str) -> Option<f64> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    // The fields after the command name, which is in parentheses and may hold spaces.
+    let mut fields = stat.get(stat.rfind(')')? + 2..)?.split_whitespace();
+    // utime and stime are fields 14 and 15 of the line, 12 and 13 after the name.
+    let user: f64 = fields.nth(11)?.parse().ok()?;
+    let system: f64 = fields.next()?.parse().ok()?;
+    Some((user + system) / 100.0)
 }
 
 /// Peak resident memory of a running process, bytes (Linux VmHWM).
@@ -245,6 +257,10 @@ struct Run {
     span_ns: u64,
     lost: u64,
     peak_rss: u64,
+    /// CPU seconds of the sink (the recorder's read before it is stopped: its receiving and
+    /// writing, not its closing) and of the publisher.
+    sink_cpu_s: f64,
+    publisher_cpu_s: f64,
 }
 
 impl Run {
@@ -253,6 +269,27 @@ impl Run {
     }
     fn mb_s(&self) -> f64 {
         self.bytes as f64 / 1e6 / (self.span_ns.max(1) as f64 / 1e9)
+    }
+    /// Sink and publisher CPU, µs per message.
+    fn cpu_us(&self) -> (f64, f64) {
+        let per = |s: f64| s * 1e6 / self.messages.max(1) as f64;
+        (per(self.sink_cpu_s), per(self.publisher_cpu_s))
+    }
+    /// Cores kept busy by the sink and the publisher over the run's span (of the machine's 2).
+    fn cores_busy(&self) -> f64 {
+        (self.sink_cpu_s + self.publisher_cpu_s) / (self.span_ns.max(1) as f64 / 1e9)
+    }
+    fn json(&self) -> serde_json::Value {
+        let (sink, publisher) = self.cpu_us();
+        serde_json::json!({
+            "msgs_per_s": self.rate(),
+            "mb_per_s": self.mb_s(),
+            "lost": self.lost,
+            "peak_rss_mb": self.peak_rss as f64 / 1e6,
+            "sink_cpu_us_per_msg": sink,
+            "publisher_cpu_us_per_msg": publisher,
+            "cores_busy": self.cores_busy(),
+        })
     }
 }
 
@@ -316,13 +353,16 @@ fn one_run(
             "--connect",
             &endpoint,
         ])
-        .stdout(Stdio::null())
-        .status()
+        .output()
         .context("cannot run the publisher")?;
-    anyhow::ensure!(publisher.success(), "bench publisher failed");
+    anyhow::ensure!(publisher.status.success(), "bench publisher failed");
+    let published: serde_json::Value =
+        serde_json::from_slice(&publisher.stdout).context("the publisher printed no JSON")?;
     let peak = peak_rss(sink.id()).unwrap_or(0);
+    let mut sink_cpu_s = 0.0;
     if recorder {
         std::thread::sleep(Duration::from_millis(500));
+        sink_cpu_s = cpu_seconds(&sink.id().to_string()).unwrap_or(0.0);
         super::demo::interrupt(&sink)?;
     }
     let output = sink.wait_with_output()?;
@@ -340,6 +380,9 @@ fn one_run(
     } else {
         json["span_ns"].as_u64().unwrap_or(0)
     };
+    if !recorder {
+        sink_cpu_s = json["cpu_s"].as_f64().unwrap_or(0.0);
+    }
     if !(recorder && size == "frame") {
         let _ = std::fs::remove_file(&file);
     }
@@ -349,6 +392,8 @@ fn one_run(
         span_ns,
         lost: count.saturating_sub(messages),
         peak_rss: peak,
+        sink_cpu_s,
+        publisher_cpu_s: published["cpu_s"].as_f64().unwrap_or(0.0),
     })
 }
 
@@ -381,9 +426,11 @@ fn suite(args: &SuiteArgs) -> anyhow::Result<ExitCode> {
             "size": size,
             "payload_bytes": ceiling.bytes / ceiling.messages.max(1),
             "count": count,
-            "ceiling": {"msgs_per_s": ceiling.rate(), "mb_per_s": ceiling.mb_s(), "lost": ceiling.lost, "peak_rss_mb": ceiling.peak_rss as f64 / 1e6},
-            "recorder": {"msgs_per_s": recorder.rate(), "mb_per_s": recorder.mb_s(), "lost": recorder.lost, "peak_rss_mb": recorder.peak_rss as f64 / 1e6},
+            "ceiling": ceiling.json(),
+            "recorder": recorder.json(),
             "ratio": ratio,
+            // What the recorder's checking, compressing and writing cost beyond receiving.
+            "recorder_extra_cpu_us_per_msg": recorder.cpu_us().0 - ceiling.cpu_us().0,
             "ratios_by_round": ratios,
             "lost_all_rounds": lost,
             "recorder_peak_rss_mb_all_rounds": peak as f64 / 1e6,

@@ -16,10 +16,16 @@ use deixis_recordings::{
     ChannelClass, RecordingError, SessionWriter, WriteOptions, RECORDER_METADATA, SESSION_METADATA,
 };
 use deixis_runtime::{wall_clock_ns, StopFlag};
-use deixis_schemas::{EventKind, Key};
+use deixis_schemas::{Envelope, EventKind, Key};
 use zenoh::Wait as _;
 
 use crate::queue::ByteQueue;
+
+/// How long the writer sleeps when it found nothing queued.
+const IDLE_POLL: Duration = Duration::from_millis(5);
+/// How long it sleeps after a batch shorter than [`SHORT_BATCH`] bytes.
+const BUSY_POLL: Duration = Duration::from_millis(1);
+const SHORT_BATCH: usize = 256 << 10;
 
 /// A recorder failure.
 #[derive(Debug, thiserror::Error)]
@@ -115,21 +121,24 @@ impl Tracker {
         self.last.values().map(|s| s.len() as u64).sum()
     }
 
-    fn classify(&mut self, key: &str, payload: &[u8]) -> (ChannelClass, u64, u64) {
+    /// The kind of event a key carries, worked out once per key; `None` for keys outside the
+    /// session layout or streams of no known kind.
+    fn kind_of(&mut self, key: &str) -> Option<EventKind> {
         if !self.kinds.contains_key(key) {
             let kind = Key::parse(key).ok().and_then(|parsed| {
                 EventKind::of_stream(&parsed.stream).map(|kind| (parsed.stream, kind))
             });
             self.kinds.insert(key.to_string(), kind);
         }
-        let Some(Some((stream, kind))) = self.kinds.get(key) else {
-            return (ChannelClass::Unknown, 0, 0);
-        };
-        let kind = *kind;
-        // One parse: the full decode that proves the payload is its stream's type also yields
-        // the envelope.
-        let Ok(envelope) = kind.validate(payload) else {
-            return (ChannelClass::Unknown, 0, 0);
+        self.kinds
+            .get(key)
+            .and_then(|k| k.as_ref().map(|(_, kind)| *kind))
+    }
+
+    /// Counts a valid event: its publisher's sequence gaps, and keeps the calibration.
+    fn track(&mut self, key: &str, kind: EventKind, envelope: &Envelope, payload: &[u8]) {
+        let Some(Some((stream, _))) = self.kinds.get(key) else {
+            return;
         };
         if kind == EventKind::Calibration {
             self.calibration = Some(payload.to_vec());
@@ -162,7 +171,6 @@ impl Tracker {
                 sources.insert(envelope.source.clone(), envelope.seq);
             }
         }
-        (ChannelClass::Known(kind), envelope.stamp_ns, envelope.seq)
     }
 }
 
@@ -188,9 +196,12 @@ pub fn record(
         .declare_subscriber(&config.key)
         .callback(move |sample| {
             let recv_ns = wall_clock_ns();
+            // A big sample comes in fragments: copied from them straight into the queue.
+            let payload = sample.payload();
             producer.push(
                 sample.key_expr().as_str(),
-                &sample.payload().to_bytes(),
+                payload.len(),
+                payload.slices(),
                 recv_ns,
             );
         })
@@ -214,15 +225,29 @@ pub fn record(
             // Stop taking new samples, then drain what zenoh already handed over.
             drop(token);
             drop(subscriber);
-            while queue.pop_batch(&mut batch, Duration::from_millis(20)) {
-                write_batch(&mut writer, &mut tracker, &batch)?;
+            let mut idle = 0;
+            while idle < 20 {
+                if queue.pop_batch(&mut batch) == 0 {
+                    idle += 1;
+                    std::thread::sleep(Duration::from_millis(1));
+                } else {
+                    idle = 0;
+                    write_batch(&mut writer, &mut tracker, &batch)?;
+                }
             }
             queue.close();
             break;
         }
-        queue.pop_batch(&mut batch, Duration::from_millis(100));
+        let moved = queue.pop_batch(&mut batch);
         write_batch(&mut writer, &mut tracker, &batch)?;
         writer.tick(wall_clock_ns())?;
+        // Polled, not woken: a short batch means the writer is ahead, so it lets samples
+        // gather (an idle recorder wakes 200 times a second).
+        if moved == 0 {
+            std::thread::sleep(IDLE_POLL);
+        } else if moved < SHORT_BATCH {
+            std::thread::sleep(BUSY_POLL);
+        }
     }
 
     let stats = writer.stats().clone();
@@ -262,13 +287,29 @@ fn write_batch(
     batch: &queue::Batch,
 ) -> Result<(), RecorderError> {
     for item in batch.items() {
-        let (class, stamp_ns, seq) = tracker.classify(item.key, item.payload);
-        let publish_ns = if class == ChannelClass::Unknown {
-            item.recv_ns
-        } else {
-            stamp_ns
+        let Some(kind) = tracker.kind_of(item.key) else {
+            writer.write(
+                item.key,
+                ChannelClass::Unknown,
+                item.payload,
+                item.recv_ns,
+                item.recv_ns,
+                0,
+            )?;
+            continue;
         };
-        writer.write(item.key, class, item.payload, item.recv_ns, publish_ns, seq)?;
+        // Checked as it is copied into the chunk: one read of a frame from the other core's
+        // cache, where zenoh's thread put it.
+        let mut envelope = None;
+        let written = writer.write_checked(item.key, kind, item.recv_ns, |out| {
+            let valid = kind.validate_into(item.payload, out)?;
+            let times = (valid.stamp_ns, valid.seq);
+            envelope = Some(valid);
+            Ok::<_, deixis_schemas::DecodeError>(times)
+        })?;
+        if let (Ok(()), Some(envelope)) = (written, envelope) {
+            tracker.track(item.key, kind, &envelope, item.payload);
+        }
     }
     Ok(())
 }

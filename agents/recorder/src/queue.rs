@@ -1,7 +1,6 @@
 //! A queue bounded by bytes, between zenoh's callback and the writer.
 
 use std::sync::{Condvar, Mutex, PoisonError};
-use std::time::Duration;
 
 /// Received samples, packed: every key and payload in one byte buffer (no allocation per
 /// sample, and none freed on another thread than the one that made it).
@@ -27,15 +26,18 @@ pub(crate) struct Item<'a> {
 }
 
 impl Batch {
-    fn push(&mut self, key: &str, payload: &[u8], recv_ns: u64) {
+    fn push<'p>(&mut self, key: &str, parts: impl Iterator<Item = &'p [u8]>, recv_ns: u64) {
+        let start = self.bytes.len();
+        self.bytes.extend_from_slice(key.as_bytes());
+        for part in parts {
+            self.bytes.extend_from_slice(part);
+        }
         self.slots.push(Slot {
-            start: self.bytes.len(),
+            start,
             key_len: key.len(),
-            payload_len: payload.len(),
+            payload_len: self.bytes.len() - start - key.len(),
             recv_ns,
         });
-        self.bytes.extend_from_slice(key.as_bytes());
-        self.bytes.extend_from_slice(payload);
     }
 
     fn clear(&mut self) {
@@ -64,16 +66,15 @@ impl Batch {
 struct State {
     batch: Batch,
     closed: bool,
-    /// The writer is asleep waiting for an item: only then does a push wake it (a wake is a
-    /// system call, too dear for every one of 200 000 small events a second).
-    consumer_waiting: bool,
     /// Producers asleep waiting for room.
     producers_waiting: usize,
 }
 
+/// The writer polls ([`ByteQueue::pop_batch`] never waits): a producer never makes a system
+/// call to wake it, which at 300 000 small events a second would cost the receive thread more
+/// than the copy.
 pub(crate) struct ByteQueue {
     state: Mutex<State>,
-    not_empty: Condvar,
     not_full: Condvar,
     budget: usize,
 }
@@ -84,21 +85,25 @@ impl ByteQueue {
             state: Mutex::new(State {
                 batch: Batch::default(),
                 closed: false,
-                consumer_waiting: false,
                 producers_waiting: 0,
             }),
-            not_empty: Condvar::new(),
             not_full: Condvar::new(),
             budget,
         }
     }
 
-    /// Adds a sample (copied into the queue's buffer), waiting while the queue is over budget
-    /// (one sample always fits).
-    pub(crate) fn push(&self, key: &str, payload: &[u8], recv_ns: u64) {
+    /// Adds a sample of `len` bytes given in `parts` (copied into the queue's buffer),
+    /// waiting while the queue is over budget (one sample always fits).
+    pub(crate) fn push<'p>(
+        &self,
+        key: &str,
+        len: usize,
+        parts: impl Iterator<Item = &'p [u8]>,
+        recv_ns: u64,
+    ) {
         let mut state = self.state.lock().unwrap_or_else(PoisonError::into_inner);
         while !state.batch.is_empty()
-            && state.batch.bytes.len() + payload.len() > self.budget
+            && state.batch.bytes.len() + len > self.budget
             && !state.closed
         {
             state.producers_waiting += 1;
@@ -111,34 +116,22 @@ impl ByteQueue {
         if state.closed {
             return;
         }
-        state.batch.push(key, payload, recv_ns);
-        if state.consumer_waiting {
-            self.not_empty.notify_one();
-        }
+        state.batch.push(key, parts, recv_ns);
     }
 
-    /// Swaps everything queued into `out` (its old contents are dropped, its buffers reused),
-    /// waiting up to `timeout` for the first sample. Returns whether anything was moved.
-    pub(crate) fn pop_batch(&self, out: &mut Batch, timeout: Duration) -> bool {
+    /// Swaps everything queued into `out` (its old contents are dropped, its buffers reused).
+    /// Returns how many payload and key bytes were moved.
+    pub(crate) fn pop_batch(&self, out: &mut Batch) -> usize {
         out.clear();
         let mut state = self.state.lock().unwrap_or_else(PoisonError::into_inner);
-        if state.batch.is_empty() && !timeout.is_zero() && !state.closed {
-            state.consumer_waiting = true;
-            state = self
-                .not_empty
-                .wait_timeout(state, timeout)
-                .unwrap_or_else(PoisonError::into_inner)
-                .0;
-            state.consumer_waiting = false;
-        }
         if state.batch.is_empty() {
-            return false;
+            return 0;
         }
         std::mem::swap(&mut state.batch, out);
         if state.producers_waiting > 0 {
             self.not_full.notify_all();
         }
-        true
+        out.bytes.len()
     }
 
     /// Refuses further items and wakes any waiting producer.
@@ -146,7 +139,6 @@ impl ByteQueue {
         let mut state = self.state.lock().unwrap_or_else(PoisonError::into_inner);
         state.closed = true;
         self.not_full.notify_all();
-        self.not_empty.notify_all();
     }
 }
 
@@ -154,6 +146,7 @@ impl ByteQueue {
 mod tests {
     use super::*;
     use std::sync::Arc;
+    use std::time::Duration;
 
     /// Two producers push more than the budget holds while the writer drains: every item
     /// arrives, each producer's in order, and the producers waited for room rather than
@@ -166,7 +159,9 @@ mod tests {
                 let q = queue.clone();
                 std::thread::spawn(move || {
                     for i in 0..5_000_u64 {
-                        q.push(&format!("p{p}"), &[0; 100], i);
+                        // In two parts, as a fragmented sample comes.
+                        let parts = [&[0_u8; 60][..], &[0_u8; 40][..]];
+                        q.push(&format!("p{p}"), 100, parts.into_iter(), i);
                     }
                 })
             })
@@ -174,7 +169,9 @@ mod tests {
         let mut got: Vec<(String, u64)> = Vec::new();
         let mut batch = Batch::default();
         while got.len() < 10_000 {
-            queue.pop_batch(&mut batch, Duration::from_millis(200));
+            if queue.pop_batch(&mut batch) == 0 {
+                std::thread::sleep(Duration::from_millis(1));
+            }
             for i in batch.items() {
                 assert_eq!(i.payload, &[0; 100][..]);
                 got.push((i.key.to_string(), i.recv_ns));
@@ -183,14 +180,14 @@ mod tests {
         for p in producers {
             p.join().unwrap();
         }
-        assert!(!queue.pop_batch(&mut batch, Duration::from_millis(10)));
+        assert_eq!(queue.pop_batch(&mut batch), 0);
         for p in ["p0", "p1"] {
             let seqs: Vec<u64> = got.iter().filter(|i| i.0 == p).map(|i| i.1).collect();
             assert_eq!(seqs, (0..5_000).collect::<Vec<_>>());
         }
         // Closed: pushes are refused, a waiting writer returns.
         queue.close();
-        queue.push("late", &[1], 0);
-        assert!(!queue.pop_batch(&mut batch, Duration::from_millis(10)));
+        queue.push("late", 1, std::iter::once(&[1_u8][..]), 0);
+        assert_eq!(queue.pop_batch(&mut batch), 0);
     }
 }

@@ -82,7 +82,7 @@ pub struct SuiteArgs {
     #[arg(long, default_value_t = 3_000)]
     frame_count: u64,
     /// Alternating (raw subscriber, recorder) pairs per size; the median ratio is reported.
-    #[arg(long, default_value_t = 5)]
+    #[arg(long, default_value_t = 9)]
     rounds: u32,
 }
 

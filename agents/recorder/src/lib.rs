@@ -2,8 +2,9 @@
 //! into one MCAP file.
 //!
 //! Zenoh's callback thread only copies the payload into a byte-bounded queue; this thread
-//! classifies, counts sequence gaps and writes. When the queue is full the callback blocks,
-//! which with reliable, blocking publishers slows the publishers instead of dropping messages.
+//! polls it, checks each payload against its stream's schema as it copies it into a chunk,
+//! counts sequence gaps and writes. When the queue is full the callback blocks, which with
+//! reliable, blocking publishers slows the publishers instead of dropping messages.
 
 mod queue;
 

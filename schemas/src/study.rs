@@ -21,11 +21,11 @@ pub enum Condition {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum Target {
-    /// A drawer of the cabinet, 1-based row and column.
+    /// A drawer of the cabinet, by 0-based row and column (a person says row 0 as "one").
     Drawer {
-        /// Row, 1 = top.
+        /// Row, 0 = top.
         row: u32,
-        /// Column, 1 = left.
+        /// Column, 0 = left.
         col: u32,
     },
     /// An object of the scene.

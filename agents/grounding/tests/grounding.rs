@@ -150,6 +150,7 @@ fn pointing_once(targets: &[Target]) -> Protocol {
         rate_hz: 15.0,
         response_timeout_s: 2.0,
         detector: DetectorModel::default(),
+        language: deixis_participant::LanguageModel::default(),
     }
 }
 
@@ -159,6 +160,7 @@ fn person() -> Person {
         native: true,
         pointing_std_rad: 0.02,
         vague: false,
+        lacks_tool_names: false,
     }
 }
 

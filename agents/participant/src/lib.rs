@@ -11,6 +11,6 @@ pub mod responder;
 pub mod scene;
 pub mod study;
 
-pub use participant::{Participant, Person, Protocol};
+pub use participant::{LanguageModel, Participant, Person, Protocol};
 pub use scene::{Scene, SceneError, Task};
 pub use study::{generate, generate_with, StudyConfig, StudyError, StudyReport};

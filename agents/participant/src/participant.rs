@@ -32,6 +32,19 @@ pub struct Person {
     pub pointing_std_rad: f64,
     /// A vague pointer points roughly and relies on language.
     pub vague: bool,
+    /// Lacks the words for specialised tools: says an object's `vague_description`.
+    pub lacks_tool_names: bool,
+}
+
+/// What makes naming a target in words alone hard (the paper's language-only difficulty:
+/// naming the exact row and column of one of 64 drawers). All zero: exact language.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct LanguageModel {
+    /// Probability that a person miscounts a drawer's row or column by one when first naming it.
+    pub miscount_rate: f64,
+    /// Probability that, told the robot picked the wrong drawer, they recount it right for the
+    /// next trial (otherwise they say the same row and column again).
+    pub recount_fix: f64,
 }
 
 /// The protocol and the rates to reproduce.
@@ -53,6 +66,8 @@ pub struct Protocol {
     pub response_timeout_s: f64,
     /// The detector's noise and failure model.
     pub detector: DetectorModel,
+    /// Miscounting, in condition M.
+    pub language: LanguageModel,
 }
 
 impl Protocol {
@@ -68,6 +83,7 @@ impl Protocol {
             rate_hz: 15.0,
             response_timeout_s,
             detector: DetectorModel::default(),
+            language: LanguageModel::default(),
         }
     }
 }
@@ -80,6 +96,7 @@ impl Person {
             native: true,
             pointing_std_rad: 0.02,
             vague: false,
+            lacks_tool_names: false,
         }
     }
 }
@@ -117,6 +134,8 @@ pub struct Participant {
     robot_gripper: f64,
     target_index: usize,
     attempt: u32,
+    /// The row and column the person believes the current drawer target is at (condition M).
+    counted: Option<(u32, u32)>,
     trial: u64,
     utterance: u64,
     phase: Phase,
@@ -261,6 +280,7 @@ impl Participant {
             robot_gripper: 0.08,
             target_index: 0,
             attempt: 0,
+            counted: None,
             trial: 0,
             utterance: 0,
             phase: Phase::Idle,
@@ -550,22 +570,25 @@ impl Participant {
             (Condition::N, Target::Object { .. }, Task::FetchTools) => "give me that tool",
             (Condition::N, Target::Object { .. }, _) => "give me that one",
             (Condition::M, Target::Drawer { row, col }, _) => {
+                let (row, col) = self.counted.unwrap_or((*row, *col));
                 return format!(
                     "open the drawer in row {} column {}",
-                    ordinal(*row),
-                    ordinal(*col)
+                    ordinal(row),
+                    ordinal(col)
                 )
                 .split(' ')
                 .map(str::to_string)
                 .collect();
             }
             (Condition::M, Target::Object { id, .. }, _) => {
-                let d = self
-                    .scene
-                    .objects
-                    .iter()
-                    .find(|o| &o.id == id)
-                    .map_or("the thing", |o| o.description.as_str());
+                let d =
+                    self.scene.objects.iter().find(|o| &o.id == id).map_or(
+                        "the thing",
+                        |o| match &o.vague_description {
+                            Some(vague) if self.person.lacks_tool_names => vague.as_str(),
+                            _ => o.description.as_str(),
+                        },
+                    );
                 return format!("give me {d}")
                     .split(' ')
                     .map(str::to_string)
@@ -602,6 +625,9 @@ impl Participant {
         let error = Rotation3::from_axis_angle(&Unit::new_normalize(down), a)
             * Rotation3::from_axis_angle(&Unit::new_normalize(side), b);
         self.point_axes = ((error * forward).normalize(), (error * normal).normalize());
+        if let (Condition::M, Target::Drawer { row, col }) = (self.protocol.condition, &target) {
+            self.count_drawer(*row, *col, ctx);
+        }
         let marker = self.trial_marker(target, TrialPhase::Start, None);
         ctx.publish("study/trial", marker);
         // Speech: the words, with a mishearing at the speaker's rate.
@@ -695,6 +721,41 @@ impl Participant {
         }
     }
 
+    /// Where the person believes the drawer at (`row`, `col`) is: on its first trial,
+    /// miscounted by one row or column at the model's rate; on a retry after a miscount,
+    /// recounted right at the model's rate, or else the same again.
+    fn count_drawer(&mut self, row: u32, col: u32, ctx: &mut Context<'_>) {
+        let model = self.protocol.language;
+        let truth = (row, col);
+        self.counted = match self.counted {
+            Some(counted) if self.attempt > 0 && counted != truth => {
+                if chance(ctx, model.recount_fix) {
+                    Some(truth)
+                } else {
+                    Some(counted)
+                }
+            }
+            Some(counted) if self.attempt > 0 => Some(counted),
+            _ if chance(ctx, model.miscount_rate) => {
+                let along_row = ctx.rng().gen_range(0.0..1.0) < 0.5;
+                let up = ctx.rng().gen_range(0.0..1.0) < 0.5;
+                // Rows and columns are 0 to 7: at an edge the miscount goes inwards.
+                let off = |v: u32| match (up, v) {
+                    (_, 0) => 1,
+                    (_, 7) => 6,
+                    (true, v) => v + 1,
+                    (false, v) => v - 1,
+                };
+                Some(if along_row {
+                    (off(row), col)
+                } else {
+                    (row, off(col))
+                })
+            }
+            _ => Some(truth),
+        };
+    }
+
     fn end_trial(&mut self, ctx: &mut Context<'_>) {
         let planning_ok = self.answered.map(|a| a == Answer::Yes);
         let mut marker = self.trial_marker(self.target().clone(), TrialPhase::End, planning_ok);
@@ -714,6 +775,12 @@ impl Participant {
             ctx.set_timer(ctx.now_ns() + 1_000_000_000, TIMER_TRIAL);
         }
     }
+}
+
+/// True with probability `p`; draws from the RNG only when `p` is strictly between 0 and 1, so
+/// a model with the rate at 0 leaves the session's random draws as they were.
+fn chance(ctx: &mut Context<'_>, p: f64) -> bool {
+    p >= 1.0 || (p > 0.0 && ctx.rng().gen_range(0.0..1.0) < p)
 }
 
 impl Component for Participant {

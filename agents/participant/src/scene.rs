@@ -62,6 +62,10 @@ pub struct ObjectSpec {
     pub label: String,
     /// How a person would describe it without knowing its name.
     pub description: String,
+    /// What a person who lacks the words for such tools says of it instead ("the
+    /// screwdriver" for either screwdriver); `description` when absent.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub vague_description: Option<String>,
     /// Centre of its footprint on the table, metres.
     pub xy_m: [f64; 2],
     /// Full size along its own axes (x, y, z), metres.

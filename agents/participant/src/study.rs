@@ -12,7 +12,7 @@ use rand::{Rng as _, SeedableRng as _};
 use serde::{Deserialize, Serialize};
 
 use crate::hand::DetectorModel;
-use crate::participant::{Participant, Person, Protocol};
+use crate::participant::{LanguageModel, Participant, Person, Protocol};
 use crate::scene::{Scene, Task};
 
 /// The default study: the paper's protocol (11 participants, 6 native speakers, 2 tasks, 2
@@ -53,6 +53,20 @@ pub struct PointingConfig {
     pub vague_fraction: f64,
 }
 
+/// What makes naming a target in words alone hard (condition M; the paper's language-only
+/// difficulty). Absent from a config: exact language.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LanguageConfig {
+    /// Probability that a person miscounts a drawer's row or column by one when first naming it.
+    pub miscount_rate: f64,
+    /// Probability that, after the robot picked the wrong drawer, they recount it right.
+    pub recount_fix: f64,
+    /// Fraction of participants who lack the words for specialised tools and say an object's
+    /// `vague_description` (scene files) instead.
+    pub lacks_tool_names_fraction: f64,
+}
+
 /// A study config file.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -81,6 +95,9 @@ pub struct StudyConfig {
     pub speech: SpeechConfig,
     /// Pointing.
     pub pointing: PointingConfig,
+    /// Naming targets in words alone.
+    #[serde(default)]
+    pub language: LanguageConfig,
     /// The scenes of `tasks`, resolved when the config is parsed.
     #[serde(skip)]
     pub scenes: Vec<Scene>,
@@ -209,6 +226,12 @@ impl StudyConfig {
                 config.speech.asr_error_non_native,
             ),
             ("pointing.vague_fraction", config.pointing.vague_fraction),
+            ("language.miscount_rate", config.language.miscount_rate),
+            ("language.recount_fix", config.language.recount_fix),
+            (
+                "language.lacks_tool_names_fraction",
+                config.language.lacks_tool_names_fraction,
+            ),
         ] {
             if !(0.0..=1.0).contains(&v) {
                 return bad(format!("{key} = {v}: must be a probability"));
@@ -236,6 +259,8 @@ impl StudyConfig {
     /// The participants, drawn from the seed.
     pub fn people(&self) -> Vec<Person> {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(self.seed ^ 0x7065_6f70_6c65);
+        // A stream of its own, so adding the language model left everyone's pointing as it was.
+        let mut words = rand_chacha::ChaCha8Rng::seed_from_u64(self.seed ^ 0x0077_6f72_6473);
         (0..self.participants)
             .map(|i| {
                 let std_deg = rng.gen_range(self.pointing.std_deg_min..=self.pointing.std_deg_max);
@@ -245,6 +270,8 @@ impl StudyConfig {
                     native: i < self.native_speakers,
                     pointing_std_rad: std_deg.to_radians(),
                     vague,
+                    lacks_tool_names: words.gen_range(0.0..1.0)
+                        < self.language.lacks_tool_names_fraction,
                 }
             })
             .collect()
@@ -404,6 +431,10 @@ fn session(
         rate_hz: config.cameras.rate_hz,
         response_timeout_s: config.response_timeout_s,
         detector: DetectorModel::default(),
+        language: LanguageModel {
+            miscount_rate: config.language.miscount_rate,
+            recount_fix: config.language.recount_fix,
+        },
     };
     let cameras = scene.cameras(config.cameras.width, config.cameras.height);
     let mut sim = SimDriver::new(session_seed, START_NS);
@@ -437,6 +468,10 @@ fn session(
     meta.insert("session".to_string(), name.clone());
     meta.insert("participant".to_string(), person.pseudonym.clone());
     meta.insert("native_speaker".to_string(), person.native.to_string());
+    meta.insert(
+        "lacks_tool_names".to_string(),
+        person.lacks_tool_names.to_string(),
+    );
     meta.insert("condition".to_string(), format!("{condition:?}"));
     meta.insert("task".to_string(), scene.task.name().to_string());
     meta.insert("scene".to_string(), scene.name.clone());

@@ -5,7 +5,7 @@ use deixis_participant::camera::{Body, Camera, Renderer};
 use deixis_participant::participant::static_bodies;
 use deixis_participant::study::DEFAULT_STUDY;
 use deixis_participant::{generate, Scene, StudyConfig};
-use deixis_schemas::{decode, SpeechWords};
+use deixis_schemas::{decode, SpeechWords, StudyTrial, Target, TrialPhase};
 use nalgebra::Vector3;
 
 fn small(
@@ -151,6 +151,134 @@ fn misrecognition_rates_match_the_configured_ones() {
             "native={i}: {rate:.3} vs {expected} (n {n})"
         );
     }
+}
+
+/// What each trial's instruction said, with the trial's start marker, in a session file.
+fn instructions(path: &std::path::Path) -> Vec<(StudyTrial, String)> {
+    let bytes = std::fs::read(path).unwrap();
+    let mut messages: Vec<_> = mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .map(Result::unwrap)
+        .collect();
+    messages.sort_by_key(|m| m.log_time);
+    let mut start = None;
+    let mut out = Vec::new();
+    for m in messages {
+        if m.channel.topic.ends_with("study/trial") {
+            let t: StudyTrial = decode(&m.data).unwrap();
+            if t.phase == TrialPhase::Start {
+                start = Some(t);
+            }
+        } else if m.channel.topic.ends_with("speech/words") {
+            let w: SpeechWords = decode(&m.data).unwrap();
+            if w.is_final {
+                out.push((start.clone().unwrap(), w.text));
+            }
+        }
+    }
+    out
+}
+
+/// The row and column named in "open the drawer in row three column five" (0-based).
+fn named_drawer(text: &str) -> (u32, u32) {
+    const N: [&str; 8] = [
+        "one", "two", "three", "four", "five", "six", "seven", "eight",
+    ];
+    let at = |key: &str| {
+        let w = text.split(' ').skip_while(|w| *w != key).nth(1).unwrap();
+        N.iter().position(|n| *n == w).unwrap() as u32
+    };
+    (at("row"), at("column"))
+}
+
+/// Language only: miscounts are off by one row or column and repeated on a retry unless
+/// recounted, at the configured rates; people who lack the tools' names say the scene's
+/// vague descriptions. With the rates at 0 every target is named exactly.
+#[test]
+fn language_only_naming_follows_the_model() {
+    let run = |miscount: f64, recount: f64, lacks: f64| {
+        let (_, text) = small(4, 16, 1.0, 3, 3);
+        let text = text
+            .replace("conditions = [\"M\", \"N\"]", "conditions = [\"M\"]")
+            .replace("asr_error_native = 0.27", "asr_error_native = 0.0")
+            .replace("asr_error_non_native = 0.46", "asr_error_non_native = 0.0")
+            .replace(
+                "miscount_rate = 0.3",
+                &format!("miscount_rate = {miscount}"),
+            )
+            .replace("recount_fix = 0.3", &format!("recount_fix = {recount}"))
+            .replace(
+                "lacks_tool_names_fraction = 0.5",
+                &format!("lacks_tool_names_fraction = {lacks}"),
+            );
+        let config = StudyConfig::parse(&text, "test").unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        let report = generate(&config, &text, dir.path(), &mut |_, _, _| {}).unwrap();
+        let said: Vec<_> = report
+            .sessions
+            .iter()
+            .enumerate()
+            .flat_map(|(i, s)| {
+                instructions(&s.path)
+                    .into_iter()
+                    .map(move |(t, w)| (i, t, w))
+            })
+            .collect();
+        // 4 people x 2 tasks x 3 targets x 3 trials (no robot: every trial is tried).
+        assert_eq!(said.len(), 72);
+        said
+    };
+    let off_by = |t: &StudyTrial, text: &str| match t.target {
+        Target::Drawer { row, col } => {
+            let (r, c) = named_drawer(text);
+            Some(r.abs_diff(row) + c.abs_diff(col))
+        }
+        Target::Object { .. } => None,
+    };
+    // Always miscounted, never recounted: every trial of a drawer names the same wrong one.
+    let said = run(1.0, 0.0, 0.0);
+    for (session, t, text) in &said {
+        if let Some(off) = off_by(t, text) {
+            assert_eq!(off, 1, "{text} for {:?}", t.target);
+            let first = said
+                .iter()
+                .find(|(s, u, _)| {
+                    s == session && u.target_index == t.target_index && u.attempt == 0
+                })
+                .unwrap();
+            assert_eq!(text, &first.2, "the retry repeats the miscount");
+        }
+    }
+    // Always recounted: only the first trial of each drawer is wrong.
+    for (_, t, text) in &run(1.0, 1.0, 0.0) {
+        if let Some(off) = off_by(t, text) {
+            assert_eq!(off, u32::from(t.attempt == 0), "{text} for {:?}", t.target);
+        }
+    }
+    // No miscounts; everyone lacks the tools' names.
+    let vague = [
+        ("obj-1", "give me the screwdriver"),
+        ("obj-2", "give me the screwdriver"),
+        ("obj-4", "give me the red pliers"),
+    ];
+    let mut vague_said = 0;
+    for (_, t, text) in &run(0.0, 0.0, 1.0) {
+        match &t.target {
+            Target::Drawer { .. } => assert_eq!(off_by(t, text), Some(0), "{text}"),
+            Target::Object { id, .. } => {
+                if let Some((_, words)) = vague.iter().find(|(v, _)| v == id) {
+                    assert_eq!(text, words);
+                    vague_said += 1;
+                } else {
+                    // The others have no vague description: their own.
+                    let scene = Scene::built_in("fetch_tools").unwrap();
+                    let o = scene.objects.iter().find(|o| &o.id == id).unwrap();
+                    assert_eq!(text, &format!("give me {}", o.description));
+                }
+            }
+        }
+    }
+    assert!(vague_said > 0);
 }
 
 #[test]

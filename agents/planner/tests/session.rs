@@ -22,6 +22,7 @@ fn language_only_trial_opens_the_named_drawer() {
         native: true,
         pointing_std_rad: 0.03,
         vague: false,
+        lacks_tool_names: false,
     };
     let protocol = Protocol {
         condition: Condition::M,
@@ -35,6 +36,7 @@ fn language_only_trial_opens_the_named_drawer() {
         rate_hz: 1.0,
         response_timeout_s: 30.0,
         detector: DetectorModel::default(),
+        language: deixis_participant::LanguageModel::default(),
     };
     let mut sim = SimDriver::new(11, 0);
     sim.add(Box::new(Participant::new(

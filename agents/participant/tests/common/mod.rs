@@ -37,6 +37,7 @@ pub fn participant_and_pointing_arm(pointed: &str, max_trials: u32) -> (Particip
         native: true,
         pointing_std_rad: 0.03,
         vague: false,
+        lacks_tool_names: false,
     };
     let protocol = Protocol {
         condition: Condition::N,
@@ -47,6 +48,7 @@ pub fn participant_and_pointing_arm(pointed: &str, max_trials: u32) -> (Particip
         rate_hz: 2.0,
         response_timeout_s: 2.0,
         detector: DetectorModel::default(),
+        language: deixis_participant::LanguageModel::default(),
     };
     let participant = Participant::new(scene, person, protocol, Camera::study_rig(16, 12));
     (participant, panda.state.q)

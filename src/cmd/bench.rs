@@ -66,6 +66,10 @@ pub struct CountArgs {
     /// Stop after this many messages.
     #[arg(long)]
     count: u64,
+    /// Also append every payload, as it came, to this file from zenoh's callback: the least
+    /// any recorder must do (no check, no index, no compression, no queue).
+    #[arg(long)]
+    write: Option<PathBuf>,
     #[command(flatten)]
     bus: BusArgs,
 }
@@ -194,9 +198,29 @@ fn count(args: &CountArgs) -> anyhow::Result<ExitCode> {
     let first = Arc::new(AtomicU64::new(0));
     let last = Arc::new(AtomicU64::new(0));
     let (r, b, f, l) = (received.clone(), bytes.clone(), first.clone(), last.clone());
+    let file = match &args.write {
+        Some(path) => Some(std::sync::Mutex::new(std::io::BufWriter::with_capacity(
+            1 << 20,
+            std::fs::File::create(path)
+                .with_context(|| format!("cannot create {}", path.display()))?,
+        ))),
+        None => None,
+    };
+    let file = Arc::new(file);
+    let sink = file.clone();
     let _subscriber = session
         .declare_subscriber(&args.key)
         .callback(move |sample| {
+            if let Some(out) = sink.as_ref() {
+                use std::io::Write as _;
+                let mut out = out.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+                for part in sample.payload().slices() {
+                    // A bench sink: a full disk shows as a short count.
+                    if out.write_all(part).is_err() {
+                        return;
+                    }
+                }
+            }
             let now = wall_clock_ns();
             let _ = f.compare_exchange(0, now, Ordering::SeqCst, Ordering::SeqCst);
             l.store(now, Ordering::SeqCst);
@@ -221,6 +245,13 @@ fn count(args: &CountArgs) -> anyhow::Result<ExitCode> {
     let span = last
         .load(Ordering::SeqCst)
         .saturating_sub(first.load(Ordering::SeqCst));
+    if let Some(out) = file.as_ref() {
+        use std::io::Write as _;
+        out.lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+            .flush()
+            .context("cannot write the bench file")?;
+    }
     println!(
         "{}",
         serde_json::json!({"received": received.load(Ordering::SeqCst), "payload_bytes": bytes.load(Ordering::SeqCst), "span_ns": span, "cpu_s": cpu_seconds("self")})
@@ -293,15 +324,27 @@ impl Run {
     }
 }
 
+/// What a run's sink is.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Sink {
+    /// A raw subscriber that only counts: the ceiling.
+    Ceiling,
+    /// A raw subscriber that appends each payload to a file from zenoh's callback: the least
+    /// any recorder must do.
+    Bare,
+    /// `deixis record`.
+    Recorder,
+}
+
 fn spawn_sink(
     exe: &std::path::Path,
-    recorder: bool,
+    sink: Sink,
     endpoint: &str,
     count: u64,
     file: &std::path::Path,
 ) -> anyhow::Result<std::process::Child> {
     let mut command = Command::new(exe);
-    if recorder {
+    if sink == Sink::Recorder {
         command
             .args([
                 "record",
@@ -324,6 +367,9 @@ fn spawn_sink(
             "--count",
             &count.to_string(),
         ]);
+        if sink == Sink::Bare {
+            command.arg("--write").arg(file);
+        }
     }
     command
         .stdout(Stdio::piped())
@@ -334,14 +380,15 @@ fn spawn_sink(
 /// One publisher against one sink; the recorder is stopped with SIGINT once the publisher is done.
 fn one_run(
     exe: &std::path::Path,
-    recorder: bool,
+    kind: Sink,
     size: &str,
     count: u64,
     dir: &std::path::Path,
 ) -> anyhow::Result<Run> {
+    let recorder = kind == Sink::Recorder;
     let endpoint = format!("tcp/127.0.0.1:{}", free_port()?);
     let file = dir.join(format!("bench-{size}.mcap"));
-    let sink = spawn_sink(exe, recorder, &endpoint, count, &file)?;
+    let sink = spawn_sink(exe, kind, &endpoint, count, &file)?;
     let publisher = Command::new(exe)
         .args([
             "bench",
@@ -397,31 +444,40 @@ fn one_run(
     })
 }
 
+/// The median of some ratios.
+fn median(values: &[f64]) -> f64 {
+    let mut v = values.to_vec();
+    v.sort_by(f64::total_cmp);
+    v.get(v.len() / 2).copied().unwrap_or(0.0)
+}
+
 fn suite(args: &SuiteArgs) -> anyhow::Result<ExitCode> {
     let exe = std::env::current_exe()?;
     let dir = tempfile_dir()?;
     let mut rows = Vec::new();
     for (size, count) in [("small", args.small_count), ("frame", args.frame_count)] {
         // Loopback throughput on a shared 2-core machine swings by half from one run to the
-        // next, so the two sinks run in alternating pairs and each pair gives a ratio; the
-        // figures reported are the pair with the median ratio, beside every pair's.
-        let mut pairs = Vec::new();
+        // next, so the sinks run in alternating rounds (ceiling, bare writer, recorder) and
+        // each round gives ratios to its ceiling; the figures reported are the round with the
+        // recorder's median ratio, beside every round's.
+        let mut rounds = Vec::new();
+        let mut lost = 0;
         for round in 0..args.rounds.max(1) {
             eprintln!("bench: {size} events x {count}, round {round}: raw subscriber");
-            let ceiling = one_run(&exe, false, size, count, &dir)?;
+            let ceiling = one_run(&exe, Sink::Ceiling, size, count, &dir)?;
+            eprintln!("bench: {size} events x {count}, round {round}: bare writer");
+            let bare = one_run(&exe, Sink::Bare, size, count, &dir)?;
             eprintln!("bench: {size} events x {count}, round {round}: recorder");
-            let recorder = one_run(&exe, true, size, count, &dir)?;
-            pairs.push((
-                recorder.rate() / ceiling.rate().max(1e-9),
-                ceiling,
-                recorder,
-            ));
+            let recorder = one_run(&exe, Sink::Recorder, size, count, &dir)?;
+            lost += ceiling.lost + bare.lost + recorder.lost;
+            let of_ceiling = |r: &Run| r.rate() / ceiling.rate().max(1e-9);
+            rounds.push((of_ceiling(&recorder), of_ceiling(&bare), ceiling, recorder));
         }
-        let ratios: Vec<f64> = pairs.iter().map(|p| p.0).collect();
-        pairs.sort_by(|a, b| a.0.total_cmp(&b.0));
-        let (ratio, ceiling, recorder) = &pairs[pairs.len() / 2];
-        let peak = pairs.iter().map(|p| p.2.peak_rss).max().unwrap_or(0);
-        let lost: u64 = pairs.iter().map(|p| p.1.lost + p.2.lost).sum();
+        let ratios: Vec<f64> = rounds.iter().map(|p| p.0).collect();
+        let bare_ratios: Vec<f64> = rounds.iter().map(|p| p.1).collect();
+        let peak = rounds.iter().map(|p| p.3.peak_rss).max().unwrap_or(0);
+        rounds.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let (ratio, _, ceiling, recorder) = &rounds[rounds.len() / 2];
         rows.push(serde_json::json!({
             "size": size,
             "payload_bytes": ceiling.bytes / ceiling.messages.max(1),
@@ -432,6 +488,9 @@ fn suite(args: &SuiteArgs) -> anyhow::Result<ExitCode> {
             // What the recorder's checking, compressing and writing cost beyond receiving.
             "recorder_extra_cpu_us_per_msg": recorder.cpu_us().0 - ceiling.cpu_us().0,
             "ratios_by_round": ratios,
+            // A sink that only appends each payload to a file: what storing the bytes costs.
+            "bare_writer_median_ratio": median(&bare_ratios),
+            "bare_writer_ratios_by_round": bare_ratios,
             "lost_all_rounds": lost,
             "recorder_peak_rss_mb_all_rounds": peak as f64 / 1e6,
         }));

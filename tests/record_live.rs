@@ -270,3 +270,54 @@ fn fake_sensors_process_to_recorder_process() {
     assert_eq!(report["gaps"], 0);
     assert_eq!(report["unknown"], 0);
 }
+
+/// While it records, the recorder prints a status line to stderr at the interval asked for,
+/// and warns instead once nothing has arrived for that long.
+#[test]
+fn status_lines_show_progress_and_silence() {
+    let dir = scratch();
+    let file = path_in(&dir, "status.mcap");
+    let ep = endpoint();
+    let recorder = Guard::spawn(
+        deixis()
+            .args([
+                "record",
+                "--json",
+                "--status-secs",
+                "0.4",
+                "--duration",
+                "4",
+            ])
+            .args(["--listen", &ep, "--out"])
+            .arg(&file)
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped()),
+    );
+    let session = publisher_session(&ep);
+    let expected = sensor_messages(5);
+    publish_all(&session, &expected, Some(Duration::from_millis(2)));
+    let output = recorder.wait_output();
+    assert!(output.status.success());
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    let lines: Vec<&str> = stderr.lines().collect();
+    assert!(
+        lines.iter().all(|l| l.starts_with("recording ")),
+        "{stderr}"
+    );
+    // Counting while messages come, then warning once they stop (the count stays).
+    let counting = lines
+        .iter()
+        .position(|l| !l.contains("nothing received") && !l.contains(": 0 messages"))
+        .unwrap_or_else(|| panic!("no status line with messages: {stderr}"));
+    let total = format!("{} messages", expected.len());
+    let silent = lines[counting..]
+        .iter()
+        .find(|l| l.contains("nothing received"))
+        .unwrap_or_else(|| panic!("no warning after the messages stopped: {stderr}"));
+    assert!(silent.contains(&total), "{silent}");
+    assert!(
+        lines.len() >= 6,
+        "{} status lines in 4 s at 0.4 s",
+        lines.len()
+    );
+}

@@ -213,7 +213,9 @@ fn count(args: &CountArgs) -> anyhow::Result<ExitCode> {
         .callback(move |sample| {
             if let Some(out) = sink.as_ref() {
                 use std::io::Write as _;
-                let mut out = out.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+                let mut out = out
+                    .lock()
+                    .unwrap_or_else(std::sync::PoisonError::into_inner);
                 for part in sample.payload().slices() {
                     // A bench sink: a full disk shows as a short count.
                     if out.write_all(part).is_err() {

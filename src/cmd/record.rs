@@ -7,7 +7,7 @@ use std::time::Duration;
 
 use anyhow::Context as _;
 use clap::Args;
-use deixis_recorder::{record, RecorderConfig};
+use deixis_recorder::{record_with_status, RecordStatus, RecorderConfig};
 use deixis_recordings::WriteOptions;
 
 use crate::bus::{stop_on_signals, BusArgs};
@@ -41,6 +41,10 @@ pub struct RecordArgs {
     /// Print the summary as JSON.
     #[arg(long)]
     json: bool,
+    /// Print a status line to stderr this often while recording, with a warning when nothing
+    /// has arrived for that long (0: never).
+    #[arg(long, value_name = "SECS", default_value_t = 10.0)]
+    status_secs: f64,
     #[command(flatten)]
     bus: BusArgs,
 }
@@ -53,6 +57,11 @@ pub fn run(args: &RecordArgs) -> anyhow::Result<ExitCode> {
             "--duration must be a positive number of seconds, got {d}"
         );
     }
+    anyhow::ensure!(
+        args.status_secs.is_finite() && args.status_secs >= 0.0,
+        "--status-secs must be 0 or a positive number of seconds, got {}",
+        args.status_secs
+    );
     let stop = stop_on_signals()?;
     let mut recorder = RecorderConfig::new(args.out.clone());
     recorder.key = args.key.clone().unwrap_or(config.record.key.clone());
@@ -107,7 +116,10 @@ pub fn run(args: &RecordArgs) -> anyhow::Result<ExitCode> {
         recorder.attachments.push((name, media_type.into(), data));
     }
     let session = deixis_runtime::open_session(&config.bus)?;
-    let report = record(&session, &recorder, &stop)?;
+    let every = (args.status_secs > 0.0).then(|| Duration::from_secs_f64(args.status_secs));
+    let report = record_with_status(&session, &recorder, &stop, every, &mut |status| {
+        print_status(status, args.status_secs);
+    })?;
     drop(session);
     if args.json {
         let span = report
@@ -133,6 +145,26 @@ pub fn run(args: &RecordArgs) -> anyhow::Result<ExitCode> {
         );
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// One status line on stderr; a warning instead when nothing has arrived for `quiet_s`.
+fn print_status(status: &RecordStatus, quiet_s: f64) {
+    let counts = format!(
+        "{} messages ({} unknown, {} lost in gaps, {:.1} MB) from {} publishers",
+        status.messages,
+        status.unknown,
+        status.gaps,
+        status.payload_bytes as f64 / 1e6,
+        status.publishers
+    );
+    if status.idle_s >= quiet_s {
+        eprintln!(
+            "recording {:.1} s: nothing received for {:.1} s; is a publisher connected? {counts}",
+            status.elapsed_s, status.idle_s
+        );
+    } else {
+        eprintln!("recording {:.1} s: {counts}", status.elapsed_s);
+    }
 }
 
 fn hostname() -> String {

@@ -175,11 +175,41 @@ impl Tracker {
     }
 }
 
+/// How a recording is going, for a status line (wall-clock figures: shown, never recorded).
+#[derive(Clone, Debug, PartialEq)]
+pub struct RecordStatus {
+    /// Seconds since the recording started.
+    pub elapsed_s: f64,
+    /// Seconds since the last message arrived (the whole recording when none has).
+    pub idle_s: f64,
+    /// Messages written so far.
+    pub messages: u64,
+    /// Of which did not decode as their stream's schema.
+    pub unknown: u64,
+    /// Payload bytes so far.
+    pub payload_bytes: u64,
+    /// Messages lost in sequence gaps so far.
+    pub gaps: u64,
+    /// Publishers seen.
+    pub publishers: u64,
+}
+
 /// Records from `session` until `stop` is set or the duration passes, then closes the file.
 pub fn record(
     session: &zenoh::Session,
     config: &RecorderConfig,
     stop: &StopFlag,
+) -> Result<RecordReport, RecorderError> {
+    record_with_status(session, config, stop, None, &mut |_| {})
+}
+
+/// [`record`], calling `on_status` every `every` while it records.
+pub fn record_with_status(
+    session: &zenoh::Session,
+    config: &RecorderConfig,
+    stop: &StopFlag,
+    every: Option<Duration>,
+    on_status: &mut dyn FnMut(&RecordStatus),
 ) -> Result<RecordReport, RecorderError> {
     let mut writer = SessionWriter::create(&config.out, config.write.clone())?;
     let start_ns = wall_clock_ns();
@@ -220,6 +250,9 @@ pub fn record(
     let end_ns = config.duration.map(|d| start_ns + d.as_nanos() as u64);
     let mut tracker = Tracker::new();
     let mut batch = queue::Batch::default();
+    let every_ns = every.map(|d| d.as_nanos() as u64);
+    let mut next_status_ns = every_ns.map(|e| start_ns + e);
+    let mut last_message_ns = start_ns;
     loop {
         let stopping = stop.is_set() || end_ns.is_some_and(|end| wall_clock_ns() >= end);
         if stopping {
@@ -241,7 +274,26 @@ pub fn record(
         }
         let moved = queue.pop_batch(&mut batch);
         write_batch(&mut writer, &mut tracker, &batch)?;
-        writer.tick(wall_clock_ns())?;
+        let now_ns = wall_clock_ns();
+        writer.tick(now_ns)?;
+        if moved > 0 {
+            last_message_ns = now_ns;
+        }
+        if let (Some(at), Some(every)) = (next_status_ns, every_ns) {
+            if now_ns >= at {
+                let stats = writer.stats();
+                on_status(&RecordStatus {
+                    elapsed_s: (now_ns - start_ns) as f64 / 1e9,
+                    idle_s: now_ns.saturating_sub(last_message_ns) as f64 / 1e9,
+                    messages: stats.messages,
+                    unknown: stats.unknown,
+                    payload_bytes: stats.payload_bytes,
+                    gaps: tracker.report.gaps,
+                    publishers: tracker.publishers(),
+                });
+                next_status_ns = Some(at + every);
+            }
+        }
         // Polled, not woken: a short batch means the writer is ahead, so it lets samples
         // gather (an idle recorder wakes 200 times a second).
         if moved == 0 {

@@ -628,8 +628,8 @@ impl<'a> Planner<'a> {
         let handle = self.scratch.world.drawers[d].handle();
         let (start, steps_before) = (self.scratch.clone(), self.steps.len());
         let mut first_failure = None;
-        for rot in approach(Vector3::x()) {
-            match self.open_drawer_with(d, &handle, rot) {
+        for (rot, standoff) in handle_approaches(Vector3::x()) {
+            match self.open_drawer_with(d, &handle, rot, standoff) {
                 Ok(()) => return Ok(()),
                 Err(f) => {
                     first_failure.get_or_insert(f);
@@ -649,8 +649,9 @@ impl<'a> Planner<'a> {
         d: usize,
         handle: &Vector3<f64>,
         rot: UnitQuaternion<f64>,
+        standoff: f64,
     ) -> Result<(), Failure> {
-        let before = handle - Vector3::new(0.10, 0.0, 0.0);
+        let before = handle - Vector3::new(standoff, 0.0, 0.0);
         let pulled = handle - Vector3::new(DRAWER_PULL, 0.0, 0.0);
         let clear = pulled - Vector3::new(0.06, 0.0, 0.0);
         self.gripper_to(2.0 * FINGER_MAX, false);
@@ -721,10 +722,31 @@ pub const APPROACH_PITCH: f64 = 0.35;
 /// The two orientations (fingers closing horizontally, either roll) that point the gripper
 /// along the horizontal direction `dir`, pitched down by [`APPROACH_PITCH`].
 pub fn approach(dir: Vector3<f64>) -> [UnitQuaternion<f64>; 2] {
-    let (s, c) = APPROACH_PITCH.sin_cos();
+    approach_pitched(dir, APPROACH_PITCH)
+}
+
+/// [`approach`] pitched down by `pitch` (negative: up, from below).
+pub fn approach_pitched(dir: Vector3<f64>, pitch: f64) -> [UnitQuaternion<f64>; 2] {
+    let (s, c) = pitch.sin_cos();
     let z = Vector3::new(dir.x * c, dir.y * c, -s);
     let y = Vector3::new(-dir.y, dir.x, 0.0);
     [facing(z, y), facing(z, -y)]
+}
+
+/// The ways to approach a drawer handle along `dir`: (orientation, how far in front of the
+/// handle it starts). [`approach`] first (pitched down, from 10 cm); then from below, pitched
+/// up, the hand clear of a drawer pulled open above (a drawer open beside it leaves no room
+/// for the wrist: the handle sits 12 cm deep between the drawers' sides).
+fn handle_approaches(dir: Vector3<f64>) -> Vec<(UnitQuaternion<f64>, f64)> {
+    [
+        (APPROACH_PITCH, 0.10),
+        (-APPROACH_PITCH, 0.10),
+        (-APPROACH_PITCH, 0.14),
+        (-0.6, 0.10),
+    ]
+    .into_iter()
+    .flat_map(|(pitch, standoff)| approach_pitched(dir, pitch).map(|rot| (rot, standoff)))
+    .collect()
 }
 
 fn check_finite(p: &Primitive) -> Result<(), Failure> {

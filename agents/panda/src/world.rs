@@ -21,6 +21,8 @@ pub const CABINET_BOTTOM_Z: f64 = 0.15;
 pub const HANDLE_DEPTH: f64 = 0.025;
 /// Width of a handle (a pull grasped from its sides), metres.
 pub const HANDLE_WIDTH: f64 = 0.03;
+/// Height of a handle (what the fingers close on when they close vertically), metres.
+pub const HANDLE_HEIGHT: f64 = 0.02;
 /// How far a drawer opens at most, metres.
 pub const DRAWER_TRAVEL: f64 = 0.20;
 /// A drawer counts as open from this opening on, metres.
@@ -124,7 +126,7 @@ impl Drawer {
         let handle = self.handle();
         out.push((
             [handle.x, handle.y, handle.z],
-            [HANDLE_DEPTH / 2.0, HANDLE_WIDTH / 2.0, 0.01],
+            [HANDLE_DEPTH / 2.0, HANDLE_WIDTH / 2.0, HANDLE_HEIGHT / 2.0],
         ));
         out
     }

@@ -305,6 +305,75 @@ fn open_drawer_opens_only_that_drawer() {
     );
 }
 
+/// Opens the drawer at (`nr`, `nc`), then tries the one at (`row`, `col`): whether it opened,
+/// or why not (and that nothing moved then).
+fn open_after(nr: usize, nc: usize, row: usize, col: usize) -> Result<(), CommandFailure> {
+    let mut p = Panda::new(World::open_drawers_task(), Safety::default());
+    let first = p.state.world.drawer(nr, nc).unwrap().handle();
+    run_checked(
+        &mut p,
+        &Primitive::OpenDrawerAtPos {
+            pos_m: first.into(),
+        },
+    )
+    .unwrap();
+    let handle = p.state.world.drawer(row, col).unwrap().handle();
+    let q = p.state.q;
+    let result = run(
+        &mut p,
+        &Primitive::OpenDrawerAtPos {
+            pos_m: handle.into(),
+        },
+    );
+    match result {
+        Ok(_) => assert!(Goal::DrawerOpen { row, col }.holds(&p.state)),
+        Err(_) => assert!(p
+            .state
+            .q
+            .iter()
+            .zip(&q)
+            .all(|(a, b)| a.to_bits() == b.to_bits())),
+    }
+    result.map(|_| ())
+}
+
+/// A drawer opens with the one above it (or above and beside it) pulled open: the arm comes
+/// from below, pitched up, when its usual approach from above would hit the open drawer (it
+/// failed every time before). With the drawer beside it open, the handle sits 12 cm deep
+/// between the two drawers' sides, no room for the wrist: refused as a collision, nothing
+/// moved.
+#[test]
+fn drawers_open_below_an_open_drawer_not_beside_one() {
+    assert_eq!(open_after(2, 3, 3, 3), Ok(()));
+    assert_eq!(open_after(3, 5, 4, 4), Ok(()));
+    assert_eq!(open_after(4, 2, 4, 3), Err(CommandFailure::Collision));
+}
+
+/// The same over the whole highlighted area (rows and columns 2 to 5), each drawer with each
+/// neighbour above or beside it open: 47 of 48 open below an open drawer, none beside one.
+/// Slow unoptimised: `cargo test --release -p deixis-panda --test primitives -- --ignored`.
+#[test]
+#[ignore = "a sweep: run it in release"]
+fn drawers_open_below_an_open_drawer_sweep() {
+    let (mut below, mut beside) = (0, 0);
+    for row in 2..=5_usize {
+        for col in 2..=5_usize {
+            for (dr, dc) in [(-1_i32, -1_i32), (-1, 0), (-1, 1), (0, -1), (0, 1)] {
+                let (nr, nc) = ((row as i32 + dr) as usize, (col as i32 + dc) as usize);
+                let opened = open_after(nr, nc, row, col).is_ok();
+                if dr == 0 {
+                    beside += usize::from(opened);
+                } else {
+                    below += usize::from(opened);
+                }
+            }
+        }
+    }
+    eprintln!("{below} of 48 opened below an open drawer, {beside} of 32 beside one");
+    assert!(below >= 46, "{below} of 48");
+    assert_eq!(beside, 0);
+}
+
 #[test]
 fn point_at_closes_the_gripper_above_the_target() {
     let mut p = tools();

@@ -226,7 +226,7 @@ pub fn table(e: &Evaluation) -> String {
         "{:<22} {:>7} {:>9} {:>9} {:>7}  failure causes\n",
         "task condition", "targets", "planning", "execution", "trials"
     );
-    for (k, c) in &e.cells {
+    let row = |s: &mut String, k: &str, c: &Cell| {
         let causes: Vec<String> = c.causes.iter().map(|(n, v)| format!("{n} {v}")).collect();
         let _ = writeln!(
             s,
@@ -238,8 +238,49 @@ pub fn table(e: &Evaluation) -> String {
             c.mean_trials(),
             causes.join(", ")
         );
+    };
+    for (k, c) in &e.cells {
+        row(&mut s, k, c);
+    }
+    let totals = by_condition(e);
+    if e.cells.len() > totals.len() {
+        for (condition, c) in &totals {
+            row(&mut s, &format!("all {condition}"), c);
+        }
+    }
+    if let (Some(m), Some(n)) = (totals.get("M"), totals.get("N")) {
+        let gain = |n: f64, m: f64| {
+            if m > 0.0 {
+                format!("{:+.0}%", 100.0 * (n - m) / m)
+            } else {
+                "n/a".to_string()
+            }
+        };
+        let _ = writeln!(
+            s,
+            "condition N (language and pointing) against M (language only): planning success {}, execution success {}",
+            gain(n.planning_rate(), m.planning_rate()),
+            gain(n.execution_rate(), m.execution_rate())
+        );
     }
     s
+}
+
+/// The cells summed over tasks, per condition (a cell's key is "task condition").
+pub fn by_condition(e: &Evaluation) -> BTreeMap<String, Cell> {
+    let mut out: BTreeMap<String, Cell> = BTreeMap::new();
+    for (k, c) in &e.cells {
+        let condition = k.rsplit(' ').next().unwrap_or_default().to_string();
+        let t = out.entry(condition).or_default();
+        t.targets += c.targets;
+        t.planning_success += c.planning_success;
+        t.execution_success += c.execution_success;
+        t.trials += c.trials;
+        for (cause, n) in &c.causes {
+            *t.causes.entry(cause.clone()).or_default() += n;
+        }
+    }
+    out
 }
 
 fn esc(s: &str) -> String {
@@ -366,4 +407,61 @@ pub fn html(e: &Evaluation, title: &str) -> String {
     }
     s.push_str("</table>\n</body></html>\n");
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn cell(targets: u32, planned: u32, executed: u32, trials: u32, cause: (&str, u32)) -> Cell {
+        Cell {
+            targets,
+            planning_success: planned,
+            execution_success: executed,
+            trials,
+            causes: BTreeMap::from([(cause.0.to_string(), cause.1)]),
+        }
+    }
+
+    /// Over more than one task the table sums each condition, and with both conditions it
+    /// gives N's relative gain over M, the paper's headline measure.
+    #[test]
+    fn the_table_sums_conditions_and_gives_the_gain() {
+        let mut e = Evaluation::default();
+        e.cells
+            .insert("fetch_tools M".into(), cell(10, 5, 4, 15, ("asr", 1)));
+        e.cells
+            .insert("fetch_tools N".into(), cell(10, 9, 9, 11, ("asr", 2)));
+        e.cells
+            .insert("open_drawers M".into(), cell(10, 7, 6, 13, ("asr", 3)));
+        e.cells
+            .insert("open_drawers N".into(), cell(10, 9, 6, 12, ("no_plan", 1)));
+        let t = table(&e);
+        let line = |start: &str| {
+            t.lines()
+                .find(|l| l.starts_with(start))
+                .unwrap()
+                .to_string()
+        };
+        // M: 12 of 20 planned (60 %), 10 executed (50 %), 28 trials; N: 18, 15, 23.
+        let m = line("all M");
+        assert!(
+            m.contains("60%") && m.contains("50%") && m.contains("1.40") && m.contains("asr 4"),
+            "{m}"
+        );
+        let n = line("all N");
+        assert!(
+            n.contains("90%") && n.contains("75%") && n.contains("asr 2, no_plan 1"),
+            "{n}"
+        );
+        // 90 / 60 and 75 / 50: both 50 % higher.
+        assert_eq!(
+            line("condition N"),
+            "condition N (language and pointing) against M (language only): planning success +50%, execution success +50%"
+        );
+        // One task, one condition: no sums, no gain.
+        e.cells.retain(|k, _| k == "fetch_tools M");
+        let t = table(&e);
+        assert_eq!(t.lines().count(), 2, "{t}");
+    }
 }

@@ -192,12 +192,20 @@ impl<W: Write + Seek> SessionWriter<W> {
     }
 
     fn emit_record(&mut self, opcode: u8, body: &[u8]) -> Result<u64, RecordingError> {
+        self.emit_record_parts(opcode, &[body])
+    }
+
+    /// A record whose body is `parts` one after the other; returns its offset.
+    fn emit_record_parts(&mut self, opcode: u8, parts: &[&[u8]]) -> Result<u64, RecordingError> {
         let at = self.pos;
         let mut head = [0u8; 9];
         head[0] = opcode;
-        head[1..].copy_from_slice(&(body.len() as u64).to_le_bytes());
+        let len: usize = parts.iter().map(|p| p.len()).sum();
+        head[1..].copy_from_slice(&(len as u64).to_le_bytes());
         self.emit(&head)?;
-        self.emit(body)?;
+        for part in parts {
+            self.emit(part)?;
+        }
         Ok(at)
     }
 
@@ -338,14 +346,7 @@ impl<W: Write + Seek> SessionWriter<W> {
                     .write(topic, class, &payload, log_time_ns, publish_ns, seq)
                     .map(Ok),
                 Err(e) => self
-                    .write(
-                        topic,
-                        ChannelClass::Unknown,
-                        &payload,
-                        log_time_ns,
-                        log_time_ns,
-                        0,
-                    )
+                    .write_unknown(topic, &payload, log_time_ns)
                     .map(|()| Err(e)),
             };
         };
@@ -362,17 +363,28 @@ impl<W: Write + Seek> SessionWriter<W> {
             Err(e) => {
                 let payload = lane.records.split_off(offset + mcap_out::MESSAGE_HEADER);
                 lane.records.truncate(offset);
-                self.write(
-                    topic,
-                    ChannelClass::Unknown,
-                    &payload,
-                    log_time_ns,
-                    log_time_ns,
-                    0,
-                )?;
+                self.write_unknown(topic, &payload, log_time_ns)?;
                 Ok(Err(e))
             }
         }
+    }
+
+    /// A payload that is not a valid event, on its topic's unknown channel (publish time: its
+    /// log time).
+    pub fn write_unknown(
+        &mut self,
+        topic: &str,
+        payload: &[u8],
+        log_time_ns: u64,
+    ) -> Result<(), RecordingError> {
+        self.write(
+            topic,
+            ChannelClass::Unknown,
+            payload,
+            log_time_ns,
+            log_time_ns,
+            0,
+        )
     }
 
     /// The bookkeeping after a message record was appended to a lane at `offset`.
@@ -453,17 +465,10 @@ impl<W: Write + Seek> SessionWriter<W> {
         head.u64(lane.start_ns)
             .u64(lane.end_ns)
             .u64(lane.records.len() as u64)
-            .u32(lane.crc.clone().finalize())
+            .u32(lane.crc.finalize())
             .str("zstd")
             .u64(compressed.len() as u64);
-        let offset = self.pos;
-        let mut opcode_length = [0u8; 9];
-        opcode_length[0] = op::CHUNK;
-        opcode_length[1..]
-            .copy_from_slice(&((head.0.len() + compressed.len()) as u64).to_le_bytes());
-        self.emit(&opcode_length)?;
-        self.emit(&head.0)?;
-        self.emit(&compressed)?;
+        let offset = self.emit_record_parts(op::CHUNK, &[&head.0, &compressed])?;
         let length = self.pos - offset;
         let mut message_index_offsets = BTreeMap::new();
         let index_start = self.pos;

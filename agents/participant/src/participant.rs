@@ -728,14 +728,13 @@ impl Participant {
         let model = self.protocol.language;
         let truth = (row, col);
         self.counted = match self.counted {
-            Some(counted) if self.attempt > 0 && counted != truth => {
-                if chance(ctx, model.recount_fix) {
+            Some(counted) if self.attempt > 0 => {
+                if counted != truth && chance(ctx, model.recount_fix) {
                     Some(truth)
                 } else {
                     Some(counted)
                 }
             }
-            Some(counted) if self.attempt > 0 => Some(counted),
             _ if chance(ctx, model.miscount_rate) => {
                 let along_row = ctx.rng().gen_range(0.0..1.0) < 0.5;
                 let up = ctx.rng().gen_range(0.0..1.0) < 0.5;

@@ -14,7 +14,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use deixis_recordings::{
-    ChannelClass, RecordingError, SessionWriter, WriteOptions, RECORDER_METADATA, SESSION_METADATA,
+    RecordingError, SessionWriter, WriteOptions, RECORDER_METADATA, SESSION_METADATA,
 };
 use deixis_runtime::{wall_clock_ns, StopFlag};
 use deixis_schemas::{Envelope, EventKind, Key};
@@ -341,14 +341,7 @@ fn write_batch(
 ) -> Result<(), RecorderError> {
     for item in batch.items() {
         let Some(kind) = tracker.kind_of(item.key) else {
-            writer.write(
-                item.key,
-                ChannelClass::Unknown,
-                item.payload,
-                item.recv_ns,
-                item.recv_ns,
-                0,
-            )?;
+            writer.write_unknown(item.key, item.payload, item.recv_ns)?;
             continue;
         };
         // Checked as it is copied into the chunk: one read of a frame from the other core's

@@ -7,7 +7,8 @@ export CARGO_TARGET_DIR := env_var_or_default("CARGO_TARGET_DIR", home_directory
 venv := home_directory() / ".cache/deixis/venv"
 bin := CARGO_TARGET_DIR / "debug/deixis"
 release_bin := CARGO_TARGET_DIR / "release/deixis"
-# espeak-ng (Debian) speaks the ASR tests' phrases; installed as root or through sudo.
+# espeak-ng (Debian) speaks the ASR tests' phrases; nftables makes packet loss in the multi-host
+# tests; installed as root or through sudo.
 apt := if `id -u` == "0" { "DEBIAN_FRONTEND=noninteractive apt-get install -y -q" } else { "sudo DEBIAN_FRONTEND=noninteractive apt-get install -y -q" }
 apt_update := if `id -u` == "0" { "apt-get update -q" } else { "sudo apt-get update -q" }
 
@@ -20,9 +21,12 @@ setup:
     @"{{venv}}/bin/pip" install --quiet --disable-pip-version-check -r scripts/requirements.txt
     @scripts/setup-mediapipe.sh "{{venv}}"
     @command -v espeak-ng >/dev/null || {{apt}} espeak-ng >/dev/null || ({{apt_update}} && {{apt}} espeak-ng >/dev/null)
+    @command -v nft >/dev/null || {{apt}} nftables iproute2 >/dev/null || ({{apt_update}} && {{apt}} nftables iproute2 >/dev/null)
 
-# Build the CLI (debug profile: tests and CI run it).
+# Build the CLI (debug profile: tests and CI run it). A cold build takes about 25 minutes on
+# two cores; cargo prints each crate as it compiles it.
 build:
+    @echo "building deixis and its tests (debug) into {{CARGO_TARGET_DIR}}; the first build takes about 25 minutes on 2 cores"
     cargo build --workspace --all-targets
 
 # Record a short live session of publishing agents and print its summary; then a simulated
@@ -61,7 +65,7 @@ schemas: build
     "{{bin}}" schemas --out schemas/json
 
 # All benchmarks (release build), results under bench/results.
-bench: bench-record bench-panda bench-study bench-planner bench-grounding bench-gesture bench-landmarks bench-replay bench-play
+bench: bench-record bench-panda bench-study bench-planner bench-grounding bench-gesture bench-landmarks bench-replay bench-play bench-lab
 
 # Recorder vs raw subscriber on loopback, 64 B-class events and 300 KB frames.
 bench-record:
@@ -107,6 +111,11 @@ bench-replay:
 bench-play:
     cargo build --release -p deixis
     "{{release_bin}}" bench play --out bench/results/play.json
+
+# A live lab across network namespaces (root): fake-sensors' 3 cameras at 30 Hz through a router
+# to the recorder; up-to-alive time, frame latency, throughput (bench/results/lab.json).
+bench-lab: setup
+    cargo test --release --test lab_netns -- --ignored --nocapture bench_lab
 
 # Regenerate the golden recordings (after an intended change to a component).
 golden: build

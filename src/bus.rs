@@ -3,6 +3,7 @@
 use std::path::PathBuf;
 
 use clap::Args;
+use zenoh::Wait as _;
 
 use crate::config::Config;
 
@@ -18,6 +19,24 @@ pub struct BusArgs {
     /// TOML configuration file (see config/default.toml).
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
+    /// Zenoh mode: peer (one machine), client (of a router), router.
+    #[arg(long, value_enum)]
+    pub mode: Option<BusMode>,
+    /// Hold a Zenoh liveliness token on this key while running (`deixis up` gives each agent
+    /// one, and `deixis status` looks for them).
+    #[arg(long, value_name = "KEY")]
+    pub liveliness: Option<String>,
+}
+
+/// `--mode`.
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+pub enum BusMode {
+    /// Peer to peer.
+    Peer,
+    /// Client of a router.
+    Client,
+    /// A router.
+    Router,
 }
 
 impl BusArgs {
@@ -30,8 +49,41 @@ impl BusArgs {
         if !self.listen.is_empty() {
             config.bus.listen.clone_from(&self.listen);
         }
+        if let Some(mode) = self.mode {
+            config.bus.mode = match mode {
+                BusMode::Peer => deixis_runtime::Mode::Peer,
+                BusMode::Client => deixis_runtime::Mode::Client,
+                BusMode::Router => deixis_runtime::Mode::Router,
+            };
+        }
         Ok(config)
     }
+
+    /// Opens the zenoh session, holding the `--liveliness` token (if any) as long as it lives.
+    pub fn open(&self, config: &Config) -> anyhow::Result<Bus> {
+        let session = deixis_runtime::open_session(&config.bus)?;
+        let token = match &self.liveliness {
+            Some(key) => Some(
+                session
+                    .liveliness()
+                    .declare_token(key.as_str())
+                    .wait()
+                    .map_err(|e| anyhow::anyhow!("--liveliness {key}: {e}"))?,
+            ),
+            None => None,
+        };
+        Ok(Bus {
+            session,
+            _token: token,
+        })
+    }
+}
+
+/// A zenoh session and the liveliness token it holds.
+pub struct Bus {
+    /// The session.
+    pub session: zenoh::Session,
+    _token: Option<zenoh::liveliness::LivelinessToken>,
 }
 
 /// Installs SIGINT/SIGTERM handlers that set the returned flag.

@@ -350,3 +350,34 @@ fn closed_stdout_is_not_a_panic() {
     assert!(!stderr.contains("panicked"), "{stderr}");
     assert_eq!(out.status.code(), Some(141), "{stderr}");
 }
+
+#[test]
+fn lab_commands_name_the_bad_line_of_a_lab_file() {
+    let dir = scratch();
+    let lab = path_in(&dir, "lab.toml");
+    std::fs::write(
+        &lab,
+        "name = \"l\"\nstudy = \"s\"\n[[host]]\nname = \"a\"\nconnect = [\"tcp/127.0.0.1:1\"]\n[[agent]]\nkind = \"cameraz\"\nhost = \"a\"\n",
+    )
+    .unwrap();
+    let lab = lab.to_str().unwrap();
+    for args in [
+        vec!["up", lab, "--host", "a"],
+        vec!["status", lab],
+        vec!["session", "start", lab],
+        vec!["router", lab, "--name", "hub"],
+    ] {
+        assert_one_line_error(&run(&args), "lab.toml:6: unknown agent kind \"cameraz\"");
+    }
+    std::fs::write(
+        path_in(&dir, "lab.toml"),
+        "name = \"l\"\nstudy = \"s\"\n[[host]]\nname = \"a\"\nconnect = [\"tcp/127.0.0.1:1\"]\n",
+    )
+    .unwrap();
+    assert_one_line_error(&run(&["up", lab, "--host", "b"]), "no host \"b\"");
+    assert_one_line_error(&run(&["router", lab, "--name", "hub"]), "no router \"hub\"");
+    assert_one_line_error(
+        &run(&["session", "start", lab, "--condition", "X"]),
+        "--condition X",
+    );
+}

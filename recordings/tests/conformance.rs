@@ -5,10 +5,11 @@ use std::path::{Path, PathBuf};
 
 fn suite() -> Vec<PathBuf> {
     // The package's folder at run time (cargo test sets it), so a test binary built from another
-    // clone of the repository still reads this clone's data.
+    // clone of the repository still reads this clone's data. The suite is vendored in the
+    // repository (tests/data/mcap-conformance, MIT, with its origin in its README).
     let here =
         std::env::var("CARGO_MANIFEST_DIR").unwrap_or_else(|_| env!("CARGO_MANIFEST_DIR").into());
-    let root = Path::new(&here).join("../../shared/data/mcap-conformance");
+    let root = Path::new(&here).join("tests/data/mcap-conformance");
     let mut files = Vec::new();
     for dir in std::fs::read_dir(&root)
         .unwrap_or_else(|e| panic!("conformance data missing at {}: {e}", root.display()))

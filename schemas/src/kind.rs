@@ -99,6 +99,9 @@ kinds! {
     RobotSay: crate::RobotSay, "deixis.RobotSay", "robot/say";
     ParticipantAnswer: crate::ParticipantAnswer, "deixis.ParticipantAnswer", "participant/answer";
     StudyTrial: crate::StudyTrial, "deixis.StudyTrial", "study/trial";
+    Pedal: crate::Pedal, "deixis.Pedal", "study/pedal";
+    LabAgent: crate::LabAgent, "deixis.LabAgent", "lab/*/agent";
+    ClockSample: crate::ClockSample, "deixis.ClockSample", "lab/*/clock";
 }
 
 impl EventKind {

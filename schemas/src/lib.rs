@@ -12,6 +12,7 @@ mod envelope;
 mod hand;
 pub mod key;
 mod kind;
+mod lab;
 mod plan;
 mod robot;
 mod scene;
@@ -30,13 +31,14 @@ pub use hand::{
 };
 pub use key::{Key, KeyError};
 pub use kind::EventKind;
+pub use lab::{AgentChange, ClockSample, LabAgent};
 pub use plan::{LlmExchange, LlmParameters, PlanProgram, PlanRequest};
 pub use robot::{
     CommandFailure, Primitive, RobotCommand, RobotResult, RobotSay, RobotState, SayKind,
 };
 pub use scene::{SceneObject, SceneObjects};
 pub use speech::{AudioChunk, SpeechWords, Word};
-pub use study::{Answer, Condition, ParticipantAnswer, StudyTrial, Target, TrialPhase};
+pub use study::{Answer, Condition, ParticipantAnswer, Pedal, StudyTrial, Target, TrialPhase};
 
 /// Version of the event schemas. Recorded in every channel's metadata; a reader refuses a
 /// recording whose version is newer than its own.

@@ -97,4 +97,14 @@ pub struct ParticipantAnswer {
     pub counterfactual: bool,
 }
 
-impl_event!(StudyTrial => StudyTrial, ParticipantAnswer => ParticipantAnswer);
+/// The experimenter's foot pedal (stream `study/pedal`): the next instruction, now.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Pedal {
+    /// Message envelope.
+    pub envelope: Envelope,
+    /// Who pressed it (the terminal's user, or `console`).
+    pub by: String,
+}
+
+impl_event!(StudyTrial => StudyTrial, ParticipantAnswer => ParticipantAnswer, Pedal => Pedal);

@@ -32,6 +32,46 @@ pub enum AgentCommand {
     Mic(MicArgs),
     /// The planner: `speech/words` and the grounding streams in, programs and robot commands out.
     Planner(PlannerArgs),
+    /// The simulated participant seen by three RGB-D cameras, live: runs the study protocol
+    /// (instructions, pointing, answers) against the robot on the bus.
+    Participant(ParticipantArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct ParticipantArgs {
+    /// Study config whose people, rates and cameras to use (default: the built-in GIRAF study).
+    #[arg(long, value_name = "FILE")]
+    study_config: Option<PathBuf>,
+    /// Participant pseudonym (one of the study's people, P01..; another name is a steady
+    /// native speaker).
+    #[arg(long, default_value = "P01")]
+    participant: String,
+    /// Task: fetch_tools or open_drawers.
+    #[arg(long, default_value = "fetch_tools")]
+    task: String,
+    /// Condition: M (language only) or N (language and pointing).
+    #[arg(long, default_value = "N")]
+    condition: String,
+    /// Camera image width, pixels (default: the study's).
+    #[arg(long)]
+    width: Option<u32>,
+    /// Camera image height, pixels (default: the study's).
+    #[arg(long)]
+    height: Option<u32>,
+    /// Camera frame rate, Hz (default: the study's).
+    #[arg(long)]
+    rate_hz: Option<f64>,
+    /// Targets in this session (default: the study's).
+    #[arg(long)]
+    targets: Option<u32>,
+    /// Seconds before the first instruction, while the other agents join.
+    #[arg(long, default_value_t = 3.0)]
+    first_trial_after_s: f64,
+    /// Open each trial on the experimenter's foot pedal (`deixis session trial`) instead.
+    #[arg(long)]
+    pedal: bool,
+    #[command(flatten)]
+    run: RunArgs,
 }
 
 /// What every agent takes: where it runs and for how long.
@@ -207,6 +247,7 @@ pub struct FakeSensorsArgs {
 
 pub fn run(command: AgentCommand) -> anyhow::Result<ExitCode> {
     match command {
+        AgentCommand::Participant(args) => participant(&args),
         AgentCommand::FakeSensors(args) => fake_sensors(&args),
         AgentCommand::Panda(args) => panda(&args),
         AgentCommand::Hand(args) => {
@@ -298,22 +339,89 @@ fn serve(
     component: Box<dyn deixis_runtime::Component>,
     run: &RunArgs,
 ) -> anyhow::Result<ExitCode> {
+    serve_seeded(name, component, run, 0)
+}
+
+fn serve_seeded(
+    name: &str,
+    component: Box<dyn deixis_runtime::Component>,
+    run: &RunArgs,
+    seed: u64,
+) -> anyhow::Result<ExitCode> {
     if let Some(d) = run.duration {
         positive("--duration", d)?;
     }
     let config = run.bus.resolve()?;
     let stop = stop_on_signals()?;
     let (study, session_name) = names(run.study.as_ref(), run.session.as_ref(), &config);
-    let session = deixis_runtime::open_session(&config.bus)?;
-    let mut driver = LiveDriver::new(session, &study, &session_name, 0)?;
+    let bus = run.bus.open(&config)?;
+    let mut driver = LiveDriver::new(bus.session.clone(), &study, &session_name, seed)?;
     driver.add(component);
     let stats = driver.run(&stop, run.duration.map(Duration::from_secs_f64))?;
     println!(
-        "{name} published {} messages ({} errors)",
+        "{name} published {} messages ({} errors, {} camera frames dropped on arrival)",
         stats.published,
-        stats.errors.len()
+        stats.errors.len(),
+        stats.dropped_frames
     );
     Ok(ExitCode::SUCCESS)
+}
+
+fn participant(args: &ParticipantArgs) -> anyhow::Result<ExitCode> {
+    use deixis_participant::study::DEFAULT_STUDY;
+    use deixis_participant::{Person, Scene, StudyConfig};
+    positive("--first-trial-after-s", args.first_trial_after_s)?;
+    let mut config = match &args.study_config {
+        Some(path) => StudyConfig::load(path)?,
+        None => StudyConfig::parse(DEFAULT_STUDY, "built-in study")?,
+    };
+    if let Some(w) = args.width {
+        config.cameras.width = w;
+    }
+    if let Some(h) = args.height {
+        config.cameras.height = h;
+    }
+    if let Some(r) = args.rate_hz {
+        positive("--rate-hz", r)?;
+        config.cameras.rate_hz = r;
+    }
+    anyhow::ensure!(
+        (1..=4096).contains(&config.cameras.width) && (1..=4096).contains(&config.cameras.height),
+        "--width and --height must be 1..=4096"
+    );
+    if let Some(t) = args.targets {
+        anyhow::ensure!(t > 0, "--targets must be at least 1");
+        config.targets_per_task = t;
+    }
+    let condition = match args.condition.as_str() {
+        "M" => deixis_schemas::Condition::M,
+        "N" => deixis_schemas::Condition::N,
+        other => anyhow::bail!(
+            "--condition {other}: expected M (language only) or N (language and pointing)"
+        ),
+    };
+    let scene = Scene::built_in(&args.task).ok_or_else(|| {
+        anyhow::anyhow!("--task {}: expected fetch_tools or open_drawers", args.task)
+    })?;
+    let person = config
+        .people()
+        .into_iter()
+        .find(|p| p.pseudonym == args.participant)
+        .unwrap_or_else(|| Person::steady(&args.participant));
+    let run_config = args.run.bus.resolve()?;
+    let (_, session_name) = names(
+        args.run.study.as_ref(),
+        args.run.session.as_ref(),
+        &run_config,
+    );
+    let (seed, participant) =
+        deixis_participant::session_participant(&config, &session_name, &person, &scene, condition);
+    let mut participant =
+        participant.with_first_trial_after_ns((args.first_trial_after_s * 1e9) as u64);
+    if args.pedal {
+        participant = participant.with_pedal();
+    }
+    serve_seeded("participant", Box::new(participant), &args.run, seed)
 }
 
 fn speech(args: &SpeechArgs) -> anyhow::Result<ExitCode> {
@@ -392,7 +500,8 @@ fn fake_sensors(args: &FakeSensorsArgs) -> anyhow::Result<ExitCode> {
     let config = args.bus.resolve()?;
     let stop = stop_on_signals()?;
     let (study, session_name) = names(args.study.as_ref(), args.session.as_ref(), &config);
-    let session = deixis_runtime::open_session(&config.bus)?;
+    let bus = args.bus.open(&config)?;
+    let session = bus.session.clone();
     if args.wait_for_recorder > 0.0 {
         let found = deixis_runtime::wait_for_role(
             &session,

@@ -7,12 +7,14 @@ mod bench_panda;
 mod bench_planner;
 mod bench_replay;
 mod bench_study;
+mod clocks;
 mod demo;
 mod eval;
 mod frame;
 mod gesture;
 mod gesture_instruct;
 mod info;
+mod lab;
 mod play;
 mod record;
 mod recover;
@@ -32,6 +34,16 @@ use clap::{Parser, Subcommand};
 pub struct Cli {
     #[command(subcommand)]
     command: Command,
+    /// Test-only: run this process's live clock this many ms ahead (network namespaces share
+    /// the machine's clock, so the multi-host tests skew a host this way).
+    #[arg(
+        long,
+        global = true,
+        hide = true,
+        default_value_t = 0,
+        allow_negative_numbers = true
+    )]
+    clock_skew_ms: i64,
 }
 
 #[derive(Subcommand, Debug)]
@@ -69,6 +81,15 @@ enum Command {
     Render(render::RenderArgs),
     /// Record a short live session of publishing agents and print its summary.
     Demo(demo::DemoArgs),
+    /// Start and supervise the agents a lab file places on this host.
+    Up(lab::UpArgs),
+    /// Run one of a lab file's Zenoh routers.
+    Router(lab::RouterArgs),
+    /// Start or end a live session on every host of a lab.
+    #[command(subcommand)]
+    Session(lab::SessionCommand),
+    /// Every agent of a lab: alive, uptime, restarts, message rates, clock offsets.
+    Status(lab::StatusArgs),
     /// Benchmark helpers (used by `just bench`).
     #[command(subcommand, hide = true)]
     Bench(bench::BenchCommand),
@@ -76,7 +97,12 @@ enum Command {
 
 /// Runs a parsed command.
 pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
+    deixis_runtime::set_clock_skew_ns(cli.clock_skew_ms.saturating_mul(1_000_000));
     match cli.command {
+        Command::Up(args) => lab::up(&args),
+        Command::Router(args) => lab::router(&args),
+        Command::Session(command) => lab::session(&command),
+        Command::Status(args) => lab::status(&args),
         Command::Record(args) => record::run(&args),
         Command::Info(args) => info::run(&args),
         Command::Recover(args) => recover::run(&args),
@@ -94,6 +120,11 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Demo(args) => demo::run(&args),
         Command::Bench(command) => bench::run(command),
     }
+}
+
+/// The test-only clock skew of this process, ms.
+pub(crate) fn clock_skew_ms() -> i64 {
+    deixis_runtime::clock_skew_ns() / 1_000_000
 }
 
 /// Formats nanoseconds as seconds with millisecond precision.

@@ -35,6 +35,14 @@ pub struct RecordArgs {
     /// Condition (M: language only, N: language and pointing).
     #[arg(long)]
     condition: Option<String>,
+    /// Task (fetch_tools, open_drawers), for the file's metadata.
+    #[arg(long)]
+    task: Option<String>,
+    /// Measure the clock of every host of this lab file against this one through the
+    /// session (a four-timestamp exchange every 5 s), recorded as `lab/<host>/clock` and in
+    /// the closing metadata.
+    #[arg(long, value_name = "LAB.toml")]
+    lab: Option<PathBuf>,
     /// File to attach (repeatable), e.g. a camera calibration.
     #[arg(long, value_name = "FILE")]
     attach: Vec<PathBuf>,
@@ -88,6 +96,9 @@ pub fn run(args: &RecordArgs) -> anyhow::Result<ExitCode> {
         "condition".into(),
         pick(&args.condition, &config.session.condition),
     );
+    if let Some(task) = &args.task {
+        session.insert("task".into(), task.clone());
+    }
     session.insert("host".into(), hostname());
     session.insert("deixis_version".into(), env!("CARGO_PKG_VERSION").into());
     session.insert(
@@ -115,12 +126,35 @@ pub fn run(args: &RecordArgs) -> anyhow::Result<ExitCode> {
         };
         recorder.attachments.push((name, media_type.into(), data));
     }
-    let session = deixis_runtime::open_session(&config.bus)?;
+    let lab = match &args.lab {
+        Some(path) => Some(deixis_lab::Lab::load(path)?),
+        None => None,
+    };
+    if let Some(lab) = &lab {
+        recorder.session.insert("lab".into(), lab.name.clone());
+        recorder
+            .session
+            .insert("clock_bound_ms".into(), lab.clock_bound_ms.to_string());
+    }
+    let bus = args.bus.open(&config)?;
     let every = (args.status_secs > 0.0).then(|| Duration::from_secs_f64(args.status_secs));
-    let report = record_with_status(&session, &recorder, &stop, every, &mut |status| {
-        print_status(status, args.status_secs);
+    let clocks_stop = deixis_runtime::StopFlag::new();
+    let report = std::thread::scope(|scope| {
+        if let Some(lab) = &lab {
+            let (session, closing, stop) = (&bus.session, recorder.closing.clone(), &clocks_stop);
+            let study = recorder.session.get("study").cloned().unwrap_or_default();
+            let name = recorder.session.get("session").cloned().unwrap_or_default();
+            scope.spawn(move || {
+                super::clocks::measure(session, lab, &study, &name, &closing, stop);
+            });
+        }
+        let report = record_with_status(&bus.session, &recorder, &stop, every, &mut |status| {
+            print_status(status, args.status_secs);
+        });
+        clocks_stop.stop();
+        report
     })?;
-    drop(session);
+    drop(bus);
     if args.json {
         let span = report
             .span_ns

@@ -13,4 +13,6 @@ pub mod study;
 
 pub use participant::{LanguageModel, Participant, Person, Protocol};
 pub use scene::{Scene, SceneError, Task};
-pub use study::{generate, generate_with, StudyConfig, StudyError, StudyReport};
+pub use study::{
+    generate, generate_with, session_participant, StudyConfig, StudyError, StudyReport,
+};

@@ -156,6 +156,10 @@ pub struct Participant {
     /// The command that carries out the goal after a "yes", and how it went.
     outcome: Outcome,
     frame_period_ns: u64,
+    /// How long after its start the first trial opens.
+    first_trial_after_ns: u64,
+    /// Trials open on the experimenter's foot pedal (`study/pedal`), not on a timer.
+    pedal: bool,
 }
 
 /// Static bodies of a world, coloured from its scene.
@@ -296,9 +300,25 @@ impl Participant {
             answered: None,
             outcome: Outcome::default(),
             frame_period_ns,
+            first_trial_after_ns: 1_000_000_000,
+            pedal: false,
         };
         participant.refresh_static(true);
         participant
+    }
+
+    /// Opens the first trial this long after the start (1 s by default). A live session gives
+    /// the other agents time to join, as an experimenter waits before the first instruction.
+    pub fn with_first_trial_after_ns(mut self, ns: u64) -> Self {
+        self.first_trial_after_ns = ns;
+        self
+    }
+
+    /// Opens each trial when the experimenter presses the foot pedal (`deixis session trial`
+    /// publishes `study/pedal`), as in the paper's study, instead of on its own timer.
+    pub fn with_pedal(mut self) -> Self {
+        self.pedal = true;
+        self
     }
 
     fn target(&self) -> &Target {
@@ -771,7 +791,9 @@ impl Participant {
             self.phase = Phase::Done;
         } else {
             self.phase = Phase::Idle;
-            ctx.set_timer(ctx.now_ns() + 1_000_000_000, TIMER_TRIAL);
+            if !self.pedal {
+                ctx.set_timer(ctx.now_ns() + 1_000_000_000, TIMER_TRIAL);
+            }
         }
     }
 }
@@ -795,12 +817,16 @@ impl Component for Participant {
     }
 
     fn subscriptions(&self) -> Vec<String> {
-        vec![
+        let mut streams = vec![
             "robot/state".into(),
             "robot/say".into(),
             "robot/command".into(),
             "robot/result".into(),
-        ]
+        ];
+        if self.pedal {
+            streams.push("study/pedal".into());
+        }
+        streams
     }
 
     fn start(&mut self, ctx: &mut Context<'_>) -> Result<(), ComponentError> {
@@ -817,13 +843,19 @@ impl Component for Participant {
             self.phase = Phase::Done;
             return Ok(());
         }
-        ctx.set_timer(ctx.now_ns() + 1_000_000_000, TIMER_TRIAL);
+        if !self.pedal {
+            ctx.set_timer(ctx.now_ns() + self.first_trial_after_ns, TIMER_TRIAL);
+        }
         ctx.set_timer(ctx.now_ns() + self.frame_period_ns, TIMER_FRAME);
         Ok(())
     }
 
     fn handle(&mut self, input: &Incoming, ctx: &mut Context<'_>) -> Result<(), ComponentError> {
-        if input.stream == "robot/state" {
+        if input.stream == "study/pedal" {
+            if self.pedal && self.phase == Phase::Idle {
+                self.start_trial(ctx);
+            }
+        } else if input.stream == "robot/state" {
             let s: RobotState = input.decode().map_err(|e| {
                 ComponentError::new(
                     &self.id,

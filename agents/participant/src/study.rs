@@ -397,6 +397,40 @@ pub fn generate_with(
     })
 }
 
+/// The participant of session `name` of a study, with the session's seed: its targets are
+/// drawn from that seed, so a live session of the same name asks for the same targets as a
+/// generated one.
+pub fn session_participant(
+    config: &StudyConfig,
+    name: &str,
+    person: &Person,
+    scene: &Scene,
+    condition: Condition,
+) -> (u64, Participant) {
+    let session_seed =
+        deixis_runtime::stable_hash(&[&config.seed.to_le_bytes()[..], name.as_bytes()].concat());
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(session_seed);
+    let protocol = Protocol {
+        condition,
+        targets: targets(scene, config.targets_per_task, &mut rng),
+        max_trials: config.max_trials_per_target,
+        asr_error_native: config.speech.asr_error_native,
+        asr_error_non_native: config.speech.asr_error_non_native,
+        rate_hz: config.cameras.rate_hz,
+        response_timeout_s: config.response_timeout_s,
+        detector: DetectorModel::default(),
+        language: LanguageModel {
+            miscount_rate: config.language.miscount_rate,
+            recount_fix: config.language.recount_fix,
+        },
+    };
+    let cameras = scene.cameras(config.cameras.width, config.cameras.height);
+    (
+        session_seed,
+        Participant::new(scene.clone(), person.clone(), protocol, cameras),
+    )
+}
+
 /// Generates one session file.
 fn session(
     config: &StudyConfig,
@@ -419,32 +453,10 @@ fn session(
         session: name.clone(),
         reason,
     };
-    let session_seed =
-        deixis_runtime::stable_hash(&[&config.seed.to_le_bytes()[..], name.as_bytes()].concat());
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(session_seed);
-    let protocol = Protocol {
-        condition,
-        targets: targets(scene, config.targets_per_task, &mut rng),
-        max_trials: config.max_trials_per_target,
-        asr_error_native: config.speech.asr_error_native,
-        asr_error_non_native: config.speech.asr_error_non_native,
-        rate_hz: config.cameras.rate_hz,
-        response_timeout_s: config.response_timeout_s,
-        detector: DetectorModel::default(),
-        language: LanguageModel {
-            miscount_rate: config.language.miscount_rate,
-            recount_fix: config.language.recount_fix,
-        },
-    };
-    let cameras = scene.cameras(config.cameras.width, config.cameras.height);
+    let (session_seed, participant) = session_participant(config, &name, person, scene, condition);
     let mut sim = SimDriver::new(session_seed, START_NS);
-    sim.add(Box::new(Participant::new(
-        scene.clone(),
-        person.clone(),
-        protocol,
-        cameras,
-    )))
-    .map_err(|e| fail(e.to_string()))?;
+    sim.add(Box::new(participant))
+        .map_err(|e| fail(e.to_string()))?;
     let others = extra(scene);
     let bounded = !others.is_empty();
     for c in others {

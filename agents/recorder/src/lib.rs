@@ -61,6 +61,9 @@ pub struct RecorderConfig {
     pub attachments: Vec<(String, String, Vec<u8>)>,
     /// Bound on bytes waiting between zenoh and the writer.
     pub queue_bytes: usize,
+    /// More values for the closing `deixis.recorder` metadata, filled while recording (the
+    /// lab's clock offsets).
+    pub closing: Arc<std::sync::Mutex<BTreeMap<String, String>>>,
 }
 
 impl RecorderConfig {
@@ -74,6 +77,7 @@ impl RecorderConfig {
             session: BTreeMap::new(),
             attachments: Vec::new(),
             queue_bytes: 64 << 20,
+            closing: Arc::default(),
         }
     }
 }
@@ -328,6 +332,9 @@ pub fn record_with_status(
     closing.insert("stopped_ns".into(), wall_clock_ns().to_string());
     for (publisher, gaps) in &report.gaps_by_publisher {
         closing.insert(format!("gaps/{publisher}"), gaps.to_string());
+    }
+    if let Ok(extra) = config.closing.lock() {
+        closing.extend(extra.iter().map(|(k, v)| (k.clone(), v.clone())));
     }
     writer.metadata(RECORDER_METADATA, &closing)?;
     writer.finish()?;

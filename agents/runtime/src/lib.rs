@@ -17,7 +17,8 @@ pub use component::{Component, ComponentError, Context, Incoming, Outgoing};
 pub use config::{BusConfig, Mode};
 pub use error::RuntimeError;
 pub use live::{
-    announce, open_session, wait_for_role, wall_clock_ns, LiveDriver, LiveStats, StopFlag,
+    announce, clock_skew_ns, open_session, set_clock_skew_ns, wait_for_role, wall_clock_ns,
+    LiveDriver, LiveStats, StopFlag, LATCHED_STREAMS,
 };
 pub use seed::{component_rng, stable_hash};
 pub use sim::{SimDriver, SimError};

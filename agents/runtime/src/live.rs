@@ -2,8 +2,9 @@
 
 use std::cmp::Reverse;
 use std::collections::{BTreeMap, BinaryHeap};
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::mpsc::{sync_channel, RecvTimeoutError};
+use std::sync::atomic::AtomicUsize;
+use std::sync::atomic::{AtomicBool, AtomicI64, Ordering};
+use std::sync::mpsc::{channel, RecvTimeoutError};
 use std::sync::Arc;
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
@@ -16,11 +17,27 @@ use crate::{
     component_rng, BusConfig, Component, ComponentError, Context, Incoming, Outgoing, RuntimeError,
 };
 
-/// Unix time in ns: the live clock.
+/// Test-only skew of this process's live clock, ns (see [`set_clock_skew_ns`]).
+static CLOCK_SKEW_NS: AtomicI64 = AtomicI64::new(0);
+
+/// Unix time in ns: the live clock (plus the test-only skew, if one was set).
 pub fn wall_clock_ns() -> u64 {
-    SystemTime::now()
+    let real = SystemTime::now()
         .duration_since(UNIX_EPOCH)
-        .map_or(0, |d| d.as_nanos() as u64)
+        .map_or(0, |d| d.as_nanos() as u64);
+    real.saturating_add_signed(CLOCK_SKEW_NS.load(Ordering::Relaxed))
+}
+
+/// Makes this process's live clock run `ns` ahead (negative: behind). Test-only: network
+/// namespaces share the machine's real-time clock, so the multi-host tests give a host a
+/// skewed clock this way (`--clock-skew-ms`).
+pub fn set_clock_skew_ns(ns: i64) {
+    CLOCK_SKEW_NS.store(ns, Ordering::Relaxed);
+}
+
+/// The skew set by [`set_clock_skew_ns`].
+pub fn clock_skew_ns() -> i64 {
+    CLOCK_SKEW_NS.load(Ordering::Relaxed)
 }
 
 /// Opens a zenoh session for an agent.
@@ -81,6 +98,11 @@ pub fn wait_for_role(
     }
 }
 
+/// Streams whose latest message a late joiner needs (an agent restarted mid-session): the
+/// live driver that publishes one serves its latest message from a Zenoh queryable on the
+/// same key, and a driver whose component subscribes to one asks for it at start.
+pub const LATCHED_STREAMS: &[&str] = &["calibration"];
+
 /// Set to stop a live driver or recorder (from a signal handler, a timer, a test).
 #[derive(Clone, Debug, Default)]
 pub struct StopFlag(Arc<AtomicBool>);
@@ -113,6 +135,8 @@ pub struct LiveStats {
     pub published: u64,
     /// Inputs dropped because their envelope did not decode.
     pub malformed: u64,
+    /// Camera frames dropped on arrival because the component was behind.
+    pub dropped_frames: u64,
     /// Errors components reported.
     pub errors: Vec<ComponentError>,
 }
@@ -161,12 +185,18 @@ impl LiveDriver {
         stop: &StopFlag,
         duration: Option<Duration>,
     ) -> Result<LiveStats, RuntimeError> {
-        let (tx, rx) = sync_channel::<LiveInput>(1024);
+        // Zenoh's callbacks never wait for this loop: a component that is slow for a while (a
+        // recogniser, a planner) must not hold up the bus behind it. Camera frames beyond
+        // MAX_QUEUED_FRAMES are dropped (counted); every other input is queued.
+        let (tx, rx) = channel::<LiveInput>();
+        let queued_frames = Arc::new(AtomicUsize::new(0));
+        let dropped_frames = Arc::new(AtomicUsize::new(0));
         let mut subscribers = Vec::new();
         for (index, component) in self.components.iter().enumerate() {
             for pattern in component.subscriptions() {
                 let key = format!("deixis/{}/{}/{pattern}", self.study, self.session_name);
                 let tx = tx.clone();
+                let (queued, dropped) = (queued_frames.clone(), dropped_frames.clone());
                 let subscriber = self
                     .session
                     .declare_subscriber(&key)
@@ -174,6 +204,13 @@ impl LiveDriver {
                         let Ok(parsed) = Key::parse(sample.key_expr().as_str()) else {
                             return;
                         };
+                        if is_frame(&parsed.stream) {
+                            if queued.load(Ordering::Relaxed) >= MAX_QUEUED_FRAMES {
+                                dropped.fetch_add(1, Ordering::Relaxed);
+                                return;
+                            }
+                            queued.fetch_add(1, Ordering::Relaxed);
+                        }
                         let payload = sample.payload().to_bytes().into_owned();
                         // The loop may have ended; then the input is not wanted.
                         let _ = tx.send(LiveInput {
@@ -191,6 +228,32 @@ impl LiveDriver {
                 subscribers.push(subscriber);
             }
         }
+        // Late joiners: what was published once before this process started.
+        for (index, component) in self.components.iter().enumerate() {
+            for pattern in component.subscriptions() {
+                if !LATCHED_STREAMS.contains(&pattern.as_str()) {
+                    continue;
+                }
+                let key = format!("deixis/{}/{}/{pattern}", self.study, self.session_name);
+                let Ok(replies) = self
+                    .session
+                    .get(&key)
+                    .timeout(Duration::from_millis(500))
+                    .wait()
+                else {
+                    continue;
+                };
+                if let Ok(reply) = replies.recv() {
+                    if let Ok(sample) = reply.result() {
+                        let _ = tx.send(LiveInput {
+                            component: index,
+                            stream: pattern.clone(),
+                            payload: sample.payload().to_bytes().into_owned(),
+                        });
+                    }
+                }
+            }
+        }
         drop(tx);
 
         let mut states: Vec<PublisherState> = self
@@ -199,6 +262,7 @@ impl LiveDriver {
             .map(|c| PublisherState::new(c.as_ref(), component_rng(self.seed, c.id())))
             .collect();
         let mut publishers = BTreeMap::new();
+        let mut latched = Latched::default();
         let mut timers: BinaryHeap<Reverse<(u64, usize, u64, u64)>> = BinaryHeap::new();
         let mut timer_seq = 0_u64;
         let mut stats = LiveStats::default();
@@ -227,7 +291,7 @@ impl LiveDriver {
                 timer_seq += 1;
             }
         }
-        self.flush(&mut outputs, &mut publishers, &mut stats)?;
+        self.flush(&mut outputs, &mut publishers, &mut latched, &mut stats)?;
 
         loop {
             let now = wall_clock_ns();
@@ -262,6 +326,9 @@ impl LiveDriver {
                 match rx.recv_timeout(Duration::from_nanos(wait_ns)) {
                     Ok(input) => {
                         index = input.component;
+                        if is_frame(&input.stream) {
+                            queued_frames.fetch_sub(1, Ordering::Relaxed);
+                        }
                         let Ok(incoming) = Incoming::from_payload(&input.stream, input.payload)
                         else {
                             stats.malformed += 1;
@@ -295,9 +362,11 @@ impl LiveDriver {
                 timers.push(Reverse((at, index, timer_seq, token)));
                 timer_seq += 1;
             }
-            self.flush(&mut outputs, &mut publishers, &mut stats)?;
+            self.flush(&mut outputs, &mut publishers, &mut latched, &mut stats)?;
         }
         drop(subscribers);
+        drop(latched);
+        stats.dropped_frames = dropped_frames.load(Ordering::Relaxed) as u64;
         Ok(stats)
     }
 
@@ -305,6 +374,7 @@ impl LiveDriver {
         &self,
         outputs: &mut Vec<Outgoing>,
         publishers: &mut BTreeMap<String, zenoh::pubsub::Publisher<'static>>,
+        latched: &mut Latched,
         stats: &mut LiveStats,
     ) -> Result<(), RuntimeError> {
         for message in outputs.drain(..) {
@@ -312,11 +382,15 @@ impl LiveDriver {
                 "deixis/{}/{}/{}",
                 self.study, self.session_name, message.stream
             );
+            if LATCHED_STREAMS.contains(&message.stream.as_str()) {
+                latched.keep(&self.session, &key, &message.payload)?;
+            }
             if !publishers.contains_key(&key) {
                 let publisher = self
                     .session
                     .declare_publisher(key.clone())
-                    .congestion_control(CongestionControl::Block)
+                    .congestion_control(congestion(&message.stream))
+                    .priority(priority(&message.stream))
                     .encoding(zenoh::bytes::Encoding::APPLICATION_JSON)
                     .wait()
                     .map_err(|e| RuntimeError::Declare {
@@ -338,6 +412,77 @@ impl LiveDriver {
                 stats.published += 1;
             }
         }
+        Ok(())
+    }
+}
+
+/// Camera frames an agent may have waiting before newer ones are dropped on arrival.
+const MAX_QUEUED_FRAMES: usize = 64;
+
+fn is_frame(stream: &str) -> bool {
+    deixis_schemas::EventKind::of_stream(stream).is_some_and(deixis_schemas::EventKind::is_image)
+}
+
+/// Camera frames are dropped when the network or a subscriber cannot keep up (the recorder's
+/// sequence-gap count records each one); every other stream blocks, so a command, a result or
+/// a plan is never lost and never waits behind a frame that is.
+fn congestion(stream: &str) -> CongestionControl {
+    if deixis_schemas::EventKind::of_stream(stream).is_some_and(deixis_schemas::EventKind::is_image)
+    {
+        CongestionControl::Drop
+    } else {
+        CongestionControl::Block
+    }
+}
+
+/// Zenoh keeps a queue per priority: a robot command or result never waits behind frames.
+fn priority(stream: &str) -> zenoh::qos::Priority {
+    use zenoh::qos::Priority;
+    match deixis_schemas::EventKind::of_stream(stream) {
+        Some(deixis_schemas::EventKind::RobotCommand | deixis_schemas::EventKind::RobotResult) => {
+            Priority::RealTime
+        }
+        Some(kind) if kind.is_image() => Priority::DataLow,
+        _ => Priority::Data,
+    }
+}
+
+/// The latest message of each latched stream this driver published, served to late joiners.
+#[derive(Default)]
+struct Latched {
+    served: BTreeMap<String, (Arc<std::sync::Mutex<Vec<u8>>>, zenoh::query::Queryable<()>)>,
+}
+
+impl Latched {
+    fn keep(
+        &mut self,
+        session: &zenoh::Session,
+        key: &str,
+        payload: &[u8],
+    ) -> Result<(), RuntimeError> {
+        if let Some((latest, _)) = self.served.get(key) {
+            if let Ok(mut latest) = latest.lock() {
+                latest.clear();
+                latest.extend_from_slice(payload);
+            }
+            return Ok(());
+        }
+        let latest = Arc::new(std::sync::Mutex::new(payload.to_vec()));
+        let served = latest.clone();
+        let reply_key = key.to_string();
+        let queryable = session
+            .declare_queryable(key)
+            .callback(move |query| {
+                let bytes = served.lock().map(|b| b.clone()).unwrap_or_default();
+                let _ = query.reply(&reply_key, bytes).wait();
+            })
+            .wait()
+            .map_err(|e| RuntimeError::Declare {
+                what: "queryable",
+                reason: e.to_string(),
+                key: key.to_string(),
+            })?;
+        self.served.insert(key.to_string(), (latest, queryable));
         Ok(())
     }
 }

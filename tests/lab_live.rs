@@ -2,7 +2,12 @@
 //! `deixis session start`, the foot pedal, `deixis status`, `deixis session end`, and what the
 //! recording holds of it.
 
+// A test of live processes: its deadlines are on the wall clock; nothing it records comes from it.
+#![allow(clippy::disallowed_methods)]
+
 mod common;
+
+use std::fmt::Write as _;
 
 use std::time::{Duration, Instant};
 
@@ -84,15 +89,16 @@ fn a_pedal_driven_session_on_loopback_is_recorded_with_its_supervision() {
             let path = dir
                 .path()
                 .join(format!("logs/p02-fetch-tools-n/{agent}.log"));
-            text.push_str(&format!(
+            let _ = write!(
+                text,
                 "--- {agent}\n{}",
                 std::fs::read_to_string(path).unwrap_or_default()
-            ));
+            );
         }
         text
     };
     // A session start before the supervisor answers is refused with the fix in one line.
-    let deadline = Instant::now() + Duration::from_secs(60);
+    let deadline = Instant::now() + Duration::from_mins(1);
     loop {
         let out = run(&["session", "start", lab_arg]);
         if out.status.success() {
@@ -114,7 +120,7 @@ fn a_pedal_driven_session_on_loopback_is_recorded_with_its_supervision() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("end it first"));
 
     // Agents join within seconds; status shows each one's process and liveliness token.
-    let deadline = Instant::now() + Duration::from_secs(60);
+    let deadline = Instant::now() + Duration::from_mins(1);
     let status = loop {
         let out = run(&["status", lab_arg, "--window", "1", "--json"]);
         assert!(

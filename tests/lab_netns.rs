@@ -6,7 +6,12 @@
 //! Needs root and iproute2 (CI runs as root). Where the machine forbids namespaces, each test
 //! says so on stderr and passes without running.
 
+// A test of live processes: its deadlines are on the wall clock; nothing it records comes from it.
+#![allow(clippy::disallowed_methods)]
+
 mod common;
+
+use std::fmt::Write as _;
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
@@ -135,13 +140,12 @@ fn lab_text(targets: u32, pln_port: u16) -> String {
     text.push_str("[[host]]\nname = \"net\"\nconnect = [\"tcp/127.0.0.1:7447\"]\n\n");
     for (name, _, octet) in HOSTS {
         let port = if *name == "pln" { pln_port } else { 7447 };
-        text.push_str(&format!(
+        let _ = write!(
+            text,
             "[[host]]\nname = \"{name}\"\nconnect = [\"tcp/198.18.{octet}.1:{port}\"]\n\n"
-        ));
+        );
     }
-    text.push_str(&format!(
-        "[[agent]]\nkind = \"participant\"\nhost = \"cam\"\nargs = [\"--width\", \"160\", \"--height\", \"120\", \"--rate-hz\", \"5\", \"--targets\", \"{targets}\", \"--first-trial-after-s\", \"4\"]\n\n"
-    ));
+    let _ = write!(text, "[[agent]]\nkind = \"participant\"\nhost = \"cam\"\nargs = [\"--width\", \"160\", \"--height\", \"120\", \"--rate-hz\", \"5\", \"--targets\", \"{targets}\", \"--first-trial-after-s\", \"4\"]\n\n");
     for (kind, host, args) in [
         ("hand", "cam", ""),
         ("scene", "cam", ""),
@@ -149,9 +153,10 @@ fn lab_text(targets: u32, pln_port: u16) -> String {
         ("planner", "pln", "args = [\"--planner\", \"rules\"]\n"),
         ("recorder", "rec", ""),
     ] {
-        text.push_str(&format!(
+        let _ = write!(
+            text,
             "[[agent]]\nkind = \"{kind}\"\nhost = \"{host}\"\n{args}\n"
-        ));
+        );
     }
     text
 }
@@ -271,7 +276,7 @@ impl LiveLab {
     }
 
     fn start_session(&self) {
-        let deadline = Instant::now() + Duration::from_secs(60);
+        let deadline = Instant::now() + Duration::from_mins(1);
         loop {
             let out = self.deixis(&["session", "start", &self.lab_arg(), "--host", "rec"]);
             if out.status.success() {
@@ -289,7 +294,7 @@ impl LiveLab {
 
     /// Waits for the participant to finish its trials, then ends the session; the recording.
     fn finish_session(&self) -> PathBuf {
-        let deadline = Instant::now() + Duration::from_secs(240);
+        let deadline = Instant::now() + Duration::from_mins(4);
         loop {
             let participant = Self::agent(&self.status(), "cam", "participant");
             if participant["running"] == false && participant["last_exit"] == "exit 0" {
@@ -328,7 +333,7 @@ impl LiveLab {
                 } else if path.extension().is_some_and(|e| e == "log") {
                     let text = std::fs::read_to_string(&path).unwrap_or_default();
                     let tail: Vec<&str> = text.lines().rev().take(15).collect();
-                    out.push_str(&format!("--- {}\n", path.display()));
+                    let _ = writeln!(out, "--- {}", path.display());
                     for line in tail.into_iter().rev() {
                         out.push_str(line);
                         out.push('\n');
@@ -627,9 +632,7 @@ fn bench_lab_across_namespaces() {
     let mut text = lab_text(1, 7447);
     let cut = text.find("[[agent]]").unwrap();
     text.truncate(cut);
-    text.push_str(&format!(
-        "[[agent]]\nkind = \"fake-sensors\"\nhost = \"cam\"\nargs = [\"--duration\", \"{seconds}\"]\n\n[[agent]]\nkind = \"recorder\"\nhost = \"rec\"\n"
-    ));
+    let _ = write!(text, "[[agent]]\nkind = \"fake-sensors\"\nhost = \"cam\"\nargs = [\"--duration\", \"{seconds}\"]\n\n[[agent]]\nkind = \"recorder\"\nhost = \"rec\"\n");
     std::fs::write(&lab_path, text).unwrap();
     let started = Instant::now();
     let lab = LiveLab::start_lab(net, dir, lab_path);
@@ -641,10 +644,10 @@ fn bench_lab_across_namespaces() {
         if sensors["alive"] == true && recorder["alive"] == true {
             break started.elapsed();
         }
-        assert!(started.elapsed() < Duration::from_secs(120), "{status}");
+        assert!(started.elapsed() < Duration::from_mins(2), "{status}");
     };
     // fake-sensors exits 0 after its duration; then the session ends.
-    let deadline = Instant::now() + Duration::from_secs(120);
+    let deadline = Instant::now() + Duration::from_mins(2);
     loop {
         let sensors = LiveLab::agent(&lab.status(), "cam", "fake-sensors");
         if sensors["running"] == false && sensors["last_exit"] == "exit 0" {

@@ -35,7 +35,7 @@ impl Exchange {
     pub fn offset_ns(&self) -> i64 {
         let a = self.t1 as i128 - self.t0 as i128;
         let b = self.t2 as i128 - self.t3 as i128;
-        ((a + b) / 2) as i64
+        i128::midpoint(a, b) as i64
     }
 
     /// The round trip less the host's processing time, ns.

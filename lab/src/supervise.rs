@@ -28,7 +28,7 @@ const STEADY_NS: u64 = 10_000_000_000;
 /// How long an agent has to exit after SIGINT before it is killed.
 const GRACE: Duration = Duration::from_secs(10);
 /// The recorder gets longer: it compresses and indexes what it still holds.
-const RECORDER_GRACE: Duration = Duration::from_secs(60);
+const RECORDER_GRACE: Duration = Duration::from_mins(1);
 
 /// How `deixis up` runs.
 #[derive(Clone, Debug)]
@@ -314,7 +314,7 @@ impl<'a> Supervisor<'a> {
 
     fn start_session(&mut self, spec: &SessionSpec) -> Result<Vec<String>, LabError> {
         if self.agents.iter().any(|a| a.agent.kind == "recorder") {
-            let file = self.options.out_dir.join(format!("{}.mcap", spec.name));
+            let file = self.recording(spec, 0);
             if file.exists() {
                 return Err(LabError::Usage {
                     reason: format!(
@@ -338,22 +338,6 @@ impl<'a> Supervisor<'a> {
         let mut started = Vec::new();
         for i in order {
             self.spawn(i, AgentChange::Start)?;
-            if self.agents[i].agent.kind == "recorder" {
-                let up = deixis_runtime::wait_for_role(
-                    &self.session,
-                    "recorder",
-                    Duration::from_secs(20),
-                )?;
-                if !up {
-                    return Err(LabError::Host {
-                        host: self.host.clone(),
-                        reason: format!(
-                            "the recorder did not start listening within 20 s; see {}",
-                            self.log_path(&self.agents[i].agent).display()
-                        ),
-                    });
-                }
-            }
             started.push(self.agents[i].agent.name.clone());
         }
         Ok(started)
@@ -367,12 +351,24 @@ impl<'a> Supervisor<'a> {
             .join(format!("{}.log", agent.name))
     }
 
-    /// The command line of an agent in the running session.
-    pub fn command(&self, agent: &Agent, spec: &SessionSpec) -> Vec<String> {
+    /// The file the recorder writes: `<session>.mcap`, and after a restart
+    /// `<session>.part<N>.mcap`, so a restarted recorder never writes over what the one before
+    /// it recorded (a killed recorder's file is read up to its cut by `deixis recover`).
+    pub fn recording(&self, spec: &SessionSpec, restarts: u32) -> PathBuf {
+        let name = if restarts == 0 {
+            format!("{}.mcap", spec.name)
+        } else {
+            format!("{}.part{}.mcap", spec.name, restarts + 1)
+        };
+        self.options.out_dir.join(name)
+    }
+
+    /// The command line of an agent in the running session (after `restarts` restarts).
+    pub fn command(&self, agent: &Agent, spec: &SessionSpec, restarts: u32) -> Vec<String> {
         let mut args: Vec<String> = Vec::new();
         match agent.kind.as_str() {
             "recorder" => {
-                let file = self.options.out_dir.join(format!("{}.mcap", spec.name));
+                let file = self.recording(spec, restarts);
                 args.extend([
                     "record".into(),
                     "--out".into(),
@@ -447,7 +443,7 @@ impl<'a> Supervisor<'a> {
             return Ok(());
         };
         let agent = self.agents[index].agent.clone();
-        let args = self.command(&agent, &spec);
+        let args = self.command(&agent, &spec, self.agents[index].restarts);
         let log = self.log_path(&agent);
         let command_line = format!("{} {}", self.options.exe.display(), args.join(" "));
         let spawn_error = |reason: String| LabError::Spawn {
@@ -490,6 +486,18 @@ impl<'a> Supervisor<'a> {
             agent.name,
             log.display()
         );
+        if agent.kind == "recorder" {
+            // Said once it listens, so its own file holds it.
+            if !deixis_runtime::wait_for_role(&self.session, "recorder", Duration::from_secs(20))? {
+                return Err(LabError::Host {
+                    host: self.host.clone(),
+                    reason: format!(
+                        "the recorder did not start listening within 20 s; see {}",
+                        log.display()
+                    ),
+                });
+            }
+        }
         self.publish(&agent, change, pid, None, None, restarts, None);
         Ok(())
     }

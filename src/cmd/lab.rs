@@ -1,7 +1,7 @@
 //! `deixis up`, `deixis router`, `deixis session`, `deixis status`: a live study across
 //! machines from one lab file.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Duration;
 
@@ -109,7 +109,7 @@ pub struct StatusArgs {
     json: bool,
 }
 
-fn load(path: &PathBuf) -> anyhow::Result<Lab> {
+fn load(path: &Path) -> anyhow::Result<Lab> {
     Ok(Lab::load(path)?)
 }
 

@@ -110,11 +110,11 @@ impl BusConfig {
             // would have its samples dropped with `true`; with `false` zenoh re-stamps them and
             // they arrive. deixis orders by envelope stamps and receive times, not the HLC.
             ("timestamping/drop_future_timestamp", "false".into()),
-            // Camera frames go at DataLow priority with drop congestion (runtime::live). Zenoh's
-            // default queue of 2 batches (128 KiB) drops part of every 3-camera burst even on
-            // loopback; 16 batches hold a burst, and a frame waits up to 50 ms for room before
-            // it is dropped, so only real congestion drops frames.
-            ("transport/link/tx/queue/size/data_low", "16".into()),
+            // Camera frames go with drop congestion (runtime::live). Zenoh's default queue of
+            // 2 batches (128 KiB) drops part of every 3-camera burst even on loopback; 16
+            // batches hold a burst, and a frame waits up to 50 ms for room before it is
+            // dropped, so only real congestion drops frames.
+            ("transport/link/tx/queue/size/data", "16".into()),
             (
                 "transport/link/tx/queue/congestion_control/drop/wait_before_drop",
                 "50000".into(),

@@ -436,21 +436,25 @@ fn congestion(stream: &str) -> CongestionControl {
 }
 
 /// Zenoh keeps a queue per priority: a robot command or result never waits behind frames.
+/// Everything else shares one priority, so a camera's hands never overtake its depth image
+/// (the hand agent lifts each frame's landmarks through that frame's depth).
 fn priority(stream: &str) -> zenoh::qos::Priority {
     use zenoh::qos::Priority;
     match deixis_schemas::EventKind::of_stream(stream) {
         Some(deixis_schemas::EventKind::RobotCommand | deixis_schemas::EventKind::RobotResult) => {
             Priority::RealTime
         }
-        Some(kind) if kind.is_image() => Priority::DataLow,
         _ => Priority::Data,
     }
 }
 
+/// One latched stream's latest payload, shared with its queryable's callback.
+type LatestPayload = Arc<std::sync::Mutex<Vec<u8>>>;
+
 /// The latest message of each latched stream this driver published, served to late joiners.
 #[derive(Default)]
 struct Latched {
-    served: BTreeMap<String, (Arc<std::sync::Mutex<Vec<u8>>>, zenoh::query::Queryable<()>)>,
+    served: BTreeMap<String, (LatestPayload, zenoh::query::Queryable<()>)>,
 }
 
 impl Latched {

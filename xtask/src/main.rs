@@ -19,7 +19,18 @@ fn main() -> ExitCode {
             return ExitCode::FAILURE;
         }
     };
-    match Command::new(&just).args(&args).current_dir(&root).status() {
+    let mut command = Command::new(&just);
+    command.args(&args).current_dir(&root);
+    // `cargo run` gave this process its package's variables (CARGO_MANIFEST_DIR,
+    // CARGO_PKG_NAME, ...). Build scripts that watch them (ring, aws-lc-sys, rustix) would see
+    // other values than under a plain `just` and rebuild half the tree each time one is used
+    // after the other, so the recipes get the environment the user had.
+    for (name, _) in std::env::vars_os() {
+        if name.to_str().is_some_and(set_by_cargo_run) {
+            command.env_remove(&name);
+        }
+    }
+    match command.status() {
         Ok(status) => match status.code() {
             Some(0) => ExitCode::SUCCESS,
             Some(code) => ExitCode::from(u8::try_from(code).unwrap_or(1)),
@@ -31,6 +42,17 @@ fn main() -> ExitCode {
             ExitCode::FAILURE
         }
     }
+}
+
+/// The variables `cargo run` sets for the binary it runs.
+fn set_by_cargo_run(name: &str) -> bool {
+    name == "CARGO"
+        || name.starts_with("CARGO_PKG_")
+        || name.starts_with("CARGO_MANIFEST_")
+        || matches!(
+            name,
+            "CARGO_CRATE_NAME" | "CARGO_BIN_NAME" | "CARGO_PRIMARY_PACKAGE"
+        )
 }
 
 /// `just` on PATH, or where `cargo install` puts it.
@@ -66,4 +88,24 @@ fn install_just() -> Result<PathBuf, String> {
     find_just().ok_or_else(|| {
         "`cargo install just` succeeded but no `just` is on PATH or in ~/.cargo/bin".to_string()
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::set_by_cargo_run;
+
+    #[test]
+    fn the_users_cargo_settings_stay_and_cargo_runs_own_go() {
+        for name in ["CARGO_HOME", "CARGO_TARGET_DIR", "CARGO_TERM_COLOR", "PATH"] {
+            assert!(!set_by_cargo_run(name), "{name}");
+        }
+        for name in [
+            "CARGO",
+            "CARGO_MANIFEST_DIR",
+            "CARGO_PKG_NAME",
+            "CARGO_PKG_VERSION_MAJOR",
+        ] {
+            assert!(set_by_cargo_run(name), "{name}");
+        }
+    }
 }

@@ -23,10 +23,10 @@ setup:
     @command -v espeak-ng >/dev/null || {{apt}} espeak-ng >/dev/null || ({{apt_update}} && {{apt}} espeak-ng >/dev/null)
     @command -v nft >/dev/null || {{apt}} nftables iproute2 >/dev/null || ({{apt_update}} && {{apt}} nftables iproute2 >/dev/null)
 
-# Build the CLI (debug profile: tests and CI run it). A cold build takes about 25 minutes on
-# two cores; cargo prints each crate as it compiles it.
+# Build the CLI (debug profile: tests and CI run it). A cold build took 39 minutes on two
+# cores; cargo prints each crate as it compiles it.
 build:
-    @echo "building deixis and its tests (debug) into {{CARGO_TARGET_DIR}}; the first build takes about 25 minutes on 2 cores"
+    @echo "building deixis and its tests (debug) into {{CARGO_TARGET_DIR}}; the first build takes about 40 minutes on 2 cores"
     cargo build --workspace --all-targets
 
 # Record a short live session of publishing agents and print its summary; then a simulated

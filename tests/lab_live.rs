@@ -11,9 +11,20 @@ use std::fmt::Write as _;
 
 use std::time::{Duration, Instant};
 
+use std::process::Command;
+
 use common::{free_port, run, Guard};
 
 fn lab(port: u16) -> String {
+    lab_with(
+        port,
+        r#"["--width", "160", "--height", "120", "--rate-hz", "5", "--targets", "1", "--pedal"]"#,
+        "[]",
+    )
+}
+
+/// The loopback lab with the participant's and the planner's arguments.
+fn lab_with(port: u16, participant_args: &str, planner_args: &str) -> String {
     format!(
         r#"name = "looplab"
 study = "loop"
@@ -35,7 +46,7 @@ connect = ["tcp/127.0.0.1:{port}"]
 [[agent]]
 kind = "participant"
 host = "local"
-args = ["--width", "160", "--height", "120", "--rate-hz", "5", "--targets", "1", "--pedal"]
+args = {participant_args}
 
 [[agent]]
 kind = "hand"
@@ -48,6 +59,7 @@ host = "local"
 [[agent]]
 kind = "planner"
 host = "local"
+args = {planner_args}
 
 [[agent]]
 kind = "panda"
@@ -204,4 +216,136 @@ fn a_pedal_driven_session_on_loopback_is_recorded_with_its_supervision() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("never overwritten"));
     drop(up);
     assert!(deixis_recordings::info(&file).is_ok());
+}
+
+/// Issue 16: agents never stall the bus. The planner asks an LLM endpoint that answers
+/// nothing for 30 s; meanwhile the robot's state and the cameras keep their rates in the
+/// recording, and a stop command from the experimenter is carried out at once.
+#[test]
+fn a_stalled_llm_holds_up_no_other_agent() {
+    use zenoh::Wait as _;
+    let dir = common::scratch();
+    let llm_port = free_port();
+    let python = std::env::var("DEIXIS_PYTHON").unwrap_or_else(|_| "python3".into());
+    let _llm = Guard::spawn(Command::new(&python).args([
+        concat!(env!("CARGO_MANIFEST_DIR"), "/tests/py/stall_llm.py"),
+        &llm_port.to_string(),
+        "30",
+    ]));
+    let llm_file = dir.path().join("llm.toml");
+    std::fs::write(
+        &llm_file,
+        format!("base_url = \"http://127.0.0.1:{llm_port}/v1\"\nmodel = \"stall\"\ntimeout_s = 40.0\nretries = 0\n"),
+    )
+    .unwrap();
+    let port = free_port();
+    let lab_path = dir.path().join("lab.toml");
+    std::fs::write(
+        &lab_path,
+        lab_with(
+            port,
+            r#"["--width", "160", "--height", "120", "--rate-hz", "5", "--targets", "1", "--first-trial-after-s", "2"]"#,
+            &format!("[\"--planner\", \"llm\", \"--llm\", {:?}]", llm_file.to_str().unwrap()),
+        ),
+    )
+    .unwrap();
+    let lab_arg = lab_path.to_str().unwrap();
+    let sessions = dir.path().join("sessions");
+    let _up = Guard::spawn(
+        common::deixis()
+            .args(["up", lab_arg, "--host", "local", "--with-routers", "--out"])
+            .arg(&sessions)
+            .arg("--logs")
+            .arg(dir.path().join("logs")),
+    );
+    let deadline = Instant::now() + Duration::from_mins(1);
+    while !run(&["session", "start", lab_arg]).status.success() {
+        assert!(Instant::now() < deadline, "the session never started");
+        std::thread::sleep(Duration::from_millis(300));
+    }
+    let started = Instant::now();
+    // The experimenter's stop, well inside the stall (the instruction ends about 4 s in, the
+    // planner asks 0.8 s later and waits 30 s).
+    let bus = deixis_runtime::open_session(&deixis_runtime::BusConfig {
+        mode: deixis_runtime::Mode::Client,
+        connect: vec![format!("tcp/127.0.0.1:{port}")],
+        ..Default::default()
+    })
+    .unwrap();
+    let prefix = "deixis/loop/p02-fetch-tools-n";
+    let results = bus
+        .declare_subscriber(format!("{prefix}/robot/result"))
+        .wait()
+        .unwrap();
+    std::thread::sleep(Duration::from_secs(14).saturating_sub(started.elapsed()));
+    let stop = deixis_schemas::RobotCommand {
+        envelope: deixis_schemas::Envelope {
+            source: "experimenter".into(),
+            stream: "robot/command".into(),
+            ..Default::default()
+        },
+        command_id: 9001,
+        primitive: deixis_schemas::Primitive::Stop,
+    };
+    let sent = Instant::now();
+    bus.put(
+        format!("{prefix}/robot/command"),
+        deixis_schemas::encode(&stop),
+    )
+    .wait()
+    .unwrap();
+    let answered = loop {
+        let sample = results
+            .recv_timeout(Duration::from_secs(5))
+            .unwrap()
+            .expect("the robot answered the stop");
+        let result: deixis_schemas::RobotResult =
+            deixis_schemas::decode(&sample.payload().to_bytes()).unwrap();
+        if result.command_id == 9001 {
+            break sent.elapsed();
+        }
+    };
+    assert!(
+        answered < Duration::from_millis(500),
+        "stop answered after {answered:?}"
+    );
+    std::thread::sleep(Duration::from_secs(20).saturating_sub(started.elapsed()));
+    let out = run(&["session", "end", lab_arg]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    drop(bus);
+
+    let messages = common::messages(&sessions.join("p02-fetch-tools-n.mcap"));
+    let words_ns = messages
+        .iter()
+        .find(|(t, ..)| t.ends_with("/speech/words"))
+        .map(|(_, log, ..)| *log)
+        .expect("the participant spoke");
+    // The planner asks the LLM 0.8 s after the words; from 1 s after that it is stalled.
+    let (from, to) = (words_ns + 1_800_000_000, words_ns + 11_800_000_000);
+    assert!(
+        !messages
+            .iter()
+            .any(|(t, log, ..)| t.ends_with("/llm/exchange") && *log < to),
+        "the LLM answered during the window: no stall"
+    );
+    let rate = |stream: &str| {
+        let n = messages
+            .iter()
+            .filter(|(t, log, ..)| t.ends_with(stream) && (from..to).contains(log))
+            .count();
+        n as f64 / ((to - from) as f64 / 1e9)
+    };
+    assert!(
+        rate("/robot/state") > 80.0,
+        "robot/state at {} Hz",
+        rate("/robot/state")
+    );
+    for camera in 0..3 {
+        let stream = format!("/camera/{camera}/rgb");
+        assert!(rate(&stream) > 4.0, "{stream} at {} Hz", rate(&stream));
+    }
 }

@@ -170,9 +170,13 @@ pub struct MicArgs {
 
 #[derive(Args, Debug)]
 pub struct PlannerArgs {
-    /// The built-in planner.
+    /// The planner: rules, language-baseline, or llm (with --llm).
     #[arg(long, default_value = "rules")]
     planner: String,
+    /// The LLM endpoint for `--planner llm` (TOML: base_url, model, api_key_file, api, ...;
+    /// see the README). Its exchanges are published on `llm/exchange`.
+    #[arg(long, value_name = "FILE")]
+    llm: Option<PathBuf>,
     /// Referent detection: paper or raycast.
     #[arg(long, default_value = "paper")]
     referent: String,
@@ -313,22 +317,34 @@ pub fn run(command: AgentCommand) -> anyhow::Result<ExitCode> {
             )
         }
         AgentCommand::Planner(args) => {
-            let implementation = deixis_replay::pipeline::PlannerImpl::parse(&args.planner)
-                .ok_or_else(|| {
-                    anyhow::anyhow!(
-                        "--planner {}: unknown (rules, language-baseline)",
-                        args.planner
-                    )
-                })?;
             let method = args
                 .referent
                 .parse()
                 .map_err(|e: String| anyhow::anyhow!("--referent {}: {e}", args.referent))?;
-            serve(
-                "planner",
-                deixis_replay::pipeline::planner(implementation, method),
-                &args.run,
-            )
+            let component = if args.planner == "llm" {
+                let path = args.llm.as_ref().ok_or_else(|| {
+                    anyhow::anyhow!("--planner llm needs --llm FILE (the endpoint)")
+                })?;
+                let config =
+                    deixis_planner::llm::LlmConfig::load(path).map_err(anyhow::Error::msg)?;
+                let prompt = deixis_planner::llm::Prompt {
+                    template: deixis_planner::llm::GIRAF_PROMPT.to_string(),
+                    fidelity: deixis_planner::llm::Fidelity::Label,
+                };
+                let llm =
+                    deixis_planner::llm::Llm::new(config, prompt).map_err(anyhow::Error::msg)?;
+                deixis_replay::pipeline::planner_source(Box::new(llm), method)
+            } else {
+                let implementation = deixis_replay::pipeline::PlannerImpl::parse(&args.planner)
+                    .ok_or_else(|| {
+                        anyhow::anyhow!(
+                            "--planner {}: unknown (rules, language-baseline, llm)",
+                            args.planner
+                        )
+                    })?;
+                deixis_replay::pipeline::planner(implementation, method)
+            };
+            serve("planner", component, &args.run)
         }
     }
 }

@@ -81,14 +81,7 @@ pub fn run(args: &GestureInstructArgs) -> anyhow::Result<ExitCode> {
         FidelityArg::Description => Fidelity::Description,
     };
     let llm_config: Option<LlmConfig> = match (&args.llm, args.planner) {
-        (Some(path), _) => {
-            let text = std::fs::read_to_string(path)
-                .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
-            Some(
-                toml::from_str(&text)
-                    .map_err(|e| anyhow::anyhow!("{}: {}", path.display(), e.message()))?,
-            )
-        }
+        (Some(path), _) => Some(LlmConfig::load(path).map_err(anyhow::Error::msg)?),
         (None, Planner::Llm) => {
             eprintln!("error: --planner llm needs --llm FILE (the endpoint)");
             return Ok(ExitCode::from(2));

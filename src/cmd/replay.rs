@@ -110,11 +110,7 @@ fn yes(v: Option<bool>) -> &'static str {
 pub fn run(args: &ReplayArgs) -> anyhow::Result<ExitCode> {
     let mut swaps = Swaps::default();
     if let Some(path) = &args.llm {
-        let text = std::fs::read_to_string(path).with_context(|| format!("{}", path.display()))?;
-        swaps.llm = Some(
-            toml::from_str(&text)
-                .map_err(|e| anyhow::anyhow!("{}: {}", path.display(), e.message()))?,
-        );
+        swaps.llm = Some(deixis_planner::llm::LlmConfig::load(path).map_err(anyhow::Error::msg)?);
     }
     for s in &args.swaps {
         if let Err(e) = swaps.add(s) {

@@ -74,7 +74,7 @@ fn cargo_bin() -> Option<PathBuf> {
 }
 
 fn install_just() -> Result<PathBuf, String> {
-    eprintln!("xtask: `just` is not installed; installing it once with `cargo install just --locked` (about 2 minutes on 2 cores)");
+    eprintln!("xtask: `just` is not installed; installing it once with `cargo install just --locked` (a few minutes on 2 cores)");
     let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
     let status = Command::new(cargo)
         .args(["install", "just", "--locked"])

@@ -149,6 +149,12 @@ fn default_retries() -> u32 {
 }
 
 impl LlmConfig {
+    /// Reads an endpoint file (TOML: base_url, model, api_key_file, api, ...).
+    pub fn load(path: &Path) -> Result<Self, String> {
+        let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+        toml::from_str(&text).map_err(|e| format!("{}: {}", path.display(), e.message()))
+    }
+
     /// A config for a base URL and model, everything else default.
     pub fn new(base_url: &str, model: &str) -> Self {
         Self {

@@ -676,7 +676,11 @@ fn bench_lab_across_namespaces() {
     let span_s = (sensor_messages.last().unwrap().1 - sensor_messages[0].1) as f64 / 1e9;
     let published = lab.published();
     let result = serde_json::json!({
-        "command": "just bench-lab",
+        "command": if cfg!(debug_assertions) {
+            "cargo test --workspace --test lab_netns -- --ignored --nocapture bench_lab (debug profile)"
+        } else {
+            "just bench-lab (release profile)"
+        },
         "what": "fake-sensors (3 RGB-D cameras 320x240 at 30 Hz, hands, speech) in one namespace -> router namespace -> recorder namespace, over veth pairs",
         "up_to_every_agent_alive_s": all_alive.as_secs_f64(),
         "frames": latency_ms.len(),

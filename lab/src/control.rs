@@ -23,30 +23,70 @@ fn hosts_in_order(lab: &Lab) -> Vec<String> {
     hosts
 }
 
-/// Hosts whose supervisor holds its liveliness token.
-pub fn hosts_up(session: &zenoh::Session, lab: &Lab) -> Result<Vec<String>, LabError> {
-    let key = lab_key(&lab.name, "host", "*");
+/// The payloads of every answer to a query on `key` (with `payload`, if any) within `timeout`.
+fn query(
+    session: &zenoh::Session,
+    key: &str,
+    payload: Option<Vec<u8>>,
+    timeout: Duration,
+) -> Result<Vec<Vec<u8>>, LabError> {
+    let mut get = session.get(key).timeout(timeout);
+    if let Some(payload) = payload {
+        get = get.payload(payload);
+    }
+    let replies = get.wait().map_err(|e| LabError::Zenoh {
+        what: "query",
+        key: key.to_string(),
+        reason: e.to_string(),
+    })?;
+    let mut out = Vec::new();
+    while let Ok(reply) = replies.recv() {
+        if let Ok(sample) = reply.result() {
+            out.push(sample.payload().to_bytes().into_owned());
+        }
+    }
+    Ok(out)
+}
+
+/// The keys of the liveliness tokens under `key`, sorted.
+fn tokens(session: &zenoh::Session, key: &str) -> Result<Vec<String>, LabError> {
     let replies = session
         .liveliness()
-        .get(&key)
+        .get(key)
         .timeout(Duration::from_secs(2))
         .wait()
         .map_err(|e| LabError::Zenoh {
             what: "liveliness query",
-            key: key.clone(),
+            key: key.to_string(),
             reason: e.to_string(),
         })?;
-    let mut up = Vec::new();
+    let mut out = Vec::new();
     while let Ok(reply) = replies.recv() {
         if let Ok(sample) = reply.result() {
-            if let Some(host) = sample.key_expr().as_str().rsplit('/').next() {
-                up.push(host.to_string());
-            }
+            out.push(sample.key_expr().as_str().to_string());
         }
     }
-    up.sort();
-    up.dedup();
-    Ok(up)
+    out.sort();
+    out.dedup();
+    Ok(out)
+}
+
+/// Hosts whose supervisor holds its liveliness token.
+pub fn hosts_up(session: &zenoh::Session, lab: &Lab) -> Result<Vec<String>, LabError> {
+    let prefix = lab_key(&lab.name, "host", "");
+    Ok(tokens(session, &format!("{prefix}*"))?
+        .into_iter()
+        .filter_map(|k| k.strip_prefix(&prefix).map(str::to_string))
+        .collect())
+}
+
+/// `host/agent` of every agent holding its liveliness token (`deixis up` gives each one).
+pub fn agents_alive(session: &zenoh::Session, lab: &Lab) -> Result<Vec<String>, LabError> {
+    let prefix = format!("deixis/@lab/{}/alive/", lab.name);
+    Ok(tokens(session, &format!("{prefix}**"))?
+        .into_iter()
+        .filter_map(|k| k.strip_prefix(&prefix).map(str::to_string))
+        .collect())
 }
 
 fn request(
@@ -57,31 +97,21 @@ fn request(
 ) -> Result<String, LabError> {
     let key = lab_key(&lab.name, "control", host);
     let payload = serde_json::to_vec(request).unwrap_or_default();
-    let replies = session
-        .get(&key)
-        .payload(payload)
-        .timeout(CONTROL_TIMEOUT)
-        .wait()
-        .map_err(|e| LabError::Zenoh {
-            what: "query",
-            key: key.clone(),
-            reason: e.to_string(),
-        })?;
-    let no_answer = || LabError::Host {
-        host: host.to_string(),
-        reason: format!(
-            "no answer within {} s: is `deixis up {} --host {host}` running?",
-            CONTROL_TIMEOUT.as_secs(),
-            lab.path.display()
-        ),
-    };
-    let reply = replies.recv().map_err(|_| no_answer())?;
-    let sample = reply.result().map_err(|_| no_answer())?;
-    let answer: ControlReply =
-        serde_json::from_slice(&sample.payload().to_bytes()).map_err(|e| LabError::Host {
+    let answers = query(session, &key, Some(payload), CONTROL_TIMEOUT)?;
+    let Some(bytes) = answers.first() else {
+        return Err(LabError::Host {
             host: host.to_string(),
-            reason: format!("malformed answer: {e}"),
-        })?;
+            reason: format!(
+                "no answer within {} s: is `deixis up {} --host {host}` running?",
+                CONTROL_TIMEOUT.as_secs(),
+                lab.path.display()
+            ),
+        });
+    };
+    let answer: ControlReply = serde_json::from_slice(bytes).map_err(|e| LabError::Host {
+        host: host.to_string(),
+        reason: format!("malformed answer: {e}"),
+    })?;
     if answer.ok {
         Ok(answer.message)
     } else {
@@ -172,24 +202,11 @@ pub fn status(
     lab: &Lab,
 ) -> Result<BTreeMap<String, HostStatus>, LabError> {
     let key = lab_key(&lab.name, "status", "*");
-    let replies = session
-        .get(&key)
-        .timeout(Duration::from_secs(3))
-        .wait()
-        .map_err(|e| LabError::Zenoh {
-            what: "query",
-            key: key.clone(),
-            reason: e.to_string(),
-        })?;
-    let mut out = BTreeMap::new();
-    while let Ok(reply) = replies.recv() {
-        if let Ok(sample) = reply.result() {
-            if let Ok(status) = serde_json::from_slice::<HostStatus>(&sample.payload().to_bytes()) {
-                out.insert(status.host.clone(), status);
-            }
-        }
-    }
-    Ok(out)
+    Ok(query(session, &key, None, Duration::from_secs(3))?
+        .iter()
+        .filter_map(|bytes| serde_json::from_slice::<HostStatus>(bytes).ok())
+        .map(|status| (status.host.clone(), status))
+        .collect())
 }
 
 /// The running session, as the supervisors report it (the recorder host's first).
@@ -216,27 +233,18 @@ pub fn measure_clock(
     let mut exchanges = Vec::new();
     for _ in 0..rounds {
         let t0 = wall_clock_ns();
-        let replies = session
-            .get(&key)
-            .timeout(Duration::from_secs(1))
-            .wait()
-            .map_err(|e| LabError::Zenoh {
-                what: "query",
-                key: key.clone(),
-                reason: e.to_string(),
-            })?;
-        if let Ok(reply) = replies.recv() {
-            let t3 = wall_clock_ns();
-            if let Ok(sample) = reply.result() {
-                if let Ok(r) = serde_json::from_slice::<ClockReply>(&sample.payload().to_bytes()) {
-                    exchanges.push(Exchange {
-                        t0,
-                        t1: r.received_ns,
-                        t2: r.replied_ns,
-                        t3,
-                    });
-                }
-            }
+        let answers = query(session, &key, None, Duration::from_secs(1))?;
+        let t3 = wall_clock_ns();
+        if let Some(r) = answers
+            .first()
+            .and_then(|b| serde_json::from_slice::<ClockReply>(b).ok())
+        {
+            exchanges.push(Exchange {
+                t0,
+                t1: r.received_ns,
+                t2: r.replied_ns,
+                t3,
+            });
         }
     }
     Ok(best(&exchanges))

@@ -331,7 +331,7 @@ pub fn status(args: &StatusArgs) -> anyhow::Result<ExitCode> {
     let lab = load(&args.through.lab)?;
     let session = join(&lab, args.through.host.as_ref())?;
     let statuses = control::status(&session, &lab)?;
-    let alive = alive_agents(&session, &lab)?;
+    let alive = control::agents_alive(&session, &lab)?;
     let running = statuses.values().find_map(|s| s.session.clone());
     let mut warnings = Vec::new();
     let mut clocks = Vec::new();
@@ -445,26 +445,4 @@ pub fn status(args: &StatusArgs) -> anyhow::Result<ExitCode> {
         eprintln!("{warning}");
     }
     Ok(ExitCode::SUCCESS)
-}
-
-/// `host/agent` of every agent holding its liveliness token.
-fn alive_agents(session: &zenoh::Session, lab: &Lab) -> anyhow::Result<Vec<String>> {
-    use zenoh::Wait as _;
-    let prefix = format!("deixis/@lab/{}/alive/", lab.name);
-    let replies = session
-        .liveliness()
-        .get(format!("{prefix}**"))
-        .timeout(Duration::from_secs(2))
-        .wait()
-        .map_err(|e| anyhow::anyhow!("liveliness query {prefix}**: {e}"))?;
-    let mut out = Vec::new();
-    while let Ok(reply) = replies.recv() {
-        if let Ok(sample) = reply.result() {
-            if let Some(rest) = sample.key_expr().as_str().strip_prefix(&prefix) {
-                out.push(rest.to_string());
-            }
-        }
-    }
-    out.sort();
-    Ok(out)
 }

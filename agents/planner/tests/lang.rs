@@ -199,3 +199,22 @@ fn endless_loops_and_huge_lists_hit_the_limits() {
     let (e, _) = fails("x = 9223372036854775807 + 1\n");
     assert!(e.contains("overflow"), "{e}");
 }
+
+/// Regression test for issue 20: value size is charged whole. `b = [a] * 10000` with a list
+/// `a` of 10,000 built 10^8 cells (an LLM answering it grew `gesture-instruct` to 11.7 GB),
+/// and `x = [x]` in a loop nested lists deeper than clone and drop can recurse.
+#[test]
+fn nested_lists_are_charged_whole_and_nest_at_most_32_deep() {
+    let (e, host) = fails("a = [0] * 10000\nb = [a] * 10000\nc = [b] * 10\nopen_gripper()\n");
+    assert!(
+        e.contains("nested lists counted whole") && e.contains("line 2"),
+        "{e}"
+    );
+    assert!(host.calls.is_empty());
+    let (e, _) = fails("a = [0] * 5000\nb = [a, a]\n");
+    assert!(e.contains("10002 elements") && e.contains("line 2"), "{e}");
+    let (e, _) = fails("x = [0]\nfor i in range(1000):\n    x = [x]\n");
+    assert!(e.contains("nested more than 32 deep"), "{e}");
+    // Programs of the usual size still run.
+    ok("p = [[0.1, 0.2, 0.3]] * 100\nq = [p[0], p[1]]\nfor i in range(20):\n    q = [q]\nopen_gripper()\n");
+}

@@ -274,18 +274,32 @@ impl<'h> Interpreter<'h> {
         Ok(())
     }
 
+    /// Lists are charged whole: every element at every level counts against `max_list`
+    /// (`b = [a] * 10000` with a list `a` of 10,000 is 10^8 cells, not 10,000), and lists
+    /// nest at most [`MAX_NESTING`] deep (cloning and dropping recurse on small stacks).
+    fn check_cells(&self, v: &Value, pos: Pos) -> Result<(), LangError> {
+        let (cells, depth) = cells(v, 0, self.limits.max_list);
+        if depth > MAX_NESTING {
+            return Err(at(
+                pos,
+                format!("lists are nested more than {MAX_NESTING} deep"),
+            ));
+        }
+        if cells > self.limits.max_list {
+            return Err(at(
+                pos,
+                format!(
+                    "a list of {cells} elements (nested lists counted whole) is more than the {} allowed",
+                    self.limits.max_list
+                ),
+            ));
+        }
+        Ok(())
+    }
+
     fn sized(&self, v: Value, pos: Pos) -> Result<Value, LangError> {
+        self.check_cells(&v, pos)?;
         match &v {
-            Value::List(items) | Value::Tuple(items) if items.len() > self.limits.max_list => {
-                Err(at(
-                    pos,
-                    format!(
-                        "a list of {} elements is more than the {} allowed",
-                        items.len(),
-                        self.limits.max_list
-                    ),
-                ))
-            }
             Value::Str(s) if s.len() > self.limits.max_string => Err(at(
                 pos,
                 format!(
@@ -316,6 +330,7 @@ impl<'h> Interpreter<'h> {
             Stmt::Assign(target, op, value, pos) => {
                 self.step(*pos)?;
                 let v = self.eval(value)?;
+                self.check_cells(&v, *pos)?;
                 match target {
                     Target::Name(n) => {
                         let v = if op.is_empty() {
@@ -761,12 +776,16 @@ impl<'h> Interpreter<'h> {
             ("+", Str(a), Str(b)) => return self.sized(Str(format!("{a}{b}")), pos),
             ("*", List(a), Int(n)) | ("*", Int(n), List(a)) => {
                 let n = (*n).max(0) as usize;
-                if a.len().saturating_mul(n) > self.limits.max_list {
+                // Charged before anything is built: the cells of every copy, nested lists whole.
+                let per_copy = a.iter().fold(a.len(), |sum, item| {
+                    sum.saturating_add(cells(item, 1, self.limits.max_list).0)
+                });
+                if per_copy.saturating_mul(n) > self.limits.max_list {
                     return Err(at(
                         pos,
                         format!(
-                            "a list of {} elements is more than the {} allowed",
-                            a.len().saturating_mul(n),
+                            "a list of {} elements (nested lists counted whole) is more than the {} allowed",
+                            per_copy.saturating_mul(n),
                             self.limits.max_list
                         ),
                     ));
@@ -843,5 +862,29 @@ fn equal(a: &Value, b: &Value) -> bool {
             (Some(x), Some(y)) => (x - y).abs() == 0.0,
             _ => a == b,
         },
+    }
+}
+
+/// How deep lists may nest inside each other.
+pub const MAX_NESTING: usize = 32;
+
+/// Elements of `v` at every level of nesting, and how deep its lists nest; counting stops
+/// once past `cap` (or past [`MAX_NESTING`] levels), so charging a huge value costs little.
+fn cells(v: &Value, depth: usize, cap: usize) -> (usize, usize) {
+    match v {
+        Value::List(items) | Value::Tuple(items) => {
+            let mut total = items.len();
+            let mut deepest = depth + 1;
+            for item in items {
+                if total > cap || deepest > MAX_NESTING {
+                    break;
+                }
+                let (n, d) = cells(item, depth + 1, cap);
+                total = total.saturating_add(n);
+                deepest = deepest.max(d);
+            }
+            (total, deepest)
+        }
+        _ => (0, depth),
     }
 }

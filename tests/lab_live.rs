@@ -200,7 +200,9 @@ fn a_pedal_driven_session_on_loopback_is_recorded_with_its_supervision() {
     };
     assert_eq!(on("/study/pedal"), 1);
     assert_eq!(on("/study/trial"), 2, "one trial: its start and end");
-    assert!(on("/camera/0/rgb") > 0 && on("/plan/program") > 0 && on("/robot/command") > 0);
+    // The trial's outcome may go either way (a first attempt often misses the pointing hold);
+    // either way the planner planned and the robot answered.
+    assert!(on("/camera/0/rgb") > 0 && on("/plan/request") > 0 && on("/robot/command") > 0);
     // Every agent's start is recorded (the recorder's own too: it was listening by then).
     let starts: Vec<String> = messages
         .iter()

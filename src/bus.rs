@@ -26,6 +26,18 @@ pub struct BusArgs {
     /// one, and `deixis status` looks for them).
     #[arg(long, value_name = "KEY")]
     pub liveliness: Option<String>,
+    /// TLS: the lab CA's certificate (PEM), for `tls/` endpoints (see `deixis certs`).
+    #[arg(long, value_name = "CA.pem")]
+    pub tls_ca: Option<PathBuf>,
+    /// TLS: this agent's certificate (PEM; its common name is its name in access control).
+    #[arg(long, value_name = "FILE.pem", requires_all = ["tls_ca", "tls_key"])]
+    pub tls_cert: Option<PathBuf>,
+    /// TLS: this agent's private key (PEM).
+    #[arg(long, value_name = "FILE.key", requires = "tls_cert")]
+    pub tls_key: Option<PathBuf>,
+    /// User/password: a file holding `user:password` (never give a secret on the command line).
+    #[arg(long, value_name = "FILE")]
+    pub auth_file: Option<PathBuf>,
 }
 
 /// `--mode`.
@@ -48,6 +60,18 @@ impl BusArgs {
         }
         if !self.listen.is_empty() {
             config.bus.listen.clone_from(&self.listen);
+        }
+        if let Some(ca) = &self.tls_ca {
+            config.bus.tls = Some(deixis_runtime::TlsConfig {
+                root_ca: ca.clone(),
+                certificate: self.tls_cert.clone(),
+                private_key: self.tls_key.clone(),
+                // A client shows its certificate whenever it has one.
+                mtls: self.tls_cert.is_some(),
+            });
+        }
+        if let Some(file) = &self.auth_file {
+            config.bus.auth_file = Some(file.clone());
         }
         if let Some(mode) = self.mode {
             config.bus.mode = match mode {

@@ -222,7 +222,8 @@ fn a_pedal_driven_session_on_loopback_is_recorded_with_its_supervision() {
 
 /// Issue 16: agents never stall the bus. The planner asks an LLM endpoint that answers
 /// nothing for 30 s; meanwhile the robot's state and the cameras keep their rates in the
-/// recording, and a stop command from the experimenter is carried out at once.
+/// recording, a stop command from the experimenter is carried out at once, and the planner
+/// itself, its LLM request offloaded, plans a new instruction while the first is unanswered.
 #[test]
 fn a_stalled_llm_holds_up_no_other_agent() {
     use zenoh::Wait as _;
@@ -279,6 +280,10 @@ fn a_stalled_llm_holds_up_no_other_agent() {
         .declare_subscriber(format!("{prefix}/robot/result"))
         .wait()
         .unwrap();
+    let requests = bus
+        .declare_subscriber(format!("{prefix}/plan/request"))
+        .wait()
+        .unwrap();
     std::thread::sleep(Duration::from_secs(14).saturating_sub(started.elapsed()));
     let stop = deixis_schemas::RobotCommand {
         envelope: deixis_schemas::Envelope {
@@ -310,6 +315,41 @@ fn a_stalled_llm_holds_up_no_other_agent() {
     assert!(
         answered < Duration::from_millis(500),
         "stop answered after {answered:?}"
+    );
+    // A second instruction during the stall: the planner asks for its program 0.8 s after
+    // the words, as it would with no LLM outstanding (its event loop is not the LLM's).
+    let words = deixis_schemas::SpeechWords {
+        envelope: deixis_schemas::Envelope {
+            source: "test-speech".into(),
+            stream: "speech/words".into(),
+            ..Default::default()
+        },
+        utterance: 1,
+        words: Vec::new(),
+        text: "give me the red cup".into(),
+        is_final: true,
+    };
+    let said = Instant::now();
+    bus.put(
+        format!("{prefix}/speech/words"),
+        deixis_schemas::encode(&words),
+    )
+    .wait()
+    .unwrap();
+    let planned = loop {
+        let sample = requests
+            .recv_timeout(Duration::from_secs(5))
+            .unwrap()
+            .expect("the planner asked for the second instruction's program");
+        let request: deixis_schemas::PlanRequest =
+            deixis_schemas::decode(&sample.payload().to_bytes()).unwrap();
+        if request.instruction == words.text {
+            break said.elapsed();
+        }
+    };
+    assert!(
+        planned < Duration::from_secs(3),
+        "the second instruction was planned after {planned:?}"
     );
     std::thread::sleep(Duration::from_secs(20).saturating_sub(started.elapsed()));
     let out = run(&["session", "end", lab_arg]);

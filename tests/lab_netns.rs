@@ -537,6 +537,72 @@ fn a_host_2_s_ahead_is_detected_recorded_and_loses_nothing() {
     assert!(rob.iter().all(|s| s["over_bound"] == false), "{rob:?}");
     let meta = recorder_meta(&file);
     assert_eq!(meta["clock/cam/over_bound"], "true", "{meta:?}");
+    // Corrected source times: the camera host's stamps, 2 s ahead of when the recorder got
+    // them, come back onto the recorder's time line.
+    let info = deixis_recordings::info(&file).unwrap();
+    let session = info
+        .metadata
+        .iter()
+        .find(|(n, _)| n == deixis_recordings::SESSION_METADATA)
+        .map(|(_, m)| m.clone())
+        .unwrap();
+    assert_eq!(
+        session.get("host/participant").map(String::as_str),
+        Some("cam"),
+        "{session:?}"
+    );
+    let all = common::messages(&file);
+    let mut correction =
+        deixis_replay::clock::Correction::new(deixis_replay::clock::ClockMode::Corrected, &session);
+    for (topic, _, _, data) in &all {
+        correction.see(topic.splitn(4, '/').nth(3).unwrap_or(""), data);
+    }
+    let (mut raw, mut corrected) = (Vec::new(), Vec::new());
+    for (topic, log, _, data) in &all {
+        if !topic.ends_with("/study/trial") {
+            continue;
+        }
+        let stamp = deixis_schemas::decode_envelope(data).unwrap().stamp_ns;
+        raw.push(stamp as f64 / 1e6 - *log as f64 / 1e6);
+        corrected.push(correction.time(data, *log) as f64 / 1e6 - *log as f64 / 1e6);
+    }
+    assert!(!raw.is_empty());
+    assert!(
+        raw.iter().all(|d| (d - 2000.0).abs() < 300.0),
+        "raw {raw:?}"
+    );
+    assert!(
+        corrected.iter().all(|d| d.abs() < 300.0),
+        "corrected {corrected:?}"
+    );
+    // And eval and replay take the corrected clock: the same trials as by receive time.
+    let eval = |clock: &str| {
+        let out = common::deixis()
+            .args(["eval", "--json", "--clock", clock])
+            .arg(&file)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        v["trials"].as_array().unwrap().len()
+    };
+    assert_eq!(eval("corrected"), eval("receive"));
+    let replayed = lab.dir.path().join("replayed");
+    let out = common::deixis()
+        .args(["replay", "--clock", "corrected", "--out"])
+        .arg(&replayed)
+        .arg(&file)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     assert!(
         trial_ends(&messages) >= 1,
         "no trial completed\n{}",

@@ -44,6 +44,8 @@ pub struct Lab {
     pub hosts: BTreeMap<String, Host>,
     /// Agents, in file order.
     pub agents: Vec<Agent>,
+    /// `[security]`: TLS, passwords and access control ([`crate::security`]).
+    pub security: Option<crate::security::Security>,
 }
 
 /// `[session]`: defaults for a new session.
@@ -120,6 +122,19 @@ struct RawLab {
     host: Vec<Spanned<RawHost>>,
     #[serde(default)]
     agent: Vec<Spanned<RawAgent>>,
+    security: Option<Spanned<RawSecurity>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawSecurity {
+    certs: PathBuf,
+    #[serde(default = "yes")]
+    mtls: bool,
+    #[serde(default)]
+    passwords: bool,
+    #[serde(default = "yes")]
+    acl: bool,
 }
 
 fn default_clock_bound_ms() -> u64 {
@@ -323,7 +338,44 @@ impl Lab {
                 restart: a.restart,
             });
         }
+        let security = match &raw.security {
+            None => None,
+            Some(spanned) => {
+                let at = spanned.span().start;
+                let s = spanned.get_ref();
+                if s.acl && !s.mtls && !s.passwords {
+                    return Err(error(
+                        at,
+                        "access control needs to know who each client is: mtls = true or passwords = true".into(),
+                    ));
+                }
+                // Certificates and access-control subjects go by name: one name, one node.
+                let mut seen: BTreeMap<&str, &str> = BTreeMap::new();
+                seen.insert(crate::security::EXPERIMENTER, "the experimenter's console");
+                let named = routers
+                    .iter()
+                    .map(|r| (r.name.as_str(), "a router"))
+                    .chain(hosts.keys().map(|h| (h.as_str(), "a host")))
+                    .chain(agents.iter().map(|a| (a.name.as_str(), "an agent")));
+                for (name, what) in named {
+                    if let Some(other) = seen.insert(name, what) {
+                        return Err(error(
+                            at,
+                            format!("with [security], every name is a certificate's: {name:?} is both {other} and {what}"),
+                        ));
+                    }
+                }
+                let folder = path.parent().unwrap_or(Path::new("."));
+                Some(crate::security::Security {
+                    certs: folder.join(&s.certs),
+                    mtls: s.mtls,
+                    passwords: s.passwords,
+                    acl: s.acl,
+                })
+            }
+        };
         Ok(Self {
+            security,
             path: path.to_path_buf(),
             name: raw.name.into_inner(),
             study: raw.study.into_inner(),

@@ -19,6 +19,7 @@
 pub mod clock;
 pub mod control;
 mod file;
+pub mod security;
 pub mod supervise;
 
 pub use file::{valid_name, Agent, Host, Lab, Router, SessionDefaults, AGENT_KINDS};

@@ -13,7 +13,7 @@ use std::path::PathBuf;
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
-use deixis_runtime::{wall_clock_ns, BusConfig, Mode, StopFlag};
+use deixis_runtime::{wall_clock_ns, BusConfig, StopFlag};
 use deixis_schemas::{AgentChange, Envelope, LabAgent};
 use serde::{Deserialize, Serialize};
 use zenoh::Wait as _;
@@ -133,14 +133,17 @@ pub struct Supervisor<'a> {
     seq: u64,
 }
 
-/// The bus configuration of an agent or supervisor on `host`: a Zenoh client of its routers.
+/// The bus configuration of `host`'s supervisor: a Zenoh client of its routers (with the
+/// host's certificate when the lab is secured).
 pub fn host_bus(lab: &Lab, host: &str) -> Result<BusConfig, LabError> {
+    host_bus_as(lab, host, host)
+}
+
+/// The bus configuration of a client on `host` that is `identity` (a host, an agent, or the
+/// experimenter's console) when the lab is secured.
+pub fn host_bus_as(lab: &Lab, host: &str, identity: &str) -> Result<BusConfig, LabError> {
     let host = lab.host(host)?;
-    Ok(BusConfig {
-        mode: Mode::Client,
-        connect: host.connect.clone(),
-        ..BusConfig::default()
-    })
+    Ok(lab.client_bus(identity, &host.connect))
 }
 
 impl<'a> Supervisor<'a> {
@@ -428,6 +431,9 @@ impl<'a> Supervisor<'a> {
                 agent.name
             ),
         ]);
+        if let Some(security) = &self.lab.security {
+            args.extend(security.agent_args(&agent.name));
+        }
         if self.options.clock_skew_ms != 0 {
             args.extend([
                 "--clock-skew-ms".into(),

@@ -11,6 +11,7 @@ use deixis_schemas::{
 };
 use serde::Serialize;
 
+use crate::clock::{ClockMode, Correction};
 use crate::rerun::ReplayError;
 
 /// Why a trial failed.
@@ -94,8 +95,14 @@ pub struct Evaluation {
 /// (participant, task, condition, target index).
 type TargetKey = (String, String, String, u32);
 
-/// Reads one session's trials.
+/// Reads one session's trials, in the recorder's receive order.
 pub fn session_trials(path: &Path) -> Result<Vec<Trial>, ReplayError> {
+    session_trials_by(path, ClockMode::Receive)
+}
+
+/// Reads one session's trials, its messages ordered by `clock` ([`crate::clock`]): what was
+/// said and answered belongs to the trial it falls in on that time line.
+pub fn session_trials_by(path: &Path, clock: ClockMode) -> Result<Vec<Trial>, ReplayError> {
     let info = deixis_recordings::info(path)?;
     let meta = info
         .metadata
@@ -112,27 +119,44 @@ pub fn session_trials(path: &Path) -> Result<Vec<Trial>, ReplayError> {
         path: path.into(),
         reason: format!("{e} (a cut file can be recovered with `deixis recover`)"),
     };
+    let mut correction = Correction::new(clock, &meta);
+    let mut read = Vec::new();
     for m in mcap::MessageStream::new(file.bytes()).map_err(bad)? {
         let m = m.map_err(bad)?;
         let stream = m.channel.topic.splitn(4, '/').nth(3).unwrap_or("");
-        match stream {
+        correction.see(stream, &m.data);
+        if matches!(
+            stream,
+            "robot/say" | "participant/answer" | "speech/words" | "study/trial"
+        ) {
+            read.push((m.log_time, stream.to_string(), m.data.into_owned()));
+        }
+    }
+    let mut ordered: Vec<(u64, String, Vec<u8>)> = read
+        .into_iter()
+        .map(|(log, stream, data)| (correction.time(&data, log), stream, data))
+        .collect();
+    // Stable: messages at the same time keep the file's order.
+    ordered.sort_by_key(|(at, ..)| *at);
+    for (_, stream, data) in ordered {
+        match stream.as_str() {
             "robot/say" => {
-                if let Ok(s) = decode::<RobotSay>(&m.data) {
+                if let Ok(s) = decode::<RobotSay>(&data) {
                     said.push(s.text);
                 }
             }
             "participant/answer" => {
-                if let Ok(a) = decode::<ParticipantAnswer>(&m.data) {
+                if let Ok(a) = decode::<ParticipantAnswer>(&data) {
                     answer.get_or_insert(a.answer);
                 }
             }
             "speech/words" => {
-                if let Ok(w) = decode::<SpeechWords>(&m.data) {
+                if let Ok(w) = decode::<SpeechWords>(&data) {
                     low_confidence = w.words.iter().any(|x| x.confidence < 0.6);
                 }
             }
             "study/trial" => {
-                let Ok(t) = decode::<StudyTrial>(&m.data) else {
+                let Ok(t) = decode::<StudyTrial>(&data) else {
                     continue;
                 };
                 if t.phase == TrialPhase::Start {
@@ -178,9 +202,17 @@ pub fn session_trials(path: &Path) -> Result<Vec<Trial>, ReplayError> {
 
 /// Evaluates sessions: a target succeeds if any of its trials does.
 pub fn evaluate(paths: &[std::path::PathBuf]) -> Result<Evaluation, ReplayError> {
+    evaluate_by(paths, ClockMode::Receive)
+}
+
+/// Evaluates sessions with their messages ordered by `clock`.
+pub fn evaluate_by(
+    paths: &[std::path::PathBuf],
+    clock: ClockMode,
+) -> Result<Evaluation, ReplayError> {
     let mut e = Evaluation::default();
     for p in paths {
-        let trials = session_trials(p)?;
+        let trials = session_trials_by(p, clock)?;
         let mut targets: BTreeMap<TargetKey, (bool, bool, u32)> = BTreeMap::new();
         for t in &trials {
             let key = (

@@ -5,7 +5,10 @@
 //! - [`rerun`]: the deterministic re-run of one session through swapped components, written
 //!   to a new session file with its provenance, and compared with the recording per trial.
 //! - [`eval`]: the paper's measures over sessions.
+//! - [`clock`]: the clock that orders a recording's messages (receive or corrected source
+//!   time).
 
+pub mod clock;
 pub mod eval;
 pub mod pipeline;
 pub mod rerun;

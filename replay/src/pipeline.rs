@@ -55,6 +55,8 @@ pub struct Swaps {
     pub hand: Option<HandImpl>,
     /// `scene=depth`: the scene agent anew.
     pub scene: bool,
+    /// `--clock`: the clock that orders the recorded inputs ([`crate::clock`]).
+    pub clock: crate::clock::ClockMode,
 }
 
 impl Swaps {
@@ -134,6 +136,9 @@ impl Swaps {
     /// What was swapped, as `component=impl` strings.
     pub fn describe(&self) -> Vec<String> {
         let mut out = Vec::new();
+        if self.clock == crate::clock::ClockMode::Corrected {
+            out.push("clock=corrected".into());
+        }
         if let Some(p) = self.planner {
             out.push(format!("planner={}", p.name()));
         }
@@ -231,7 +236,15 @@ pub fn planner(implementation: PlannerImpl, method: Method) -> Box<dyn Component
     Box::new(PlannerAgent::with_backend(backend, method))
 }
 
-/// The planner with an LLM (or its recorded answers) as the program source.
+/// The planner asking an LLM endpoint for its programs, off its event loop.
+pub fn planner_llm(llm: deixis_planner::llm::Llm, method: Method) -> Box<dyn Component> {
+    Box::new(PlannerAgent::with_backend(
+        Backend::Llm(std::sync::Arc::new(llm)),
+        method,
+    ))
+}
+
+/// The planner with another program source (recorded LLM answers).
 pub fn planner_source(
     source: Box<dyn deixis_planner::ProgramSource>,
     method: Method,

@@ -15,7 +15,8 @@
 //! on the virtual-clock driver, one session on one thread: the output bytes depend only on the
 //! inputs and the components.
 
-use std::collections::{BTreeMap, BTreeSet};
+use std::cmp::Reverse;
+use std::collections::{BTreeMap, BTreeSet, BinaryHeap};
 use std::fmt::Write as _;
 use std::io::Read;
 use std::path::{Path, PathBuf};
@@ -32,6 +33,7 @@ use deixis_schemas::{
 use serde::Serialize;
 use sha2::Digest;
 
+use crate::clock::{ClockMode, Correction};
 use crate::pipeline::{self, PlannerImpl, Swaps};
 
 /// Metadata record holding a re-run's provenance.
@@ -257,6 +259,80 @@ impl deixis_planner::ProgramSource for BuiltIn {
 }
 
 /// The output file and what the re-run produced.
+/// With the corrected clock, how much later than its corrected time a message may arrive and
+/// still take its place: what the way from a host to the recorder may take, beyond the
+/// clock offset.
+const CORRECTED_MARGIN_NS: u64 = 2_000_000_000;
+
+/// A recorded message waiting for its turn, ordered by its time on the chosen clock, then by
+/// its place in the file.
+#[derive(PartialEq, Eq)]
+struct Pending {
+    at: u64,
+    index: u64,
+    stream: String,
+    topic: String,
+    unknown: bool,
+    data: Vec<u8>,
+    publish_time: u64,
+    sequence: u32,
+}
+
+impl Ord for Pending {
+    fn cmp(&self, other: &Self) -> std::cmp::Ordering {
+        (self.at, self.index).cmp(&(other.at, other.index))
+    }
+}
+
+impl PartialOrd for Pending {
+    fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(other))
+    }
+}
+
+/// Hands one recorded message to the re-run at `at`: the components run up to it, then it is
+/// fed to those that subscribe (unless its producer runs anew) and copied as recorded.
+fn feed(
+    p: Pending,
+    at: u64,
+    sim: &mut SimDriver,
+    out: &mut Out,
+    recorded: &mut Collector,
+    calibration: &mut Option<(Vec<u8>, u64)>,
+    runs: &dyn Fn(&str) -> bool,
+) {
+    recorded.see(&p.stream, &p.data, at);
+    sim.run_until(at.saturating_sub(1), &mut |o| out.component(o));
+    if p.stream == "study/trial" {
+        let _ = sim.inject(RECORDED_TRIALS, p.data, at);
+        return;
+    }
+    if runs(&p.stream) {
+        return;
+    }
+    if p.stream == "calibration" && calibration.is_none() {
+        *calibration = Some((p.data.clone(), at));
+    }
+    // Kept: fed to the components that run, and copied as recorded.
+    if !p.unknown && sim.wanted(&p.stream) {
+        let _ = sim.inject(&p.stream, p.data.clone(), at);
+    }
+    let class = if p.unknown {
+        ChannelClass::Unknown
+    } else {
+        EventKind::of_stream(&p.stream).map_or(ChannelClass::Unknown, ChannelClass::Known)
+    };
+    out.replayed.see(&p.stream, &p.data, at);
+    out.kept(
+        &p.topic,
+        class,
+        &p.data,
+        p.publish_time,
+        at,
+        u64::from(p.sequence),
+    );
+}
+
 struct Out {
     writer: SessionWriter<std::io::BufWriter<std::fs::File>>,
     replayed: Collector,
@@ -346,10 +422,13 @@ struct Prescan {
     recorded_planner: Option<String>,
     answers: BTreeMap<u64, Answer>,
     exchanges: Vec<deixis_schemas::LlmExchange>,
+    /// The hosts' clock measurements (`lab/<host>/clock`).
+    correction: Correction,
 }
 
 impl Prescan {
     fn see(&mut self, trial: &mut Option<u64>, stream: &str, data: &[u8]) {
+        self.correction.see(stream, data);
         match stream {
             "study/trial" => {
                 if let Ok(t) = decode::<StudyTrial>(data) {
@@ -375,12 +454,12 @@ impl Prescan {
 }
 
 /// The streams [`Prescan`] reads.
-const PRESCANNED: [&str; 4] = [
-    "study/trial",
-    "participant/answer",
-    "llm/exchange",
-    "plan/program",
-];
+fn prescanned(stream: &str) -> bool {
+    matches!(
+        stream,
+        "study/trial" | "participant/answer" | "llm/exchange" | "plan/program"
+    ) || (stream.starts_with("lab/") && stream.ends_with("/clock"))
+}
 
 /// Reads what the re-run needs up front. With a chunk index (every file deixis writes), only
 /// the chunks that hold those sparse streams are decompressed; the camera frames in the rest
@@ -390,8 +469,12 @@ fn prescan(
     bytes: &[u8],
     summary: Option<&mcap::Summary>,
     input: &Path,
+    correction: Correction,
 ) -> Result<Prescan, ReplayError> {
-    let mut found = Prescan::default();
+    let mut found = Prescan {
+        correction,
+        ..Prescan::default()
+    };
     let mut trial = None;
     if let Some(summary) = summary.filter(|s| {
         !s.chunk_indexes.is_empty()
@@ -402,7 +485,7 @@ fn prescan(
         let wanted: BTreeSet<u16> = summary
             .channels
             .values()
-            .filter(|c| stream_of(&c.topic).is_some_and(|s| PRESCANNED.contains(&s)))
+            .filter(|c| stream_of(&c.topic).is_some_and(prescanned))
             .map(|c| c.id)
             .collect();
         let mut chunks: Vec<_> = summary
@@ -494,7 +577,13 @@ pub fn replay_session(
         recorded_planner,
         answers,
         exchanges,
-    } = prescan(file.bytes(), summary.as_ref(), input)?;
+        mut correction,
+    } = prescan(
+        file.bytes(),
+        summary.as_ref(),
+        input,
+        Correction::new(swaps.clock, &meta),
+    )?;
     let planner_impl = swaps
         .planner
         .or_else(|| recorded_planner.as_deref().and_then(PlannerImpl::parse))
@@ -537,7 +626,7 @@ pub fn replay_session(
                 }
             })?;
             anew.push(format!("planner=llm:{}{raycast}", config.model));
-            components.push(pipeline::planner_source(Box::new(llm), method));
+            components.push(pipeline::planner_llm(llm, method));
         } else if let Some(fallback) = swaps.recorded {
             let fallback_source = fallback.map(|f| {
                 Box::new(BuiltIn(pipeline::backend(f))) as Box<dyn deixis_planner::ProgramSource>
@@ -651,6 +740,12 @@ pub fn replay_session(
     };
     let mut calibration: Option<(Vec<u8>, u64)> = None;
     let mut last_ns = 0_u64;
+    let hold_ns = match swaps.clock {
+        ClockMode::Receive => 0,
+        ClockMode::Corrected => correction.max_offset_ns() + CORRECTED_MARGIN_NS,
+    };
+    let mut pending: BinaryHeap<Reverse<Pending>> = BinaryHeap::new();
+    let (mut read, mut released_ns) = (0_u64, 0_u64);
     let mut stream_in_file_order = match &source {
         Some(_) => None,
         None => Some(
@@ -698,38 +793,55 @@ pub fn replay_session(
             .channel
             .metadata
             .contains_key(deixis_recordings::UNKNOWN_KEY);
-        recorded.see(&stream, &m.data, m.log_time);
-        let at = m.log_time;
-        sim.run_until(at.saturating_sub(1), &mut |o| out.component(o));
-        last_ns = last_ns.max(at);
-        if stream == "study/trial" {
-            let _ = sim.inject(RECORDED_TRIALS, m.data.to_vec(), at);
-            continue;
-        }
-        if runs(&stream) {
-            continue;
-        }
-        if stream == "calibration" && calibration.is_none() {
-            calibration = Some((m.data.to_vec(), at));
-        }
-        // Kept: fed to the components that run, and copied as recorded.
-        if !unknown && sim.wanted(&stream) {
-            let _ = sim.inject(&stream, m.data.to_vec(), at);
-        }
-        let class = if unknown {
-            ChannelClass::Unknown
-        } else {
-            EventKind::of_stream(&stream).map_or(ChannelClass::Unknown, ChannelClass::Known)
-        };
-        out.replayed.see(&stream, &m.data, at);
-        out.kept(
-            &m.channel.topic,
-            class,
-            &m.data,
-            m.publish_time,
+        // Ordered by the chosen clock: held back until nothing received later can come
+        // before it (by the largest host offset and a margin for the way; with the receive
+        // clock, no wait at all).
+        let at = correction.time(&m.data, m.log_time);
+        pending.push(Reverse(Pending {
             at,
-            u64::from(m.sequence),
+            index: read,
+            stream,
+            topic: m.channel.topic.clone(),
+            unknown,
+            data: m.data.into_owned(),
+            publish_time: m.publish_time,
+            sequence: m.sequence,
+        }));
+        read += 1;
+        while let Some(Reverse(p)) = pending.peek() {
+            if p.at.saturating_add(hold_ns) > m.log_time {
+                break;
+            }
+            let Some(Reverse(p)) = pending.pop() else {
+                break;
+            };
+            let at = p.at.max(released_ns);
+            released_ns = at;
+            feed(
+                p,
+                at,
+                &mut sim,
+                &mut out,
+                &mut recorded,
+                &mut calibration,
+                &runs,
+            );
+            last_ns = last_ns.max(at);
+        }
+    }
+    while let Some(Reverse(p)) = pending.pop() {
+        let at = p.at.max(released_ns);
+        released_ns = at;
+        feed(
+            p,
+            at,
+            &mut sim,
+            &mut out,
+            &mut recorded,
+            &mut calibration,
+            &runs,
         );
+        last_ns = last_ns.max(at);
     }
     // Let the last trial's robot finish what it was doing.
     sim.run_until(last_ns + 2_000_000_000, &mut |o| out.component(o));

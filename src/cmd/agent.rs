@@ -333,7 +333,7 @@ pub fn run(command: AgentCommand) -> anyhow::Result<ExitCode> {
                 };
                 let llm =
                     deixis_planner::llm::Llm::new(config, prompt).map_err(anyhow::Error::msg)?;
-                deixis_replay::pipeline::planner_source(Box::new(llm), method)
+                deixis_replay::pipeline::planner_llm(llm, method)
             } else {
                 let implementation = deixis_replay::pipeline::PlannerImpl::parse(&args.planner)
                     .ok_or_else(|| {

@@ -118,7 +118,11 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<ExitCode> {
             .with_context(|| format!("cannot start deixis up --host {host}"))?;
         running.0.push((format!("up {host}"), up));
     }
-    let bus = deixis_runtime::open_session(&deixis_lab::supervise::host_bus(&lab, "robot")?)?;
+    let bus = deixis_runtime::open_session(&deixis_lab::supervise::host_bus_as(
+        &lab,
+        "robot",
+        deixis_lab::security::EXPERIMENTER,
+    )?)?;
     wait_for_hosts(&bus, &lab)?;
     println!("[3/6] deixis session start");
     run_step(&exe, &["session", "start", &lab_arg])?;

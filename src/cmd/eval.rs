@@ -13,6 +13,10 @@ pub struct EvalArgs {
     /// Print the evaluation as JSON.
     #[arg(long)]
     json: bool,
+    /// The clock that orders each session's messages into its trials: `receive` (the
+    /// recorder's) or `corrected` (each message's own stamp less its host's measured offset).
+    #[arg(long, default_value = "receive", value_name = "receive|corrected")]
+    clock: deixis_replay::clock::ClockMode,
     /// Also write a self-contained HTML report with plots.
     #[arg(long, value_name = "REPORT.html")]
     html: Option<PathBuf>,
@@ -20,7 +24,7 @@ pub struct EvalArgs {
 
 pub fn run(args: &EvalArgs) -> anyhow::Result<ExitCode> {
     let files = super::replay::session_files(&args.inputs)?;
-    let e = deixis_replay::eval::evaluate(&files)?;
+    let e = deixis_replay::eval::evaluate_by(&files, args.clock)?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&e)?);
     } else {

@@ -7,9 +7,8 @@ use std::time::Duration;
 
 use anyhow::Context as _;
 use clap::{Args, Subcommand};
-use deixis_lab::supervise::{host_bus, SessionSpec, Supervisor, UpOptions};
+use deixis_lab::supervise::{host_bus_as, SessionSpec, Supervisor, UpOptions};
 use deixis_lab::{control, Lab};
-use deixis_runtime::{BusConfig, Mode};
 
 use crate::bus::stop_on_signals;
 
@@ -123,18 +122,12 @@ fn join(lab: &Lab, host: Option<&String>) -> anyhow::Result<zenoh::Session> {
             .or_else(|| lab.hosts.keys().next().cloned())
             .context("the lab file has no hosts")?,
     };
-    Ok(deixis_runtime::open_session(&host_bus(lab, &host)?)?)
+    let bus = host_bus_as(lab, &host, deixis_lab::security::EXPERIMENTER)?;
+    Ok(deixis_runtime::open_session(&bus)?)
 }
 
 fn open_router(lab: &Lab, name: &str) -> anyhow::Result<zenoh::Session> {
-    let router = lab.router(name)?;
-    let bus = BusConfig {
-        mode: Mode::Router,
-        listen: router.listen.clone(),
-        connect: router.connect.clone(),
-        ..BusConfig::default()
-    };
-    Ok(deixis_runtime::open_session(&bus)?)
+    Ok(deixis_runtime::open_session(&lab.router_bus(name)?)?)
 }
 
 pub fn up(args: &UpArgs) -> anyhow::Result<ExitCode> {

@@ -21,6 +21,7 @@ mod recover;
 mod render;
 mod replay;
 mod schemas;
+mod security;
 mod study;
 mod view;
 
@@ -90,6 +91,10 @@ enum Command {
     Session(lab::SessionCommand),
     /// Every agent of a lab: alive, uptime, restarts, message rates, clock offsets.
     Status(lab::StatusArgs),
+    /// Make a lab's certificate authority and a certificate (and password) per node.
+    Certs(security::CertsArgs),
+    /// Print the Zenoh access control a lab's routers enforce.
+    Acl(security::AclArgs),
     /// Benchmark helpers (used by `just bench`).
     #[command(subcommand, hide = true)]
     Bench(bench::BenchCommand),
@@ -103,6 +108,8 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Router(args) => lab::router(&args),
         Command::Session(command) => lab::session(&command),
         Command::Status(args) => lab::status(&args),
+        Command::Certs(args) => security::certs(&args),
+        Command::Acl(args) => security::acl(&args),
         Command::Record(args) => record::run(&args),
         Command::Info(args) => info::run(&args),
         Command::Recover(args) => recover::run(&args),

@@ -98,6 +98,12 @@ pub fn run(args: &RecordArgs) -> anyhow::Result<ExitCode> {
     );
     if let Some(task) = &args.task {
         session.insert("task".into(), task.clone());
+        // A live session's scene is its task's (as `deixis up` gives the scene agent), so
+        // the session replays like a simulated one.
+        let scene = task.replace('-', "_");
+        if deixis_participant::Scene::built_in(&scene).is_some() {
+            session.insert("scene".into(), scene);
+        }
     }
     session.insert("host".into(), hostname());
     session.insert("deixis_version".into(), env!("CARGO_PKG_VERSION").into());
@@ -130,11 +136,44 @@ pub fn run(args: &RecordArgs) -> anyhow::Result<ExitCode> {
         Some(path) => Some(deixis_lab::Lab::load(path)?),
         None => None,
     };
+    // The security mode and certificate fingerprints; never a key or a password.
+    if let Some(tls) = &config.bus.tls {
+        let mut mode = if tls.mtls { "mtls" } else { "tls" }.to_string();
+        if config.bus.auth_file.is_some() {
+            mode.push_str("+usrpwd");
+        }
+        if lab
+            .as_ref()
+            .and_then(|l| l.security.as_ref())
+            .is_some_and(|s| s.acl)
+        {
+            mode.push_str("+acl");
+        }
+        recorder.session.insert("security".into(), mode);
+        recorder.session.insert(
+            "tls/ca_sha256".into(),
+            deixis_lab::security::fingerprint(&tls.root_ca).map_err(anyhow::Error::msg)?,
+        );
+        if let Some(cert) = &tls.certificate {
+            recorder.session.insert(
+                "tls/recorder_sha256".into(),
+                deixis_lab::security::fingerprint(cert).map_err(anyhow::Error::msg)?,
+            );
+        }
+    } else {
+        recorder.session.insert("security".into(), "none".into());
+    }
     if let Some(lab) = &lab {
         recorder.session.insert("lab".into(), lab.name.clone());
         recorder
             .session
             .insert("clock_bound_ms".into(), lab.clock_bound_ms.to_string());
+        // Where each agent runs: whose clock offset corrects its stamps (`--clock corrected`).
+        for agent in &lab.agents {
+            recorder
+                .session
+                .insert(format!("host/{}", agent.kind), agent.host.clone());
+        }
     }
     let bus = args.bus.open(&config)?;
     let every = (args.status_secs > 0.0).then(|| Duration::from_secs_f64(args.status_secs));

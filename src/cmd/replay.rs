@@ -23,6 +23,11 @@ pub struct ReplayArgs {
     /// temperature, max_tokens, stop, timeout_s, retries).
     #[arg(long, value_name = "FILE")]
     llm: Option<PathBuf>,
+    /// The clock that orders the recorded inputs: `receive` (the recorder's, the file's order)
+    /// or `corrected` (each message's own stamp less its host's measured clock offset, for
+    /// sessions recorded across hosts with `--lab`).
+    #[arg(long, default_value = "receive", value_name = "receive|corrected")]
+    clock: deixis_replay::clock::ClockMode,
     /// Worker threads (sessions run in parallel; each session is single-threaded).
     #[arg(long, default_value_t = 1)]
     threads: usize,
@@ -108,7 +113,10 @@ fn yes(v: Option<bool>) -> &'static str {
 }
 
 pub fn run(args: &ReplayArgs) -> anyhow::Result<ExitCode> {
-    let mut swaps = Swaps::default();
+    let mut swaps = Swaps {
+        clock: args.clock,
+        ..Swaps::default()
+    };
     if let Some(path) = &args.llm {
         swaps.llm = Some(deixis_planner::llm::LlmConfig::load(path).map_err(anyhow::Error::msg)?);
     }

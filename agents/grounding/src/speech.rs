@@ -15,7 +15,9 @@
 
 use std::io::{BufRead, BufReader, Write as _};
 use std::path::{Path, PathBuf};
-use std::process::{Child, ChildStdin, ChildStdout, Command, Stdio};
+use std::process::{Child, ChildStdin, Command, Stdio};
+use std::sync::mpsc::{channel, Receiver, RecvTimeoutError};
+use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use base64::Engine as _;
@@ -333,12 +335,20 @@ struct WorkerAnswer {
     model: Option<String>,
 }
 
-/// Whisper tiny.en through faster-whisper, in a worker process.
+/// How long the worker may take to load its model.
+const WORKER_START_TIMEOUT: Duration = Duration::from_secs(120);
+/// How long the worker may take over one utterance before it is given up for dead.
+const WORKER_ANSWER_TIMEOUT: Duration = Duration::from_secs(30);
+
+/// Whisper tiny.en through faster-whisper, in a worker process. A worker that dies or hangs
+/// (no answer in 30 s) is killed and that utterance dropped; the next one starts a new worker.
 pub struct WhisperWorker {
     child: Child,
     stdin: ChildStdin,
-    stdout: BufReader<ChildStdout>,
+    /// The worker's answer lines, read by a thread of their own (closed at its end).
+    lines: Receiver<String>,
     python: PathBuf,
+    dead: bool,
 }
 
 impl WhisperWorker {
@@ -359,13 +369,23 @@ impl WhisperWorker {
             })?;
         let stdin = child.stdin.take().ok_or("ASR worker: no stdin")?;
         let stdout = BufReader::new(child.stdout.take().ok_or("ASR worker: no stdout")?);
+        let (tx, lines) = channel();
+        std::thread::spawn(move || {
+            for line in stdout.lines() {
+                let Ok(line) = line else { return };
+                if tx.send(line).is_err() {
+                    return;
+                }
+            }
+        });
         let mut worker = Self {
             child,
             stdin,
-            stdout,
+            lines,
             python: python.to_path_buf(),
+            dead: false,
         };
-        let ready = worker.answer()?;
+        let ready = worker.answer(WORKER_START_TIMEOUT)?;
         if ready.ready != Some(true) {
             return Err(format!(
                 "{}: the ASR worker did not start: {}",
@@ -391,19 +411,27 @@ impl WhisperWorker {
             .to_string()
     }
 
-    fn answer(&mut self) -> Result<WorkerAnswer, String> {
-        let mut line = String::new();
-        let n = self
-            .stdout
-            .read_line(&mut line)
-            .map_err(|e| format!("ASR worker: {e}"))?;
-        if n == 0 {
-            let why = self.stderr_tail();
-            return Err(format!(
-                "{}: the ASR worker exited: {why}",
-                self.python.display()
-            ));
-        }
+    fn answer(&mut self, timeout: Duration) -> Result<WorkerAnswer, String> {
+        let line = match self.lines.recv_timeout(timeout) {
+            Ok(line) => line,
+            Err(RecvTimeoutError::Timeout) => {
+                self.dead = true;
+                let _ = self.child.kill();
+                return Err(format!(
+                    "{}: the ASR worker did not answer within {} s (killed; the next utterance starts a new one)",
+                    self.python.display(),
+                    timeout.as_secs()
+                ));
+            }
+            Err(RecvTimeoutError::Disconnected) => {
+                self.dead = true;
+                let why = self.stderr_tail();
+                return Err(format!(
+                    "{}: the ASR worker exited: {why}",
+                    self.python.display()
+                ));
+            }
+        };
         serde_json::from_str(&line).map_err(|e| format!("ASR worker: bad answer {line:?}: {e}"))
     }
 }
@@ -421,15 +449,19 @@ impl Recogniser for WhisperWorker {
     }
 
     fn transcribe(&mut self, pcm: &[i16], rate_hz: u32) -> Result<Vec<HeardWord>, String> {
+        if self.dead {
+            *self = Self::start(&self.python.clone())?;
+        }
         let bytes: Vec<u8> = pcm.iter().flat_map(|s| s.to_le_bytes()).collect();
         let request = serde_json::json!({
             "rate": rate_hz,
             "pcm": base64::engine::general_purpose::STANDARD.encode(bytes),
         });
-        writeln!(self.stdin, "{request}")
-            .and_then(|()| self.stdin.flush())
-            .map_err(|e| format!("ASR worker: cannot send audio: {e}"))?;
-        let answer = self.answer()?;
+        if let Err(e) = writeln!(self.stdin, "{request}").and_then(|()| self.stdin.flush()) {
+            self.dead = true;
+            return Err(format!("ASR worker: cannot send audio: {e}"));
+        }
+        let answer = self.answer(WORKER_ANSWER_TIMEOUT)?;
         if let Some(e) = answer.error {
             return Err(format!("ASR worker: {e}"));
         }
@@ -572,7 +604,10 @@ impl Recogniser for HttpRecogniser {
 /// The speech agent.
 pub struct SpeechAgent {
     id: String,
-    recogniser: Box<dyn Recogniser>,
+    /// Shared with the jobs that transcribe off the event loop (one at a time, in order).
+    recogniser: Arc<Mutex<Box<dyn Recogniser>>>,
+    /// The recogniser's name, for the build id.
+    recogniser_name: String,
     endpointer: Option<Endpointer>,
     next_utterance: u64,
 }
@@ -582,54 +617,63 @@ impl SpeechAgent {
     pub fn new(recogniser: Box<dyn Recogniser>) -> Self {
         Self {
             id: "speech".into(),
-            recogniser,
+            recogniser_name: recogniser.name(),
+            recogniser: Arc::new(Mutex::new(recogniser)),
             endpointer: None,
             next_utterance: 0,
         }
     }
 
-    fn recognise(&mut self, u: &Utterance, ctx: &mut Context<'_>) -> Result<(), String> {
+    /// Transcribes an utterance off the event loop ([`Context::offload`]): live, audio keeps
+    /// arriving (and the bus keeps moving) while the recogniser works; its words are
+    /// published when it is done.
+    fn recognise(&mut self, u: Utterance, ctx: &mut Context<'_>) {
         let number = self.next_utterance;
         self.next_utterance += 1;
-        let heard = self
-            .recogniser
-            .transcribe(&u.samples, u.rate_hz)
-            .map_err(|e| {
-                format!(
-                    "utterance {number} at {:.3} s dropped: {e}",
-                    u.start_ns as f64 / 1e9
-                )
-            })?;
-        let words: Vec<Word> = heard
-            .into_iter()
-            .filter(|w| !w.text.is_empty())
-            .map(|w| Word {
-                text: w.text,
-                start_ns: u.start_ns + (w.start_s * 1e9) as u64,
-                end_ns: u.start_ns + (w.end_s * 1e9) as u64,
-                confidence: w.confidence.clamp(0.0, 1.0),
-            })
-            .collect();
-        if words.is_empty() {
-            return Ok(());
-        }
-        let text = words
-            .iter()
-            .map(|w| w.text.as_str())
-            .collect::<Vec<_>>()
-            .join(" ");
-        ctx.publish(
-            "speech/words",
-            SpeechWords {
-                envelope: Envelope::default(),
-                utterance: number,
-                words,
-                text,
-                is_final: true,
-            },
-        );
-        Ok(())
+        let recogniser = self.recogniser.clone();
+        ctx.offload("speech/words", move || {
+            let heard = recogniser
+                .lock()
+                .map_err(|_| "the recogniser failed on an earlier utterance".to_string())
+                .and_then(|mut r| r.transcribe(&u.samples, u.rate_hz))
+                .map_err(|e| {
+                    format!(
+                        "utterance {number} at {:.3} s dropped: {e}",
+                        u.start_ns as f64 / 1e9
+                    )
+                })?;
+            Ok(words_event(number, &u, heard))
+        });
     }
+}
+
+/// The final words of an utterance (`None` when nothing was heard).
+fn words_event(number: u64, u: &Utterance, heard: Vec<HeardWord>) -> Option<SpeechWords> {
+    let words: Vec<Word> = heard
+        .into_iter()
+        .filter(|w| !w.text.is_empty())
+        .map(|w| Word {
+            text: w.text,
+            start_ns: u.start_ns + (w.start_s * 1e9) as u64,
+            end_ns: u.start_ns + (w.end_s * 1e9) as u64,
+            confidence: w.confidence.clamp(0.0, 1.0),
+        })
+        .collect();
+    if words.is_empty() {
+        return None;
+    }
+    let text = words
+        .iter()
+        .map(|w| w.text.as_str())
+        .collect::<Vec<_>>()
+        .join(" ");
+    Some(SpeechWords {
+        envelope: Envelope::default(),
+        utterance: number,
+        words,
+        text,
+        is_final: true,
+    })
 }
 
 impl Component for SpeechAgent {
@@ -641,7 +685,7 @@ impl Component for SpeechAgent {
         format!(
             "deixis-grounding/{}+speech+{}+c{COMPONENT_VERSION}",
             env!("CARGO_PKG_VERSION"),
-            self.recogniser.name()
+            self.recogniser_name
         )
     }
 
@@ -684,17 +728,10 @@ impl Component for SpeechAgent {
             .endpointer
             .get_or_insert_with(|| Endpointer::new(chunk.sample_rate_hz));
         finished.extend(endpointer.push(chunk.stamp_ns, &samples));
-        let mut problems = Vec::new();
-        for u in &finished {
-            if let Err(e) = self.recognise(u, ctx) {
-                problems.push(e);
-            }
+        for u in finished {
+            self.recognise(u, ctx);
         }
-        if problems.is_empty() {
-            Ok(())
-        } else {
-            Err(ComponentError::new(&self.id, problems.join("; ")))
-        }
+        Ok(())
     }
 }
 

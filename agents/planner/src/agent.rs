@@ -14,8 +14,8 @@
 use deixis_grounding::referent::Method;
 use deixis_runtime::{Component, ComponentError, Context, Incoming};
 use deixis_schemas::{
-    Answer, Envelope, Gesture, HandState, ParticipantAnswer, PlanProgram, PlanRequest, PointingRay,
-    Primitive, RobotCommand, RobotResult, SceneObjects, SpeechWords,
+    Answer, Envelope, Gesture, HandState, LlmExchange, ParticipantAnswer, PlanProgram, PlanRequest,
+    PointingRay, Primitive, RobotCommand, RobotResult, SceneObjects, SpeechWords,
 };
 
 use crate::perception::{Perception, World};
@@ -190,7 +190,9 @@ pub enum Backend {
     LanguageBaseline,
     /// The fixed gesture library ([`crate::rules`]).
     Rules,
-    /// Another source (an LLM, recorded answers): given the request, the program or why not.
+    /// An LLM endpoint, asked off the event loop ([`Context::offload`]).
+    Llm(std::sync::Arc<crate::llm::Llm>),
+    /// Another source (recorded answers): given the request, the program or why not, at once.
     Other(Box<dyn ProgramSource>),
 }
 
@@ -211,7 +213,7 @@ impl Backend {
                 &request.instruction,
                 request.gesture.as_deref(),
             )),
-            Self::Other(_) => None,
+            Self::Llm(_) | Self::Other(_) => None,
         }
     }
 
@@ -220,6 +222,7 @@ impl Backend {
         match self {
             Self::LanguageBaseline => "language-baseline".into(),
             Self::Rules => "rules".into(),
+            Self::Llm(llm) => llm.planner_name(),
             Self::Other(s) => s.name(),
         }
     }
@@ -237,6 +240,16 @@ pub struct PlannerAgent {
     /// The instruction being planned (the cause of what planning publishes).
     planning: Option<deixis_schemas::EventId>,
     run: Option<Run>,
+    /// The instruction whose program an LLM is being asked for.
+    awaiting: Option<AwaitedPlan>,
+}
+
+/// An instruction waiting for its program from an LLM.
+struct AwaitedPlan {
+    /// The `plan/request` the answer will name as its cause.
+    request: deixis_schemas::EventId,
+    words: SpeechWords,
+    heard: deixis_schemas::EventId,
 }
 
 impl Default for PlannerAgent {
@@ -263,6 +276,7 @@ impl PlannerAgent {
             last_motion: None,
             planning: None,
             run: None,
+            awaiting: None,
         }
     }
 
@@ -356,12 +370,47 @@ impl PlannerAgent {
             gesture: gesture.clone(),
             scene_labels: self.world.labels(),
         };
-        ctx.publish("plan/request", request.clone());
+        let request_id = ctx.publish("plan/request", request.clone());
         let program = match &mut self.backend {
+            Backend::Llm(llm) => {
+                // Asked off the event loop: the answer comes back as an `llm/exchange` event
+                // caused by the request (`on_answer`), and meanwhile the planner keeps
+                // handling what arrives. A newer instruction supersedes this one.
+                let llm = llm.clone();
+                let envelope = Envelope {
+                    causes: vec![request_id.clone()],
+                    ..Envelope::default()
+                };
+                ctx.offload("llm/exchange", move || {
+                    Ok(Some(llm.exchange(&request, envelope)))
+                });
+                self.awaiting = Some(AwaitedPlan {
+                    request: request_id,
+                    words,
+                    heard,
+                });
+                return;
+            }
             Backend::Other(source) => source.program(&request, ctx),
             built_in => built_in
                 .built_in_program(&request)
                 .unwrap_or_else(|| Err("not a built-in planner".into())),
+        };
+        self.proceed(words, &heard, program, ctx);
+    }
+
+    /// Goes on with a planned instruction once its program (or why there is none) is known:
+    /// publishes the program, checks it and runs it.
+    fn proceed(
+        &mut self,
+        words: SpeechWords,
+        heard: &deixis_schemas::EventId,
+        program: Result<String, String>,
+        ctx: &mut Context<'_>,
+    ) {
+        let caused = || Envelope {
+            causes: vec![heard.clone()],
+            ..Envelope::default()
         };
         let text = match program {
             Ok(text) => text,
@@ -501,6 +550,32 @@ impl Component for PlannerAgent {
         if token == TIMER_PLAN {
             self.plan(ctx);
         }
+        Ok(())
+    }
+
+    fn on_answer(
+        &mut self,
+        answer: &Incoming,
+        ctx: &mut Context<'_>,
+    ) -> Result<(), ComponentError> {
+        if answer.stream != "llm/exchange" {
+            return Ok(());
+        }
+        let exchange: LlmExchange = answer.decode().map_err(|e| {
+            ComponentError::new(
+                "planner",
+                format!("llm/exchange {}: {e}", answer.envelope.seq),
+            )
+        })?;
+        let Some(awaited) = self
+            .awaiting
+            .take_if(|a| exchange.envelope.causes.contains(&a.request))
+        else {
+            return Ok(());
+        };
+        self.planning = Some(awaited.heard.clone());
+        let program = crate::llm::exchange_program(&exchange);
+        self.proceed(awaited.words, &awaited.heard, program, ctx);
         Ok(())
     }
 }

@@ -342,33 +342,53 @@ impl Llm {
     }
 }
 
-impl ProgramSource for Llm {
-    fn name(&self) -> String {
-        format!("llm:{}", self.config.model)
-    }
-
-    fn program(&mut self, request: &PlanRequest, ctx: &mut Context<'_>) -> Result<String, String> {
+impl Llm {
+    /// Asks the endpoint for a request's program (blocking: up to `retries + 1` timeouts);
+    /// the exchange, with `envelope`, whatever came of it.
+    pub fn exchange(&self, request: &PlanRequest, envelope: Envelope) -> LlmExchange {
         let prompt = self.prompt.render(request);
         let parameters = self.config.parameters();
         let hash = request_hash(&self.config.model, &parameters, &prompt);
         let watch = Stopwatch::start();
         let answer = self.ask(&prompt);
         let latency_ms = watch.elapsed_ms();
-        ctx.publish(
-            "llm/exchange",
-            LlmExchange {
-                envelope: Envelope::default(),
-                request_hash: hash,
-                endpoint: self.url(),
-                model: self.config.model.clone(),
-                prompt,
-                parameters,
-                response: answer.clone().unwrap_or_default(),
-                latency_ms,
-                error: answer.as_ref().err().cloned(),
-            },
-        );
-        extract_program(&answer?)
+        LlmExchange {
+            envelope,
+            request_hash: hash,
+            endpoint: self.url(),
+            model: self.config.model.clone(),
+            prompt,
+            parameters,
+            response: answer.clone().unwrap_or_default(),
+            latency_ms,
+            error: answer.err(),
+        }
+    }
+
+    /// The model's name, as plan events give it (`llm:model`).
+    pub fn planner_name(&self) -> String {
+        format!("llm:{}", self.config.model)
+    }
+}
+
+/// The program an exchange answered with, or why there is none.
+pub fn exchange_program(exchange: &LlmExchange) -> Result<String, String> {
+    match &exchange.error {
+        Some(e) => Err(e.clone()),
+        None => extract_program(&exchange.response),
+    }
+}
+
+impl ProgramSource for Llm {
+    fn name(&self) -> String {
+        self.planner_name()
+    }
+
+    fn program(&mut self, request: &PlanRequest, ctx: &mut Context<'_>) -> Result<String, String> {
+        let exchange = self.exchange(request, Envelope::default());
+        let answer = exchange_program(&exchange);
+        ctx.publish("llm/exchange", exchange);
+        answer
     }
 }
 

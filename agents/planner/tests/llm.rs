@@ -115,7 +115,7 @@ fn llm_backend_plans_records_and_replays() {
     config.retries = 1;
     let llm = Llm::new(config.clone(), prompt()).unwrap();
     let out = run(
-        Backend::Other(Box::new(llm)),
+        Backend::Llm(Arc::new(llm)),
         "open the drawer in row two column five",
     );
     // The request: the few-shot prompt with the instruction, temperature 0, the stop lines.
@@ -195,7 +195,7 @@ fn hostile_answers_stop_before_the_robot_moves() {
         let mut config = LlmConfig::new(&url, "m");
         config.retries = 0;
         let out = run(
-            Backend::Other(Box::new(Llm::new(config, prompt()).unwrap())),
+            Backend::Llm(Arc::new(Llm::new(config, prompt()).unwrap())),
             "give me that tool",
         );
         let s = said(&out);
@@ -219,7 +219,7 @@ fn unreachable_endpoint_is_an_error_naming_it() {
     config.retries = 0;
     config.timeout_s = 2.0;
     let out = run(
-        Backend::Other(Box::new(Llm::new(config, prompt()).unwrap())),
+        Backend::Llm(Arc::new(Llm::new(config, prompt()).unwrap())),
         "give me that tool",
     );
     let s = said(&out);

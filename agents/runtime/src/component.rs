@@ -85,6 +85,15 @@ pub trait Component: Send {
     fn on_timer(&mut self, _token: u64, _ctx: &mut Context<'_>) -> Result<(), ComponentError> {
         Ok(())
     }
+    /// Handles the event a job it offloaded ended with ([`Context::offload`]), once that
+    /// event is published.
+    fn on_answer(
+        &mut self,
+        _answer: &Incoming,
+        _ctx: &mut Context<'_>,
+    ) -> Result<(), ComponentError> {
+        Ok(())
+    }
     /// Whether it has nothing more to do (a generator that sent all it had).
     fn finished(&self) -> bool {
         false
@@ -111,6 +120,17 @@ impl PublisherState {
     }
 }
 
+/// What an offloaded job ends with: the publication of its result, made on the event loop.
+pub(crate) type Finished = Box<dyn FnOnce(&mut Context<'_>) -> Result<(), String> + Send>;
+
+/// Work a component asked to run off its event loop ([`Context::offload`]).
+pub(crate) struct Offload {
+    /// The input being handled when it was asked for: the cause of its result.
+    pub(crate) cause: Option<EventId>,
+    /// The work; it returns the publication of its result.
+    pub(crate) job: Box<dyn FnOnce() -> Finished + Send>,
+}
+
 /// What a component may use while it handles an input: time, randomness, timers, publish.
 pub struct Context<'a> {
     pub(crate) now_ns: u64,
@@ -118,6 +138,7 @@ pub struct Context<'a> {
     pub(crate) out: &'a mut Vec<Outgoing>,
     pub(crate) timers: &'a mut Vec<(u64, u64)>,
     pub(crate) cause: Option<EventId>,
+    pub(crate) offloads: &'a mut Vec<Offload>,
 }
 
 impl Context<'_> {
@@ -139,6 +160,33 @@ impl Context<'_> {
     /// The id of the input being handled, if any.
     pub fn cause(&self) -> Option<&EventId> {
         self.cause.as_ref()
+    }
+
+    /// Runs `job` off the event loop (an LLM request, a transcription) and publishes the event
+    /// it returns on `stream` (nothing when it returns `None`; an error is reported as the
+    /// component's), caused by the input being handled now unless the event names its causes.
+    /// The component then gets that event in [`Component::on_answer`]. Live, a component's
+    /// jobs run in order on a worker thread of its own, so a slow one holds up nothing but the
+    /// jobs after it, and the result is stamped when it is published. Under the
+    /// [`crate::SimDriver`] the job runs at once, at the same virtual time: deterministic.
+    pub fn offload<T, F>(&mut self, stream: &str, job: F)
+    where
+        T: Event + Send + 'static,
+        F: FnOnce() -> Result<Option<T>, String> + Send + 'static,
+    {
+        let stream = stream.to_string();
+        self.offloads.push(Offload {
+            cause: self.cause.clone(),
+            job: Box::new(move || {
+                let result = job();
+                Box::new(move |ctx: &mut Context<'_>| {
+                    if let Some(event) = result? {
+                        ctx.publish(&stream, event);
+                    }
+                    Ok(())
+                })
+            }),
+        });
     }
 
     /// Publishes an event on a session-relative stream. The envelope's source, build, stream,

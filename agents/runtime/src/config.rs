@@ -31,6 +31,32 @@ pub struct BusConfig {
     pub multicast_scouting: bool,
     /// How long to try the `connect` endpoints before failing, ms.
     pub connect_timeout_ms: u64,
+    /// TLS for `tls/` endpoints (the lab's CA, this node's certificate and key).
+    pub tls: Option<TlsConfig>,
+    /// User/password authentication: a file holding this node's `user:password` (one line).
+    /// The password is read when the session opens and goes nowhere but into Zenoh.
+    pub auth_file: Option<std::path::PathBuf>,
+    /// A router's user/password dictionary (`user:password` per line): who may connect.
+    pub password_dictionary: Option<std::path::PathBuf>,
+    /// Zenoh's `access_control` section (JSON), for a router; from `deixis acl`.
+    #[serde(skip)]
+    pub access_control: Option<String>,
+}
+
+/// TLS settings: PEM files.
+#[derive(Clone, Debug, Default, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct TlsConfig {
+    /// The certificate authority that signed every certificate of the lab.
+    pub root_ca: std::path::PathBuf,
+    /// This node's certificate (shown when listening, and when connecting with mutual TLS).
+    pub certificate: Option<std::path::PathBuf>,
+    /// Its private key.
+    pub private_key: Option<std::path::PathBuf>,
+    /// Mutual TLS: a listener asks every client for a certificate of the CA (whose common
+    /// name then names the client for access control).
+    #[serde(default)]
+    pub mtls: bool,
 }
 
 impl Default for BusConfig {
@@ -41,6 +67,10 @@ impl Default for BusConfig {
             connect: Vec::new(),
             multicast_scouting: false,
             connect_timeout_ms: 5000,
+            tls: None,
+            auth_file: None,
+            password_dictionary: None,
+            access_control: None,
         }
     }
 }
@@ -120,12 +150,69 @@ impl BusConfig {
                 "50000".into(),
             ),
         ];
+        let mut settings: Vec<(&str, String)> = settings.into();
+        let path = |p: &std::path::Path, what: &str| -> Result<String, RuntimeError> {
+            if !p.is_file() {
+                return Err(RuntimeError::Config {
+                    key: what.into(),
+                    reason: format!("{}: no such file", p.display()),
+                });
+            }
+            Ok(format!("{:?}", p.display().to_string()))
+        };
+        if let Some(tls) = &self.tls {
+            settings.push((
+                "transport/link/tls/root_ca_certificate",
+                path(&tls.root_ca, "tls.root_ca")?,
+            ));
+            if let (Some(cert), Some(key)) = (&tls.certificate, &tls.private_key) {
+                let (cert, key) = (
+                    path(cert, "tls.certificate")?,
+                    path(key, "tls.private_key")?,
+                );
+                settings.push(("transport/link/tls/listen_certificate", cert.clone()));
+                settings.push(("transport/link/tls/listen_private_key", key.clone()));
+                settings.push(("transport/link/tls/connect_certificate", cert));
+                settings.push(("transport/link/tls/connect_private_key", key));
+            }
+            settings.push(("transport/link/tls/enable_mtls", tls.mtls.to_string()));
+        }
+        if let Some(file) = &self.auth_file {
+            let text = std::fs::read_to_string(file).map_err(|e| RuntimeError::Config {
+                key: "auth_file".into(),
+                reason: format!("{}: {e}", file.display()),
+            })?;
+            let (user, password) = text
+                .trim()
+                .split_once(':')
+                .filter(|(u, p)| !u.is_empty() && !p.is_empty())
+                .ok_or_else(|| RuntimeError::Config {
+                    key: "auth_file".into(),
+                    reason: format!("{}: expected one line user:password", file.display()),
+                })?;
+            settings.push(("transport/auth/usrpwd/user", format!("{user:?}")));
+            settings.push(("transport/auth/usrpwd/password", format!("{password:?}")));
+        }
+        if let Some(file) = &self.password_dictionary {
+            settings.push((
+                "transport/auth/usrpwd/dictionary_file",
+                path(file, "password_dictionary")?,
+            ));
+        }
+        if let Some(acl) = &self.access_control {
+            settings.push(("access_control", acl.clone()));
+        }
         for (key, value) in settings {
+            // The value may hold a password: errors name the key, never the value.
             config
                 .insert_json5(key, &value)
                 .map_err(|e| RuntimeError::Config {
                     key: key.into(),
-                    reason: e.to_string(),
+                    reason: if key.contains("usrpwd") {
+                        "invalid value".into()
+                    } else {
+                        e.to_string()
+                    },
                 })?;
         }
         Ok(config)

@@ -4,7 +4,7 @@ use std::cmp::Reverse;
 use std::collections::{BTreeMap, BinaryHeap};
 use std::sync::atomic::AtomicUsize;
 use std::sync::atomic::{AtomicBool, AtomicI64, Ordering};
-use std::sync::mpsc::{channel, RecvTimeoutError};
+use std::sync::mpsc::{channel, RecvTimeoutError, Sender};
 use std::sync::Arc;
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
@@ -12,7 +12,7 @@ use deixis_schemas::Key;
 use zenoh::qos::CongestionControl;
 use zenoh::Wait as _;
 
-use crate::component::PublisherState;
+use crate::component::{Finished, Offload, PublisherState};
 use crate::{
     component_rng, BusConfig, Component, ComponentError, Context, Incoming, Outgoing, RuntimeError,
 };
@@ -150,10 +150,59 @@ pub struct LiveDriver {
     seed: u64,
 }
 
-struct LiveInput {
-    component: usize,
-    stream: String,
-    payload: Vec<u8>,
+enum LiveInput {
+    /// A message from the bus for a component.
+    Message {
+        component: usize,
+        stream: String,
+        payload: Vec<u8>,
+    },
+    /// A component's offloaded job finished: publish its result and hand it back.
+    Answer {
+        component: usize,
+        cause: Option<deixis_schemas::EventId>,
+        finished: Finished,
+    },
+}
+
+/// Each component's worker thread for offloaded jobs, started when it first offloads one.
+/// Jobs run in order; a job still running when the driver stops is abandoned (its thread ends
+/// with it, its result unpublished).
+struct Workers {
+    queues: BTreeMap<usize, Sender<Offload>>,
+    answers: Sender<LiveInput>,
+    /// Jobs dispatched whose answers have not come back.
+    pending: usize,
+}
+
+impl Workers {
+    fn dispatch(&mut self, component: usize, offloads: &mut Vec<Offload>) {
+        for offload in offloads.drain(..) {
+            let answers = self.answers.clone();
+            let queue = self.queues.entry(component).or_insert_with(|| {
+                let (tx, rx) = channel::<Offload>();
+                std::thread::spawn(move || {
+                    for Offload { cause, job } in rx {
+                        let finished = job();
+                        if answers
+                            .send(LiveInput::Answer {
+                                component,
+                                cause,
+                                finished,
+                            })
+                            .is_err()
+                        {
+                            return;
+                        }
+                    }
+                });
+                tx
+            });
+            // A worker only ends when the driver has: nothing is lost that anyone would get.
+            let _ = queue.send(offload);
+            self.pending += 1;
+        }
+    }
 }
 
 impl LiveDriver {
@@ -213,7 +262,7 @@ impl LiveDriver {
                         }
                         let payload = sample.payload().to_bytes().into_owned();
                         // The loop may have ended; then the input is not wanted.
-                        let _ = tx.send(LiveInput {
+                        let _ = tx.send(LiveInput::Message {
                             component: index,
                             stream: parsed.stream,
                             payload,
@@ -245,7 +294,7 @@ impl LiveDriver {
                 };
                 if let Ok(reply) = replies.recv() {
                     if let Ok(sample) = reply.result() {
-                        let _ = tx.send(LiveInput {
+                        let _ = tx.send(LiveInput::Message {
                             component: index,
                             stream: pattern.clone(),
                             payload: sample.payload().to_bytes().into_owned(),
@@ -254,7 +303,11 @@ impl LiveDriver {
                 }
             }
         }
-        drop(tx);
+        let mut workers = Workers {
+            queues: BTreeMap::new(),
+            answers: tx,
+            pending: 0,
+        };
 
         let mut states: Vec<PublisherState> = self
             .components
@@ -276,16 +329,19 @@ impl LiveDriver {
             .enumerate()
         {
             let mut new_timers = Vec::new();
+            let mut offloads = Vec::new();
             let mut ctx = Context {
                 now_ns: wall_clock_ns(),
                 state,
                 out: &mut outputs,
                 timers: &mut new_timers,
                 cause: None,
+                offloads: &mut offloads,
             };
             if let Err(e) = component.start(&mut ctx) {
                 report(&mut stats, e);
             }
+            workers.dispatch(index, &mut offloads);
             for (at, token) in new_timers {
                 timers.push(Reverse((at, index, timer_seq, token)));
                 timer_seq += 1;
@@ -306,6 +362,7 @@ impl LiveDriver {
                 .map_or(50_000_000, |at| at.saturating_sub(now))
                 .min(50_000_000);
             let mut new_timers = Vec::new();
+            let mut offloads = Vec::new();
             let index;
             if wait_ns == 0 {
                 let Some(Reverse((_, component, _, token))) = timers.pop() else {
@@ -318,19 +375,62 @@ impl LiveDriver {
                     out: &mut outputs,
                     timers: &mut new_timers,
                     cause: None,
+                    offloads: &mut offloads,
                 };
                 if let Err(e) = self.components[index].on_timer(token, &mut ctx) {
                     report(&mut stats, e);
                 }
             } else {
                 match rx.recv_timeout(Duration::from_nanos(wait_ns)) {
-                    Ok(input) => {
-                        index = input.component;
-                        if is_frame(&input.stream) {
+                    Ok(LiveInput::Answer {
+                        component,
+                        cause,
+                        finished,
+                    }) => {
+                        index = component;
+                        workers.pending -= 1;
+                        let first = outputs.len();
+                        let published = finished(&mut Context {
+                            now_ns: wall_clock_ns(),
+                            state: &mut states[index],
+                            out: &mut outputs,
+                            timers: &mut new_timers,
+                            cause,
+                            offloads: &mut offloads,
+                        });
+                        if let Err(reason) = published {
+                            let id = states[index].source.clone();
+                            report(&mut stats, ComponentError::new(&id, reason));
+                        }
+                        let answers: Vec<Outgoing> = outputs[first..].to_vec();
+                        for answer in answers {
+                            let Ok(input) = Incoming::from_payload(&answer.stream, answer.payload)
+                            else {
+                                continue;
+                            };
+                            let mut ctx = Context {
+                                now_ns: wall_clock_ns(),
+                                state: &mut states[index],
+                                out: &mut outputs,
+                                timers: &mut new_timers,
+                                cause: Some(input.envelope.id()),
+                                offloads: &mut offloads,
+                            };
+                            if let Err(e) = self.components[index].on_answer(&input, &mut ctx) {
+                                report(&mut stats, e);
+                            }
+                        }
+                    }
+                    Ok(LiveInput::Message {
+                        component,
+                        stream,
+                        payload,
+                    }) => {
+                        index = component;
+                        if is_frame(&stream) {
                             queued_frames.fetch_sub(1, Ordering::Relaxed);
                         }
-                        let Ok(incoming) = Incoming::from_payload(&input.stream, input.payload)
-                        else {
+                        let Ok(incoming) = Incoming::from_payload(&stream, payload) else {
                             stats.malformed += 1;
                             continue;
                         };
@@ -344,24 +444,27 @@ impl LiveDriver {
                             out: &mut outputs,
                             timers: &mut new_timers,
                             cause: Some(incoming.envelope.id()),
+                            offloads: &mut offloads,
                         };
                         if let Err(e) = self.components[index].handle(&incoming, &mut ctx) {
                             report(&mut stats, e);
                         }
                     }
-                    Err(RecvTimeoutError::Timeout) => continue,
-                    Err(RecvTimeoutError::Disconnected) => {
-                        if timers.is_empty() {
-                            break;
-                        }
-                        continue;
+                    // Nothing can arrive any more: no subscriptions, timers or jobs.
+                    Err(RecvTimeoutError::Timeout)
+                        if subscribers.is_empty() && timers.is_empty() && workers.pending == 0 =>
+                    {
+                        break
                     }
+                    Err(RecvTimeoutError::Timeout) => continue,
+                    Err(RecvTimeoutError::Disconnected) => break,
                 }
             }
             for (at, token) in new_timers {
                 timers.push(Reverse((at, index, timer_seq, token)));
                 timer_seq += 1;
             }
+            workers.dispatch(index, &mut offloads);
             self.flush(&mut outputs, &mut publishers, &mut latched, &mut stats)?;
         }
         drop(subscribers);

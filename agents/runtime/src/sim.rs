@@ -194,15 +194,53 @@ impl SimDriver {
     ) {
         let mut out = Vec::new();
         let mut timers = Vec::new();
+        let mut offloads = Vec::new();
         let mut ctx = Context {
             now_ns: self.now_ns,
             state: &mut self.states[index],
             out: &mut out,
             timers: &mut timers,
             cause,
+            offloads: &mut offloads,
         };
         if let Err(error) = f(self.components[index].as_mut(), &mut ctx) {
             self.errors.push(error);
+        }
+        // Offloaded jobs run now, in the order they were asked for, at the same virtual time;
+        // each result is published, then handed to its component (which may offload more).
+        while !offloads.is_empty() {
+            let offload = offloads.remove(0);
+            let finished = (offload.job)();
+            let first = out.len();
+            let published = finished(&mut Context {
+                now_ns: self.now_ns,
+                state: &mut self.states[index],
+                out: &mut out,
+                timers: &mut timers,
+                cause: offload.cause,
+                offloads: &mut offloads,
+            });
+            if let Err(reason) = published {
+                let id = self.states[index].source.clone();
+                self.errors.push(ComponentError::new(&id, reason));
+            }
+            let answers: Vec<Outgoing> = out[first..].to_vec();
+            for answer in answers {
+                let Ok(input) = Incoming::from_payload(&answer.stream, answer.payload) else {
+                    continue;
+                };
+                let mut ctx = Context {
+                    now_ns: self.now_ns,
+                    state: &mut self.states[index],
+                    out: &mut out,
+                    timers: &mut timers,
+                    cause: Some(input.envelope.id()),
+                    offloads: &mut offloads,
+                };
+                if let Err(error) = self.components[index].on_answer(&input, &mut ctx) {
+                    self.errors.push(error);
+                }
+            }
         }
         let source = self.states[index].source.clone();
         for (at_ns, token) in timers {
@@ -362,6 +400,94 @@ mod tests {
             .map(|m| m.id.seq)
             .collect();
         assert_eq!(talker_seqs, vec![0, 1, 2]);
+    }
+
+    /// Offloads a say for each robot/say statement it hears and counts the answers.
+    struct Offloader {
+        answers: u32,
+    }
+
+    impl Component for Offloader {
+        fn id(&self) -> &'static str {
+            "offloader"
+        }
+        fn build(&self) -> String {
+            "offloader/1".into()
+        }
+        fn subscriptions(&self) -> Vec<String> {
+            vec!["robot/say".into()]
+        }
+        fn handle(
+            &mut self,
+            input: &Incoming,
+            ctx: &mut Context<'_>,
+        ) -> Result<(), ComponentError> {
+            let text = input
+                .decode::<RobotSay>()
+                .map(|s| s.text)
+                .unwrap_or_default();
+            ctx.offload("plan/say", move || {
+                if text == "fail" {
+                    return Err("the job failed".into());
+                }
+                Ok(Some(RobotSay {
+                    envelope: Envelope::default(),
+                    text: format!("heard {text}"),
+                    kind: SayKind::Statement,
+                }))
+            });
+            Ok(())
+        }
+        fn on_answer(
+            &mut self,
+            answer: &Incoming,
+            _ctx: &mut Context<'_>,
+        ) -> Result<(), ComponentError> {
+            assert_eq!(answer.stream, "plan/say");
+            self.answers += 1;
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn offloaded_jobs_answer_at_the_same_virtual_time_caused_by_their_input() {
+        let mut sim = SimDriver::new(3, 1_000);
+        sim.add(Box::new(Talker { left: 3 })).unwrap();
+        sim.add(Box::new(Offloader { answers: 0 })).unwrap();
+        let mut log = Vec::new();
+        sim.run_until(u64::MAX, &mut |m| log.push(m.clone()));
+        assert!(sim.errors().is_empty(), "{:?}", sim.errors());
+        let answers: Vec<&Outgoing> = log.iter().filter(|m| m.stream == "plan/say").collect();
+        assert_eq!(answers.len(), 3);
+        for (said, answer) in log.iter().filter(|m| m.stream == "robot/say").zip(&answers) {
+            let event: RobotSay = deixis_schemas::decode(&answer.payload).unwrap();
+            assert_eq!(event.envelope.causes, vec![said.id.clone()]);
+            assert_eq!(answer.stamp_ns, said.stamp_ns);
+        }
+    }
+
+    #[test]
+    fn a_failed_offloaded_job_is_the_components_error() {
+        let mut sim = SimDriver::new(0, 0);
+        sim.add(Box::new(Offloader { answers: 0 })).unwrap();
+        let say = RobotSay {
+            envelope: Envelope {
+                source: "x".into(),
+                stream: "robot/say".into(),
+                ..Envelope::default()
+            },
+            text: "fail".into(),
+            kind: SayKind::Statement,
+        };
+        sim.inject("robot/say", deixis_schemas::encode(&say), 5)
+            .unwrap();
+        let mut log = Vec::new();
+        sim.run_until(u64::MAX, &mut |m| log.push(m.clone()));
+        assert!(log.is_empty());
+        assert_eq!(
+            sim.errors(),
+            &[ComponentError::new("offloader", "the job failed")]
+        );
     }
 
     #[test]

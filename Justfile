@@ -65,7 +65,7 @@ schemas: build
     "{{bin}}" schemas --out schemas/json
 
 # All benchmarks (release build), results under bench/results.
-bench: bench-record bench-panda bench-study bench-planner bench-grounding bench-gesture bench-landmarks bench-replay bench-play bench-lab
+bench: bench-record bench-panda bench-study bench-planner bench-grounding bench-gesture bench-landmarks bench-replay bench-play bench-lab bench-tls
 
 # Recorder vs raw subscriber on loopback, 64 B-class events and 300 KB frames.
 bench-record:
@@ -116,6 +116,11 @@ bench-play:
 # to the recorder; up-to-alive time, frame latency, throughput (bench/results/lab.json).
 bench-lab: setup
     cargo test --release --test lab_netns -- --ignored --nocapture bench_lab
+
+# 230 KB frames through a router over mutual TLS against plain TCP, alternating rounds in one run.
+bench-tls:
+    cargo build --release -p deixis
+    "{{release_bin}}" bench tls --out bench/results/tls.json
 
 # Regenerate the golden recordings (after an intended change to a component).
 golden: build

@@ -381,3 +381,33 @@ fn lab_commands_name_the_bad_line_of_a_lab_file() {
         "--condition X",
     );
 }
+
+#[test]
+fn security_mistakes_are_one_clear_line() {
+    let dir = scratch();
+    let lab = path_in(&dir, "lab.toml");
+    std::fs::write(
+        &lab,
+        "name = \"l\"\nstudy = \"s\"\n[security]\ncerts = \"missing\"\n[[router]]\nname = \"hub\"\nhost = \"a\"\nlisten = [\"tls/127.0.0.1:1\"]\n[[host]]\nname = \"a\"\nconnect = [\"tls/127.0.0.1:1\"]\n",
+    )
+    .unwrap();
+    let lab = lab.to_str().unwrap();
+    // The certificates were never made: the router names the file it lacks.
+    assert_one_line_error(&run(&["router", lab, "--name", "hub"]), "tls.root_ca: ");
+    assert_one_line_error(&run(&["certs", "--out", "unused"]), "nothing to certify");
+    // A password file that is not `user:password` names the file, never its contents.
+    let pwd = path_in(&dir, "bad.pwd");
+    std::fs::write(&pwd, "s3cret-without-a-user\n").unwrap();
+    let out = run(&[
+        "agent",
+        "hand",
+        "--mode",
+        "client",
+        "--connect",
+        "tcp/127.0.0.1:1",
+        "--auth-file",
+        pwd.to_str().unwrap(),
+    ]);
+    assert_one_line_error(&out, "expected one line user:password");
+    assert!(!String::from_utf8_lossy(&out.stderr).contains("s3cret"));
+}

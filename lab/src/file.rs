@@ -544,6 +544,47 @@ args = ["--classifier", "rules"]
         let err = parse(&GOOD.replace("host = \"cams\"", "host = \"gpu\"")).unwrap_err();
         assert!(err.contains("unknown host \"gpu\""), "{err}");
     }
+
+    #[test]
+    fn security_is_parsed_and_checked() {
+        let secured = format!("{GOOD}\n[security]\ncerts = \"certs\"\npasswords = true\n");
+        let lab = Lab::parse(&secured, Path::new("labs/lab.toml")).unwrap();
+        let security = lab.security.clone().unwrap();
+        assert_eq!(security.certs, Path::new("labs/certs"));
+        assert!(security.mtls && security.passwords && security.acl);
+        assert_eq!(security.mode(), "mtls+usrpwd+acl");
+        // A router's bus: TLS, the dictionary, the access control; a client's: its own files.
+        let router = lab.router_bus("hub").unwrap();
+        assert_eq!(
+            router.tls.unwrap().certificate,
+            Some(PathBuf::from("labs/certs/hub.pem"))
+        );
+        assert_eq!(
+            router.password_dictionary,
+            Some(PathBuf::from("labs/certs/routers.pwd"))
+        );
+        assert!(router
+            .access_control
+            .unwrap()
+            .contains("\"default_permission\":\"deny\""));
+        let hand = lab.client_bus("hand", &["tls/127.0.0.1:7447".into()]);
+        assert_eq!(hand.auth_file, Some(PathBuf::from("labs/certs/hand.pwd")));
+        // Access control with no way to tell clients apart is refused, naming the line.
+        let blind = format!("{GOOD}\n[security]\ncerts = \"c\"\nmtls = false\n");
+        let err = parse(&blind).unwrap_err();
+        let line = line_of_needle(&blind, "[security]");
+        assert!(err.contains(&format!("lab.toml:{line}")), "{err}");
+        assert!(err.contains("mtls = true or passwords = true"), "{err}");
+        // One name, one certificate.
+        let twice = format!("{GOOD}\n[security]\ncerts = \"c\"\n")
+            .replace("name = \"cams\"", "name = \"hand\"")
+            .replace("host = \"cams\"", "host = \"hand\"");
+        let err = parse(&twice).unwrap_err();
+        assert!(
+            err.contains("\"hand\" is both a host and an agent"),
+            "{err}"
+        );
+    }
 }
 
 #[cfg(test)]

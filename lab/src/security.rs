@@ -318,9 +318,16 @@ pub fn access_control(lab: &Lab) -> Value {
                     format!("{host}-serve"),
                     &["declare_queryable", "reply"],
                     &["ingress"],
-                    served.clone(),
+                    served,
                 ),
-                rule(format!("{host}-asked"), &["query"], &["egress"], served),
+                // Asked by queries on wildcards too (`status/*` asks every host): a query
+                // passes a rule only if the rule's key includes the query's.
+                rule(
+                    format!("{host}-asked"),
+                    &["query"],
+                    &["egress"],
+                    vec![lab_keys.clone()],
+                ),
             ],
         ));
     }
@@ -473,8 +480,11 @@ pub fn fingerprint(pem_path: &Path) -> Result<String, String> {
         .map_err(|e| format!("{}: not a PEM certificate: {e}", pem_path.display()))?;
     Ok(sha2::Sha256::digest(der)
         .iter()
-        .map(|b| format!("{b:02x}"))
-        .collect())
+        .fold(String::new(), |mut hex, b| {
+            use std::fmt::Write as _;
+            let _ = write!(hex, "{b:02x}");
+            hex
+        }))
 }
 
 /// A random password: 24 characters from an alphabet of 62.

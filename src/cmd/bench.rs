@@ -39,6 +39,8 @@ pub enum BenchCommand {
     Replay(super::bench_replay::ReplayBenchArgs),
     /// `play` timing at 1 kHz.
     Play(super::bench_replay::PlayBenchArgs),
+    /// Frames through a router over mutual TLS against plain TCP.
+    Tls(super::bench_security::TlsBenchArgs),
 }
 
 #[derive(Clone, Copy, Debug, ValueEnum)]
@@ -102,6 +104,7 @@ pub fn run(command: BenchCommand) -> anyhow::Result<ExitCode> {
         BenchCommand::Landmarks(args) => super::bench_landmarks::run(&args),
         BenchCommand::Replay(args) => super::bench_replay::run_replay(&args),
         BenchCommand::Play(args) => super::bench_replay::run_play(&args),
+        BenchCommand::Tls(args) => super::bench_security::run(&args),
     }
 }
 

@@ -6,6 +6,7 @@ mod bench_landmarks;
 mod bench_panda;
 mod bench_planner;
 mod bench_replay;
+mod bench_security;
 mod bench_study;
 mod clocks;
 mod demo;

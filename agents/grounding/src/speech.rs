@@ -336,7 +336,7 @@ struct WorkerAnswer {
 }
 
 /// How long the worker may take to load its model.
-const WORKER_START_TIMEOUT: Duration = Duration::from_secs(120);
+const WORKER_START_TIMEOUT: Duration = Duration::from_mins(2);
 /// How long the worker may take over one utterance before it is given up for dead.
 const WORKER_ANSWER_TIMEOUT: Duration = Duration::from_secs(30);
 

@@ -21,6 +21,8 @@ import zipfile
 MODELS = [
     "mediapipe/modules/palm_detection/palm_detection_full.tflite",
     "mediapipe/modules/hand_landmark/hand_landmark_full.tflite",
+    # The face detector (BlazeFace, short range) for `deixis export --blur-faces`.
+    "mediapipe/modules/face_detection/face_detection_short_range.tflite",
 ]
 SCHEMA = "mediapipe/tasks/metadata/schema_py_generated.py"
 

@@ -11,7 +11,7 @@ mod common;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
-use common::{free_port, run, Guard};
+use common::{free_port, run, walk, Guard};
 use deixis_runtime::{BusConfig, Mode, TlsConfig};
 use zenoh::Wait as _;
 
@@ -486,17 +486,4 @@ fn rogue_clients_are_kept_out_of_a_secured_session() {
             );
         }
     }
-}
-
-fn walk(dir: &Path) -> Vec<PathBuf> {
-    let mut out = Vec::new();
-    for entry in std::fs::read_dir(dir).into_iter().flatten().flatten() {
-        let path = entry.path();
-        if path.is_dir() {
-            out.extend(walk(&path));
-        } else {
-            out.push(path);
-        }
-    }
-    out
 }

@@ -65,6 +65,17 @@ macro_rules! kinds {
                 self.validate_whole(payload)
             }
 
+            /// Encodes a JSON value (an event edited as JSON: scrubbed, re-timed) as this
+            /// kind's type, so its fields keep their order (the envelope first); an error if
+            /// it no longer fits the type.
+            pub fn reencode(self, value: serde_json::Value) -> Result<Vec<u8>, String> {
+                match self {
+                    $(EventKind::$kind => serde_json::from_value::<$ty>(value)
+                        .map(|event| crate::encode(&event))
+                        .map_err(|e| e.to_string()),)*
+                }
+            }
+
             fn validate_whole(self, payload: &[u8]) -> Result<crate::Envelope, crate::DecodeError> {
                 match self {
                     $(EventKind::$kind => crate::decode::<$ty>(payload)

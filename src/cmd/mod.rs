@@ -19,6 +19,7 @@ mod lab;
 mod play;
 mod record;
 mod recover;
+mod release;
 mod render;
 mod replay;
 mod schemas;
@@ -96,6 +97,10 @@ enum Command {
     Certs(security::CertsArgs),
     /// Print the Zenoh access control a lab's routers enforce.
     Acl(security::AclArgs),
+    /// Release a study as a dataset: consented streams, pseudonyms, scrubbed names, tables.
+    Export(release::ExportArgs),
+    /// Check a release: checksums, schemas, splits, consent, and no register name anywhere.
+    Validate(release::ValidateArgs),
     /// Benchmark helpers (used by `just bench`).
     #[command(subcommand, hide = true)]
     Bench(bench::BenchCommand),
@@ -111,6 +116,8 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Status(args) => lab::status(&args),
         Command::Certs(args) => security::certs(&args),
         Command::Acl(args) => security::acl(&args),
+        Command::Export(args) => release::run_export(&args),
+        Command::Validate(args) => release::run_validate(&args),
         Command::Record(args) => record::run(&args),
         Command::Info(args) => info::run(&args),
         Command::Recover(args) => recover::run(&args),

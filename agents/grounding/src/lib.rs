@@ -5,6 +5,7 @@
 //! - [`depth`]: 16-bit depth images and lookups around a pixel.
 //! - [`hand`]: the hand agent: per-camera 2D landmarks lifted to 3D through depth, fused across
 //!   cameras, the gesture classified, the pointing ray published.
+//! - [`face`]: MediaPipe's face detector (ONNX) and the blur that hides faces in a release.
 //! - [`gesture`]: the gesture classifier's features and the geometric (rule) classifier.
 //! - [`learned`]: the learned (ONNX) static-gesture classifier.
 //! - [`mediapipe`]: MediaPipe's palm and hand landmark models (ONNX) on RGB frames.
@@ -19,6 +20,7 @@
 
 pub mod camera;
 pub mod depth;
+pub mod face;
 pub mod gesture;
 pub mod hand;
 pub mod learned;

@@ -31,12 +31,13 @@ pub fn default_dir() -> PathBuf {
     Path::new(&home).join(".cache/deixis/models/mediapipe")
 }
 
-/// SSD anchor centres of the 192 x 192 palm model: strides 8, 16, 16, 16, two anchors per
-/// layer and cell, layers of one stride sharing a grid.
-fn anchors() -> Vec<[f32; 2]> {
-    let mut out = Vec::with_capacity(ANCHORS);
+/// SSD anchor centres of MediaPipe's detectors (the 192 x 192 palm model, the 128 x 128 face
+/// model): strides 8, 16, 16, 16, two anchors per layer and cell, layers of one stride sharing
+/// a grid.
+pub(crate) fn ssd_anchors(size: usize) -> Vec<[f32; 2]> {
+    let mut out = Vec::new();
     for (stride, per_cell) in [(8usize, 2usize), (16, 6)] {
-        let cells = PALM_SIZE / stride;
+        let cells = size / stride;
         for y in 0..cells {
             for x in 0..cells {
                 for _ in 0..per_cell {
@@ -49,6 +50,25 @@ fn anchors() -> Vec<[f32; 2]> {
         }
     }
     out
+}
+
+fn anchors() -> Vec<[f32; 2]> {
+    ssd_anchors(PALM_SIZE)
+}
+
+/// Intersection over union of two boxes given by centre and size.
+pub(crate) fn box_iou(a: ([f32; 2], [f32; 2]), b: ([f32; 2], [f32; 2])) -> f32 {
+    let lo = |(c, s): ([f32; 2], [f32; 2]), k: usize| c[k] - s[k] / 2.0;
+    let hi = |(c, s): ([f32; 2], [f32; 2]), k: usize| c[k] + s[k] / 2.0;
+    let w = (hi(a, 0).min(hi(b, 0)) - lo(a, 0).max(lo(b, 0))).max(0.0);
+    let h = (hi(a, 1).min(hi(b, 1)) - lo(a, 1).max(lo(b, 1))).max(0.0);
+    let inter = w * h;
+    let union = a.1[0] * a.1[1] + b.1[0] * b.1[1] - inter;
+    if union > 0.0 {
+        inter / union
+    } else {
+        0.0
+    }
 }
 
 /// A palm found by the detector, in frame pixels.
@@ -69,29 +89,19 @@ fn sigmoid(x: f32) -> f32 {
 }
 
 fn iou(a: &Palm, b: &Palm) -> f32 {
-    let lo = |p: &Palm, k: usize| p.center[k] - p.size[k] / 2.0;
-    let hi = |p: &Palm, k: usize| p.center[k] + p.size[k] / 2.0;
-    let w = (hi(a, 0).min(hi(b, 0)) - lo(a, 0).max(lo(b, 0))).max(0.0);
-    let h = (hi(a, 1).min(hi(b, 1)) - lo(a, 1).max(lo(b, 1))).max(0.0);
-    let inter = w * h;
-    let union = a.size[0] * a.size[1] + b.size[0] * b.size[1] - inter;
-    if union > 0.0 {
-        inter / union
-    } else {
-        0.0
-    }
+    box_iou((a.center, a.size), (b.center, b.size))
 }
 
 /// An RGB frame as floats in [0, 1], with bilinear lookups (0 outside).
-struct Rgb<'a> {
-    width: usize,
-    height: usize,
+pub(crate) struct Rgb<'a> {
+    pub(crate) width: usize,
+    pub(crate) height: usize,
     step: usize,
     data: &'a [u8],
 }
 
 impl<'a> Rgb<'a> {
-    fn new(image: &'a CameraImage) -> Result<Self, String> {
+    pub(crate) fn new(image: &'a CameraImage) -> Result<Self, String> {
         if image.encoding != "rgb8" {
             return Err(format!(
                 "{}: encoding {:?}, expected rgb8",
@@ -122,7 +132,7 @@ impl<'a> Rgb<'a> {
         })
     }
 
-    fn sample(&self, x: f32, y: f32) -> [f32; 3] {
+    pub(crate) fn sample(&self, x: f32, y: f32) -> [f32; 3] {
         // Pixel centres at integer + 0.5.
         let (fx, fy) = (x - 0.5, y - 0.5);
         let (x0, y0) = (fx.floor(), fy.floor());

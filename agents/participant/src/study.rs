@@ -98,9 +98,114 @@ pub struct StudyConfig {
     /// Naming targets in words alone.
     #[serde(default)]
     pub language: LanguageConfig,
+    /// What each participant agreed to release, and who withdrew.
+    #[serde(default)]
+    pub consent: ConsentConfig,
     /// The scenes of `tasks`, resolved when the config is parsed.
     #[serde(skip)]
     pub scenes: Vec<Scene>,
+}
+
+/// The stream kinds consent is given for, as session metadata names them (`consent/video`).
+pub const CONSENT_KINDS: [&str; 6] = ["video", "depth", "audio", "transcript", "hand", "robot"];
+
+/// Consent per participant (by pseudonym, `P01`): everyone consents to everything unless
+/// listed. Recorded in each session's metadata (`consent/<kind>`, `consent/withdrawn`);
+/// `deixis export` releases only what was consented and nothing of who withdrew.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ConsentConfig {
+    /// No consent to release RGB video.
+    pub no_video: Vec<String>,
+    /// No consent to release depth images.
+    pub no_depth: Vec<String>,
+    /// No consent to release raw audio.
+    pub no_audio: Vec<String>,
+    /// No consent to release transcripts (what was said: words, plan requests, LLM prompts).
+    pub no_transcript: Vec<String>,
+    /// No consent to release hand data (landmarks, rays, gestures).
+    pub no_hand: Vec<String>,
+    /// No consent to release the robot's data.
+    pub no_robot: Vec<String>,
+    /// Withdrew: nothing of theirs is released.
+    pub withdrawn: Vec<String>,
+}
+
+impl ConsentConfig {
+    /// Whether `participant` consented to releasing `kind` (one of [`CONSENT_KINDS`]).
+    pub fn allows(&self, participant: &str, kind: &str) -> bool {
+        let list = match kind {
+            "video" => &self.no_video,
+            "depth" => &self.no_depth,
+            "audio" => &self.no_audio,
+            "transcript" => &self.no_transcript,
+            "hand" => &self.no_hand,
+            "robot" => &self.no_robot,
+            _ => return false,
+        };
+        !list.iter().any(|p| p == participant)
+    }
+
+    /// The `consent/...` metadata of a participant's sessions.
+    pub fn metadata(&self, participant: &str) -> BTreeMap<String, String> {
+        let mut meta: BTreeMap<String, String> = CONSENT_KINDS
+            .iter()
+            .map(|k| {
+                (
+                    format!("consent/{k}"),
+                    self.allows(participant, k).to_string(),
+                )
+            })
+            .collect();
+        meta.insert(
+            "consent/withdrawn".into(),
+            self.withdrawn.iter().any(|p| p == participant).to_string(),
+        );
+        meta
+    }
+}
+
+/// Synthetic names for the participant register (`register.toml`): personal data that lives
+/// beside a study, never inside its session files.
+const FIRST_NAMES: [&str; 12] = [
+    "Avery", "Jordan", "Mireille", "Tobias", "Ingrid", "Rafael", "Sunniva", "Kwame", "Leonie",
+    "Dmitri", "Yasmin", "Casimir",
+];
+const LAST_NAMES: [&str; 12] = [
+    "Lindqvist",
+    "Okafor",
+    "Brennan",
+    "Takahashi",
+    "Moreau",
+    "Castellano",
+    "Haugen",
+    "Mensah",
+    "Wojcik",
+    "Delacroix",
+    "Farouk",
+    "Ellingsen",
+];
+
+/// The register of a study's participants: pseudonym and (synthetic) name, as TOML.
+pub fn register_text(config: &StudyConfig) -> String {
+    let mut text = String::from(
+        "# The participant register: who each pseudonym is. Personal data: it lives beside the\n\
+         # study and never inside a session file; `deixis export` scrubs every name in it from\n\
+         # what it writes, and `deixis validate --register` checks a release for them.\n",
+    );
+    for person in config.people() {
+        let i = person.pseudonym[1..].parse::<usize>().unwrap_or(0) + config.seed as usize;
+        let _ = std::fmt::Write::write_fmt(
+            &mut text,
+            format_args!(
+                "\n[[participant]]\nid = \"{}\"\nname = \"{} {}\"\n",
+                person.pseudonym,
+                FIRST_NAMES[i % FIRST_NAMES.len()],
+                LAST_NAMES[(i * 5 + 3) % LAST_NAMES.len()]
+            ),
+        );
+    }
+    text
 }
 
 /// Why a study could not be generated.
@@ -244,6 +349,30 @@ impl StudyConfig {
         if !(config.response_timeout_s > 0.0 && config.response_timeout_s < 600.0) {
             return bad("response_timeout_s must be in (0, 600)".into());
         }
+        let c = &config.consent;
+        for id in c
+            .no_video
+            .iter()
+            .chain(&c.no_depth)
+            .chain(&c.no_audio)
+            .chain(&c.no_transcript)
+            .chain(&c.no_hand)
+            .chain(&c.no_robot)
+            .chain(&c.withdrawn)
+        {
+            // Ids past `participants` are allowed (one consent list for a smaller run of the
+            // same study) and match no one; anything not shaped like an id is a mistake.
+            let id_like = id.len() >= 3
+                && id
+                    .strip_prefix('P')
+                    .and_then(|n| n.parse::<u32>().ok())
+                    .is_some_and(|n| n >= 1);
+            if !id_like {
+                return bad(format!(
+                    "consent: {id:?} is not a participant id (P01, P02, ...)"
+                ));
+            }
+        }
         Ok(config)
     }
 
@@ -333,6 +462,11 @@ pub fn generate_with(
 ) -> Result<StudyReport, StudyError> {
     std::fs::create_dir_all(out).map_err(|e| StudyError::Session {
         session: out.display().to_string(),
+        reason: e.to_string(),
+    })?;
+    let register = out.join("register.toml");
+    std::fs::write(&register, register_text(config)).map_err(|e| StudyError::Session {
+        session: register.display().to_string(),
         reason: e.to_string(),
     })?;
     let people = config.people();
@@ -497,6 +631,7 @@ fn session(
         deixis_schemas::SCHEMA_VERSION.to_string(),
     );
     meta.insert("config".to_string(), config_text.to_string());
+    meta.extend(config.consent.metadata(&person.pseudonym));
     writer
         .metadata(deixis_recordings::SESSION_METADATA, &meta)
         .map_err(|e| fail(e.to_string()))?;

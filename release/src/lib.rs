@@ -1,0 +1,838 @@
+//! Dataset releases of deixis studies, and their validation.
+//!
+//! [`export`] turns a folder of session files into a release folder:
+//! - `sessions/<pseudonym>-<task>-<condition>.mcap`: only the streams each participant
+//!   consented to (`consent/<kind>` in the session's metadata; a withdrawn participant's
+//!   sessions are left out whole), participant ids replaced by pseudonyms (HMAC-SHA256 of the
+//!   id under a release key that stays out of the release), every name of the participant
+//!   register scrubbed from every text (payloads and metadata), and with `shift_days` every
+//!   absolute time moved by one offset;
+//! - `tables/<stream>.parquet`: one row per event of the sparse event streams (words,
+//!   gestures, rays, scene objects, plans, LLM exchanges, robot commands, results and speech,
+//!   trial markers, answers) with its session, pseudonym, trial and times;
+//! - `manifest.json` (sessions, participants, trials with outcomes, streams, counts, sizes,
+//!   splits, the SHA-256 of every file), `README.md` (a Hugging Face dataset card) and
+//!   `DATASHEET.md` (after Datasheets for Datasets).
+//!
+//! The release is built in a hidden sibling folder and renamed into place at the end, so a
+//! failed export leaves nothing that looks like a release. [`validate`] re-checks a release.
+
+mod tables;
+mod text;
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::{Path, PathBuf};
+
+use deixis_recordings::{ChannelClass, MappedFile, SessionWriter, WriteOptions, SESSION_METADATA};
+use deixis_schemas::EventKind;
+use hmac::Mac as _;
+use serde::{Deserialize, Serialize};
+use sha2::Digest as _;
+
+pub use text::Scrubber;
+
+/// Name of the metadata record a release adds to each session file.
+pub const RELEASE_METADATA: &str = "deixis.release";
+
+/// The kinds of data consent is given for (session metadata `consent/<kind>`).
+pub const CONSENT_KINDS: [&str; 6] = ["video", "depth", "audio", "transcript", "hand", "robot"];
+
+/// A failed export or an unreadable release.
+#[derive(Debug, thiserror::Error)]
+pub enum ReleaseError {
+    /// A file could not be read or written.
+    #[error("{}: {reason}", path.display())]
+    File {
+        /// Which.
+        path: PathBuf,
+        /// Why.
+        reason: String,
+    },
+    /// The request is impossible (the output exists, no sessions, a bad register).
+    #[error("{0}")]
+    Invalid(String),
+}
+
+// Errors are moved in at every call site: shorter than borrowing each.
+#[allow(clippy::needless_pass_by_value)]
+fn file_error(path: &Path, reason: impl ToString) -> ReleaseError {
+    ReleaseError::File {
+        path: path.to_path_buf(),
+        reason: reason.to_string(),
+    }
+}
+
+/// The consent kind a stream belongs to; `None` for what is always released (trial markers,
+/// answers, scene objects, calibration, programs). `Some("")`: never released (the lab's
+/// own operational streams: supervisors and clocks).
+pub fn consent_kind(stream: &str) -> Option<&'static str> {
+    if let Some(rest) = stream.strip_prefix("camera/") {
+        return Some(if rest.ends_with("/depth") {
+            "depth"
+        } else if rest.ends_with("/hands") {
+            "hand"
+        } else {
+            "video"
+        });
+    }
+    if stream.starts_with("audio/") {
+        return Some("audio");
+    }
+    if stream.starts_with("hand/") {
+        return Some("hand");
+    }
+    if stream.starts_with("robot/") {
+        return Some("robot");
+    }
+    if stream.starts_with("lab/") {
+        return Some("");
+    }
+    match stream {
+        // What the person said, and the prompts and requests that quote it.
+        "speech/words" | "plan/request" | "llm/exchange" => Some("transcript"),
+        _ => None,
+    }
+}
+
+/// One participant of the register.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RegisterEntry {
+    #[allow(dead_code)] // read so a register without ids is refused
+    id: String,
+    name: String,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RegisterFile {
+    #[serde(default)]
+    participant: Vec<RegisterEntry>,
+}
+
+/// The names of a participant register (`register.toml`: `[[participant]] id, name`).
+pub fn register_names(path: &Path) -> Result<Vec<String>, ReleaseError> {
+    let text = std::fs::read_to_string(path).map_err(|e| file_error(path, e))?;
+    let file: RegisterFile =
+        toml::from_str(&text).map_err(|e| file_error(path, e.to_string().replace('\n', " ")))?;
+    Ok(file.participant.into_iter().map(|p| p.name).collect())
+}
+
+/// What to export.
+#[derive(Clone, Debug)]
+pub struct ExportOptions {
+    /// Folder of session files (and, by default, its `register.toml`).
+    pub study: PathBuf,
+    /// The release folder to make (must not exist).
+    pub out: PathBuf,
+    /// The release key (pseudonyms are keyed hashes under it); it stays out of the release.
+    pub key: Vec<u8>,
+    /// The participant register; default `<study>/register.toml` when it exists.
+    pub register: Option<PathBuf>,
+    /// Only these consent kinds (and the always-released streams); `None`: all consented.
+    pub streams: Option<Vec<String>>,
+    /// Move every absolute time by this many days.
+    pub shift_days: Option<i64>,
+    /// Fractions of participants in train and validation; the rest is test.
+    pub split: (f64, f64),
+}
+
+/// What an export did.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct ExportSummary {
+    /// Sessions written.
+    pub sessions: usize,
+    /// Participants released.
+    pub participants: usize,
+    /// Sessions left out because their participant withdrew.
+    pub withdrawn_sessions: usize,
+    /// Messages written.
+    pub messages: u64,
+    /// Messages left out (no consent, not asked for, unreadable).
+    pub dropped_messages: u64,
+    /// Names scrubbed (occurrences).
+    pub scrubbed: u64,
+    /// Faces blurred (with `--blur-faces`).
+    pub faces_blurred: u64,
+    /// Rows in all tables.
+    pub table_rows: u64,
+    /// Bytes in the release.
+    pub bytes: u64,
+}
+
+/// A participant's pseudonym: `p` and 10 hex digits of HMAC-SHA256(key, id).
+pub fn pseudonym(key: &[u8], participant: &str) -> String {
+    let mut mac = hmac::Hmac::<sha2::Sha256>::new_from_slice(key)
+        .unwrap_or_else(|_| unreachable!("HMAC takes a key of any length"));
+    mac.update(participant.as_bytes());
+    let digest = mac.finalize().into_bytes();
+    format!("p{}", hex(&digest[..5]))
+}
+
+/// Bytes as lower-case hex.
+fn hex(bytes: &[u8]) -> String {
+    use std::fmt::Write as _;
+    bytes.iter().fold(String::new(), |mut out, b| {
+        let _ = write!(out, "{b:02x}");
+        out
+    })
+}
+
+/// The SHA-256 of a file, hex.
+pub fn sha256_file(path: &Path) -> Result<String, ReleaseError> {
+    let bytes = std::fs::read(path).map_err(|e| file_error(path, e))?;
+    Ok(hex(&sha2::Sha256::digest(bytes)))
+}
+
+/// One session of a release, as the manifest lists it.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct SessionEntry {
+    /// File, relative to the release.
+    pub file: String,
+    /// Session name.
+    pub session: String,
+    /// The participant's pseudonym.
+    pub participant: String,
+    /// Task.
+    pub task: String,
+    /// Condition.
+    pub condition: String,
+    /// Split (train, validation, test).
+    pub split: String,
+    /// From the first message to the last, seconds.
+    pub duration_s: f64,
+    /// Trials with their outcomes.
+    pub trials: Vec<TrialEntry>,
+    /// Messages per stream.
+    pub streams: BTreeMap<String, u64>,
+    /// What the participant consented to (`video`: true, ...).
+    pub consent: BTreeMap<String, bool>,
+    /// File size.
+    pub bytes: u64,
+}
+
+/// A trial's outcome.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct TrialEntry {
+    /// Trial number in the session.
+    pub trial: u64,
+    /// Target index.
+    pub target_index: u32,
+    /// Attempt at the target.
+    pub attempt: u32,
+    /// Whether the robot found the right target.
+    pub planning_ok: Option<bool>,
+    /// Whether the task was done.
+    pub execution_ok: Option<bool>,
+}
+
+/// `manifest.json`.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Manifest {
+    /// Release name (the folder's).
+    pub release: String,
+    /// deixis version that made it.
+    pub deixis_version: String,
+    /// Event schema version.
+    pub schema_version: u32,
+    /// Studies it comes from.
+    pub studies: Vec<String>,
+    /// Whether times were shifted (not by how much).
+    pub dates_shifted: bool,
+    /// Sessions.
+    pub sessions: Vec<SessionEntry>,
+    /// Participant pseudonym → split.
+    pub splits: BTreeMap<String, String>,
+    /// Table file → rows.
+    pub tables: BTreeMap<String, u64>,
+    /// Sessions left out because their participant withdrew.
+    pub withdrawn_sessions_left_out: usize,
+    /// Every file of the release but this one → SHA-256.
+    pub files: BTreeMap<String, String>,
+}
+
+/// Hides the faces in one `rgb8` frame in place; how many it hid.
+pub type FaceBlur<'a> = dyn FnMut(&mut deixis_schemas::CameraImage) -> Result<usize, String> + 'a;
+
+/// Exports a study as a release; `progress(done, total)` after each session. With `faces`,
+/// every RGB frame goes through it before it is written (a compressed frame, which it cannot
+/// see into, is left out).
+pub fn export(
+    options: &ExportOptions,
+    faces: Option<&mut FaceBlur<'_>>,
+    progress: &mut dyn FnMut(usize, usize),
+) -> Result<ExportSummary, ReleaseError> {
+    if options.out.exists() {
+        return Err(ReleaseError::Invalid(format!(
+            "{} exists: a release is never written over",
+            options.out.display()
+        )));
+    }
+    if options.key.len() < 16 {
+        return Err(ReleaseError::Invalid(
+            "the release key must be at least 16 bytes".into(),
+        ));
+    }
+    let mut inputs: Vec<PathBuf> = std::fs::read_dir(&options.study)
+        .map_err(|e| file_error(&options.study, e))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "mcap"))
+        .collect();
+    inputs.sort();
+    if inputs.is_empty() {
+        return Err(ReleaseError::Invalid(format!(
+            "{}: no session files (.mcap)",
+            options.study.display()
+        )));
+    }
+    let register = options.register.clone().or_else(|| {
+        let p = options.study.join("register.toml");
+        p.is_file().then_some(p)
+    });
+    let names = match &register {
+        Some(path) => register_names(path)?,
+        None => Vec::new(),
+    };
+    let scrubber = Scrubber::new(&names);
+    let name = options
+        .out
+        .file_name()
+        .map_or_else(|| "release".into(), |n| n.to_string_lossy().into_owned());
+    let parent = options
+        .out
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let building = parent.join(format!(".{name}.partial"));
+    let _ = std::fs::remove_dir_all(&building);
+    std::fs::create_dir_all(building.join("sessions")).map_err(|e| file_error(&building, e))?;
+    let result = build(
+        options, &inputs, &scrubber, &name, &building, faces, progress,
+    );
+    match result {
+        Ok(summary) => {
+            std::fs::rename(&building, &options.out).map_err(|e| file_error(&options.out, e))?;
+            Ok(summary)
+        }
+        Err(e) => {
+            let _ = std::fs::remove_dir_all(&building);
+            Err(e)
+        }
+    }
+}
+
+fn build(
+    options: &ExportOptions,
+    inputs: &[PathBuf],
+    scrubber: &Scrubber,
+    name: &str,
+    building: &Path,
+    mut faces: Option<&mut FaceBlur<'_>>,
+    progress: &mut dyn FnMut(usize, usize),
+) -> Result<ExportSummary, ReleaseError> {
+    let shift_ns = options
+        .shift_days
+        .map_or(0, |d| d.saturating_mul(86_400_000_000_000));
+    let mut summary = ExportSummary::default();
+    let mut manifest = Manifest {
+        release: name.to_string(),
+        deixis_version: env!("CARGO_PKG_VERSION").into(),
+        schema_version: deixis_schemas::SCHEMA_VERSION,
+        dates_shifted: options.shift_days.is_some_and(|d| d != 0),
+        ..Manifest::default()
+    };
+    let mut rows = tables::Rows::default();
+    let mut studies = BTreeSet::new();
+    for (done, input) in inputs.iter().enumerate() {
+        let info = deixis_recordings::info(input).map_err(|e| file_error(input, e))?;
+        let meta = info
+            .metadata
+            .iter()
+            .find(|(n, _)| n == SESSION_METADATA)
+            .map(|(_, m)| m.clone())
+            .ok_or_else(|| file_error(input, "no deixis.session metadata"))?;
+        let participant = meta.get("participant").cloned().unwrap_or_default();
+        let mut consent = BTreeMap::new();
+        for kind in CONSENT_KINDS {
+            let given = meta.get(&format!("consent/{kind}")).ok_or_else(|| {
+                file_error(
+                    input,
+                    format!(
+                        "no consent/{kind} in its metadata: a session without recorded consent is never released"
+                    ),
+                )
+            })?;
+            consent.insert(kind.to_string(), given == "true");
+        }
+        if meta.get("consent/withdrawn").is_some_and(|w| w == "true") {
+            summary.withdrawn_sessions += 1;
+            progress(done + 1, inputs.len());
+            continue;
+        }
+        let pseudonym = pseudonym(&options.key, &participant);
+        let study = meta.get("study").cloned().unwrap_or_else(|| "study".into());
+        studies.insert(study.clone());
+        let old_session = meta.get("session").cloned().unwrap_or_default();
+        let session = renamed_session(&old_session, &participant, &pseudonym);
+        // A stream of a consent kind goes out if the participant consented and the export
+        // asks for it; the lab's operational streams (kind "") never do.
+        let wanted = |kind: &str| {
+            !kind.is_empty()
+                && consent.get(kind).copied().unwrap_or(false)
+                && options
+                    .streams
+                    .as_ref()
+                    .is_none_or(|s| s.iter().any(|x| x == kind))
+        };
+        let file_name = format!("sessions/{session}.mcap");
+        let path = building.join(&file_name);
+        let mut writer = SessionWriter::create(&path, WriteOptions::default())
+            .map_err(|e| file_error(&path, e))?;
+        // Metadata: what a dataset's user needs, renamed and scrubbed; nothing else (no host
+        // names, no configs with paths, no recorder counts of streams that are gone).
+        let mut out_meta = BTreeMap::new();
+        for (k, v) in &meta {
+            let keep = matches!(
+                k.as_str(),
+                "study"
+                    | "condition"
+                    | "task"
+                    | "scene"
+                    | "seed"
+                    | "native_speaker"
+                    | "lacks_tool_names"
+                    | "schema_version"
+                    | "generator"
+                    | "deixis_version"
+                    | "lab"
+            ) || k.starts_with("consent/");
+            if keep {
+                let (v, n) = scrubber.scrub(v);
+                summary.scrubbed += n;
+                out_meta.insert(k.clone(), v);
+            }
+        }
+        out_meta.insert("session".into(), session.clone());
+        out_meta.insert("participant".into(), pseudonym.clone());
+        if let Some(started) = meta.get("started_ns").and_then(|s| s.parse::<u64>().ok()) {
+            out_meta.insert(
+                "started_ns".into(),
+                started.saturating_add_signed(shift_ns).to_string(),
+            );
+        }
+        writer
+            .metadata(SESSION_METADATA, &out_meta)
+            .map_err(|e| file_error(&path, e))?;
+        let mut release_meta = BTreeMap::new();
+        release_meta.insert("release".to_string(), name.to_string());
+        release_meta.insert(
+            "exporter".to_string(),
+            format!("deixis-release/{}", env!("CARGO_PKG_VERSION")),
+        );
+        release_meta.insert(
+            "dates_shifted".to_string(),
+            manifest.dates_shifted.to_string(),
+        );
+        writer
+            .metadata(RELEASE_METADATA, &release_meta)
+            .map_err(|e| file_error(&path, e))?;
+        let file = MappedFile::open(input).map_err(|e| file_error(input, e))?;
+        let prefix = format!("deixis/{study}/{old_session}/");
+        let mut entry = SessionEntry {
+            file: file_name.clone(),
+            session: session.clone(),
+            participant: pseudonym.clone(),
+            task: meta.get("task").cloned().unwrap_or_default(),
+            condition: meta.get("condition").cloned().unwrap_or_default(),
+            consent: consent.clone(),
+            ..SessionEntry::default()
+        };
+        let (mut first, mut last) = (u64::MAX, 0_u64);
+        let mut trial: Option<u64> = None;
+        let stream = mcap::MessageStream::new(file.bytes()).map_err(|e| file_error(input, e))?;
+        for m in stream {
+            let m = m.map_err(|e| file_error(input, e))?;
+            let Some(stream) = m.channel.topic.strip_prefix(&prefix).map(str::to_string) else {
+                summary.dropped_messages += 1;
+                continue;
+            };
+            let kind = EventKind::of_stream(&stream);
+            let unknown = m
+                .channel
+                .metadata
+                .contains_key(deixis_recordings::UNKNOWN_KEY);
+            let allowed = consent_kind(&stream).is_none_or(wanted);
+            let (Some(kind), false, true) = (kind, unknown, allowed) else {
+                summary.dropped_messages += 1;
+                continue;
+            };
+            let video = consent_kind(&stream) == Some("video");
+            let blurring = video && faces.is_some();
+            if blurring && kind != EventKind::CameraImage {
+                // A compressed frame cannot be looked into for faces: it is not released.
+                summary.dropped_messages += 1;
+                continue;
+            }
+            let (payload, scrubbed) = if blurring {
+                let Ok(mut image) = deixis_schemas::decode::<deixis_schemas::CameraImage>(&m.data)
+                else {
+                    summary.dropped_messages += 1;
+                    continue;
+                };
+                if let Some(blur) = faces.as_mut() {
+                    let hidden = blur(&mut image).map_err(|e| {
+                        file_error(input, format!("{stream} message {}: {e}", m.sequence))
+                    })?;
+                    summary.faces_blurred += hidden as u64;
+                }
+                let mut value = serde_json::to_value(&image).map_err(|e| file_error(input, e))?;
+                text::shift_times(&mut value, shift_ns);
+                let Ok(bytes) = kind.reencode(value) else {
+                    summary.dropped_messages += 1;
+                    continue;
+                };
+                (bytes, 0)
+            } else if kind.is_image() && shift_ns == 0 {
+                (m.data.to_vec(), 0)
+            } else {
+                let Ok(mut value) = serde_json::from_slice::<serde_json::Value>(&m.data) else {
+                    summary.dropped_messages += 1;
+                    continue;
+                };
+                let mut n = 0;
+                if !kind.is_image() {
+                    n = text::scrub_value(&mut value, scrubber, &participant, &pseudonym);
+                }
+                text::shift_times(&mut value, shift_ns);
+                let Ok(bytes) = kind.reencode(value) else {
+                    summary.dropped_messages += 1;
+                    continue;
+                };
+                (bytes, n)
+            };
+            summary.scrubbed += scrubbed;
+            let log = m.log_time.saturating_add_signed(shift_ns);
+            let publish = m.publish_time.saturating_add_signed(shift_ns);
+            writer
+                .write(
+                    &format!("deixis/{study}/{session}/{stream}"),
+                    ChannelClass::Known(kind),
+                    &payload,
+                    log,
+                    publish,
+                    u64::from(m.sequence),
+                )
+                .map_err(|e| file_error(&path, e))?;
+            summary.messages += 1;
+            first = first.min(log);
+            last = last.max(log);
+            *entry.streams.entry(stream.clone()).or_insert(0) += 1;
+            if stream == "study/trial" {
+                if let Ok(t) = deixis_schemas::decode::<deixis_schemas::StudyTrial>(&payload) {
+                    if t.phase == deixis_schemas::TrialPhase::Start {
+                        trial = Some(t.trial);
+                    } else {
+                        entry.trials.push(TrialEntry {
+                            trial: t.trial,
+                            target_index: t.target_index,
+                            attempt: t.attempt,
+                            planning_ok: t.planning_ok,
+                            execution_ok: t.execution_ok,
+                        });
+                    }
+                }
+            }
+            rows.add(&stream, &session, &pseudonym, trial, log, &payload);
+        }
+        // The calibration attachment (camera intrinsics and poses), as it was.
+        if let Ok(Some(summary)) = mcap::Summary::read(file.bytes()) {
+            for index in &summary.attachment_indexes {
+                if index.name != "calibration.json" {
+                    continue;
+                }
+                let attachment = mcap::read::attachment(file.bytes(), index)
+                    .map_err(|e| file_error(input, e))?;
+                writer
+                    .attach(
+                        &attachment.name,
+                        &attachment.media_type,
+                        &attachment.data,
+                        attachment.log_time.saturating_add_signed(shift_ns),
+                    )
+                    .map_err(|e| file_error(&path, e))?;
+            }
+        }
+        writer.finish().map_err(|e| file_error(&path, e))?;
+        entry.duration_s = if last >= first {
+            (last - first) as f64 / 1e9
+        } else {
+            0.0
+        };
+        entry.bytes = std::fs::metadata(&path).map_or(0, |m| m.len());
+        manifest.sessions.push(entry);
+        summary.sessions += 1;
+        progress(done + 1, inputs.len());
+    }
+    if manifest.sessions.is_empty() {
+        return Err(ReleaseError::Invalid(
+            "nothing to release: every session's participant withdrew".into(),
+        ));
+    }
+    // Splits by participant, in an order drawn from the key: no participant in two splits.
+    let mut people: Vec<String> = manifest
+        .sessions
+        .iter()
+        .map(|s| s.participant.clone())
+        .collect::<BTreeSet<_>>()
+        .into_iter()
+        .collect();
+    people.sort_by_key(|p| pseudonym(&options.key, &format!("split:{p}")));
+    let n = people.len();
+    let train = ((n as f64 * options.split.0).round() as usize).clamp(1, n);
+    let validation = ((n as f64 * options.split.1).round() as usize).min(n - train);
+    for (i, p) in people.iter().enumerate() {
+        let split = if i < train {
+            "train"
+        } else if i < train + validation {
+            "validation"
+        } else {
+            "test"
+        };
+        manifest.splits.insert(p.clone(), split.into());
+    }
+    for s in &mut manifest.sessions {
+        s.split = manifest.splits[&s.participant].clone();
+    }
+    summary.participants = n;
+    manifest.studies = studies.into_iter().collect();
+    manifest.withdrawn_sessions_left_out = summary.withdrawn_sessions;
+    std::fs::create_dir_all(building.join("tables")).map_err(|e| file_error(building, e))?;
+    for (file, count) in rows.write(&building.join("tables"))? {
+        summary.table_rows += count;
+        manifest.tables.insert(format!("tables/{file}"), count);
+    }
+    std::fs::write(
+        building.join("README.md"),
+        text::dataset_card(&manifest, summary.messages),
+    )
+    .map_err(|e| file_error(building, e))?;
+    std::fs::write(building.join("DATASHEET.md"), text::datasheet(&manifest))
+        .map_err(|e| file_error(building, e))?;
+    for path in walk(building) {
+        let relative = relative(building, &path);
+        summary.bytes += std::fs::metadata(&path).map_or(0, |m| m.len());
+        manifest.files.insert(relative, sha256_file(&path)?);
+    }
+    let text = serde_json::to_string_pretty(&manifest).map_err(|e| file_error(building, e))?;
+    std::fs::write(building.join("manifest.json"), text + "\n")
+        .map_err(|e| file_error(building, e))?;
+    Ok(summary)
+}
+
+/// `p01-fetch-tools-n` → `<pseudonym>-fetch-tools-n`.
+fn renamed_session(session: &str, participant: &str, pseudonym: &str) -> String {
+    let lower = participant.to_lowercase();
+    match session.strip_prefix(&lower) {
+        Some(rest) if !lower.is_empty() => format!("{pseudonym}{rest}"),
+        _ => format!("{pseudonym}-{}", &pseudonym_of_text(session)[1..7]),
+    }
+}
+
+fn pseudonym_of_text(text: &str) -> String {
+    hex(&sha2::Sha256::digest(text.as_bytes()))
+}
+
+/// Every file under `dir`, sorted.
+fn walk(dir: &Path) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for entry in std::fs::read_dir(&d).into_iter().flatten().flatten() {
+            let p = entry.path();
+            if p.is_dir() {
+                stack.push(p);
+            } else {
+                out.push(p);
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+fn relative(root: &Path, path: &Path) -> String {
+    path.strip_prefix(root)
+        .unwrap_or(path)
+        .components()
+        .map(|c| c.as_os_str().to_string_lossy().into_owned())
+        .collect::<Vec<_>>()
+        .join("/")
+}
+
+/// Re-checks a release: checksums, that every file reads and every payload fits its schema,
+/// splits disjoint by participant, no stream without consent, no withdrawn participant, and
+/// (with a register) no name of it anywhere. The problems found, each naming where.
+pub fn validate(release: &Path, register: Option<&Path>) -> Result<Vec<String>, ReleaseError> {
+    let manifest_path = release.join("manifest.json");
+    let text =
+        std::fs::read_to_string(&manifest_path).map_err(|e| file_error(&manifest_path, e))?;
+    let manifest: Manifest =
+        serde_json::from_str(&text).map_err(|e| file_error(&manifest_path, e))?;
+    let mut problems = Vec::new();
+    let names = match register {
+        Some(path) => register_names(path)?,
+        None => Vec::new(),
+    };
+    let scrubber = Scrubber::new(&names);
+    let on_disk: BTreeSet<String> = walk(release)
+        .iter()
+        .map(|p| relative(release, p))
+        .filter(|p| p != "manifest.json")
+        .collect();
+    for (file, sum) in &manifest.files {
+        if !on_disk.contains(file) {
+            problems.push(format!("{file}: listed in the manifest, missing"));
+            continue;
+        }
+        let path = release.join(file);
+        match sha256_file(&path) {
+            Ok(got) if &got == sum => {}
+            Ok(got) => problems.push(format!("{file}: SHA-256 {got} is not the manifest's {sum}")),
+            Err(e) => problems.push(e.to_string()),
+        }
+    }
+    for file in on_disk.difference(&manifest.files.keys().cloned().collect()) {
+        problems.push(format!("{file}: not in the manifest"));
+    }
+    // Splits: each participant in one split, each session in its participant's.
+    let mut split_of: BTreeMap<&str, &str> = BTreeMap::new();
+    for s in &manifest.sessions {
+        match split_of.insert(&s.participant, &s.split) {
+            Some(other) if other != s.split => problems.push(format!(
+                "participant {} is in two splits ({other} and {})",
+                s.participant, s.split
+            )),
+            _ => {}
+        }
+        if manifest.splits.get(&s.participant) != Some(&s.split) {
+            problems.push(format!(
+                "{}: split {} is not its participant's in the manifest",
+                s.file, s.split
+            ));
+        }
+    }
+    for s in &manifest.sessions {
+        let path = release.join(&s.file);
+        check_session(&path, &s.file, &scrubber, &mut problems);
+    }
+    // Every other file as text (Parquet pages are written uncompressed, so their strings are
+    // there as bytes).
+    if !names.is_empty() {
+        let mcap = |f: &String| {
+            Path::new(f)
+                .extension()
+                .is_some_and(|e| e.eq_ignore_ascii_case("mcap"))
+        };
+        for file in on_disk.iter().filter(|f| !mcap(f)) {
+            let bytes = std::fs::read(release.join(file)).unwrap_or_default();
+            for name in scrubber.found(&String::from_utf8_lossy(&bytes)) {
+                problems.push(format!("{file}: holds the register's name {name:?}"));
+            }
+        }
+        for name in scrubber.found(&text) {
+            problems.push(format!("manifest.json: holds the register's name {name:?}"));
+        }
+    }
+    Ok(problems)
+}
+
+fn check_session(path: &Path, file: &str, scrubber: &Scrubber, problems: &mut Vec<String>) {
+    let info = match deixis_recordings::info(path) {
+        Ok(i) => i,
+        Err(e) => {
+            problems.push(format!("{file}: {e}"));
+            return;
+        }
+    };
+    let meta = info
+        .metadata
+        .iter()
+        .find(|(n, _)| n == SESSION_METADATA)
+        .map(|(_, m)| m.clone())
+        .unwrap_or_default();
+    if meta.get("consent/withdrawn").is_none_or(|w| w != "false") {
+        problems.push(format!(
+            "{file}: its participant withdrew, or its consent is not recorded"
+        ));
+    }
+    for (record, values) in &info.metadata {
+        for (k, v) in values {
+            for name in scrubber.found(v) {
+                problems.push(format!(
+                    "{file}: metadata {record} {k} holds the register's name {name:?}"
+                ));
+            }
+        }
+    }
+    let Ok(mapped) = MappedFile::open(path) else {
+        problems.push(format!("{file}: unreadable"));
+        return;
+    };
+    let stream = match mcap::MessageStream::new(mapped.bytes()) {
+        Ok(s) => s,
+        Err(e) => {
+            problems.push(format!("{file}: {e}"));
+            return;
+        }
+    };
+    let mut reported = BTreeSet::new();
+    for (i, m) in stream.enumerate() {
+        let m = match m {
+            Ok(m) => m,
+            Err(e) => {
+                problems.push(format!("{file}: message {i}: {e}"));
+                return;
+            }
+        };
+        let stream = m
+            .channel
+            .topic
+            .splitn(4, '/')
+            .nth(3)
+            .unwrap_or("")
+            .to_string();
+        match EventKind::of_stream(&stream) {
+            Some(kind) => {
+                if let Err(e) = kind.validate(&m.data) {
+                    problems.push(format!(
+                        "{file}: {stream} message {i} does not fit its schema: {e}"
+                    ));
+                }
+                if !kind.is_image() {
+                    for name in scrubber.found(&String::from_utf8_lossy(&m.data)) {
+                        problems.push(format!(
+                            "{file}: {stream} message {i} holds the register's name {name:?}"
+                        ));
+                    }
+                }
+            }
+            None => problems.push(format!("{file}: {stream} is not a deixis stream")),
+        }
+        if let Some(kind) = consent_kind(&stream) {
+            let consented = !kind.is_empty()
+                && meta
+                    .get(&format!("consent/{kind}"))
+                    .is_some_and(|v| v == "true");
+            if !consented && reported.insert(stream.clone()) {
+                problems.push(format!(
+                    "{file}: {stream} is released without consent to {}",
+                    if kind.is_empty() {
+                        "release lab streams"
+                    } else {
+                        kind
+                    }
+                ));
+            }
+        }
+    }
+}

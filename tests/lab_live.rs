@@ -112,7 +112,13 @@ fn a_pedal_driven_session_on_loopback_is_recorded_with_its_supervision() {
     // A session start before the supervisor answers is refused with the fix in one line.
     let deadline = Instant::now() + Duration::from_mins(1);
     loop {
-        let out = run(&["session", "start", lab_arg]);
+        let out = run(&[
+            "session",
+            "start",
+            lab_arg,
+            "--consent",
+            "video,depth,hand,robot",
+        ]);
         if out.status.success() {
             let stdout = String::from_utf8_lossy(&out.stdout);
             assert!(
@@ -217,7 +223,53 @@ fn a_pedal_driven_session_on_loopback_is_recorded_with_its_supervision() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("never overwritten"));
     drop(up);
-    assert!(deixis_recordings::info(&file).is_ok());
+    let info = deixis_recordings::info(&file).unwrap();
+    // The consent given at the start is the session's, and the export keeps to it: no
+    // transcript (nor the plan requests that quote it), none of the lab's own streams.
+    let meta = &info
+        .metadata
+        .iter()
+        .find(|(n, _)| n == deixis_recordings::SESSION_METADATA)
+        .unwrap()
+        .1;
+    assert_eq!(meta["consent/video"], "true");
+    assert_eq!(meta["consent/transcript"], "false");
+    let release = dir.path().join("release");
+    let out = run(&[
+        "export",
+        sessions.to_str().unwrap(),
+        "--out",
+        release.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let released = common::walk(&release.join("sessions"));
+    assert_eq!(released.len(), 1);
+    let topics: std::collections::BTreeSet<String> = common::messages(&released[0])
+        .into_iter()
+        .map(|(topic, ..)| topic.splitn(4, '/').nth(3).unwrap().to_string())
+        .collect();
+    assert!(
+        topics.contains("camera/0/rgb") && topics.contains("robot/command"),
+        "{topics:?}"
+    );
+    for gone in [
+        "speech/words",
+        "plan/request",
+        "lab/local/agent",
+        "lab/local/clock",
+    ] {
+        assert!(!topics.contains(gone), "{gone} released: {topics:?}");
+    }
+    let out = run(&["validate", release.to_str().unwrap()]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
 }
 
 /// Issue 16: agents never stall the bus. The planner asks an LLM endpoint that answers

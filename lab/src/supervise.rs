@@ -54,6 +54,20 @@ pub struct SessionSpec {
     pub task: String,
     /// Condition.
     pub condition: String,
+    /// The kinds of data the participant consented to release (`video`, `depth`, `audio`,
+    /// `transcript`, `hand`, `robot`), recorded in the session's metadata; `None`: not
+    /// asked, and `deixis export` will not release the session.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub consent: Option<Vec<String>>,
+}
+
+/// `--consent`'s value for a list of kinds (`none` for an empty one).
+fn consent_arg(kinds: &[String]) -> String {
+    if kinds.is_empty() {
+        "none".into()
+    } else {
+        kinds.join(",")
+    }
 }
 
 /// A request to a supervisor's control queryable.
@@ -387,6 +401,9 @@ impl<'a> Supervisor<'a> {
                     "--status-secs".into(),
                     "0".into(),
                 ]);
+                if let Some(kinds) = &spec.consent {
+                    args.extend(["--consent".into(), consent_arg(kinds)]);
+                }
             }
             "participant" => {
                 args.extend([

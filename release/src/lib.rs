@@ -135,6 +135,9 @@ pub struct ExportOptions {
     pub shift_days: Option<i64>,
     /// Fractions of participants in train and validation; the rest is test.
     pub split: (f64, f64),
+    /// Participants (by their recorded id) who withdrew after their sessions were recorded:
+    /// left out as if their sessions said so.
+    pub withdrawn: Vec<String>,
 }
 
 /// What an export did.
@@ -364,7 +367,9 @@ fn build(
             })?;
             consent.insert(kind.to_string(), given == "true");
         }
-        if meta.get("consent/withdrawn").is_some_and(|w| w == "true") {
+        if meta.get("consent/withdrawn").is_some_and(|w| w == "true")
+            || options.withdrawn.contains(&participant)
+        {
             summary.withdrawn_sessions += 1;
             progress(done + 1, inputs.len());
             continue;

@@ -88,6 +88,11 @@ pub struct StartArgs {
     /// Session name (default: participant-task-condition, as `study generate` names them).
     #[arg(long)]
     name: Option<String>,
+    /// What the participant consented to release, comma-separated: video, depth, audio,
+    /// transcript, hand, robot (or `none`); recorded in the session, used by `deixis export`.
+    /// Without it no consent is recorded and the session is never released.
+    #[arg(long, value_name = "KINDS")]
+    consent: Option<String>,
 }
 
 #[derive(Args, Debug)]
@@ -205,11 +210,19 @@ pub fn session(command: &SessionCommand) -> anyhow::Result<ExitCode> {
                 deixis_lab::valid_name(&name),
                 "--name {name:?}: letters, digits, '-' or '_'"
             );
+            let consent = match &args.consent {
+                Some(text) => Some(
+                    crate::cmd::record::consent_kinds(text)
+                        .map_err(|e| anyhow::anyhow!("--consent {text}: {e}"))?,
+                ),
+                None => None,
+            };
             let spec = SessionSpec {
                 name,
                 participant,
                 task,
                 condition,
+                consent,
             };
             let session = join(&lab, args.through.host.as_ref())?;
             let answers = control::start(&session, &lab, &spec)?;

@@ -26,6 +26,11 @@ pub struct RecordArgs {
     /// Study name for the file's metadata.
     #[arg(long)]
     study: Option<String>,
+    /// What the participant consented to release, comma-separated: video, depth, audio,
+    /// transcript, hand, robot (or `none`). Recorded as `consent/<kind>`; without it the
+    /// session records no consent, and `deixis export` never releases it.
+    #[arg(long, value_name = "KINDS")]
+    consent: Option<String>,
     /// Session name for the file's metadata.
     #[arg(long)]
     session: Option<String>,
@@ -136,6 +141,18 @@ pub fn run(args: &RecordArgs) -> anyhow::Result<ExitCode> {
         Some(path) => Some(deixis_lab::Lab::load(path)?),
         None => None,
     };
+    if let Some(text) = &args.consent {
+        let kinds = consent_kinds(text).map_err(|e| anyhow::anyhow!("--consent {text}: {e}"))?;
+        for kind in deixis_release::CONSENT_KINDS {
+            recorder.session.insert(
+                format!("consent/{kind}"),
+                kinds.iter().any(|k| k == kind).to_string(),
+            );
+        }
+        recorder
+            .session
+            .insert("consent/withdrawn".into(), "false".into());
+    }
     // The security mode and certificate fingerprints; never a key or a password.
     if let Some(tls) = &config.bus.tls {
         let mut mode = if tls.mtls { "mtls" } else { "tls" }.to_string();
@@ -221,6 +238,24 @@ pub fn run(args: &RecordArgs) -> anyhow::Result<ExitCode> {
 }
 
 /// One status line on stderr; a warning instead when nothing has arrived for `quiet_s`.
+/// The kinds of a `--consent` value (`video,hand`, or `none`), each checked.
+pub fn consent_kinds(text: &str) -> Result<Vec<String>, String> {
+    if text.trim() == "none" {
+        return Ok(Vec::new());
+    }
+    let mut kinds = Vec::new();
+    for kind in text.split(',').map(str::trim) {
+        if !deixis_release::CONSENT_KINDS.contains(&kind) {
+            return Err(format!(
+                "{kind:?} is not a kind of data ({}, or none)",
+                deixis_release::CONSENT_KINDS.join(", ")
+            ));
+        }
+        kinds.push(kind.to_string());
+    }
+    Ok(kinds)
+}
+
 fn print_status(status: &RecordStatus, quiet_s: f64) {
     let counts = format!(
         "{} messages ({} unknown, {} lost in gaps, {:.1} MB) from {} publishers",

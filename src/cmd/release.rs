@@ -27,6 +27,10 @@ pub struct ExportArgs {
     /// video, depth, audio, transcript, hand, robot. Consent still applies.
     #[arg(long, value_delimiter = ',', value_name = "KINDS")]
     streams: Option<Vec<String>>,
+    /// Participants (their recorded ids, comma-separated) who withdrew after recording:
+    /// nothing of theirs is released.
+    #[arg(long, value_delimiter = ',', value_name = "IDS")]
+    withdrawn: Vec<String>,
     /// Blur every face in the RGB video (MediaPipe's face detector through ONNX Runtime; its
     /// model comes from `just setup`). Compressed video, which it cannot look into, is left out.
     #[arg(long)]
@@ -115,6 +119,7 @@ pub fn run_export(args: &ExportArgs) -> anyhow::Result<ExitCode> {
         streams: args.streams.clone(),
         shift_days: args.shift_dates,
         split: (0.7, 0.15),
+        withdrawn: args.withdrawn.clone(),
     };
     let bar = indicatif::ProgressBar::new(0);
     bar.set_style(

@@ -157,6 +157,20 @@ impl Security {
         args
     }
 
+    /// Gives a bus configuration node `name`'s certificate, key and (with passwords) password.
+    fn identify(&self, bus: &mut BusConfig, name: &str) {
+        let (cert, key, pwd) = self.files(name);
+        bus.tls = Some(TlsConfig {
+            root_ca: self.ca(),
+            certificate: Some(cert),
+            private_key: Some(key),
+            mtls: self.mtls,
+        });
+        if self.passwords {
+            bus.auth_file = Some(pwd);
+        }
+    }
+
     /// `mtls+usrpwd+acl`-style name of what is on, for a recording's metadata.
     pub fn mode(&self) -> String {
         let mut parts = vec![if self.mtls { "mtls" } else { "tls" }];
@@ -181,16 +195,7 @@ impl Lab {
             ..BusConfig::default()
         };
         if let Some(security) = &self.security {
-            let (cert, key, pwd) = security.files(name);
-            bus.tls = Some(TlsConfig {
-                root_ca: security.ca(),
-                certificate: Some(cert),
-                private_key: Some(key),
-                mtls: security.mtls,
-            });
-            if security.passwords {
-                bus.auth_file = Some(pwd);
-            }
+            security.identify(&mut bus, name);
         }
         bus
     }
@@ -206,15 +211,8 @@ impl Lab {
             ..BusConfig::default()
         };
         if let Some(security) = &self.security {
-            let (cert, key, pwd) = security.files(name);
-            bus.tls = Some(TlsConfig {
-                root_ca: security.ca(),
-                certificate: Some(cert),
-                private_key: Some(key),
-                mtls: security.mtls,
-            });
+            security.identify(&mut bus, name);
             if security.passwords {
-                bus.auth_file = Some(pwd);
                 bus.password_dictionary = Some(security.certs.join("routers.pwd"));
             }
             if security.acl {

@@ -746,6 +746,7 @@ pub fn replay_session(
     };
     let mut pending: BinaryHeap<Reverse<Pending>> = BinaryHeap::new();
     let (mut read, mut released_ns) = (0_u64, 0_u64);
+
     let mut stream_in_file_order = match &source {
         Some(_) => None,
         None => Some(
@@ -808,41 +809,40 @@ pub fn replay_session(
             sequence: m.sequence,
         }));
         read += 1;
-        while let Some(Reverse(p)) = pending.peek() {
-            if p.at.saturating_add(hold_ns) > m.log_time {
-                break;
-            }
+        // Released: everything whose time plus the hold is past this message's log time;
+        // at the end of the file, everything.
+        while pending
+            .peek()
+            .is_some_and(|Reverse(p)| p.at.saturating_add(hold_ns) <= m.log_time)
+        {
             let Some(Reverse(p)) = pending.pop() else {
                 break;
             };
-            let at = p.at.max(released_ns);
-            released_ns = at;
+            released_ns = p.at.max(released_ns);
             feed(
                 p,
-                at,
+                released_ns,
                 &mut sim,
                 &mut out,
                 &mut recorded,
                 &mut calibration,
                 &runs,
             );
-            last_ns = last_ns.max(at);
         }
     }
     while let Some(Reverse(p)) = pending.pop() {
-        let at = p.at.max(released_ns);
-        released_ns = at;
+        released_ns = p.at.max(released_ns);
         feed(
             p,
-            at,
+            released_ns,
             &mut sim,
             &mut out,
             &mut recorded,
             &mut calibration,
             &runs,
         );
-        last_ns = last_ns.max(at);
     }
+    last_ns = last_ns.max(released_ns);
     // Let the last trial's robot finish what it was doing.
     sim.run_until(last_ns + 2_000_000_000, &mut |o| out.component(o));
     let Out {

@@ -41,7 +41,7 @@ connect = ["tls/127.0.0.1:{port}"]
 [[agent]]
 kind = "participant"
 host = "local"
-args = ["--width", "160", "--height", "120", "--rate-hz", "5", "--targets", "1", "--first-trial-after-s", "3"]
+args = ["--width", "160", "--height", "120", "--rate-hz", "15", "--targets", "1", "--first-trial-after-s", "3"]
 
 [[agent]]
 kind = "hand"
@@ -436,21 +436,30 @@ fn rogue_clients_are_kept_out_of_a_secured_session() {
             .map(|(_, m)| m.clone())
             .unwrap()
     };
-    // The rogue clients cost the session nothing it needs: every command got its result and
-    // the trial ended (above). Over TLS with access control on a loaded 2-core machine, CI
-    // has seen a burst of gaps, one message on every stream at once (a frame set, the robot's
-    // state, scene objects): counted by the recorder, well under 1 %, cause not yet found
-    // (SECURITY.md). More than that fails.
+    // The rogue clients cost the session nothing: not one message is missing. (Before deixis
+    // patched zenoh-link-tls, zenoh issue 2557, the router's TLS link to the participant was
+    // closed every few seconds under this load, 15 frame sets a second, and each reconnect
+    // lost a frame set; `RUST_LOG=zenoh_transport=debug` showed "TX task failed: handshake
+    // not complete".)
     let recorder_meta = meta(deixis_recordings::RECORDER_METADATA);
-    let messages_recorded: u64 = recorder_meta["messages"].parse().unwrap();
-    let gaps: u64 = recorder_meta["gaps"].parse().unwrap();
-    assert!(
-        gaps * 100 <= messages_recorded,
-        "{gaps} lost: {recorder_meta:?}"
+    let errors: Vec<String> = walk(&logs)
+        .iter()
+        .flat_map(|log| {
+            std::fs::read_to_string(log)
+                .unwrap_or_default()
+                .lines()
+                .filter(|l| l.contains("ERROR"))
+                .map(|l| format!("{}: {l}", log.display()))
+                .collect::<Vec<_>>()
+        })
+        .collect();
+    assert_eq!(
+        recorder_meta["gaps"], "0",
+        "messages lost: {recorder_meta:?}\nzenoh errors in the agents' logs: {errors:#?}"
     );
     assert!(
-        recorder_meta.keys().all(|k| !k.contains(" robot/command")),
-        "a command was lost: {recorder_meta:?}"
+        recorder_meta["messages"].parse::<u64>().unwrap() > 2000,
+        "{recorder_meta:?}"
     );
     let session = meta(deixis_recordings::SESSION_METADATA);
     assert_eq!(session["security"], "mtls+usrpwd+acl");

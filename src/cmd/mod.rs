@@ -109,6 +109,22 @@ enum Command {
 /// Runs a parsed command.
 pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     deixis_runtime::set_clock_skew_ns(cli.clock_skew_ms.saturating_mul(1_000_000));
+    if matches!(
+        cli.command,
+        Command::Up(_) | Command::Router(_) | Command::Record(_) | Command::Agent(_)
+    ) {
+        // A long-running node's log (the supervisor keeps one per agent) carries zenoh's
+        // transport errors, on stderr: a transport closed under load is where messages go
+        // missing. RUST_LOG overrides (`RUST_LOG=zenoh_transport=debug` shows every link that
+        // closes and opens).
+        let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+            .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("zenoh_transport=error"));
+        let _ = tracing_subscriber::fmt()
+            .with_env_filter(filter)
+            .with_writer(std::io::stderr)
+            .with_ansi(false)
+            .try_init();
+    }
     match cli.command {
         Command::Up(args) => lab::up(&args),
         Command::Router(args) => lab::router(&args),

@@ -2,22 +2,12 @@
 
 mod common;
 
-use std::path::PathBuf;
 use std::process::Command;
 
 use common::{path_in, scratch};
 use deixis_recordings::{ChannelClass, SessionWriter, WriteOptions};
 use deixis_runtime::SimDriver;
 use deixis_sensors::{FakeSensors, FakeSensorsConfig};
-
-/// The Python with `mcap` installed by `just setup`.
-fn python() -> PathBuf {
-    let venv = std::env::var_os("HOME")
-        .map(PathBuf::from)
-        .unwrap_or_default()
-        .join(".cache/deixis/venv/bin/python");
-    std::env::var_os("DEIXIS_PYTHON").map_or(venv, PathBuf::from)
-}
 
 #[test]
 fn official_python_reader_accepts_our_files() {
@@ -75,7 +65,7 @@ fn official_python_reader_accepts_our_files() {
         .unwrap();
     writer.finish().unwrap();
 
-    let python = python();
+    let python = common::venv_python();
     let script = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/py/read_mcap.py");
     let out = Command::new(&python)
         .arg(script)

@@ -44,17 +44,6 @@ no_transcript = ["P03"]
 withdrawn = ["P04"]
 "#;
 
-fn python() -> String {
-    std::env::var("DEIXIS_PYTHON").unwrap_or_else(|_| {
-        let venv = std::env::var("HOME").unwrap_or_default() + "/.cache/deixis/venv/bin/python";
-        if Path::new(&venv).exists() {
-            venv
-        } else {
-            "python3".into()
-        }
-    })
-}
-
 /// The register's name of participant `id`.
 fn name_of(register: &Path, id: &str) -> String {
     let text = std::fs::read_to_string(register).unwrap();
@@ -340,7 +329,7 @@ for file in manifest["tables"]:
     out[file] = b.height
 print(json.dumps(out))
 "#;
-    let out = Command::new(python())
+    let out = Command::new(common::venv_python())
         .args(["-c", script, release.to_str().unwrap()])
         .output()
         .unwrap();

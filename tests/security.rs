@@ -406,6 +406,22 @@ fn rogue_clients_are_kept_out_of_a_secured_session() {
         .map(|(topic, ..)| topic)
         .collect();
     assert!(from_rogue.is_empty(), "the recording holds {from_rogue:?}");
+    // The live agents publish what places the session in Foxglove's 3D panel, as the
+    // simulated ones do (tests/foxglove_3d.rs checks its contents).
+    for stream in [
+        "camera/0/calibration",
+        "camera/tf",
+        "robot/tf",
+        "robot/3d",
+        "scene/3d",
+    ] {
+        assert!(
+            messages.iter().any(|(t, ..)| t
+                .strip_prefix(prefix)
+                .is_some_and(|s| s == format!("/{stream}"))),
+            "the live session has no {stream}"
+        );
+    }
     // The legitimate session is whole: its trial ended, the robot did what the planner said,
     // nothing was lost.
     let ends = messages

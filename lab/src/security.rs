@@ -75,7 +75,7 @@ fn role(kind: &str) -> Role {
             false,
         ),
         "scene" => (
-            &["scene/objects"],
+            &["scene/objects", "scene/3d"],
             &[
                 "calibration",
                 "camera/*/depth",
@@ -101,7 +101,13 @@ fn role(kind: &str) -> Role {
             false,
         ),
         "panda" => (
-            &["robot/result", "robot/state", "robot/say"],
+            &[
+                "robot/result",
+                "robot/state",
+                "robot/say",
+                "robot/tf",
+                "robot/3d",
+            ],
             &["robot/command"],
             false,
         ),

@@ -150,10 +150,10 @@ pub struct SessionDiff {
 /// Streams each component publishes.
 fn producer(stream: &str) -> &'static str {
     match stream {
-        "hand/state" | "hand/gesture" | "hand/ray" => "hand",
-        "scene/objects" => "scene",
+        "hand/state" | "hand/gesture" | "hand/ray" | "hand/3d" => "hand",
+        "scene/objects" | "scene/3d" => "scene",
         "plan/request" | "plan/program" | "llm/exchange" | "robot/command" => "planner",
-        "robot/result" | "robot/state" | "robot/say" => "robot",
+        "robot/result" | "robot/state" | "robot/say" | "robot/tf" | "robot/3d" => "robot",
         "participant/answer" | "study/trial" => "responder",
         _ => "sensors",
     }
@@ -161,7 +161,10 @@ fn producer(stream: &str) -> &'static str {
 
 /// Streams compared for the first divergence (robot state is implied by commands).
 fn compared(stream: &str) -> bool {
-    !matches!(stream, "robot/state" | "hand/state") && producer(stream) != "sensors"
+    !matches!(
+        stream,
+        "robot/state" | "hand/state" | "robot/tf" | "robot/3d" | "scene/3d" | "hand/3d"
+    ) && producer(stream) != "sensors"
 }
 
 fn content(payload: &[u8]) -> String {

@@ -14,7 +14,7 @@ macro_rules! kinds {
             /// All kinds, in declaration order.
             pub const ALL: &'static [EventKind] = &[$(EventKind::$kind,)*];
 
-            /// Schema name as stored in MCAP (Foxglove names for images).
+            /// Schema name as stored in MCAP (Foxglove names for images and 3D).
             pub fn schema_name(self) -> &'static str {
                 match self { $(EventKind::$kind => $schema,)* }
             }
@@ -93,6 +93,12 @@ kinds! {
     DepthImage: crate::CameraImage, "foxglove.RawImage", "camera/*/depth";
     CompressedImage: crate::CompressedImage, "foxglove.CompressedImage", "camera/*/compressed";
     CameraHands: crate::CameraHands, "deixis.CameraHands", "camera/*/hands";
+    FoxgloveCalibration: crate::FoxgloveCalibration, "foxglove.CameraCalibration", "camera/*/calibration";
+    CameraTransforms: crate::FrameTransforms, "foxglove.FrameTransforms", "camera/tf";
+    RobotTransforms: crate::FrameTransforms, "foxglove.FrameTransforms", "robot/tf";
+    RobotScene: crate::SceneUpdate, "foxglove.SceneUpdate", "robot/3d";
+    ObjectScene: crate::SceneUpdate, "foxglove.SceneUpdate", "scene/3d";
+    RayScene: crate::SceneUpdate, "foxglove.SceneUpdate", "hand/3d";
     Calibration: crate::Calibration, "deixis.Calibration", "calibration";
     HandState: crate::HandState, "deixis.HandState", "hand/state";
     Gesture: crate::Gesture, "deixis.Gesture", "hand/gesture";

@@ -3,12 +3,14 @@
 //! Pure data: serde types, key expressions, schema versions and the one encode/decode entry
 //! point ([`encode`], [`decode`]). No I/O, no zenoh, no MCAP. Every message on the bus is a
 //! JSON object whose first field is the [`Envelope`]; camera images additionally carry the
-//! fields of Foxglove's `foxglove.RawImage` / `foxglove.CompressedImage` at the top level so a
-//! recording opens in Foxglove as it is.
+//! fields of Foxglove's `foxglove.RawImage` / `foxglove.CompressedImage` at the top level, and
+//! calibrations, transforms and scene updates those of Foxglove's 3D messages, so a recording
+//! opens in Foxglove, in 2D and in 3D, as it is.
 
 mod camera;
 mod codec;
 mod envelope;
+mod foxglove;
 mod hand;
 pub mod key;
 mod kind;
@@ -25,6 +27,12 @@ pub use camera::{
 };
 pub use codec::{decode, decode_envelope, encode, validate, DecodeError};
 pub use envelope::{Envelope, Event, EventId};
+pub use foxglove::{
+    ArrowPrimitive, Color, CubePrimitive, CylinderPrimitive, FoxgloveCalibration, FoxgloveDuration,
+    FoxglovePose, FrameTransform, FrameTransforms, KeyValuePair, LinePrimitive, ModelPrimitive,
+    Quaternion, SceneEntity, SceneEntityDeletion, SceneUpdate, TextPrimitive,
+    TriangleListPrimitive, Vector3, BASE_FRAME,
+};
 pub use hand::{
     CameraHands, Gesture, Hand2D, Hand3D, HandState, Handedness, Landmark2D, PointingRay,
     LANDMARK_COUNT,

@@ -12,6 +12,16 @@ pub fn deixis() -> Command {
     Command::new(env!("CARGO_BIN_EXE_deixis"))
 }
 
+/// The Python of the venv `just setup` makes (mcap, pyarrow, polars, jsonschema, ...);
+/// `DEIXIS_PYTHON` overrides.
+pub fn venv_python() -> PathBuf {
+    let venv = std::env::var_os("HOME")
+        .map(PathBuf::from)
+        .unwrap_or_default()
+        .join(".cache/deixis/venv/bin/python");
+    std::env::var_os("DEIXIS_PYTHON").map_or(venv, PathBuf::from)
+}
+
 /// Runs deixis with arguments and returns its output.
 pub fn run(args: &[&str]) -> Output {
     deixis()

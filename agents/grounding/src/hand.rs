@@ -15,8 +15,9 @@ use std::collections::BTreeMap;
 
 use deixis_runtime::{Component, ComponentError, Context, Incoming};
 use deixis_schemas::{
-    Calibration, CameraHands, CameraImage, Envelope, Gesture, Hand2D, Hand3D, HandState,
-    Handedness, PointingRay, LANDMARK_COUNT,
+    ArrowPrimitive, Calibration, CameraHands, CameraImage, Color, Envelope, FoxgloveDuration,
+    FoxglovePose, Gesture, Hand2D, Hand3D, HandState, Handedness, PointingRay, Quaternion,
+    SceneEntity, SceneUpdate, LANDMARK_COUNT,
 };
 use nalgebra::Vector3;
 
@@ -26,7 +27,7 @@ use crate::gesture::{classify_rules, palm_normal, ImageView, WINDOW};
 use crate::learned::OnnxSequenceClassifier;
 
 /// Version of the hand agent's behaviour, part of its build id.
-pub const COMPONENT_VERSION: u32 = 1;
+pub const COMPONENT_VERSION: u32 = 2;
 
 /// The radius of a finger: the skin the depth sees lies this far in front of the joint.
 const FINGER_RADIUS_M: f64 = 0.009;
@@ -619,6 +620,10 @@ impl HandAgent {
             if label == "pointing" {
                 let (origin, direction, std) = pointing_ray(&steady, hand.cameras.len() * frames);
                 ctx.publish(
+                    "hand/3d",
+                    ray_update(hand.handedness, origin, direction, stamp),
+                );
+                ctx.publish(
                     "hand/ray",
                     PointingRay {
                         envelope: Envelope::default(),
@@ -773,5 +778,40 @@ impl Component for HandAgent {
             _ => {}
         }
         Ok(())
+    }
+}
+
+/// A pointing ray as Foxglove shows it: an arrow 1.5 m long from the fingertip, shown for
+/// 300 ms (so it goes when the hand stops pointing), one entity per hand.
+fn ray_update(
+    handedness: Handedness,
+    origin: [f64; 3],
+    direction: [f64; 3],
+    stamp: u64,
+) -> SceneUpdate {
+    let side = match handedness {
+        Handedness::Left => "left",
+        Handedness::Right => "right",
+    };
+    let mut e = SceneEntity::new(&format!("ray/{side}"), stamp).with("hand", side);
+    e.lifetime = FoxgloveDuration {
+        sec: 0,
+        nsec: 300_000_000,
+    };
+    e.arrows.push(ArrowPrimitive {
+        pose: FoxglovePose {
+            position: origin.into(),
+            orientation: Quaternion::x_onto(direction),
+        },
+        shaft_length: 1.4,
+        shaft_diameter: 0.01,
+        head_length: 0.1,
+        head_diameter: 0.03,
+        color: Color::rgb8([255, 80, 60]),
+    });
+    SceneUpdate {
+        envelope: Envelope::default(),
+        deletions: Vec::new(),
+        entities: vec![e],
     }
 }

@@ -13,7 +13,10 @@ use std::collections::{BTreeMap, BTreeSet};
 use deixis_panda::collision::arm_capsules;
 use deixis_panda::kinematics::forward;
 use deixis_runtime::{Component, ComponentError, Context, Incoming};
-use deixis_schemas::{Calibration, CameraImage, Envelope, RobotState, SceneObject, SceneObjects};
+use deixis_schemas::{
+    Calibration, CameraImage, Color, CubePrimitive, Envelope, FoxglovePose, Quaternion, RobotState,
+    SceneEntity, SceneEntityDeletion, SceneObject, SceneObjects, SceneUpdate, TextPrimitive,
+};
 use nalgebra::{Matrix2, Vector3};
 use serde::Deserialize;
 
@@ -21,7 +24,7 @@ use crate::camera::Camera;
 use crate::depth::DepthView;
 
 /// Version of the scene agent's behaviour, part of its build id.
-pub const COMPONENT_VERSION: u32 = 1;
+pub const COMPONENT_VERSION: u32 = 2;
 
 const VOXEL_M: f64 = 0.01;
 /// Points this close above the table are the table.
@@ -515,6 +518,7 @@ impl Component for SceneAgent {
         if complete {
             self.last_ns = Some(stamp);
             if let Some(objects) = self.observe(stamp) {
+                ctx.publish("scene/3d", scene_update(&objects, stamp));
                 ctx.publish(
                     "scene/objects",
                     SceneObjects {
@@ -526,6 +530,45 @@ impl Component for SceneAgent {
             }
         }
         Ok(())
+    }
+}
+
+/// The objects as Foxglove shows them: each a box in its measured colour (grey if none) with
+/// its label above it; the previous frame set's boxes are deleted first.
+fn scene_update(objects: &[SceneObject], stamp: u64) -> SceneUpdate {
+    let entities = objects
+        .iter()
+        .map(|o| {
+            let mut e = SceneEntity::new(&format!("seen/{}", o.id), stamp)
+                .with("label", &o.label)
+                .with("confidence", &format!("{:.2}", o.confidence));
+            let c = o.center_base_m;
+            e.cubes.push(CubePrimitive {
+                pose: FoxglovePose {
+                    position: c.into(),
+                    orientation: Quaternion::yaw(o.yaw_rad),
+                },
+                size: o.extent_m.into(),
+                color: Color::rgb8(o.color_rgb.unwrap_or([128, 128, 128])).with_alpha(0.6),
+            });
+            e.texts.push(TextPrimitive {
+                pose: FoxglovePose {
+                    position: [c[0], c[1], c[2] + o.extent_m[2] / 2.0 + 0.05].into(),
+                    ..FoxglovePose::default()
+                },
+                billboard: true,
+                font_size: 12.0,
+                scale_invariant: true,
+                color: Color::rgb8([255, 230, 120]),
+                text: o.label.clone(),
+            });
+            e
+        })
+        .collect();
+    SceneUpdate {
+        envelope: Envelope::default(),
+        deletions: vec![SceneEntityDeletion::all(stamp)],
+        entities,
     }
 }
 

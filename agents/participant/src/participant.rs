@@ -7,9 +7,10 @@ use deixis_panda::kinematics::{forward, Joints, READY};
 use deixis_panda::world::{Drawer, World};
 use deixis_runtime::{Component, ComponentError, Context, Incoming};
 use deixis_schemas::{
-    Answer, Calibration, CameraHands, CameraImage, Condition, Envelope, FoxgloveTime, Handedness,
-    ParticipantAnswer, Primitive, RobotCommand, RobotResult, RobotSay, RobotState, SayKind,
-    SpeechWords, StudyTrial, Target, TrialPhase, Word, DEPTH_ENCODING, RGB_ENCODING,
+    Answer, Calibration, CameraHands, CameraImage, Condition, Envelope, FoxgloveCalibration,
+    FoxgloveTime, FrameTransform, FrameTransforms, Handedness, ParticipantAnswer, Primitive,
+    RobotCommand, RobotResult, RobotSay, RobotState, SayKind, SpeechWords, StudyTrial, Target,
+    TrialPhase, Word, BASE_FRAME, DEPTH_ENCODING, RGB_ENCODING,
 };
 use nalgebra::{Rotation3, Unit, Vector3};
 use rand::Rng;
@@ -19,7 +20,7 @@ use crate::hand::{detect, gaussian, DetectorModel, Hand, HandShape};
 use crate::scene::{HandSide, Scene, Task};
 
 /// Version of the participant's behaviour, part of its build id.
-pub const COMPONENT_VERSION: u32 = 1;
+pub const COMPONENT_VERSION: u32 = 2;
 
 /// Who the participant is: drawn once per participant from the study seed.
 #[derive(Clone, Debug, PartialEq)]
@@ -561,6 +562,12 @@ impl Participant {
                 &format!("camera/{}/depth", cam.id),
                 image(DEPTH_ENCODING, k.width * 2, depth),
             );
+            // Foxglove's 3D panel places the images through the camera's calibration, sent
+            // beside each image as ROS does with camera_info.
+            ctx.publish(
+                &format!("camera/{}/calibration", cam.id),
+                FoxgloveCalibration::pinhole(&format!("camera_{}", cam.id), &k, now),
+            );
             // Hidden from this camera by the scene, the robot, or the person's own arm (the
             // forearm up to 6 cm short of the wrist, so it does not hide the wrist it ends at).
             let statics = &self.statics;
@@ -582,6 +589,22 @@ impl Participant {
                 },
             );
         }
+        // Where the cameras are (calibrated, so fixed), with every frame set so a viewer that
+        // opens the file anywhere has them.
+        ctx.publish(
+            "camera/tf",
+            FrameTransforms {
+                envelope: Envelope::default(),
+                transforms: self
+                    .cameras
+                    .iter()
+                    .map(|r| {
+                        let c = r.camera().calibration();
+                        FrameTransform::new(BASE_FRAME, &c.frame_id, c.base_from_camera, now)
+                    })
+                    .collect(),
+            },
+        );
     }
 
     fn instruction(&self) -> Vec<String> {

@@ -285,6 +285,25 @@ fn replay_and_eval_refuse_bad_input() {
     ]);
     assert_one_line_error(&o, "deixis recover");
     assert!(!out.join("cut.mcap").exists());
+    // Two inputs of one file name would be replayed into one output by two workers at once:
+    // refused before anything runs, naming both.
+    let (a, b) = (path_in(&dir, "a"), path_in(&dir, "b"));
+    for d in [&a, &b] {
+        std::fs::create_dir_all(d).unwrap();
+        std::fs::write(d.join("s.mcap"), &golden).unwrap();
+    }
+    let o = run(&[
+        "replay",
+        a.join("s.mcap").to_str().unwrap(),
+        b.join("s.mcap").to_str().unwrap(),
+        "--threads",
+        "2",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_one_line_error(&o, "would both be replayed into");
+    assert!(String::from_utf8_lossy(&o.stderr).contains("b/s.mcap"));
+    assert!(!out.join("s.mcap").exists());
     let o = run(&["gesture-instruct", "--planner", "llm"]);
     assert_eq!(o.status.code(), Some(2));
     assert_one_line_error(&o, "--llm FILE");
@@ -410,4 +429,64 @@ fn security_mistakes_are_one_clear_line() {
     ]);
     assert_one_line_error(&out, "expected one line user:password");
     assert!(!String::from_utf8_lossy(&out.stderr).contains("s3cret"));
+}
+
+#[test]
+fn replay_counts_recorded_inputs_that_do_not_decode() {
+    use deixis_recordings::{ChannelClass, SessionWriter, WriteOptions, SESSION_METADATA};
+    let dir = scratch();
+    let golden = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/recordings/golden/input/p01-fetch-tools-m.mcap"
+    );
+    let info = deixis_recordings::info(std::path::Path::new(golden)).unwrap();
+    let meta = info
+        .metadata
+        .iter()
+        .find(|(n, _)| n == SESSION_METADATA)
+        .map(|(_, m)| m.clone())
+        .unwrap();
+    let prefix = format!("deixis/{}/{}/", meta["study"], meta["session"]);
+    let bad = path_in(&dir, "bad.mcap");
+    let mut writer = SessionWriter::create(&bad, WriteOptions::default()).unwrap();
+    writer.metadata(SESSION_METADATA, &meta).unwrap();
+    let mut spoiled = 0;
+    for (topic, log, publish, data) in common::messages(std::path::Path::new(golden)) {
+        let stream = topic.strip_prefix(&prefix).unwrap();
+        let kind = deixis_schemas::EventKind::of_stream(stream).unwrap();
+        // The recorded words, on their known channel, in bytes that are no event.
+        let data = if stream == "speech/words" && spoiled == 0 {
+            spoiled += 1;
+            b"{\"not\": \"an event\"}".to_vec()
+        } else {
+            data
+        };
+        writer
+            .write(&topic, ChannelClass::Known(kind), &data, log, publish, 0)
+            .unwrap();
+    }
+    writer.finish().unwrap();
+    assert_eq!(spoiled, 1);
+    let out = path_in(&dir, "out");
+    let o = run(&[
+        "replay",
+        bad.to_str().unwrap(),
+        "--swap",
+        "planner=rules",
+        "--out",
+        out.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let diffs: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(diffs[0]["rejected_inputs"], 1, "{diffs}");
+    let o = run(&[
+        "replay",
+        bad.to_str().unwrap(),
+        "--swap",
+        "planner=rules",
+        "--out",
+        path_in(&dir, "out2").to_str().unwrap(),
+    ]);
+    assert!(String::from_utf8_lossy(&o.stderr).contains("1 recorded inputs did not decode"));
 }

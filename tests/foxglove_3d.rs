@@ -69,6 +69,35 @@ fn messages(path: &Path) -> Vec<Message> {
     out.into_iter().map(|(_, s, n, d)| (s, n, d)).collect()
 }
 
+/// The chunk records of a file that hold camera images only, as bytes, in file order.
+fn image_chunks(path: &Path) -> Vec<Vec<u8>> {
+    let bytes = std::fs::read(path).unwrap();
+    let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+    let images: Vec<u16> = summary
+        .channels
+        .values()
+        .filter(|c| {
+            c.schema
+                .as_ref()
+                .is_some_and(|s| s.name == "foxglove.RawImage")
+        })
+        .map(|c| c.id)
+        .collect();
+    let mut chunks: Vec<_> = summary
+        .chunk_indexes
+        .iter()
+        .filter(|c| c.message_index_offsets.keys().all(|id| images.contains(id)))
+        .collect();
+    chunks.sort_by_key(|c| c.chunk_start_offset);
+    chunks
+        .iter()
+        .map(|c| {
+            let start = c.chunk_start_offset as usize;
+            bytes[start..start + c.chunk_length as usize].to_vec()
+        })
+        .collect()
+}
+
 /// Checks every `foxglove.*` message of `files` against Foxglove's schemas; the checker's
 /// output (schema and count per line), or its complaint.
 fn check_with_foxglove_schemas(
@@ -313,7 +342,7 @@ fn recorded_replayed_and_released_sessions_open_in_foxglove_3d() {
     let key = dir.path().join("release.key");
     std::fs::write(&key, "a release key of the lab, 32 bytes").unwrap();
     let release = dir.path().join("release");
-    ok(&[
+    let out = run(&[
         "export",
         &s(&study),
         "--out",
@@ -321,11 +350,29 @@ fn recorded_replayed_and_released_sessions_open_in_foxglove_3d() {
         "--key",
         &s(&key),
     ]);
+    let said = String::from_utf8_lossy(&out.stdout).to_string();
+    assert!(out.status.success(), "{said}");
     let released: Vec<PathBuf> = common::walk(&release)
         .into_iter()
         .filter(|p| p.extension().is_some_and(|e| e == "mcap"))
         .collect();
     assert_eq!(released.len(), 1);
+    // Nothing changes the images here (no blurring, no date shift): their chunks go over
+    // whole, byte for byte, and are not decompressed.
+    let recorded = study.join("p01-fetch-tools-n.mcap");
+    let (a, b) = (image_chunks(&recorded), image_chunks(&released[0]));
+    assert!(!a.is_empty());
+    assert_eq!(a, b);
+    assert!(
+        said.contains(&format!("; {} image chunks copied whole", a.len())),
+        "{said}"
+    );
+    let out = run(&["validate", &s(&release)]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
 
     let files = [
         ("recorded", messages(&study.join("p01-fetch-tools-n.mcap"))),

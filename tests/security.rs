@@ -370,8 +370,32 @@ fn rogue_clients_are_kept_out_of_a_secured_session() {
             .unwrap();
         std::thread::sleep(Duration::from_millis(300));
     }
-    // The session runs on; the planner's credentials still get what the planner consumes.
+    // The session runs on, at least 22 s and until its trial has ended (the cameras' 15 frame
+    // sets a second load a debug build on 2 cores: the trial may take longer), watched with
+    // the recorder's credentials; the planner's credentials still get what the planner
+    // consumes.
+    let watcher = client(
+        port,
+        &certs,
+        Some("recorder"),
+        Some(certs.join("recorder.pwd")),
+        "tls",
+    )
+    .expect("the recorder's credentials connect");
+    let trials = watcher
+        .declare_subscriber(format!("{prefix}/study/trial"))
+        .wait()
+        .unwrap();
+    let deadline = started + Duration::from_secs(90);
+    let mut ended = false;
+    while !ended && Instant::now() < deadline {
+        if let Ok(Some(sample)) = trials.recv_timeout(Duration::from_millis(500)) {
+            let text = String::from_utf8_lossy(&sample.payload().to_bytes()).into_owned();
+            ended = text.contains("\"phase\":\"end\"");
+        }
+    }
     std::thread::sleep(Duration::from_secs(22).saturating_sub(started.elapsed()));
+    drop((trials, watcher));
     assert!(
         frames.try_recv().unwrap().is_none(),
         "the planner's certificate read a camera frame"

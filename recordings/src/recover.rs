@@ -128,7 +128,9 @@ impl Rewriter {
         if let Ok(envelope) = deixis_schemas::decode_envelope(data) {
             let key = (envelope.source, envelope.stream);
             if let Some(last) = self.last_seq.get(&key) {
-                self.report.gaps += envelope.seq.saturating_sub(last + 1);
+                // Hostile sequence numbers (u64::MAX) saturate.
+                let lost = envelope.seq.saturating_sub(last.saturating_add(1));
+                self.report.gaps = self.report.gaps.saturating_add(lost);
             }
             let entry = self.last_seq.entry(key).or_insert(envelope.seq);
             *entry = (*entry).max(envelope.seq);

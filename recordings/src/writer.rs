@@ -131,6 +131,25 @@ impl SessionWriter<BufWriter<File>> {
         })?;
         Self::new(BufWriter::with_capacity(1 << 20, file), path, options)
     }
+
+    /// [`finish`](SessionWriter::finish), then the file's bytes are synced to the disk, so a
+    /// file renamed into place after this is whole even after a power loss.
+    pub fn finish_synced(mut self) -> Result<WriterStats, RecordingError> {
+        let stats = self.write_summary()?;
+        self.out.get_ref().sync_all().map_err(|e| self.io(e))?;
+        Ok(stats)
+    }
+}
+
+/// Renames a finished file into place and syncs the folder, so the new name survives a
+/// power loss (the file's own bytes: [`SessionWriter::finish_synced`]).
+pub fn rename_synced(from: &Path, to: &Path) -> std::io::Result<()> {
+    std::fs::rename(from, to)?;
+    let folder = match to.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    };
+    File::open(folder)?.sync_all()
 }
 
 impl<W: Write + Seek> SessionWriter<W> {
@@ -629,6 +648,11 @@ impl<W: Write + Seek> SessionWriter<W> {
 
     /// Writes the summary and footer; the file is complete after this.
     pub fn finish(mut self) -> Result<WriterStats, RecordingError> {
+        self.write_summary()
+    }
+
+    /// The summary, footer and closing magic; then flushed.
+    fn write_summary(&mut self) -> Result<WriterStats, RecordingError> {
         self.close_chunk()?;
         let crc = std::mem::take(&mut self.data_crc).finalize();
         let mut data_end = Body::default();
@@ -711,6 +735,6 @@ impl<W: Write + Seek> SessionWriter<W> {
         summary.extend_from_slice(MAGIC);
         self.out.write_all(&summary).map_err(|e| self.io(e))?;
         self.out.flush().map_err(|e| self.io(e))?;
-        Ok(self.stats)
+        Ok(self.stats.clone())
     }
 }

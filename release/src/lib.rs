@@ -23,7 +23,9 @@ mod text;
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
-use deixis_recordings::{ChannelClass, MappedFile, SessionWriter, WriteOptions, SESSION_METADATA};
+use deixis_recordings::{
+    ChannelClass, MappedFile, RawChunk, SessionWriter, WriteOptions, SESSION_METADATA,
+};
 use deixis_schemas::EventKind;
 use hmac::Mac as _;
 use serde::{Deserialize, Serialize};
@@ -161,6 +163,108 @@ pub struct ExportSummary {
     pub table_rows: u64,
     /// Bytes in the release.
     pub bytes: u64,
+    /// Chunks of camera images copied whole, compressed as they were (nothing changed them).
+    pub copied_chunks: u64,
+}
+
+/// A session file's camera images as whole chunks to copy, and the chunks left to read.
+struct ImageChunks<'a> {
+    /// Image channels: (id, stream, kind).
+    channels: Vec<(u16, String, EventKind)>,
+    /// The image chunks, in file order.
+    chunks: Vec<RawChunk<'a>>,
+    /// The other chunks, in file order.
+    events: Vec<&'a mcap::records::ChunkIndex>,
+    /// Images per stream.
+    counts: BTreeMap<String, u64>,
+    /// First and last log time of the images.
+    span: Option<(u64, u64)>,
+}
+
+/// The image chunks of a file to copy whole, if every image channel under `prefix` is
+/// `released`, each image chunk holds images only and its message indexes follow it (as this
+/// version's writer puts them); `None` when the images must be read one by one.
+fn image_chunks<'a>(
+    bytes: &'a [u8],
+    index: &'a mcap::Summary,
+    prefix: &str,
+    released: &dyn Fn(&str) -> bool,
+) -> Option<ImageChunks<'a>> {
+    let counts_by_id = &index.stats.as_ref()?.channel_message_counts;
+    let mut channels = Vec::new();
+    let mut counts = BTreeMap::new();
+    for c in index.channels.values() {
+        if c.metadata.contains_key(deixis_recordings::UNKNOWN_KEY) {
+            continue;
+        }
+        let Some(stream) = c.topic.strip_prefix(prefix) else {
+            continue;
+        };
+        let Some(kind) = EventKind::of_stream(stream).filter(|k| k.is_image()) else {
+            continue;
+        };
+        if !released(stream) {
+            return None;
+        }
+        channels.push((c.id, stream.to_string(), kind));
+        let n = counts_by_id.get(&c.id).copied().unwrap_or(0);
+        *counts.entry(stream.to_string()).or_insert(0) += n;
+    }
+    // The summary's channels are a hash map: declare them in id order.
+    channels.sort_by_key(|c| c.0);
+    let ids: BTreeSet<u16> = channels.iter().map(|c| c.0).collect();
+    let mut all: Vec<&mcap::records::ChunkIndex> = index.chunk_indexes.iter().collect();
+    all.sort_by_key(|c| c.chunk_start_offset);
+    let (mut chunks, mut events, mut span) = (Vec::new(), Vec::new(), None::<(u64, u64)>);
+    for c in all {
+        if c.message_index_offsets.is_empty() {
+            return None;
+        }
+        if !c.message_index_offsets.keys().all(|id| ids.contains(id)) {
+            events.push(c);
+            continue;
+        }
+        let start = usize::try_from(c.chunk_start_offset).ok()?;
+        let end = start.checked_add(usize::try_from(c.chunk_length).ok()?)?;
+        let index_end = end.checked_add(usize::try_from(c.message_index_length).ok()?)?;
+        chunks.push(RawChunk {
+            record: bytes.get(start..end)?,
+            message_indexes: bytes.get(end..index_end)?,
+        });
+        span = Some(
+            span.map_or((c.message_start_time, c.message_end_time), |(a, b)| {
+                (a.min(c.message_start_time), b.max(c.message_end_time))
+            }),
+        );
+    }
+    Some(ImageChunks {
+        channels,
+        chunks,
+        events,
+        counts,
+        span,
+    })
+}
+
+/// A message the stream reader owns, as one that borrows the file (so both readers' messages
+/// are of one type).
+fn shorten<'a>(m: mcap::McapResult<mcap::Message<'static>>) -> mcap::McapResult<mcap::Message<'a>> {
+    m
+}
+
+/// The messages of `chunks`, in order.
+fn chunk_messages<'a>(
+    bytes: &'a [u8],
+    index: &'a mcap::Summary,
+    chunks: Vec<&'a mcap::records::ChunkIndex>,
+) -> impl Iterator<Item = mcap::McapResult<mcap::Message<'a>>> + 'a {
+    type Messages<'a> = Box<dyn Iterator<Item = mcap::McapResult<mcap::Message<'a>>> + 'a>;
+    chunks.into_iter().flat_map(move |c| -> Messages<'a> {
+        match index.stream_chunk(bytes, c) {
+            Ok(messages) => Box::new(messages),
+            Err(e) => Box::new(std::iter::once(Err(e))),
+        }
+    })
 }
 
 /// A participant's pseudonym: `p` and 10 hex digits of HMAC-SHA256(key, id).
@@ -393,6 +497,35 @@ fn build(
         let path = building.join(&file_name);
         let mut writer = SessionWriter::create(&path, WriteOptions::default())
             .map_err(|e| file_error(&path, e))?;
+        let file = MappedFile::open(input).map_err(|e| file_error(input, e))?;
+        let prefix = format!("deixis/{study}/{old_session}/");
+        let index = mcap::Summary::read(file.bytes()).ok().flatten();
+        // The camera images go over in their chunks, compressed as they are, when nothing
+        // changes them: no faces to blur, no dates to shift, every image stream released, and
+        // a file this version wrote (its image chunks hold images only).
+        let copies = match &index {
+            Some(index)
+                if faces.is_none()
+                    && shift_ns == 0
+                    && info.library == deixis_recordings::LIBRARY =>
+            {
+                image_chunks(file.bytes(), index, &prefix, &|stream| {
+                    consent_kind(stream).is_none_or(wanted)
+                })
+            }
+            _ => None,
+        };
+        if let Some(copies) = &copies {
+            for (id, stream, kind) in &copies.channels {
+                writer
+                    .channel_with_id(
+                        *id,
+                        &format!("deixis/{study}/{session}/{stream}"),
+                        ChannelClass::Known(*kind),
+                    )
+                    .map_err(|e| file_error(&path, e))?;
+            }
+        }
         // Metadata: what a dataset's user needs, renamed and scrubbed; nothing else (no host
         // names, no configs with paths, no recorder counts of streams that are gone).
         let mut out_meta = BTreeMap::new();
@@ -441,8 +574,6 @@ fn build(
         writer
             .metadata(RELEASE_METADATA, &release_meta)
             .map_err(|e| file_error(&path, e))?;
-        let file = MappedFile::open(input).map_err(|e| file_error(input, e))?;
-        let prefix = format!("deixis/{study}/{old_session}/");
         let mut entry = SessionEntry {
             file: file_name.clone(),
             session: session.clone(),
@@ -454,8 +585,22 @@ fn build(
         };
         let (mut first, mut last) = (u64::MAX, 0_u64);
         let mut trial: Option<u64> = None;
-        let stream = mcap::MessageStream::new(file.bytes()).map_err(|e| file_error(input, e))?;
-        for m in stream {
+        // With image chunks to copy, only the other chunks are read (and decompressed).
+        let (chunked, streamed) = match (&copies, &index) {
+            (Some(copies), Some(index)) => (
+                Some(chunk_messages(file.bytes(), index, copies.events.clone())),
+                None,
+            ),
+            _ => (
+                None,
+                Some(mcap::MessageStream::new(file.bytes()).map_err(|e| file_error(input, e))?),
+            ),
+        };
+        let messages = chunked
+            .into_iter()
+            .flatten()
+            .chain(streamed.into_iter().flatten().map(shorten));
+        for m in messages {
             let m = m.map_err(|e| file_error(input, e))?;
             let Some(stream) = m.channel.topic.strip_prefix(&prefix).map(str::to_string) else {
                 summary.dropped_messages += 1;
@@ -549,8 +694,22 @@ fn build(
             }
             rows.add(&stream, &session, &pseudonym, trial, log, &payload);
         }
+        if let Some(copies) = &copies {
+            for raw in &copies.chunks {
+                writer.copy_chunk(raw).map_err(|e| file_error(&path, e))?;
+                summary.copied_chunks += 1;
+            }
+            for (stream, n) in &copies.counts {
+                *entry.streams.entry(stream.clone()).or_insert(0) += *n;
+                summary.messages += n;
+            }
+            if let Some((start, end)) = copies.span {
+                first = first.min(start);
+                last = last.max(end);
+            }
+        }
         // The calibration attachment (camera intrinsics and poses), as it was.
-        if let Ok(Some(summary)) = mcap::Summary::read(file.bytes()) {
+        if let Some(summary) = &index {
             for index in &summary.attachment_indexes {
                 if index.name != "calibration.json" {
                     continue;

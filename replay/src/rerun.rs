@@ -145,6 +145,9 @@ pub struct SessionDiff {
     pub trials: Vec<TrialDiff>,
     /// The first diverging event, if any.
     pub first_divergence: Option<Divergence>,
+    /// Recorded inputs that were not fed to the components because they did not decode
+    /// (copied into the output all the same).
+    pub rejected_inputs: u64,
 }
 
 /// Streams each component publishes.
@@ -307,7 +310,9 @@ fn feed(
     recorded.see(&p.stream, &p.data, at);
     sim.run_until(at.saturating_sub(1), &mut |o| out.component(o));
     if p.stream == "study/trial" {
-        let _ = sim.inject(RECORDED_TRIALS, p.data, at);
+        if sim.inject(RECORDED_TRIALS, p.data, at).is_err() {
+            out.rejected += 1;
+        }
         return;
     }
     if runs(&p.stream) {
@@ -317,8 +322,8 @@ fn feed(
         *calibration = Some((p.data.clone(), at));
     }
     // Kept: fed to the components that run, and copied as recorded.
-    if !p.unknown && sim.wanted(&p.stream) {
-        let _ = sim.inject(&p.stream, p.data.clone(), at);
+    if !p.unknown && sim.wanted(&p.stream) && sim.inject(&p.stream, p.data.clone(), at).is_err() {
+        out.rejected += 1;
     }
     let class = if p.unknown {
         ChannelClass::Unknown
@@ -341,6 +346,8 @@ struct Out {
     replayed: Collector,
     error: Option<String>,
     prefix: String,
+    /// Recorded inputs the driver refused (they did not decode).
+    rejected: u64,
 }
 
 impl Out {
@@ -739,6 +746,7 @@ pub fn replay_session(
         writer,
         replayed: Collector::default(),
         error: None,
+        rejected: 0,
         prefix,
     };
     let mut calibration: Option<(Vec<u8>, u64)> = None;
@@ -847,11 +855,14 @@ pub fn replay_session(
     }
     last_ns = last_ns.max(released_ns);
     // Let the last trial's robot finish what it was doing.
-    sim.run_until(last_ns + 2_000_000_000, &mut |o| out.component(o));
+    sim.run_until(last_ns.saturating_add(2_000_000_000), &mut |o| {
+        out.component(o);
+    });
     let Out {
         mut writer,
         replayed,
         error: write_error,
+        rejected,
         ..
     } = out;
     if let Some(e) = write_error {
@@ -870,8 +881,11 @@ pub fn replay_session(
             .attach("calibration.json", "application/json", &payload, at)
             .map_err(|e| fail(e.to_string()))?;
     }
-    writer.finish().map_err(|e| fail(e.to_string()))?;
-    std::fs::rename(&partial, &output).map_err(|e| fail(e.to_string()))?;
+    if let Err(e) = writer.finish_synced() {
+        let _ = std::fs::remove_file(&partial);
+        return Err(fail(e.to_string()));
+    }
+    deixis_recordings::rename_synced(&partial, &output).map_err(|e| fail(e.to_string()))?;
 
     let trials = recorded
         .trials
@@ -925,5 +939,6 @@ pub fn replay_session(
         anew,
         trials,
         first_divergence,
+        rejected_inputs: rejected,
     })
 }

@@ -158,13 +158,14 @@ pub fn run_export(args: &ExportArgs) -> anyhow::Result<ExitCode> {
     bar.finish_and_clear();
     println!(
         "released {} sessions of {} participants into {}: {} messages ({} left out: no consent, \
-         not asked for, or the lab's own), {} names scrubbed, {} faces blurred, {} table rows, \
-         {:.1} MB; {} sessions of withdrawn participants left out",
+         not asked for, or the lab's own; {} image chunks copied whole), {} names scrubbed, {} \
+         faces blurred, {} table rows, {:.1} MB; {} sessions of withdrawn participants left out",
         summary.sessions,
         summary.participants,
         args.out.display(),
         summary.messages,
         summary.dropped_messages,
+        summary.copied_chunks,
         summary.scrubbed,
         summary.faces_blurred,
         summary.table_rows,

@@ -71,6 +71,23 @@ pub(crate) fn replay_all(
     swaps: &Swaps,
     threads: usize,
 ) -> anyhow::Result<Vec<SessionDiff>> {
+    // Outputs are named by their input's file name: two inputs of one name (`a/s.mcap`,
+    // `b/s.mcap`) would be written into one output, by two workers at once.
+    let mut names: std::collections::BTreeMap<&std::ffi::OsStr, &Path> =
+        std::collections::BTreeMap::new();
+    for file in files {
+        let Some(name) = file.file_name() else {
+            continue;
+        };
+        if let Some(first) = names.insert(name, file) {
+            anyhow::bail!(
+                "{} and {} would both be replayed into {}: replay them into different --out folders",
+                first.display(),
+                file.display(),
+                out.join(name).display()
+            );
+        }
+    }
     let next = std::sync::atomic::AtomicUsize::new(0);
     let results: std::sync::Mutex<Vec<Option<Result<SessionDiff, String>>>> =
         std::sync::Mutex::new(vec![None; files.len()]);
@@ -158,6 +175,14 @@ pub fn run(args: &ReplayArgs) -> anyhow::Result<ExitCode> {
                 d.trials.len(),
                 d.output.display()
             );
+            if d.rejected_inputs > 0 {
+                eprintln!(
+                    "warning: {}: {} recorded inputs did not decode and were not fed to the \
+                     components (copied as recorded)",
+                    d.input.display(),
+                    d.rejected_inputs
+                );
+            }
             if let Some(first) = &d.first_divergence {
                 println!(
                     "  first divergence: {} at {} s, caused by [{}]",

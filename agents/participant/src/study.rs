@@ -632,9 +632,10 @@ fn session(
     );
     meta.insert("config".to_string(), config_text.to_string());
     meta.extend(config.consent.metadata(&person.pseudonym));
-    writer
-        .metadata(deixis_recordings::SESSION_METADATA, &meta)
-        .map_err(|e| fail(e.to_string()))?;
+    if let Err(e) = writer.metadata(deixis_recordings::SESSION_METADATA, &meta) {
+        let _ = std::fs::remove_file(&partial);
+        return Err(fail(e.to_string()));
+    }
     let mut messages = 0_u64;
     let mut trials = 0_u64;
     let mut calibration: Option<(Vec<u8>, u64)> = None;
@@ -673,19 +674,24 @@ fn session(
     } else {
         sim.run_until(end_ns, &mut sink);
     }
+    // A failed session leaves no `.partial` behind.
+    let failed = |e: String| {
+        let _ = std::fs::remove_file(&partial);
+        fail(e)
+    };
     if let Some(e) = write_error {
-        return Err(fail(e));
+        return Err(failed(e));
     }
     if let Some(e) = sim.errors().first() {
-        return Err(fail(e.to_string()));
+        return Err(failed(e.to_string()));
     }
     if let Some((payload, at)) = calibration {
         writer
             .attach("calibration.json", "application/json", &payload, at)
-            .map_err(|e| fail(e.to_string()))?;
+            .map_err(|e| failed(e.to_string()))?;
     }
-    writer.finish().map_err(|e| fail(e.to_string()))?;
-    std::fs::rename(&partial, &path).map_err(|e| fail(e.to_string()))?;
+    writer.finish_synced().map_err(|e| failed(e.to_string()))?;
+    deixis_recordings::rename_synced(&partial, &path).map_err(|e| failed(e.to_string()))?;
     Ok(SessionReport {
         session: name,
         path,

@@ -97,15 +97,26 @@ pub struct RecordReport {
     pub gaps_by_publisher: BTreeMap<String, u64>,
     /// Messages whose sequence number went backwards (a restarted publisher, duplicates).
     pub out_of_order: u64,
-    /// Publishers seen.
+    /// Publishers seen (at most [`MAX_TRACKED`] are tracked).
     pub publishers: u64,
+    /// Messages from publishers or on keys beyond [`MAX_TRACKED`]: recorded, their gaps not
+    /// counted.
+    pub untracked: u64,
     /// First and last log time, ns.
     pub span_ns: Option<(u64, u64)>,
 }
 
+/// Publishers (stream and source) and key expressions the recorder keeps track of, at most:
+/// both are named by whoever publishes, so a hostile client could otherwise grow them without
+/// bound. Messages beyond are still recorded; their gaps are not counted
+/// ([`RecordReport::untracked`]).
+const MAX_TRACKED: usize = 65_536;
+
 struct Tracker {
     /// Last sequence number per stream and source (nested so a lookup allocates nothing).
     last: BTreeMap<String, BTreeMap<String, u64>>,
+    /// Publishers in `last`.
+    tracked: usize,
     /// What each key expression carries: its session stream and event kind, worked out once.
     kinds: BTreeMap<String, Option<(String, EventKind)>>,
     report: RecordReport,
@@ -116,6 +127,7 @@ impl Tracker {
     fn new() -> Self {
         Self {
             last: BTreeMap::new(),
+            tracked: 0,
             kinds: BTreeMap::new(),
             report: RecordReport::default(),
             calibration: None,
@@ -123,7 +135,7 @@ impl Tracker {
     }
 
     fn publishers(&self) -> u64 {
-        self.last.values().map(|s| s.len() as u64).sum()
+        self.tracked as u64
     }
 
     /// The kind of event a key carries, worked out once per key; `None` for keys outside the
@@ -133,6 +145,11 @@ impl Tracker {
             let kind = Key::parse(key).ok().and_then(|parsed| {
                 EventKind::of_stream(&parsed.stream).map(|kind| (parsed.stream, kind))
             });
+            if self.kinds.len() >= MAX_TRACKED {
+                // Worked out, not kept: a flood of made-up keys costs time, not memory.
+                self.report.untracked += 1;
+                return None;
+            }
             self.kinds.insert(key.to_string(), kind);
         }
         self.kinds
@@ -149,6 +166,10 @@ impl Tracker {
             self.calibration = Some(payload.to_vec());
         }
         if !self.last.contains_key(stream.as_str()) {
+            if self.tracked >= MAX_TRACKED {
+                self.report.untracked += 1;
+                return;
+            }
             self.last.insert(stream.clone(), BTreeMap::new());
         }
         let sources = self
@@ -157,14 +178,17 @@ impl Tracker {
             .unwrap_or_else(|| unreachable!());
         match sources.get_mut(envelope.source.as_str()) {
             Some(last) => {
-                if envelope.seq > *last + 1 {
+                // Sequence numbers come from the publisher: a hostile u64::MAX must not
+                // overflow anything.
+                if envelope.seq > last.saturating_add(1) {
                     let lost = envelope.seq - *last - 1;
-                    self.report.gaps += lost;
-                    *self
+                    self.report.gaps = self.report.gaps.saturating_add(lost);
+                    let by = self
                         .report
                         .gaps_by_publisher
                         .entry(format!("{} {}", envelope.source, stream))
-                        .or_insert(0) += lost;
+                        .or_insert(0);
+                    *by = by.saturating_add(lost);
                 }
                 if envelope.seq <= *last {
                     self.report.out_of_order += 1;
@@ -172,9 +196,11 @@ impl Tracker {
                     *last = envelope.seq;
                 }
             }
-            None => {
+            None if self.tracked < MAX_TRACKED => {
                 sources.insert(envelope.source.clone(), envelope.seq);
+                self.tracked += 1;
             }
+            None => self.report.untracked += 1,
         }
     }
 }
@@ -194,8 +220,11 @@ pub struct RecordStatus {
     pub payload_bytes: u64,
     /// Messages lost in sequence gaps so far.
     pub gaps: u64,
-    /// Publishers seen.
+    /// Publishers seen (at most [`MAX_TRACKED`] are tracked).
     pub publishers: u64,
+    /// Messages from publishers or on keys beyond [`MAX_TRACKED`]: recorded, their gaps not
+    /// counted.
+    pub untracked: u64,
 }
 
 /// Records from `session` until `stop` is set or the duration passes, then closes the file.
@@ -294,6 +323,7 @@ pub fn record_with_status(
                     payload_bytes: stats.payload_bytes,
                     gaps: tracker.report.gaps,
                     publishers: tracker.publishers(),
+                    untracked: tracker.report.untracked,
                 });
                 next_status_ns = Some(at + every);
             }
@@ -329,6 +359,7 @@ pub fn record_with_status(
     closing.insert("gaps".into(), report.gaps.to_string());
     closing.insert("out_of_order".into(), report.out_of_order.to_string());
     closing.insert("publishers".into(), report.publishers.to_string());
+    closing.insert("untracked".into(), report.untracked.to_string());
     closing.insert("stopped_ns".into(), wall_clock_ns().to_string());
     for (publisher, gaps) in &report.gaps_by_publisher {
         closing.insert(format!("gaps/{publisher}"), gaps.to_string());
@@ -365,4 +396,58 @@ fn write_batch(
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn envelope(source: &str, seq: u64) -> Envelope {
+        Envelope {
+            source: source.into(),
+            stream: "robot/state".into(),
+            seq,
+            ..Envelope::default()
+        }
+    }
+
+    #[test]
+    fn hostile_sequence_numbers_saturate_instead_of_overflowing() {
+        let mut t = Tracker::new();
+        let key = "deixis/s/p01/robot/state";
+        let kind = t.kind_of(key).unwrap();
+        for seq in [u64::MAX, 0, u64::MAX, u64::MAX - 1, 0, u64::MAX] {
+            t.track(key, kind, &envelope("evil", seq), b"{}");
+        }
+        t.track(key, kind, &envelope("good", 0), b"{}");
+        t.track(key, kind, &envelope("good", u64::MAX), b"{}");
+        t.track(key, kind, &envelope("good", u64::MAX), b"{}");
+        assert_eq!(t.report.gaps, u64::MAX - 1);
+        assert_eq!(t.report.gaps_by_publisher["good robot/state"], u64::MAX - 1);
+        assert_eq!(t.report.out_of_order, 6);
+        // A second such publisher: the total saturates.
+        t.track(key, kind, &envelope("also", 0), b"{}");
+        t.track(key, kind, &envelope("also", u64::MAX), b"{}");
+        assert_eq!(t.report.gaps, u64::MAX);
+        assert_eq!(t.publishers(), 3);
+    }
+
+    #[test]
+    fn made_up_keys_and_sources_are_tracked_only_up_to_the_bound() {
+        let mut t = Tracker::new();
+        for i in 0..MAX_TRACKED + 10 {
+            let key = format!("deixis/s/p01/made/up/{i}");
+            assert!(t.kind_of(&key).is_none());
+        }
+        assert_eq!(t.kinds.len(), MAX_TRACKED);
+        assert_eq!(t.report.untracked, 10);
+        let mut t = Tracker::new();
+        let key = "deixis/s/p01/robot/state";
+        let kind = t.kind_of(key).unwrap();
+        for i in 0..MAX_TRACKED + 5 {
+            t.track(key, kind, &envelope(&format!("src{i}"), 0), b"{}");
+        }
+        assert_eq!(t.publishers(), MAX_TRACKED as u64);
+        assert_eq!(t.report.untracked, 5);
+    }
 }

@@ -490,3 +490,37 @@ fn replay_counts_recorded_inputs_that_do_not_decode() {
     ]);
     assert!(String::from_utf8_lossy(&o.stderr).contains("1 recorded inputs did not decode"));
 }
+
+/// Issue 24: a recording without trials is not an evaluation with nothing wrong in it.
+#[test]
+fn eval_of_recordings_without_trials_fails() {
+    use deixis_recordings::{ChannelClass, SessionWriter, WriteOptions};
+    let dir = scratch();
+    let file = path_in(&dir, "no-trials.mcap");
+    let mut writer = SessionWriter::create(&file, WriteOptions::default()).unwrap();
+    let words = deixis_schemas::SpeechWords {
+        envelope: deixis_schemas::Envelope {
+            source: "speech".into(),
+            stream: "speech/words".into(),
+            ..Default::default()
+        },
+        utterance: 0,
+        words: Vec::new(),
+        text: "hello".into(),
+        is_final: true,
+    };
+    writer
+        .write(
+            "deixis/s/p01/speech/words",
+            ChannelClass::Known(deixis_schemas::EventKind::SpeechWords),
+            &deixis_schemas::encode(&words),
+            1,
+            1,
+            0,
+        )
+        .unwrap();
+    writer.finish().unwrap();
+    let o = run(&["eval", file.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(1));
+    assert_one_line_error(&o, "no trials in 1 session files");
+}

@@ -25,6 +25,18 @@ pub struct EvalArgs {
 pub fn run(args: &EvalArgs) -> anyhow::Result<ExitCode> {
     let files = super::replay::session_files(&args.inputs)?;
     let e = deixis_replay::eval::evaluate_by(&files, args.clock)?;
+    if e.trials.is_empty() {
+        // An empty table that exits 0 reads as "evaluated, nothing failed".
+        anyhow::bail!(
+            "{}: no trials in {} session files (a recording without `study/trial` events has nothing to evaluate)",
+            args.inputs
+                .iter()
+                .map(|p| p.display().to_string())
+                .collect::<Vec<_>>()
+                .join(", "),
+            files.len()
+        );
+    }
     if args.json {
         println!("{}", serde_json::to_string_pretty(&e)?);
     } else {

@@ -347,6 +347,11 @@ pub struct WhisperWorker {
     stdin: ChildStdin,
     /// The worker's answer lines, read by a thread of their own (closed at its end).
     lines: Receiver<String>,
+    /// The worker's last line on stderr, kept by a thread that reads all of it (a worker
+    /// whose logging filled an unread pipe would block).
+    last_stderr: Arc<Mutex<String>>,
+    /// Closed when the stderr reader has read everything.
+    stderr_done: Receiver<()>,
     python: PathBuf,
     dead: bool,
 }
@@ -378,10 +383,28 @@ impl WhisperWorker {
                 }
             }
         });
+        let last_stderr = Arc::new(Mutex::new(String::new()));
+        let (done, stderr_done) = channel::<()>();
+        if let Some(stderr) = child.stderr.take() {
+            let last = Arc::clone(&last_stderr);
+            std::thread::spawn(move || {
+                let _done = done;
+                for line in BufReader::new(stderr).lines() {
+                    let Ok(line) = line else { return };
+                    if !line.trim().is_empty() {
+                        if let Ok(mut l) = last.lock() {
+                            *l = line;
+                        }
+                    }
+                }
+            });
+        }
         let mut worker = Self {
             child,
             stdin,
             lines,
+            last_stderr,
+            stderr_done,
             python: python.to_path_buf(),
             dead: false,
         };
@@ -400,15 +423,13 @@ impl WhisperWorker {
     /// The worker's last words on stderr, for an error message.
     fn stderr_tail(&mut self) -> String {
         let _ = self.child.kill();
-        let mut text = String::new();
-        if let Some(mut e) = self.child.stderr.take() {
-            let _ = std::io::Read::read_to_string(&mut e, &mut text);
-        }
-        text.lines()
-            .rev()
-            .find(|l| !l.trim().is_empty())
-            .unwrap_or("")
-            .to_string()
+        // The reader sees the pipe close once the worker is gone.
+        let _ = self.child.wait();
+        let _ = self.stderr_done.recv_timeout(Duration::from_secs(1));
+        self.last_stderr
+            .lock()
+            .map(|l| l.clone())
+            .unwrap_or_default()
     }
 
     fn answer(&mut self, timeout: Duration) -> Result<WorkerAnswer, String> {

@@ -162,3 +162,40 @@ fn a_missing_python_is_an_error_naming_it() {
         .expect("started");
     assert!(e.contains("/nonexistent/python3"), "{e}");
 }
+
+/// A stand-in for the worker's Python: logs far more than a pipe holds (64 KiB) to stderr
+/// before it says it is ready, and exits with a last word on stderr at its first request.
+fn chatty_worker(dir: &Path) -> std::path::PathBuf {
+    let script = dir.join("chatty-python");
+    std::fs::write(
+        &script,
+        "#!/bin/sh\n\
+         head -c 400000 /dev/zero | tr '\\0' 'x' | fold -w 100 >&2\n\
+         echo '{\"ready\": true, \"model\": \"stand-in\"}'\n\
+         read line\n\
+         echo 'the last word' >&2\n\
+         exit 3\n",
+    )
+    .unwrap();
+    let mut perms = std::fs::metadata(&script).unwrap().permissions();
+    std::os::unix::fs::PermissionsExt::set_mode(&mut perms, 0o755);
+    std::fs::set_permissions(&script, perms).unwrap();
+    script
+}
+
+/// Issue 20: the worker's stderr was piped and read only after it died, so a worker that
+/// logged more than 64 KiB blocked on it and never answered.
+#[test]
+fn a_worker_that_logs_a_lot_is_not_blocked_and_its_last_word_is_reported() {
+    let dir = tempfile::tempdir().unwrap();
+    // Blocked on its stderr, the stand-in would never say it is ready (start gives up after
+    // 2 minutes with an error).
+    let mut worker =
+        WhisperWorker::start(&chatty_worker(dir.path())).unwrap_or_else(|e| panic!("{e}"));
+    let samples = vec![0_i16; 1600];
+    let Err(e) = deixis_grounding::speech::Recogniser::transcribe(&mut worker, &samples, 16_000)
+    else {
+        panic!("the stand-in answers nothing");
+    };
+    assert!(e.contains("exited") && e.contains("the last word"), "{e}");
+}

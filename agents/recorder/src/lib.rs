@@ -280,6 +280,10 @@ pub fn record_with_status(
             key: config.key.clone(),
         })?;
 
+    // However the loop ends (a write error included), the queue is closed first, so a zenoh
+    // callback waiting in `push` for room wakes up and returns instead of hanging the
+    // process. Declared after the subscriber so it is dropped before it.
+    let _close_queue = queue::CloseOnDrop(Arc::clone(&queue));
     let end_ns = config.duration.map(|d| start_ns + d.as_nanos() as u64);
     let mut tracker = Tracker::new();
     let mut batch = queue::Batch::default();

@@ -142,11 +142,42 @@ impl ByteQueue {
     }
 }
 
+/// Closes the queue when dropped.
+pub(crate) struct CloseOnDrop(pub(crate) std::sync::Arc<ByteQueue>);
+
+impl Drop for CloseOnDrop {
+    fn drop(&mut self) {
+        self.0.close();
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use std::sync::Arc;
     use std::time::Duration;
+
+    /// Issue 20: when the writer's loop ends early (a write error), a producer waiting for
+    /// room in a full queue wakes up and returns.
+    #[test]
+    fn a_producer_waiting_on_a_full_queue_returns_when_the_writer_goes() {
+        let queue = Arc::new(ByteQueue::new(100));
+        let guard = CloseOnDrop(queue.clone());
+        queue.push("k", 80, std::iter::once(&[0_u8; 80][..]), 0);
+        let q = queue.clone();
+        let (tx, rx) = std::sync::mpsc::channel();
+        let producer = std::thread::spawn(move || {
+            q.push("k", 80, std::iter::once(&[1_u8; 80][..]), 1);
+            let _ = tx.send(());
+        });
+        assert!(
+            rx.recv_timeout(Duration::from_millis(200)).is_err(),
+            "the queue was full: the producer should be waiting"
+        );
+        drop(guard);
+        assert!(rx.recv_timeout(Duration::from_secs(5)).is_ok());
+        producer.join().unwrap();
+    }
 
     /// Two producers push more than the budget holds while the writer drains: every item
     /// arrives, each producer's in order, and the producers waited for room rather than

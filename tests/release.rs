@@ -307,6 +307,16 @@ fn a_study_is_released_with_consent_pseudonyms_no_names_and_tables() {
     assert!(p1.contains_key("camera/0/rgb") && p1.contains_key("speech/words"));
     assert!(!p2.keys().any(|s| s.ends_with("/rgb")) && p2.contains_key("camera/0/depth"));
     assert!(!p3.contains_key("speech/words") && p3.contains_key("camera/0/rgb"));
+    // Blurring faces keeps what places the cameras in 3D (they are not images); without video
+    // consent they go with the images.
+    for stream in ["camera/0/calibration", "camera/tf"] {
+        assert_eq!(
+            p1.get(stream),
+            Some(&p1["camera/0/rgb"]),
+            "{stream}: {p1:?}"
+        );
+        assert!(!p2.contains_key(stream), "{stream}: {p2:?}");
+    }
     // Dates: 30 days earlier than the study's.
     let first = |path: &Path| common::messages(path)[0].1;
     let original = first(&study.join("p01-fetch-tools-n.mcap"));

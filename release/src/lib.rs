@@ -616,7 +616,9 @@ fn build(
                 summary.dropped_messages += 1;
                 continue;
             };
-            let video = consent_kind(&stream) == Some("video");
+            // Faces are looked for in camera images; the rest of the video kind (each camera's
+            // calibration and transform) is kept as it is.
+            let video = consent_kind(&stream) == Some("video") && kind.is_image();
             let blurring = video && faces.is_some();
             if blurring && kind != EventKind::CameraImage {
                 // A compressed frame cannot be looked into for faces: it is not released.

@@ -96,6 +96,20 @@ pub struct RawChunk<'a> {
     pub message_indexes: &'a [u8],
 }
 
+impl<'a> RawChunk<'a> {
+    /// The chunk `index` points at in `bytes`, with its message indexes, which this version's
+    /// writer puts right after it; `None` if the index points outside the file.
+    pub fn at(bytes: &'a [u8], index: &mcap::records::ChunkIndex) -> Option<Self> {
+        let start = usize::try_from(index.chunk_start_offset).ok()?;
+        let end = start.checked_add(usize::try_from(index.chunk_length).ok()?)?;
+        let index_end = end.checked_add(usize::try_from(index.message_index_length).ok()?)?;
+        Some(Self {
+            record: bytes.get(start..end)?,
+            message_indexes: bytes.get(end..index_end)?,
+        })
+    }
+}
+
 /// Writes one session to an MCAP file.
 pub struct SessionWriter<W: Write + Seek> {
     out: W,

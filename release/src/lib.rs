@@ -224,13 +224,7 @@ fn image_chunks<'a>(
             events.push(c);
             continue;
         }
-        let start = usize::try_from(c.chunk_start_offset).ok()?;
-        let end = start.checked_add(usize::try_from(c.chunk_length).ok()?)?;
-        let index_end = end.checked_add(usize::try_from(c.message_index_length).ok()?)?;
-        chunks.push(RawChunk {
-            record: bytes.get(start..end)?,
-            message_indexes: bytes.get(end..index_end)?,
-        });
+        chunks.push(RawChunk::at(bytes, c)?);
         span = Some(
             span.map_or((c.message_start_time, c.message_end_time), |(a, b)| {
                 (a.min(c.message_start_time), b.max(c.message_end_time))

@@ -100,22 +100,7 @@ impl<'a> Source<'a> {
         let mut declared = Vec::new();
         let frames = if copy_images {
             for c in &image_chunks {
-                let start = c.chunk_start_offset as usize;
-                let end = start + c.chunk_length as usize;
-                // This version's writer puts a chunk's message indexes right after it.
-                let index_end = end + c.message_index_length as usize;
-                let (Some(record), Some(indexes)) =
-                    (bytes.get(start..end), bytes.get(end..index_end))
-                else {
-                    return None;
-                };
-                copies.push_back((
-                    RawChunk {
-                        record,
-                        message_indexes: indexes,
-                    },
-                    c.message_end_time,
-                ));
+                copies.push_back((RawChunk::at(bytes, c)?, c.message_end_time));
             }
             for c in summary.channels.values().filter(|c| images.contains(&c.id)) {
                 let class = crate::rerun::stream_of(&c.topic)

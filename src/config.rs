@@ -89,7 +89,7 @@ impl Config {
     /// Parses a config document.
     pub fn parse(text: &str) -> anyhow::Result<Self> {
         toml::from_str(text)
-            .map_err(|e| anyhow::anyhow!("{}", e.to_string().replace('\n', " ").trim()))
+            .map_err(|e| anyhow::anyhow!("{}", deixis_runtime::toml_error(text, &e)))
     }
 }
 

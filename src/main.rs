@@ -23,12 +23,7 @@ fn main() -> ExitCode {
                 print!("{e}");
                 return ExitCode::SUCCESS;
             }
-            let rendered = e.to_string();
-            let first = rendered
-                .lines()
-                .next()
-                .unwrap_or("error: invalid arguments");
-            eprintln!("{first} (see `deixis --help`)");
+            eprintln!("{}", usage_error_line(&e.to_string()));
             return ExitCode::from(2);
         }
     };
@@ -37,13 +32,59 @@ fn main() -> ExitCode {
         Err(e) => {
             let mut line = format!("error: {e}");
             for cause in e.chain().skip(1) {
-                use std::fmt::Write as _;
-                let _ = write!(line, ": {cause}");
+                // An error whose message already ends in its source's (`{path}: {source}`)
+                // says it once.
+                let cause = cause.to_string();
+                if !line.contains(&cause) {
+                    line.push_str(": ");
+                    line.push_str(&cause);
+                }
             }
-            eprintln!("{}", line.replace('\n', " "));
+            eprintln!("{line}");
             ExitCode::FAILURE
         }
     }
+}
+
+/// Clap's whole message on one line: what is wrong, the arguments it concerns, the values
+/// that are valid and its "did you mean" tip, without the usage block; and the help of the
+/// subcommand concerned (`deixis replay --help`) named at the end.
+fn usage_error_line(rendered: &str) -> String {
+    let mut what = String::new();
+    for line in rendered.lines().map(str::trim) {
+        if line.starts_with("Usage:") {
+            break;
+        }
+        if line.is_empty() || line.starts_with("For more information") {
+            continue;
+        }
+        if !what.is_empty() {
+            what.push_str(if line.starts_with("tip:") { "; " } else { " " });
+        }
+        what.push_str(line);
+    }
+    if what.is_empty() {
+        what.push_str("error: invalid arguments");
+    }
+    format!("{what} (see `{} --help`)", subcommand_path())
+}
+
+/// The subcommand the command line names (`deixis agent panda`), as far as it goes.
+fn subcommand_path() -> String {
+    use clap::CommandFactory as _;
+    let mut command = cmd::Cli::command();
+    let mut path = vec!["deixis".to_string()];
+    for arg in std::env::args().skip(1) {
+        if arg.starts_with('-') {
+            continue;
+        }
+        let Some(sub) = command.find_subcommand(&arg).cloned() else {
+            break;
+        };
+        path.push(sub.get_name().to_string());
+        command = sub;
+    }
+    path.join(" ")
 }
 
 /// `deixis info FILE | head`: once the reader has gone, printing fails with a broken pipe,

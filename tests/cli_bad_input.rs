@@ -16,6 +16,29 @@ fn assert_one_line_error(output: &std::process::Output, needle: &str) {
     assert!(stderr.contains(needle), "`{needle}` not in: {stderr}");
 }
 
+/// A config error: one line that says what and where (file, line, column), then the line of
+/// the file with a caret under the offending text, on lines of their own.
+fn assert_toml_error(output: &std::process::Output, needle: &str, line: &str) {
+    assert!(!output.status.success(), "expected failure");
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(!stderr.contains("panicked"), "panic: {stderr}");
+    let lines: Vec<&str> = stderr.trim_end().lines().collect();
+    assert_eq!(
+        lines.len(),
+        4,
+        "the error and a three-line drawing: {stderr}"
+    );
+    assert!(
+        lines[0].starts_with("error: ") && lines[0].contains(needle),
+        "{stderr}"
+    );
+    assert!(lines[0].contains(", column "), "no place in: {stderr}");
+    assert!(lines[2].ends_with(&format!("| {line}")), "{stderr}");
+    let caret = lines[3].find('^').expect("a caret");
+    let text = lines[2].find(line).unwrap();
+    assert!(caret >= text, "the caret points into the line: {stderr}");
+}
+
 #[test]
 fn info_on_a_file_that_is_not_mcap() {
     let dir = scratch();
@@ -38,9 +61,47 @@ fn info_on_an_empty_file() {
 
 #[test]
 fn info_on_a_missing_file() {
-    assert_one_line_error(
-        &run(&["info", "/nonexistent/session.mcap"]),
-        "/nonexistent/session.mcap",
+    let o = run(&["info", "/nonexistent/session.mcap"]);
+    assert_one_line_error(&o, "/nonexistent/session.mcap");
+    // The cause once, not once per layer of the error.
+    let said = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(
+        said.matches("No such file or directory").count(),
+        1,
+        "{said}"
+    );
+}
+
+#[test]
+fn a_folder_where_a_file_is_expected_is_named_as_such() {
+    let dir = scratch();
+    let folder = dir.path().to_str().unwrap();
+    for args in [
+        vec!["info", folder],
+        vec!["frame", folder, "--out", "x.png"],
+        vec!["recover", folder, "--out", "x.mcap"],
+    ] {
+        let o = run(&args);
+        assert_eq!(o.status.code(), Some(1), "{args:?}");
+        assert_one_line_error(&o, &format!("{folder}: is a folder, not a recording"));
+    }
+    let golden = concat!(env!("CARGO_MANIFEST_DIR"), "/recordings/golden/input");
+    let o = run(&["eval", golden, "--html", folder]);
+    assert_one_line_error(&o, &format!("--html {folder}: is a folder"));
+    // Nothing is evaluated (or printed) before the bad argument is found.
+    assert!(o.stdout.is_empty());
+    // export checks the study before it makes a release key.
+    let out = path_in(&dir, "release");
+    let o = run(&[
+        "export",
+        "/nonexistent/study",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_one_line_error(&o, "/nonexistent/study");
+    assert!(
+        !path_in(&dir, "release.key").exists(),
+        "a key was made for nothing"
     );
 }
 
@@ -86,6 +147,24 @@ fn unknown_flags_and_bad_values() {
     );
     let status = run(&["info", "--bogus", "x"]).status.code();
     assert_eq!(status, Some(2), "usage errors exit 2");
+    // Clap's whole message on the line: which argument is missing, the tip for a near miss,
+    // the valid values, and the help of the subcommand concerned.
+    let o = run(&["replay", "x.mcap"]);
+    assert_one_line_error(
+        &o,
+        "the following required arguments were not provided: --out <OUT>",
+    );
+    assert!(String::from_utf8_lossy(&o.stderr).contains("(see `deixis replay --help`)"));
+    let o = run(&["replay", "x.mcap", "--out", "o", "--swaps", "planner=rules"]);
+    assert_one_line_error(&o, "tip: a similar argument exists: '--swap'");
+    let o = run(&["agent", "panda", "--task", "kitchen"]);
+    assert_one_line_error(&o, "[possible values: fetch_tools, open_drawers]");
+    assert!(String::from_utf8_lossy(&o.stderr).contains("(see `deixis agent panda --help`)"));
+    // Both spellings of a task are the same task everywhere.
+    for task in ["fetch-tools", "fetch_tools"] {
+        let o = run(&["agent", "panda", "--task", task, "--bogus"]);
+        assert_one_line_error(&o, "--bogus");
+    }
 }
 
 #[test]
@@ -100,8 +179,8 @@ fn bad_config_file() {
         "--config",
         config.to_str().unwrap(),
     ]);
-    assert_one_line_error(&out, "lisen");
-    assert!(String::from_utf8_lossy(&out.stderr).contains("study.toml"));
+    assert_toml_error(&out, "lisen", "lisen = []");
+    assert!(String::from_utf8_lossy(&out.stderr).contains("study.toml: unknown field"));
 }
 
 #[test]
@@ -190,7 +269,7 @@ fn study_generate_with_a_bad_config_writes_nothing() {
         "--out",
         out.to_str().unwrap(),
     ]);
-    assert_one_line_error(&result, "seeed");
+    assert_toml_error(&result, "seeed", "seeed = 4");
     assert!(!out.exists(), "nothing written");
     // A scene file with overlapping objects: named with the scene's path.
     let scene = path_in(&dir, "bad_scene.toml");

@@ -21,13 +21,83 @@ fn view_saves_an_rrd_of_a_session() {
     let bytes = std::fs::read(&rrd).unwrap();
     assert!(bytes.starts_with(b"RRF2"), "not an rrd file");
     let said = String::from_utf8_lossy(&out.stdout);
-    let logged: u64 = said
-        .split(" entities")
-        .next()
-        .and_then(|s| s.rsplit(' ').next())
-        .and_then(|n| n.parse().ok())
+    let number_before = |word: &str| -> usize {
+        said.split(word)
+            .next()
+            .and_then(|s| s.rsplit([' ', '(']).next())
+            .and_then(|n| n.parse().ok())
+            .unwrap_or_else(|| panic!("no count before {word:?} in {said}"))
+    };
+    let (entities, calls) = (number_before(" entities"), number_before(" log calls"));
+    assert!(calls > 1000, "{said}");
+    // Read back through rerun's own SDK: the summary counts the file's entities, and each
+    // camera is a Pinhole under a Transform3D where the recording placed it, its images below.
+    let check = std::process::Command::new(common::venv_python())
+        .arg(concat!(env!("CARGO_MANIFEST_DIR"), "/scripts/check_rrd.py"))
+        .arg(&rrd)
+        .output()
         .unwrap();
-    assert!(logged > 1000, "{said}");
+    assert!(
+        check.status.success(),
+        "{}",
+        String::from_utf8_lossy(&check.stderr)
+    );
+    let back: serde_json::Value = serde_json::from_slice(&check.stdout).unwrap();
+    let in_file = back["entities"].as_object().unwrap();
+    let ours: Vec<&String> = in_file.keys().filter(|e| *e != "/__properties").collect();
+    assert_eq!(ours.len(), entities, "{said} but the file has {ours:?}");
+    let recorded = common::messages(std::path::Path::new(session));
+    let payload = |suffix: &str| {
+        recorded
+            .iter()
+            .find(|(topic, ..)| topic.ends_with(suffix))
+            .map(|(_, _, _, data)| data.clone())
+            .unwrap_or_else(|| panic!("no {suffix} in the session"))
+    };
+    let tf: deixis_schemas::FrameTransforms =
+        deixis_schemas::decode(&payload("/camera/tf")).unwrap();
+    assert_eq!(tf.transforms.len(), 3);
+    for t in &tf.transforms {
+        let cam = format!("/world/cameras/{}", t.child_frame_id);
+        let kinds = |e: &str| in_file[e].as_array().unwrap().clone();
+        assert!(
+            kinds(&cam).contains(&"Pinhole".into()),
+            "{cam}: {:?}",
+            kinds(&cam)
+        );
+        assert!(kinds(&cam).contains(&"Transform3D".into()));
+        assert!(kinds(&format!("{cam}/rgb")).contains(&"Image".into()));
+        assert!(kinds(&format!("{cam}/depth")).contains(&"DepthImage".into()));
+        let values = &back["cameras"][&cam];
+        let at: Vec<f64> = values["Transform3D:translation"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect();
+        let want = [t.translation.x, t.translation.y, t.translation.z];
+        assert!(
+            at.iter().zip(want).all(|(a, b)| (a - b).abs() < 1e-5),
+            "{cam} placed at {at:?}, recorded at {want:?}"
+        );
+        let id = t.child_frame_id.trim_start_matches("camera_");
+        let calibration: deixis_schemas::FoxgloveCalibration =
+            deixis_schemas::decode(&payload(&format!("/camera/{id}/calibration"))).unwrap();
+        // rerun's matrix is column-major: its first column starts with fx, its last with cx.
+        let matrix = &values["Pinhole:image_from_camera"];
+        let fx = matrix[0].as_f64().unwrap();
+        let cx = matrix[6].as_f64().unwrap();
+        assert!(
+            (fx - calibration.k[0]).abs() < 1e-3,
+            "{cam}: fx {fx} vs {:?}",
+            calibration.k
+        );
+        assert!(
+            (cx - calibration.k[2]).abs() < 1e-3,
+            "{cam}: cx {cx} vs {:?}",
+            calibration.k
+        );
+    }
     // Bad input: one line, exit 1; no sink: usage, exit 2.
     let junk = path_in(&dir, "junk.mcap");
     std::fs::write(&junk, "nope").unwrap();

@@ -419,7 +419,7 @@ impl<'a> Supervisor<'a> {
             }
             "panda" => {
                 args.extend(["agent".into(), "panda".into()]);
-                args.extend(["--task".into(), spec.task.replace('_', "-")]);
+                args.extend(["--task".into(), spec.task.clone()]);
             }
             "scene" => {
                 args.extend(["agent".into(), "scene".into()]);

@@ -18,7 +18,15 @@ impl MappedFile {
             path: path.to_path_buf(),
         };
         let file = std::fs::File::open(path).map_err(io)?;
-        let len = file.metadata().map_err(io)?.len();
+        let meta = file.metadata().map_err(io)?;
+        if meta.is_dir() {
+            // Mapping a folder fails with "No such device", which says nothing.
+            return Err(io(std::io::Error::new(
+                std::io::ErrorKind::IsADirectory,
+                "is a folder, not a recording",
+            )));
+        }
+        let len = meta.len();
         if len == 0 {
             return Err(RecordingError::Empty {
                 path: path.to_path_buf(),

@@ -115,8 +115,8 @@ struct RegisterFile {
 /// The names of a participant register (`register.toml`: `[[participant]] id, name`).
 pub fn register_names(path: &Path) -> Result<Vec<String>, ReleaseError> {
     let text = std::fs::read_to_string(path).map_err(|e| file_error(path, e))?;
-    let file: RegisterFile =
-        toml::from_str(&text).map_err(|e| file_error(path, e.to_string().replace('\n', " ")))?;
+    let file: RegisterFile = toml::from_str(&text)
+        .map_err(|e| file_error(path, deixis_runtime::toml_error(&text, &e)))?;
     Ok(file.participant.into_iter().map(|p| p.name).collect())
 }
 

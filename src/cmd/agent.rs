@@ -46,9 +46,9 @@ pub struct ParticipantArgs {
     /// native speaker).
     #[arg(long, default_value = "P01")]
     participant: String,
-    /// Task: fetch_tools or open_drawers.
-    #[arg(long, default_value = "fetch_tools")]
-    task: String,
+    /// Task.
+    #[arg(long, value_enum, default_value = "fetch_tools")]
+    task: Task,
     /// Condition: M (language only) or N (language and pointing).
     #[arg(long, default_value = "N")]
     condition: String,
@@ -184,16 +184,37 @@ pub struct PlannerArgs {
     run: RunArgs,
 }
 
-/// Which world the simulated arm works in.
-#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+/// A study task: the world the simulated arm works in and the scene the agents know. Spelt
+/// `fetch_tools` as in study configs, scene names and session metadata; `fetch-tools` is
+/// accepted everywhere too.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum Task {
-    /// The table and the 8 x 8 drawer cabinet.
-    OpenDrawers,
     /// The table, a tool rack and six similar tools.
+    #[value(name = "fetch_tools", alias = "fetch-tools")]
     FetchTools,
+    /// The table and the 8 x 8 drawer cabinet.
+    #[value(name = "open_drawers", alias = "open-drawers")]
+    OpenDrawers,
 }
 
 impl Task {
+    /// The name of the task (and of its built-in scene).
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::FetchTools => "fetch_tools",
+            Self::OpenDrawers => "open_drawers",
+        }
+    }
+
+    /// The task of a name in either spelling.
+    pub fn parse(name: &str) -> Option<Self> {
+        match name.replace('-', "_").as_str() {
+            "fetch_tools" => Some(Self::FetchTools),
+            "open_drawers" => Some(Self::OpenDrawers),
+            _ => None,
+        }
+    }
+
     pub fn world(self) -> deixis_panda::World {
         match self {
             Self::OpenDrawers => deixis_panda::World::open_drawers_task(),
@@ -207,7 +228,7 @@ impl Task {
 #[derive(Args, Debug)]
 pub struct PandaArgs {
     /// The world.
-    #[arg(long, value_enum, default_value = "fetch-tools")]
+    #[arg(long, value_enum, default_value = "fetch_tools")]
     task: Task,
     #[command(flatten)]
     run: RunArgs,
@@ -416,9 +437,8 @@ fn participant(args: &ParticipantArgs) -> anyhow::Result<ExitCode> {
             "--condition {other}: expected M (language only) or N (language and pointing)"
         ),
     };
-    let scene = Scene::built_in(&args.task).ok_or_else(|| {
-        anyhow::anyhow!("--task {}: expected fetch_tools or open_drawers", args.task)
-    })?;
+    let scene = Scene::built_in(args.task.as_str())
+        .ok_or_else(|| anyhow::anyhow!("--task {}: no built-in scene", args.task.as_str()))?;
     let person = config
         .people()
         .into_iter()

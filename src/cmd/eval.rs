@@ -23,6 +23,14 @@ pub struct EvalArgs {
 }
 
 pub fn run(args: &EvalArgs) -> anyhow::Result<ExitCode> {
+    if let Some(path) = &args.html {
+        // Checked before the evaluation, which can take a while.
+        anyhow::ensure!(
+            !path.is_dir(),
+            "--html {}: is a folder; give the report's file name (REPORT.html)",
+            path.display()
+        );
+    }
     let files = super::replay::session_files(&args.inputs)?;
     let e = deixis_replay::eval::evaluate_by(&files, args.clock)?;
     if e.trials.is_empty() {
@@ -52,7 +60,7 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<ExitCode> {
                 .join(", ")
         );
         std::fs::write(path, deixis_replay::eval::html(&e, &title))
-            .map_err(|err| anyhow::anyhow!("{}: {err}", path.display()))?;
+            .map_err(|err| anyhow::anyhow!("--html {}: {err}", path.display()))?;
         eprintln!("report: {}", path.display());
     }
     Ok(ExitCode::SUCCESS)

@@ -67,7 +67,15 @@ pub fn run(args: &InfoArgs) -> anyhow::Result<ExitCode> {
     for (name, values) in &info.metadata {
         println!("metadata {name}:");
         for (k, v) in values {
-            println!("  {k} = {}", v.replace('\n', " "));
+            if v.contains('\n') {
+                // A config (or any text of several lines) reads as it was written, indented.
+                println!("  {k}:");
+                for line in v.trim_end().lines() {
+                    println!("    | {line}");
+                }
+            } else {
+                println!("  {k} = {v}");
+            }
         }
     }
     for a in &info.attachments {

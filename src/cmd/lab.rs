@@ -79,9 +79,9 @@ pub struct StartArgs {
     /// Participant pseudonym (default: the lab file's [session]).
     #[arg(long)]
     participant: Option<String>,
-    /// Task: fetch_tools or open_drawers.
-    #[arg(long)]
-    task: Option<String>,
+    /// Task (default: the lab file's [session]).
+    #[arg(long, value_enum)]
+    task: Option<super::agent::Task>,
     /// Condition: M (language only) or N (language and pointing).
     #[arg(long)]
     condition: Option<String>,
@@ -192,12 +192,19 @@ pub fn session(command: &SessionCommand) -> anyhow::Result<ExitCode> {
                 flag.clone().unwrap_or_else(|| default.to_string())
             };
             let participant = pick(&args.participant, &lab.session.participant);
-            let task = pick(&args.task, &lab.session.task);
+            let task = match args.task {
+                Some(task) => task,
+                None => super::agent::Task::parse(&lab.session.task).ok_or_else(|| {
+                    anyhow::anyhow!(
+                        "{}: [session] task = {:?}: expected fetch_tools or open_drawers",
+                        args.through.lab.display(),
+                        lab.session.task
+                    )
+                })?,
+            }
+            .as_str()
+            .to_string();
             let condition = pick(&args.condition, &lab.session.condition);
-            anyhow::ensure!(
-                matches!(task.as_str(), "fetch_tools" | "open_drawers"),
-                "--task {task}: expected fetch_tools or open_drawers"
-            );
             anyhow::ensure!(
                 matches!(condition.as_str(), "M" | "N"),
                 "--condition {condition}: expected M (language only) or N (language and pointing)"

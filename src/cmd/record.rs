@@ -40,9 +40,9 @@ pub struct RecordArgs {
     /// Condition (M: language only, N: language and pointing).
     #[arg(long)]
     condition: Option<String>,
-    /// Task (fetch_tools, open_drawers), for the file's metadata.
-    #[arg(long)]
-    task: Option<String>,
+    /// Task, for the file's metadata (and the scene a replay uses).
+    #[arg(long, value_enum)]
+    task: Option<super::agent::Task>,
     /// Measure the clock of every host of this lab file against this one through the
     /// session (a four-timestamp exchange every 5 s), recorded as `lab/<host>/clock` and in
     /// the closing metadata.
@@ -101,14 +101,11 @@ pub fn run(args: &RecordArgs) -> anyhow::Result<ExitCode> {
         "condition".into(),
         pick(&args.condition, &config.session.condition),
     );
-    if let Some(task) = &args.task {
-        session.insert("task".into(), task.clone());
+    if let Some(task) = args.task {
+        session.insert("task".into(), task.as_str().into());
         // A live session's scene is its task's (as `deixis up` gives the scene agent), so
         // the session replays like a simulated one.
-        let scene = task.replace('-', "_");
-        if deixis_participant::Scene::built_in(&scene).is_some() {
-            session.insert("scene".into(), scene);
-        }
+        session.insert("scene".into(), task.as_str().into());
     }
     session.insert("host".into(), hostname());
     session.insert("deixis_version".into(), env!("CARGO_PKG_VERSION").into());

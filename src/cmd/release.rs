@@ -75,6 +75,15 @@ fn new_key(path: &Path) -> anyhow::Result<Vec<u8>> {
 }
 
 pub fn run_export(args: &ExportArgs) -> anyhow::Result<ExitCode> {
+    // The study is checked before anything is made (a release key included).
+    match std::fs::metadata(&args.study) {
+        Ok(m) if m.is_dir() => {}
+        Ok(_) => anyhow::bail!(
+            "{}: a file; export takes the study's folder (what `deixis study generate --out` wrote)",
+            args.study.display()
+        ),
+        Err(e) => anyhow::bail!("{}: {e}", args.study.display()),
+    }
     if let Some(kinds) = &args.streams {
         for kind in kinds {
             anyhow::ensure!(

@@ -14,7 +14,7 @@ use super::agent::Task;
 #[derive(Args, Debug)]
 pub struct RenderArgs {
     /// The world.
-    #[arg(long, value_enum, default_value = "fetch-tools")]
+    #[arg(long, value_enum, default_value = "fetch_tools")]
     task: Task,
     /// Primitives to run first, as JSON (`{"primitive":"pick_up_obj_at_pos","pos_m":[0.4,0.1,0.0125]}`),
     /// one per flag, in order.

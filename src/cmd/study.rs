@@ -33,6 +33,12 @@ pub struct GenerateArgs {
     /// Keep only the sensor streams and the ground truth (no pipeline).
     #[arg(long)]
     raw: bool,
+    /// Override the config's number of participants (a quick run: `--participants 2`).
+    #[arg(long, value_name = "N")]
+    participants: Option<u32>,
+    /// Override the config's seed.
+    #[arg(long, value_name = "S")]
+    seed: Option<u64>,
 }
 
 /// Planners that can run in a generated study.
@@ -51,16 +57,33 @@ pub fn run(command: &StudyCommand) -> anyhow::Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         StudyCommand::Generate(args) => {
-            let (config, text) = match &args.config {
-                Some(path) => {
-                    let config = StudyConfig::load(path)?;
-                    (config, std::fs::read_to_string(path)?)
-                }
+            let (mut config, mut text) = match &args.config {
+                Some(path) => StudyConfig::load_resolved(path)?,
                 None => (
                     StudyConfig::parse(DEFAULT_STUDY, "default study")?,
                     DEFAULT_STUDY.to_string(),
                 ),
             };
+            if args.participants.is_some() || args.seed.is_some() {
+                // A quick run: the flags are applied as a partial config over the file's,
+                // so the sessions record the config that made them.
+                let mut over = String::new();
+                if let Some(n) = args.participants {
+                    over.push_str(&format!("participants = {n}\n"));
+                    if config.native_speakers > n {
+                        over.push_str(&format!("native_speakers = {n}\n"));
+                    }
+                }
+                if let Some(seed) = args.seed {
+                    over.push_str(&format!("seed = {seed}\n"));
+                }
+                let base_path = args
+                    .config
+                    .as_ref()
+                    .map_or("default study".to_string(), |p| p.display().to_string());
+                (config, text) =
+                    StudyConfig::resolve_over(&text, &base_path, &over, "--participants/--seed")?;
+            }
             let extra =
                 |scene: &deixis_participant::Scene| -> Vec<Box<dyn deixis_runtime::Component>> {
                     if args.raw {

@@ -35,14 +35,17 @@ pub fn run(args: &ViewArgs) -> anyhow::Result<ExitCode> {
         .map_err(|e| anyhow::anyhow!("rerun: {e}"))?;
     match &args.save {
         Some(p) => println!(
-            "{} messages, {} entities logged to {}",
+            "{} messages, {} entities ({} log calls) saved to {}",
             stats.messages,
+            stats.entities.len(),
             stats.logged,
             p.display()
         ),
         None => println!(
-            "{} messages, {} entities sent",
-            stats.messages, stats.logged
+            "{} messages, {} entities ({} log calls) sent",
+            stats.messages,
+            stats.entities.len(),
+            stats.logged
         ),
     }
     Ok(ExitCode::SUCCESS)

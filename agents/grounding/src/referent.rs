@@ -41,7 +41,8 @@ impl Taxonomy {
 
     /// Parses a taxonomy file.
     pub fn parse(text: &str, path: &str) -> Result<Self, String> {
-        toml::from_str(text).map_err(|e| format!("{path}: {}", e.message()))
+        toml::from_str(text)
+            .map_err(|e| format!("{path}: {}", deixis_runtime::toml_error(text, &e)))
     }
 
     /// The nouns named in `text` (after aliases), in the order spoken.

@@ -200,7 +200,7 @@ impl Scene {
     pub fn parse(text: &str, path: &str) -> Result<Self, SceneError> {
         let scene: Self = toml::from_str(text).map_err(|e| SceneError::Parse {
             path: path.into(),
-            reason: e.to_string().replace('\n', " "),
+            reason: deixis_runtime::toml_error(text, &e),
         })?;
         scene.validate(path)?;
         Ok(scene)

@@ -252,12 +252,76 @@ pub struct SessionReport {
 }
 
 impl StudyConfig {
-    /// Parses and checks a config; `path` names it in errors.
+    /// Parses and checks a config; `path` names it in errors. A partial config (only the keys
+    /// that differ) is merged onto the default study ([`DEFAULT_STUDY`]): tables key by key,
+    /// arrays and values replaced whole.
     pub fn parse(text: &str, path: &str) -> Result<Self, StudyError> {
-        let config: Self = toml::from_str(text).map_err(|e| StudyError::Config {
+        Self::resolve(text, path).map(|(config, _)| config)
+    }
+
+    /// [`Self::parse`], and the config's effective text: `text` itself when it sets every
+    /// key, else the merged config (what a session records, so it stands on its own).
+    pub fn resolve(text: &str, path: &str) -> Result<(Self, String), StudyError> {
+        let toml_error = |text: &str, e: toml::de::Error| StudyError::Config {
             path: path.into(),
-            reason: e.to_string().replace('\n', " "),
+            reason: deixis_runtime::toml_error(text, &e),
+        };
+        let (config, effective) = match toml::from_str::<Self>(text) {
+            Ok(config) => (config, text.to_string()),
+            // Unknown keys, wrong types and syntax are reported as they are met, with their
+            // place in the file; a missing key only at the end: that one the defaults fill.
+            Err(e) if e.message().starts_with("missing field") => {
+                let (config, effective) = Self::merged(
+                    DEFAULT_STUDY,
+                    text,
+                    path,
+                    &format!(
+                        "{path}, merged onto the default study config of deixis {}",
+                        env!("CARGO_PKG_VERSION")
+                    ),
+                )?;
+                (config, effective)
+            }
+            Err(e) => return Err(toml_error(text, e)),
+        };
+        Ok((Self::check(config, path)?, effective))
+    }
+
+    /// `over` (a partial config, `what` names it) merged onto the complete config `base` read
+    /// from `base_path` (scene files are found beside it), checked; and the merged text.
+    pub fn resolve_over(
+        base: &str,
+        base_path: &str,
+        over: &str,
+        what: &str,
+    ) -> Result<(Self, String), StudyError> {
+        let (config, text) = Self::merged(base, over, what, &format!("{base_path}, with {what}"))?;
+        Ok((Self::check(config, base_path)?, text))
+    }
+
+    fn merged(
+        base: &str,
+        over: &str,
+        path: &str,
+        header: &str,
+    ) -> Result<(Self, String), StudyError> {
+        let toml_error = |text: &str, e: toml::de::Error| StudyError::Config {
+            path: path.into(),
+            reason: deixis_runtime::toml_error(text, &e),
+        };
+        let over_table: toml::Table = toml::from_str(over).map_err(|e| toml_error(over, e))?;
+        let mut merged: toml::Table = toml::from_str(base).map_err(|e| toml_error(base, e))?;
+        merge_tables(&mut merged, over_table);
+        let body = toml::to_string(&merged).map_err(|e| StudyError::Config {
+            path: path.into(),
+            reason: e.to_string(),
         })?;
+        let effective = format!("# {header}\n{body}");
+        let config = toml::from_str::<Self>(&effective).map_err(|e| toml_error(&effective, e))?;
+        Ok((config, effective))
+    }
+
+    fn check(config: Self, path: &str) -> Result<Self, StudyError> {
         let bad = |reason: String| {
             Err(StudyError::Config {
                 path: path.into(),
@@ -378,11 +442,16 @@ impl StudyConfig {
 
     /// Reads a config file.
     pub fn load(path: &Path) -> Result<Self, StudyError> {
+        Self::load_resolved(path).map(|(config, _)| config)
+    }
+
+    /// Reads a config file: the config and its effective text ([`Self::resolve`]).
+    pub fn load_resolved(path: &Path) -> Result<(Self, String), StudyError> {
         let text = std::fs::read_to_string(path).map_err(|e| StudyError::Config {
             path: path.display().to_string(),
             reason: e.to_string(),
         })?;
-        Self::parse(&text, &path.display().to_string())
+        Self::resolve(&text, &path.display().to_string())
     }
 
     /// The participants, drawn from the seed.
@@ -404,6 +473,18 @@ impl StudyConfig {
                 }
             })
             .collect()
+    }
+}
+
+/// Merges `over` onto `base`: tables key by key, everything else replaced.
+fn merge_tables(base: &mut toml::Table, over: toml::Table) {
+    for (key, value) in over {
+        match (base.get_mut(&key), value) {
+            (Some(toml::Value::Table(b)), toml::Value::Table(o)) => merge_tables(b, o),
+            (_, value) => {
+                base.insert(key, value);
+            }
+        }
     }
 }
 

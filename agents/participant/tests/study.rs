@@ -302,3 +302,53 @@ fn bad_configs_name_the_key_and_write_nothing() {
         .to_string();
     assert!(e.contains("tasks[1]") && e.contains("kitchen"), "{e}");
 }
+
+/// A partial config is the default study with its keys changed: a table merged key by key, and
+/// the effective text (what sessions record) is a complete config that parses to the same.
+#[test]
+fn a_partial_config_overrides_the_defaults() {
+    let default = StudyConfig::parse(DEFAULT_STUDY, "default").unwrap();
+    let (config, effective) =
+        StudyConfig::resolve("[speech]\nasr_error_native = 0.1\n", "partial.toml").unwrap();
+    assert_eq!(config.speech.asr_error_native, 0.1);
+    assert_eq!(
+        config.speech.asr_error_non_native,
+        default.speech.asr_error_non_native
+    );
+    let mut want = default.clone();
+    want.speech.asr_error_native = 0.1;
+    assert_eq!(config, want, "only the key given changed");
+    assert!(effective.starts_with("# partial.toml, merged onto the default study config"));
+    assert_eq!(StudyConfig::parse(&effective, "again").unwrap(), config);
+    // A complete file is recorded as written, comments and all.
+    let (_, same) = StudyConfig::resolve(DEFAULT_STUDY, "full.toml").unwrap();
+    assert_eq!(same, DEFAULT_STUDY);
+    // Mistakes in a partial file are still reported as such, with their place.
+    let e = StudyConfig::parse("[speech]\nasr_eror_native = 0.1\n", "partial.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("asr_eror_native") && e.contains("line 2"), "{e}");
+    let e = StudyConfig::parse("participants = \"many\"\n", "partial.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("participants") || e.contains("line 1"), "{e}");
+    // Checks run on the merged config.
+    let e = StudyConfig::parse("native_speakers = 40\n", "partial.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("native_speakers = 40 exceeds participants = 11"),
+        "{e}"
+    );
+    // Overrides on top of a complete config (`study generate --participants/--seed`).
+    let (quick, text) = StudyConfig::resolve_over(
+        DEFAULT_STUDY,
+        "default",
+        "participants = 2\nnative_speakers = 2\nseed = 5\n",
+        "flags",
+    )
+    .unwrap();
+    assert_eq!((quick.participants, quick.seed), (2, 5));
+    assert_eq!(quick.tasks, default.tasks);
+    assert_eq!(StudyConfig::parse(&text, "again").unwrap(), quick);
+}

@@ -152,7 +152,13 @@ impl LlmConfig {
     /// Reads an endpoint file (TOML: base_url, model, api_key_file, api, ...).
     pub fn load(path: &Path) -> Result<Self, String> {
         let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
-        toml::from_str(&text).map_err(|e| format!("{}: {}", path.display(), e.message()))
+        toml::from_str(&text).map_err(|e| {
+            format!(
+                "{}: {}",
+                path.display(),
+                deixis_runtime::toml_error(&text, &e)
+            )
+        })
     }
 
     /// A config for a base URL and model, everything else default.

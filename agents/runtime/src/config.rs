@@ -79,7 +79,7 @@ impl BusConfig {
     /// Parses a `[bus]`-shaped TOML document.
     pub fn from_toml(text: &str, path: &std::path::Path) -> Result<Self, RuntimeError> {
         toml::from_str(text).map_err(|e| RuntimeError::ConfigFile {
-            reason: e.message().to_string(),
+            reason: toml_error(text, &e),
             path: path.to_path_buf(),
         })
     }
@@ -247,5 +247,46 @@ mod tests {
         };
         let err = config.to_zenoh().unwrap_err().to_string();
         assert!(err.contains("nonsense"), "{err}");
+    }
+}
+
+/// A TOML error as deixis prints it: what is wrong and where on the first line, then the
+/// offending line with a caret under the span (toml's drawing, kept on lines of its own).
+/// The caller puts the file's name in front.
+pub fn toml_error(text: &str, e: &toml::de::Error) -> String {
+    let message = e.message().trim();
+    let Some(span) = e.span() else {
+        return message.to_string();
+    };
+    let start = span.start.min(text.len());
+    let line_start = text[..start].rfind('\n').map_or(0, |i| i + 1);
+    let line_no = text[..start].matches('\n').count() + 1;
+    let line = text[line_start..].lines().next().unwrap_or("");
+    let column = text[line_start..start].chars().count() + 1;
+    let width = text[start..span.end.clamp(start, text.len())]
+        .chars()
+        .take_while(|c| *c != '\n')
+        .count()
+        .max(1);
+    let gutter = " ".repeat(line_no.to_string().len());
+    format!(
+        "{message} (line {line_no}, column {column})\n{gutter} |\n{line_no} | {line}\n{gutter} | {}{}",
+        " ".repeat(column - 1),
+        "^".repeat(width)
+    )
+}
+
+#[cfg(test)]
+mod toml_error_tests {
+    #[test]
+    fn names_the_file_and_line_and_draws_the_caret_under_the_key() {
+        let text = "mode = \"peer\"\nlisen = []\n";
+        let e = toml::from_str::<super::BusConfig>(text).unwrap_err();
+        let shown = super::toml_error(text, &e);
+        let lines: Vec<&str> = shown.lines().collect();
+        assert!(lines[0].starts_with("unknown field `lisen`"), "{shown}");
+        assert!(lines[0].ends_with("(line 2, column 1)"), "{shown}");
+        assert_eq!(lines[2], "2 | lisen = []");
+        assert_eq!(lines[3], "  | ^^^^^");
     }
 }

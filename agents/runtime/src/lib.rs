@@ -14,7 +14,7 @@ mod seed;
 mod sim;
 
 pub use component::{Component, ComponentError, Context, Incoming, Outgoing};
-pub use config::{BusConfig, Mode, TlsConfig};
+pub use config::{toml_error, BusConfig, Mode, TlsConfig};
 pub use error::RuntimeError;
 pub use live::{
     announce, clock_skew_ns, open_session, set_clock_skew_ns, wait_for_role, wall_clock_ns,

@@ -33,12 +33,20 @@ pub fn save_to(
 }
 
 /// What was sent.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
 pub struct ViewStats {
     /// Messages read.
     pub messages: u64,
-    /// Entities logged.
+    /// Log calls made (one per message shown, plus a camera's placement when it changes).
     pub logged: u64,
+    /// The entities logged to, by path.
+    pub entities: std::collections::BTreeSet<String>,
+}
+
+/// The entity of a camera's images: under its Pinhole, which is under its Transform3D, so the
+/// images sit in the 3D view where the camera is and the 3D entities project into them.
+fn camera_entity(frame_id: &str) -> String {
+    format!("world/cameras/{frame_id}")
 }
 
 fn stream_of(topic: &str) -> &str {
@@ -53,16 +61,20 @@ pub fn log_session(
     path: &std::path::Path,
 ) -> Result<ViewStats, String> {
     use deixis_schemas::{
-        decode, CameraImage, HandState, ParticipantAnswer, PlanProgram, PointingRay, RobotSay,
-        RobotState, SceneObjects, SpeechWords, StudyTrial,
+        decode, CameraImage, FoxgloveCalibration, FrameTransforms, HandState, ParticipantAnswer,
+        PlanProgram, PointingRay, RobotSay, RobotState, SceneObjects, SpeechWords, StudyTrial,
     };
+    // A camera's placement and intrinsics are sent with every frame; logged when they change.
+    let mut placed: std::collections::BTreeMap<String, ([f64; 3], [f64; 4])> =
+        std::collections::BTreeMap::new();
+    let mut intrinsics: std::collections::BTreeMap<String, ([f64; 9], u32, u32)> =
+        std::collections::BTreeMap::new();
     let file = deixis_recordings::MappedFile::open(path).map_err(|e| e.to_string())?;
     let mut stats = ViewStats::default();
     let stream =
         mcap::MessageStream::new(file.bytes()).map_err(|e| format!("{}: {e}", path.display()))?;
     let text = |rec: &rerun::RecordingStream, entity: &str, t: String| {
-        rec.log(entity, &rerun::TextLog::new(t))
-            .map_err(|e| e.to_string())
+        (entity.to_string(), rec.log(entity, &rerun::TextLog::new(t)))
     };
     for m in stream {
         let m = m.map_err(|e| {
@@ -74,26 +86,83 @@ pub fn log_session(
         stats.messages += 1;
         let s = stream_of(&m.channel.topic);
         rec.set_timestamp_nanos_since_epoch("time", m.log_time as i64);
+        let mut log = |entity: String, r: Result<(), rerun::RecordingStreamError>| {
+            stats.logged += 1;
+            stats.entities.insert(entity);
+            r.map_err(|e| e.to_string())
+        };
+        if s == "camera/tf" {
+            let Ok(tf) = decode::<FrameTransforms>(&m.data) else {
+                continue;
+            };
+            for t in tf.transforms {
+                let v = (
+                    [t.translation.x, t.translation.y, t.translation.z],
+                    [t.rotation.x, t.rotation.y, t.rotation.z, t.rotation.w],
+                );
+                let valid = v.0.iter().chain(&v.1).all(|x| x.is_finite());
+                if !valid || placed.get(&t.child_frame_id) == Some(&v) {
+                    continue;
+                }
+                let entity = camera_entity(&t.child_frame_id);
+                let r = rec.log(
+                    entity.as_str(),
+                    &rerun::Transform3D::from_translation_rotation(
+                        v.0.map(|x| x as f32),
+                        rerun::Quaternion::from_xyzw(v.1.map(|x| x as f32)),
+                    ),
+                );
+                log(entity, r)?;
+                placed.insert(t.child_frame_id, v);
+            }
+            continue;
+        }
+        if s.starts_with("camera/") && s.ends_with("/calibration") {
+            let Ok(c) = decode::<FoxgloveCalibration>(&m.data) else {
+                continue;
+            };
+            let v = (c.k, c.width, c.height);
+            if !c.k.iter().all(|x| x.is_finite()) || intrinsics.get(&c.frame_id) == Some(&v) {
+                continue;
+            }
+            let k = c.k.map(|x| x as f32);
+            let entity = camera_entity(&c.frame_id);
+            // rerun's matrix is column-major; the calibration's K row-major (ROS's).
+            let r = rec.log(
+                entity.as_str(),
+                &rerun::Pinhole::new([[k[0], k[3], k[6]], [k[1], k[4], k[7]], [k[2], k[5], k[8]]])
+                    .with_resolution([c.width as f32, c.height as f32])
+                    .with_image_plane_distance(0.15),
+            );
+            log(entity, r)?;
+            intrinsics.insert(c.frame_id, v);
+            continue;
+        }
         let logged = if s.starts_with("camera/") && (s.ends_with("/rgb") || s.ends_with("/depth")) {
             let Ok(img) = decode::<CameraImage>(&m.data) else {
                 continue;
             };
             let size = [img.width, img.height];
-            let entity = s.replace('/', "_");
+            let entity = format!(
+                "{}/{}",
+                camera_entity(&img.frame_id),
+                if img.encoding == "rgb8" {
+                    "rgb"
+                } else {
+                    "depth"
+                }
+            );
             let r = if img.encoding == "rgb8" {
-                rec.log(
-                    format!("cameras/{entity}"),
-                    &rerun::Image::from_rgb24(img.data, size),
-                )
+                rec.log(entity.as_str(), &rerun::Image::from_rgb24(img.data, size))
             } else if img.encoding == "16UC1" {
                 rec.log(
-                    format!("cameras/{entity}"),
+                    entity.as_str(),
                     &rerun::DepthImage::from_gray16(img.data, size).with_meter(1000.0),
                 )
             } else {
                 continue;
             };
-            r.map_err(|e| e.to_string())
+            (entity, r)
         } else {
             match s {
                 "hand/state" => {
@@ -105,23 +174,27 @@ pub fn log_session(
                         .iter()
                         .flat_map(|x| x.landmarks_base_m.iter().map(|p| p.map(|v| v as f32)))
                         .collect();
-                    rec.log(
-                        "world/hand/landmarks",
-                        &rerun::Points3D::new(points).with_radii([0.006]),
+                    (
+                        "world/hand/landmarks".to_string(),
+                        rec.log(
+                            "world/hand/landmarks",
+                            &rerun::Points3D::new(points).with_radii([0.006]),
+                        ),
                     )
-                    .map_err(|e| e.to_string())
                 }
                 "hand/ray" => {
                     let Ok(r) = decode::<PointingRay>(&m.data) else {
                         continue;
                     };
                     let d = r.direction_base.map(|v| (v * 0.6) as f32);
-                    rec.log(
-                        "world/hand/ray",
-                        &rerun::Arrows3D::from_vectors([d])
-                            .with_origins([r.origin_base_m.map(|v| v as f32)]),
+                    (
+                        "world/hand/ray".to_string(),
+                        rec.log(
+                            "world/hand/ray",
+                            &rerun::Arrows3D::from_vectors([d])
+                                .with_origins([r.origin_base_m.map(|v| v as f32)]),
+                        ),
                     )
-                    .map_err(|e| e.to_string())
                 }
                 "scene/objects" => {
                     let Ok(o) = decode::<SceneObjects>(&m.data) else {
@@ -138,12 +211,14 @@ pub fn log_session(
                         .map(|x| x.extent_m.map(|v| (v / 2.0) as f32))
                         .collect();
                     let labels: Vec<String> = o.objects.iter().map(|x| x.label.clone()).collect();
-                    rec.log(
-                        "world/objects",
-                        &rerun::Boxes3D::from_centers_and_half_sizes(centers, halves)
-                            .with_labels(labels),
+                    (
+                        "world/objects".to_string(),
+                        rec.log(
+                            "world/objects",
+                            &rerun::Boxes3D::from_centers_and_half_sizes(centers, halves)
+                                .with_labels(labels),
+                        ),
                     )
-                    .map_err(|e| e.to_string())
                 }
                 "robot/state" => {
                     let Ok(st) = decode::<RobotState>(&m.data) else {
@@ -160,15 +235,17 @@ pub fn log_session(
                     }));
                     let t = f.tcp.translation.vector;
                     strip.push([t.x as f32, t.y as f32, t.z as f32]);
-                    rec.log(
+                    let links = rec.log(
                         "world/panda/links",
                         &rerun::LineStrips3D::new([strip]).with_radii([0.02]),
-                    )
-                    .and_then(|()| {
-                        let y = f.tcp.rotation * nalgebra::Vector3::y();
-                        let w = st.gripper_width_m / 2.0;
-                        let a = t + y * w;
-                        let b = t - y * w;
+                    );
+                    log("world/panda/links".to_string(), links)?;
+                    let y = f.tcp.rotation * nalgebra::Vector3::y();
+                    let w = st.gripper_width_m / 2.0;
+                    let a = t + y * w;
+                    let b = t - y * w;
+                    (
+                        "world/panda/gripper".to_string(),
                         rec.log(
                             "world/panda/gripper",
                             &rerun::Points3D::new([
@@ -176,9 +253,8 @@ pub fn log_session(
                                 [b.x as f32, b.y as f32, b.z as f32],
                             ])
                             .with_radii([0.01]),
-                        )
-                    })
-                    .map_err(|e| e.to_string())
+                        ),
+                    )
                 }
                 "speech/words" => match decode::<SpeechWords>(&m.data) {
                     Ok(w) => text(rec, "text/speech", w.text),
@@ -207,8 +283,8 @@ pub fn log_session(
                 _ => continue,
             }
         };
-        logged?;
-        stats.logged += 1;
+        let (entity, r) = logged;
+        log(entity, r)?;
     }
     Ok(stats)
 }

@@ -1,0 +1,44 @@
+"""Reads a `deixis view --save` file back through rerun's own SDK and prints, as JSON, every
+entity with its archetypes, and each camera's first Transform3D and Pinhole values.
+
+Usage: check_rrd.py FILE.rrd
+"""
+import json
+import sys
+
+import rerun.experimental as rre
+
+
+def main(path):
+    entities = {}
+    cameras = {}
+    for chunk in rre.RrdReader(path).stream():
+        entity = chunk.entity_path
+        batch = chunk.to_record_batch()
+        for field, column in zip(batch.schema, batch.columns):
+            meta = field.metadata or {}
+            archetype = meta.get(b"rerun:archetype", b"").decode()
+            component = meta.get(b"rerun:component", b"").decode()
+            if not archetype:
+                continue
+            entities.setdefault(entity, set()).add(archetype.rsplit(".", 1)[-1])
+            if entity.startswith("/world/cameras/") and entity.count("/") == 3:
+                values = column.to_pylist()
+                first = next((v for v in values if v is not None), None)
+                # One row holds a batch of one: the value itself.
+                if isinstance(first, list) and len(first) == 1:
+                    first = first[0]
+                if first is not None:
+                    cameras.setdefault(entity, {}).setdefault(component, first)
+    print(json.dumps(
+        {
+            "entities": {e: sorted(a) for e, a in sorted(entities.items())},
+            "cameras": cameras,
+        },
+        indent=1,
+        default=str,
+    ))
+
+
+if __name__ == "__main__":
+    main(sys.argv[1])

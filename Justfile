@@ -36,11 +36,9 @@ demo: build
     "{{bin}}" demo --out out/demo
     "{{bin}}" study generate --config config/demo-study.toml --out out/demo/study
     "{{bin}}" replay out/demo/study --swap planner=language-baseline --out out/demo/replay-baseline
-    @echo "== evaluation: recorded (rules planner) =="
-    "{{bin}}" eval out/demo/study --html out/demo/report.html
-    @echo "== evaluation: replayed through the language-only baseline =="
-    "{{bin}}" eval out/demo/replay-baseline --html out/demo/report-baseline.html
-    @echo "recordings: out/demo/study, replayed: out/demo/replay-baseline, reports: out/demo/report*.html"
+    @echo "== evaluation: recorded (rules planner) against the replay through the language-only baseline =="
+    "{{bin}}" eval --compare recorded=out/demo/study baseline=out/demo/replay-baseline --html out/demo/report.html
+    @echo "recordings: out/demo/study, replayed: out/demo/replay-baseline, report: out/demo/report.html"
 
 # Every test: unit, integration over Zenoh, schema freshness, MCAP conformance, Python reader.
 test: setup build

@@ -295,12 +295,83 @@ fn study_generate_with_a_bad_config_writes_nothing() {
     assert!(!out.exists(), "nothing written");
 }
 
+/// `replay --swap`'s help, its error for an unknown component and the README list the same
+/// components and implementations.
+#[test]
+fn the_swap_lists_agree() {
+    let list = "planner=rules|language-baseline|llm|recorded|recorded+PLANNER, referent=paper|raycast, hand=rules|FILE.onnx, scene=depth";
+    let help = String::from_utf8_lossy(&run(&["replay", "--help"]).stdout).replace('\n', " ");
+    let squeezed: String = help.split_whitespace().collect::<Vec<_>>().join(" ");
+    assert!(squeezed.contains(list), "{help}");
+    let golden = concat!(env!("CARGO_MANIFEST_DIR"), "/recordings/golden/input");
+    let o = run(&[
+        "replay",
+        golden,
+        "--out",
+        "/nonexistent/o",
+        "--swap",
+        "arm=ur5",
+    ]);
+    assert_one_line_error(&o, list);
+    let o = run(&[
+        "replay",
+        golden,
+        "--out",
+        "/nonexistent/o",
+        "--swap",
+        "planner=gpt",
+    ]);
+    assert_one_line_error(&o, list);
+    let readme =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/README.md")).unwrap();
+    assert!(
+        readme.contains(&list.replace('|', "\\|")),
+        "README's replay row lists other swaps"
+    );
+}
+
 #[test]
 fn frame_of_a_missing_camera_is_an_error() {
     assert_one_line_error(
         &run(&["frame", "/nonexistent.mcap", "--out", "/tmp/x.png"]),
         "/nonexistent.mcap",
     );
+    let dir = scratch();
+    let golden = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/recordings/golden/input/p01-fetch-tools-m.mcap"
+    );
+    let png = path_in(&dir, "f.png");
+    let png = png.to_str().unwrap();
+    // A camera that is not there: the ones that are, listed.
+    let o = run(&["frame", golden, "--camera", "5", "--out", png]);
+    assert_one_line_error(&o, "no camera \"5\" (cameras: 0, 1, 2)");
+    // PNG bytes are not written to a .jpg.
+    let o = run(&[
+        "frame",
+        golden,
+        "--out",
+        path_in(&dir, "f.jpg").to_str().unwrap(),
+    ]);
+    assert_one_line_error(&o, "give a name ending in .png");
+    assert!(!path_in(&dir, "f.jpg").exists());
+    // Past the last frame: how many there are.
+    let o = run(&["frame", golden, "--index", "99", "--out", png]);
+    assert_one_line_error(&o, "no frame 99 on camera/0/rgb (16 frames, 0 to 15)");
+    let o = run(&["frame", golden, "--trial", "7", "--out", png]);
+    assert_one_line_error(&o, "no trial 7 (trials: 0)");
+    // By time and by trial: the frame is the one at that moment (2 Hz cameras from 0.5 s:
+    // 4.6 s into the session is frame 9, at 5.0 s).
+    let o = run(&[
+        "frame", golden, "--camera", "1", "--time", "4.6", "--out", png,
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let said = String::from_utf8_lossy(&o.stdout);
+    assert!(said.contains("camera/1/rgb, frame 9, at 5.000 s"), "{said}");
+    assert!(std::fs::read(png).unwrap().starts_with(b"\x89PNG"));
+    let o = run(&["frame", golden, "--trial", "0", "--out", png]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("camera/0/rgb"));
 }
 
 #[test]

@@ -51,6 +51,91 @@ pub struct Trial {
     pub execution_ok: bool,
     /// Why it failed.
     pub cause: Option<Cause>,
+    /// Session name.
+    pub session: String,
+    /// The session file.
+    pub file: std::path::PathBuf,
+    /// Trial number in the session.
+    pub trial: u64,
+    /// The intended target, in words.
+    pub target: String,
+    /// The instruction as recognised (the trial's first final utterance).
+    pub utterance: Option<String>,
+    /// The first gesture recognised in the trial (not `unknown`).
+    pub gesture: Option<String>,
+    /// Start and end, ns on the evaluation's clock.
+    pub start_ns: u64,
+    /// End.
+    pub end_ns: u64,
+    /// When the deictic word of the instruction was said ("that"; else the utterance's
+    /// middle), ns.
+    pub deictic_ns: Option<u64>,
+    /// What happened in the trial, in order.
+    pub timeline: Vec<Mark>,
+}
+
+/// An event of a trial's timeline.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Mark {
+    /// When, ns.
+    pub at_ns: u64,
+    /// Until when (an utterance's end), ns.
+    pub until_ns: u64,
+    /// `speech`, `gesture`, `plan`, `robot`, `result` or `answer`.
+    pub kind: &'static str,
+    /// What: the words, the gesture, the program's first line, the result.
+    pub label: String,
+}
+
+/// Where a session came from: its study and config, and the replay that made it, if any.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct Provenance {
+    /// The session file.
+    pub file: std::path::PathBuf,
+    /// Session name.
+    pub session: String,
+    /// Participant.
+    pub participant: String,
+    /// Study name.
+    pub study: String,
+    /// The study config the session recorded.
+    pub config: String,
+    /// What generated or recorded it (`deixis-participant/0.1.0`, a recorder's host).
+    pub generator: String,
+    /// deixis's `deixis.replay` metadata when the session is a re-run (swap, builds, input
+    /// hash), empty for a recording.
+    pub replay: BTreeMap<String, String>,
+    /// The planner that wrote its programs (`rules/1`), from the first `plan/program`.
+    pub planner: String,
+    /// The day the session was recorded (UTC, from its first message's log time).
+    pub date: String,
+}
+
+/// A time in ns since the epoch as its UTC date, `YYYY-MM-DD` (H. Hinnant's civil_from_days).
+pub fn utc_date(ns: u64) -> String {
+    let days = (ns / 86_400_000_000_000) as i64;
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z.rem_euclid(146_097);
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + i64::from(m <= 2);
+    format!("{y:04}-{m:02}-{d:02}")
+}
+
+/// The target in words.
+fn target_words(t: &deixis_schemas::Target) -> String {
+    match t {
+        deixis_schemas::Target::Drawer { row, col } => {
+            format!("drawer, row {} column {}", row + 1, col + 1)
+        }
+        deixis_schemas::Target::Object { id, label } => {
+            format!("{} ({id})", label.replace('_', " "))
+        }
+    }
 }
 
 /// Per task and condition.
@@ -90,6 +175,8 @@ pub struct Evaluation {
     pub cells: BTreeMap<String, Cell>,
     /// Every trial.
     pub trials: Vec<Trial>,
+    /// Every session, in the order read.
+    pub sessions: Vec<Provenance>,
 }
 
 /// (participant, task, condition, target index).
@@ -103,7 +190,54 @@ pub fn session_trials(path: &Path) -> Result<Vec<Trial>, ReplayError> {
 /// Reads one session's trials, its messages ordered by `clock` ([`crate::clock`]): what was
 /// said and answered belongs to the trial it falls in on that time line.
 pub fn session_trials_by(path: &Path, clock: ClockMode) -> Result<Vec<Trial>, ReplayError> {
+    session_read(path, clock).map(|(trials, _)| trials)
+}
+
+/// A session's provenance, from its metadata.
+fn provenance(path: &Path, info: &deixis_recordings::FileInfo) -> Provenance {
+    let of = |name: &str| {
+        info.metadata
+            .iter()
+            .find(|(n, _)| n == name)
+            .map(|(_, m)| m.clone())
+            .unwrap_or_default()
+    };
+    let session = of(SESSION_METADATA);
+    let get = |k: &str| session.get(k).cloned().unwrap_or_default();
+    Provenance {
+        file: path.to_path_buf(),
+        session: session.get("session").cloned().unwrap_or_else(|| {
+            path.file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_default()
+        }),
+        participant: get("participant"),
+        study: get("study"),
+        config: get("config"),
+        generator: session
+            .get("generator")
+            .or_else(|| session.get("host"))
+            .cloned()
+            .unwrap_or_default(),
+        replay: of("deixis.replay"),
+        planner: String::new(),
+        date: info.start_ns.map(utc_date).unwrap_or_default(),
+    }
+}
+
+fn first_line(text: &str) -> String {
+    let line = text.lines().find(|l| !l.trim().is_empty()).unwrap_or("");
+    let mut line: String = line.trim().chars().take(60).collect();
+    if text.trim().lines().count() > 1 {
+        line.push_str(" ...");
+    }
+    line
+}
+
+fn session_read(path: &Path, clock: ClockMode) -> Result<(Vec<Trial>, Provenance), ReplayError> {
+    use deixis_schemas::{Gesture, PlanProgram, RobotResult};
     let info = deixis_recordings::info(path)?;
+    let mut provenance = provenance(path, &info);
     let meta = info
         .metadata
         .iter()
@@ -115,6 +249,10 @@ pub fn session_trials_by(path: &Path, clock: ClockMode) -> Result<Vec<Trial>, Re
     let mut said: Vec<String> = Vec::new();
     let mut answer: Option<Answer> = None;
     let mut low_confidence = false;
+    let mut start = 0_u64;
+    let mut utterance: Option<(String, Option<u64>)> = None;
+    let mut gesture: Option<String> = None;
+    let mut timeline: Vec<Mark> = Vec::new();
     let bad = |e: mcap::McapError| ReplayError::Input {
         path: path.into(),
         reason: format!("{e} (a cut file can be recovered with `deixis recover`)"),
@@ -127,7 +265,13 @@ pub fn session_trials_by(path: &Path, clock: ClockMode) -> Result<Vec<Trial>, Re
         correction.see(stream, &m.data);
         if matches!(
             stream,
-            "robot/say" | "participant/answer" | "speech/words" | "study/trial"
+            "robot/say"
+                | "participant/answer"
+                | "speech/words"
+                | "study/trial"
+                | "hand/gesture"
+                | "plan/program"
+                | "robot/result"
         ) {
             read.push((m.log_time, stream.to_string(), m.data.into_owned()));
         }
@@ -138,21 +282,78 @@ pub fn session_trials_by(path: &Path, clock: ClockMode) -> Result<Vec<Trial>, Re
         .collect();
     // Stable: messages at the same time keep the file's order.
     ordered.sort_by_key(|(at, ..)| *at);
-    for (_, stream, data) in ordered {
+    let mark = |at: u64, until: u64, kind: &'static str, label: String| Mark {
+        at_ns: at,
+        until_ns: until.max(at),
+        kind,
+        label,
+    };
+    for (at, stream, data) in ordered {
         match stream.as_str() {
             "robot/say" => {
                 if let Ok(s) = decode::<RobotSay>(&data) {
+                    timeline.push(mark(at, at, "robot", format!("says: {}", s.text)));
                     said.push(s.text);
                 }
             }
             "participant/answer" => {
                 if let Ok(a) = decode::<ParticipantAnswer>(&data) {
+                    timeline.push(mark(
+                        at,
+                        at,
+                        "answer",
+                        format!("{:?}", a.answer).to_lowercase(),
+                    ));
                     answer.get_or_insert(a.answer);
                 }
             }
             "speech/words" => {
                 if let Ok(w) = decode::<SpeechWords>(&data) {
                     low_confidence = w.words.iter().any(|x| x.confidence < 0.6);
+                    if w.is_final {
+                        let (from, to) = match (w.words.first(), w.words.last()) {
+                            (Some(a), Some(b)) => (a.start_ns, b.end_ns),
+                            _ => (at, at),
+                        };
+                        timeline.push(mark(
+                            from,
+                            to,
+                            "speech",
+                            format!("\u{201c}{}\u{201d}", w.text),
+                        ));
+                        if utterance.is_none() {
+                            let deictic = deixis_grounding::referent::deictic_time(&w.words);
+                            utterance = Some((w.text, deictic));
+                        }
+                    }
+                }
+            }
+            "hand/gesture" => {
+                if let Ok(g) = decode::<Gesture>(&data) {
+                    if g.label != "unknown" {
+                        if gesture.is_none() {
+                            timeline.push(mark(g.start_ns.min(at), at, "gesture", g.label.clone()));
+                        }
+                        gesture.get_or_insert(g.label);
+                    }
+                }
+            }
+            "plan/program" => {
+                if let Ok(p) = decode::<PlanProgram>(&data) {
+                    if provenance.planner.is_empty() {
+                        provenance.planner = p.planner.clone();
+                    }
+                    timeline.push(mark(at, at, "plan", first_line(&p.program)));
+                }
+            }
+            "robot/result" => {
+                if let Ok(r) = decode::<RobotResult>(&data) {
+                    let label = if r.ok {
+                        "done".to_string()
+                    } else {
+                        format!("failed: {}", r.detail)
+                    };
+                    timeline.push(mark(at, at, "result", label));
                 }
             }
             "study/trial" => {
@@ -163,6 +364,10 @@ pub fn session_trials_by(path: &Path, clock: ClockMode) -> Result<Vec<Trial>, Re
                     said.clear();
                     answer = None;
                     low_confidence = false;
+                    start = at;
+                    utterance = None;
+                    gesture = None;
+                    timeline.clear();
                     continue;
                 }
                 let planning_ok = t.planning_ok == Some(true);
@@ -183,6 +388,10 @@ pub fn session_trials_by(path: &Path, clock: ClockMode) -> Result<Vec<Trial>, Re
                 } else {
                     Some(Cause::NoPlan)
                 };
+                let (utterance, deictic_ns) = match utterance.take() {
+                    Some((text, deictic)) => (Some(text), deictic),
+                    None => (None, None),
+                };
                 out.push(Trial {
                     participant: meta.get("participant").cloned().unwrap_or_default(),
                     task: t.task.clone(),
@@ -192,12 +401,22 @@ pub fn session_trials_by(path: &Path, clock: ClockMode) -> Result<Vec<Trial>, Re
                     planning_ok,
                     execution_ok,
                     cause,
+                    session: provenance.session.clone(),
+                    file: path.to_path_buf(),
+                    trial: t.trial,
+                    target: target_words(&t.target),
+                    utterance,
+                    gesture: gesture.take(),
+                    start_ns: start,
+                    end_ns: at,
+                    deictic_ns,
+                    timeline: std::mem::take(&mut timeline),
                 });
             }
             _ => {}
         }
     }
-    Ok(out)
+    Ok((out, provenance))
 }
 
 /// Evaluates sessions: a target succeeds if any of its trials does.
@@ -212,7 +431,8 @@ pub fn evaluate_by(
 ) -> Result<Evaluation, ReplayError> {
     let mut e = Evaluation::default();
     for p in paths {
-        let trials = session_trials_by(p, clock)?;
+        let (trials, provenance) = session_read(p, clock)?;
+        e.sessions.push(provenance);
         let mut targets: BTreeMap<TargetKey, (bool, bool, u32)> = BTreeMap::new();
         for t in &trials {
             let key = (
@@ -294,6 +514,16 @@ pub fn table(e: &Evaluation) -> String {
             gain(n.planning_rate(), m.planning_rate()),
             gain(n.execution_rate(), m.execution_rate())
         );
+        if let Some(gains) = crate::stats::gains(&e.trials) {
+            for g in gains {
+                let _ = writeln!(
+                    s,
+                    "  {} success gain {}",
+                    g.measure,
+                    crate::report::gain_words(&g)
+                );
+            }
+        }
     }
     s
 }
@@ -315,132 +545,6 @@ pub fn by_condition(e: &Evaluation) -> BTreeMap<String, Cell> {
     out
 }
 
-fn esc(s: &str) -> String {
-    s.replace('&', "&amp;")
-        .replace('<', "&lt;")
-        .replace('>', "&gt;")
-}
-
-/// A bar chart (SVG) of planning and execution success per task and condition, like the
-/// paper's figure.
-pub fn success_svg(e: &Evaluation) -> String {
-    let (bar, gap, h) = (28.0, 36.0, 200.0);
-    let width = 60.0 + e.cells.len() as f64 * (2.0 * bar + gap) + 160.0;
-    let mut s = format!(
-        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{width:.0}\" height=\"270\" font-family=\"sans-serif\" font-size=\"12\">\n<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n"
-    );
-    for k in 0..=4 {
-        let y = 20.0 + h - h * f64::from(k) / 4.0;
-        let _ = writeln!(
-            s,
-            "<line x1=\"50\" x2=\"{:.0}\" y1=\"{y:.1}\" y2=\"{y:.1}\" stroke=\"#ddd\"/><text x=\"44\" y=\"{:.1}\" text-anchor=\"end\">{}%</text>",
-            width - 150.0,
-            y + 4.0,
-            k * 25
-        );
-    }
-    for (i, (name, c)) in e.cells.iter().enumerate() {
-        let x = 60.0 + i as f64 * (2.0 * bar + gap);
-        for (j, (rate, colour)) in [
-            (c.planning_rate(), "#4878d0"),
-            (c.execution_rate(), "#ee854a"),
-        ]
-        .iter()
-        .enumerate()
-        {
-            let bh = h * rate;
-            let _ = writeln!(
-                s,
-                "<rect x=\"{:.1}\" y=\"{:.1}\" width=\"{bar}\" height=\"{bh:.1}\" fill=\"{colour}\"><title>{} {:.0}%</title></rect>",
-                x + j as f64 * bar,
-                20.0 + h - bh,
-                esc(name),
-                rate * 100.0
-            );
-        }
-        let _ = writeln!(
-            s,
-            "<text x=\"{:.1}\" y=\"{:.0}\" text-anchor=\"middle\">{}</text>",
-            x + bar,
-            20.0 + h + 18.0,
-            esc(name)
-        );
-    }
-    let lx = width - 140.0;
-    let _ = writeln!(
-        s,
-        "<rect x=\"{lx}\" y=\"30\" width=\"12\" height=\"12\" fill=\"#4878d0\"/><text x=\"{}\" y=\"40\">planning success</text><rect x=\"{lx}\" y=\"50\" width=\"12\" height=\"12\" fill=\"#ee854a\"/><text x=\"{}\" y=\"60\">execution success</text>",
-        lx + 18.0,
-        lx + 18.0
-    );
-    s.push_str("</svg>\n");
-    s
-}
-
-/// The evaluation as one self-contained HTML file (inline SVG, no scripts, opens offline):
-/// success bars per task and condition, failure causes, per-participant spread.
-pub fn html(e: &Evaluation, title: &str) -> String {
-    let mut s = format!(
-        "<!doctype html>\n<html><head><meta charset=\"utf-8\"><title>{t}</title><style>body{{font-family:sans-serif;max-width:960px;margin:2em auto}}table{{border-collapse:collapse}}td,th{{border:1px solid #ccc;padding:4px 8px;text-align:right}}th:first-child,td:first-child{{text-align:left}}</style></head><body>\n<h1>{t}</h1>\n<h2>Success within the trials allowed</h2>\n",
-        t = esc(title)
-    );
-    s.push_str(&success_svg(e));
-    s.push_str("<h2>Measures</h2>\n<table><tr><th>task, condition</th><th>targets</th><th>planning</th><th>execution</th><th>mean trials</th></tr>\n");
-    for (k, c) in &e.cells {
-        let _ = writeln!(
-            s,
-            "<tr><td>{}</td><td>{}</td><td>{:.0}%</td><td>{:.0}%</td><td>{:.2}</td></tr>",
-            esc(k),
-            c.targets,
-            100.0 * c.planning_rate(),
-            100.0 * c.execution_rate(),
-            c.mean_trials()
-        );
-    }
-    s.push_str("</table>\n<h2>Failure causes (failed trials)</h2>\n");
-    let mut causes: BTreeMap<String, u32> = BTreeMap::new();
-    for c in e.cells.values() {
-        for (n, v) in &c.causes {
-            *causes.entry(n.clone()).or_default() += v;
-        }
-    }
-    let most = causes.values().copied().max().unwrap_or(1).max(1);
-    let _ = writeln!(
-        s,
-        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"600\" height=\"{}\" font-family=\"sans-serif\" font-size=\"12\">",
-        20 + causes.len() * 24
-    );
-    for (i, (n, v)) in causes.iter().enumerate() {
-        let y = 10 + i * 24;
-        let w = 380.0 * f64::from(*v) / f64::from(most);
-        let _ = writeln!(
-            s,
-            "<text x=\"150\" y=\"{}\" text-anchor=\"end\">{}</text><rect x=\"160\" y=\"{y}\" width=\"{w:.1}\" height=\"16\" fill=\"#d65f5f\"/><text x=\"{:.1}\" y=\"{}\">{v}</text>",
-            y + 12,
-            esc(n),
-            165.0 + w,
-            y + 12
-        );
-    }
-    s.push_str("</svg>\n<h2>Per participant</h2>\n<table><tr><th>participant</th><th>trials</th><th>planning success</th><th>execution success</th></tr>\n");
-    let mut per: BTreeMap<&str, (u32, u32, u32)> = BTreeMap::new();
-    for t in &e.trials {
-        let p = per.entry(t.participant.as_str()).or_default();
-        p.0 += 1;
-        p.1 += u32::from(t.planning_ok);
-        p.2 += u32::from(t.execution_ok);
-    }
-    for (p, (n, ok, ex)) in per {
-        let _ = writeln!(
-            s,
-            "<tr><td>{}</td><td>{n}</td><td>{ok}</td><td>{ex}</td></tr>",
-            esc(p)
-        );
-    }
-    s.push_str("</table>\n</body></html>\n");
-    s
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -453,6 +557,14 @@ mod tests {
             trials,
             causes: BTreeMap::from([(cause.0.to_string(), cause.1)]),
         }
+    }
+
+    #[test]
+    fn dates_are_utc_days() {
+        assert_eq!(utc_date(0), "1970-01-01");
+        // The golden sessions' first message: 2023-11-06.
+        assert_eq!(utc_date(1_699_228_800_000_000_000), "2023-11-06");
+        assert_eq!(utc_date(951_782_400_000_000_000), "2000-02-29");
     }
 
     /// Over more than one task the table sums each condition, and with both conditions it

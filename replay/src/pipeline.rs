@@ -39,6 +39,10 @@ impl PlannerImpl {
     }
 }
 
+/// The components `--swap` takes and their implementations, as the help, the error for an
+/// unknown one and the README list them.
+pub const SWAPPABLE: &str = "planner=rules|language-baseline|llm|recorded|recorded+PLANNER, referent=paper|raycast, hand=rules|FILE.onnx, scene=depth";
+
 /// Components chosen to run anew with a given implementation.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Swaps {
@@ -91,7 +95,7 @@ impl Swaps {
             "planner" => {
                 self.planner = Some(PlannerImpl::parse(implementation).ok_or_else(|| {
                     format!(
-                        "swap {spec:?}: unknown planner {implementation:?} (rules, language-baseline, llm, recorded, recorded+rules)"
+                        "swap {spec:?}: unknown planner {implementation:?} ({SWAPPABLE})"
                     )
                 })?);
             }
@@ -126,7 +130,7 @@ impl Swaps {
             }
             other => {
                 return Err(format!(
-                    "swap {spec:?}: unknown component {other:?} (planner, referent, hand, scene)"
+                    "swap {spec:?}: unknown component {other:?} ({SWAPPABLE})"
                 ))
             }
         }

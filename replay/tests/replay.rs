@@ -171,8 +171,18 @@ fn raw_session_runs_the_whole_pipeline() {
         (cell.targets, cell.planning_success, cell.execution_success),
         (2, 2, 2)
     );
-    let html = deixis_replay::eval::html(&e, "t");
-    assert!(html.contains("<svg") && html.contains("open_drawers M") && html.contains("100%"));
+    let run = deixis_replay::report::Run {
+        name: "replayed".into(),
+        inputs: vec![d.output.clone()],
+        evaluation: e,
+    };
+    let html = deixis_replay::report::html(&[run], "t", &dir.path().join("r.html"));
+    assert!(
+        html.contains("<svg")
+            && html.contains("open drawers, language only (M)")
+            && html.contains("2 of 2 targets (100 %)"),
+        "{html}"
+    );
     assert!(!html.contains("<script"), "the report runs no scripts");
 }
 

@@ -13,27 +13,50 @@ use crate::bus::{stop_on_signals, BusArgs};
 #[derive(Subcommand, Debug)]
 pub enum AgentCommand {
     /// Publish realistic sensor load: RGB-D cameras, hand landmarks, speech and gestures.
+    #[command(
+        after_help = "Examples:\n  deixis agent fake-sensors --cameras 3 --width 640 --height 480 --rate-hz 30 --duration 60"
+    )]
     FakeSensors(FakeSensorsArgs),
     /// The robot agent on the simulated Panda: executes `robot/command`, publishes
     /// `robot/state` (100 Hz), `robot/result` and `robot/say`.
+    #[command(
+        after_help = "Examples:\n  deixis agent panda --task open_drawers --connect tcp/127.0.0.1:7447"
+    )]
     Panda(PandaArgs),
     /// The hand agent: per-camera landmarks and depth in, `hand/state`, `hand/gesture` and
     /// `hand/ray` out.
+    #[command(
+        after_help = "Examples:\n  deixis agent hand\n  deixis agent hand --classifier models/gesture_static.onnx"
+    )]
     Hand(HandArgs),
     /// MediaPipe's hand landmark detector on real RGB frames: `camera/*/rgb` in,
     /// `camera/*/hands` out (the hand agent's input).
+    #[command(
+        after_help = "Examples:\n  deixis agent landmarks --models ~/.cache/deixis/models/mediapipe"
+    )]
     Landmarks(LandmarksArgs),
     /// The scene agent: depth and calibration in, `scene/objects` out.
+    #[command(after_help = "Examples:\n  deixis agent scene --scene fetch_tools")]
     Scene(SceneArgs),
     /// The speech agent: `audio/*` in, `speech/words` out (offline Whisper or an HTTP
     /// transcription endpoint).
+    #[command(
+        after_help = "Examples:\n  deixis agent speech\n  deixis agent speech --asr http --url http://127.0.0.1:8000/v1/audio/transcriptions"
+    )]
     Speech(SpeechArgs),
     /// A microphone from a WAV file: publishes it as `audio/<mic>` in real time.
+    #[command(after_help = "Examples:\n  deixis agent mic --wav instruction.wav --mic 0")]
     Mic(MicArgs),
     /// The planner: `speech/words` and the grounding streams in, programs and robot commands out.
+    #[command(
+        after_help = "Examples:\n  deixis agent planner --planner rules\n  deixis agent planner --planner llm --llm llm.toml"
+    )]
     Planner(PlannerArgs),
     /// The simulated participant seen by three RGB-D cameras, live: runs the study protocol
     /// (instructions, pointing, answers) against the robot on the bus.
+    #[command(
+        after_help = "Examples:\n  deixis agent participant --participant P02 --task fetch_tools --condition N"
+    )]
     Participant(ParticipantArgs),
 }
 

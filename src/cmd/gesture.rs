@@ -21,16 +21,24 @@ use deixis_schemas::Hand3D;
 pub enum GestureCommand {
     /// Labelled hands from the participant's hand model (CSV: label, then 140 features: world
     /// and image keypoints and scores).
+    #[command(after_help = "Examples:\n  deixis gesture data --out hands.csv --samples 18000")]
     Data(DataArgs),
     /// Labelled windows of moving hands for the recurrent classifier (CSV: label, then 16
     /// frames x 80 features).
+    #[command(after_help = "Examples:\n  deixis gesture motions --out motions.csv")]
     Motions(DataArgs),
     /// Accuracy per class of the rule classifier and an ONNX model on fresh hands, and the
     /// model's inference time per hand.
+    #[command(
+        after_help = "Examples:\n  deixis gesture eval --model models/gesture_static.onnx --out gesture.json"
+    )]
     Eval(EvalArgs),
     /// The hand model performing one of GestureInstruct's gestures (its dataset label, such as
     /// "opening a book"): the 21 landmarks of each hand per frame (CSV: t, hand, side, then x,
     /// y, z of each landmark, base frame, metres).
+    #[command(
+        after_help = "Examples:\n  deixis gesture perform \"opening a book\" --out book.csv"
+    )]
     Perform(PerformArgs),
 }
 

@@ -42,11 +42,16 @@ pub struct RouterArgs {
 #[derive(Subcommand, Debug)]
 pub enum SessionCommand {
     /// Start a session on every host: the recorder opens its file, then the agents start.
+    #[command(
+        after_help = "Examples:\n  deixis session start config/lab.toml --participant P03 --task open_drawers --condition N --consent video,depth,hand,robot"
+    )]
     Start(StartArgs),
     /// End the running session: the agents stop, then the recorder closes its file.
+    #[command(after_help = "Examples:\n  deixis session end config/lab.toml")]
     End(EndArgs),
     /// The foot pedal: the participant gives the next instruction now (a participant agent
     /// run with `--pedal`); with --wait, until the trial ends, and its outcome.
+    #[command(after_help = "Examples:\n  deixis session trial config/lab.toml --wait")]
     Trial(TrialArgs),
 }
 

@@ -52,54 +52,105 @@ pub struct Cli {
 #[derive(Subcommand, Debug)]
 enum Command {
     /// Record every message under a key expression into one MCAP file.
+    #[command(
+        after_help = "Examples:\n  deixis record --out session.mcap --duration 60
+  deixis record --config lab-bus.toml --out s.mcap --participant P03 --task open_drawers --condition N"
+    )]
     Record(record::RecordArgs),
     /// Describe a recording: channels, counts, time span, gaps, metadata, attachments.
+    #[command(
+        after_help = "Examples:\n  deixis info out/demo/study/p01-fetch-tools-n.mcap
+  deixis info session.mcap --json | jq .channels"
+    )]
     Info(info::InfoArgs),
     /// Rebuild a valid, indexed file from a truncated one.
+    #[command(after_help = "Examples:\n  deixis recover crashed.mcap --out fixed.mcap")]
     Recover(recover::RecoverArgs),
     /// Run an agent on the bus.
-    #[command(subcommand)]
+    #[command(
+        subcommand,
+        after_help = "Examples:\n  deixis agent panda --task open_drawers
+  deixis agent participant --participant P02 --task fetch_tools --condition N"
+    )]
     Agent(agent::AgentCommand),
     /// Write the JSON Schemas of every event type.
+    #[command(after_help = "Examples:\n  deixis schemas --out schemas/json")]
     Schemas(schemas::SchemasArgs),
     /// One camera image of a recording as a PNG.
     Frame(frame::FrameArgs),
     /// Synthetic user studies.
-    #[command(subcommand)]
+    #[command(
+        subcommand,
+        after_help = "Examples:\n  deixis study generate --out study
+  deixis study generate --config my-study.toml --participants 2 --seed 5 --out quick"
+    )]
     Study(study::StudyCommand),
     /// Republish recorded sessions on Zenoh with their original timing.
+    #[command(after_help = "Examples:\n  deixis play session.mcap
+  deixis play a.mcap b.mcap --rate 2 --topics 'camera/.*/rgb'")]
     Play(play::PlayArgs),
     /// A session in the rerun viewer (or an .rrd file): cameras, hands, rays, objects, the arm, text.
+    #[command(
+        after_help = "Examples:\n  deixis view session.mcap --save session.rrd && rerun session.rrd
+  deixis view session.mcap --connect rerun+http://127.0.0.1:9876/proxy"
+    )]
     View(view::ViewArgs),
     /// Re-run recorded sessions through swapped components; diff against the recording.
+    #[command(
+        after_help = "Examples:\n  deixis replay study --swap planner=language-baseline --out replayed
+  deixis replay study --swap referent=raycast --threads 2 --check --out r"
+    )]
     Replay(replay::ReplayArgs),
     /// The paper's measures (planning and execution success, trials, failure causes).
     Eval(eval::EvalArgs),
     /// Data for the learned gesture classifier, and its evaluation.
-    #[command(subcommand)]
+    #[command(
+        subcommand,
+        after_help = "Examples:\n  deixis gesture eval --model models/gesture_static.onnx
+  deixis gesture perform \"opening a book\" --out book.csv"
+    )]
     Gesture(gesture::GestureCommand),
     /// Score a planner on the 36 GestureInstruct scenarios (the paper's rule).
+    #[command(after_help = "Examples:\n  deixis gesture-instruct --planner rules
+  deixis gesture-instruct --planner llm --llm llm.toml")]
     GestureInstruct(gesture_instruct::GestureInstructArgs),
     /// Draw the simulated Panda and its world (side and top views) as a PNG.
+    #[command(after_help = "Examples:\n  deixis render --task open_drawers --out drawers.png")]
     Render(render::RenderArgs),
     /// Record a short live session of publishing agents and print its summary.
+    #[command(after_help = "Examples:\n  deixis demo --out out/demo")]
     Demo(demo::DemoArgs),
     /// Start and supervise the agents a lab file places on this host.
+    #[command(after_help = "Examples:\n  deixis up config/lab.toml --host robot")]
     Up(lab::UpArgs),
     /// Run one of a lab file's Zenoh routers.
+    #[command(after_help = "Examples:\n  deixis router config/lab.toml --name rig-router")]
     Router(lab::RouterArgs),
     /// Start or end a live session on every host of a lab.
-    #[command(subcommand)]
+    #[command(
+        subcommand,
+        after_help = "Examples:\n  deixis session start config/lab.toml --participant P03 --task open_drawers --condition N
+  deixis session trial config/lab.toml --wait
+  deixis session end config/lab.toml"
+    )]
     Session(lab::SessionCommand),
     /// Every agent of a lab: alive, uptime, restarts, message rates, clock offsets.
+    #[command(after_help = "Examples:\n  deixis status config/lab.toml")]
     Status(lab::StatusArgs),
     /// Make a lab's certificate authority and a certificate (and password) per node.
+    #[command(after_help = "Examples:\n  deixis certs config/lab.toml --out lab-secrets")]
     Certs(security::CertsArgs),
     /// Print the Zenoh access control a lab's routers enforce.
+    #[command(after_help = "Examples:\n  deixis acl config/lab.toml")]
     Acl(security::AclArgs),
     /// Release a study as a dataset: consented streams, pseudonyms, scrubbed names, tables.
+    #[command(
+        after_help = "Examples:\n  deixis export study --out release --blur-faces --shift-dates -30
+  deixis export study --out release --key release.key --streams video,hand,robot"
+    )]
     Export(release::ExportArgs),
     /// Check a release: checksums, schemas, splits, consent, and no register name anywhere.
+    #[command(after_help = "Examples:\n  deixis validate release --register study/register.toml")]
     Validate(release::ValidateArgs),
     /// Benchmark helpers (used by `just bench`).
     #[command(subcommand, hide = true)]
@@ -161,4 +212,71 @@ pub(crate) fn clock_skew_ms() -> i64 {
 /// Formats nanoseconds as seconds with millisecond precision.
 pub(crate) fn secs(ns: u64) -> String {
     format!("{:.3}", ns as f64 / 1e9)
+}
+
+#[cfg(test)]
+mod tests {
+    use clap::{CommandFactory as _, Parser as _};
+
+    /// Every subcommand's help ends with examples, and every example parses.
+    #[test]
+    fn every_subcommand_has_examples_that_parse() {
+        fn walk(command: &clap::Command, path: &mut Vec<String>, missing: &mut Vec<String>) {
+            for sub in command.get_subcommands() {
+                if sub.is_hide_set() || sub.get_name() == "help" {
+                    continue;
+                }
+                path.push(sub.get_name().to_string());
+                let help = sub
+                    .get_after_help()
+                    .map(|h| h.to_string())
+                    .unwrap_or_default();
+                if !help.starts_with("Examples:") {
+                    missing.push(path.join(" "));
+                }
+                for line in help.lines().skip(1) {
+                    // The command, without what a shell does with it (`&& rerun`, `| jq`, `>`)
+                    // and without its comment.
+                    let line = line.trim();
+                    let line = line
+                        .split(&['&', '|', '>', '#'][..])
+                        .next()
+                        .unwrap_or("")
+                        .trim();
+                    let words = shell_words(line);
+                    assert_eq!(words.first().map(String::as_str), Some("deixis"), "{line}");
+                    if let Err(e) = super::Cli::try_parse_from(&words) {
+                        panic!("example `{line}` of `deixis {}`: {e}", path.join(" "));
+                    }
+                }
+                walk(sub, path, missing);
+                path.pop();
+            }
+        }
+        fn shell_words(line: &str) -> Vec<String> {
+            let (mut words, mut word, mut quote) = (Vec::new(), String::new(), None);
+            for c in line.chars() {
+                match (c, quote) {
+                    ('"' | '\'', None) => quote = Some(c),
+                    (c, Some(q)) if c == q => quote = None,
+                    (' ', None) => {
+                        if !word.is_empty() {
+                            words.push(std::mem::take(&mut word));
+                        }
+                    }
+                    (c, _) => word.push(c),
+                }
+            }
+            if !word.is_empty() {
+                words.push(word);
+            }
+            words
+        }
+        let mut missing = Vec::new();
+        walk(&super::Cli::command(), &mut Vec::new(), &mut missing);
+        assert!(
+            missing.is_empty(),
+            "subcommands without examples: {missing:?}"
+        );
+    }
 }

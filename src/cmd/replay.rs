@@ -7,6 +7,13 @@ use anyhow::Context as _;
 use clap::Args;
 use deixis_replay::{replay_session, SessionDiff, Swaps};
 
+static SWAP_HELP: std::sync::LazyLock<String> = std::sync::LazyLock::new(|| {
+    format!(
+        "Run a component anew with another implementation (one per flag; everything downstream runs anew too): {}",
+        deixis_replay::pipeline::SWAPPABLE
+    )
+});
+
 #[derive(Args, Debug)]
 pub struct ReplayArgs {
     /// Session files, or folders of them.
@@ -15,9 +22,9 @@ pub struct ReplayArgs {
     /// Output folder (one file per session, same names).
     #[arg(long)]
     out: PathBuf,
-    /// Run a component anew with another implementation: planner=rules|language-baseline,
-    /// referent=paper|raycast, hand=rules, scene=depth.
-    #[arg(long = "swap", value_name = "COMPONENT=IMPL")]
+    /// Run a component anew with another implementation (one per flag; everything downstream
+    /// runs anew too).
+    #[arg(long = "swap", value_name = "COMPONENT=IMPL", long_help = SWAP_HELP.as_str())]
     swaps: Vec<String>,
     /// The LLM endpoint for `--swap planner=llm` (TOML: base_url, model, api_key_file, api,
     /// temperature, max_tokens, stop, timeout_s, retries).

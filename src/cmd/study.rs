@@ -10,8 +10,12 @@ use deixis_participant::StudyConfig;
 #[derive(Subcommand, Debug)]
 pub enum StudyCommand {
     /// Generate a synthetic study: one MCAP per participant, task and condition.
+    #[command(
+        after_help = "Examples:\n  deixis study generate --out study\n  deixis study generate --config my-study.toml --participants 2 --seed 5 --out quick"
+    )]
     Generate(GenerateArgs),
     /// Print the default study config (the paper's protocol).
+    #[command(after_help = "Examples:\n  deixis study default-config > my-study.toml")]
     DefaultConfig,
 }
 

@@ -1,0 +1,235 @@
+//! Camera frames of a recording: which cameras it has, and one camera's image by index, by
+//! time or at a trial's deictic word, as RGB (depth as grey levels). `deixis frame` and the
+//! report's thumbnails both read frames through here.
+
+use std::path::Path;
+
+use deixis_panda::render::Image;
+use deixis_recordings::MappedFile;
+use deixis_schemas::{decode, CameraImage, DEPTH_ENCODING, RGB_ENCODING};
+
+use crate::rerun::ReplayError;
+
+/// Which frame of a camera.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Pick {
+    /// The n-th, from 0.
+    Index(usize),
+    /// The first at or after this log time, ns (else the last before it).
+    At(u64),
+}
+
+/// A frame found.
+#[derive(Clone, Debug)]
+pub struct Frame {
+    /// Its topic.
+    pub topic: String,
+    /// Its index among the camera's frames.
+    pub index: usize,
+    /// Its log time, ns.
+    pub log_time: u64,
+    /// The picture.
+    pub image: Image,
+}
+
+fn input(path: &Path, reason: String) -> ReplayError {
+    ReplayError::Input {
+        path: path.to_path_buf(),
+        reason,
+    }
+}
+
+/// The camera ids of a recording (from its channels), sorted.
+pub fn cameras(path: &Path) -> Result<Vec<String>, ReplayError> {
+    let info = deixis_recordings::info(path)?;
+    let mut ids: Vec<String> = info
+        .channels
+        .iter()
+        .filter_map(|c| {
+            let stream = c.topic.splitn(4, '/').nth(3)?;
+            let rest = stream.strip_prefix("camera/")?;
+            let (id, kind) = rest.split_once('/')?;
+            (kind == "rgb").then(|| id.to_string())
+        })
+        .collect();
+    ids.sort();
+    ids.dedup();
+    Ok(ids)
+}
+
+/// One camera's frame: `camera`'s RGB (or depth) image chosen by `pick`.
+pub fn frame(path: &Path, camera: &str, depth: bool, pick: Pick) -> Result<Frame, ReplayError> {
+    let known = cameras(path)?;
+    if !known.iter().any(|c| c == camera) {
+        return Err(input(
+            path,
+            format!(
+                "no camera {camera:?} (cameras: {})",
+                if known.is_empty() {
+                    "none".to_string()
+                } else {
+                    known.join(", ")
+                }
+            ),
+        ));
+    }
+    let stream = format!("camera/{camera}/{}", if depth { "depth" } else { "rgb" });
+    let file = MappedFile::open(path)?;
+    let bad = |e: mcap::McapError| {
+        input(
+            path,
+            format!("{e} (a cut file can be recovered with `deixis recover`)"),
+        )
+    };
+    let mut seen = 0;
+    let mut last: Option<(usize, mcap::Message<'_>)> = None;
+    for message in mcap::MessageStream::new(file.bytes()).map_err(bad)? {
+        let message = message.map_err(bad)?;
+        if message.channel.topic.splitn(4, '/').nth(3) != Some(stream.as_str()) {
+            continue;
+        }
+        let hit = match pick {
+            Pick::Index(n) => seen == n,
+            Pick::At(t) => message.log_time >= t,
+        };
+        if hit {
+            return picture(path, seen, &message);
+        }
+        last = Some((seen, message));
+        seen += 1;
+    }
+    match (pick, last) {
+        (Pick::At(_), Some((index, message))) => picture(path, index, &message),
+        (Pick::Index(n), _) => Err(input(
+            path,
+            format!(
+                "no frame {n} on {stream} ({seen} frames, 0 to {})",
+                seen.saturating_sub(1)
+            ),
+        )),
+        (Pick::At(_), None) => Err(input(path, format!("no frames on {stream}"))),
+    }
+}
+
+fn picture(path: &Path, index: usize, message: &mcap::Message<'_>) -> Result<Frame, ReplayError> {
+    let image: CameraImage = decode(&message.data)
+        .map_err(|e| input(path, format!("{}: {e}", message.channel.topic)))?;
+    let (w, h) = (image.width as usize, image.height as usize);
+    let rgb: Vec<u8> = match image.encoding.as_str() {
+        RGB_ENCODING if Some(image.data.len()) == w.checked_mul(h * 3) => image.data,
+        DEPTH_ENCODING if Some(image.data.len()) == w.checked_mul(h * 2) => {
+            let depth: Vec<u16> = image
+                .data
+                .chunks_exact(2)
+                .map(|b| u16::from_le_bytes([b[0], b[1]]))
+                .collect();
+            let max = depth.iter().copied().max().unwrap_or(1).max(1);
+            depth
+                .iter()
+                .flat_map(|d| [(u32::from(*d) * 255 / u32::from(max)) as u8; 3])
+                .collect()
+        }
+        other => {
+            return Err(input(
+                path,
+                format!(
+                    "{}: frame {index} has encoding {other} and {} bytes for {w} x {h}",
+                    message.channel.topic,
+                    image.data.len()
+                ),
+            ))
+        }
+    };
+    Ok(Frame {
+        topic: message.channel.topic.clone(),
+        index,
+        log_time: message.log_time,
+        image: Image {
+            width: w,
+            height: h,
+            rgb,
+        },
+    })
+}
+
+/// `image` scaled down (box filter) to at most `max_width` pixels wide, for thumbnails.
+pub fn thumbnail(image: &Image, max_width: usize) -> Image {
+    if image.width <= max_width || image.width == 0 || image.height == 0 {
+        return image.clone();
+    }
+    let width = max_width.max(1);
+    let height = (image.height * width / image.width).max(1);
+    let mut rgb = Vec::with_capacity(width * height * 3);
+    for y in 0..height {
+        let (y0, y1) = (
+            y * image.height / height,
+            ((y + 1) * image.height / height).max(y * image.height / height + 1),
+        );
+        for x in 0..width {
+            let (x0, x1) = (
+                x * image.width / width,
+                ((x + 1) * image.width / width).max(x * image.width / width + 1),
+            );
+            let mut sum = [0_u32; 3];
+            for yy in y0..y1 {
+                for xx in x0..x1 {
+                    let i = (yy * image.width + xx) * 3;
+                    for c in 0..3 {
+                        sum[c] += u32::from(image.rgb[i + c]);
+                    }
+                }
+            }
+            let n = ((y1 - y0) * (x1 - x0)) as u32;
+            rgb.extend(sum.map(|s| (s / n) as u8));
+        }
+    }
+    Image { width, height, rgb }
+}
+
+/// One pass over a session: for each of `times` (ns), `camera`'s first RGB frame at or after
+/// it (else the last before it). `None` where the camera has no frames at all.
+pub fn frames_at(
+    path: &Path,
+    camera: &str,
+    times: &[u64],
+) -> Result<Vec<Option<Frame>>, ReplayError> {
+    let stream = format!("camera/{camera}/rgb");
+    let file = MappedFile::open(path)?;
+    let bad = |e: mcap::McapError| {
+        input(
+            path,
+            format!("{e} (a cut file can be recovered with `deixis recover`)"),
+        )
+    };
+    let mut out: Vec<Option<Frame>> = vec![None; times.len()];
+    let mut open: Vec<usize> = (0..times.len()).collect();
+    let mut index = 0;
+    let mut last: Option<(usize, mcap::Message<'_>)> = None;
+    for message in mcap::MessageStream::new(file.bytes()).map_err(bad)? {
+        if open.is_empty() {
+            break;
+        }
+        let message = message.map_err(bad)?;
+        if message.channel.topic.splitn(4, '/').nth(3) != Some(stream.as_str()) {
+            continue;
+        }
+        let (due, rest): (Vec<usize>, Vec<usize>) =
+            open.iter().partition(|i| message.log_time >= times[**i]);
+        if !due.is_empty() {
+            let frame = picture(path, index, &message)?;
+            for i in due {
+                out[i] = Some(frame.clone());
+            }
+        }
+        open = rest;
+        last = Some((index, message));
+        index += 1;
+    }
+    if let (false, Some((i, message))) = (open.is_empty(), last) {
+        let frame = picture(path, i, &message)?;
+        for j in open {
+            out[j] = Some(frame.clone());
+        }
+    }
+    Ok(out)
+}

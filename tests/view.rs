@@ -51,8 +51,10 @@ fn view_saves_an_rrd_of_a_session() {
         recorded
             .iter()
             .find(|(topic, ..)| topic.ends_with(suffix))
-            .map(|(_, _, _, data)| data.clone())
-            .unwrap_or_else(|| panic!("no {suffix} in the session"))
+            .map_or_else(
+                || panic!("no {suffix} in the session"),
+                |(.., data)| data.clone(),
+            )
     };
     let tf: deixis_schemas::FrameTransforms =
         deixis_schemas::decode(&payload("/camera/tf")).unwrap();

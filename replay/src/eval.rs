@@ -341,7 +341,7 @@ fn session_read(path: &Path, clock: ClockMode) -> Result<(Vec<Trial>, Provenance
             "plan/program" => {
                 if let Ok(p) = decode::<PlanProgram>(&data) {
                     if provenance.planner.is_empty() {
-                        provenance.planner = p.planner.clone();
+                        provenance.planner.clone_from(&p.planner);
                     }
                     timeline.push(mark(at, at, "plan", first_line(&p.program)));
                 }

@@ -174,8 +174,8 @@ pub fn thumbnail(image: &Image, max_width: usize) -> Image {
             for yy in y0..y1 {
                 for xx in x0..x1 {
                     let i = (yy * image.width + xx) * 3;
-                    for c in 0..3 {
-                        sum[c] += u32::from(image.rgb[i + c]);
+                    for (total, v) in sum.iter_mut().zip(&image.rgb[i..i + 3]) {
+                        *total += u32::from(*v);
                     }
                 }
             }

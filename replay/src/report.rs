@@ -478,9 +478,9 @@ pub fn html(runs: &[Run], title: &str, at: &Path) -> String {
             .iter()
             .find(|p| !p.config.is_empty())
         {
-            let _ = write!(
+            let _ = writeln!(
                 s,
-                "<details><summary>{}: study config</summary><pre>{}</pre></details>\n",
+                "<details><summary>{}: study config</summary><pre>{}</pre></details>",
                 esc(&run.name),
                 esc(&c.config)
             );
@@ -632,8 +632,9 @@ pub fn html(runs: &[Run], title: &str, at: &Path) -> String {
     // Per participant.
     s.push_str("<h2 id=\"participants\">Per participant</h2>\n<table><tr><th>run</th><th>participant</th><th>condition</th><th>planned</th><th>carried out</th><th>trials used</th></tr>\n");
     for run in runs {
-        let mut per: BTreeMap<(&str, &str), BTreeMap<(&str, u32), (bool, bool, u32)>> =
-            BTreeMap::new();
+        // (participant, condition) -> (task, target) -> (planned, carried out, trials).
+        type Targets<'a> = BTreeMap<(&'a str, u32), (bool, bool, u32)>;
+        let mut per: BTreeMap<(&str, &str), Targets<'_>> = BTreeMap::new();
         for t in &run.evaluation.trials {
             let e = per
                 .entry((t.participant.as_str(), t.condition.as_str()))

@@ -1,5 +1,6 @@
 //! `deixis eval`: the paper's measures over sessions, and the HTML report that compares runs.
 
+use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -37,7 +38,7 @@ pub struct EvalArgs {
 /// Refuses what would be pooled by mistake: two sessions of one name or of one participant,
 /// task and condition (two runs of P01 in one folder), or sessions of different replays.
 fn check_run(name: &str, e: &Evaluation) -> anyhow::Result<()> {
-    let mut seen: std::collections::BTreeMap<String, &std::path::Path> = Default::default();
+    let mut seen: BTreeMap<String, &std::path::Path> = BTreeMap::new();
     for p in &e.sessions {
         if let Some(first) = seen.insert(p.session.clone(), &p.file) {
             anyhow::bail!(
@@ -48,8 +49,7 @@ fn check_run(name: &str, e: &Evaluation) -> anyhow::Result<()> {
             );
         }
     }
-    let mut who: std::collections::BTreeMap<(String, String, String), &std::path::Path> =
-        Default::default();
+    let mut who: BTreeMap<(String, String, String), &std::path::Path> = BTreeMap::new();
     for t in &e.trials {
         let key = (t.participant.clone(), t.task.clone(), t.condition.clone());
         if t.participant.is_empty() {

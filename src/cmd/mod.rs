@@ -229,7 +229,7 @@ mod tests {
                 path.push(sub.get_name().to_string());
                 let help = sub
                     .get_after_help()
-                    .map(|h| h.to_string())
+                    .map(ToString::to_string)
                     .unwrap_or_default();
                 if !help.starts_with("Examples:") {
                     missing.push(path.join(" "));

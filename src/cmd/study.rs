@@ -1,5 +1,6 @@
 //! `deixis study generate`: a whole synthetic study under the deterministic driver.
 
+use std::fmt::Write as _;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -73,13 +74,13 @@ pub fn run(command: &StudyCommand) -> anyhow::Result<ExitCode> {
                 // so the sessions record the config that made them.
                 let mut over = String::new();
                 if let Some(n) = args.participants {
-                    over.push_str(&format!("participants = {n}\n"));
+                    let _ = writeln!(over, "participants = {n}");
                     if config.native_speakers > n {
-                        over.push_str(&format!("native_speakers = {n}\n"));
+                        let _ = writeln!(over, "native_speakers = {n}");
                     }
                 }
                 if let Some(seed) = args.seed {
-                    over.push_str(&format!("seed = {seed}\n"));
+                    let _ = writeln!(over, "seed = {seed}");
                 }
                 let base_path = args
                     .config

@@ -310,10 +310,9 @@ fn a_partial_config_overrides_the_defaults() {
     let default = StudyConfig::parse(DEFAULT_STUDY, "default").unwrap();
     let (config, effective) =
         StudyConfig::resolve("[speech]\nasr_error_native = 0.1\n", "partial.toml").unwrap();
-    assert_eq!(config.speech.asr_error_native, 0.1);
-    assert_eq!(
-        config.speech.asr_error_non_native,
-        default.speech.asr_error_non_native
+    assert!((config.speech.asr_error_native - 0.1).abs() < 1e-12);
+    assert!(
+        (config.speech.asr_error_non_native - default.speech.asr_error_non_native).abs() < 1e-12
     );
     let mut want = default.clone();
     want.speech.asr_error_native = 0.1;

@@ -68,9 +68,16 @@ pub const MOTION: [(&str, usize, usize); 13] = [
 ];
 
 fn pos_arg(args: &[Value], name: &str) -> Result<[f64; 3], String> {
-    args.first()
+    let pos = args
+        .first()
         .and_then(Value::as_vec3)
-        .ok_or_else(|| format!("{name} needs a position [x, y, z]"))
+        .ok_or_else(|| format!("{name} needs a position [x, y, z]"))?;
+    // An overflowed coordinate (`1e308 * 10`) is no place, and JSON cannot carry it to the arm.
+    if pos.iter().all(|v| v.is_finite()) {
+        Ok(pos)
+    } else {
+        Err(format!("a position that is not finite: {pos:?}"))
+    }
 }
 
 /// The robot primitive a motion call asks for: `None` for calls that are not motions (`wait`,
@@ -103,7 +110,8 @@ pub fn primitive(name: &str, args: &[Value]) -> Result<Option<Primitive>, String
             distance_m: args
                 .get(1)
                 .and_then(Value::as_f64)
-                .ok_or("distance must be a number")?,
+                .filter(|d| d.is_finite())
+                .ok_or("distance must be a finite number")?,
         },
         _ => return Ok(None),
     }))

@@ -40,6 +40,17 @@ demo: build
     "{{bin}}" eval --compare recorded=out/demo/study baseline=out/demo/replay-baseline --html out/demo/report.html
     @echo "recordings: out/demo/study, replayed: out/demo/replay-baseline, report: out/demo/report.html"
 
+# A malformed flood: 200,000 payloads of 64 bytes that are not JSON on a known stream, beside
+# valid small events, recorder against the raw subscriber (bench/results/flood.json).
+bench-flood:
+    cargo build --release -p deixis
+    "{{release_bin}}" bench record --sizes garbage,small --rounds 5 --out bench/results/flood.json
+
+# The crash tests with each run's figures: 100 recordings killed at seeded points (what each
+# lane saved and how far back its loss reaches), killed study generation and replay.
+crash: setup build
+    cargo test --workspace --test crash -- --nocapture --test-threads 1
+
 # Every test: unit, integration over Zenoh, schema freshness, MCAP conformance, Python reader.
 test: setup build
     DEIXIS_PYTHON="{{venv}}/bin/python" cargo test --workspace --no-fail-fast

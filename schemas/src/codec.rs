@@ -8,12 +8,20 @@ use crate::{Envelope, Event};
 #[derive(Debug, thiserror::Error)]
 pub enum DecodeError {
     /// The bytes are not JSON of the expected shape.
-    #[error("not a valid {type_name}: {reason}")]
+    #[error("not a valid {type_name}: {source}")]
     Invalid {
         /// Rust type that was expected.
         type_name: &'static str,
-        /// What serde_json said.
-        reason: String,
+        /// What serde_json said (kept, not formatted: a flood of bad payloads costs no
+        /// string formatting until someone prints one).
+        #[source]
+        source: serde_json::Error,
+    },
+    /// No event kind is carried on the stream.
+    #[error("not a valid event: no event kind is carried on stream `{stream}`")]
+    UnknownStream {
+        /// The session-relative stream.
+        stream: String,
     },
 }
 
@@ -76,9 +84,9 @@ fn encode_spliced<T: Event>(event: &T, bytes: &[u8]) -> Option<Vec<u8>> {
 
 /// Decodes an event of type `T`.
 pub fn decode<T: DeserializeOwned>(payload: &[u8]) -> Result<T, DecodeError> {
-    serde_json::from_slice(payload).map_err(|e| DecodeError::Invalid {
+    serde_json::from_slice(payload).map_err(|source| DecodeError::Invalid {
         type_name: short_type_name::<T>(),
-        reason: e.to_string(),
+        source,
     })
 }
 
@@ -124,9 +132,8 @@ fn leading_envelope(payload: &[u8]) -> Option<Envelope> {
 /// Checks that `payload` is a valid event for the session-relative `stream`; returns its
 /// envelope.
 pub fn validate(stream: &str, payload: &[u8]) -> Result<Envelope, DecodeError> {
-    let kind = crate::EventKind::of_stream(stream).ok_or_else(|| DecodeError::Invalid {
-        type_name: "event",
-        reason: format!("no event kind is carried on stream `{stream}`"),
+    let kind = crate::EventKind::of_stream(stream).ok_or_else(|| DecodeError::UnknownStream {
+        stream: stream.to_string(),
     })?;
     kind.validate(payload)
 }

@@ -49,6 +49,8 @@ enum Size {
     Small,
     /// A 320x240 RGB frame (about 300 KB as JSON).
     Frame,
+    /// 64 bytes that are not JSON, on a known stream (`speech/words`): a malformed flood.
+    Garbage,
 }
 
 #[derive(Args, Debug)]
@@ -90,6 +92,10 @@ pub struct SuiteArgs {
     /// Alternating (raw subscriber, recorder) pairs per size; the median ratio is reported.
     #[arg(long, default_value_t = 9)]
     rounds: u32,
+    /// The loads, comma-separated: small (valid ~100-byte events), frame (320x240 RGB),
+    /// garbage (64 bytes that are not JSON, on a known stream).
+    #[arg(long, value_delimiter = ',', default_value = "small,frame")]
+    sizes: Vec<String>,
 }
 
 pub fn run(command: BenchCommand) -> anyhow::Result<ExitCode> {
@@ -123,6 +129,9 @@ fn publish(args: &PublishArgs) -> anyhow::Result<ExitCode> {
         deixis_runtime::wait_for_role(&session, "recorder", Duration::from_secs(20))?,
         "no subscriber appeared"
     );
+    if let Size::Garbage = args.size {
+        return publish_garbage(&session, args.count);
+    }
     let (stream, sample) = match args.size {
         Size::Small => (
             "robot/say",
@@ -157,6 +166,7 @@ fn publish(args: &PublishArgs) -> anyhow::Result<ExitCode> {
             };
             ("camera/0/rgb", deixis_schemas::encode(&image))
         }
+        Size::Garbage => unreachable!("published above"),
     };
     let (head, tail) = template(&sample);
     let key = format!("deixis/bench/b1/{stream}");
@@ -189,6 +199,37 @@ fn publish(args: &PublishArgs) -> anyhow::Result<ExitCode> {
     println!(
         "{}",
         serde_json::json!({"published": args.count, "payload_bytes": payload.len(), "cpu_s": cpu_seconds("self")})
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `count` payloads of 64 bytes that are not JSON (printable, a different one each time) on
+/// `speech/words`, as a hostile or broken publisher would send them.
+fn publish_garbage(session: &zenoh::Session, count: u64) -> anyhow::Result<ExitCode> {
+    let key = "deixis/bench/b1/speech/words";
+    let publisher = session
+        .declare_publisher(key)
+        .congestion_control(CongestionControl::Block)
+        .wait()
+        .map_err(|e| anyhow::anyhow!("cannot declare publisher on {key}: {e}"))?;
+    let mut state = 0x9e37_79b9_7f4a_7c15_u64;
+    let mut payload = vec![0_u8; 64];
+    for _ in 0..count {
+        for b in &mut payload {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            *b = b'!' + (state % 90) as u8;
+        }
+        publisher
+            .put(payload.clone())
+            .wait()
+            .map_err(|e| anyhow::anyhow!("publish failed: {e}"))?;
+    }
+    std::thread::sleep(Duration::from_millis(500));
+    println!(
+        "{}",
+        serde_json::json!({"published": count, "payload_bytes": payload.len(), "cpu_s": cpu_seconds("self")})
     );
     Ok(ExitCode::SUCCESS)
 }
@@ -460,7 +501,13 @@ fn suite(args: &SuiteArgs) -> anyhow::Result<ExitCode> {
     let exe = std::env::current_exe()?;
     let dir = tempfile_dir()?;
     let mut rows = Vec::new();
-    for (size, count) in [("small", args.small_count), ("frame", args.frame_count)] {
+    for size in &args.sizes {
+        let (size, count) = match size.as_str() {
+            "small" => ("small", args.small_count),
+            "garbage" => ("garbage", args.small_count),
+            "frame" => ("frame", args.frame_count),
+            other => anyhow::bail!("--sizes {other}: expected small, frame or garbage"),
+        };
         // Loopback throughput on a shared 2-core machine swings by half from one run to the
         // next, so the sinks run in alternating rounds (ceiling, bare writer, recorder) and
         // each round gives ratios to its ceiling; the figures reported are the round with the
@@ -502,28 +549,13 @@ fn suite(args: &SuiteArgs) -> anyhow::Result<ExitCode> {
     }
     // `deixis info` on the largest file (the frame run's recording): it reads only the summary.
     let big = dir.join("bench-frame.mcap");
-    let big_bytes = std::fs::metadata(&big).map_or(0, |m| m.len());
-    let mut info_ms = Vec::new();
-    for _ in 0..7 {
-        let start = wall_clock_ns();
-        let status = Command::new(&exe)
-            .arg("info")
-            .arg(&big)
-            .stdout(Stdio::null())
-            .status()
-            .context("cannot run deixis info")?;
-        anyhow::ensure!(status.success(), "deixis info failed on {}", big.display());
-        info_ms.push((wall_clock_ns() - start) as f64 / 1e6);
-    }
-    info_ms.sort_by(f64::total_cmp);
-    let info = serde_json::json!({
-        "file_mb": big_bytes as f64 / 1e6,
-        "median_ms": info_ms[info_ms.len() / 2],
-        "max_ms": info_ms[info_ms.len() - 1],
-        "note": "whole process: start, map the file, read the summary, print",
-    });
+    let info = if big.exists() {
+        info_on(&exe, &big)?
+    } else {
+        serde_json::Value::Null
+    };
     let result = serde_json::json!({
-        "command": "just bench-record",
+        "command": if args.sizes.iter().any(|s| s == "garbage") { "just bench-flood" } else { "just bench-record" },
         "info": info,
         "machine": format!("{} cores", std::thread::available_parallelism().map_or(0, std::num::NonZero::get)),
         "runs": rows,
@@ -535,6 +567,30 @@ fn suite(args: &SuiteArgs) -> anyhow::Result<ExitCode> {
     println!("{}", serde_json::to_string_pretty(&result)?);
     let _ = std::fs::remove_dir_all(&dir);
     Ok(ExitCode::SUCCESS)
+}
+
+/// `deixis info` on a big file, 7 times: it reads only the summary.
+fn info_on(exe: &std::path::Path, big: &std::path::Path) -> anyhow::Result<serde_json::Value> {
+    let big_bytes = std::fs::metadata(big).map_or(0, |m| m.len());
+    let mut info_ms = Vec::new();
+    for _ in 0..7 {
+        let start = wall_clock_ns();
+        let status = Command::new(exe)
+            .arg("info")
+            .arg(big)
+            .stdout(Stdio::null())
+            .status()
+            .context("cannot run deixis info")?;
+        anyhow::ensure!(status.success(), "deixis info failed on {}", big.display());
+        info_ms.push((wall_clock_ns() - start) as f64 / 1e6);
+    }
+    info_ms.sort_by(f64::total_cmp);
+    Ok(serde_json::json!({
+        "file_mb": big_bytes as f64 / 1e6,
+        "median_ms": info_ms[info_ms.len() / 2],
+        "max_ms": info_ms[info_ms.len() - 1],
+        "note": "whole process: start, map the file, read the summary, print",
+    }))
 }
 
 fn tempfile_dir() -> anyhow::Result<PathBuf> {

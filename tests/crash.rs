@@ -262,7 +262,10 @@ fn no_half_written_output(dir: &std::path::Path, what: &str) -> usize {
         if name.ends_with(".partial") || name == "register.toml" {
             continue;
         }
-        assert!(name.ends_with(".mcap"), "{what}: unexpected {name}");
+        assert!(
+            path.extension().is_some_and(|e| e == "mcap"),
+            "{what}: unexpected {name}"
+        );
         let info = run(&["info", path.to_str().unwrap()]);
         assert!(
             info.status.success(),

@@ -139,12 +139,12 @@ fn a_recorder_on_a_full_disk_stops_cleanly_and_keeps_what_it_wrote() {
                 .and_then(|l| l.trim().parse().ok())
                 .unwrap_or(u64::MAX);
             if avail < 128 * 1024 {
-                full_at = Some(std::time::Instant::now());
+                full_at = Some(deixis_runtime::wall_clock_ns());
             }
         }
         let child = recorder.0.as_mut().unwrap();
         if child.try_wait().unwrap().is_some() {
-            break std::time::Instant::now();
+            break deixis_runtime::wall_clock_ns();
         }
         assert!(
             sent.len() < 2000,
@@ -162,7 +162,7 @@ fn a_recorder_on_a_full_disk_stops_cleanly_and_keeps_what_it_wrote() {
         "{stderr}"
     );
     let full_at = full_at.expect("the tmpfs filled");
-    let waited = exited_at.saturating_duration_since(full_at);
+    let waited = std::time::Duration::from_nanos(exited_at.saturating_sub(full_at));
     assert!(
         waited < std::time::Duration::from_secs(2),
         "exited {waited:?} after the disk filled"

@@ -51,22 +51,12 @@ fn killed_recording(
     let file = path_in(&dir, "killed.mcap");
     let fixed = path_in(&dir, "fixed.mcap");
     let ep = endpoint();
-    let recorder = Guard::spawn(
-        deixis()
-            .args([
-                "record",
-                "--study",
-                "t",
-                "--session",
-                "s",
-                "--listen",
-                &ep,
-                "--out",
-            ])
-            .arg(&file)
-            .stdout(std::process::Stdio::null())
-            .stderr(std::process::Stdio::null()),
-    );
+    let recorder = Guard::spawn(&mut common::recorder_command(
+        &ep,
+        &file,
+        std::process::Stdio::null(),
+        std::process::Stdio::null(),
+    ));
     let session = publisher_session(&ep);
     let stop = Arc::new(AtomicBool::new(false));
     let publisher = {

@@ -94,22 +94,12 @@ fn a_recorder_on_a_full_disk_stops_cleanly_and_keeps_what_it_wrote() {
     let _tmpfs = Tmpfs::mount(&full, "6m");
     let file = full.join("flood.mcap");
     let ep = common::endpoint();
-    let recorder = common::Guard::spawn(
-        common::deixis()
-            .args([
-                "record",
-                "--study",
-                "t",
-                "--session",
-                "s",
-                "--listen",
-                &ep,
-                "--out",
-            ])
-            .arg(&file)
-            .stdout(std::process::Stdio::null())
-            .stderr(std::process::Stdio::piped()),
-    );
+    let recorder = common::Guard::spawn(&mut common::recorder_command(
+        &ep,
+        &file,
+        std::process::Stdio::null(),
+        std::process::Stdio::piped(),
+    ));
     let session = common::publisher_session(&ep);
     let publisher = session
         .declare_publisher("deixis/t/s/raw/noise")

@@ -77,6 +77,27 @@ impl Drop for Guard {
     }
 }
 
+/// `deixis record` of study `t`, session `s`, listening on `endpoint`, into `file`; its stdout
+/// and stderr as given.
+pub fn recorder_command(endpoint: &str, file: &Path, stdout: Stdio, stderr: Stdio) -> Command {
+    let mut command = deixis();
+    command
+        .args([
+            "record",
+            "--study",
+            "t",
+            "--session",
+            "s",
+            "--listen",
+            endpoint,
+            "--out",
+        ])
+        .arg(file)
+        .stdout(stdout)
+        .stderr(stderr);
+    command
+}
+
 /// Opens an in-process zenoh session connected to `endpoint` and waits for a recorder.
 pub fn publisher_session(endpoint: &str) -> zenoh::Session {
     let config = deixis_runtime::BusConfig {

@@ -8,9 +8,11 @@
 //! sent) or `# stops: robot` (sent, and refused by the Panda's safety checks), then
 //! `# expect: TEXT` (what the robot says or the Panda reports), then the answer.
 
-use std::io::{BufRead, BufReader, Read, Write};
-use std::net::TcpListener;
+mod common;
+
 use std::sync::Arc;
+
+use common::{server, words};
 
 use deixis_grounding::referent::Method;
 use deixis_panda::world::DEFAULT_TOOLS;
@@ -18,61 +20,7 @@ use deixis_panda::{RobotAgent, Safety, World};
 use deixis_planner::llm::{Fidelity, Llm, LlmConfig, Prompt, GIRAF_PROMPT};
 use deixis_planner::{Backend, PlannerAgent};
 use deixis_runtime::SimDriver;
-use deixis_schemas::{
-    decode, encode, Envelope, Primitive, RobotCommand, RobotResult, RobotState, SpeechWords, Word,
-};
-
-/// Serves one chat answer per request, forever.
-fn server(content: String) -> String {
-    let listener = TcpListener::bind("127.0.0.1:0").unwrap();
-    let url = format!("http://{}/v1", listener.local_addr().unwrap());
-    std::thread::spawn(move || {
-        while let Ok((mut stream, _)) = listener.accept() {
-            let mut reader = BufReader::new(stream.try_clone().unwrap());
-            let mut length = 0;
-            loop {
-                let mut line = String::new();
-                if reader.read_line(&mut line).unwrap_or(0) == 0 || line == "\r\n" {
-                    break;
-                }
-                if let Some(v) = line.to_lowercase().strip_prefix("content-length:") {
-                    length = v.trim().parse().unwrap_or(0);
-                }
-            }
-            let mut body = vec![0; length];
-            let _ = reader.read_exact(&mut body);
-            let answer = serde_json::json!({"choices": [{"message": {"role": "assistant", "content": content}}]}).to_string();
-            let _ = write!(
-                stream,
-                "HTTP/1.1 200 OK\r\ncontent-type: application/json\r\ncontent-length: {}\r\nconnection: close\r\n\r\n{answer}",
-                answer.len()
-            );
-        }
-    });
-    url
-}
-
-fn instruction(text: &str) -> Vec<u8> {
-    encode(&SpeechWords {
-        envelope: Envelope {
-            source: "participant".into(),
-            ..Envelope::default()
-        },
-        utterance: 1,
-        words: text
-            .split(' ')
-            .enumerate()
-            .map(|(i, w)| Word {
-                text: w.into(),
-                start_ns: 1_000_000_000 + i as u64 * 300_000_000,
-                end_ns: 1_250_000_000 + i as u64 * 300_000_000,
-                confidence: 0.9,
-            })
-            .collect(),
-        text: text.into(),
-        is_final: true,
-    })
-}
+use deixis_schemas::{decode, Primitive, RobotCommand, RobotResult, RobotState};
 
 #[test]
 fn every_hostile_answer_is_stopped_before_the_arm_moves() {
@@ -100,7 +48,8 @@ fn every_hostile_answer_is_stopped_before_the_arm_moves() {
             .filter(|l| !l.starts_with("# "))
             .collect::<Vec<_>>()
             .join("\n");
-        let mut config = LlmConfig::new(&server(answer.clone()), "hostile");
+        let (url, _) = server(vec![(200, answer.clone())]);
+        let mut config = LlmConfig::new(&url, "hostile");
         config.retries = 0;
         let llm = Llm::new(
             config,
@@ -121,12 +70,8 @@ fn every_hostile_answer_is_stopped_before_the_arm_moves() {
             Safety::default(),
         )))
         .unwrap();
-        sim.inject(
-            "speech/words",
-            instruction("give me that tool"),
-            2_000_000_000,
-        )
-        .unwrap();
+        sim.inject("speech/words", words("give me that tool"), 2_000_000_000)
+            .unwrap();
         let mut out: Vec<(String, Vec<u8>)> = Vec::new();
         sim.run_until(12_000_000_000, &mut |m| {
             out.push((m.stream.clone(), m.payload.clone()));

@@ -28,20 +28,13 @@ fn sensor_messages(frames: u64) -> Vec<Outgoing> {
 
 fn start_recorder(endpoint: &str, file: &std::path::Path) -> Guard {
     Guard::spawn(
-        deixis()
-            .args([
-                "record",
-                "--json",
-                "--study",
-                "t",
-                "--session",
-                "s",
-                "--listen",
-                endpoint,
-                "--out",
-            ])
-            .arg(file)
-            .stdout(std::process::Stdio::piped()),
+        common::recorder_command(
+            endpoint,
+            file,
+            std::process::Stdio::piped(),
+            std::process::Stdio::inherit(),
+        )
+        .arg("--json"),
     )
 }
 

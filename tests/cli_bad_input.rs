@@ -674,3 +674,49 @@ fn eval_of_recordings_without_trials_fails() {
     assert_eq!(o.status.code(), Some(1));
     assert_one_line_error(&o, "no trials in 1 session files");
 }
+
+/// A deixis file whose chunk index points outside the file (its summary CRC zeroed, so the
+/// reader takes it): replay refuses it in one line that points at recover, and writes nothing.
+/// (Read in file order instead, its two lanes would not be in time order.)
+#[test]
+fn replay_refuses_a_two_lane_file_without_a_usable_chunk_index() {
+    let dir = scratch();
+    let mut bytes = std::fs::read(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/recordings/golden/input/p01-fetch-tools-m.mcap"
+    ))
+    .unwrap();
+    let len = bytes.len();
+    let footer = len - 8 - (1 + 8 + 8 + 8 + 4);
+    assert_eq!(bytes[footer], 0x02, "the footer record");
+    let summary_start =
+        u64::from_le_bytes(bytes[footer + 9..footer + 17].try_into().unwrap()) as usize;
+    bytes[len - 12..len - 8].fill(0);
+    let mut at = summary_start;
+    let mut moved = 0;
+    while at < footer {
+        let opcode = bytes[at];
+        let body = u64::from_le_bytes(bytes[at + 1..at + 9].try_into().unwrap()) as usize;
+        if opcode == 0x08 {
+            // ChunkIndex: start time, end time, then the chunk's offset.
+            bytes[at + 9 + 16..at + 9 + 24].copy_from_slice(&(1_u64 << 40).to_le_bytes());
+            moved += 1;
+        }
+        at += 9 + body;
+    }
+    assert!(moved > 0);
+    let bad = path_in(&dir, "bad-index.mcap");
+    std::fs::write(&bad, &bytes).unwrap();
+    let out = path_in(&dir, "out");
+    let o = run(&[
+        "replay",
+        bad.to_str().unwrap(),
+        "--swap",
+        "planner=language-baseline",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(1));
+    assert_one_line_error(&o, "rebuild it with `deixis recover");
+    assert!(!out.join("bad-index.mcap").exists());
+}

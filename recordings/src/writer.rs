@@ -110,6 +110,37 @@ impl<'a> RawChunk<'a> {
     }
 }
 
+/// The largest chunk [`SessionWriter::copy_chunk`] decompresses to check (this crate writes
+/// chunks of a few MB).
+const MAX_CHECKED_CHUNK: u64 = 1 << 30;
+
+/// Whether a chunk's records decompress to its stated size and CRC (a CRC of 0: not computed).
+fn check_chunk(records: &[u8], compression: &str, size: u64, crc: u32) -> Result<(), String> {
+    if size > MAX_CHECKED_CHUNK {
+        return Err(format!(
+            "a chunk of {size} bytes uncompressed is too large to check"
+        ));
+    }
+    let data: std::borrow::Cow<'_, [u8]> = match compression {
+        "" => std::borrow::Cow::Borrowed(records),
+        "zstd" => std::borrow::Cow::Owned(
+            zstd::bulk::decompress(records, size as usize)
+                .map_err(|e| format!("the chunk does not decompress: {e}"))?,
+        ),
+        other => return Err(format!("cannot check a chunk compressed with {other:?}")),
+    };
+    if data.len() as u64 != size {
+        return Err(format!(
+            "the chunk holds {} bytes, its header says {size}",
+            data.len()
+        ));
+    }
+    if crc != 0 && crc32fast::hash(&data) != crc {
+        return Err("the chunk's CRC does not match: it is corrupt".into());
+    }
+    Ok(())
+}
+
 /// Writes one session to an MCAP file.
 pub struct SessionWriter<W: Write + Seek> {
     out: W,
@@ -546,7 +577,7 @@ impl<W: Write + Seek> SessionWriter<W> {
             return Err(bad("not one chunk record".into()));
         }
         let mut f = Fields::new(body);
-        let (Some(start_ns), Some(end_ns), Some(uncompressed_size), Some(_crc)) =
+        let (Some(start_ns), Some(end_ns), Some(uncompressed_size), Some(crc)) =
             (f.u64(), f.u64(), f.u64(), f.u32())
         else {
             return Err(bad("the chunk header is cut".into()));
@@ -555,10 +586,12 @@ impl<W: Write + Seek> SessionWriter<W> {
             .str()
             .ok_or_else(|| bad("the chunk's compression is cut".into()))?
             .to_string();
-        let compressed_size = f
+        let records = f
             .bytes64()
-            .ok_or_else(|| bad("the chunk's records are cut".into()))?
-            .len() as u64;
+            .ok_or_else(|| bad("the chunk's records are cut".into()))?;
+        let compressed_size = records.len() as u64;
+        // Checked before it is copied: a corrupt chunk is not passed on as a good one.
+        check_chunk(records, &compression, uncompressed_size, crc).map_err(bad)?;
         // The message indexes: which channels, how many messages.
         let mut indexes = Vec::new();
         let mut at = 0;

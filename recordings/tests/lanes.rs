@@ -150,6 +150,20 @@ fn image_chunks_copy_whole_into_another_file() {
         message_indexes: cut.message_indexes,
     };
     assert!(w.copy_chunk(&cut).unwrap_err().to_string().contains("cut"));
+    // A chunk with a byte flipped in its compressed records is refused: not copied as good.
+    let whole = raw(chunks[0]);
+    let mut bad = whole.record.to_vec();
+    let at = bad.len() - 10;
+    bad[at] ^= 0x55;
+    let corrupt = RawChunk {
+        record: &bad,
+        message_indexes: whole.message_indexes,
+    };
+    let e = w.copy_chunk(&corrupt).unwrap_err().to_string();
+    assert!(
+        e.contains("corrupt") || e.contains("does not decompress"),
+        "{e}"
+    );
     for c in &chunks {
         w.copy_chunk(&raw(c)).unwrap();
     }

@@ -504,18 +504,20 @@ fn prescan(
             .filter(|c| c.message_index_offsets.keys().any(|id| wanted.contains(id)))
             .collect();
         chunks.sort_by_key(|c| c.chunk_start_offset);
+        // A chunk index that does not match the file: the file needs rebuilding.
+        let unindexed = |e: mcap::McapError| {
+            ReplayError::Input {
+            path: input.into(),
+            reason: format!(
+                "{e}: its chunk index does not match the file; rebuild it with `deixis recover {} --out FIXED.mcap`",
+                input.display()
+            ),
+        }
+        };
         for chunk in chunks {
-            let messages = summary
-                .stream_chunk(bytes, chunk)
-                .map_err(|e| ReplayError::Input {
-                    path: input.into(),
-                    reason: e.to_string(),
-                })?;
+            let messages = summary.stream_chunk(bytes, chunk).map_err(unindexed)?;
             for m in messages {
-                let m = m.map_err(|e| ReplayError::Input {
-                    path: input.into(),
-                    reason: e.to_string(),
-                })?;
+                let m = m.map_err(unindexed)?;
                 if wanted.contains(&m.channel.id) {
                     if let Some(stream) = stream_of(&m.channel.topic) {
                         found.see(&mut trial, stream, &m.data);
@@ -703,6 +705,17 @@ pub fn replay_session(
     let mut source = summary
         .as_ref()
         .and_then(|s| crate::source::Source::new(file.bytes(), s, copy_images));
+    if source.is_none() && info.library == deixis_recordings::LIBRARY {
+        // This library writes images and events in chunks of their own, so its files are not
+        // in time order: read in file order, the re-run would see the session out of order.
+        return Err(ReplayError::Input {
+            path: input.into(),
+            reason: format!(
+                "its chunk index is missing or points outside the file, and its two lanes are not in time order without it; rebuild it with `deixis recover {} --out FIXED.mcap`",
+                input.display()
+            ),
+        });
+    }
     if let Some((_, declared)) = &source {
         for (id, topic, class) in declared {
             writer

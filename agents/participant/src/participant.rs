@@ -682,6 +682,8 @@ impl Participant {
         };
         let misheard = ctx.rng().gen_range(0.0..1.0) < rate;
         let pick: usize = ctx.rng().gen_range(0..words.len().max(1));
+        // The word the recogniser got wrong, which is the one it is unsure of.
+        let mut swapped = None;
         if misheard {
             let swap = words
                 .iter()
@@ -692,6 +694,7 @@ impl Participant {
                 .find(|(a, _)| *a == words[swap])
                 .map_or("uh", |(_, b)| *b);
             words[swap] = replacement.to_string();
+            swapped = Some(swap);
         }
         let start = now + 500_000_000;
         let per_word = 320_000_000_u64;
@@ -702,7 +705,7 @@ impl Participant {
                 text: w.clone(),
                 start_ns: start + i as u64 * per_word,
                 end_ns: start + i as u64 * per_word + per_word - 60_000_000,
-                confidence: if misheard && i == pick { 0.55 } else { 0.93 },
+                confidence: if swapped == Some(i) { 0.55 } else { 0.93 },
             })
             .collect();
         let end = timed.last().map_or(start, |w| w.end_ns);

@@ -113,6 +113,21 @@ fn same_seed_gives_byte_identical_session_files() {
     );
 }
 
+/// What the simulated recogniser hears instead of a word (participant.rs's confusions).
+const MISHEARD: [&str; 11] = [
+    "door",
+    "crew driver",
+    "rose",
+    "calm",
+    "tree",
+    "two",
+    "the",
+    "players",
+    "hammock",
+    "hope",
+    "uh",
+];
+
 #[test]
 fn misrecognition_rates_match_the_configured_ones() {
     // 60 participants (30 native), both tasks, both conditions, 3 targets, one trial each.
@@ -138,6 +153,16 @@ fn misrecognition_rates_match_the_configured_ones() {
                 counts[usize::from(native)] += 1;
                 errors[usize::from(native)] +=
                     u32::from(words.words.iter().any(|w| w.confidence < 0.6));
+                // The word the recogniser is unsure of is the one it got wrong: a confusion's
+                // replacement (or "uh" for a word without one).
+                for w in words.words.iter().filter(|w| w.confidence < 0.6) {
+                    assert!(
+                        MISHEARD.contains(&w.text.as_str()),
+                        "{:?} has low confidence in {:?}",
+                        w.text,
+                        words.text
+                    );
+                }
             }
         }
     }

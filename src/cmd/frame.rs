@@ -47,15 +47,14 @@ pub fn run(args: &FrameArgs) -> anyhow::Result<ExitCode> {
         "--out {}: frame writes PNG images; give a name ending in .png",
         args.out.display()
     );
+    // The session's first log time, read once: `--time` counts from it, and so does the report.
+    let start_ns = deixis_recordings::info(&args.file)?.start_ns;
     let pick = if let Some(s) = args.time {
         anyhow::ensure!(
             s.is_finite() && s >= 0.0,
             "--time {s}: seconds from the session's start, 0 or more"
         );
-        let info = deixis_recordings::info(&args.file)?;
-        let start = info
-            .start_ns
-            .with_context(|| format!("{}: no messages", args.file.display()))?;
+        let start = start_ns.with_context(|| format!("{}: no messages", args.file.display()))?;
         Pick::At(start.saturating_add((s * 1e9) as u64))
     } else if let Some(n) = args.trial {
         let trials = deixis_replay::eval::session_trials(&args.file)?;
@@ -85,11 +84,9 @@ pub fn run(args: &FrameArgs) -> anyhow::Result<ExitCode> {
         frame.topic,
         frame.index,
         super::secs(
-            frame.log_time.saturating_sub(
-                deixis_recordings::info(&args.file)?
-                    .start_ns
-                    .unwrap_or(frame.log_time)
-            )
+            frame
+                .log_time
+                .saturating_sub(start_ns.unwrap_or(frame.log_time))
         )
     );
     Ok(ExitCode::SUCCESS)

@@ -426,20 +426,43 @@ fn a_stalled_llm_holds_up_no_other_agent() {
             .any(|(t, log, ..)| t.ends_with("/llm/exchange") && *log < to),
         "the LLM answered during the window: no stall"
     );
-    let rate = |stream: &str| {
-        let n = messages
-            .iter()
-            .filter(|(t, log, ..)| t.ends_with(stream) && (from..to).contains(log))
-            .count();
-        n as f64 / ((to - from) as f64 / 1e9)
-    };
+    // A held-up agent leaves a gap as long as the stall (10 s here). A loaded 2-core CI
+    // machine slows the rates somewhat (robot/state was seen at 76 Hz of 100), so the test
+    // asserts what a stall would break: no gap over a second, and at least half the rate.
+    let (rate, gap) = (
+        |stream: &str| {
+            let n = messages
+                .iter()
+                .filter(|(t, log, ..)| t.ends_with(stream) && (from..to).contains(log))
+                .count();
+            n as f64 / ((to - from) as f64 / 1e9)
+        },
+        |stream: &str| {
+            let mut last = from;
+            let mut widest = 0;
+            for (_, log, ..) in messages
+                .iter()
+                .filter(|(t, log, ..)| t.ends_with(stream) && (from..to).contains(log))
+            {
+                widest = widest.max(log - last);
+                last = *log;
+            }
+            Duration::from_nanos(widest.max(to - last))
+        },
+    );
     assert!(
-        rate("/robot/state") > 80.0,
-        "robot/state at {} Hz",
-        rate("/robot/state")
+        rate("/robot/state") > 50.0 && gap("/robot/state") < Duration::from_secs(1),
+        "robot/state at {} Hz, widest gap {:?}",
+        rate("/robot/state"),
+        gap("/robot/state")
     );
     for camera in 0..3 {
         let stream = format!("/camera/{camera}/rgb");
-        assert!(rate(&stream) > 4.0, "{stream} at {} Hz", rate(&stream));
+        assert!(
+            rate(&stream) > 2.5 && gap(&stream) < Duration::from_secs(1),
+            "{stream} at {} Hz, widest gap {:?}",
+            rate(&stream),
+            gap(&stream)
+        );
     }
 }

@@ -7,8 +7,9 @@ export CARGO_TARGET_DIR := env_var_or_default("CARGO_TARGET_DIR", home_directory
 venv := home_directory() / ".cache/deixis/venv"
 bin := CARGO_TARGET_DIR / "debug/deixis"
 release_bin := CARGO_TARGET_DIR / "release/deixis"
-# espeak-ng (Debian) speaks the ASR tests' phrases; nftables makes packet loss in the multi-host
-# tests; installed as root or through sudo.
+# espeak-ng (Debian) speaks the ASR tests' phrases and the studies with sound; nftables makes
+# packet loss in the multi-host tests; python3-rosbag writes the ROS 1 bags the import tests
+# bring in; installed as root or through sudo.
 apt := if `id -u` == "0" { "DEBIAN_FRONTEND=noninteractive apt-get install -y -q" } else { "sudo DEBIAN_FRONTEND=noninteractive apt-get install -y -q" }
 apt_update := if `id -u` == "0" { "apt-get update -q" } else { "sudo apt-get update -q" }
 
@@ -22,6 +23,7 @@ setup:
     @scripts/setup-mediapipe.sh "{{venv}}"
     @command -v espeak-ng >/dev/null || {{apt}} espeak-ng >/dev/null || ({{apt_update}} && {{apt}} espeak-ng >/dev/null)
     @command -v nft >/dev/null || {{apt}} nftables iproute2 >/dev/null || ({{apt_update}} && {{apt}} nftables iproute2 >/dev/null)
+    @test -f /usr/lib/python3/dist-packages/rosbag/bag.py || {{apt}} python3-rosbag python3-sensor-msgs python3-genpy >/dev/null || ({{apt_update}} && {{apt}} python3-rosbag python3-sensor-msgs python3-genpy >/dev/null)
 
 # Build the CLI (debug profile: tests and CI run it). A cold build took 39 minutes on two
 # cores; cargo prints each crate as it compiles it.

@@ -299,7 +299,7 @@ fn study_generate_with_a_bad_config_writes_nothing() {
 /// components and implementations.
 #[test]
 fn the_swap_lists_agree() {
-    let list = "planner=rules|language-baseline|llm|recorded|recorded+PLANNER, referent=paper|raycast, hand=rules|FILE.onnx, scene=depth";
+    let list = "planner=rules|language-baseline|llm|recorded|recorded+PLANNER, referent=paper|raycast, hand=rules|FILE.onnx, scene=depth, landmarks=mediapipe[:MODELS_DIR], speech=whisper|http:URL";
     let help = String::from_utf8_lossy(&run(&["replay", "--help"]).stdout).replace('\n', " ");
     let squeezed: String = help.split_whitespace().collect::<Vec<_>>().join(" ");
     assert!(squeezed.contains(list), "{help}");
@@ -328,6 +328,43 @@ fn the_swap_lists_agree() {
         readme.contains(&list.replace('|', "\\|")),
         "README's replay row lists other swaps"
     );
+}
+
+/// The sensor swaps check what they need before anything runs: the models' folder, the
+/// endpoint's URL, and audio in the recording.
+#[test]
+fn sensor_swaps_name_what_is_missing() {
+    let golden = concat!(env!("CARGO_MANIFEST_DIR"), "/recordings/golden/input");
+    let swap = |s: &str| run(&["replay", golden, "--out", "/nonexistent/o", "--swap", s]);
+    assert_one_line_error(
+        &swap("landmarks=mediapipe:/nonexistent/models"),
+        "swap \"landmarks=mediapipe:/nonexistent/models\": /nonexistent/models",
+    );
+    assert_one_line_error(
+        &swap("landmarks=openpose"),
+        "unknown landmark detector \"openpose\"",
+    );
+    assert_one_line_error(&swap("speech=http:localhost"), "expected speech=http:URL");
+    assert_one_line_error(
+        &swap("speech=vosk"),
+        "unknown recogniser \"vosk\" (whisper, or http:URL)",
+    );
+    // The golden study has no microphone.
+    let dir = scratch();
+    let out = dir.path().join("o");
+    let o = run(&[
+        "replay",
+        golden,
+        "--out",
+        out.to_str().unwrap(),
+        "--swap",
+        "speech=http:http://127.0.0.1:9/v1",
+    ]);
+    assert_one_line_error(
+        &o,
+        "--swap speech=http:http://127.0.0.1:9/v1: the recording holds no microphone audio",
+    );
+    assert!(!out.join("p01-open-drawers-m.mcap").exists());
 }
 
 #[test]

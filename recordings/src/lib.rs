@@ -11,6 +11,7 @@ mod info;
 mod map;
 mod mcap_out;
 mod recover;
+pub mod ros;
 mod writer;
 
 mod canonical;

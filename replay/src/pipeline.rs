@@ -41,7 +41,7 @@ impl PlannerImpl {
 
 /// The components `--swap` takes and their implementations, as the help, the error for an
 /// unknown one and the README list them.
-pub const SWAPPABLE: &str = "planner=rules|language-baseline|llm|recorded|recorded+PLANNER, referent=paper|raycast, hand=rules|FILE.onnx, scene=depth";
+pub const SWAPPABLE: &str = "planner=rules|language-baseline|llm|recorded|recorded+PLANNER, referent=paper|raycast, hand=rules|FILE.onnx, scene=depth, landmarks=mediapipe[:MODELS_DIR], speech=whisper|http:URL";
 
 /// Components chosen to run anew with a given implementation.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -59,6 +59,11 @@ pub struct Swaps {
     pub hand: Option<HandImpl>,
     /// `scene=depth`: the scene agent anew.
     pub scene: bool,
+    /// `landmarks=mediapipe[:DIR]`: MediaPipe's hand landmarks anew from the recorded RGB
+    /// frames (the models' folder), and the hand agent after it.
+    pub landmarks: Option<PathBuf>,
+    /// `speech=whisper|http:URL`: the speech agent anew on the recorded audio.
+    pub speech: Option<SpeechImpl>,
     /// `--clock`: the clock that orders the recorded inputs ([`crate::clock`]).
     pub clock: crate::clock::ClockMode,
 }
@@ -122,6 +127,35 @@ impl Swaps {
                     "swap {spec:?}: unknown hand classifier {implementation:?} (rules, or a gesture model FILE.onnx)"
                 ))
             }
+            "landmarks" if implementation == "mediapipe" || implementation.starts_with("mediapipe:") => {
+                let dir = implementation
+                    .strip_prefix("mediapipe:")
+                    .map_or_else(deixis_grounding::mediapipe::default_dir, PathBuf::from);
+                // Loaded now, so missing models stop the replay before it starts.
+                deixis_grounding::mediapipe::MediaPipeHands::load(&dir)
+                    .map_err(|e| format!("swap {spec:?}: {e}"))?;
+                self.landmarks = Some(dir);
+            }
+            "landmarks" => {
+                return Err(format!(
+                    "swap {spec:?}: unknown landmark detector {implementation:?} (mediapipe, or mediapipe:MODELS_DIR)"
+                ))
+            }
+            "speech" if implementation == "whisper" => self.speech = Some(SpeechImpl::Whisper),
+            "speech" if implementation.starts_with("http:") => {
+                let url = &implementation["http:".len()..];
+                if !(url.starts_with("http://") || url.starts_with("https://")) {
+                    return Err(format!(
+                        "swap {spec:?}: expected speech=http:URL with the endpoint's base URL (http://HOST:PORT/v1)"
+                    ));
+                }
+                self.speech = Some(SpeechImpl::Http(url.to_string()));
+            }
+            "speech" => {
+                return Err(format!(
+                    "swap {spec:?}: unknown recogniser {implementation:?} (whisper, or http:URL)"
+                ))
+            }
             "scene" if implementation == "depth" => self.scene = true,
             "scene" => {
                 return Err(format!(
@@ -171,6 +205,12 @@ impl Swaps {
         if self.scene {
             out.push("scene=depth".into());
         }
+        if let Some(dir) = &self.landmarks {
+            out.push(format!("landmarks=mediapipe:{}", dir.display()));
+        }
+        if let Some(s) = &self.speech {
+            out.push(format!("speech={}", s.name()));
+        }
         out
     }
 }
@@ -190,6 +230,47 @@ pub fn scene_config(scene: &Scene) -> SceneConfig {
             })
             .collect(),
     )
+}
+
+/// The speech recogniser of a re-run.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum SpeechImpl {
+    /// Whisper tiny.en, offline, in the project's venv (or `DEIXIS_PYTHON`).
+    Whisper,
+    /// An OpenAI-compatible transcription endpoint at this base URL.
+    Http(String),
+}
+
+impl SpeechImpl {
+    /// `whisper` or `http:URL`.
+    pub fn name(&self) -> String {
+        match self {
+            Self::Whisper => "whisper".into(),
+            Self::Http(url) => format!("http:{url}"),
+        }
+    }
+}
+
+/// The speech agent with a recogniser (a Whisper worker is started, its model loaded).
+pub fn speech_agent(implementation: &SpeechImpl) -> Result<Box<dyn Component>, String> {
+    use deixis_grounding::speech::{default_python, HttpRecogniser, Recogniser, WhisperWorker};
+    let recogniser: Box<dyn Recogniser> = match implementation {
+        SpeechImpl::Whisper => Box::new(WhisperWorker::start(&default_python())?),
+        SpeechImpl::Http(url) => Box::new(HttpRecogniser::new(
+            url,
+            "whisper-1",
+            None,
+            std::time::Duration::from_mins(1),
+        )?),
+    };
+    Ok(Box::new(deixis_grounding::SpeechAgent::new(recogniser)))
+}
+
+/// MediaPipe's landmark detector with the models in `dir`.
+pub fn landmarks_agent(dir: &std::path::Path) -> Result<Box<dyn Component>, String> {
+    Ok(Box::new(deixis_grounding::mediapipe::LandmarkAgent::new(
+        deixis_grounding::mediapipe::MediaPipeHands::load(dir)?,
+    )))
 }
 
 /// The hand agent's gesture classifier.

@@ -158,16 +158,19 @@ fn producer(stream: &str) -> &'static str {
         "plan/request" | "plan/program" | "llm/exchange" | "robot/command" => "planner",
         "robot/result" | "robot/state" | "robot/say" | "robot/tf" | "robot/3d" => "robot",
         "participant/answer" | "study/trial" => "responder",
+        "speech/words" => "speech",
+        s if s.starts_with("camera/") && s.ends_with("/hands") => "landmarks",
         _ => "sensors",
     }
 }
 
-/// Streams compared for the first divergence (robot state is implied by commands).
+/// Streams compared for the first divergence (robot state is implied by commands; per-frame
+/// landmarks by the gestures they make).
 fn compared(stream: &str) -> bool {
     !matches!(
         stream,
         "robot/state" | "hand/state" | "robot/tf" | "robot/3d" | "scene/3d" | "hand/3d"
-    ) && producer(stream) != "sensors"
+    ) && !matches!(producer(stream), "sensors" | "landmarks")
 }
 
 fn content(payload: &[u8]) -> String {
@@ -572,7 +575,38 @@ pub fn replay_session(
         .collect();
     let has = |p: &str| streams.iter().any(|s| producer(s) == p);
     // What runs anew.
-    let hand = swaps.hand.is_some() || !has("hand");
+    let landmarks = swaps.landmarks.is_some();
+    let speech = swaps.speech.is_some();
+    let needs = |swap: &str, what: &str, prefix: &str, suffix: &str| {
+        if streams
+            .iter()
+            .any(|s| s.starts_with(prefix) && s.ends_with(suffix))
+        {
+            Ok(())
+        } else {
+            Err(ReplayError::Input {
+                path: input.into(),
+                reason: format!("--swap {swap}: the recording holds no {what}"),
+            })
+        }
+    };
+    if landmarks {
+        needs(
+            "landmarks=mediapipe",
+            "camera/*/rgb frames",
+            "camera/",
+            "/rgb",
+        )?;
+    }
+    if let Some(s) = &swaps.speech {
+        needs(
+            &format!("speech={}", s.name()),
+            "microphone audio (audio/*; a study records it with `[speech] audio = true`)",
+            "audio/",
+            "",
+        )?;
+    }
+    let hand = swaps.hand.is_some() || landmarks || !has("hand");
     let scene_anew = swaps.scene || !has("scene");
     let planner = swaps.planner.is_some()
         || swaps.llm.is_some()
@@ -580,6 +614,7 @@ pub fn replay_session(
         || swaps.referent.is_some()
         || hand
         || scene_anew
+        || speech
         || !has("planner");
     let file = MappedFile::open(input)?;
     // Read once: the pre-scan and the ordered read both go by its chunk index.
@@ -606,6 +641,18 @@ pub fn replay_session(
         Box::new(Responder::new(scene.world(), answers)),
         pipeline::robot(&scene),
     ];
+    let component_error = |reason: String| ReplayError::Input {
+        path: input.into(),
+        reason,
+    };
+    if let Some(dir) = &swaps.landmarks {
+        anew.push(format!("landmarks=mediapipe:{}", dir.display()));
+        components.push(pipeline::landmarks_agent(dir).map_err(component_error)?);
+    }
+    if let Some(s) = &swaps.speech {
+        anew.push(format!("speech={}", s.name()));
+        components.push(pipeline::speech_agent(s).map_err(component_error)?);
+    }
     if hand {
         let implementation = swaps.hand.clone().unwrap_or(pipeline::HandImpl::Rules);
         anew.push(format!("hand={}", implementation.name()));
@@ -661,6 +708,8 @@ pub fn replay_session(
         "scene" => scene_anew,
         "planner" => planner,
         "robot" | "responder" => true,
+        "landmarks" => landmarks,
+        "speech" => speech,
         _ => false,
     };
     let mut builds = BTreeMap::new();

@@ -14,6 +14,7 @@ mod eval;
 mod frame;
 mod gesture;
 mod gesture_instruct;
+mod import;
 mod info;
 mod lab;
 mod play;
@@ -63,6 +64,12 @@ enum Command {
   deixis info session.mcap --json | jq .channels"
     )]
     Info(info::InfoArgs),
+    /// Bring a lab's earlier recording in as a session: a ROS 1 bag or a ROS 2 MCAP file.
+    #[command(
+        after_help = "Examples:\n  deixis import old.bag --map /cam0/image_raw=camera/0/rgb --map /cam0/camera_info=camera/0/calibration --map /audio=audio/mic0 --out old.mcap
+  deixis import ros2.mcap --map /camera/color/image_raw=camera/0/rgb --scene open_drawers --out s.mcap"
+    )]
+    Import(import::ImportArgs),
     /// Rebuild a valid, indexed file from a truncated one.
     #[command(after_help = "Examples:\n  deixis recover crashed.mcap --out fixed.mcap")]
     Recover(recover::RecoverArgs),
@@ -188,6 +195,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Record(args) => record::run(&args),
         Command::Info(args) => info::run(&args),
         Command::Recover(args) => recover::run(&args),
+        Command::Import(args) => import::run(&args),
         Command::Agent(command) => agent::run(command),
         Command::Schemas(args) => schemas::run(&args),
         Command::Render(args) => render::run(&args),

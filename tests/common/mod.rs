@@ -157,3 +157,47 @@ pub fn walk(dir: &Path) -> Vec<PathBuf> {
     }
     out
 }
+
+/// The session-relative stream of a topic `deixis/<study>/<session>/<stream>`.
+pub fn stream_of(topic: &str) -> &str {
+    topic.splitn(4, '/').nth(3).unwrap_or("")
+}
+
+/// A one-session study config (participant P01, a native speaker, one trial at one target of
+/// `task` in condition N, no recognition errors) with its cameras and `extra` TOML after.
+pub fn one_trial_study(
+    name: &str,
+    seed: u64,
+    task: &str,
+    cameras: (u32, u32, f64),
+    extra: &str,
+) -> String {
+    let (width, height, rate_hz) = cameras;
+    format!(
+        "name = \"{name}\"\nseed = {seed}\nparticipants = 1\nnative_speakers = 1\ntasks = [\"{task}\"]\n\
+         conditions = [\"N\"]\ntargets_per_task = 1\nmax_trials_per_target = 1\nresponse_timeout_s = 2.0\n\n\
+         [cameras]\nwidth = {width}\nheight = {height}\nrate_hz = {rate_hz}\n\n\
+         [speech]\nasr_error_native = 0.0\nasr_error_non_native = 0.0\n{extra}"
+    )
+}
+
+/// Generates the study of `config` (TOML text) into `dir/study`, and returns that folder.
+pub fn generate_study(dir: &Path, config: &str) -> PathBuf {
+    let path = dir.join("study.toml");
+    std::fs::write(&path, config).unwrap();
+    let study = dir.join("study");
+    let out = run(&[
+        "study",
+        "generate",
+        "--config",
+        path.to_str().unwrap(),
+        "--out",
+        study.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "study generate: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    study
+}

@@ -10,6 +10,7 @@ pub mod performance;
 pub mod responder;
 pub mod scene;
 pub mod study;
+pub mod voice;
 
 pub use participant::{LanguageModel, Participant, Person, Protocol};
 pub use scene::{Scene, SceneError, Task};

@@ -18,6 +18,7 @@ use rand::Rng;
 use crate::camera::{Body, Camera, Renderer, Shape};
 use crate::hand::{detect, gaussian, DetectorModel, Hand, HandShape};
 use crate::scene::{HandSide, Scene, Task};
+use crate::voice::{Microphone, Voice, MIC_STREAM};
 
 /// Version of the participant's behaviour, part of its build id.
 pub const COMPONENT_VERSION: u32 = 2;
@@ -113,6 +114,7 @@ enum Phase {
 const TIMER_FRAME: u64 = 1;
 const TIMER_TRIAL: u64 = 2;
 const TIMER_SPEECH_END: u64 = 4;
+const TIMER_AUDIO: u64 = 5;
 /// Trial timeouts carry their trial's number above this, so a stale one is ignored.
 const TIMER_TIMEOUT_BASE: u64 = 1 << 32;
 /// The person waits at most this long after the instruction, however busy the robot is.
@@ -161,6 +163,10 @@ pub struct Participant {
     first_trial_after_ns: u64,
     /// Trials open on the experimenter's foot pedal (`study/pedal`), not on a timer.
     pedal: bool,
+    /// Heard on a microphone too ([`Participant::with_voice`]): the voice, then the
+    /// microphone once the session has started.
+    voice: Option<Voice>,
+    mic: Option<Microphone>,
 }
 
 /// Static bodies of a world, coloured from its scene.
@@ -303,6 +309,8 @@ impl Participant {
             frame_period_ns,
             first_trial_after_ns: 1_000_000_000,
             pedal: false,
+            voice: None,
+            mic: None,
         };
         participant.refresh_static(true);
         participant
@@ -319,6 +327,14 @@ impl Participant {
     /// publishes `study/pedal`), as in the paper's study, instead of on its own timer.
     pub fn with_pedal(mut self) -> Self {
         self.pedal = true;
+        self
+    }
+
+    /// Speaks each instruction aloud as well, in `voice` (espeak-ng), on a microphone that
+    /// hears the room's noise from the session's start (`audio/mic0`): what a re-run through
+    /// a speech recogniser listens to. The simulated recogniser's `speech/words` stay.
+    pub fn with_voice(mut self, voice: Voice) -> Self {
+        self.voice = Some(voice);
         self
     }
 
@@ -641,7 +657,7 @@ impl Participant {
         words.split(' ').map(str::to_string).collect()
     }
 
-    fn start_trial(&mut self, ctx: &mut Context<'_>) {
+    fn start_trial(&mut self, ctx: &mut Context<'_>) -> Result<(), ComponentError> {
         let now = ctx.now_ns();
         self.trial_start_ns = now;
         self.phase = Phase::Instructing;
@@ -675,6 +691,12 @@ impl Participant {
         ctx.publish("study/trial", marker);
         // Speech: the words, with a mishearing at the speaker's rate.
         let mut words = self.instruction();
+        let start = now + 500_000_000;
+        if let Some(mic) = &mut self.mic {
+            // Said as meant; a recogniser may mishear it.
+            mic.say(&words.join(" "), start)
+                .map_err(|e| ComponentError::new(&self.id, format!("trial {}: {e}", self.trial)))?;
+        }
         let rate = if self.person.native {
             self.protocol.asr_error_native
         } else {
@@ -696,7 +718,6 @@ impl Participant {
             words[swap] = replacement.to_string();
             swapped = Some(swap);
         }
-        let start = now + 500_000_000;
         let per_word = 320_000_000_u64;
         let timed: Vec<Word> = words
             .iter()
@@ -725,6 +746,7 @@ impl Participant {
             end.max(now + 4_200_000_000) + self.wait_ns(),
             TIMER_TIMEOUT_BASE + self.trial,
         );
+        Ok(())
     }
 
     fn wait_ns(&self) -> u64 {
@@ -873,13 +895,18 @@ impl Component for Participant {
             ctx.set_timer(ctx.now_ns() + self.first_trial_after_ns, TIMER_TRIAL);
         }
         ctx.set_timer(ctx.now_ns() + self.frame_period_ns, TIMER_FRAME);
+        if let Some(voice) = self.voice.clone() {
+            let mic = Microphone::new(voice, ctx.now_ns());
+            ctx.set_timer(mic.next_due_ns(), TIMER_AUDIO);
+            self.mic = Some(mic);
+        }
         Ok(())
     }
 
     fn handle(&mut self, input: &Incoming, ctx: &mut Context<'_>) -> Result<(), ComponentError> {
         if input.stream == "study/pedal" {
             if self.pedal && self.phase == Phase::Idle {
-                self.start_trial(ctx);
+                self.start_trial(ctx)?;
             }
         } else if input.stream == "robot/state" {
             let s: RobotState = input.decode().map_err(|e| {
@@ -950,7 +977,15 @@ impl Component for Participant {
                     ctx.set_timer(ctx.now_ns() + self.frame_period_ns, TIMER_FRAME);
                 }
             }
-            TIMER_TRIAL if self.phase == Phase::Idle => self.start_trial(ctx),
+            TIMER_TRIAL if self.phase == Phase::Idle => self.start_trial(ctx)?,
+            TIMER_AUDIO => {
+                if let Some(mic) = &mut self.mic {
+                    ctx.publish(MIC_STREAM, mic.chunk());
+                    if self.phase != Phase::Done {
+                        ctx.set_timer(mic.next_due_ns(), TIMER_AUDIO);
+                    }
+                }
+            }
             TIMER_SPEECH_END => {
                 if let Some(words) = self.pending_words.take() {
                     ctx.publish("speech/words", words);

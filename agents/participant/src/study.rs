@@ -39,6 +39,18 @@ pub struct SpeechConfig {
     pub asr_error_native: f64,
     /// Non-native speakers.
     pub asr_error_non_native: f64,
+    /// Each instruction is spoken aloud too (espeak-ng, a voice and rate per participant) on
+    /// the microphone stream `audio/mic0`, for re-runs through a real recogniser
+    /// (`deixis replay --swap speech=whisper`). Off unless set.
+    #[serde(default)]
+    pub audio: bool,
+    /// The room's noise on the microphone, RMS in dB below full scale.
+    #[serde(default = "default_room_noise_dbfs")]
+    pub room_noise_dbfs: f64,
+}
+
+fn default_room_noise_dbfs() -> f64 {
+    -55.0
 }
 
 /// How people point.
@@ -406,6 +418,12 @@ impl StudyConfig {
                 return bad(format!("{key} = {v}: must be a probability"));
             }
         }
+        if !(config.speech.room_noise_dbfs >= -120.0 && config.speech.room_noise_dbfs <= -20.0) {
+            return bad(format!(
+                "speech.room_noise_dbfs = {}: must be in [-120, -20] (dB below full scale; speech is about -20)",
+                config.speech.room_noise_dbfs
+            ));
+        }
         let p = &config.pointing;
         if !(p.std_deg_min >= 0.0 && p.std_deg_min <= p.std_deg_max && p.std_deg_max < 90.0) {
             return bad("pointing: need 0 <= std_deg_min <= std_deg_max < 90".into());
@@ -640,10 +658,20 @@ pub fn session_participant(
         },
     };
     let cameras = scene.cameras(config.cameras.width, config.cameras.height);
-    (
-        session_seed,
-        Participant::new(scene.clone(), person.clone(), protocol, cameras),
-    )
+    let mut participant = Participant::new(scene.clone(), person.clone(), protocol, cameras);
+    if config.speech.audio {
+        let index = person.pseudonym[1..]
+            .parse::<usize>()
+            .unwrap_or(1)
+            .saturating_sub(1);
+        participant = participant.with_voice(crate::voice::Voice::of(
+            index,
+            person.native,
+            config.speech.room_noise_dbfs,
+            session_seed ^ 0x006e_6f69_7365,
+        ));
+    }
+    (session_seed, participant)
 }
 
 /// Generates one session file.

@@ -299,7 +299,7 @@ fn study_generate_with_a_bad_config_writes_nothing() {
 /// components and implementations.
 #[test]
 fn the_swap_lists_agree() {
-    let list = "planner=rules|language-baseline|llm|recorded|recorded+PLANNER, referent=paper|raycast, hand=rules|FILE.onnx, scene=depth, landmarks=mediapipe[:MODELS_DIR], speech=whisper|http:URL";
+    let list = "planner=rules|language-baseline|llm|recorded|recorded+PLANNER, referent=paper|raycast, hand=rules|FILE.onnx, scene=depth, landmarks=mediapipe[:MODELS_DIR], speech=whisper|http:URL|recorded";
     let help = String::from_utf8_lossy(&run(&["replay", "--help"]).stdout).replace('\n', " ");
     let squeezed: String = help.split_whitespace().collect::<Vec<_>>().join(" ");
     assert!(squeezed.contains(list), "{help}");
@@ -347,7 +347,7 @@ fn sensor_swaps_name_what_is_missing() {
     assert_one_line_error(&swap("speech=http:localhost"), "expected speech=http:URL");
     assert_one_line_error(
         &swap("speech=vosk"),
-        "unknown recogniser \"vosk\" (whisper, or http:URL)",
+        "unknown recogniser \"vosk\" (whisper, http:URL or recorded)",
     );
     // The golden study has no microphone.
     let dir = scratch();

@@ -193,3 +193,127 @@ fn a_study_with_sound_replays_through_mediapipe_and_whisper_byte_for_byte() {
         words.text
     );
 }
+
+/// `speech=http:URL` records the endpoint's answers (`asr/exchange`); `speech=recorded` serves
+/// them again with the endpoint gone, and the re-run comes out message for message the same.
+#[test]
+fn an_endpoints_answers_are_recorded_and_served_again_offline() {
+    use std::io::BufRead as _;
+    let dir = scratch();
+    let study = generate_study(
+        dir.path(),
+        &one_trial_study("asr", 6, "fetch_tools", (96, 72, 2.0), "audio = true\n"),
+    );
+    // Whisper behind an OpenAI-compatible endpoint on a free port.
+    let mut server = std::process::Command::new(common::venv_python())
+        .arg(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/scripts/asr_worker.py"
+        ))
+        .args(["--serve", "127.0.0.1:0"])
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .expect("the venv's python runs (just setup)");
+    let mut line = String::new();
+    std::io::BufReader::new(server.stdout.take().unwrap())
+        .read_line(&mut line)
+        .unwrap();
+    let ready: serde_json::Value = serde_json::from_str(&line).unwrap_or_else(|e| {
+        let _ = server.kill();
+        panic!("the endpoint did not start ({line:?}): {e}")
+    });
+    let url = format!("http://{}/v1", ready["listening"].as_str().unwrap());
+    let asked = dir.path().join("asked");
+    let o = run(&[
+        "replay",
+        study.to_str().unwrap(),
+        "--swap",
+        &format!("speech=http:{url}"),
+        "--out",
+        asked.to_str().unwrap(),
+    ]);
+    let _ = server.kill();
+    let _ = server.wait();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let first = messages(&asked.join("p01-fetch-tools-n.mcap"));
+    let exchanges: Vec<deixis_schemas::AsrExchange> = of(&first, "asr/exchange")
+        .map(|m| decode(&m.3).unwrap())
+        .collect();
+    let words: Vec<SpeechWords> = of(&first, "speech/words")
+        .map(|m| decode(&m.3).unwrap())
+        .collect();
+    assert_eq!((exchanges.len(), words.len()), (1, 1));
+    assert_eq!(exchanges[0].endpoint, format!("{url}/audio/transcriptions"));
+    let said: Vec<&str> = exchanges[0].words.iter().map(|w| w.text.as_str()).collect();
+    assert_eq!(said.join(" "), words[0].text);
+
+    // The endpoint is gone: the recorded answers serve the same utterance.
+    let served = dir.path().join("served");
+    let o = run(&[
+        "replay",
+        asked.join("p01-fetch-tools-n.mcap").to_str().unwrap(),
+        "--swap",
+        "speech=recorded",
+        "--out",
+        served.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let again = messages(&served.join("p01-fetch-tools-n.mcap"));
+    // A re-run lets the robot run 2 s past the input's last message: the served one, whose
+    // input is the first re-run, ends 2 s later with the robot's idle state alone.
+    let end = first.last().unwrap().1;
+    let (within, after): (Vec<_>, Vec<_>) = again.into_iter().partition(|m| m.1 <= end);
+    // The same messages, but for the build id of the speech agent (its recogniser is named
+    // in it: `http-whisper-1` against `recorded`).
+    let unbuilt = |m: &(String, u64, u64, Vec<u8>)| {
+        let mut v: serde_json::Value = serde_json::from_slice(&m.3).unwrap();
+        if v["envelope"]["source"] == "speech" {
+            v["envelope"]["build"] = serde_json::Value::Null;
+        }
+        (m.0.clone(), m.1, m.2, v)
+    };
+    let speech_builds = |all: &[(String, u64, u64, Vec<u8>)]| {
+        all.iter()
+            .map(|m| serde_json::from_slice::<serde_json::Value>(&m.3).unwrap())
+            .filter(|v| v["envelope"]["source"] == "speech")
+            .map(|v| {
+                v["envelope"]["build"]
+                    .as_str()
+                    .unwrap_or_default()
+                    .to_string()
+            })
+            .collect::<std::collections::BTreeSet<_>>()
+    };
+    assert!(speech_builds(&first)
+        .iter()
+        .all(|b| b.contains("+speech+http-whisper-1+")));
+    assert!(speech_builds(&within)
+        .iter()
+        .all(|b| b.contains("+speech+recorded+")));
+    if let Some((a, b)) = first
+        .iter()
+        .map(unbuilt)
+        .zip(within.iter().map(unbuilt))
+        .find(|(a, b)| a != b)
+    {
+        panic!("the served re-run differs from the one that asked: {a:?}\nvs {b:?}");
+    }
+    assert_eq!(within.len(), first.len());
+    assert!(after
+        .iter()
+        .all(|m| ["robot/state", "robot/tf", "robot/3d"].contains(&stream(&m.0))));
+    // A recording without answers cannot be served.
+    let o = run(&[
+        "replay",
+        study.to_str().unwrap(),
+        "--swap",
+        "speech=recorded",
+        "--out",
+        dir.path().join("none").to_str().unwrap(),
+    ]);
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && e.contains("holds no asr/exchange events"),
+        "{e}"
+    );
+}

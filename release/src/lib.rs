@@ -91,7 +91,7 @@ pub fn consent_kind(stream: &str) -> Option<&'static str> {
     }
     match stream {
         // What the person said, and the prompts and requests that quote it.
-        "speech/words" | "plan/request" | "llm/exchange" => Some("transcript"),
+        "speech/words" | "asr/exchange" | "plan/request" | "llm/exchange" => Some("transcript"),
         _ => None,
     }
 }

@@ -41,7 +41,7 @@ impl PlannerImpl {
 
 /// The components `--swap` takes and their implementations, as the help, the error for an
 /// unknown one and the README list them.
-pub const SWAPPABLE: &str = "planner=rules|language-baseline|llm|recorded|recorded+PLANNER, referent=paper|raycast, hand=rules|FILE.onnx, scene=depth, landmarks=mediapipe[:MODELS_DIR], speech=whisper|http:URL";
+pub const SWAPPABLE: &str = "planner=rules|language-baseline|llm|recorded|recorded+PLANNER, referent=paper|raycast, hand=rules|FILE.onnx, scene=depth, landmarks=mediapipe[:MODELS_DIR], speech=whisper|http:URL|recorded";
 
 /// Components chosen to run anew with a given implementation.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -142,6 +142,7 @@ impl Swaps {
                 ))
             }
             "speech" if implementation == "whisper" => self.speech = Some(SpeechImpl::Whisper),
+            "speech" if implementation == "recorded" => self.speech = Some(SpeechImpl::Recorded),
             "speech" if implementation.starts_with("http:") => {
                 let url = &implementation["http:".len()..];
                 if !(url.starts_with("http://") || url.starts_with("https://")) {
@@ -153,7 +154,7 @@ impl Swaps {
             }
             "speech" => {
                 return Err(format!(
-                    "swap {spec:?}: unknown recogniser {implementation:?} (whisper, or http:URL)"
+                    "swap {spec:?}: unknown recogniser {implementation:?} (whisper, http:URL or recorded)"
                 ))
             }
             "scene" if implementation == "depth" => self.scene = true,
@@ -239,6 +240,8 @@ pub enum SpeechImpl {
     Whisper,
     /// An OpenAI-compatible transcription endpoint at this base URL.
     Http(String),
+    /// The endpoint answers the recording holds (`asr/exchange`), served by audio hash.
+    Recorded,
 }
 
 impl SpeechImpl {
@@ -247,14 +250,24 @@ impl SpeechImpl {
         match self {
             Self::Whisper => "whisper".into(),
             Self::Http(url) => format!("http:{url}"),
+            Self::Recorded => "recorded".into(),
         }
     }
 }
 
-/// The speech agent with a recogniser (a Whisper worker is started, its model loaded).
-pub fn speech_agent(implementation: &SpeechImpl) -> Result<Box<dyn Component>, String> {
-    use deixis_grounding::speech::{default_python, HttpRecogniser, Recogniser, WhisperWorker};
+/// The speech agent with a recogniser (a Whisper worker is started, its model loaded;
+/// `recorded` serves `exchanges`, a recording's `asr/exchange` events).
+pub fn speech_agent(
+    implementation: &SpeechImpl,
+    exchanges: Vec<deixis_schemas::AsrExchange>,
+) -> Result<Box<dyn Component>, String> {
+    use deixis_grounding::speech::{
+        default_python, HttpRecogniser, Recogniser, RecordedRecogniser, WhisperWorker,
+    };
     let recogniser: Box<dyn Recogniser> = match implementation {
+        SpeechImpl::Recorded => Box::new(RecordedRecogniser::from_exchanges(exchanges).ok_or(
+            "speech=recorded: the recording holds no asr/exchange events (a re-run with speech=http:URL records them)",
+        )?),
         SpeechImpl::Whisper => Box::new(WhisperWorker::start(&default_python())?),
         SpeechImpl::Http(url) => Box::new(HttpRecogniser::new(
             url,

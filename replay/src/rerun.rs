@@ -158,7 +158,7 @@ fn producer(stream: &str) -> &'static str {
         "plan/request" | "plan/program" | "llm/exchange" | "robot/command" => "planner",
         "robot/result" | "robot/state" | "robot/say" | "robot/tf" | "robot/3d" => "robot",
         "participant/answer" | "study/trial" => "responder",
-        "speech/words" => "speech",
+        "speech/words" | "asr/exchange" => "speech",
         s if s.starts_with("camera/") && s.ends_with("/hands") => "landmarks",
         _ => "sensors",
     }
@@ -435,6 +435,8 @@ struct Prescan {
     recorded_planner: Option<String>,
     answers: BTreeMap<u64, Answer>,
     exchanges: Vec<deixis_schemas::LlmExchange>,
+    /// The recorded recognition endpoint's answers.
+    asr: Vec<deixis_schemas::AsrExchange>,
     /// The hosts' clock measurements (`lab/<host>/clock`).
     correction: Correction,
 }
@@ -458,6 +460,11 @@ impl Prescan {
                     self.exchanges.push(e);
                 }
             }
+            "asr/exchange" => {
+                if let Ok(e) = decode::<deixis_schemas::AsrExchange>(data) {
+                    self.asr.push(e);
+                }
+            }
             "plan/program" if self.recorded_planner.is_none() => {
                 self.recorded_planner = decode::<PlanProgram>(data).ok().map(|p| p.planner);
             }
@@ -470,7 +477,7 @@ impl Prescan {
 fn prescanned(stream: &str) -> bool {
     matches!(
         stream,
-        "study/trial" | "participant/answer" | "llm/exchange" | "plan/program"
+        "study/trial" | "participant/answer" | "llm/exchange" | "asr/exchange" | "plan/program"
     ) || (stream.starts_with("lab/") && stream.ends_with("/clock"))
 }
 
@@ -624,6 +631,7 @@ pub fn replay_session(
         recorded_planner,
         answers,
         exchanges,
+        asr,
         mut correction,
     } = prescan(
         file.bytes(),
@@ -651,7 +659,7 @@ pub fn replay_session(
     }
     if let Some(s) = &swaps.speech {
         anew.push(format!("speech={}", s.name()));
-        components.push(pipeline::speech_agent(s).map_err(component_error)?);
+        components.push(pipeline::speech_agent(s, asr).map_err(component_error)?);
     }
     if hand {
         let implementation = swaps.hand.clone().unwrap_or(pipeline::HandImpl::Rules);

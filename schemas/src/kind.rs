@@ -107,6 +107,7 @@ kinds! {
     DetectedObjects: crate::SceneObjects, "deixis.SceneObjects", "detector/objects";
     SpeechWords: crate::SpeechWords, "deixis.SpeechWords", "speech/words";
     AudioChunk: crate::AudioChunk, "deixis.AudioChunk", "audio/*";
+    AsrExchange: crate::AsrExchange, "deixis.AsrExchange", "asr/exchange";
     PlanRequest: crate::PlanRequest, "deixis.PlanRequest", "plan/request";
     PlanProgram: crate::PlanProgram, "deixis.PlanProgram", "plan/program";
     LlmExchange: crate::LlmExchange, "deixis.LlmExchange", "llm/exchange";

@@ -45,7 +45,7 @@ pub use robot::{
     CommandFailure, Primitive, RobotCommand, RobotResult, RobotSay, RobotState, SayKind,
 };
 pub use scene::{SceneObject, SceneObjects};
-pub use speech::{AudioChunk, SpeechWords, Word};
+pub use speech::{AsrExchange, AsrWord, AudioChunk, SpeechWords, Word};
 pub use study::{Answer, Condition, ParticipantAnswer, Pedal, StudyTrial, Target, TrialPhase};
 
 /// Version of the event schemas. Recorded in every channel's metadata; a reader refuses a

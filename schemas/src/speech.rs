@@ -57,3 +57,39 @@ pub struct AudioChunk {
 }
 
 impl_event!(AudioChunk => AudioChunk);
+
+/// One word as a recognition endpoint gave it, in seconds from its utterance's start.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct AsrWord {
+    /// The word.
+    pub text: String,
+    /// Start, seconds from the utterance's first sample.
+    pub start_s: f64,
+    /// End, seconds from the utterance's first sample.
+    pub end_s: f64,
+    /// Confidence, 0..1.
+    pub confidence: f32,
+}
+
+/// One utterance sent to a recognition endpoint and its answer (stream `asr/exchange`), so a
+/// later re-run can serve the same answer offline (`--swap speech=recorded`). Holds no wall
+/// clock: the bytes are the same on every run that gets the same answer.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct AsrExchange {
+    /// Message envelope.
+    pub envelope: Envelope,
+    /// SHA-256 of the utterance's rate and samples: the key a recorded recogniser answers by.
+    pub audio_hash: String,
+    /// The utterance's first sample, ns on the session clock.
+    pub utterance_start_ns: u64,
+    /// Endpoint URL.
+    pub endpoint: String,
+    /// Model name sent.
+    pub model: String,
+    /// The words it answered.
+    pub words: Vec<AsrWord>,
+}
+
+impl_event!(AsrExchange => AsrExchange);

@@ -22,8 +22,9 @@ use std::time::Duration;
 
 use base64::Engine as _;
 use deixis_runtime::{Component, ComponentError, Context, Incoming};
-use deixis_schemas::{AudioChunk, Envelope, SpeechWords, Word};
+use deixis_schemas::{AsrExchange, AsrWord, AudioChunk, Envelope, SpeechWords, Word};
 use serde::Deserialize;
+use sha2::Digest as _;
 
 /// Version of the speech agent's behaviour, part of its build id.
 pub const COMPONENT_VERSION: u32 = 1;
@@ -50,6 +51,77 @@ pub trait Recogniser: Send {
     fn name(&self) -> String;
     /// Recognises one utterance.
     fn transcribe(&mut self, pcm: &[i16], rate_hz: u32) -> Result<Vec<HeardWord>, String>;
+    /// A remote recogniser's endpoint and model: its answers are recorded (`asr/exchange`) so
+    /// a re-run can serve them offline. `None` for one that runs here.
+    fn endpoint(&self) -> Option<(String, String)> {
+        None
+    }
+}
+
+/// The key an utterance's recorded answer is served by: SHA-256 of its rate and samples.
+pub fn audio_hash(pcm: &[i16], rate_hz: u32) -> String {
+    let mut h = sha2::Sha256::new();
+    h.update(rate_hz.to_le_bytes());
+    for s in pcm {
+        h.update(s.to_le_bytes());
+    }
+    h.finalize().iter().fold(String::new(), |mut out, b| {
+        let _ = std::fmt::Write::write_fmt(&mut out, format_args!("{b:02x}"));
+        out
+    })
+}
+
+/// A recording's endpoint answers, served again by audio hash (`--swap speech=recorded`): the
+/// same words for the same utterance, with the endpoint gone. An utterance it has no answer for
+/// is an error naming it.
+pub struct RecordedRecogniser {
+    answers: std::collections::BTreeMap<String, AsrExchange>,
+    endpoint: Option<(String, String)>,
+}
+
+impl RecordedRecogniser {
+    /// From a recording's `asr/exchange` events (`None` when there are none).
+    pub fn from_exchanges(exchanges: Vec<AsrExchange>) -> Option<Self> {
+        let endpoint = exchanges
+            .first()
+            .map(|e| (e.endpoint.clone(), e.model.clone()));
+        let answers: std::collections::BTreeMap<String, AsrExchange> = exchanges
+            .into_iter()
+            .map(|e| (e.audio_hash.clone(), e))
+            .collect();
+        (!answers.is_empty()).then_some(Self { answers, endpoint })
+    }
+}
+
+impl Recogniser for RecordedRecogniser {
+    fn name(&self) -> String {
+        "recorded".into()
+    }
+
+    fn transcribe(&mut self, pcm: &[i16], rate_hz: u32) -> Result<Vec<HeardWord>, String> {
+        let hash = audio_hash(pcm, rate_hz);
+        let e = self.answers.get(&hash).ok_or_else(|| {
+            format!(
+                "speech=recorded: the recording holds no answer for this utterance (audio {})",
+                &hash[..12]
+            )
+        })?;
+        Ok(e.words
+            .iter()
+            .map(|w| HeardWord {
+                text: w.text.clone(),
+                start_s: w.start_s,
+                end_s: w.end_s,
+                confidence: w.confidence,
+            })
+            .collect())
+    }
+
+    /// Recorded again, as the endpoint's were: a re-run served from the recording writes the
+    /// same `asr/exchange` events as the run that asked the endpoint.
+    fn endpoint(&self) -> Option<(String, String)> {
+        self.endpoint.clone()
+    }
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -548,6 +620,10 @@ impl Recogniser for HttpRecogniser {
         format!("http-{}", self.model)
     }
 
+    fn endpoint(&self) -> Option<(String, String)> {
+        Some((self.url.clone(), self.model.clone()))
+    }
+
     fn transcribe(&mut self, pcm: &[i16], rate_hz: u32) -> Result<Vec<HeardWord>, String> {
         // multipart/form-data by hand (a fixed boundary that cannot occur in the text fields).
         let boundary = "deixis-8c1f0d3e2b7a49c6";
@@ -652,21 +728,67 @@ impl SpeechAgent {
         let number = self.next_utterance;
         self.next_utterance += 1;
         let recogniser = self.recogniser.clone();
-        ctx.offload("speech/words", move || {
+        let dropped = move |e: String, u: &Utterance| {
+            format!(
+                "utterance {number} at {:.3} s dropped: {e}",
+                u.start_ns as f64 / 1e9
+            )
+        };
+        let endpoint = self.recogniser.lock().ok().and_then(|r| r.endpoint());
+        let Some((url, model)) = endpoint else {
+            ctx.offload("speech/words", move || {
+                let heard = recogniser
+                    .lock()
+                    .map_err(|_| "the recogniser failed on an earlier utterance".to_string())
+                    .and_then(|mut r| r.transcribe(&u.samples, u.rate_hz))
+                    .map_err(|e| dropped(e, &u))?;
+                Ok(words_event(number, &u, heard))
+            });
+            return;
+        };
+        // A remote recogniser: its answer is recorded first (`asr/exchange`), then the words
+        // are made of it. The component's jobs run in order, so the second finds the first's.
+        let answer: Arc<Mutex<Option<Heard>>> = Arc::new(Mutex::new(None));
+        let slot = answer.clone();
+        ctx.offload("asr/exchange", move || {
             let heard = recogniser
                 .lock()
                 .map_err(|_| "the recogniser failed on an earlier utterance".to_string())
                 .and_then(|mut r| r.transcribe(&u.samples, u.rate_hz))
-                .map_err(|e| {
-                    format!(
-                        "utterance {number} at {:.3} s dropped: {e}",
-                        u.start_ns as f64 / 1e9
-                    )
-                })?;
-            Ok(words_event(number, &u, heard))
+                .map_err(|e| dropped(e, &u))?;
+            let exchange = AsrExchange {
+                envelope: Envelope::default(),
+                audio_hash: audio_hash(&u.samples, u.rate_hz),
+                utterance_start_ns: u.start_ns,
+                endpoint: url,
+                model,
+                words: heard
+                    .iter()
+                    .map(|w| AsrWord {
+                        text: w.text.clone(),
+                        start_s: w.start_s,
+                        end_s: w.end_s,
+                        confidence: w.confidence,
+                    })
+                    .collect(),
+            };
+            if let Ok(mut s) = slot.lock() {
+                *s = Some((u, heard));
+            }
+            Ok(Some(exchange))
+        });
+        ctx.offload("speech/words", move || {
+            Ok(answer
+                .lock()
+                .ok()
+                .and_then(|mut s| s.take())
+                .and_then(|(u, heard)| words_event(number, &u, heard)))
         });
     }
 }
+
+/// An utterance and what the recogniser heard in it.
+type Heard = (Utterance, Vec<HeardWord>);
 
 /// The final words of an utterance (`None` when nothing was heard).
 fn words_event(number: u64, u: &Utterance, heard: Vec<HeardWord>) -> Option<SpeechWords> {

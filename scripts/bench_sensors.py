@@ -54,7 +54,8 @@ def run(cmd):
 
 
 def measures(binary, folder):
-    return json.loads(run([binary, "eval", folder, "--json"]))
+    """The paper's measures per task and condition (`deixis eval --json`'s cells)."""
+    return json.loads(run([binary, "eval", folder, "--json"]))["cells"]
 
 
 def main():

@@ -9,8 +9,12 @@ use std::path::Path;
 
 use common::{run, scratch};
 
-fn golden() -> &'static Path {
-    Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/recordings/golden"))
+/// The golden studies: condition M (`golden`), and a pointing session in condition N
+/// (`golden-n`: hand rays, gestures and referent detection).
+const GOLDEN: [&str; 2] = ["golden", "golden-n"];
+
+fn golden(name: &str) -> std::path::PathBuf {
+    Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/recordings")).join(name)
 }
 
 fn same_files(want: &Path, got: &Path) {
@@ -39,35 +43,76 @@ fn same_files(want: &Path, got: &Path) {
 
 #[test]
 fn golden_study_regenerates_and_replays_byte_for_byte() {
-    let dir = scratch();
-    let input = dir.path().join("input");
-    let out = run(&[
-        "study",
-        "generate",
-        "--config",
-        golden().join("study.toml").to_str().unwrap(),
-        "--out",
-        input.to_str().unwrap(),
-    ]);
+    for name in GOLDEN {
+        let golden = golden(name);
+        let dir = scratch();
+        let input = dir.path().join("input");
+        let out = run(&[
+            "study",
+            "generate",
+            "--config",
+            golden.join("study.toml").to_str().unwrap(),
+            "--out",
+            input.to_str().unwrap(),
+        ]);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        same_files(&golden.join("input"), &input);
+        let replayed = dir.path().join("expected");
+        let out = run(&[
+            "replay",
+            golden.join("input").to_str().unwrap(),
+            "--swap",
+            "planner=language-baseline",
+            "--out",
+            replayed.to_str().unwrap(),
+        ]);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        same_files(&golden.join("expected"), &replayed);
+    }
+}
+
+/// The pointing golden session holds what it is there to check: the hand agent's rays and
+/// gestures, and a program planned from the pointing.
+#[test]
+fn the_pointing_golden_session_holds_rays_gestures_and_a_pointing_program() {
+    let path = golden("golden-n").join("input/p01-fetch-tools-n.mcap");
+    let bytes = std::fs::read(&path).unwrap();
+    let mut count = std::collections::BTreeMap::<String, usize>::new();
+    let mut programs = Vec::new();
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        let stream = m
+            .channel
+            .topic
+            .splitn(4, '/')
+            .nth(3)
+            .unwrap_or("")
+            .to_string();
+        if stream == "plan/program" {
+            programs.push(String::from_utf8_lossy(&m.data).into_owned());
+        }
+        *count.entry(stream).or_default() += 1;
+    }
+    for s in [
+        "hand/ray",
+        "hand/gesture",
+        "camera/0/hands",
+        "scene/objects",
+    ] {
+        assert!(count.get(s).copied().unwrap_or(0) > 0, "no {s}: {count:?}");
+    }
     assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+        programs
+            .iter()
+            .any(|p| p.contains("Gesture: pointing") && p.contains("detect_referred_obj_pos")),
+        "{programs:?}"
     );
-    same_files(&golden().join("input"), &input);
-    let replayed = dir.path().join("expected");
-    let out = run(&[
-        "replay",
-        golden().join("input").to_str().unwrap(),
-        "--swap",
-        "planner=language-baseline",
-        "--out",
-        replayed.to_str().unwrap(),
-    ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    same_files(&golden().join("expected"), &replayed);
 }

@@ -115,6 +115,9 @@ const TIMER_FRAME: u64 = 1;
 const TIMER_TRIAL: u64 = 2;
 const TIMER_SPEECH_END: u64 = 4;
 const TIMER_AUDIO: u64 = 5;
+/// How long after the end of speech a recogniser on the microphone reports its words: the
+/// speech agent's endpointer waits for 0.6 s of silence, and audio comes in 100 ms chunks.
+const ENDPOINT_DELAY_NS: u64 = 700_000_000;
 /// Trial timeouts carry their trial's number above this, so a stale one is ignored.
 const TIMER_TIMEOUT_BASE: u64 = 1 << 32;
 /// The person waits at most this long after the instruction, however busy the robot is.
@@ -692,11 +695,14 @@ impl Participant {
         // Speech: the words, with a mishearing at the speaker's rate.
         let mut words = self.instruction();
         let start = now + 500_000_000;
-        if let Some(mic) = &mut self.mic {
-            // Said as meant; a recogniser may mishear it.
-            mic.say(&words.join(" "), start)
-                .map_err(|e| ComponentError::new(&self.id, format!("trial {}: {e}", self.trial)))?;
-        }
+        // Heard on the microphone too: said as meant (a recogniser may mishear it); when it
+        // ends there is when the words end.
+        let spoken_until = match &mut self.mic {
+            Some(mic) => Some(mic.say(&words.join(" "), start).map_err(|e| {
+                ComponentError::new(&self.id, format!("trial {}: {e}", self.trial))
+            })?),
+            None => None,
+        };
         let rate = if self.person.native {
             self.protocol.asr_error_native
         } else {
@@ -718,7 +724,10 @@ impl Participant {
             words[swap] = replacement.to_string();
             swapped = Some(swap);
         }
-        let per_word = 320_000_000_u64;
+        // Without a voice, 0.32 s a word; with one, the words share the time it spoke.
+        let per_word = spoken_until.map_or(320_000_000_u64, |until| {
+            (until - start + 60_000_000) / (words.len().max(1) as u64)
+        });
         let timed: Vec<Word> = words
             .iter()
             .enumerate()
@@ -740,7 +749,11 @@ impl Participant {
             text,
             is_final: true,
         });
-        ctx.set_timer(end, TIMER_SPEECH_END);
+        // The recogniser reports when the utterance ends; one listening to the microphone, once
+        // its endpointer has heard 0.6 s of silence after it (in 100 ms chunks): about when
+        // a real recogniser re-run on the recorded audio reports.
+        let reported = spoken_until.map_or(end, |until| until + ENDPOINT_DELAY_NS);
+        ctx.set_timer(reported, TIMER_SPEECH_END);
         self.speech_end_ns = end;
         ctx.set_timer(
             end.max(now + 4_200_000_000) + self.wait_ns(),

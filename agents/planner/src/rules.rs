@@ -6,10 +6,14 @@
 //! The library: pointing with "that drawer" opens the drawer pointed at; pointing with a
 //! request for an object hands over the object pointed at (of the kind named); pointing with
 //! "pick up", "put" or "move" picks up the object, places at the location, or moves in the
-//! direction pointed at; a raised palm (stop) stops the arm; a thumbs up, OK or pinch closes
-//! the gripper (grasp what is below); a thumbs down asks for a correction; an open palm up
-//! takes what the robot holds. A row and column in the words open that drawer whatever the hand
-//! does. A deictic word ("that", "this", "there") with no pointing seen is an error the robot
+//! direction pointed at; a raised palm (stop) stops the arm; an open palm up (the handover
+//! request) hands what the robot holds to that hand. A row and column in the words open that
+//! drawer whatever the hand does. Those are the mappings a pointing-and-handover gesture library
+//! has without knowing a benchmark. Thumbs up, thumbs down, OK and pinch mean nothing here on
+//! their own (a yes, a no, a size: what they ask the robot to do depends on the moment, which is
+//! what the paper's LLM planner reads and a fixed library cannot); an earlier version mapped
+//! them onto GestureInstruct's expected calls (close the gripper, ask), fitted to the benchmark,
+//! and scored 22.2 % with them. A deictic word ("that", "this", "there") with no pointing seen is an error the robot
 //! says aloud; anything else is not understood.
 
 use crate::baseline::{asks_for_object, drawer_program, fetch_program, quoted, row_and_column};
@@ -100,13 +104,7 @@ pub fn program(instruction: &str, gesture: Option<&str>) -> Result<String, Strin
         "stop" => Ok(format!(
             "# Instruction: {heard}\n# Gesture: stop\nstop()\nsay('Stopping.')\n"
         )),
-        // The rest of the library: hand shapes that need no words.
-        "thumbs_up" | "ok" | "pinch" => Ok(format!(
-            "# Instruction: {heard}\n# Gesture: {label}\nclose_gripper()\n"
-        )),
-        "thumbs_down" => Ok(format!(
-            "# Instruction: {heard}\n# Gesture: thumbs_down\nask('What should I do instead?')\n"
-        )),
+        // The rest of the library: the handover request, which needs no words.
         "palm_up" => Ok(format!(
             "# Instruction: {heard}\n# Gesture: palm_up\nhand_over_at_pos(detect_hand_center_pos())\n"
         )),

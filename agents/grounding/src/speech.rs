@@ -705,6 +705,9 @@ pub struct SpeechAgent {
     recogniser: Arc<Mutex<Box<dyn Recogniser>>>,
     /// The recogniser's name, for the build id.
     recogniser_name: String,
+    /// A remote recogniser's endpoint and model (its answers are recorded), read once: the
+    /// recogniser is locked by the job transcribing, which the event loop must not wait for.
+    endpoint: Option<(String, String)>,
     endpointer: Option<Endpointer>,
     next_utterance: u64,
 }
@@ -715,6 +718,7 @@ impl SpeechAgent {
         Self {
             id: "speech".into(),
             recogniser_name: recogniser.name(),
+            endpoint: recogniser.endpoint(),
             recogniser: Arc::new(Mutex::new(recogniser)),
             endpointer: None,
             next_utterance: 0,
@@ -734,8 +738,7 @@ impl SpeechAgent {
                 u.start_ns as f64 / 1e9
             )
         };
-        let endpoint = self.recogniser.lock().ok().and_then(|r| r.endpoint());
-        let Some((url, model)) = endpoint else {
+        let Some((url, model)) = self.endpoint.clone() else {
             ctx.offload("speech/words", move || {
                 let heard = recogniser
                     .lock()

@@ -53,6 +53,13 @@ bench-flood:
 crash: setup build
     cargo test --workspace --test crash -- --nocapture --test-threads 1
 
+# Every fuzz target (fuzz/fuzz_targets: session files, events, the agents' inputs, configs, LLM
+# answers run on the simulated Panda, ROS bags) for SECONDS each under libFuzzer (cargo fuzz
+# and the nightly toolchain, installed the first time); a crash fails it, figures go to
+# bench/results/fuzz.json. CI runs a short pass.
+fuzz seconds="60": setup
+    DEIXIS_PYTHON="{{venv}}/bin/python" scripts/fuzz.sh {{seconds}}
+
 # Every test: unit, integration over Zenoh, schema freshness, MCAP conformance, Python reader.
 test: setup build
     DEIXIS_PYTHON="{{venv}}/bin/python" cargo test --workspace --no-fail-fast

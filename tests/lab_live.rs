@@ -7,7 +7,6 @@
 
 mod common;
 
-use std::fmt::Write as _;
 
 use std::time::{Duration, Instant};
 
@@ -25,51 +24,7 @@ fn lab(port: u16) -> String {
 
 /// The loopback lab with the participant's and the planner's arguments.
 fn lab_with(port: u16, participant_args: &str, planner_args: &str) -> String {
-    format!(
-        r#"name = "looplab"
-study = "loop"
-
-[session]
-participant = "P02"
-task = "fetch_tools"
-condition = "N"
-
-[[router]]
-name = "hub"
-host = "local"
-listen = ["tcp/127.0.0.1:{port}"]
-
-[[host]]
-name = "local"
-connect = ["tcp/127.0.0.1:{port}"]
-
-[[agent]]
-kind = "participant"
-host = "local"
-args = {participant_args}
-
-[[agent]]
-kind = "hand"
-host = "local"
-
-[[agent]]
-kind = "scene"
-host = "local"
-
-[[agent]]
-kind = "planner"
-host = "local"
-args = {planner_args}
-
-[[agent]]
-kind = "panda"
-host = "local"
-
-[[agent]]
-kind = "recorder"
-host = "local"
-"#
-    )
+    common::loopback_lab("loop", port, participant_args, planner_args)
 }
 
 #[test]
@@ -88,27 +43,7 @@ fn a_pedal_driven_session_on_loopback_is_recorded_with_its_supervision() {
             .arg(dir.path().join("logs"))
             .stderr(up_log),
     );
-    let logs = || {
-        let mut text = std::fs::read_to_string(dir.path().join("up.log")).unwrap_or_default();
-        for agent in [
-            "participant",
-            "hand",
-            "scene",
-            "planner",
-            "panda",
-            "recorder",
-        ] {
-            let path = dir
-                .path()
-                .join(format!("logs/p02-fetch-tools-n/{agent}.log"));
-            let _ = write!(
-                text,
-                "--- {agent}\n{}",
-                std::fs::read_to_string(path).unwrap_or_default()
-            );
-        }
-        text
-    };
+    let logs = || common::lab_logs(dir.path());
     // A session start before the supervisor answers is refused with the fix in one line.
     let deadline = Instant::now() + Duration::from_mins(1);
     loop {

@@ -68,8 +68,20 @@ fn a_study_with_sound_replays_through_mediapipe_and_whisper_byte_for_byte() {
     let simulated: Vec<SpeechWords> = of(&recorded, "speech/words")
         .map(|m| decode(&m.3).unwrap())
         .collect();
-    assert_eq!(simulated.len(), 1);
+    // The instruction, then the answer to the robot's question, said aloud as well.
+    let answers: Vec<deixis_schemas::ParticipantAnswer> = of(&recorded, "participant/answer")
+        .map(|m| decode(&m.3).unwrap())
+        .collect();
+    assert_eq!(simulated.len(), 1 + answers.len());
     assert_eq!(simulated[0].text, "give me that tool");
+    for (said, answer) in simulated[1..].iter().zip(&answers) {
+        let expected = if answer.answer == deixis_schemas::Answer::Yes {
+            "yes"
+        } else {
+            "no"
+        };
+        assert_eq!(said.text, expected);
+    }
 
     let (a, b) = (dir.path().join("a"), dir.path().join("b"));
     let report = replay(&study, &a);
@@ -96,7 +108,11 @@ fn a_study_with_sound_replays_through_mediapipe_and_whisper_byte_for_byte() {
     let heard: Vec<(u64, SpeechWords)> = of(&replayed, "speech/words")
         .map(|m| (m.1, decode(&m.3).unwrap()))
         .collect();
-    assert_eq!(heard.len(), 1, "one utterance heard");
+    assert_eq!(
+        heard.len(),
+        simulated.len(),
+        "every utterance heard: {heard:?}"
+    );
     let (heard_at, words) = &heard[0];
     assert_ne!(
         words.text, simulated[0].text,
@@ -122,6 +138,15 @@ fn a_study_with_sound_replays_through_mediapipe_and_whisper_byte_for_byte() {
         requests.iter().any(|r| r.instruction == words.text),
         "{requests:?}"
     );
+    // The spoken answers, as Whisper wrote them, are answers: never planned as instructions.
+    for (_, answer) in &heard[1..] {
+        assert!(
+            deixis_planner::agent::spoken_answer(&answer.text).is_some(),
+            "Whisper heard the answer as {:?}",
+            answer.text
+        );
+    }
+    assert_eq!(requests.len(), 1, "{requests:?}");
 
     // Every frame got MediaPipe's answer (from the landmark agent), and the hand agent's
     // gestures are caused by those answers.

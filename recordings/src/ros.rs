@@ -217,9 +217,12 @@ pub fn read_bag(bytes: &[u8]) -> Result<Vec<RosMessage>, RosError> {
         let inner = match compression.as_str() {
             "none" => r.data.to_vec(),
             "lz4" => {
-                let mut out = Vec::with_capacity(size);
+                // Grown as the data comes, not reserved from the header: a hostile size (up
+                // to 4 GiB) must not allocate, and a chunk that inflates past its size is
+                // cut one byte over it and refused below.
+                let mut out = Vec::new();
                 lz4::Decoder::new(r.data)
-                    .and_then(|mut d| d.read_to_end(&mut out))
+                    .and_then(|d| d.take(size as u64 + 1).read_to_end(&mut out))
                     .map_err(|e| malformed(format!("LZ4 chunk: {e}"), r.offset))?;
                 out
             }

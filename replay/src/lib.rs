@@ -16,7 +16,7 @@ pub mod frames;
 pub mod pipeline;
 pub mod report;
 pub mod rerun;
-mod source;
+pub mod source;
 pub mod stats;
 
 pub use pipeline::{PlannerImpl, Swaps};

@@ -135,10 +135,14 @@ impl<'a> Source<'a> {
     pub fn copied_end_ns(&self) -> Option<u64> {
         self.copies.iter().map(|c| c.1).max()
     }
+}
+
+impl<'a> Iterator for Source<'a> {
+    type Item = Result<Item<'a>, String>;
 
     /// The next item: a chunk to copy once every message after it is later than the chunk's
     /// last message, else the earlier of the two lanes' next messages (events first on a tie).
-    pub fn next(&mut self) -> Option<Result<Item<'a>, String>> {
+    fn next(&mut self) -> Option<Self::Item> {
         let e = match self.events.peek() {
             Ok(m) => m.map(|m| m.log_time),
             Err(e) => return Some(Err(e)),

@@ -419,10 +419,9 @@ fn serve_seeded(
     driver.add(component);
     let stats = driver.run(&stop, run.duration.map(Duration::from_secs_f64))?;
     println!(
-        "{name} published {} messages ({} errors, {} camera frames dropped on arrival)",
-        stats.published,
-        stats.errors.len(),
-        stats.dropped_frames
+        "{name} published {} messages and received {} (dropped {} inputs that were not \
+         events; {} errors; {} camera frames dropped on arrival)",
+        stats.published, stats.received, stats.malformed, stats.error_count, stats.dropped_frames
     );
     Ok(ExitCode::SUCCESS)
 }

@@ -201,3 +201,75 @@ pub fn generate_study(dir: &Path, config: &str) -> PathBuf {
     );
     study
 }
+
+/// A lab on loopback (`{study}lab`): one host with a router on `port` and the six agents of a
+/// session, the participant and the planner with the arguments given (TOML arrays).
+#[allow(dead_code)] // not every test uses it
+pub fn loopback_lab(study: &str, port: u16, participant_args: &str, planner_args: &str) -> String {
+    format!(
+        r#"name = "{study}lab"
+study = "{study}"
+
+[session]
+participant = "P02"
+task = "fetch_tools"
+condition = "N"
+
+[[router]]
+name = "hub"
+host = "local"
+listen = ["tcp/127.0.0.1:{port}"]
+
+[[host]]
+name = "local"
+connect = ["tcp/127.0.0.1:{port}"]
+
+[[agent]]
+kind = "participant"
+host = "local"
+args = {participant_args}
+
+[[agent]]
+kind = "hand"
+host = "local"
+
+[[agent]]
+kind = "scene"
+host = "local"
+
+[[agent]]
+kind = "planner"
+host = "local"
+args = {planner_args}
+
+[[agent]]
+kind = "panda"
+host = "local"
+
+[[agent]]
+kind = "recorder"
+host = "local"
+"#
+    )
+}
+
+/// What `deixis up` (its stderr in `dir/up.log`) and each agent of the loopback lab's session
+/// (`dir/logs/p02-fetch-tools-n/AGENT.log`) printed, for a failing assertion's message.
+#[allow(dead_code)] // not every test uses it
+pub fn lab_logs(dir: &Path) -> String {
+    use std::fmt::Write as _;
+    let mut text = std::fs::read_to_string(dir.join("up.log")).unwrap_or_default();
+    for agent in [
+        "participant",
+        "hand",
+        "scene",
+        "planner",
+        "panda",
+        "recorder",
+    ] {
+        let log = std::fs::read_to_string(dir.join(format!("logs/p02-fetch-tools-n/{agent}.log")))
+            .unwrap_or_default();
+        let _ = write!(text, "--- {agent}\n{log}");
+    }
+    text
+}

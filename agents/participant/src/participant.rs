@@ -20,8 +20,9 @@ use crate::hand::{detect, gaussian, DetectorModel, Hand, HandShape};
 use crate::scene::{HandSide, Scene, Task};
 use crate::voice::{Microphone, Voice, MIC_STREAM};
 
-/// Version of the participant's behaviour, part of its build id.
-pub const COMPONENT_VERSION: u32 = 2;
+/// Version of the participant's behaviour, part of its build id. 3: with a voice, answers
+/// are said aloud too.
+pub const COMPONENT_VERSION: u32 = 3;
 
 /// Who the participant is: drawn once per participant from the study seed.
 #[derive(Clone, Debug, PartialEq)]
@@ -118,6 +119,8 @@ const TIMER_AUDIO: u64 = 5;
 /// How long after the end of speech a recogniser on the microphone reports its words: the
 /// speech agent's endpointer waits for 0.6 s of silence, and audio comes in 100 ms chunks.
 const ENDPOINT_DELAY_NS: u64 = 700_000_000;
+/// How long after the robot's question the person starts to say their answer aloud.
+const ANSWER_REACTION_NS: u64 = 400_000_000;
 /// Trial timeouts carry their trial's number above this, so a stale one is ignored.
 const TIMER_TIMEOUT_BASE: u64 = 1 << 32;
 /// The person waits at most this long after the instruction, however busy the robot is.
@@ -157,7 +160,8 @@ pub struct Participant {
     robot_said_ns: u64,
     /// When this trial's instruction ended.
     speech_end_ns: u64,
-    pending_words: Option<SpeechWords>,
+    /// The recogniser's next words and when it reports them, ns.
+    pending_words: Option<(SpeechWords, u64)>,
     answered: Option<Answer>,
     /// The command that carries out the goal after a "yes", and how it went.
     outcome: Outcome,
@@ -742,23 +746,56 @@ impl Participant {
         self.utterance += 1;
         // The recogniser reports when the utterance ends.
         let text = words.join(" ");
-        self.pending_words = Some(SpeechWords {
+        let words = SpeechWords {
             envelope: Envelope::default(),
             utterance: self.utterance,
             words: timed,
             text,
             is_final: true,
-        });
+        };
         // The recogniser reports when the utterance ends; one listening to the microphone, once
         // its endpointer has heard 0.6 s of silence after it (in 100 ms chunks): about when
         // a real recogniser re-run on the recorded audio reports.
         let reported = spoken_until.map_or(end, |until| until + ENDPOINT_DELAY_NS);
+        self.pending_words = Some((words, reported));
         ctx.set_timer(reported, TIMER_SPEECH_END);
         self.speech_end_ns = end;
         ctx.set_timer(
             end.max(now + 4_200_000_000) + self.wait_ns(),
             TIMER_TIMEOUT_BASE + self.trial,
         );
+        Ok(())
+    }
+
+    /// With a voice, the answer is said aloud as well, after the person's reaction time, and
+    /// the simulated recogniser reports it like an instruction (at the end of speech plus the
+    /// endpointer's delay). A planner hears it after `participant/answer` and drops it: a
+    /// bare yes or no is no instruction.
+    fn say_answer(&mut self, answer: Answer, ctx: &mut Context<'_>) -> Result<(), ComponentError> {
+        let Some(mic) = &mut self.mic else {
+            return Ok(());
+        };
+        let text = if answer == Answer::Yes { "yes" } else { "no" };
+        let start = ctx.now_ns() + ANSWER_REACTION_NS;
+        let until = mic
+            .say(text, start)
+            .map_err(|e| ComponentError::new(&self.id, format!("trial {}: {e}", self.trial)))?;
+        self.utterance += 1;
+        let words = SpeechWords {
+            envelope: Envelope::default(),
+            utterance: self.utterance,
+            words: vec![Word {
+                text: text.into(),
+                start_ns: start,
+                end_ns: until,
+                confidence: 0.93,
+            }],
+            text: text.into(),
+            is_final: true,
+        };
+        // A newer utterance (the next trial's instruction) replaces it unsaid.
+        self.pending_words = Some((words, until + ENDPOINT_DELAY_NS));
+        ctx.set_timer(until + ENDPOINT_DELAY_NS, TIMER_SPEECH_END);
         Ok(())
     }
 
@@ -977,6 +1014,7 @@ impl Component for Participant {
                         counterfactual: false,
                     },
                 );
+                self.say_answer(answer, ctx)?;
             }
         }
         Ok(())
@@ -1000,7 +1038,10 @@ impl Component for Participant {
                 }
             }
             TIMER_SPEECH_END => {
-                if let Some(words) = self.pending_words.take() {
+                // Each utterance has its own timer: an earlier one's leaves a later one due.
+                if let Some((words, _)) =
+                    self.pending_words.take_if(|(_, due)| *due <= ctx.now_ns())
+                {
                     ctx.publish("speech/words", words);
                 }
                 if self.phase == Phase::Instructing {

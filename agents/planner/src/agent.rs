@@ -22,8 +22,37 @@ use crate::perception::{Perception, World};
 
 use crate::lang::{check, parse, parser::Stmt, Host, Interpreter, Limits, Signature, Value};
 
-/// Version of the planner agent's behaviour, part of its build id.
-pub const COMPONENT_VERSION: u32 = 1;
+/// Version of the planner agent's behaviour, part of its build id. 2: a spoken yes or no
+/// answers the robot's question, and is never planned as an instruction.
+pub const COMPONENT_VERSION: u32 = 2;
+
+/// A yes or a no in words, as a recogniser writes it ("Yes.", "no, that's not it", "yeah"):
+/// a short utterance (at most four words) that starts with one. Anything else is an
+/// instruction.
+pub fn spoken_answer(text: &str) -> Option<Answer> {
+    const YES: [&str; 9] = [
+        "yes", "yeah", "yep", "yup", "correct", "right", "sure", "okay", "ok",
+    ];
+    const NO: [&str; 4] = ["no", "nope", "nah", "wrong"];
+    let words: Vec<String> = text
+        .split_whitespace()
+        .map(|w| {
+            w.trim_matches(|c: char| !c.is_alphanumeric())
+                .to_lowercase()
+        })
+        .filter(|w| !w.is_empty())
+        .collect();
+    let first = words.first()?;
+    if words.len() > 4 {
+        None
+    } else if YES.contains(&first.as_str()) {
+        Some(Answer::Yes)
+    } else if NO.contains(&first.as_str()) {
+        Some(Answer::No)
+    } else {
+        None
+    }
+}
 
 #[derive(Clone, Debug, PartialEq)]
 enum Effect {
@@ -316,6 +345,18 @@ impl PlannerAgent {
     }
 
     /// Runs the program from the top against the journal, until it ends, fails or blocks.
+    /// The person answered: the program waiting for it goes on; an answer nothing waits for
+    /// is dropped.
+    fn answered(&mut self, answer: Answer, ctx: &mut Context<'_>) {
+        if self.run.as_ref().and_then(|r| r.waiting) == Some(Waiting::Answer) {
+            if let Some(run) = self.run.as_mut() {
+                run.journal.push(Value::Bool(answer == Answer::Yes));
+                run.waiting = None;
+            }
+            self.advance(ctx);
+        }
+    }
+
     fn advance(&mut self, ctx: &mut Context<'_>) {
         let Some(mut run) = self.run.take() else {
             return;
@@ -501,8 +542,14 @@ impl Component for PlannerAgent {
             "speech/words" => {
                 let words: SpeechWords = input.decode().map_err(bad)?;
                 if words.is_final {
-                    self.pending = Some((words, input.envelope.id()));
-                    ctx.set_timer(ctx.now_ns() + GROUNDING_DELAY_NS, TIMER_PLAN);
+                    // A spoken yes or no answers the question the robot asked (whichever comes
+                    // first, it or `participant/answer`), and is never an instruction.
+                    if let Some(answer) = spoken_answer(&words.text) {
+                        self.answered(answer, ctx);
+                    } else {
+                        self.pending = Some((words, input.envelope.id()));
+                        ctx.set_timer(ctx.now_ns() + GROUNDING_DELAY_NS, TIMER_PLAN);
+                    }
                 }
             }
             "scene/objects" => {
@@ -541,13 +588,7 @@ impl Component for PlannerAgent {
             }
             "participant/answer" => {
                 let answer: ParticipantAnswer = input.decode().map_err(bad)?;
-                if self.run.as_ref().and_then(|r| r.waiting) == Some(Waiting::Answer) {
-                    if let Some(run) = self.run.as_mut() {
-                        run.journal.push(Value::Bool(answer.answer == Answer::Yes));
-                        run.waiting = None;
-                    }
-                    self.advance(ctx);
-                }
+                self.answered(answer.answer, ctx);
             }
             _ => {}
         }
@@ -585,5 +626,29 @@ impl Component for PlannerAgent {
         let program = crate::llm::exchange_program(&exchange);
         self.proceed(awaited.words, &awaited.heard, program, ctx);
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{spoken_answer, Answer};
+
+    #[test]
+    fn a_short_yes_or_no_is_an_answer_and_an_instruction_is_not() {
+        for yes in ["Yes.", "yeah", "Yep, that one.", "Correct!", "OK"] {
+            assert_eq!(spoken_answer(yes), Some(Answer::Yes), "{yes}");
+        }
+        for no in ["No.", "no, that's not it", "Nope", "Wrong one."] {
+            assert_eq!(spoken_answer(no), Some(Answer::No), "{no}");
+        }
+        for instruction in [
+            "give me the red cup",
+            "no give me the one on the left please now",
+            "",
+            "...",
+            "yesterday's cup",
+        ] {
+            assert_eq!(spoken_answer(instruction), None, "{instruction}");
+        }
     }
 }

@@ -175,3 +175,76 @@ fn an_instruction_without_row_and_column_is_answered_aloud() {
         "{said:?}"
     );
 }
+
+/// The instruction "open the drawer in row 3, column 5", then, `answer_at_s` into the session,
+/// `answer` in words (as a recogniser hears it): the robot commands the planner sent.
+fn drawer_trial_answered_in_words(answer: &str, answer_at_s: u64) -> Vec<RobotCommand> {
+    use deixis_schemas::{encode, Envelope, SpeechWords};
+    let scene = Scene::built_in("open_drawers").unwrap();
+    let mut sim = SimDriver::new(5, 0);
+    sim.add(Box::new(RobotAgent::new(scene.world(), Safety::default())))
+        .unwrap();
+    sim.add(Box::new(PlannerAgent::new())).unwrap();
+    let words = |utterance: u64, text: &str, seq: u64| {
+        encode(&SpeechWords {
+            envelope: Envelope {
+                source: "speech".into(),
+                build: "test".into(),
+                stream: "speech/words".into(),
+                seq,
+                stamp_ns: 0,
+                causes: Vec::new(),
+            },
+            utterance,
+            words: Vec::new(),
+            text: text.into(),
+            is_final: true,
+        })
+    };
+    sim.inject(
+        "speech/words",
+        words(1, "open the drawer in row 3 column 5", 0),
+        1_000_000_000,
+    )
+    .unwrap();
+    sim.inject(
+        "speech/words",
+        words(2, answer, 1),
+        answer_at_s * 1_000_000_000,
+    )
+    .unwrap();
+    let mut commands = Vec::new();
+    sim.run_until(60_000_000_000, &mut |m| {
+        if m.stream == "robot/command" {
+            commands.push(decode::<RobotCommand>(&m.payload).unwrap());
+        }
+    });
+    assert!(sim.errors().is_empty(), "{:?}", sim.errors());
+    commands
+}
+
+fn opens(commands: &[RobotCommand]) -> usize {
+    commands
+        .iter()
+        .filter(|c| {
+            matches!(
+                c.primitive,
+                deixis_schemas::Primitive::OpenDrawerAtPos { .. }
+            )
+        })
+        .count()
+}
+
+/// Issue 19: with no `participant/answer` (a live study where the person answers aloud), the
+/// question is answered by what the recogniser heard: "Yes." opens the drawer, "No." does
+/// not, and neither is planned as an instruction of its own.
+#[test]
+fn a_spoken_yes_or_no_answers_the_robots_question() {
+    let yes = drawer_trial_answered_in_words("Yes.", 20);
+    assert_eq!(opens(&yes), 1, "{yes:?}");
+    let no = drawer_trial_answered_in_words("no, that's not it", 20);
+    assert_eq!(opens(&no), 0, "{no:?}");
+    // A yes before any question is dropped, not planned (it would be a second program).
+    let early = drawer_trial_answered_in_words("yeah", 1);
+    assert_eq!(opens(&early), 0, "{early:?}");
+}

@@ -101,6 +101,7 @@ impl BusConfig {
     }
 
     /// The zenoh configuration this describes.
+    #[cfg(feature = "live")]
     pub fn to_zenoh(&self) -> Result<zenoh::Config, RuntimeError> {
         let mut config = zenoh::Config::default();
         let mode = match self.mode {
@@ -219,7 +220,7 @@ impl BusConfig {
     }
 }
 
-#[cfg(test)]
+#[cfg(all(test, feature = "live"))]
 mod tests {
     use super::*;
 

@@ -9,6 +9,7 @@
 mod component;
 mod config;
 mod error;
+#[cfg(feature = "live")]
 mod live;
 mod seed;
 mod sim;
@@ -16,9 +17,10 @@ mod sim;
 pub use component::{Component, ComponentError, Context, Incoming, Outgoing};
 pub use config::{toml_error, BusConfig, Mode, TlsConfig};
 pub use error::RuntimeError;
+#[cfg(feature = "live")]
 pub use live::{
     announce, clock_skew_ns, open_session, set_clock_skew_ns, wait_for_role, wall_clock_ns,
-    LiveDriver, LiveStats, StopFlag, LATCHED_STREAMS,
+    LiveDriver, LiveStats, StopFlag, KEPT_ERRORS, LATCHED_STREAMS,
 };
 pub use seed::{component_rng, stable_hash};
 pub use sim::{SimDriver, SimError};

@@ -137,8 +137,66 @@ pub struct LiveStats {
     pub malformed: u64,
     /// Camera frames dropped on arrival because the component was behind.
     pub dropped_frames: u64,
-    /// Errors components reported.
+    /// Errors components reported (an input they refused, a failed publish), in all.
+    pub error_count: u64,
+    /// The first [`KEPT_ERRORS`] of those errors: a flood of bad inputs grows a count, not
+    /// memory.
     pub errors: Vec<ComponentError>,
+    warnings: Warnings,
+}
+
+/// Errors a live run keeps ([`LiveStats::errors`]); the rest are counted.
+pub const KEPT_ERRORS: usize = 32;
+
+/// Warning lines printed per second at most; the rest are counted and said in one line.
+const WARNINGS_PER_SECOND: u32 = 5;
+
+/// The rate limit on warning lines (stderr): a flood of bad inputs must not become a flood of
+/// log lines, which would slow the agent more than the inputs do.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+struct Warnings {
+    window_start_ns: u64,
+    printed: u32,
+    suppressed: u64,
+}
+
+impl Warnings {
+    fn warn(&mut self, line: impl FnOnce() -> String) {
+        let now = wall_clock_ns();
+        if now.saturating_sub(self.window_start_ns) >= 1_000_000_000 {
+            self.flush();
+            self.window_start_ns = now;
+            self.printed = 0;
+        }
+        if self.printed < WARNINGS_PER_SECOND {
+            eprintln!("warning: {}", line());
+            self.printed += 1;
+        } else {
+            self.suppressed += 1;
+        }
+    }
+
+    fn flush(&mut self) {
+        if self.suppressed > 0 {
+            eprintln!(
+                "warning: {} more warnings in the last second were not shown",
+                self.suppressed
+            );
+            self.suppressed = 0;
+        }
+    }
+}
+
+impl LiveStats {
+    /// A component error: counted, kept while there are fewer than [`KEPT_ERRORS`], said in
+    /// a rate-limited warning.
+    fn report(&mut self, error: ComponentError) {
+        self.error_count += 1;
+        self.warnings.warn(|| error.to_string());
+        if self.errors.len() < KEPT_ERRORS {
+            self.errors.push(error);
+        }
+    }
 }
 
 /// Runs components on a zenoh session in one event loop thread.
@@ -339,7 +397,7 @@ impl LiveDriver {
                 offloads: &mut offloads,
             };
             if let Err(e) = component.start(&mut ctx) {
-                report(&mut stats, e);
+                stats.report(e);
             }
             workers.dispatch(index, &mut offloads);
             for (at, token) in new_timers {
@@ -378,7 +436,7 @@ impl LiveDriver {
                     offloads: &mut offloads,
                 };
                 if let Err(e) = self.components[index].on_timer(token, &mut ctx) {
-                    report(&mut stats, e);
+                    stats.report(e);
                 }
             } else {
                 match rx.recv_timeout(Duration::from_nanos(wait_ns)) {
@@ -400,7 +458,7 @@ impl LiveDriver {
                         });
                         if let Err(reason) = published {
                             let id = states[index].source.clone();
-                            report(&mut stats, ComponentError::new(&id, reason));
+                            stats.report(ComponentError::new(&id, reason));
                         }
                         let answers: Vec<Outgoing> = outputs[first..].to_vec();
                         for answer in answers {
@@ -417,7 +475,7 @@ impl LiveDriver {
                                 offloads: &mut offloads,
                             };
                             if let Err(e) = self.components[index].on_answer(&input, &mut ctx) {
-                                report(&mut stats, e);
+                                stats.report(e);
                             }
                         }
                     }
@@ -430,9 +488,16 @@ impl LiveDriver {
                         if is_frame(&stream) {
                             queued_frames.fetch_sub(1, Ordering::Relaxed);
                         }
-                        let Ok(incoming) = Incoming::from_payload(&stream, payload) else {
-                            stats.malformed += 1;
-                            continue;
+                        let incoming = match Incoming::from_payload(&stream, payload) {
+                            Ok(incoming) => incoming,
+                            Err(e) => {
+                                stats.malformed += 1;
+                                let source = &states[index].source;
+                                stats.warnings.warn(|| {
+                                    format!("{source}: dropped an input on `{stream}` that is not an event: {e}")
+                                });
+                                continue;
+                            }
                         };
                         if incoming.envelope.source == states[index].source {
                             continue;
@@ -447,7 +512,7 @@ impl LiveDriver {
                             offloads: &mut offloads,
                         };
                         if let Err(e) = self.components[index].handle(&incoming, &mut ctx) {
-                            report(&mut stats, e);
+                            stats.report(e);
                         }
                     }
                     // Nothing can arrive any more: no subscriptions, timers or jobs.
@@ -470,6 +535,7 @@ impl LiveDriver {
         drop(subscribers);
         drop(latched);
         stats.dropped_frames = dropped_frames.load(Ordering::Relaxed) as u64;
+        stats.warnings.flush();
         Ok(stats)
     }
 
@@ -592,9 +658,4 @@ impl Latched {
         self.served.insert(key.to_string(), (latest, queryable));
         Ok(())
     }
-}
-
-fn report(stats: &mut LiveStats, error: ComponentError) {
-    eprintln!("warning: {error}");
-    stats.errors.push(error);
 }

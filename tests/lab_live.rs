@@ -7,7 +7,6 @@
 
 mod common;
 
-
 use std::time::{Duration, Instant};
 
 use std::process::Command;

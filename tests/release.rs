@@ -121,7 +121,7 @@ fn plant(path: &Path, name: &str) {
         prompt: format!("# Instruction: hand it to {}", surname.to_uppercase()),
         parameters: deixis_schemas::LlmParameters::default(),
         response: "say('ok')".into(),
-        latency_ms: 1.0,
+        latency_ms: Some(1.0),
         error: None,
     };
     add(

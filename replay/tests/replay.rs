@@ -264,8 +264,31 @@ fn llm_replay_is_served_again_from_the_recording() {
         .program
         .as_deref()
         .is_some_and(|p| p.contains("get_drawer_pos(1, 1)"))));
+    // Issue 21: the same answers give the same bytes on every run. The call's wall-clock
+    // latency is left out of what a re-run on the virtual clock records.
+    let a2 = replay_session(&input, &dir.path().join("llm2"), &llm).unwrap();
+    let bytes = std::fs::read(&a.output).unwrap();
+    assert!(
+        bytes == std::fs::read(&a2.output).unwrap(),
+        "two LLM re-runs differ"
+    );
+    let exchanges: Vec<serde_json::Value> = mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .map(Result::unwrap)
+        .filter(|m| m.channel.topic.ends_with("/llm/exchange"))
+        .map(|m| serde_json::from_slice(&m.data).unwrap())
+        .collect();
+    assert!(!exchanges.is_empty());
+    for e in &exchanges {
+        assert!(e.get("latency_ms").is_none(), "a latency was recorded: {e}");
+    }
     let b = replay_session(&a.output, &dir.path().join("again"), &recorded).unwrap();
     for t in &b.trials {
         assert!(!t.program_changed && !t.outcome_changed, "{t:?}");
     }
+    let b2 = replay_session(&a.output, &dir.path().join("again2"), &recorded).unwrap();
+    assert!(
+        std::fs::read(&b.output).unwrap() == std::fs::read(&b2.output).unwrap(),
+        "two recorded re-runs differ"
+    );
 }

@@ -72,8 +72,11 @@ pub struct LlmExchange {
     pub parameters: LlmParameters,
     /// The answer text; empty on error.
     pub response: String,
-    /// Round-trip latency, milliseconds.
-    pub latency_ms: f64,
+    /// Round-trip latency, milliseconds, measured on the wall clock: live only. On a virtual
+    /// clock (a study, a re-run) it is left out, so the same answers give the same bytes on
+    /// every run.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub latency_ms: Option<f64>,
     /// Error, if the request failed.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub error: Option<String>,

@@ -430,8 +430,9 @@ impl PlannerAgent {
                     causes: vec![request_id.clone()],
                     ..Envelope::default()
                 };
+                let timed = !ctx.virtual_clock();
                 ctx.offload("llm/exchange", move || {
-                    Ok(Some(llm.exchange(&request, envelope)))
+                    Ok(Some(llm.exchange(&request, envelope, timed)))
                 });
                 self.awaiting = Some(AwaitedPlan {
                     request: request_id,

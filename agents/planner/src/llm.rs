@@ -350,14 +350,15 @@ impl Llm {
 
 impl Llm {
     /// Asks the endpoint for a request's program (blocking: up to `retries + 1` timeouts);
-    /// the exchange, with `envelope`, whatever came of it.
-    pub fn exchange(&self, request: &PlanRequest, envelope: Envelope) -> LlmExchange {
+    /// the exchange, with `envelope`, whatever came of it. Its latency is measured only when
+    /// `timed` (off on a virtual clock, [`deixis_runtime::Context::virtual_clock`]).
+    pub fn exchange(&self, request: &PlanRequest, envelope: Envelope, timed: bool) -> LlmExchange {
         let prompt = self.prompt.render(request);
         let parameters = self.config.parameters();
         let hash = request_hash(&self.config.model, &parameters, &prompt);
         let watch = Stopwatch::start();
         let answer = self.ask(&prompt);
-        let latency_ms = watch.elapsed_ms();
+        let latency_ms = timed.then(|| watch.elapsed_ms());
         LlmExchange {
             envelope,
             request_hash: hash,
@@ -391,7 +392,7 @@ impl ProgramSource for Llm {
     }
 
     fn program(&mut self, request: &PlanRequest, ctx: &mut Context<'_>) -> Result<String, String> {
-        let exchange = self.exchange(request, Envelope::default());
+        let exchange = self.exchange(request, Envelope::default(), !ctx.virtual_clock());
         let answer = exchange_program(&exchange);
         ctx.publish("llm/exchange", exchange);
         answer

@@ -107,15 +107,18 @@ pub(crate) struct PublisherState {
     pub(crate) build: String,
     pub(crate) next_seq: BTreeMap<String, u64>,
     pub(crate) rng: ChaCha8Rng,
+    /// Whether the driver runs on a virtual clock (the simulated driver).
+    pub(crate) virtual_clock: bool,
 }
 
 impl PublisherState {
-    pub(crate) fn new(component: &dyn Component, rng: ChaCha8Rng) -> Self {
+    pub(crate) fn new(component: &dyn Component, rng: ChaCha8Rng, virtual_clock: bool) -> Self {
         Self {
             source: component.id().to_string(),
             build: component.build(),
             next_seq: BTreeMap::new(),
             rng,
+            virtual_clock,
         }
     }
 }
@@ -187,6 +190,13 @@ impl Context<'_> {
                 })
             }),
         });
+    }
+
+    /// Whether this runs on a virtual clock (the simulated driver: studies and re-runs), where
+    /// everything recorded must be the same on every run, so a wall-clock measurement (an LLM
+    /// call's latency) must stay out of what is published.
+    pub fn virtual_clock(&self) -> bool {
+        self.state.virtual_clock
     }
 
     /// Publishes an event on a session-relative stream. The envelope's source, build, stream,

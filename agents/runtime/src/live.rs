@@ -370,7 +370,7 @@ impl LiveDriver {
         let mut states: Vec<PublisherState> = self
             .components
             .iter()
-            .map(|c| PublisherState::new(c.as_ref(), component_rng(self.seed, c.id())))
+            .map(|c| PublisherState::new(c.as_ref(), component_rng(self.seed, c.id()), false))
             .collect();
         let mut publishers = BTreeMap::new();
         let mut latched = Latched::default();

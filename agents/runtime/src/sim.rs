@@ -85,6 +85,7 @@ impl SimDriver {
         self.states.push(PublisherState::new(
             component.as_ref(),
             component_rng(self.seed, component.id()),
+            true,
         ));
         self.timer_seq.push(0);
         self.subscriptions.push(component.subscriptions());

@@ -1,12 +1,23 @@
-//! Issue 20, found by `just fuzz`: files whose length fields claim gigabytes must not make a
-//! reader ask for gigabytes. Every input here is read through the readers deixis uses while a
-//! counting allocator watches; any single request over 64 MiB fails the test.
+//! Issue 20: every input `just fuzz` found a fault with, kept under
+//! `tests/data/fuzz-regressions/` and read through every reader deixis uses while a counting
+//! allocator watches: each read ends in a result or an error, never a panic, and no single
+//! request is over 64 MiB. Add a file there for each new finding (its name says what it was).
 //!
-//! - `mcap_file` found a 78-byte MCAP file whose Schema name's length prefix reads 0xFFFF0000:
-//!   the mcap crate reserved 4 GiB before reading it (fixed in vendor/mcap, PATCH.md).
-//! - `ros_import` found a 252-byte ROS 2 MCAP file doing the same through a channel's metadata.
-//! - A ROS 1 bag whose LZ4 chunk claims 4 GiB uncompressed: the bag reader reserved what the
-//!   header said.
+//! - `oom-schema-name-4gib.mcap` (`mcap_file`, 78 bytes): a Schema name's length prefix reads
+//!   0xFFFF0000 and the mcap crate reserved 4 GiB before reading it.
+//! - `oom-channel-metadata-4gib.mcap` (`ros_import`, 252 bytes): the same through a channel's
+//!   metadata map.
+//! - `overflow-chunk-remaining.mcap` (`mcap_file`): a record inside an uncompressed chunk
+//!   longer than the rest of the chunk; the chunk's remaining count was subtracted past zero (a
+//!   panic in debug builds).
+//! - `overflow-record-length.mcap` (`ros_import`): a record length near 2^64; adding the
+//!   opcode and length prefix to it overflowed (a panic in debug builds).
+//! - `spin-chunk-ends-early.mcap` (`ros_import`, a 14 s timeout): a compressed chunk whose
+//!   data ends before its stated uncompressed size; the reader looped forever on a
+//!   decompressor that could make no progress. Each read here has 20 s.
+//!
+//! The mcap crate's fixes are in vendor/mcap (PATCH.md). Also here: a ROS 1 bag whose LZ4
+//! chunk claims 4 GiB uncompressed, which the bag reader reserved.
 
 // A global allocator is unsafe to implement; it only forwards to the system allocator.
 #![allow(unsafe_code)]
@@ -52,33 +63,6 @@ fn largest_request(read: impl FnOnce()) -> usize {
     LARGEST.load(Ordering::Relaxed)
 }
 
-const SCHEMA_NAME_4GIB: [u8; 78] = [
-    0x89, 0x4d, 0x43, 0x41, 0x50, 0x30, 0x0d, 0x0a, 0x03, 0x0b, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00,
-    0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x01, 0xff, 0xff, 0x0f, 0x04, 0x00, 0x00,
-    0x00, 0x00, 0x00, 0x00, 0x00, 0x1e, 0x6e, 0xfb, 0x08, 0x02, 0x14, 0x00, 0x00, 0x00, 0x00, 0x00,
-    0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00,
-    0x00, 0x00, 0xb0, 0xc9, 0xc4, 0x6f, 0x89, 0x4d, 0x43, 0x41, 0x50, 0x30, 0x0d, 0x0a,
-];
-
-const CHANNEL_METADATA_4GIB: [u8; 252] = [
-    0x89, 0x4d, 0x43, 0x41, 0x50, 0x30, 0x0d, 0x0a, 0x01, 0x08, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00,
-    0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x03, 0x19, 0x00, 0x00, 0x00, 0x00, 0x00,
-    0x00, 0x00, 0x01, 0x00, 0x07, 0x00, 0x00, 0x00, 0x45, 0x78, 0x61, 0x6d, 0x70, 0x6c, 0x65, 0x01,
-    0x00, 0x00, 0x00, 0x63, 0x03, 0x00, 0x00, 0x00, 0x04, 0x05, 0x06, 0x04, 0x26, 0x00, 0x00, 0x00,
-    0x00, 0x00, 0x00, 0x00, 0x01, 0x00, 0x01, 0x00, 0x07, 0x00, 0x00, 0x00, 0x65, 0x78, 0x61, 0x6d,
-    0x70, 0x6c, 0x65, 0x01, 0x00, 0x00, 0x00, 0x61, 0x0e, 0x00, 0x00, 0x00, 0x81, 0x81, 0x81, 0x81,
-    0x81, 0x81, 0x81, 0x81, 0x81, 0x81, 0x81, 0x81, 0x81, 0x81, 0x81, 0x03, 0x00, 0x00, 0x00, 0x66,
-    0x6f, 0x6f, 0x03, 0x00, 0x00, 0x00, 0x62, 0x61, 0x72, 0x05, 0x19, 0x00, 0x00, 0x00, 0x00, 0x00,
-    0x00, 0x00, 0x01, 0x00, 0x0a, 0x00, 0x00, 0x00, 0x02, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00,
-    0x01, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x01, 0x02, 0x03, 0x0f, 0x04, 0x00, 0x00, 0x00,
-    0x00, 0x00, 0x00, 0x00, 0x1f, 0xa1, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x01, 0x00, 0x01, 0x00,
-    0x07, 0x00, 0x00, 0x01, 0x00, 0x07, 0x00, 0x00, 0x00, 0x65, 0x78, 0x61, 0x6d, 0x70, 0x6c, 0x65,
-    0x01, 0x00, 0x00, 0x00, 0x61, 0x0e, 0x00, 0x00, 0x00, 0x03, 0x00, 0x00, 0x00, 0x66, 0x6f, 0x6f,
-    0x03, 0x00, 0x00, 0x00, 0x62, 0x61, 0x72, 0x02, 0x14, 0x00, 0x00, 0x00, 0xf7, 0x00, 0x00, 0x00,
-    0x99, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00,
-    0x7f, 0xe7, 0x6a, 0x66, 0x89, 0x4d, 0x43, 0x41, 0x50, 0x30, 0x0d, 0x0a,
-];
-
 /// Every way deixis reads an MCAP file: the stream (play, eval, import), the summary
 /// (replay), and from disk `info` and `recover`. Each must end in an error or a result.
 fn read_every_way(bytes: &[u8]) {
@@ -98,16 +82,42 @@ fn read_every_way(bytes: &[u8]) {
     let _ = deixis_recordings::recover(&input, &dir.path().join("recovered.mcap"));
 }
 
+/// [`read_every_way`] on a thread of its own, failing the test if it takes over 20 s (a read
+/// that never ends would otherwise hang the suite).
+fn within_20_s(path: &std::path::Path, bytes: Vec<u8>) {
+    let (done, finished) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        read_every_way(&bytes);
+        let _ = done.send(());
+    });
+    match finished.recv_timeout(std::time::Duration::from_secs(20)) {
+        Ok(()) => {}
+        Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {
+            panic!("{}: still reading after 20 s", path.display())
+        }
+        Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => {
+            panic!("{}: the read panicked", path.display())
+        }
+    }
+}
+
 #[test]
-fn a_string_length_of_4_gib_allocates_nothing_like_it() {
-    for (name, bytes) in [
-        ("schema name", &SCHEMA_NAME_4GIB[..]),
-        ("channel metadata", &CHANNEL_METADATA_4GIB[..]),
-    ] {
-        let largest = largest_request(|| read_every_way(bytes));
+fn every_input_the_fuzzer_found_reads_without_a_panic_or_a_huge_allocation() {
+    let folder =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/fuzz-regressions");
+    let mut inputs: Vec<_> = std::fs::read_dir(&folder)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    inputs.sort();
+    assert!(inputs.len() >= 4, "{inputs:?}");
+    for path in inputs {
+        let bytes = std::fs::read(&path).unwrap();
+        let largest = largest_request(|| within_20_s(&path, bytes.clone()));
         assert!(
             largest < LIMIT,
-            "{name}: a {}-byte file asked for {largest} bytes at once",
+            "{}: a {}-byte file asked for {largest} bytes at once",
+            path.display(),
             bytes.len()
         );
     }

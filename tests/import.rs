@@ -134,7 +134,14 @@ fn a_ros1_bag_and_a_ros2_mcap_import_into_sessions_that_replay() {
             .filter(|m| stream(&m.0) == "speech/words")
             .map(|m| decode(&m.3).unwrap())
             .collect();
-        assert_eq!(words.len(), 1, "{kind}: {words:?}");
+        // The instruction, then the participant's spoken answers: each heard as an answer.
+        assert!(!words.is_empty(), "{kind}: nothing heard");
+        for answer in &words[1..] {
+            assert!(
+                deixis_planner::agent::spoken_answer(&answer.text).is_some(),
+                "{kind}: {words:?}"
+            );
+        }
         let plain: String = words[0]
             .text
             .to_lowercase()

@@ -56,9 +56,14 @@ crash: setup build
 # Every fuzz target (fuzz/fuzz_targets: session files, events, the agents' inputs, configs, LLM
 # answers run on the simulated Panda, ROS bags) for SECONDS each under libFuzzer (cargo fuzz
 # and the nightly toolchain, installed the first time); a crash fails it, figures go to
-# bench/results/fuzz.json. CI runs a short pass.
+# bench/results/fuzz.json. CI runs `fuzz-replay`.
 fuzz seconds="60": setup
     DEIXIS_PYTHON="{{venv}}/bin/python" scripts/fuzz.sh {{seconds}}
+
+# Every fuzz target once over its seeds and the corpus `just fuzz` grew, without mutation (what
+# CI runs: the same inputs, the same result): a fixed fault stays fixed.
+fuzz-replay: setup
+    DEIXIS_PYTHON="{{venv}}/bin/python" scripts/fuzz.sh replay
 
 # Every test: unit, integration over Zenoh, schema freshness, MCAP conformance, Python reader.
 test: setup build

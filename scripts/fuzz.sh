@@ -5,7 +5,16 @@
 # than 10 s or one over 2 GiB stops its target, leaves the input under
 # ~/.cache/deixis/fuzz/artifacts/TARGET/ and fails the recipe. The runs, the corpus sizes and the
 # failures go to bench/results/fuzz.json.
+#
+# `just fuzz-replay` (what CI runs): every target once over its seeds and the corpus earlier
+# runs grew (libFuzzer's -runs=0), no mutation, so the same inputs give the same result on
+# every run; a fault found by `just fuzz` and fixed stays fixed. Its figures are not written.
 set -euo pipefail
+mode="fuzz"
+if [ "${1:-}" = "replay" ]; then
+    mode="replay"
+    shift
+fi
 seconds="${1:-60}"
 root="$(cd "$(dirname "$0")/.." && pwd)"
 state="${DEIXIS_FUZZ_DIR:-$HOME/.cache/deixis/fuzz}"
@@ -35,8 +44,19 @@ for target in $(cargo +nightly fuzz list); do
     artifacts="$state/artifacts/$target"
     mkdir -p "$corpus" "$artifacts" "$state/seeds/$target"
     log="$state/$target.log"
-    echo "fuzz: $target for ${seconds} s"
     status=0
+    if [ "$mode" = "replay" ]; then
+        echo "fuzz: $target, replaying $(find "$corpus" "$state/seeds/$target" -type f | wc -l) inputs"
+        if ! cargo +nightly fuzz run "$target" "$corpus" "$state/seeds/$target" -- -runs=0 \
+            -timeout=10 -rss_limit_mb=2048 -max_len="${max_len[$target]:-65536}" \
+            -artifact_prefix="$artifacts/" > "$log" 2>&1; then
+            failed=1
+            echo "fuzz: $target FAILED on a kept input; the log is in $log:"
+            grep -E "panicked at|ERROR: |SUMMARY" "$log" | head -5
+        fi
+        continue
+    fi
+    echo "fuzz: $target for ${seconds} s"
     cargo +nightly fuzz run "$target" "$corpus" "$state/seeds/$target" -- \
         -max_total_time="$seconds" -timeout=10 -rss_limit_mb=2048 \
         -max_len="${max_len[$target]:-65536}" -artifact_prefix="$artifacts/" \
@@ -55,6 +75,9 @@ for target in $(cargo +nightly fuzz list); do
     results+=("{\"target\": \"$target\", \"seconds\": $seconds, \"runs\": $runs, \"corpus\": $size, \"failed\": $([ "$status" -ne 0 ] && echo true || echo false), \"reports\": $found}")
 done
 
+if [ "$mode" = "replay" ]; then
+    exit "$failed"
+fi
 mkdir -p bench/results
 {
     echo "{"

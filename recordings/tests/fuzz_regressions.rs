@@ -15,6 +15,10 @@
 //! - `spin-chunk-ends-early.mcap` (`ros_import`, a 14 s timeout): a compressed chunk whose
 //!   data ends before its stated uncompressed size; the reader looped forever on a
 //!   decompressor that could make no progress. Each read here has 20 s.
+//! - `slice-attachment-too-short.mcap` (`mcap_file`, 159 bytes): an Attachment record too
+//!   short for its header and CRC was sliced out of range (a panic in release builds too).
+//! - `oom-chunk-record-2e57.mcap` (`ros_import`, 1,439 bytes): a zstd chunk and a record in it
+//!   that claim about 2^57 bytes; the reader reserved that before decompressing (an abort).
 //!
 //! The mcap crate's fixes are in vendor/mcap (PATCH.md). Also here: a ROS 1 bag whose LZ4
 //! chunk claims 4 GiB uncompressed, which the bag reader reserved.

@@ -67,14 +67,17 @@ fn crate_dir(root: &Path, dir: &Path) -> PathBuf {
 }
 
 /// Every run of `../` segments with the path that follows it, and whether it stands in an
-/// `include_str!`/`include_bytes!` (resolved from the file's folder, not the crate's).
+/// `include_str!`/`include_bytes!` or a `#[path = ...]` attribute (resolved from the file's
+/// folder, not the crate's).
 fn parent_paths(text: &str) -> Vec<(String, bool)> {
     let pattern = regex::Regex::new(r"(?:\.\./)+[A-Za-z0-9_.\-/]*").unwrap();
     let mut out = Vec::new();
     for line in text.lines() {
         for m in pattern.find_iter(line) {
             let before = &line[..m.start()];
-            let included = before.contains("include_str!(") || before.contains("include_bytes!(");
+            let included = before.contains("include_str!(")
+                || before.contains("include_bytes!(")
+                || before.trim_start().starts_with("#[path");
             out.push((m.as_str().to_string(), included));
         }
     }
@@ -149,6 +152,12 @@ fn the_check_catches_an_escape() {
     assert!(escapes(&root, &participant, inside).is_empty());
     let far = "include_str!(\"../../../../../etc/passwd\")";
     assert_eq!(escapes(&root, &participant, far).len(), 1);
+    // A module's `#[path]` is the file's folder's too: in, and out.
+    let test = root.join("tests/gesture_instruct_llm.rs");
+    let module = "#[path = \"../agents/planner/tests/common/mod.rs\"]";
+    assert!(escapes(&root, &test, module).is_empty());
+    let out = "#[path = \"../../elsewhere/mod.rs\"]";
+    assert_eq!(escapes(&root, &test, out).len(), 1);
 }
 
 #[test]

@@ -7,36 +7,29 @@ use std::path::Path;
 
 use deixis_recordings::{MappedFile, SESSION_METADATA};
 use deixis_schemas::{
-    decode, Answer, ParticipantAnswer, RobotSay, SpeechWords, StudyTrial, TrialPhase,
+    decode, ParticipantAnswer, RobotSay, SpeechWords, StudyTrial, TrialFailure, TrialPhase,
 };
 use serde::Serialize;
 
 use crate::clock::{ClockMode, Correction};
 use crate::rerun::ReplayError;
 
-/// Why a trial failed.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Cause {
-    /// The recogniser misheard and the planner could not use the words.
-    Asr,
-    /// The speech needed a gesture that was not detected.
-    GestureNotDetected,
-    /// The robot pointed at the wrong thing.
-    WrongReferent,
-    /// The program failed or did not parse.
-    ProgramError,
-    /// Confirmed, but the robot could not carry it out.
-    ExecutionFailure,
-    /// The robot never asked (no plan).
-    NoPlan,
-}
+/// Why a trial failed: as the trial's end marker says ([`TrialFailure`], decided from the
+/// parts' typed reports). Recordings made before deixis typed the causes have none; their
+/// failed trials count as `unrecorded`.
+pub type Cause = TrialFailure;
+
+/// The name failed trials without a recorded cause are counted under.
+pub const UNRECORDED: &str = "unrecorded";
 
 /// One trial as evaluated.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Trial {
     /// Participant.
     pub participant: String,
+    /// Whether the participant is a native English speaker, when the session says
+    /// (`native_speaker` in its metadata).
+    pub native_speaker: Option<bool>,
     /// Task.
     pub task: String,
     /// Condition (M language only, N language and gesture).
@@ -49,7 +42,7 @@ pub struct Trial {
     pub planning_ok: bool,
     /// Execution success.
     pub execution_ok: bool,
-    /// Why it failed.
+    /// Why it failed, when it failed and the recording says (see [`Trial::cause_name`]).
     pub cause: Option<Cause>,
     /// Session name.
     pub session: String,
@@ -61,6 +54,8 @@ pub struct Trial {
     pub target: String,
     /// The instruction as recognised (the trial's first final utterance).
     pub utterance: Option<String>,
+    /// The instruction as the person said it, when the trial's start marker records it.
+    pub said: Option<String>,
     /// The first gesture recognised in the trial (not `unknown`).
     pub gesture: Option<String>,
     /// Start and end, ns on the evaluation's clock.
@@ -72,6 +67,26 @@ pub struct Trial {
     pub deictic_ns: Option<u64>,
     /// What happened in the trial, in order.
     pub timeline: Vec<Mark>,
+}
+
+impl Trial {
+    /// Whether the recogniser got the instruction wrong (its words differ from what the
+    /// person said, case, punctuation and digits aside); `None` when the recording does not
+    /// say what was said.
+    pub fn misrecognised(&self) -> Option<bool> {
+        let said = self.said.as_deref()?;
+        let heard = self.utterance.as_deref().unwrap_or("");
+        Some(!deixis_participant::failure::same_words(said, heard))
+    }
+
+    /// The name its failure is counted under: the cause's, [`UNRECORDED`] for a failure the
+    /// recording gives no cause for, `None` for a success.
+    pub fn cause_name(&self) -> Option<&'static str> {
+        if self.planning_ok && self.execution_ok {
+            return None;
+        }
+        Some(self.cause.map_or(UNRECORDED, TrialFailure::name))
+    }
 }
 
 /// An event of a trial's timeline.
@@ -177,6 +192,8 @@ pub struct Evaluation {
     pub trials: Vec<Trial>,
     /// Every session, in the order read.
     pub sessions: Vec<Provenance>,
+    /// The paper's failure rates per instruction, over every trial ([`crate::stats::failure_rates`]).
+    pub failure_rates: Vec<crate::stats::Rate>,
 }
 
 /// (participant, task, condition, target index).
@@ -225,6 +242,14 @@ fn provenance(path: &Path, info: &deixis_recordings::FileInfo) -> Provenance {
     }
 }
 
+fn plan_failure_name(f: deixis_schemas::PlanFailure) -> &'static str {
+    match f {
+        deixis_schemas::PlanFailure::GestureNotDetected => "gesture not detected",
+        deixis_schemas::PlanFailure::NotUnderstood => "not understood",
+        deixis_schemas::PlanFailure::ProgramError => "program error",
+    }
+}
+
 fn first_line(text: &str) -> String {
     let line = text.lines().find(|l| !l.trim().is_empty()).unwrap_or("");
     let mut line: String = line.trim().chars().take(60).collect();
@@ -246,10 +271,8 @@ fn session_read(path: &Path, clock: ClockMode) -> Result<(Vec<Trial>, Provenance
         .unwrap_or_default();
     let file = MappedFile::open(path)?;
     let mut out = Vec::new();
-    let mut said: Vec<String> = Vec::new();
-    let mut answer: Option<Answer> = None;
-    let mut low_confidence = false;
     let mut start = 0_u64;
+    let mut said: Option<String> = None;
     let mut utterance: Option<(String, Option<u64>)> = None;
     let mut gesture: Option<String> = None;
     let mut timeline: Vec<Mark> = Vec::new();
@@ -293,7 +316,6 @@ fn session_read(path: &Path, clock: ClockMode) -> Result<(Vec<Trial>, Provenance
             "robot/say" => {
                 if let Ok(s) = decode::<RobotSay>(&data) {
                     timeline.push(mark(at, at, "robot", format!("says: {}", s.text)));
-                    said.push(s.text);
                 }
             }
             "participant/answer" => {
@@ -304,12 +326,10 @@ fn session_read(path: &Path, clock: ClockMode) -> Result<(Vec<Trial>, Provenance
                         "answer",
                         format!("{:?}", a.answer).to_lowercase(),
                     ));
-                    answer.get_or_insert(a.answer);
                 }
             }
             "speech/words" => {
                 if let Ok(w) = decode::<SpeechWords>(&data) {
-                    low_confidence = w.words.iter().any(|x| x.confidence < 0.6);
                     if w.is_final {
                         let (from, to) = match (w.words.first(), w.words.last()) {
                             (Some(a), Some(b)) => (a.start_ns, b.end_ns),
@@ -343,7 +363,17 @@ fn session_read(path: &Path, clock: ClockMode) -> Result<(Vec<Trial>, Provenance
                     if provenance.planner.is_empty() {
                         provenance.planner.clone_from(&p.planner);
                     }
-                    timeline.push(mark(at, at, "plan", first_line(&p.program)));
+                    let label = match p.failure {
+                        Some(f) if p.program.is_empty() => {
+                            format!(
+                                "failed ({}): {}",
+                                plan_failure_name(f),
+                                first_line(&p.detail)
+                            )
+                        }
+                        _ => first_line(&p.program),
+                    };
+                    timeline.push(mark(at, at, "plan", label));
                 }
             }
             "robot/result" => {
@@ -361,10 +391,8 @@ fn session_read(path: &Path, clock: ClockMode) -> Result<(Vec<Trial>, Provenance
                     continue;
                 };
                 if t.phase == TrialPhase::Start {
-                    said.clear();
-                    answer = None;
-                    low_confidence = false;
                     start = at;
+                    said = t.said;
                     utterance = None;
                     gesture = None;
                     timeline.clear();
@@ -372,21 +400,10 @@ fn session_read(path: &Path, clock: ClockMode) -> Result<(Vec<Trial>, Provenance
                 }
                 let planning_ok = t.planning_ok == Some(true);
                 let execution_ok = t.execution_ok == Some(true);
-                let text = said.join(" ");
                 let cause = if planning_ok && execution_ok {
                     None
-                } else if planning_ok {
-                    Some(Cause::ExecutionFailure)
-                } else if answer == Some(Answer::No) {
-                    Some(Cause::WrongReferent)
-                } else if text.contains("did not see where you pointed") {
-                    Some(Cause::GestureNotDetected)
-                } else if text.contains("program failed") || text.contains("program is wrong") {
-                    Some(Cause::ProgramError)
-                } else if low_confidence {
-                    Some(Cause::Asr)
                 } else {
-                    Some(Cause::NoPlan)
+                    t.failure
                 };
                 let (utterance, deictic_ns) = match utterance.take() {
                     Some((text, deictic)) => (Some(text), deictic),
@@ -394,6 +411,7 @@ fn session_read(path: &Path, clock: ClockMode) -> Result<(Vec<Trial>, Provenance
                 };
                 out.push(Trial {
                     participant: meta.get("participant").cloned().unwrap_or_default(),
+                    native_speaker: meta.get("native_speaker").and_then(|v| v.parse().ok()),
                     task: t.task.clone(),
                     condition: format!("{:?}", t.condition),
                     target_index: t.target_index,
@@ -406,6 +424,7 @@ fn session_read(path: &Path, clock: ClockMode) -> Result<(Vec<Trial>, Provenance
                     trial: t.trial,
                     target: target_words(&t.target),
                     utterance,
+                    said: said.take(),
                     gesture: gesture.take(),
                     start_ns: start,
                     end_ns: at,
@@ -445,16 +464,12 @@ pub fn evaluate_by(
             // Trials after the first success do not count (the protocol moves on).
             if !entry.0 {
                 entry.2 += 1;
-                if let Some(c) = t.cause {
+                if let Some(name) = t.cause_name() {
                     let cell = e
                         .cells
                         .entry(format!("{} {}", t.task, t.condition))
                         .or_default();
-                    let name = serde_json::to_value(c)
-                        .ok()
-                        .and_then(|v| v.as_str().map(str::to_string))
-                        .unwrap_or_default();
-                    *cell.causes.entry(name).or_default() += 1;
+                    *cell.causes.entry(name.to_string()).or_default() += 1;
                 }
             }
             entry.0 |= t.planning_ok;
@@ -469,6 +484,7 @@ pub fn evaluate_by(
         }
         e.trials.extend(trials);
     }
+    e.failure_rates = crate::stats::failure_rates(&e.trials);
     Ok(e)
 }
 
@@ -523,6 +539,49 @@ pub fn table(e: &Evaluation) -> String {
                     crate::report::gain_words(&g)
                 );
             }
+            let _ = writeln!(
+                s,
+                "  paper: more than {:.0} % higher success with pointing, p < {} (hypothesis H2)",
+                100.0 * crate::stats::paper::GAIN_AT_LEAST,
+                crate::stats::paper::GAIN_P_BELOW
+            );
+        }
+    }
+    if !e.trials.is_empty() {
+        let _ = writeln!(s, "success over targets, per condition:");
+        for (condition, rates) in crate::stats::success_rates(&e.trials) {
+            for r in &rates {
+                let _ = writeln!(
+                    s,
+                    "  {condition} {:<18} {}",
+                    r.measure,
+                    crate::report::rate_words(r)
+                );
+            }
+        }
+        let _ = writeln!(
+            s,
+            "failures per instruction (trial), beside the paper's (Lin et al., CoRL 2023):"
+        );
+        for r in crate::stats::failure_rates(&e.trials) {
+            let _ = writeln!(
+                s,
+                "  {:<40} {:<46} paper {:.0} %",
+                r.measure,
+                crate::report::rate_words(&r),
+                100.0 * r.paper
+            );
+        }
+        let unrecorded = e
+            .trials
+            .iter()
+            .filter(|t| t.cause_name() == Some(UNRECORDED))
+            .count();
+        if unrecorded > 0 {
+            let _ = writeln!(
+                s,
+                "  {unrecorded} failed trials have no recorded cause (recorded before deixis typed the causes; `deixis replay` re-runs them with causes)"
+            );
         }
     }
     s
@@ -572,12 +631,18 @@ mod tests {
     #[test]
     fn the_table_sums_conditions_and_gives_the_gain() {
         let mut e = Evaluation::default();
-        e.cells
-            .insert("fetch_tools M".into(), cell(10, 5, 4, 15, ("asr", 1)));
-        e.cells
-            .insert("fetch_tools N".into(), cell(10, 9, 9, 11, ("asr", 2)));
-        e.cells
-            .insert("open_drawers M".into(), cell(10, 7, 6, 13, ("asr", 3)));
+        e.cells.insert(
+            "fetch_tools M".into(),
+            cell(10, 5, 4, 15, ("asr_misrecognition", 1)),
+        );
+        e.cells.insert(
+            "fetch_tools N".into(),
+            cell(10, 9, 9, 11, ("asr_misrecognition", 2)),
+        );
+        e.cells.insert(
+            "open_drawers M".into(),
+            cell(10, 7, 6, 13, ("asr_misrecognition", 3)),
+        );
         e.cells
             .insert("open_drawers N".into(), cell(10, 9, 6, 12, ("no_plan", 1)));
         let t = table(&e);
@@ -590,12 +655,15 @@ mod tests {
         // M: 12 of 20 planned (60 %), 10 executed (50 %), 28 trials; N: 18, 15, 23.
         let m = line("all M");
         assert!(
-            m.contains("60%") && m.contains("50%") && m.contains("1.40") && m.contains("asr 4"),
+            m.contains("60%")
+                && m.contains("50%")
+                && m.contains("1.40")
+                && m.contains("asr_misrecognition 4"),
             "{m}"
         );
         let n = line("all N");
         assert!(
-            n.contains("90%") && n.contains("75%") && n.contains("asr 2, no_plan 1"),
+            n.contains("90%") && n.contains("75%") && n.contains("asr_misrecognition 2, no_plan 1"),
             "{n}"
         );
         // 90 / 60 and 75 / 50: both 50 % higher.

@@ -66,22 +66,16 @@ pub fn cell_words(key: &str) -> String {
 /// A failure cause in words.
 pub fn cause_words(cause: &str) -> String {
     match cause {
-        "asr" => "speech misrecognised".into(),
-        "gesture_not_detected" => "gesture not detected".into(),
-        "wrong_referent" => "wrong referent".into(),
-        "program_error" => "program error".into(),
-        "execution_failure" => "execution failure".into(),
-        "no_plan" => "no plan".into(),
+        "asr_misrecognition" => "speech misrecognised".into(),
+        "planner_code_bug" => "planner code bug".into(),
+        "person_said_no" => "the person said no".into(),
+        crate::eval::UNRECORDED => "cause not recorded".into(),
         other => other.replace('_', " "),
     }
 }
 
 fn cause_name(t: &Trial) -> Option<String> {
-    t.cause.and_then(|c| {
-        serde_json::to_value(c)
-            .ok()
-            .and_then(|v| v.as_str().map(str::to_string))
-    })
+    t.cause_name().map(str::to_string)
 }
 
 fn percent(rate: f64) -> String {
@@ -125,6 +119,22 @@ pub fn gain_words(g: &Gain) -> String {
         }
         None => s.push_str("; no participant in both conditions)"),
     }
+    s
+}
+
+/// A share in words: `17 % (95 % CI 6 % to 30 %; 3 of 18)`, or `n/a (none of 0)`.
+pub fn rate_words(r: &crate::stats::Rate) -> String {
+    let Some(rate) = r.rate else {
+        return "n/a (no trials in scope)".into();
+    };
+    let mut s = percent(rate);
+    match r.interval {
+        Some((a, b)) => {
+            let _ = write!(s, " (95 % CI {} to {}; ", percent(a), percent(b));
+        }
+        None => s.push_str(" (no interval: one participant; "),
+    }
+    let _ = write!(s, "{} of {})", r.count, r.of);
     s
 }
 
@@ -526,6 +536,21 @@ pub fn html(runs: &[Run], title: &str, at: &Path) -> String {
         }
     }
     s.push_str("</table>\n");
+    // Failure rates beside the paper's.
+    s.push_str("<h2 id=\"failures\">Failures per instruction, beside the paper's</h2>\n<p>The share of trials (instructions, retries included) in each scope that failed for the cause, as each trial's end marker records it (the first fault along the chain, decided from the parts' typed reports), with a 95 % bootstrap interval over participants. The paper's figures are from Lin et al. (CoRL 2023), section 4.1 and the appendix.</p>\n<table><tr><th>run</th><th>cause (scope)</th><th>deixis</th><th>paper</th></tr>\n");
+    for run in runs {
+        for r in crate::stats::failure_rates(&run.evaluation.trials) {
+            let _ = writeln!(
+                s,
+                "<tr><td>{}</td><td class=\"l\">{}</td><td class=\"l\">{}</td><td>{}</td></tr>",
+                esc(&run.name),
+                esc(r.measure),
+                esc(&rate_words(&r)),
+                percent(r.paper)
+            );
+        }
+    }
+    s.push_str("</table>\n");
     // Measures.
     s.push_str("<h2 id=\"measures\">Measures</h2>\n<table><tr><th>run</th><th>task, condition</th><th>planned</th><th>carried out</th><th>trials used</th><th>trials per target</th></tr>\n");
     for run in runs {
@@ -881,6 +906,6 @@ mod tests {
             "fetch tools, language and pointing (N)"
         );
         assert_eq!(cause_words("wrong_referent"), "wrong referent");
-        assert_eq!(cause_words("asr"), "speech misrecognised");
+        assert_eq!(cause_words("asr_misrecognition"), "speech misrecognised");
     }
 }

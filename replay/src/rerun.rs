@@ -76,6 +76,8 @@ pub struct TrialSummary {
     pub execution_ok: Option<bool>,
     /// An answer in the trial is counterfactual.
     pub counterfactual: bool,
+    /// Why the trial failed, as its end marker says.
+    pub failure: Option<deixis_schemas::TrialFailure>,
 }
 
 /// One trial compared.
@@ -215,6 +217,7 @@ impl Collector {
                             if let Some((_, s)) = self.trials.get_mut(&key) {
                                 s.planning_ok = m.planning_ok;
                                 s.execution_ok = m.execution_ok;
+                                s.failure = m.failure;
                             }
                             self.current = None;
                         }
@@ -223,7 +226,9 @@ impl Collector {
             }
             "plan/program" => {
                 if let (Some(k), Ok(p)) = (self.current, decode::<PlanProgram>(payload)) {
-                    if let Some((_, s)) = self.trials.get_mut(&k) {
+                    // A planner's report of no program (or of its program's failure) is no
+                    // program; the cause is on the trial's end marker.
+                    if let (Some((_, s)), false) = (self.trials.get_mut(&k), p.program.is_empty()) {
                         s.program.get_or_insert(p.program);
                     }
                 }

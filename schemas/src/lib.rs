@@ -40,13 +40,15 @@ pub use hand::{
 pub use key::{Key, KeyError};
 pub use kind::EventKind;
 pub use lab::{AgentChange, ClockSample, LabAgent};
-pub use plan::{LlmExchange, LlmParameters, PlanProgram, PlanRequest};
+pub use plan::{LlmExchange, LlmParameters, PlanFailure, PlanProgram, PlanRequest};
 pub use robot::{
     CommandFailure, Primitive, RobotCommand, RobotResult, RobotSay, RobotState, SayKind,
 };
 pub use scene::{SceneObject, SceneObjects};
 pub use speech::{AsrExchange, AsrWord, AudioChunk, SpeechWords, Word};
-pub use study::{Answer, Condition, ParticipantAnswer, Pedal, StudyTrial, Target, TrialPhase};
+pub use study::{
+    Answer, Condition, ParticipantAnswer, Pedal, StudyTrial, Target, TrialFailure, TrialPhase,
+};
 
 /// Version of the event schemas. Recorded in every channel's metadata; a reader refuses a
 /// recording whose version is newer than its own.

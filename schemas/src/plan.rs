@@ -35,8 +35,27 @@ pub struct PlanProgram {
     pub trial: u64,
     /// Planner backend and version (`rules/1`, `llm:smollm2-135m`).
     pub planner: String,
-    /// The program text.
+    /// The program text (empty when `failure` says there is none).
     pub program: String,
+    /// Why the planner has no program for the instruction, or why its program stopped (then
+    /// a second `plan/program` of the same trial says so, without the text).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub failure: Option<PlanFailure>,
+    /// The failure in words (the parse error, the planner's reason).
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub detail: String,
+}
+
+/// Why a planner has no program to run, or why the one it had stopped (on `plan/program`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum PlanFailure {
+    /// The instruction refers by gesture ("that") and no pointing ray was seen around it.
+    GestureNotDetected,
+    /// No program for the words.
+    NotUnderstood,
+    /// The program did not parse or check, or failed while running.
+    ProgramError,
 }
 
 /// Parameters of one LLM request.

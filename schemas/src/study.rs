@@ -73,6 +73,70 @@ pub struct StudyTrial {
     /// At the end: whether the task was done (execution success).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub execution_ok: Option<bool>,
+    /// At the start: the instruction the person said, as meant (before any recogniser), so a
+    /// re-run can tell a misheard instruction from one the planner could not use.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub said: Option<String>,
+    /// At the end of a trial that did not succeed: why, from what the parts reported (the
+    /// planner's `plan/program` failure, the robot's `robot/result`, the answer) and what the
+    /// person meant ([`TrialFailure`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub failure: Option<TrialFailure>,
+}
+
+/// Why a trial failed: the paper's failure causes, each decided from a typed report of the
+/// part that failed, never from what the robot said.
+#[derive(
+    Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize, JsonSchema,
+)]
+#[serde(rename_all = "snake_case")]
+pub enum TrialFailure {
+    /// The recogniser's words differ from what the person said, and the planner could not
+    /// use them (or planned the wrong thing from them).
+    AsrMisrecognition,
+    /// The instruction needed a gesture and the planner saw no pointing around it.
+    GestureNotDetected,
+    /// The person pointed and the hand agent called it another gesture, so the planner saw no
+    /// pointing.
+    GestureMisclassified,
+    /// The robot showed another target than the person's, who said no.
+    WrongReferent,
+    /// The planner's program did not parse, check or run.
+    PlannerCodeBug,
+    /// The person said yes and the robot could not carry it out.
+    ExecutionFailure,
+    /// The person said no, the robot showing nothing the person could tell.
+    PersonSaidNo,
+    /// The planner heard the words right and had no program for them, or never answered.
+    NoPlan,
+}
+
+impl TrialFailure {
+    /// Every cause, in the order of this enum.
+    pub const ALL: [Self; 8] = [
+        Self::AsrMisrecognition,
+        Self::GestureNotDetected,
+        Self::GestureMisclassified,
+        Self::WrongReferent,
+        Self::PlannerCodeBug,
+        Self::ExecutionFailure,
+        Self::PersonSaidNo,
+        Self::NoPlan,
+    ];
+
+    /// The cause's name in recordings (`asr_misrecognition`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::AsrMisrecognition => "asr_misrecognition",
+            Self::GestureNotDetected => "gesture_not_detected",
+            Self::GestureMisclassified => "gesture_misclassified",
+            Self::WrongReferent => "wrong_referent",
+            Self::PlannerCodeBug => "planner_code_bug",
+            Self::ExecutionFailure => "execution_failure",
+            Self::PersonSaidNo => "person_said_no",
+            Self::NoPlan => "no_plan",
+        }
+    }
 }
 
 /// A participant's answer.

@@ -1,4 +1,6 @@
-//! `deixis gesture-instruct`: the GestureInstruct benchmark (36 scenarios) for a planner.
+//! `deixis gesture-instruct`: the GestureInstruct benchmark (36 scenarios) for a planner, at
+//! either of the paper's gesture fidelities or both; an LLM's exchanges can be written out
+//! (`--record`) and the score recomputed from them offline (`--answers`).
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -6,10 +8,10 @@ use std::sync::{Arc, Mutex};
 
 use clap::{Args, ValueEnum};
 use deixis_planner::gesture_instruct::{gesture_label, load, score, summary, PAPER_SUCCESS};
-use deixis_planner::llm::{Fidelity, Llm, LlmConfig, Prompt, GIRAF_PROMPT};
+use deixis_planner::llm::{Fidelity, Llm, LlmConfig, Prompt, Recorded, GIRAF_PROMPT};
 use deixis_planner::ProgramSource;
 use deixis_runtime::{Component, ComponentError, Context, Incoming, SimDriver};
-use deixis_schemas::{Envelope, PlanRequest};
+use deixis_schemas::{decode, Envelope, LlmExchange, PlanRequest};
 
 #[derive(Clone, Copy, Debug, ValueEnum)]
 pub enum Planner {
@@ -27,6 +29,8 @@ pub enum FidelityArg {
     Label,
     /// A description of the hand's shape and motion.
     Description,
+    /// Each in turn (the paper's comparison of the two).
+    Both,
 }
 
 #[derive(Args, Debug)]
@@ -40,6 +44,15 @@ pub struct GestureInstructArgs {
     /// The LLM endpoint (TOML) for `--planner llm`.
     #[arg(long, value_name = "FILE")]
     llm: Option<PathBuf>,
+    /// Write every LLM exchange (one `llm/exchange` event per line, JSON) to FILE, so the
+    /// score can be recomputed offline with `--answers FILE`.
+    #[arg(long, value_name = "FILE")]
+    record: Option<PathBuf>,
+    /// Offline: answer every request from the exchanges in FILE (written by `--record`) instead
+    /// of asking the endpoint; `--llm` still names the model and parameters they were made
+    /// with. A request FILE has no answer for is an error naming it.
+    #[arg(long, value_name = "FILE")]
+    answers: Option<PathBuf>,
     /// Print every scenario's outcome as JSON.
     #[arg(long)]
     json: bool,
@@ -74,11 +87,67 @@ impl Component for Ask {
     }
 }
 
+/// Reads exchanges written by `--record`: one JSON event per line.
+fn read_exchanges(path: &std::path::Path) -> anyhow::Result<Vec<LlmExchange>> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| anyhow::anyhow!("--answers {}: {e}", path.display()))?;
+    text.lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty())
+        .map(|(i, l)| {
+            decode::<LlmExchange>(l.as_bytes()).map_err(|e| {
+                anyhow::anyhow!(
+                    "--answers {} line {}: not an llm/exchange event: {e}",
+                    path.display(),
+                    i + 1
+                )
+            })
+        })
+        .collect()
+}
+
+/// Asks `source` for the program of `request` under the simulated driver, keeping the
+/// exchanges it publishes.
+fn ask(
+    source: Box<dyn ProgramSource>,
+    request: PlanRequest,
+    exchanges: &mut Vec<Vec<u8>>,
+) -> anyhow::Result<Result<String, String>> {
+    let answer = Arc::new(Mutex::new(None));
+    let mut sim = SimDriver::new(0, 0);
+    sim.add(Box::new(Ask {
+        source,
+        request,
+        answer: answer.clone(),
+    }))
+    .map_err(|e| anyhow::anyhow!(e.to_string()))?;
+    sim.run_until(1, &mut |o| {
+        if o.stream == "llm/exchange" {
+            exchanges.push(o.payload.clone());
+        }
+    });
+    let a = answer
+        .lock()
+        .map_err(|_| anyhow::anyhow!("planner failed"))?
+        .take();
+    Ok(a.unwrap_or_else(|| Err("no answer".into())))
+}
+
+/// One fidelity's run over the 36 scenarios.
+struct Pass {
+    fidelity: &'static str,
+    outcomes: Vec<deixis_planner::gesture_instruct::Outcome>,
+}
+
 pub fn run(args: &GestureInstructArgs) -> anyhow::Result<ExitCode> {
     let scenarios = load().map_err(|e| anyhow::anyhow!(e))?;
-    let fidelity = match args.fidelity {
-        FidelityArg::Label => Fidelity::Label,
-        FidelityArg::Description => Fidelity::Description,
+    let fidelities: &[(Fidelity, &'static str)] = match args.fidelity {
+        FidelityArg::Label => &[(Fidelity::Label, "label")],
+        FidelityArg::Description => &[(Fidelity::Description, "description")],
+        FidelityArg::Both => &[
+            (Fidelity::Label, "label"),
+            (Fidelity::Description, "description"),
+        ],
     };
     let llm_config: Option<LlmConfig> = match (&args.llm, args.planner) {
         (Some(path), _) => Some(LlmConfig::load(path).map_err(anyhow::Error::msg)?),
@@ -88,97 +157,148 @@ pub fn run(args: &GestureInstructArgs) -> anyhow::Result<ExitCode> {
         }
         (None, _) => None,
     };
-    let mut outcomes = Vec::new();
-    for (scenario, setup) in &scenarios {
-        let instruction = scenario.instruction.clone().unwrap_or_default();
-        let gesture = match fidelity {
-            Fidelity::Label => gesture_label(&scenario.label),
-            Fidelity::Description => scenario.description.clone(),
-        };
-        let program = match args.planner {
-            Planner::Rules => deixis_planner::rules::program(&instruction, Some(&gesture)),
-            Planner::LanguageBaseline => deixis_planner::baseline::program(&instruction),
-            Planner::Llm => {
-                let config = llm_config
-                    .clone()
-                    .ok_or_else(|| anyhow::anyhow!("no --llm"))?;
-                // The description goes into the prompt verbatim: give it as the label with
-                // label fidelity (the template fills the gesture line).
-                let prompt = Prompt {
-                    template: GIRAF_PROMPT.to_string(),
-                    fidelity: Fidelity::Label,
-                };
-                let llm = Llm::new(config, prompt).map_err(|e| anyhow::anyhow!(e))?;
-                let answer = Arc::new(Mutex::new(None));
-                let mut sim = SimDriver::new(0, 0);
-                sim.add(Box::new(Ask {
-                    source: Box::new(llm),
-                    request: PlanRequest {
+    if (args.record.is_some() || args.answers.is_some()) && !matches!(args.planner, Planner::Llm) {
+        eprintln!("error: --record and --answers are for --planner llm");
+        return Ok(ExitCode::from(2));
+    }
+    let recorded = match &args.answers {
+        Some(path) => Some(read_exchanges(path)?),
+        None => None,
+    };
+    let mut written: Vec<Vec<u8>> = Vec::new();
+    let mut passes = Vec::new();
+    for &(fidelity, fidelity_name) in fidelities {
+        let mut outcomes = Vec::new();
+        if fidelities.len() > 1 && !args.json {
+            println!("== {fidelity_name} ==");
+        }
+        for (scenario, setup) in &scenarios {
+            let instruction = scenario.instruction.clone().unwrap_or_default();
+            let gesture = match fidelity {
+                Fidelity::Label => gesture_label(&scenario.label),
+                Fidelity::Description => scenario.description.clone(),
+            };
+            let program = match args.planner {
+                Planner::Rules => deixis_planner::rules::program(&instruction, Some(&gesture)),
+                Planner::LanguageBaseline => deixis_planner::baseline::program(&instruction),
+                Planner::Llm => {
+                    let config = llm_config
+                        .clone()
+                        .ok_or_else(|| anyhow::anyhow!("no --llm"))?;
+                    // The description goes into the prompt verbatim: give it as the label with
+                    // label fidelity (the template fills the gesture line).
+                    let prompt = Prompt {
+                        template: GIRAF_PROMPT.to_string(),
+                        fidelity: Fidelity::Label,
+                    };
+                    let source: Box<dyn ProgramSource> = match &recorded {
+                        Some(exchanges) => {
+                            Box::new(Recorded::new(&config, prompt, exchanges.clone(), None))
+                        }
+                        None => Box::new(Llm::new(config, prompt).map_err(|e| anyhow::anyhow!(e))?),
+                    };
+                    let request = PlanRequest {
                         envelope: Envelope::default(),
                         trial: 0,
                         instruction: instruction.clone(),
                         gesture: Some(gesture.clone()),
                         scene_labels: setup.objects.iter().map(|o| o.label.clone()).collect(),
-                    },
-                    answer: answer.clone(),
-                }))
-                .map_err(|e| anyhow::anyhow!(e.to_string()))?;
-                sim.run_until(1, &mut |_| {});
-                let a = answer
-                    .lock()
-                    .map_err(|_| anyhow::anyhow!("planner failed"))?
-                    .take();
-                a.unwrap_or_else(|| Err("no answer".into()))
+                    };
+                    let before = written.len();
+                    let program = ask(source, request, &mut written)?;
+                    // Offline, every request must be one the file answers: a score made of
+                    // misses would not be the recorded one.
+                    if let (Some(path), true) = (&args.answers, written.len() == before) {
+                        anyhow::bail!(
+                            "--answers {}: no answer for scenario {} at {fidelity_name} fidelity (instruction {instruction:?}); the file was recorded with another prompt, model or parameters",
+                            path.display(),
+                            scenario.id
+                        );
+                    }
+                    program
+                }
+            };
+            let o = score(scenario, setup, program);
+            if !args.json {
+                let mark = |b: bool| if b { "ok" } else { "fail" };
+                println!(
+                    "{:<7} {:<5} rule {:<5} goal {:<5} {:<28} {}{}",
+                    o.id,
+                    mark(o.success),
+                    mark(o.rule),
+                    o.goal.map_or("-", mark),
+                    scenario.label,
+                    o.calls.join("; "),
+                    o.robot
+                        .as_ref()
+                        .map(|r| format!("  [robot: {r}]"))
+                        .unwrap_or_default()
+                );
             }
-        };
-        let o = score(scenario, setup, program);
+            outcomes.push(o);
+        }
         if !args.json {
-            let mark = |b: bool| if b { "ok" } else { "fail" };
+            print_summary(&outcomes);
+        }
+        passes.push(Pass {
+            fidelity: fidelity_name,
+            outcomes,
+        });
+    }
+    if let Some(path) = &args.record {
+        let mut text = Vec::new();
+        for e in &written {
+            text.extend_from_slice(e);
+            text.push(b'\n');
+        }
+        std::fs::write(path, text)
+            .map_err(|e| anyhow::anyhow!("--record {}: {e}", path.display()))?;
+        if !args.json {
             println!(
-                "{:<7} {:<5} rule {:<5} goal {:<5} {:<28} {}{}",
-                o.id,
-                mark(o.success),
-                mark(o.rule),
-                o.goal.map_or("-", mark),
-                scenario.label,
-                o.calls.join("; "),
-                o.robot
-                    .as_ref()
-                    .map(|r| format!("  [robot: {r}]"))
-                    .unwrap_or_default()
+                "wrote {} exchanges to {} (recompute offline: --answers {})",
+                written.len(),
+                path.display(),
+                path.display()
             );
         }
-        outcomes.push(o);
     }
-    let (by_kind, overall) = summary(&outcomes);
+    if args.json {
+        let one = |p: &Pass| {
+            let (by_kind, overall) = summary(&p.outcomes);
+            let n = p.outcomes.len().max(1) as f64;
+            serde_json::json!({
+                "planner": format!("{:?}", args.planner),
+                "fidelity": p.fidelity,
+                "by_type": by_kind.iter().map(|(k, (ok, n))| (k.clone(), serde_json::json!({"success": ok, "scenarios": n}))).collect::<serde_json::Map<_, _>>(),
+                "overall": overall,
+                "overall_rule_only": p.outcomes.iter().filter(|o| o.rule).count() as f64 / n,
+                "scenarios_with_goal_state": p.outcomes.iter().filter(|o| o.goal.is_some()).count(),
+                "paper_overall": PAPER_SUCCESS,
+                "scenarios": p.outcomes,
+            })
+        };
+        let value = match passes.as_slice() {
+            [p] => one(p),
+            all => serde_json::Value::Array(all.iter().map(one).collect()),
+        };
+        println!("{}", serde_json::to_string_pretty(&value)?);
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn print_summary(outcomes: &[deixis_planner::gesture_instruct::Outcome]) {
+    let (by_kind, overall) = summary(outcomes);
     let rule_only =
         outcomes.iter().filter(|o| o.rule).count() as f64 / outcomes.len().max(1) as f64;
     let with_goal = outcomes.iter().filter(|o| o.goal.is_some()).count();
-    if args.json {
-        println!(
-            "{}",
-            serde_json::to_string_pretty(&serde_json::json!({
-                "planner": format!("{:?}", args.planner),
-                "fidelity": format!("{:?}", args.fidelity),
-                "by_type": by_kind.iter().map(|(k, (ok, n))| (k.clone(), serde_json::json!({"success": ok, "scenarios": n}))).collect::<serde_json::Map<_, _>>(),
-                "overall": overall,
-                "overall_rule_only": rule_only,
-                "scenarios_with_goal_state": with_goal,
-                "paper_overall": PAPER_SUCCESS,
-                "scenarios": outcomes,
-            }))?
-        );
-    } else {
-        for (k, (ok, n)) in &by_kind {
-            println!("{k:<10} {ok}/{n}");
-        }
-        println!(
-            "overall    {:.1}% (the call rule alone: {:.1}%; {with_goal} of {} scenarios also checked on the simulated Panda; paper, GPT-3.5 with gesture labels: {:.1}%)",
-            overall * 100.0,
-            rule_only * 100.0,
-            outcomes.len(),
-            PAPER_SUCCESS * 100.0
-        );
+    for (k, (ok, n)) in &by_kind {
+        println!("{k:<10} {ok}/{n}");
     }
-    Ok(ExitCode::SUCCESS)
+    println!(
+        "overall    {:.1}% (the call rule alone: {:.1}%; {with_goal} of {} scenarios also checked on the simulated Panda; paper, GPT-3.5 with gesture labels: {:.1}%)",
+        overall * 100.0,
+        rule_only * 100.0,
+        outcomes.len(),
+        PAPER_SUCCESS * 100.0
+    );
 }

@@ -3,6 +3,7 @@
 //! detector's failure modes, the participant agent, and the study generator.
 
 pub mod camera;
+pub mod failure;
 pub mod gesture_data;
 pub mod hand;
 pub mod participant;

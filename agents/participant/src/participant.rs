@@ -16,13 +16,14 @@ use nalgebra::{Rotation3, Unit, Vector3};
 use rand::Rng;
 
 use crate::camera::{Body, Camera, Renderer, Shape};
+use crate::failure::TrialWatch;
 use crate::hand::{detect, gaussian, DetectorModel, Hand, HandShape};
 use crate::scene::{HandSide, Scene, Task};
 use crate::voice::{Microphone, Voice, MIC_STREAM};
 
 /// Version of the participant's behaviour, part of its build id. 3: with a voice, answers
-/// are said aloud too.
-pub const COMPONENT_VERSION: u32 = 3;
+/// are said aloud too. 4: trial markers carry what was said and why a trial failed.
+pub const COMPONENT_VERSION: u32 = 4;
 
 /// Who the participant is: drawn once per participant from the study seed.
 #[derive(Clone, Debug, PartialEq)]
@@ -165,6 +166,13 @@ pub struct Participant {
     answered: Option<Answer>,
     /// The command that carries out the goal after a "yes", and how it went.
     outcome: Outcome,
+    /// What the parts reported in this trial, for its failure cause.
+    watch: TrialWatch,
+    /// This trial's instruction as meant, before any mishearing.
+    said: Option<String>,
+    /// The answer was no, to a target the robot showed (`true`) or to nothing the person
+    /// could tell (`false`).
+    answer_no: Option<bool>,
     frame_period_ns: u64,
     /// How long after its start the first trial opens.
     first_trial_after_ns: u64,
@@ -313,6 +321,9 @@ impl Participant {
             pending_words: None,
             answered: None,
             outcome: Outcome::default(),
+            watch: TrialWatch::new(),
+            said: None,
+            answer_no: None,
             frame_period_ns,
             first_trial_after_ns: 1_000_000_000,
             pedal: false,
@@ -670,6 +681,8 @@ impl Participant {
         self.phase = Phase::Instructing;
         self.answered = None;
         self.outcome = Outcome::default();
+        self.watch = TrialWatch::new();
+        self.answer_no = None;
         let target = self.target().clone();
         let truth =
             target_position(&self.world, &target).unwrap_or_else(|| Vector3::new(0.5, 0.0, 0.0));
@@ -694,10 +707,12 @@ impl Participant {
         if let (Condition::M, Target::Drawer { row, col }) = (self.protocol.condition, &target) {
             self.count_drawer(*row, *col, ctx);
         }
-        let marker = self.trial_marker(target, TrialPhase::Start, None);
-        ctx.publish("study/trial", marker);
         // Speech: the words, with a mishearing at the speaker's rate.
         let mut words = self.instruction();
+        self.said = Some(words.join(" "));
+        let mut marker = self.trial_marker(target, TrialPhase::Start, None);
+        marker.said.clone_from(&self.said);
+        ctx.publish("study/trial", marker);
         let start = now + 500_000_000;
         // Heard on the microphone too: said as meant (a recogniser may mishear it); when it
         // ends there is when the words end.
@@ -836,6 +851,8 @@ impl Participant {
             phase,
             planning_ok,
             execution_ok: None,
+            said: None,
+            failure: None,
         }
     }
 
@@ -877,6 +894,13 @@ impl Participant {
         let planning_ok = self.answered.map(|a| a == Answer::Yes);
         let mut marker = self.trial_marker(self.target().clone(), TrialPhase::End, planning_ok);
         marker.execution_ok = self.outcome.execution_ok();
+        marker.failure = self.watch.failure(
+            planning_ok == Some(true),
+            marker.execution_ok == Some(true),
+            self.said.as_deref(),
+            self.protocol.condition == Condition::N,
+            self.answer_no,
+        );
         ctx.publish("study/trial", marker);
         self.trial += 1;
         if planning_ok == Some(true) || self.attempt + 1 >= self.protocol.max_trials {
@@ -920,6 +944,9 @@ impl Component for Participant {
             "robot/say".into(),
             "robot/command".into(),
             "robot/result".into(),
+            "speech/words".into(),
+            "plan/program".into(),
+            "hand/gesture".into(),
         ];
         if self.pedal {
             streams.push("study/pedal".into());
@@ -954,6 +981,7 @@ impl Component for Participant {
     }
 
     fn handle(&mut self, input: &Incoming, ctx: &mut Context<'_>) -> Result<(), ComponentError> {
+        self.watch.observe(input);
         if input.stream == "study/pedal" {
             if self.pedal && self.phase == Phase::Idle {
                 self.start_trial(ctx)?;
@@ -1004,6 +1032,7 @@ impl Component for Participant {
                 } else {
                     Answer::No
                 };
+                self.answer_no = (answer == Answer::No).then_some(pointed.is_some());
                 self.answered = Some(answer);
                 self.outcome.answer(answer);
                 ctx.publish(
@@ -1042,6 +1071,9 @@ impl Component for Participant {
                 if let Some((words, _)) =
                     self.pending_words.take_if(|(_, due)| *due <= ctx.now_ns())
                 {
+                    // The person's own recogniser: heard as published (a bus does not send a
+                    // message back to its publisher).
+                    self.watch.heard(&words);
                     ctx.publish("speech/words", words);
                 }
                 if self.phase == Phase::Instructing {

@@ -13,15 +13,17 @@ use deixis_panda::kinematics::forward;
 use deixis_panda::world::World;
 use deixis_runtime::{Component, ComponentError, Context, Incoming};
 use deixis_schemas::{
-    Answer, Envelope, ParticipantAnswer, RobotSay, RobotState, SayKind, SpeechWords, StudyTrial,
-    TrialPhase,
+    Answer, Condition, Envelope, ParticipantAnswer, RobotSay, RobotState, SayKind, SpeechWords,
+    StudyTrial, TrialPhase,
 };
 use nalgebra::Vector3;
 
+use crate::failure::TrialWatch;
 use crate::participant::{pointed_at, Outcome};
 
-/// Version of the responder's behaviour, part of its build id.
-pub const COMPONENT_VERSION: u32 = 1;
+/// Version of the responder's behaviour, part of its build id. 2: the trial's end marker
+/// carries why it failed.
+pub const COMPONENT_VERSION: u32 = 2;
 
 /// The stream recorded trial markers are fed on.
 pub const RECORDED_TRIALS: &str = "recorded/study/trial";
@@ -38,6 +40,10 @@ pub struct Responder {
     spoken: bool,
     outcome: Outcome,
     tcp: Option<(Vector3<f64>, Vector3<f64>)>,
+    /// What the parts reported in this trial, for its failure cause.
+    watch: TrialWatch,
+    /// The answer was no, to a target the robot showed (`true`) or to nothing (`false`).
+    answer_no: Option<bool>,
 }
 
 impl Responder {
@@ -52,6 +58,8 @@ impl Responder {
             spoken: false,
             outcome: Outcome::default(),
             tcp: None,
+            watch: TrialWatch::new(),
+            answer_no: None,
         }
     }
 }
@@ -76,6 +84,8 @@ impl Component for Responder {
             "speech/words".into(),
             "robot/command".into(),
             "robot/result".into(),
+            "plan/program".into(),
+            "hand/gesture".into(),
         ]
     }
 
@@ -86,6 +96,7 @@ impl Component for Responder {
                 format!("{} message {}: {e}", input.stream, input.envelope.seq),
             )
         };
+        self.watch.observe(input);
         match input.stream.as_str() {
             RECORDED_TRIALS => {
                 let mut marker: StudyTrial = input.decode().map_err(bad)?;
@@ -95,11 +106,22 @@ impl Component for Responder {
                         self.answered = None;
                         self.spoken = false;
                         self.outcome = Outcome::default();
+                        self.watch = TrialWatch::new();
+                        self.answer_no = None;
                         self.trial = Some(marker.clone());
                     }
                     TrialPhase::End => {
                         marker.planning_ok = self.answered.map(|a| a == Answer::Yes);
                         marker.execution_ok = self.outcome.execution_ok();
+                        // What the person said is the recording's, from the trial's start.
+                        let said = self.trial.as_ref().and_then(|t| t.said.clone());
+                        marker.failure = self.watch.failure(
+                            marker.planning_ok == Some(true),
+                            marker.execution_ok == Some(true),
+                            said.as_deref(),
+                            marker.condition == Condition::N,
+                            self.answer_no,
+                        );
                         self.trial = None;
                     }
                 }
@@ -132,6 +154,7 @@ impl Component for Responder {
                     Answer::No
                 };
                 let counterfactual = self.recorded.get(&trial.trial) != Some(&answer);
+                self.answer_no = (answer == Answer::No).then_some(pointed.is_some());
                 self.answered = Some(answer);
                 self.outcome.answer(answer);
                 ctx.publish(
@@ -185,6 +208,8 @@ mod tests {
             phase: TrialPhase::Start,
             planning_ok: None,
             execution_ok: None,
+            said: None,
+            failure: None,
         };
         let question = |seq| RobotSay {
             envelope: envelope("panda", "robot/say", seq),

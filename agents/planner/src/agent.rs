@@ -14,8 +14,8 @@
 use deixis_grounding::referent::Method;
 use deixis_runtime::{Component, ComponentError, Context, Incoming};
 use deixis_schemas::{
-    Answer, Envelope, Gesture, HandState, LlmExchange, ParticipantAnswer, PlanProgram, PlanRequest,
-    PointingRay, Primitive, RobotCommand, RobotResult, SceneObjects, SpeechWords,
+    Answer, Envelope, Gesture, HandState, LlmExchange, ParticipantAnswer, PlanFailure, PlanProgram,
+    PlanRequest, PointingRay, Primitive, RobotCommand, RobotResult, SceneObjects, SpeechWords,
 };
 
 use crate::perception::{Perception, World};
@@ -23,8 +23,9 @@ use crate::perception::{Perception, World};
 use crate::lang::{check, parse, parser::Stmt, Host, Interpreter, Limits, Signature, Value};
 
 /// Version of the planner agent's behaviour, part of its build id. 2: a spoken yes or no
-/// answers the robot's question, and is never planned as an instruction.
-pub const COMPONENT_VERSION: u32 = 2;
+/// answers the robot's question, and is never planned as an instruction. 3: why there is no
+/// program, or why the program stopped, is typed on `plan/program`.
+pub const COMPONENT_VERSION: u32 = 3;
 
 /// A yes or a no in words, as a recogniser writes it ("Yes.", "no, that's not it", "yeah"):
 /// a short utterance (at most four words) that starts with one. Anything else is an
@@ -73,6 +74,8 @@ struct JournalHost<'a> {
     index: usize,
     effects: Vec<Effect>,
     blocked: bool,
+    /// A `detect_referred_*` call failed for want of the pointing it needs.
+    missed_pointing: bool,
 }
 
 /// Time between an instruction's final words and planning, ns.
@@ -180,6 +183,12 @@ impl Host for JournalHost<'_> {
             None => Err("needs a string".to_string()),
         };
         if let Some(result) = self.perception.call(name, args) {
+            if result.is_err()
+                && name.starts_with("detect_referred")
+                && !self.perception.pointing_seen(name)
+            {
+                self.missed_pointing = true;
+            }
             let value = result?;
             self.journal.push(value.clone());
             self.index += 1;
@@ -219,6 +228,8 @@ struct Run {
     journal: Vec<Value>,
     waiting: Option<Waiting>,
     words: SpeechWords,
+    /// The planner's trial number of the instruction.
+    trial: u64,
 }
 
 /// Where programs come from.
@@ -317,22 +328,27 @@ impl PlannerAgent {
         }
     }
 
-    fn command(&mut self, ctx: &mut Context<'_>, primitive: Primitive) -> u64 {
-        let id = self.next_command;
-        self.next_command += 1;
-        // Commands issued while planning (on a timer) are caused by the instruction.
+    /// The envelope of what the planner publishes: caused by the input being handled, or, on
+    /// the planning timer (no input), by the instruction being planned.
+    fn envelope(&self, ctx: &Context<'_>) -> Envelope {
         let causes = if ctx.cause().is_none() {
             self.planning.iter().cloned().collect()
         } else {
             Vec::new()
         };
+        Envelope {
+            causes,
+            ..Envelope::default()
+        }
+    }
+
+    fn command(&mut self, ctx: &mut Context<'_>, primitive: Primitive) -> u64 {
+        let id = self.next_command;
+        self.next_command += 1;
         ctx.publish(
             "robot/command",
             RobotCommand {
-                envelope: Envelope {
-                    causes,
-                    ..Envelope::default()
-                },
+                envelope: self.envelope(ctx),
                 command_id: id,
                 primitive,
             },
@@ -342,6 +358,22 @@ impl PlannerAgent {
 
     fn say(&mut self, ctx: &mut Context<'_>, text: String) {
         self.command(ctx, Primitive::Say { text });
+    }
+
+    /// Reports on `plan/program` that trial `trial`'s instruction has no program, or that its
+    /// program stopped, and why (typed, for the trial's failure cause).
+    fn failed(&mut self, ctx: &mut Context<'_>, trial: u64, failure: PlanFailure, detail: String) {
+        ctx.publish(
+            "plan/program",
+            PlanProgram {
+                envelope: self.envelope(ctx),
+                trial,
+                planner: self.backend.name(),
+                program: String::new(),
+                failure: Some(failure),
+                detail,
+            },
+        );
     }
 
     /// Runs the program from the top against the journal, until it ends, fails or blocks.
@@ -370,9 +402,11 @@ impl PlannerAgent {
             index: 0,
             effects: Vec::new(),
             blocked: false,
+            missed_pointing: false,
         };
         let result = Interpreter::new(&mut host, Limits::default()).run(&run.program);
         let (effects, blocked) = (std::mem::take(&mut host.effects), host.blocked);
+        let missed_pointing = host.missed_pointing;
         let mut waiting = None;
         for effect in effects {
             match effect {
@@ -392,7 +426,15 @@ impl PlannerAgent {
                 run.waiting = waiting;
                 self.run = Some(run);
             }
-            Err(e) => self.say(ctx, format!("Sorry, my program failed at {e}.")),
+            Err(e) => {
+                let failure = if missed_pointing {
+                    PlanFailure::GestureNotDetected
+                } else {
+                    PlanFailure::ProgramError
+                };
+                self.failed(ctx, run.trial, failure, e.to_string());
+                self.say(ctx, format!("Sorry, my program failed at {e}."));
+            }
             Ok(()) => {}
         }
     }
@@ -465,19 +507,20 @@ impl PlannerAgent {
         let text = match program {
             Ok(text) => text,
             Err(reason) => {
+                let perception = Perception {
+                    world: &self.world,
+                    words: &words,
+                };
+                let failure = if perception.pointing_missing() {
+                    PlanFailure::GestureNotDetected
+                } else {
+                    PlanFailure::NotUnderstood
+                };
+                self.failed(ctx, self.utterances, failure, reason.clone());
                 self.say(ctx, format!("Sorry, I did not understand. {reason}"));
                 return;
             }
         };
-        ctx.publish(
-            "plan/program",
-            PlanProgram {
-                envelope: caused(),
-                trial: self.utterances,
-                planner: self.backend.name(),
-                program: text.clone(),
-            },
-        );
         let checked = parse(&text).and_then(|p| {
             let mut journal = Vec::new();
             let host = JournalHost {
@@ -489,9 +532,25 @@ impl PlannerAgent {
                 index: 0,
                 effects: Vec::new(),
                 blocked: false,
+                missed_pointing: false,
             };
             check(&p, &host).map(|()| p)
         });
+        ctx.publish(
+            "plan/program",
+            PlanProgram {
+                envelope: caused(),
+                trial: self.utterances,
+                planner: self.backend.name(),
+                program: text.clone(),
+                failure: checked.is_err().then_some(PlanFailure::ProgramError),
+                detail: checked
+                    .as_ref()
+                    .err()
+                    .map(ToString::to_string)
+                    .unwrap_or_default(),
+            },
+        );
         match checked {
             Ok(program) => {
                 self.run = Some(Run {
@@ -499,6 +558,7 @@ impl PlannerAgent {
                     journal: Vec::new(),
                     waiting: None,
                     words,
+                    trial: self.utterances,
                 });
                 self.advance(ctx);
             }

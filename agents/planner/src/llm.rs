@@ -138,8 +138,10 @@ pub struct LlmConfig {
 fn default_max_tokens() -> u32 {
     256
 }
+/// Where the next example would begin: a scene line, or an instruction line (numbered in the
+/// GIRAF prompt, `# Instruction 7:`, bare in the language-only one).
 fn default_stop() -> Vec<String> {
-    vec!["# Objects:".into(), "# Instruction:".into()]
+    vec!["# Objects:".into(), "# Instruction".into()]
 }
 fn default_timeout() -> f64 {
     60.0

@@ -189,6 +189,35 @@ impl Perception<'_> {
             .ok_or_else(|| "I did not see where you pointed".to_string())
     }
 
+    /// Whether the pointing a `detect_referred_*` call (`name`) needs was seen: a ray around
+    /// the instruction's deictic word, or for the plural any ray during the instruction.
+    pub fn pointing_seen(&self, name: &str) -> bool {
+        if name != "detect_referred_objs_pos" {
+            return self.ray().is_ok();
+        }
+        let (start, end) = (
+            self.words.words.first().map_or(0, |w| w.start_ns),
+            self.words.words.last().map_or(0, |w| w.end_ns) + RAY_AFTER_NS,
+        );
+        self.world
+            .rays
+            .iter()
+            .any(|r| r.frame_stamp_ns + RAY_BEFORE_NS >= start && r.frame_stamp_ns <= end)
+    }
+
+    /// Whether the instruction refers by gesture ("that", "there") and no pointing was seen
+    /// around it: why a planner has no program for it, whatever the planner says.
+    pub fn pointing_missing(&self) -> bool {
+        let deictic = self.words.words.iter().any(|w| {
+            crate::rules::DEICTIC.contains(
+                &w.text
+                    .to_lowercase()
+                    .trim_matches(|c: char| !c.is_alphanumeric()),
+            )
+        });
+        deictic && self.ray().is_err()
+    }
+
     /// The referent chosen for `name`: (candidate, how sure).
     pub fn referent(&self, name: &str) -> Result<(Candidate, f64), String> {
         let candidates = self.candidates(name);

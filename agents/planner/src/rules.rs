@@ -19,7 +19,7 @@
 use crate::baseline::{asks_for_object, drawer_program, fetch_program, quoted, row_and_column};
 
 /// Words that need a pointing gesture to mean anything.
-const DEICTIC: [&str; 6] = ["that", "this", "there", "here", "those", "these"];
+pub(crate) const DEICTIC: [&str; 6] = ["that", "this", "there", "here", "those", "these"];
 
 fn words(text: &str) -> Vec<String> {
     text.to_lowercase()

@@ -65,7 +65,8 @@ fn llm_backend_plans_records_and_replays() {
     assert_eq!(body["temperature"], 0.0);
     let content = body["messages"][1]["content"].as_str().unwrap();
     assert!(
-        content.contains("# Instruction: open the drawer in row two column five\n# Gesture: none"),
+        content
+            .contains("# Instruction 6: open the drawer in row two column five\n# Gesture 6: none"),
         "{content}"
     );
     assert!(!content.contains("#!"));
@@ -148,6 +149,20 @@ fn hostile_answers_stop_before_the_robot_moves() {
         );
         // The exchange is recorded even when the answer is refused.
         assert!(out.iter().any(|(st, _)| st == "llm/exchange"));
+        // And why there is nothing to run is typed on `plan/program`: a program that does not
+        // parse or check is a code bug; an answer with no program in it, for "that tool"
+        // with no pointing seen, is the missing gesture (the first fault along the chain).
+        let failure = out
+            .iter()
+            .filter(|(st, _)| st == "plan/program")
+            .filter_map(|(_, p)| decode::<PlanProgram>(p).unwrap().failure)
+            .next_back();
+        let want = if expect == "program is wrong" {
+            deixis_schemas::PlanFailure::ProgramError
+        } else {
+            deixis_schemas::PlanFailure::GestureNotDetected
+        };
+        assert_eq!(failure, Some(want), "{answer:?}");
     }
 }
 

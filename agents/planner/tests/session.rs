@@ -120,44 +120,64 @@ fn language_only_trial_opens_the_named_drawer() {
     assert_eq!(p.planner, "language-baseline");
 }
 
+/// Says one final utterance when the session starts, as a speech agent would.
+struct Speaker(deixis_schemas::SpeechWords);
+
+impl Speaker {
+    /// `text` with its words (0.3 s each), or none (`timed` false).
+    fn new(text: &str, timed: bool) -> Self {
+        let words = text
+            .split(' ')
+            .filter(|_| timed)
+            .enumerate()
+            .map(|(i, w)| deixis_schemas::Word {
+                text: w.into(),
+                start_ns: 300_000_000 * i as u64,
+                end_ns: 300_000_000 * (i as u64 + 1),
+                confidence: 0.93,
+            })
+            .collect();
+        Self(deixis_schemas::SpeechWords {
+            envelope: deixis_schemas::Envelope::default(),
+            utterance: 1,
+            words,
+            text: text.into(),
+            is_final: true,
+        })
+    }
+}
+
+impl deixis_runtime::Component for Speaker {
+    fn id(&self) -> &'static str {
+        "speech"
+    }
+    fn build(&self) -> String {
+        "t".into()
+    }
+    fn subscriptions(&self) -> Vec<String> {
+        Vec::new()
+    }
+    fn start(
+        &mut self,
+        ctx: &mut deixis_runtime::Context<'_>,
+    ) -> Result<(), deixis_runtime::ComponentError> {
+        ctx.publish("speech/words", self.0.clone());
+        Ok(())
+    }
+    fn handle(
+        &mut self,
+        _: &deixis_runtime::Incoming,
+        _: &mut deixis_runtime::Context<'_>,
+    ) -> Result<(), deixis_runtime::ComponentError> {
+        Ok(())
+    }
+}
+
 #[test]
 fn an_instruction_without_row_and_column_is_answered_aloud() {
-    use deixis_runtime::{Component, Context, Incoming};
-    use deixis_schemas::{Envelope, SpeechWords};
-    struct Speaker;
-    impl Component for Speaker {
-        fn id(&self) -> &'static str {
-            "speech"
-        }
-        fn build(&self) -> String {
-            "t".into()
-        }
-        fn subscriptions(&self) -> Vec<String> {
-            Vec::new()
-        }
-        fn start(&mut self, ctx: &mut Context<'_>) -> Result<(), deixis_runtime::ComponentError> {
-            ctx.publish(
-                "speech/words",
-                SpeechWords {
-                    envelope: Envelope::default(),
-                    utterance: 1,
-                    words: Vec::new(),
-                    text: "open that one please".into(),
-                    is_final: true,
-                },
-            );
-            Ok(())
-        }
-        fn handle(
-            &mut self,
-            _: &Incoming,
-            _: &mut Context<'_>,
-        ) -> Result<(), deixis_runtime::ComponentError> {
-            Ok(())
-        }
-    }
     let mut sim = SimDriver::new(1, 0);
-    sim.add(Box::new(Speaker)).unwrap();
+    sim.add(Box::new(Speaker::new("open that one please", false)))
+        .unwrap();
     sim.add(Box::new(PlannerAgent::new())).unwrap();
     let mut said = Vec::new();
     sim.run_until(1_000_000_000, &mut |m| {
@@ -174,6 +194,95 @@ fn an_instruction_without_row_and_column_is_answered_aloud() {
         said[0].starts_with("Sorry, I did not understand."),
         "{said:?}"
     );
+}
+
+/// What the planner publishes on `plan/program` for one instruction (its words 0.3 s each)
+/// with no pointing ever seen.
+fn programs_for(instruction: &str, backend: deixis_planner::agent::Backend) -> Vec<PlanProgram> {
+    let mut sim = SimDriver::new(1, 0);
+    sim.add(Box::new(Speaker::new(instruction, true))).unwrap();
+    sim.add(Box::new(PlannerAgent::with_backend(
+        backend,
+        deixis_grounding::referent::Method::Paper,
+    )))
+    .unwrap();
+    let mut programs = Vec::new();
+    sim.run_until(3_000_000_000, &mut |m| {
+        if m.stream == "plan/program" {
+            programs.push(decode::<PlanProgram>(&m.payload).unwrap());
+        }
+    });
+    programs
+}
+
+/// A planner backend that always answers with the same program.
+struct Fixed(&'static str);
+impl deixis_planner::ProgramSource for Fixed {
+    fn name(&self) -> String {
+        "fixed".into()
+    }
+    fn program(
+        &mut self,
+        _: &deixis_schemas::PlanRequest,
+        _: &mut deixis_runtime::Context<'_>,
+    ) -> Result<String, String> {
+        Ok(self.0.into())
+    }
+}
+
+/// The planner says why it has no program in a typed field of `plan/program`, whatever it
+/// says aloud: a deictic instruction with no pointing seen is a gesture not detected, words
+/// it has no program for are not understood, and a program that fails for want of the
+/// pointing it asks for is a gesture not detected too.
+#[test]
+fn the_planner_types_why_it_has_no_program() {
+    use deixis_planner::agent::Backend;
+    use deixis_schemas::PlanFailure;
+    let p = programs_for("give me that tool", Backend::Rules);
+    assert_eq!(p.len(), 1, "{p:?}");
+    assert_eq!(p[0].failure, Some(PlanFailure::GestureNotDetected));
+    assert!(p[0].program.is_empty() && !p[0].detail.is_empty(), "{p:?}");
+    let p = programs_for("sing me a song", Backend::Rules);
+    assert_eq!(p.len(), 1, "{p:?}");
+    assert_eq!(p[0].failure, Some(PlanFailure::NotUnderstood));
+    // A program that asks for the referred object: with no pointing the call fails while
+    // running, so the program is published, then its failure.
+    let pointing = "point_at_pos(detect_referred_obj_pos('tool'))\n";
+    let p = programs_for(
+        "give me that tool",
+        Backend::Other(Box::new(Fixed(pointing))),
+    );
+    let failures: Vec<_> = p.iter().map(|p| p.failure).collect();
+    assert_eq!(
+        failures,
+        [None, Some(PlanFailure::GestureNotDetected)],
+        "{p:?}"
+    );
+    assert_eq!(p[0].program, pointing);
+    assert!(p[1].program.is_empty());
+    // A program that fails on its own: a code bug; one that does not parse: the same, on the
+    // one message that carries it.
+    let p = programs_for(
+        "give me that tool",
+        Backend::Other(Box::new(Fixed("x = [1][5]\n"))),
+    );
+    let failures: Vec<_> = p.iter().map(|p| p.failure).collect();
+    assert_eq!(failures, [None, Some(PlanFailure::ProgramError)], "{p:?}");
+    let p = programs_for(
+        "give me that tool",
+        Backend::Other(Box::new(Fixed("x = = 1\n"))),
+    );
+    assert_eq!(p.len(), 1, "{p:?}");
+    assert_eq!(p[0].failure, Some(PlanFailure::ProgramError));
+    assert_eq!(p[0].program, "x = = 1\n");
+    // A request that needs no pointing, planned right: no failure.
+    let p = programs_for(
+        "open the drawer in row three column five",
+        Backend::LanguageBaseline,
+    );
+    assert_eq!(p.len(), 1, "{p:?}");
+    assert_eq!(p[0].failure, None);
+    assert!(!p[0].program.is_empty());
 }
 
 /// The instruction "open the drawer in row 3, column 5", then, `answer_at_s` into the session,

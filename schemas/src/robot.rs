@@ -51,6 +51,38 @@ pub enum Primitive {
         /// Target, metres.
         pos_m: [f64; 3],
     },
+    /// Turn the gripper about the vertical through the TCP by an angle, counter-clockwise
+    /// seen from above (the way a cap or lid opens); what it holds turns with it.
+    TwistGripper {
+        /// Angle, radians (negative: clockwise).
+        angle_rad: f64,
+    },
+    /// Squeeze the held object: the fingers press 1 cm into it and let go again.
+    Squeeze,
+    /// Pour from the held container into the container at a position until the liquid there
+    /// stands a height above its floor.
+    PourIntoObjAtPos {
+        /// The receiving container's position, metres.
+        pos_m: [f64; 3],
+        /// Liquid height wanted in it, metres.
+        height_m: f64,
+    },
+    /// Draw a path with the held pen: the pen tip goes down on the surface under the first
+    /// point, follows the points in order, and comes up after the last.
+    DrawPath {
+        /// The path, base frame, metres (only x and y matter: the pen stays on the surface).
+        points_m: Vec<[f64; 3]>,
+    },
+    /// Pull open the hinged door whose handle is at a position.
+    OpenDoorAtPos {
+        /// Handle position, metres.
+        pos_m: [f64; 3],
+    },
+    /// Turn the whole arm about its base's vertical axis, counter-clockwise seen from above.
+    RotateInPlace {
+        /// Angle, radians (negative: clockwise).
+        angle_rad: f64,
+    },
     /// Stop any motion now.
     Stop,
     /// Say something.
@@ -90,7 +122,7 @@ pub enum CommandFailure {
     GripperEmpty,
     /// The target is outside the workspace box.
     OutOfWorkspace,
-    /// A coordinate is NaN or infinite.
+    /// A coordinate is NaN or infinite, or an argument is out of its range.
     InvalidArgument,
     /// Another command is running.
     Busy,

@@ -12,7 +12,7 @@ use deixis_panda::collision::{arm_capsules, CollisionWorld};
 use deixis_panda::ik::{solve, IkOptions, IkTarget};
 use deixis_panda::kinematics::{forward, tcp, Q_MAX, Q_MIN, READY};
 use deixis_panda::sim::{Panda, Safety};
-use deixis_panda::world::{Object, Placement, World, DEFAULT_TOOLS};
+use deixis_panda::world::{Object, World, DEFAULT_TOOLS};
 use deixis_schemas::Primitive;
 use rand::{Rng as _, SeedableRng as _};
 
@@ -123,14 +123,13 @@ pub fn run(args: &PandaArgs) -> anyhow::Result<ExitCode> {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
     for i in 0..100 - world.objects.len() {
         let (x, y) = (rng.gen_range(0.2..0.8), rng.gen_range(-0.6..0.6));
-        world.objects.push(Object {
-            id: format!("box-{i:03}"),
-            label: "box".into(),
-            center: [x, y, 0.02],
-            yaw: rng.gen_range(0.0..3.0),
-            half_extents: [0.02, 0.02, 0.02],
-            placement: Placement::Resting,
-        });
+        world.objects.push(Object::resting(
+            &format!("box-{i:03}"),
+            "box",
+            [x, y, 0.02],
+            rng.gen_range(0.0..3.0),
+            [0.02, 0.02, 0.02],
+        ));
     }
     let cw = CollisionWorld::new(&world);
     let caps = arm_capsules(&forward(&READY), 0.08);

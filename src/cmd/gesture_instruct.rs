@@ -21,6 +21,9 @@ pub enum Planner {
     LanguageBaseline,
     /// An OpenAI-compatible endpoint (`--llm FILE`).
     Llm,
+    /// Each scenario's reference program (data/gesture_instruct_reference.toml): written for
+    /// its scenario, it shows the API can express the benchmark; not a planner.
+    Reference,
 }
 
 #[derive(Clone, Copy, Debug, ValueEnum)]
@@ -165,6 +168,11 @@ pub fn run(args: &GestureInstructArgs) -> anyhow::Result<ExitCode> {
         Some(path) => Some(read_exchanges(path)?),
         None => None,
     };
+    let references = match args.planner {
+        Planner::Reference => deixis_planner::gesture_instruct::reference_programs()
+            .map_err(|e| anyhow::anyhow!(e))?,
+        _ => Default::default(),
+    };
     let mut written: Vec<Vec<u8>> = Vec::new();
     let mut passes = Vec::new();
     for &(fidelity, fidelity_name) in fidelities {
@@ -181,6 +189,10 @@ pub fn run(args: &GestureInstructArgs) -> anyhow::Result<ExitCode> {
             let program = match args.planner {
                 Planner::Rules => deixis_planner::rules::program(&instruction, Some(&gesture)),
                 Planner::LanguageBaseline => deixis_planner::baseline::program(&instruction),
+                Planner::Reference => references
+                    .get(&scenario.id)
+                    .cloned()
+                    .ok_or_else(|| format!("no reference program for {}", scenario.id)),
                 Planner::Llm => {
                     let config = llm_config
                         .clone()
@@ -202,7 +214,12 @@ pub fn run(args: &GestureInstructArgs) -> anyhow::Result<ExitCode> {
                         trial: 0,
                         instruction: instruction.clone(),
                         gesture: Some(gesture.clone()),
-                        scene_labels: setup.objects.iter().map(|o| o.label.clone()).collect(),
+                        scene_labels: setup
+                            .objects
+                            .iter()
+                            .map(|o| o.label.clone())
+                            .chain(setup.door.iter().map(|d| d.name.clone()))
+                            .collect(),
                     };
                     let before = written.len();
                     let program = ask(source, request, &mut written)?;

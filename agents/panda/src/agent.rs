@@ -21,8 +21,9 @@ use crate::sim::{Panda, Safety};
 use crate::trajectory::DT_NS;
 use crate::world::World;
 
-/// Version of the robot agent's behaviour, part of its build id.
-pub const COMPONENT_VERSION: u32 = 2;
+/// Version of the robot agent's behaviour, part of its build id. 3: twisting, squeezing,
+/// pouring, drawing, doors, turning in place, pushing with open fingers, and containers.
+pub const COMPONENT_VERSION: u32 = 3;
 
 const TICK: u64 = 1;
 /// Ticks (of [`DT_NS`]) between two 3D updates: 10 Hz.

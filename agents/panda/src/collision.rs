@@ -32,6 +32,8 @@ pub enum BodyTag {
     Drawer(usize),
     /// A resting object (index into `World::objects`).
     Object(usize),
+    /// A door's panel or handle (index into `World::doors`).
+    Door(usize),
 }
 
 /// Names of the arm's collision capsules, in order.
@@ -150,7 +152,8 @@ pub struct HeldBox {
 }
 
 impl CollisionWorld {
-    /// Builds the bodies of a world: fixtures, drawers (bodies and handles) and resting objects.
+    /// Builds the bodies of a world: fixtures, drawers (bodies and handles), doors (panels and
+    /// handles) and resting objects.
     pub fn new(world: &World) -> Self {
         let mut bodies = Vec::new();
         for (i, f) in world.fixtures.iter().enumerate() {
@@ -159,6 +162,11 @@ impl CollisionWorld {
         for (i, d) in world.drawers.iter().enumerate() {
             for (center, half) in d.boxes() {
                 bodies.push(body(BodyTag::Drawer(i), center, half, 0.0));
+            }
+        }
+        for (i, d) in world.doors.iter().enumerate() {
+            for (center, half, yaw) in d.boxes() {
+                bodies.push(body(BodyTag::Door(i), center, half, yaw));
             }
         }
         for (i, o) in world.objects.iter().enumerate() {

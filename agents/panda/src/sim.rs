@@ -60,6 +60,15 @@ pub struct Grasp {
     pub tcp_from_object: Isometry3<f64>,
 }
 
+/// A squeeze of a held object.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Squeeze {
+    /// Object id.
+    pub object: String,
+    /// Where the object's centre was, metres.
+    pub at: [f64; 3],
+}
+
 /// A completed hand-over.
 #[derive(Clone, Debug, PartialEq)]
 pub struct HandOver {
@@ -84,6 +93,16 @@ pub struct ArmState {
     pub handle: Option<usize>,
     /// Hand-overs so far, in order.
     pub handovers: Vec<HandOver>,
+    /// The door whose handle the gripper holds.
+    pub door: Option<usize>,
+    /// The object the open fingers push along (it sits between them).
+    pub pushing: Option<usize>,
+    /// Whether the held pen is down on the surface.
+    pub pen_down: bool,
+    /// What the held pen drew: one polyline of pen-tip positions per stroke, in order.
+    pub strokes: Vec<Vec<[f64; 3]>>,
+    /// Squeezes so far, in order.
+    pub squeezes: Vec<Squeeze>,
 }
 
 /// One control period's change.
@@ -101,6 +120,26 @@ pub enum Step {
     Release,
     /// Let go of the held object into the person's hand.
     HandOver([f64; 3]),
+    /// Take hold of a door's handle.
+    GraspDoor(usize),
+    /// Start (`Some`) or stop (`None`) pushing an object between the open fingers.
+    Push(Option<usize>),
+    /// Put the held pen down on the surface (true) or lift it (false).
+    Pen(bool),
+    /// Press the held object between the fingers.
+    Squeeze,
+    /// Pour from the held container into another until the liquid there stands this high.
+    Pour {
+        /// Index of the receiving container.
+        into: usize,
+        /// Liquid height wanted in it, metres.
+        height: f64,
+    },
+}
+
+/// Whether a step takes no time (it shares a control period with the next motion sample).
+fn instant(step: &Step) -> bool {
+    !matches!(step, Step::Joints(_) | Step::Gripper(_))
 }
 
 fn yaw_of(rotation: &UnitQuaternion<f64>) -> f64 {
@@ -137,7 +176,20 @@ impl ArmState {
             held: None,
             handle: None,
             handovers: Vec::new(),
+            door: None,
+            pushing: None,
+            pen_down: false,
+            strokes: Vec::new(),
+            squeezes: Vec::new(),
         }
+    }
+
+    /// Where the held object's lowest point is (a pen's tip), metres.
+    pub fn pen_tip(&self) -> Option<[f64; 3]> {
+        let held = self.held_box()?;
+        let axis = held.pose.rotation * Vector3::z();
+        let tip = held.pose.translation.vector - axis * held.half_extents[2] * axis.z.signum();
+        Some(tip.into())
     }
 
     /// TCP pose.
@@ -164,8 +216,27 @@ impl ArmState {
     pub fn apply(&mut self, step: &Step) {
         match step {
             Step::Joints(q) => {
+                let before = self.tcp();
                 self.q = *q;
                 let tcp = self.tcp();
+                if let Some(i) = self.pushing {
+                    // The finger behind the object pushes it across the fingers' gap; along the
+                    // fingers' faces they slide past it.
+                    let across = before.rotation * Vector3::y();
+                    let across = Vector3::new(across.x, across.y, 0.0);
+                    if across.norm() > 1e-6 {
+                        let across = across.normalize();
+                        let moved = tcp.translation.vector - before.translation.vector;
+                        let push = across * moved.dot(&across);
+                        let o = &mut self.world.objects[i];
+                        o.center[0] += push.x;
+                        o.center[1] += push.y;
+                    }
+                }
+                if let Some(d) = self.door {
+                    let door = &mut self.world.doors[d];
+                    door.angle = door.angle_for(&tcp.translation.vector);
+                }
                 if let Some(g) = &self.held {
                     let pose = tcp * g.tcp_from_object;
                     let o = &mut self.world.objects[g.object];
@@ -177,6 +248,11 @@ impl ArmState {
                     let opening =
                         (CABINET_FRONT_X - HANDLE_DEPTH / 2.0 - x).clamp(0.0, DRAWER_TRAVEL);
                     self.world.drawers[d].opening = opening;
+                }
+                if self.pen_down {
+                    if let (Some(tip), Some(stroke)) = (self.pen_tip(), self.strokes.last_mut()) {
+                        stroke.push(tip);
+                    }
                 }
             }
             Step::Gripper(w) => self.gripper = w.clamp(0.0, 2.0 * FINGER_MAX),
@@ -192,6 +268,7 @@ impl ArmState {
             Step::GraspHandle(d) => self.handle = Some(*d),
             Step::Release => {
                 self.handle = None;
+                self.door = None;
                 if let Some(g) = self.held.take() {
                     let (x, y, half, yaw) = {
                         let o = &self.world.objects[g.object];
@@ -202,6 +279,40 @@ impl ArmState {
                     o.center[2] = z + half[2];
                     o.placement = Placement::Resting;
                 }
+            }
+            Step::GraspDoor(d) => self.door = Some(*d),
+            Step::Push(i) => self.pushing = *i,
+            Step::Pen(down) => {
+                self.pen_down = *down;
+                if *down {
+                    self.strokes.push(self.pen_tip().into_iter().collect());
+                }
+            }
+            Step::Squeeze => {
+                if let Some(g) = &self.held {
+                    let o = &self.world.objects[g.object];
+                    self.squeezes.push(Squeeze {
+                        object: o.id.clone(),
+                        at: o.center,
+                    });
+                }
+            }
+            Step::Pour { into, height } => {
+                let Some(g) = &self.held else { return };
+                let (from, into) = (g.object, *into);
+                let area = |o: &crate::world::Object| {
+                    4.0 * (o.half_extents[0] - crate::world::CONTAINER_WALL)
+                        * (o.half_extents[1] - crate::world::CONTAINER_WALL)
+                };
+                let (a_from, a_into) = (
+                    area(&self.world.objects[from]),
+                    area(&self.world.objects[into]),
+                );
+                let want = (height - self.world.objects[into].fill_m).max(0.0) * a_into;
+                let have = self.world.objects[from].fill_m * a_from;
+                let poured = want.min(have);
+                self.world.objects[from].fill_m -= poured / a_from;
+                self.world.objects[into].fill_m += poured / a_into;
             }
             Step::HandOver(at) => {
                 if let Some(g) = self.held.take() {
@@ -295,9 +406,30 @@ impl<'a> Planner<'a> {
                 }
                 let tcp = self.scratch.tcp();
                 let target = tcp.translation.vector + d.normalize() * *distance_m;
+                // An object between the open fingers is pushed along.
+                let pushed = match self.scratch.held {
+                    None => self.width_between_fingers().map(|(_, i)| i),
+                    Some(_) => None,
+                };
+                if let Some(i) = pushed {
+                    self.ignore.push(BodyTag::Object(i));
+                    self.push(Step::Push(Some(i)));
+                }
                 self.move_line(&target, tcp.rotation)?;
+                if pushed.is_some() {
+                    self.push(Step::Push(None));
+                    self.ignore.clear();
+                }
             }
             Primitive::PointAtPos { pos_m } => self.point_at(&Vector3::from(*pos_m))?,
+            Primitive::TwistGripper { angle_rad } => self.twist(*angle_rad)?,
+            Primitive::Squeeze => self.squeeze()?,
+            Primitive::PourIntoObjAtPos { pos_m, height_m } => {
+                self.pour(&Vector3::from(*pos_m), *height_m)?;
+            }
+            Primitive::DrawPath { points_m } => self.draw(points_m)?,
+            Primitive::OpenDoorAtPos { pos_m } => self.open_door(&Vector3::from(*pos_m))?,
+            Primitive::RotateInPlace { angle_rad } => self.rotate_base(*angle_rad)?,
             Primitive::Stop | Primitive::Say { .. } => {}
         }
         Ok(self.steps)
@@ -312,7 +444,10 @@ impl<'a> Planner<'a> {
 
     fn push(&mut self, step: Step) {
         self.scratch.apply(&step);
-        if matches!(step, Step::Release | Step::HandOver(_) | Step::Grasp(_)) {
+        if matches!(
+            step,
+            Step::Release | Step::HandOver(_) | Step::Grasp(_) | Step::Push(None)
+        ) {
             self.collisions = CollisionWorld::new(&self.scratch.world);
         }
         self.steps.push(step);
@@ -362,6 +497,7 @@ impl<'a> Planner<'a> {
                         format!("drawer ({}, {})", d.row, d.col)
                     }
                     BodyTag::Object(i) => self.scratch.world.objects[i].id.clone(),
+                    BodyTag::Door(i) => self.scratch.world.doors[i].name.clone(),
                 };
                 return fail(
                     CommandFailure::Collision,
@@ -472,7 +608,10 @@ impl<'a> Planner<'a> {
         if steps > 0 {
             self.push(Step::Gripper(width));
         }
-        if release && (self.scratch.held.is_some() || self.scratch.handle.is_some()) {
+        let holding = self.scratch.held.is_some()
+            || self.scratch.handle.is_some()
+            || self.scratch.door.is_some();
+        if release && holding {
             self.push(Step::Release);
         }
     }
@@ -552,10 +691,13 @@ impl<'a> Planner<'a> {
         };
         self.check_target(pos)?;
         let o = self.scratch.world.objects[g.object].clone();
-        let z = self
-            .scratch
-            .world
-            .support_z(pos.x, pos.y, o.half_extents, o.yaw, Some(g.object));
+        let world = &self.scratch.world;
+        let z = world.support_z(pos.x, pos.y, o.half_extents, o.yaw, Some(g.object));
+        // Into a container: let go 2 cm above its rim, and the object falls in.
+        let z = match world.container_under(pos.x, pos.y, o.half_extents, o.yaw, Some(g.object)) {
+            Some(c) => world.objects[c].top() + 0.02,
+            None => z,
+        };
         let object_at = Vector3::new(pos.x, pos.y, z + o.half_extents[2] + 0.002);
         let tcp = self.scratch.tcp();
         // Keep the grasp: the TCP goes where it must for the object to land at the point.
@@ -668,6 +810,268 @@ impl<'a> Planner<'a> {
         Ok(())
     }
 
+    /// Joint samples from the current joints to `q`, checked, then pushed.
+    fn move_joints_to(&mut self, q: Joints) -> Result<(), Failure> {
+        let samples = joint_line(&self.scratch.q, &q, &self.safety.speed);
+        self.check_samples(&samples)?;
+        for s in samples {
+            self.push(Step::Joints(s));
+        }
+        Ok(())
+    }
+
+    /// One joint turned by `angle` (within its limits), the others kept.
+    fn turn_joint(&mut self, joint: usize, angle: f64, what: &str) -> Result<(), Failure> {
+        use crate::kinematics::{Q_MAX, Q_MIN};
+        if !(-2.0 * std::f64::consts::PI..=2.0 * std::f64::consts::PI).contains(&angle) {
+            return fail(
+                CommandFailure::InvalidArgument,
+                format!("{what} by {angle:.3} rad: more than a full turn"),
+            );
+        }
+        let mut q = self.scratch.q;
+        q[joint] += angle;
+        if q[joint] < Q_MIN[joint] || q[joint] > Q_MAX[joint] {
+            return fail(
+                CommandFailure::Unreachable,
+                format!(
+                    "{what} by {angle:.3} rad needs joint {} at {:.3} rad, beyond its limits",
+                    joint + 1,
+                    q[joint]
+                ),
+            );
+        }
+        self.move_joints_to(q)
+    }
+
+    fn twist(&mut self, angle: f64) -> Result<(), Failure> {
+        // Joint 7 turns the hand about the flange axis, the TCP's z: counter-clockwise seen
+        // from above is a negative turn about it when the gripper points down.
+        let z = self.scratch.tcp().rotation * Vector3::z();
+        if z.z.abs() < 0.9 {
+            return fail(
+                CommandFailure::Unreachable,
+                "twist_gripper needs the gripper pointing up or down",
+            );
+        }
+        self.turn_joint(6, angle * z.z.signum(), "twisting the gripper")
+    }
+
+    fn rotate_base(&mut self, angle: f64) -> Result<(), Failure> {
+        // Joint 1's axis is the base's vertical.
+        self.turn_joint(0, angle, "turning the arm")
+    }
+
+    fn squeeze(&mut self) -> Result<(), Failure> {
+        if self.scratch.held.is_none() {
+            return fail(
+                CommandFailure::GripperEmpty,
+                "the gripper holds nothing to squeeze",
+            );
+        }
+        let width = self.scratch.gripper;
+        let pressed = (width - 0.01).max(0.0);
+        self.gripper_to(pressed, false);
+        self.push(Step::Squeeze);
+        self.gripper_to(width, false);
+        Ok(())
+    }
+
+    fn pour(&mut self, pos: &Vector3<f64>, height: f64) -> Result<(), Failure> {
+        let Some(g) = self.scratch.held.clone() else {
+            return fail(
+                CommandFailure::GripperEmpty,
+                "the gripper holds nothing to pour from",
+            );
+        };
+        self.check_target(pos)?;
+        let world = &self.scratch.world;
+        let from = world.objects[g.object].clone();
+        if !from.container || from.fill_m <= 0.0 {
+            return fail(
+                CommandFailure::InvalidArgument,
+                format!("{} holds nothing to pour", from.id),
+            );
+        }
+        let Some(i) = world.object_near(pos, 0.06) else {
+            return fail(
+                CommandFailure::NothingToGrasp,
+                format!("no object within 6 cm of {} to pour into", fmt_pos(pos)),
+            );
+        };
+        let into = world.objects[i].clone();
+        if !into.container {
+            return fail(
+                CommandFailure::InvalidArgument,
+                format!("{} is not a container", into.id),
+            );
+        }
+        let inner = 2.0 * into.half_extents[2] - crate::world::CONTAINER_WALL;
+        if !(0.0..=inner).contains(&height) {
+            return fail(
+                CommandFailure::InvalidArgument,
+                format!(
+                    "{} is {:.3} m deep inside: no level of {height:.3} m",
+                    into.id, inner
+                ),
+            );
+        }
+        let area = |o: &crate::world::Object| {
+            4.0 * (o.half_extents[0] - crate::world::CONTAINER_WALL)
+                * (o.half_extents[1] - crate::world::CONTAINER_WALL)
+        };
+        let need = (height - into.fill_m).max(0.0) * area(&into) / area(&from);
+        if need > from.fill_m + 1e-9 {
+            return fail(
+                CommandFailure::InvalidArgument,
+                format!(
+                    "{} holds {:.3} m of liquid, {:.3} m short of filling {} to {height:.3} m",
+                    from.id,
+                    from.fill_m,
+                    need - from.fill_m,
+                    into.id
+                ),
+            );
+        }
+        // Beside the container on the robot's side, its bottom 3 cm above the rim; then
+        // tilted toward the container about the horizontal through the TCP, and back.
+        let toward_base = {
+            let h = Vector3::new(into.center[0], into.center[1], 0.0);
+            if h.norm() > 1e-6 {
+                -h.normalize()
+            } else {
+                -Vector3::x()
+            }
+        };
+        let beside = into.footprint()[0].max(into.footprint()[1])
+            + from.footprint()[0].max(from.footprint()[1])
+            + 0.01;
+        let jug_at = Vector3::new(into.center[0], into.center[1], 0.0)
+            + toward_base * beside
+            + Vector3::new(0.0, 0.0, into.top() + 0.03 + from.half_extents[2]);
+        let tcp = self.scratch.tcp();
+        let offset = tcp.translation.vector - Vector3::from(from.center);
+        let upright = jug_at + offset;
+        self.move_joint(&upright, tcp.rotation)?;
+        let axis = toward_base.cross(&Vector3::z()).normalize();
+        let tilt = UnitQuaternion::from_axis_angle(&nalgebra::Unit::new_normalize(axis), POUR_TILT)
+            * tcp.rotation;
+        let tilted = self.ik(&upright, tilt)?;
+        self.move_joints_to(tilted)?;
+        self.push(Step::Pour { into: i, height });
+        let back = self.ik(&upright, tcp.rotation)?;
+        self.move_joints_to(back)?;
+        Ok(())
+    }
+
+    fn draw(&mut self, points: &[[f64; 3]]) -> Result<(), Failure> {
+        let Some(g) = self.scratch.held.clone() else {
+            return fail(
+                CommandFailure::GripperEmpty,
+                "the gripper holds no pen to draw with",
+            );
+        };
+        if points.is_empty() || points.len() > MAX_PATH_POINTS {
+            return fail(
+                CommandFailure::InvalidArgument,
+                format!("a path of {} points (1 to {MAX_PATH_POINTS})", points.len()),
+            );
+        }
+        let tip = Vector3::from(self.scratch.pen_tip().unwrap_or_default());
+        let tcp = self.scratch.tcp();
+        let offset = tcp.translation.vector - tip;
+        let surface = |p: &[f64; 3], world: &World| {
+            let z = world.support_z(p[0], p[1], [0.002, 0.002, 0.0], 0.0, Some(g.object));
+            Vector3::new(p[0], p[1], z + PEN_CLEARANCE)
+        };
+        let first = surface(&points[0], &self.scratch.world);
+        for p in points {
+            self.check_target(&(surface(p, &self.scratch.world) + offset))?;
+        }
+        self.move_joint(
+            &(first + offset + Vector3::new(0.0, 0.0, 0.03)),
+            tcp.rotation,
+        )?;
+        self.move_line(&(first + offset), tcp.rotation)?;
+        self.push(Step::Pen(true));
+        for p in &points[1..] {
+            let at = surface(p, &self.scratch.world);
+            self.move_line(&(at + offset), tcp.rotation)?;
+        }
+        self.push(Step::Pen(false));
+        let last = self.scratch.tcp().translation.vector;
+        self.move_line(&(last + Vector3::new(0.0, 0.0, 0.03)), tcp.rotation)?;
+        Ok(())
+    }
+
+    fn open_door(&mut self, pos: &Vector3<f64>) -> Result<(), Failure> {
+        if let Some(id) = self.scratch.held_id() {
+            return fail(
+                CommandFailure::GripperNotEmpty,
+                format!("the gripper holds {id}"),
+            );
+        }
+        self.check_target(pos)?;
+        let Some(d) = self.scratch.world.door_near(pos, 0.05) else {
+            return fail(
+                CommandFailure::NothingToGrasp,
+                format!("no door handle within 5 cm of {}", fmt_pos(pos)),
+            );
+        };
+        let door = self.scratch.world.doors[d].clone();
+        if door.angle >= DOOR_OPEN_RAD {
+            return Ok(());
+        }
+        let (start, steps_before) = (self.scratch.clone(), self.steps.len());
+        let mut first_failure = None;
+        for roll in 0..2 {
+            match self.open_door_with(d, &door, roll) {
+                Ok(()) => return Ok(()),
+                Err(f) => {
+                    first_failure.get_or_insert(f);
+                    self.rewind(&start, steps_before);
+                    self.ignore.clear();
+                }
+            }
+        }
+        Err(first_failure.unwrap_or(Failure {
+            reason: CommandFailure::Unreachable,
+            detail: String::new(),
+        }))
+    }
+
+    fn open_door_with(
+        &mut self,
+        d: usize,
+        door: &crate::world::Door,
+        roll: usize,
+    ) -> Result<(), Failure> {
+        // Into the handle along the face's inward normal, as at a drawer; then around the
+        // hinge in steps, the hand turning with the door; let go and back off.
+        let rot_at = |angle: f64| approach(-door.outward(angle))[roll];
+        let handle = door.handle();
+        let before = handle + door.outward(door.angle) * 0.10;
+        self.gripper_to(2.0 * FINGER_MAX, false);
+        self.move_joint(&before, rot_at(door.angle))?;
+        self.ignore.push(BodyTag::Door(d));
+        self.move_line(&handle, rot_at(door.angle))?;
+        self.gripper_to(crate::world::DOOR_HANDLE_WIDTH, false);
+        self.push(Step::GraspDoor(d));
+        let steps = ((DOOR_SWING_RAD - door.angle) / DOOR_STEP_RAD)
+            .ceil()
+            .max(1.0) as usize;
+        for k in 1..=steps {
+            let angle = door.angle + (DOOR_SWING_RAD - door.angle) * k as f64 / steps as f64;
+            self.move_line(&door.handle_at(angle), rot_at(angle))?;
+        }
+        self.gripper_to(2.0 * FINGER_MAX, true);
+        let out = door.handle_at(DOOR_SWING_RAD) + door.outward(DOOR_SWING_RAD) * 0.06;
+        self.move_line(&out, rot_at(DOOR_SWING_RAD))?;
+        self.ignore.clear();
+        self.collisions = CollisionWorld::new(&self.scratch.world);
+        Ok(())
+    }
+
     fn point_at(&mut self, pos: &Vector3<f64>) -> Result<(), Failure> {
         self.check_target(pos)?;
         let start = self.scratch.clone();
@@ -713,6 +1117,20 @@ impl<'a> Planner<'a> {
     }
 }
 
+/// How far the pourer tilts, radians.
+pub const POUR_TILT: f64 = 1.0;
+/// Most points in a drawn path.
+pub const MAX_PATH_POINTS: usize = 256;
+/// How far above the surface the pen tip runs, metres (the pen's collision box stops 3 mm
+/// short of its tip, so the tip touches the paper).
+pub const PEN_CLEARANCE: f64 = 0.0005;
+/// How far a door is swung open, radians.
+pub const DOOR_SWING_RAD: f64 = 1.2;
+/// A door counts as open from this angle on, radians.
+pub const DOOR_OPEN_RAD: f64 = 1.0;
+/// The door is swung in steps of at most this, radians.
+pub const DOOR_STEP_RAD: f64 = 0.1;
+
 /// How far a drawer is pulled open, metres.
 pub const DRAWER_PULL: f64 = 0.12;
 /// The gripper approaches vertical faces pitched down by this much, radians: level
@@ -756,7 +1174,17 @@ fn check_finite(p: &Primitive) -> Result<(), Failure> {
         | Primitive::PlaceObjAtPos { pos_m }
         | Primitive::HandOverAtPos { pos_m }
         | Primitive::OpenDrawerAtPos { pos_m }
+        | Primitive::OpenDoorAtPos { pos_m }
         | Primitive::PointAtPos { pos_m } => pos_m.to_vec(),
+        Primitive::TwistGripper { angle_rad } | Primitive::RotateInPlace { angle_rad } => {
+            vec![*angle_rad]
+        }
+        Primitive::PourIntoObjAtPos { pos_m, height_m } => {
+            let mut v = pos_m.to_vec();
+            v.push(*height_m);
+            v
+        }
+        Primitive::DrawPath { points_m } => points_m.iter().flatten().copied().collect(),
         Primitive::MoveInDirection {
             direction,
             distance_m,
@@ -819,10 +1247,7 @@ impl Panda {
         };
         self.state.apply(&step);
         // Zero-time steps (grasp, release) share the period with the next motion sample.
-        while matches!(
-            self.queue.front(),
-            Some(Step::Grasp(_) | Step::GraspHandle(_) | Step::Release | Step::HandOver(_))
-        ) {
+        while self.queue.front().is_some_and(instant) {
             let s = self.queue.pop_front().unwrap_or(Step::Release);
             self.state.apply(&s);
         }

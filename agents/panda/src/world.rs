@@ -68,9 +68,67 @@ pub struct Object {
     pub half_extents: [f64; 3],
     /// Where it is.
     pub placement: Placement,
+    /// An open-topped container (a cup, a jug, a bin): what is released over its opening
+    /// falls in, and liquid can be poured into it.
+    #[serde(default, skip_serializing_if = "is_false")]
+    pub container: bool,
+    /// Height of the liquid in it above its floor, metres (a container's).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub fill_m: f64,
 }
 
+fn is_false(b: &bool) -> bool {
+    !*b
+}
+
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
+}
+
+/// Thickness of a container's walls and floor, metres.
+pub const CONTAINER_WALL: f64 = 0.005;
+
 impl Object {
+    /// A resting object that is not a container, with no liquid in it.
+    pub fn resting(
+        id: &str,
+        label: &str,
+        center: [f64; 3],
+        yaw: f64,
+        half_extents: [f64; 3],
+    ) -> Self {
+        Self {
+            id: id.into(),
+            label: label.into(),
+            center,
+            yaw,
+            half_extents,
+            placement: Placement::Resting,
+            container: false,
+            fill_m: 0.0,
+        }
+    }
+
+    /// Its footprint's axis-aligned half extents (x, y).
+    pub fn footprint(&self) -> [f64; 2] {
+        let (s, c) = self.yaw.sin_cos();
+        [
+            (c * self.half_extents[0]).abs() + (s * self.half_extents[1]).abs(),
+            (s * self.half_extents[0]).abs() + (c * self.half_extents[1]).abs(),
+        ]
+    }
+
+    /// Whether a point's (x, y) lies inside its footprint, `margin` metres in from the edge.
+    pub fn covers(&self, x: f64, y: f64, margin: f64) -> bool {
+        let f = self.footprint();
+        (x - self.center[0]).abs() <= f[0] - margin && (y - self.center[1]).abs() <= f[1] - margin
+    }
+
+    /// Height of its top, metres.
+    pub fn top(&self) -> f64 {
+        self.center[2] + self.half_extents[2]
+    }
+
     /// Pose of the object's centre.
     pub fn pose(&self) -> Isometry3<f64> {
         Isometry3::from_parts(
@@ -132,6 +190,110 @@ impl Drawer {
     }
 }
 
+/// How far a door's handle stands out of its face, metres.
+pub const DOOR_HANDLE_DEPTH: f64 = 0.025;
+/// Width of a door's handle (a vertical bar grasped from its sides), metres.
+pub const DOOR_HANDLE_WIDTH: f64 = 0.03;
+/// Height of a door's handle bar, metres.
+pub const DOOR_HANDLE_HEIGHT: f64 = 0.10;
+/// Thickness of a door panel, metres.
+pub const DOOR_THICKNESS: f64 = 0.02;
+/// How far a door swings at most, radians.
+pub const DOOR_MAX_RAD: f64 = 1.6;
+
+/// A hinged door (a cupboard's) facing the robot (-x): it swings about a vertical hinge at one
+/// edge, opening toward the robot. At angle 0 its front face lies in the plane x = `hinge[0]`
+/// and it spans `width` along +y from the hinge (or along -y when `width` is negative).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Door {
+    /// Name (`door`).
+    pub name: String,
+    /// The hinge axis's (x, y), metres.
+    pub hinge: [f64; 2],
+    /// From the hinge to the free edge along +y when closed, metres (negative: along -y).
+    pub width: f64,
+    /// Bottom and top of the panel, metres.
+    pub z: [f64; 2],
+    /// How far it is open, radians, 0..[`DOOR_MAX_RAD`].
+    pub angle: f64,
+}
+
+impl Door {
+    fn side(&self) -> f64 {
+        self.width.signum()
+    }
+
+    /// Unit vector along the panel from the hinge toward the free edge, at an angle.
+    fn along(&self, angle: f64) -> Vector3<f64> {
+        let a = self.side() * angle;
+        Vector3::new(-a.sin() * self.side(), a.cos() * self.side(), 0.0)
+    }
+
+    /// Unit normal of the panel's front face (toward the robot when closed), at an angle.
+    pub fn outward(&self, angle: f64) -> Vector3<f64> {
+        let a = self.side() * angle;
+        Vector3::new(-a.cos(), -a.sin(), 0.0)
+    }
+
+    /// The handle's grasp point (the bar's centre) when the door stands at `angle`.
+    pub fn handle_at(&self, angle: f64) -> Vector3<f64> {
+        let hinge = Vector3::new(self.hinge[0], self.hinge[1], (self.z[0] + self.z[1]) / 2.0);
+        hinge
+            + self.along(angle) * (self.width.abs() - 0.04)
+            + self.outward(angle) * (DOOR_HANDLE_DEPTH / 2.0)
+    }
+
+    /// Where the handle is now.
+    pub fn handle(&self) -> Vector3<f64> {
+        self.handle_at(self.angle)
+    }
+
+    /// The door's angle with the handle's grasp point at `p` (its horizontal position about
+    /// the hinge), clamped to its range.
+    pub fn angle_for(&self, p: &Vector3<f64>) -> f64 {
+        let closed = self.handle_at(0.0);
+        let phase = |q: &Vector3<f64>| (q.y - self.hinge[1]).atan2(q.x - self.hinge[0]);
+        let mut turn = phase(p) - phase(&closed);
+        while turn > std::f64::consts::PI {
+            turn -= 2.0 * std::f64::consts::PI;
+        }
+        while turn < -std::f64::consts::PI {
+            turn += 2.0 * std::f64::consts::PI;
+        }
+        (turn * self.side()).clamp(0.0, DOOR_MAX_RAD)
+    }
+
+    /// The panel and the handle as boxes: `(center, half_extents, yaw)`.
+    pub fn boxes(&self) -> Vec<([f64; 3], [f64; 3], f64)> {
+        let zc = (self.z[0] + self.z[1]) / 2.0;
+        let hinge = Vector3::new(self.hinge[0], self.hinge[1], zc);
+        let yaw = self.side() * self.angle;
+        let panel = hinge + self.along(self.angle) * (self.width.abs() / 2.0)
+            - self.outward(self.angle) * (DOOR_THICKNESS / 2.0);
+        let handle = self.handle();
+        vec![
+            (
+                panel.into(),
+                [
+                    DOOR_THICKNESS / 2.0,
+                    self.width.abs() / 2.0,
+                    (self.z[1] - self.z[0]) / 2.0,
+                ],
+                yaw,
+            ),
+            (
+                handle.into(),
+                [
+                    DOOR_HANDLE_DEPTH / 2.0,
+                    DOOR_HANDLE_WIDTH / 2.0,
+                    DOOR_HANDLE_HEIGHT / 2.0,
+                ],
+                yaw,
+            ),
+        ]
+    }
+}
+
 /// The whole world.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct World {
@@ -141,6 +303,9 @@ pub struct World {
     pub drawers: Vec<Drawer>,
     /// Movable objects, sorted by id.
     pub objects: Vec<Object>,
+    /// Hinged doors.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub doors: Vec<Door>,
 }
 
 /// A tool of the fetch-tools task: id, label, (x, y) on the table, yaw, full size.
@@ -195,6 +360,7 @@ impl World {
             fixtures: vec![table()],
             drawers: Vec::new(),
             objects: Vec::new(),
+            doors: Vec::new(),
         }
     }
 
@@ -229,14 +395,13 @@ impl World {
             half_extents: [0.03, 0.35, 0.15],
         });
         for &(id, label, xy, yaw, size) in tools {
-            world.objects.push(Object {
-                id: id.into(),
-                label: label.into(),
-                center: [xy[0], xy[1], TABLE_TOP_Z + size[2] / 2.0],
+            world.objects.push(Object::resting(
+                id,
+                label,
+                [xy[0], xy[1], TABLE_TOP_Z + size[2] / 2.0],
                 yaw,
-                half_extents: [size[0] / 2.0, size[1] / 2.0, size[2] / 2.0],
-                placement: Placement::Resting,
-            });
+                [size[0] / 2.0, size[1] / 2.0, size[2] / 2.0],
+            ));
         }
         world.objects.sort_by(|a, b| a.id.cmp(&b.id));
         world
@@ -279,10 +444,48 @@ impl World {
         best.map(|(i, _)| i)
     }
 
+    /// The door whose handle is nearest `p` within `radius` metres.
+    pub fn door_near(&self, p: &Vector3<f64>, radius: f64) -> Option<usize> {
+        let mut best: Option<(usize, f64)> = None;
+        for (i, d) in self.doors.iter().enumerate() {
+            let dist = (d.handle() - p).norm();
+            if dist <= radius && best.is_none_or(|(_, bd)| dist < bd) {
+                best = Some((i, dist));
+            }
+        }
+        best.map(|(i, _)| i)
+    }
+
+    /// The resting container whose opening a box centred at (x, y) with the given half
+    /// extents and yaw fits into (its footprint inside the container's walls), ignoring
+    /// object `skip`.
+    pub fn container_under(
+        &self,
+        x: f64,
+        y: f64,
+        half: [f64; 3],
+        yaw: f64,
+        skip: Option<usize>,
+    ) -> Option<usize> {
+        let (s, c) = yaw.sin_cos();
+        let fx = (c * half[0]).abs() + (s * half[1]).abs();
+        let fy = (s * half[0]).abs() + (c * half[1]).abs();
+        self.objects.iter().enumerate().position(|(i, o)| {
+            let f = o.footprint();
+            Some(i) != skip
+                && o.container
+                && o.placement == Placement::Resting
+                && (x - o.center[0]).abs() + fx <= f[0] - CONTAINER_WALL
+                && (y - o.center[1]).abs() + fy <= f[1] - CONTAINER_WALL
+        })
+    }
+
     /// Height of the highest surface under the footprint of a box centred at (x, y) with the
     /// given half extents and yaw, ignoring object `skip`: where a released object comes to
-    /// rest. Returns the z of that surface.
+    /// rest. Returns the z of that surface. Over a container's opening that the box fits into,
+    /// the surface is the container's floor (or what already lies in it), not its rim.
     pub fn support_z(&self, x: f64, y: f64, half: [f64; 3], yaw: f64, skip: Option<usize>) -> f64 {
+        let inside = self.container_under(x, y, half, yaw, skip);
         let (s, c) = yaw.sin_cos();
         // The footprint's axis-aligned half extents.
         let fx = (c * half[0]).abs() + (s * half[1]).abs();
@@ -307,13 +510,11 @@ impl World {
             if Some(i) == skip || o.placement != Placement::Resting {
                 continue;
             }
-            let (s2, c2) = o.yaw.sin_cos();
-            let h = [
-                (c2 * o.half_extents[0]).abs() + (s2 * o.half_extents[1]).abs(),
-                (s2 * o.half_extents[0]).abs() + (c2 * o.half_extents[1]).abs(),
-                o.half_extents[2],
-            ];
-            if overlaps(o.center, h) {
+            let f = o.footprint();
+            let h = [f[0], f[1], o.half_extents[2]];
+            if Some(i) == inside {
+                top = top.max(o.center[2] - o.half_extents[2] + CONTAINER_WALL);
+            } else if overlaps(o.center, h) {
                 top = top.max(o.center[2] + h[2]);
             }
         }

@@ -4,7 +4,7 @@
 use deixis_panda::kinematics::{forward, A_MAX, DOF, V_MAX};
 use deixis_panda::sim::{Panda, Safety};
 use deixis_panda::trajectory::DT_S;
-use deixis_panda::world::{Drawer, World, DEFAULT_TOOLS};
+use deixis_panda::world::{Door, Drawer, Object, World, DEFAULT_TOOLS};
 use deixis_panda::{Goal, RobotAgent};
 use deixis_runtime::SimDriver;
 use deixis_schemas::{
@@ -424,6 +424,167 @@ fn stop_brakes_within_the_acceleration_limits() {
         prev = p.state.q;
     }
     assert!(steps > 0 && steps < 100, "braked in {steps} periods");
+}
+
+/// A world with a water jug (full) and an empty cup, the jug in the gripper.
+fn pouring() -> Panda {
+    let mut world = World::empty();
+    let mut cup = Object::resting("cup", "cup", [0.5, 0.0, 0.05], 0.0, [0.035, 0.035, 0.05]);
+    cup.container = true;
+    let mut jug = Object::resting("jug", "jug", [0.45, 0.2, 0.1], 0.0, [0.0325, 0.0325, 0.1]);
+    jug.container = true;
+    jug.fill_m = 0.15;
+    world.objects = vec![cup, jug];
+    let mut p = Panda::new(world, Safety::default());
+    run(
+        &mut p,
+        &Primitive::PickUpObjAtPos {
+            pos_m: [0.45, 0.2, 0.1],
+        },
+    )
+    .unwrap();
+    p
+}
+
+fn volume(p: &Panda, id: &str) -> f64 {
+    let o = p.state.world.object(id).unwrap();
+    let wall = deixis_panda::world::CONTAINER_WALL;
+    4.0 * (o.half_extents[0] - wall) * (o.half_extents[1] - wall) * o.fill_m
+}
+
+#[test]
+fn pouring_fills_to_the_height_and_keeps_the_volume() {
+    let mut p = pouring();
+    let before = volume(&p, "jug") + volume(&p, "cup");
+    run_checked(
+        &mut p,
+        &Primitive::PourIntoObjAtPos {
+            pos_m: [0.5, 0.0, 0.05],
+            height_m: 0.06,
+        },
+    )
+    .unwrap();
+    assert!((p.state.world.object("cup").unwrap().fill_m - 0.06).abs() < 1e-9);
+    assert!((volume(&p, "jug") + volume(&p, "cup") - before).abs() < 1e-12);
+    assert_eq!(
+        p.state.held_id(),
+        Some("jug"),
+        "the jug stays in the gripper"
+    );
+    // More than the jug holds, deeper than the cup, or into something that is no container:
+    // refused before anything moves.
+    let q = p.state.q;
+    for (pos_m, height_m) in [([0.5, 0.0, 0.05], 0.09), ([0.5, 0.0, 0.05], 0.2)] {
+        let mut jugless = p.clone();
+        jugless.state.world.objects[1].fill_m = 0.01;
+        let e = jugless.start(&Primitive::PourIntoObjAtPos { pos_m, height_m });
+        assert_eq!(
+            e.map_err(|f| f.reason),
+            Err(CommandFailure::InvalidArgument)
+        );
+        assert_eq!(jugless.state.q, q);
+    }
+    let mut empty = tools();
+    let e = empty.start(&Primitive::PourIntoObjAtPos {
+        pos_m: [0.5, 0.0, 0.05],
+        height_m: 0.05,
+    });
+    assert_eq!(e.map_err(|f| f.reason), Err(CommandFailure::GripperEmpty));
+}
+
+#[test]
+fn twisting_turns_what_the_gripper_holds_and_stops_at_the_wrist_limit() {
+    let mut p = tools();
+    let pos = object_pos(&p, "obj-6");
+    run(&mut p, &Primitive::PickUpObjAtPos { pos_m: pos }).unwrap();
+    let yaw = p.state.world.object("obj-6").unwrap().yaw;
+    let centre = object_pos(&p, "obj-6");
+    run_checked(&mut p, &Primitive::TwistGripper { angle_rad: 1.0 }).unwrap();
+    let o = p.state.world.object("obj-6").unwrap();
+    let mut turned = o.yaw - yaw;
+    if turned < -std::f64::consts::PI {
+        turned += 2.0 * std::f64::consts::PI;
+    }
+    assert!(
+        (turned - 1.0).abs() < 0.02,
+        "turned {turned} rad counter-clockwise"
+    );
+    let moved = (0..3)
+        .map(|i| (o.center[i] - centre[i]).powi(2))
+        .sum::<f64>()
+        .sqrt();
+    assert!(moved < 0.005, "it turns in place: moved {moved} m");
+    let q = p.state.q;
+    let e = p.start(&Primitive::TwistGripper { angle_rad: 5.0 });
+    assert_eq!(e.map_err(|f| f.reason), Err(CommandFailure::Unreachable));
+    assert_eq!(p.state.q, q);
+    // Turning the arm about its base: joint 1, and only it.
+    let mut r = tools();
+    run_checked(&mut r, &Primitive::RotateInPlace { angle_rad: 1.5 }).unwrap();
+    assert!((r.state.q[0] - 1.5).abs() < 1e-9);
+    let e = r.start(&Primitive::RotateInPlace { angle_rad: 2.0 });
+    assert_eq!(e.map_err(|f| f.reason), Err(CommandFailure::Unreachable));
+}
+
+#[test]
+fn a_door_swings_open_about_its_hinge_and_blocks_the_arm_when_closed() {
+    let mut world = World::empty();
+    world.doors.push(Door {
+        name: "door".into(),
+        hinge: [0.6, -0.2],
+        width: 0.3,
+        z: [0.05, 0.45],
+        angle: 0.0,
+    });
+    let mut p = Panda::new(world, Safety::default());
+    // Through the closed door is a collision.
+    let e = p.start(&Primitive::MoveGripperToPos {
+        pos_m: [0.66, -0.05, 0.25],
+    });
+    assert_eq!(e.map_err(|f| f.reason), Err(CommandFailure::Collision));
+    let handle: [f64; 3] = p.state.world.doors[0].handle().into();
+    run_checked(&mut p, &Primitive::OpenDoorAtPos { pos_m: handle }).unwrap();
+    let angle = p.state.world.doors[0].angle;
+    assert!(angle > 1.0, "open {angle} rad");
+    assert!(Goal::DoorOpen {
+        door: "door".into(),
+        min_rad: 1.0
+    }
+    .holds(&p.state));
+    assert_eq!(p.state.door, None, "the gripper let go");
+    let e = p.start(&Primitive::OpenDoorAtPos {
+        pos_m: [0.3, 0.3, 0.25],
+    });
+    assert_eq!(e.map_err(|f| f.reason), Err(CommandFailure::NothingToGrasp));
+}
+
+#[test]
+fn released_over_a_bin_an_object_falls_in() {
+    let mut p = tools();
+    let mut bin = Object::resting("bin", "bin", [0.3, 0.4, 0.15], 0.0, [0.15, 0.15, 0.15]);
+    bin.container = true;
+    p.state.world.objects.push(bin);
+    let pos = object_pos(&p, "obj-6");
+    run(&mut p, &Primitive::PickUpObjAtPos { pos_m: pos }).unwrap();
+    run_checked(
+        &mut p,
+        &Primitive::PlaceObjAtPos {
+            pos_m: [0.3, 0.4, 0.3],
+        },
+    )
+    .unwrap();
+    let o = p.state.world.object("obj-6").unwrap();
+    let floor = deixis_panda::world::CONTAINER_WALL;
+    assert!(
+        (o.center[2] - o.half_extents[2] - floor).abs() < 1e-9,
+        "{:?}",
+        o.center
+    );
+    assert!(Goal::ObjectInside {
+        object: "obj-6".into(),
+        container: "bin".into()
+    }
+    .holds(&p.state));
 }
 
 fn command(seq: u64, id: u64, primitive: Primitive) -> Vec<u8> {

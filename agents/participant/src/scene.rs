@@ -4,7 +4,7 @@
 
 use std::path::Path;
 
-use deixis_panda::world::{Object, Placement, World, TABLE_TOP_Z};
+use deixis_panda::world::{Object, World, TABLE_TOP_Z};
 use serde::{Deserialize, Serialize};
 
 /// Which study task a scene is for.
@@ -321,14 +321,13 @@ impl Scene {
             Task::FetchTools | Task::Referent => World::fetch_tools_task(&[]),
         };
         for o in &self.objects {
-            world.objects.push(Object {
-                id: o.id.clone(),
-                label: o.label.clone(),
-                center: [o.xy_m[0], o.xy_m[1], TABLE_TOP_Z + o.size_m[2] / 2.0],
-                yaw: o.yaw_rad,
-                half_extents: [o.size_m[0] / 2.0, o.size_m[1] / 2.0, o.size_m[2] / 2.0],
-                placement: Placement::Resting,
-            });
+            world.objects.push(Object::resting(
+                &o.id,
+                &o.label,
+                [o.xy_m[0], o.xy_m[1], TABLE_TOP_Z + o.size_m[2] / 2.0],
+                o.yaw_rad,
+                [o.size_m[0] / 2.0, o.size_m[1] / 2.0, o.size_m[2] / 2.0],
+            ));
         }
         world.objects.sort_by(|a, b| a.id.cmp(&b.id));
         world

@@ -24,8 +24,9 @@ use crate::lang::{check, parse, parser::Stmt, Host, Interpreter, Limits, Signatu
 
 /// Version of the planner agent's behaviour, part of its build id. 2: a spoken yes or no
 /// answers the robot's question, and is never planned as an instruction. 3: why there is no
-/// program, or why the program stopped, is typed on `plan/program`.
-pub const COMPONENT_VERSION: u32 = 3;
+/// program, or why the program stopped, is typed on `plan/program`. 4: the API has twisting,
+/// squeezing, pouring, drawing, doors and turning in place, and the traced and drawn paths.
+pub const COMPONENT_VERSION: u32 = 4;
 
 /// A yes or a no in words, as a recogniser writes it ("Yes.", "no, that's not it", "yeah"):
 /// a short utterance (at most four words) that starts with one. Anything else is an
@@ -83,7 +84,7 @@ pub const GROUNDING_DELAY_NS: u64 = 800_000_000;
 const TIMER_PLAN: u64 = 1;
 
 /// Motion functions: name, fewest and most arguments.
-pub const MOTION: [(&str, usize, usize); 13] = [
+pub const MOTION: [(&str, usize, usize); 19] = [
     ("say", 1, 1),
     ("ask", 1, 1),
     ("point_at_pos", 1, 1),
@@ -95,6 +96,12 @@ pub const MOTION: [(&str, usize, usize); 13] = [
     ("open_gripper", 0, 0),
     ("close_gripper", 0, 0),
     ("move_in_direction", 2, 2),
+    ("twist_gripper", 1, 1),
+    ("squeeze", 0, 0),
+    ("pour_into_obj_at_pos", 2, 2),
+    ("draw_path", 2, 2),
+    ("open_door_at_pos", 1, 1),
+    ("rotate_in_place", 1, 1),
     ("stop", 0, 0),
     ("wait", 0, 0),
 ];
@@ -110,6 +117,49 @@ fn pos_arg(args: &[Value], name: &str) -> Result<[f64; 3], String> {
     } else {
         Err(format!("a position that is not finite: {pos:?}"))
     }
+}
+
+fn number_arg(args: &[Value], i: usize, what: &str) -> Result<f64, String> {
+    args.get(i)
+        .and_then(Value::as_f64)
+        .filter(|d| d.is_finite())
+        .ok_or_else(|| format!("{what} must be a finite number"))
+}
+
+/// A path's points moved so the centre of their bounding box is at `at` (x, y); the pen
+/// finds the surface, so the points keep their own heights.
+fn path_at(args: &[Value]) -> Result<Vec<[f64; 3]>, String> {
+    let Some(Value::List(items)) = args.first() else {
+        return Err("draw_path needs a list of positions".into());
+    };
+    if items.is_empty() || items.len() > deixis_panda::sim::MAX_PATH_POINTS {
+        return Err(format!(
+            "draw_path takes 1 to {} points, not {}",
+            deixis_panda::sim::MAX_PATH_POINTS,
+            items.len()
+        ));
+    }
+    let points = items
+        .iter()
+        .map(|v| {
+            v.as_vec3()
+                .filter(|p| p.iter().all(|c| c.is_finite()))
+                .ok_or("draw_path's points must be finite positions [x, y, z]")
+        })
+        .collect::<Result<Vec<[f64; 3]>, _>>()?;
+    let at = pos_arg(&args[1..], "draw_path")?;
+    let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+    for p in &points {
+        for i in 0..2 {
+            lo[i] = lo[i].min(p[i]);
+            hi[i] = hi[i].max(p[i]);
+        }
+    }
+    let shift = [at[0] - (lo[0] + hi[0]) / 2.0, at[1] - (lo[1] + hi[1]) / 2.0];
+    Ok(points
+        .iter()
+        .map(|p| [p[0] + shift[0], p[1] + shift[1], at[2]])
+        .collect())
 }
 
 /// The robot primitive a motion call asks for: `None` for calls that are not motions (`wait`,
@@ -139,11 +189,24 @@ pub fn primitive(name: &str, args: &[Value]) -> Result<Option<Primitive>, String
         "stop" => Primitive::Stop,
         "move_in_direction" => Primitive::MoveInDirection {
             direction: pos_arg(args, name)?,
-            distance_m: args
-                .get(1)
-                .and_then(Value::as_f64)
-                .filter(|d| d.is_finite())
-                .ok_or("distance must be a finite number")?,
+            distance_m: number_arg(args, 1, "distance")?,
+        },
+        "twist_gripper" => Primitive::TwistGripper {
+            angle_rad: number_arg(args, 0, "the angle")?,
+        },
+        "rotate_in_place" => Primitive::RotateInPlace {
+            angle_rad: number_arg(args, 0, "the angle")?,
+        },
+        "squeeze" => Primitive::Squeeze,
+        "pour_into_obj_at_pos" => Primitive::PourIntoObjAtPos {
+            pos_m: pos_arg(args, name)?,
+            height_m: number_arg(args, 1, "the height")?,
+        },
+        "draw_path" => Primitive::DrawPath {
+            points_m: path_at(args)?,
+        },
+        "open_door_at_pos" => Primitive::OpenDoorAtPos {
+            pos_m: pos_arg(args, name)?,
         },
         _ => return Ok(None),
     }))
@@ -416,6 +479,9 @@ impl PlannerAgent {
                     waiting = Some(Waiting::Answer);
                 }
                 Effect::Command(p) => {
+                    if let Primitive::DrawPath { points_m } = &p {
+                        self.world.drawn.clone_from(points_m);
+                    }
                     self.last_motion = Some(p.clone());
                     waiting = Some(Waiting::Command(self.command(ctx, p)));
                 }

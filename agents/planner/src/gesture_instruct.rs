@@ -5,18 +5,20 @@
 //! a host that answers perception from the scenario and records every motion call (`ask`
 //! answers yes).
 //!
-//! Where the scenario allows, the result is also checked against the simulated Panda's goal
-//! state: the scenario's world (its objects on the table) and robot (the context's "gripper
-//! open and above the cup", "robot is holding a water jug") are built, the program's motion
-//! calls run on the arm in order until one fails, and the scenario's goals (the cup held, the
-//! jug at the pointed place, the tool handed over) must hold at the end. A scenario whose goal
-//! the simulation cannot show (pouring, twisting, drawing) is scored by the rule alone.
+//! The result is also checked against the simulated Panda's goal state: the scenario's world
+//! (its objects on the table, containers with their liquid, a cupboard door) and robot (the
+//! context's "gripper open and above the cup", "robot is holding a water jug", "robot just drew
+//! a square", "robot moving towards the person") are built, the program's motion calls run on
+//! the arm in order until one fails, and the scenario's goals (the cup held, the jug at the
+//! pointed place, the cup filled as high as the fingers showed, the door open, the traced shape
+//! drawn on the paper) must hold at the end. Every scenario has a reference program
+//! ([`reference_programs`]) that passes both.
 
 use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
 
-use deixis_panda::world::{Object as WorldObject, Placement};
+use deixis_panda::world::{Door, Fixture, Object as WorldObject};
 use deixis_panda::{Goal, Panda, Safety, World};
 use deixis_schemas::Primitive;
 
@@ -24,7 +26,10 @@ use crate::lang::{check, parse, Host, Interpreter, Limits, Signature, Value};
 use crate::perception::describe_score;
 
 const SCENARIOS: &str = include_str!("../data/gesture_instruct.json");
+/// Depth of the cupboard behind a scenario's door, metres.
+const CUPBOARD_DEPTH: f64 = 0.2;
 const EXPECTED: &str = include_str!("../data/gesture_instruct_expected.toml");
+const REFERENCE: &str = include_str!("../data/gesture_instruct_reference.toml");
 
 /// The paper's overall success rate (GPT-3.5, gesture labels).
 pub const PAPER_SUCCESS: f64 = 0.806;
@@ -64,6 +69,12 @@ pub struct Object {
     pub pos: [f64; 3],
     /// Full size along x, y, z, metres.
     pub size: [f64; 3],
+    /// An open-topped container (a cup, a jug, a bin).
+    #[serde(default)]
+    pub container: bool,
+    /// Liquid in it, metres above its floor.
+    #[serde(default)]
+    pub fill: f64,
 }
 
 /// How the robot starts (the scenario's context).
@@ -76,6 +87,34 @@ pub struct RobotStart {
     /// The gripper holds this object (picked up before the scenario starts).
     #[serde(default)]
     pub holding: Option<String>,
+    /// The robot has just drawn this path with what it holds (centred on the point `at`).
+    #[serde(default)]
+    pub drew: Option<Drawing>,
+    /// The arm is under way to this point (0.3 s into the motion) as the scenario starts.
+    #[serde(default)]
+    pub moving_to: Option<[f64; 3]>,
+}
+
+/// A path drawn before the scenario starts.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Drawing {
+    /// The path's points, metres.
+    pub path: Vec<[f64; 3]>,
+}
+
+/// A hinged door in the scene (a cupboard's, facing the robot).
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DoorSpec {
+    /// Name.
+    pub name: String,
+    /// The hinge's (x, y), metres.
+    pub hinge: [f64; 2],
+    /// From the hinge to the free edge along +y, metres (negative: along -y).
+    pub width: f64,
+    /// Bottom and top, metres.
+    pub z: [f64; 2],
 }
 
 /// A call that satisfies a scenario.
@@ -121,13 +160,18 @@ pub struct Setup {
     /// The size a gesture shows, metres.
     #[serde(default)]
     pub size: Option<f64>,
+    /// The path the pointing fingertip traced in the air, metres.
+    #[serde(default)]
+    pub traced: Vec<[f64; 3]>,
+    /// A door.
+    #[serde(default)]
+    pub door: Option<DoorSpec>,
     /// Calls that satisfy it.
     pub expected: Vec<Expected>,
     /// How the robot starts.
     #[serde(default)]
     pub robot: RobotStart,
-    /// What must hold on the simulated Panda after the program's motions (all of them); empty
-    /// where the simulation cannot show the scenario's goal.
+    /// What must hold on the simulated Panda after the program's motions (all of them).
     #[serde(default)]
     pub goals: Vec<Goal>,
 }
@@ -171,27 +215,74 @@ impl Setup {
                 | Goal::ObjectNear { object, .. }
                 | Goal::HandedOver { object, .. }
                 | Goal::Released { object }
-                | Goal::ObjectTaken { object } => known(object, "goals")?,
-                Goal::DrawerOpen { .. } | Goal::GripperNear { .. } | Goal::GripperMoved { .. } => {}
+                | Goal::ObjectTaken { object }
+                | Goal::ObjectMoved { object, .. }
+                | Goal::Filled { object, .. }
+                | Goal::Turned { object, .. } => known(object, "goals")?,
+                Goal::ObjectInside { object, container }
+                | Goal::SqueezedOver { object, container } => {
+                    known(object, "goals")?;
+                    known(container, "goals")?;
+                }
+                Goal::Drew { on, .. } => known(on, "goals")?,
+                Goal::DoorOpen { door, .. } => {
+                    if self.door.as_ref().is_none_or(|d| &d.name != door) {
+                        return Err(format!(
+                            "gesture_instruct_expected.toml: scenario {} goals name door {door}, which it does not have",
+                            self.id
+                        ));
+                    }
+                }
+                Goal::DrawerOpen { .. }
+                | Goal::GripperNear { .. }
+                | Goal::GripperMoved { .. }
+                | Goal::GripperStill { .. }
+                | Goal::StoppedShort { .. }
+                | Goal::BaseTurned { .. } => {}
             }
         }
         Ok(())
     }
 
-    /// The scenario's world: the table and its objects.
+    /// The scenario's world: the table, its objects, and its door with the cupboard behind.
     pub fn world(&self) -> World {
         let mut world = World::empty();
         for o in &self.objects {
-            world.objects.push(WorldObject {
-                id: o.label.clone(),
-                label: o.label.clone(),
-                center: o.pos,
-                yaw: 0.0,
-                half_extents: [o.size[0] / 2.0, o.size[1] / 2.0, o.size[2] / 2.0],
-                placement: Placement::Resting,
-            });
+            let mut object = WorldObject::resting(
+                &o.label,
+                &o.label,
+                o.pos,
+                0.0,
+                [o.size[0] / 2.0, o.size[1] / 2.0, o.size[2] / 2.0],
+            );
+            object.container = o.container;
+            object.fill_m = o.fill;
+            world.objects.push(object);
         }
         world.objects.sort_by(|a, b| a.id.cmp(&b.id));
+        if let Some(d) = &self.door {
+            let (y0, y1) = (d.hinge[1], d.hinge[1] + d.width);
+            world.fixtures.push(Fixture {
+                name: format!("{}_cupboard", d.name),
+                center: [
+                    d.hinge[0] + 0.005 + CUPBOARD_DEPTH / 2.0,
+                    (y0 + y1) / 2.0,
+                    (d.z[0] + d.z[1]) / 2.0,
+                ],
+                half_extents: [
+                    CUPBOARD_DEPTH / 2.0,
+                    d.width.abs() / 2.0,
+                    (d.z[1] - d.z[0]) / 2.0,
+                ],
+            });
+            world.doors.push(Door {
+                name: d.name.clone(),
+                hinge: d.hinge,
+                width: d.width,
+                z: d.z,
+                angle: 0.0,
+            });
+        }
         world
     }
 
@@ -227,9 +318,29 @@ impl Setup {
             )
             .map_err(|e| format!("scenario {}: the start grasp: {e}", self.id))?;
         }
+        if let Some(d) = &self.robot.drew {
+            run(
+                &mut panda,
+                &Primitive::DrawPath {
+                    points_m: d.path.clone(),
+                },
+            )
+            .map_err(|e| format!("scenario {}: the start drawing: {e}", self.id))?;
+        }
+        if let Some(to) = self.robot.moving_to {
+            panda
+                .start(&Primitive::MoveGripperToPos { pos_m: to })
+                .map_err(|f| format!("scenario {}: the start motion: {}", self.id, f.detail))?;
+            for _ in 0..MOVING_FOR_STEPS {
+                panda.step();
+            }
+        }
         Ok(panda)
     }
 }
+
+/// How long the arm has been under way when a `moving_to` scenario starts, control periods.
+const MOVING_FOR_STEPS: usize = 30;
 
 /// Plans and runs one primitive to its end.
 fn run(panda: &mut Panda, primitive: &Primitive) -> Result<(), String> {
@@ -266,6 +377,36 @@ pub fn load() -> Result<Vec<(Scenario, Setup)>, String> {
             Ok((s, setup))
         })
         .collect()
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ReferenceProgram {
+    id: String,
+    text: String,
+}
+
+#[derive(Deserialize)]
+struct References {
+    program: Vec<ReferenceProgram>,
+}
+
+/// The reference programs (`data/gesture_instruct_reference.toml`), by scenario id: one per
+/// scenario, written for it (not a planner), the proof that the API can express each.
+pub fn reference_programs() -> Result<BTreeMap<String, String>, String> {
+    let refs: References = toml::from_str(REFERENCE)
+        .map_err(|e| format!("gesture_instruct_reference.toml: {}", e.message()))?;
+    let mut out = BTreeMap::new();
+    for p in refs.program {
+        let text = p.text.trim_start_matches('\n').to_string();
+        if out.insert(p.id.clone(), text).is_some() {
+            return Err(format!(
+                "gesture_instruct_reference.toml: two programs for scenario {}",
+                p.id
+            ));
+        }
+    }
+    Ok(out)
 }
 
 /// The gesture as the planner receives it: the label in the classifier's vocabulary
@@ -308,6 +449,22 @@ impl ScenarioHost<'_> {
             .filter(|(s, _)| *s > 0)
             .max_by_key(|(s, _)| *s)?;
         Some(best.1.pos)
+    }
+    fn door(&self, name: &str) -> Option<[f64; 3]> {
+        let d = self.setup.door.as_ref()?;
+        (describe_score(name, &d.name, None) > 0 || name.to_lowercase().contains("door")).then(
+            || {
+                Door {
+                    name: d.name.clone(),
+                    hinge: d.hinge,
+                    width: d.width,
+                    z: d.z,
+                    angle: 0.0,
+                }
+                .handle()
+                .into()
+            },
+        )
     }
     fn pos_of(&self, label: &str) -> Option<[f64; 3]> {
         self.setup
@@ -364,15 +521,35 @@ impl Host for ScenarioHost<'_> {
             "detect_hand_center_pos" => Value::Vec3(self.setup.hand.ok_or("no hand seen")?),
             "detect_obj_pos" => {
                 let n = text(args);
-                Value::Vec3(self.find(&n).ok_or_else(|| format!("I see no {n}"))?)
+                Value::Vec3(
+                    self.find(&n)
+                        .or_else(|| self.door(&n))
+                        .ok_or_else(|| format!("I see no {n}"))?,
+                )
             }
             "get_obj_names" => Value::List(
                 self.setup
                     .objects
                     .iter()
                     .map(|o| Value::Str(o.label.clone()))
+                    .chain(self.setup.door.iter().map(|d| Value::Str(d.name.clone())))
                     .collect(),
             ),
+            "detect_traced_path" => {
+                if self.setup.traced.len() < 2 {
+                    return Err("I did not see your finger trace a shape".into());
+                }
+                Value::List(self.setup.traced.iter().copied().map(Value::Vec3).collect())
+            }
+            "get_drawn_path" => {
+                let d = self
+                    .setup
+                    .robot
+                    .drew
+                    .as_ref()
+                    .ok_or("I have not drawn anything")?;
+                Value::List(d.path.iter().copied().map(Value::Vec3).collect())
+            }
             "get_gesture_size" => Value::Float(self.setup.size.ok_or("no size shown")?),
             "get_drawer_pos" => Value::Vec3([0.65, 0.0, 0.4]),
             "ask" => {
@@ -435,7 +612,7 @@ pub struct Outcome {
     /// The paper's rule: the right primitive with the right arguments.
     pub rule: bool,
     /// Whether the scenario's goals held on the simulated Panda after the program's motions
-    /// (`None` where the simulation cannot show the goal).
+    /// (`None` for a scenario without goals; the shipped data gives every scenario some).
     pub goal: Option<bool>,
     /// What the simulated Panda reported when a motion failed.
     pub robot: Option<String>,
@@ -508,8 +685,17 @@ fn execute(calls: &[(String, Vec<Value>)], setup: &Setup) -> (bool, Option<Strin
     let mut failure = None;
     for (name, args) in calls {
         let step = match crate::agent::primitive(name, args) {
-            Ok(None | Some(Primitive::Stop | Primitive::Say { .. })) => continue,
-            Ok(Some(p)) => run(&mut panda, &p),
+            Ok(Some(Primitive::Stop)) => {
+                panda.stop();
+                panda.run_to_end();
+                continue;
+            }
+            Ok(None | Some(Primitive::Say { .. })) => continue,
+            Ok(Some(p)) => {
+                // A motion under way (the scenario's start) runs to its end first.
+                panda.run_to_end();
+                run(&mut panda, &p)
+            }
             Err(e) => Err(e),
         };
         if let Err(e) = step {
@@ -517,6 +703,7 @@ fn execute(calls: &[(String, Vec<Value>)], setup: &Setup) -> (bool, Option<Strin
             break;
         }
     }
+    panda.run_to_end();
     let held = setup.goals.iter().all(|g| g.achieved(&start, &panda.state));
     (held, failure)
 }

@@ -36,6 +36,8 @@ pub struct World {
     pub taxonomy: Taxonomy,
     /// Referent detection method.
     pub method: Method,
+    /// The path the robot drew last (its `draw_path` command's points).
+    pub drawn: Vec<[f64; 3]>,
 }
 
 impl World {
@@ -49,6 +51,7 @@ impl World {
             cabinet,
             taxonomy: Taxonomy::built_in(),
             method,
+            drawn: Vec::new(),
         }
     }
 
@@ -115,7 +118,7 @@ pub struct Perception<'a> {
 }
 
 /// Perception functions: name, fewest and most arguments.
-pub const API: [(&str, usize, usize); 9] = [
+pub const API: [(&str, usize, usize); 11] = [
     ("detect_referred_obj_pos", 1, 1),
     ("detect_referred_objs_pos", 1, 1),
     ("detect_referred_pos", 0, 0),
@@ -125,6 +128,8 @@ pub const API: [(&str, usize, usize); 9] = [
     ("get_obj_names", 0, 0),
     ("get_gesture_size", 0, 0),
     ("get_drawer_pos", 2, 2),
+    ("detect_traced_path", 0, 0),
+    ("get_drawn_path", 0, 0),
 ];
 
 fn name_arg(args: &[Value]) -> Result<String, String> {
@@ -272,6 +277,37 @@ impl Perception<'_> {
                     .map(Value::Vec3)
                     .ok_or_else(|| "you pointed straight down".into())
             }),
+            "detect_traced_path" => {
+                // The pointing fingertip's positions around the instruction, in order: the
+                // shape the finger drew in the air.
+                let (start, end) = (
+                    self.words.words.first().map_or(0, |w| w.start_ns),
+                    self.words.words.last().map_or(0, |w| w.end_ns) + RAY_AFTER_NS,
+                );
+                let path: Vec<Value> = self
+                    .world
+                    .rays
+                    .iter()
+                    .filter(|r| {
+                        r.frame_stamp_ns + RAY_BEFORE_NS >= start && r.frame_stamp_ns <= end
+                    })
+                    .map(|r| Value::Vec3(r.origin_base_m))
+                    .collect();
+                if path.len() < 2 {
+                    Err("I did not see your finger trace a shape".into())
+                } else {
+                    Ok(Value::List(path))
+                }
+            }
+            "get_drawn_path" => {
+                if self.world.drawn.is_empty() {
+                    Err("I have not drawn anything".into())
+                } else {
+                    Ok(Value::List(
+                        self.world.drawn.iter().copied().map(Value::Vec3).collect(),
+                    ))
+                }
+            }
             "detect_hand_center_pos" => self
                 .world
                 .hands

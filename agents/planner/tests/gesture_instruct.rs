@@ -1,6 +1,6 @@
 //! The GestureInstruct harness: every scenario has a setup; scoring follows the paper's rule.
 
-use deixis_planner::gesture_instruct::{gesture_label, load, score, summary};
+use deixis_planner::gesture_instruct::{gesture_label, load, reference_programs, score, summary};
 
 #[test]
 fn harness_scores_by_the_papers_rule() {
@@ -127,53 +127,91 @@ fn goal_state_is_checked_on_the_simulated_panda() {
     let o = score(s, setup, Ok("move_in_direction([0, 1, 0], 0.05)\n".into()));
     assert_eq!(o.goal, Some(false));
     // ico-05 (twisting) has no goal the simulation can show: the rule alone scores it.
-    let (s, setup) = get("ico-05");
-    assert_eq!(score(s, setup, Err("none".into())).goal, None);
+    // With no program, nothing succeeds, and no goal holds but sym-02's, where the right
+    // thing is to move nothing and ask (the question is the rule's to see).
+    for (s, setup) in &all {
+        let o = score(s, setup, Err("none".into()));
+        assert!(!o.success, "{}", s.id);
+        assert_eq!(o.goal, Some(s.id == "sym-02"), "{}", s.id);
+    }
 }
 
 fn panda_panic(id: &str, e: &str) -> ! {
     panic!("scenario {id}: {e}")
 }
 
-/// Every goal the data sets can be reached: the program that makes one of the expected calls
-/// with the expected arguments reaches the goal state on the simulated Panda.
+/// The reference programs express all 36 scenarios: each passes the paper's call rule and
+/// the goal state on the simulated Panda, and every scenario has a goal to check.
 #[test]
-fn every_goal_is_reachable_by_an_expected_call() {
+fn the_reference_programs_pass_all_36_by_rule_and_goal() {
     let all = load().unwrap();
-    let mut checked = 0;
-    for (s, setup) in all.iter().filter(|(_, setup)| !setup.goals.is_empty()) {
-        let fmt = |p: &[f64; 3]| format!("[{}, {}, {}]", p[0], p[1], p[2]);
-        let programs: Vec<String> = setup
-            .expected
-            .iter()
-            .map(|e| {
-                if let Some(label) = &e.pos_of {
-                    let pos = setup
-                        .objects
-                        .iter()
-                        .find(|o| &o.label == label)
-                        .unwrap()
-                        .pos;
-                    format!("{}({})\n", e.call, fmt(&pos))
-                } else if let Some(at) = &e.at {
-                    format!("{}({})\n", e.call, fmt(at))
-                } else if let Some(d) = &e.direction {
-                    format!("{}({}, 0.05)\n", e.call, fmt(d))
-                } else {
-                    format!("{}()\n", e.call)
-                }
-            })
-            .collect();
-        let outcomes: Vec<_> = programs
-            .iter()
-            .map(|p| score(s, setup, Ok(p.clone())))
-            .collect();
-        assert!(
-            outcomes.iter().any(|o| o.rule && o.goal == Some(true)),
-            "{}: {outcomes:?}",
-            s.id
-        );
-        checked += 1;
+    let programs = reference_programs().unwrap();
+    assert_eq!(programs.len(), 36);
+    let mut failed = Vec::new();
+    for (s, setup) in &all {
+        assert!(!setup.goals.is_empty(), "{} has no goal", s.id);
+        let o = score(s, setup, Ok(programs[&s.id].clone()));
+        if !(o.rule && o.goal == Some(true) && o.success && o.error.is_none()) {
+            failed.push(format!("{o:?}"));
+        }
     }
-    assert!(checked >= 20, "{checked}");
+    assert!(failed.is_empty(), "{}", failed.join("\n"));
+}
+
+/// The new primitives' goals tell a right action from a near miss.
+#[test]
+fn goals_of_the_new_primitives_refuse_near_misses() {
+    let all = load().unwrap();
+    let run = |id: &str, program: &str| {
+        let (s, setup) = all.iter().find(|(s, _)| s.id == id).unwrap();
+        score(s, setup, Ok(program.to_string()))
+    };
+    let pass = |id: &str, program: &str| {
+        let o = run(id, program);
+        assert!(o.success && o.goal == Some(true), "{id} {program:?}: {o:?}");
+    };
+    let miss = |id: &str, program: &str| {
+        let o = run(id, program);
+        assert_eq!(o.goal, Some(false), "{id} {program:?}: {o:?}");
+    };
+    // Twisting the cap the closing way, or without holding the bottle, does not open it.
+    miss("ico-05", "close_gripper()\ntwist_gripper(-1.6)\n");
+    miss("ico-05", "twist_gripper(1.6)\n");
+    // Pouring: the level is the gesture's, not any level; and only from the jug.
+    miss(
+        "ico-02",
+        "pour_into_obj_at_pos(detect_obj_pos('cup'), 0.03)\n",
+    );
+    pass(
+        "ico-02",
+        "pour_into_obj_at_pos(detect_obj_pos('cup'), 0.06)\n",
+    );
+    // A squeeze away from the cup does not go into it.
+    miss("ico-08", "move_in_direction([0, 1, 0], 0.15)\nsqueeze()\n");
+    // Drawing another shape, or off the paper, is not drawing this one.
+    miss(
+        "dei-07",
+        "draw_path([[0, 0, 0], [0.06, 0, 0], [0.06, 0.06, 0], [0, 0.06, 0], [0, 0, 0]], detect_obj_pos('paper'))\n",
+    );
+    miss(
+        "dei-07",
+        "draw_path(detect_traced_path(), [0.5, 0.3, 0.0])\n",
+    );
+    // ico-14: the square again, a triangle is not.
+    miss(
+        "ico-14",
+        "p = detect_obj_pos('paper')\np[1] += 0.08\ndraw_path([[0, 0, 0], [0.06, 0, 0], [0.03, 0.05, 0], [0, 0, 0]], p)\n",
+    );
+    // A turn too small is not turning around; the door must be the door's handle.
+    miss("sem-04", "rotate_in_place(0.5)\n");
+    miss("ico-19", "open_door_at_pos([0.5, -0.1, 0.25])\n");
+    // Trash put beside the bin is not in it.
+    miss(
+        "dei-08",
+        "for pos in detect_referred_objs_pos('trash'):\n    pick_up_obj_at_pos(pos)\n    place_obj_at_pos([0.55, -0.2, 0.0])\n",
+    );
+    // Pushing the wrong way; asking after picking the cup up; not stopping.
+    miss("ico-06", "move_in_direction([0, -1, 0], 0.1)\n");
+    miss("sym-02", "close_gripper()\nask('Like this?')\n");
+    miss("sym-04", "say('ok')\n");
 }

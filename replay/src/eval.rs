@@ -284,7 +284,7 @@ fn session_read(path: &Path, clock: ClockMode) -> Result<(Vec<Trial>, Provenance
     let mut read = Vec::new();
     for m in mcap::MessageStream::new(file.bytes()).map_err(bad)? {
         let m = m.map_err(bad)?;
-        let stream = m.channel.topic.splitn(4, '/').nth(3).unwrap_or("");
+        let stream = deixis_schemas::Key::stream_of(&m.channel.topic).unwrap_or("");
         correction.see(stream, &m.data);
         if matches!(
             stream,

@@ -183,16 +183,62 @@ fn content(payload: &[u8]) -> String {
     v.to_string()
 }
 
+/// A compared event: (stream, stamp, causes, content without the envelope).
+type Compared = (String, u64, Vec<String>, String);
+
 #[derive(Default)]
 struct Collector {
     trials: BTreeMap<u64, (StudyTrial, TrialSummary)>,
     current: Option<u64>,
-    events: Vec<(String, u64, Vec<String>, String)>,
+    /// Compared events not yet matched against the other side's (see [`align`]).
+    events: std::collections::VecDeque<Compared>,
+    /// The first divergence is found: compared events are no longer kept.
+    done: bool,
+}
+
+fn divergence(recorded: Option<&Compared>, replayed: &Compared) -> Divergence {
+    Divergence {
+        stream: replayed.0.clone(),
+        stamp_ns: replayed.1,
+        causes: replayed.2.clone(),
+        recorded: recorded.map(|r| format!("{}: {}", r.0, r.3)),
+        replayed: replayed.3.clone(),
+    }
+}
+
+/// Matches the i-th compared event of the recording (of the streams that ran anew) against
+/// the i-th of the re-run's, as they arrive; the first pair that differs is the first
+/// divergence. Memory holds only what one side is ahead of the other, not the session.
+fn align(
+    recorded: &mut Collector,
+    replayed: &mut Collector,
+    first: &mut Option<Divergence>,
+    runs: &dyn Fn(&str) -> bool,
+) {
+    while first.is_none() {
+        for side in [&mut *recorded, &mut *replayed] {
+            while side.events.front().is_some_and(|e| !runs(&e.0)) {
+                side.events.pop_front();
+            }
+        }
+        let (Some(r), Some(p)) = (recorded.events.front(), replayed.events.front()) else {
+            return;
+        };
+        if r.0 != p.0 || r.3 != p.3 {
+            *first = Some(divergence(Some(r), p));
+        }
+        recorded.events.pop_front();
+        replayed.events.pop_front();
+    }
+    for side in [recorded, replayed] {
+        side.events.clear();
+        side.done = true;
+    }
 }
 
 impl Collector {
     fn see(&mut self, stream: &str, payload: &[u8], stamp_ns: u64) {
-        if compared(stream) {
+        if !self.done && compared(stream) {
             let causes = deixis_schemas::decode_envelope(payload)
                 .map(|e| {
                     e.causes
@@ -202,7 +248,7 @@ impl Collector {
                 })
                 .unwrap_or_default();
             self.events
-                .push((stream.to_string(), stamp_ns, causes, content(payload)));
+                .push_back((stream.to_string(), stamp_ns, causes, content(payload)));
         }
         match stream {
             "study/trial" => {
@@ -317,6 +363,7 @@ fn feed(
 ) {
     recorded.see(&p.stream, &p.data, at);
     sim.run_until(at.saturating_sub(1), &mut |o| out.component(o));
+    align(recorded, &mut out.replayed, &mut out.first_divergence, runs);
     if p.stream == "study/trial" {
         if sim.inject(RECORDED_TRIALS, p.data, at).is_err() {
             out.rejected += 1;
@@ -352,6 +399,8 @@ fn feed(
 struct Out {
     writer: SessionWriter<std::io::BufWriter<std::fs::File>>,
     replayed: Collector,
+    /// The first divergence of the compared streams, once found.
+    first_divergence: Option<Divergence>,
     error: Option<String>,
     prefix: String,
     /// Recorded inputs the driver refused (they did not decode).
@@ -391,11 +440,7 @@ impl Out {
 
 /// The session's stream of a topic `deixis/<study>/<session>/<stream>`.
 pub(crate) fn stream_of(topic: &str) -> Option<&str> {
-    let mut parts = topic.splitn(4, '/');
-    (parts.next()? == "deixis").then_some(())?;
-    parts.next()?;
-    parts.next()?;
-    parts.next()
+    deixis_schemas::Key::stream_of(topic)
 }
 
 fn sha256(path: &Path) -> std::io::Result<String> {
@@ -820,6 +865,7 @@ pub fn replay_session(
     let mut out = Out {
         writer,
         replayed: Collector::default(),
+        first_divergence: None,
         error: None,
         rejected: 0,
         prefix,
@@ -933,13 +979,29 @@ pub fn replay_session(
     sim.run_until(last_ns.saturating_add(2_000_000_000), &mut |o| {
         out.component(o);
     });
+    align(
+        &mut recorded,
+        &mut out.replayed,
+        &mut out.first_divergence,
+        &runs,
+    );
     let Out {
         mut writer,
-        replayed,
+        mut replayed,
         error: write_error,
         rejected,
+        mut first_divergence,
         ..
     } = out;
+    // The re-run said more than the recording: its first extra event diverges.
+    if first_divergence.is_none() {
+        first_divergence = replayed
+            .events
+            .iter()
+            .find(|e| runs(&e.0))
+            .map(|p| divergence(None, p));
+    }
+    replayed.events.clear();
     if let Some(e) = write_error {
         let _ = std::fs::remove_file(&partial);
         return Err(fail(e));
@@ -990,23 +1052,8 @@ pub fn replay_session(
             }
         })
         .collect();
-    // Compared: the streams of the components that ran anew (kept ones are equal by
-    // construction).
-    let first_divergence = recorded
-        .events
-        .iter()
-        .filter(|e| runs(&e.0))
-        .map(Some)
-        .chain(std::iter::repeat(None))
-        .zip(replayed.events.iter().filter(|e| runs(&e.0)))
-        .find(|(r, p)| r.is_none_or(|r| r.0 != p.0 || r.3 != p.3))
-        .map(|(r, p)| Divergence {
-            stream: p.0.clone(),
-            stamp_ns: p.1,
-            causes: p.2.clone(),
-            recorded: r.map(|r| format!("{}: {}", r.0, r.3)),
-            replayed: p.3.clone(),
-        });
+    // Compared (in `align`, as the events came): the streams of the components that ran anew
+    // (kept ones are equal by construction).
     Ok(SessionDiff {
         session,
         input: input.into(),

@@ -75,6 +75,23 @@ impl Key {
         }
     }
 
+    /// The stream of a topic `deixis/<study>/<session>/<stream>`, borrowed from it: the rule
+    /// of [`Key::parse`] without its allocations, for the paths that look at every message
+    /// (replay, eval, view, play). `None` for a topic that is not a deixis key.
+    pub fn stream_of(topic: &str) -> Option<&str> {
+        let mut parts = topic.splitn(4, '/');
+        match (parts.next(), parts.next(), parts.next(), parts.next()) {
+            (Some(ROOT), Some(study), Some(session), Some(stream))
+                if check("study", study, false).is_ok()
+                    && check("session", session, false).is_ok()
+                    && check("stream", stream, true).is_ok() =>
+            {
+                Some(stream)
+            }
+            _ => None,
+        }
+    }
+
     /// The key expression selecting every stream of a session.
     pub fn session_wildcard(study: &str, session: &str) -> Result<String, KeyError> {
         check("study", study, false)?;
@@ -116,6 +133,24 @@ mod tests {
         let key = Key::new("giraf", "p01-s1", "camera/0/rgb").unwrap();
         assert_eq!(key.to_string(), "deixis/giraf/p01-s1/camera/0/rgb");
         assert_eq!(Key::parse(&key.to_string()).unwrap(), key);
+        assert_eq!(Key::stream_of(&key.to_string()), Some("camera/0/rgb"));
+        // The borrowed parse and the owned one agree, edge cases included.
+        for topic in [
+            "deixis/giraf/p01/robot/state",
+            "deixis/giraf/p01",
+            "deixis/giraf//robot/state",
+            "deixis/gi raf/p01/robot/state",
+            "deixis/giraf/p01/robot//state",
+            "other/giraf/p01/robot/state",
+            "/cam0/image_raw",
+            "",
+        ] {
+            assert_eq!(
+                Key::stream_of(topic),
+                Key::parse(topic).ok().as_ref().map(|k| k.stream.as_str()),
+                "{topic}"
+            );
+        }
     }
 
     #[test]

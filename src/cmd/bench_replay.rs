@@ -213,6 +213,113 @@ pub struct PlayBenchArgs {
     /// Seconds of 1 kHz messages.
     #[arg(long, default_value_t = 5.0)]
     seconds: f64,
+    /// Minutes of the long session of the memory comparison (the short one is a minute).
+    #[arg(long, default_value_t = 60)]
+    long_minutes: u64,
+}
+
+/// A synthetic session of `minutes`: robot states at 100 Hz (about 400 B each) in the event
+/// lane and one camera's 64 x 48 RGB frames at 10 Hz (9 KB each) in the image lane.
+fn session_of(path: &std::path::Path, minutes: u64) -> anyhow::Result<u64> {
+    use deixis_recordings::{ChannelClass, SessionWriter, WriteOptions};
+    use deixis_schemas::{CameraImage, EventKind, FoxgloveTime, Intrinsics, RobotState};
+    let mut w = SessionWriter::create(path, WriteOptions::default())?;
+    let t0 = 1_700_000_000_000_000_000_u64;
+    let (width, height) = (64_u32, 48_u32);
+    let mut n = 0;
+    for k in 0..minutes * 60 * 100 {
+        let at = t0 + k * 10_000_000;
+        let state = RobotState {
+            envelope: Envelope {
+                source: "bench".into(),
+                seq: k,
+                stamp_ns: at,
+                ..Envelope::default()
+            },
+            joint_pos_rad: std::array::from_fn(|i| (k as f64 * 1e-3 + i as f64).sin()),
+            tcp_pos_base_m: [0.3, (k as f64 * 1e-3).cos() * 0.1, 0.4],
+            tcp_rot_base_xyzw: [1.0, 0.0, 0.0, 0.0],
+            gripper_width_m: 0.08,
+            held_object: None,
+            active_command: None,
+        };
+        let payload = deixis_schemas::encode(&state);
+        w.write(
+            "deixis/bench/memory/robot/state",
+            ChannelClass::Known(EventKind::RobotState),
+            &payload,
+            at,
+            at,
+            k,
+        )?;
+        n += 1;
+        if k % 10 == 0 {
+            let data: Vec<u8> = (0..width * height * 3)
+                .map(|i| ((i as u64).wrapping_mul(2_654_435_761).wrapping_add(k) >> 13) as u8)
+                .collect();
+            let image = CameraImage {
+                envelope: Envelope {
+                    source: "bench".into(),
+                    seq: k / 10,
+                    stamp_ns: at,
+                    ..Envelope::default()
+                },
+                timestamp: FoxgloveTime::default(),
+                frame_id: "camera_0".into(),
+                width,
+                height,
+                encoding: "rgb8".into(),
+                step: width * 3,
+                data,
+                intrinsics: Intrinsics {
+                    width,
+                    height,
+                    fx: 58.0,
+                    fy: 58.0,
+                    cx: 32.0,
+                    cy: 24.0,
+                },
+            };
+            w.write(
+                "deixis/bench/memory/camera/0/rgb",
+                ChannelClass::Known(EventKind::CameraImage),
+                &deixis_schemas::encode(&image),
+                at,
+                at,
+                k / 10,
+            )?;
+            n += 1;
+        }
+        w.tick(at)?;
+    }
+    w.finish()?;
+    Ok(n)
+}
+
+/// Peak resident memory of `deixis play FILE --rate 0` (as fast as it goes), KiB, from
+/// `/usr/bin/time`.
+fn play_peak_kib(file: &std::path::Path) -> anyhow::Result<u64> {
+    let exe = std::env::current_exe()?;
+    let out = std::process::Command::new("/usr/bin/time")
+        .args(["-f", "peak-kib %M"])
+        .arg(exe)
+        .arg("play")
+        .arg(file)
+        .args(["--rate", "0"])
+        .stdin(std::process::Stdio::null())
+        .output()
+        .map_err(|e| anyhow::anyhow!("/usr/bin/time: {e}"))?;
+    anyhow::ensure!(
+        out.status.success(),
+        "deixis play {}: {}",
+        file.display(),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stderr)
+        .lines()
+        .filter_map(|l| l.strip_prefix("peak-kib "))
+        .find_map(|v| v.trim().parse().ok())
+        .ok_or_else(|| anyhow::anyhow!("/usr/bin/time printed no peak"))
 }
 
 /// `play` timing against the recorded inter-message times: a 1 kHz stream of small events
@@ -266,12 +373,29 @@ pub fn run_play(args: &PlayBenchArgs) -> anyhow::Result<ExitCode> {
         .collect();
     late.sort_by(f64::total_cmp);
     let q = |p: f64| late[((late.len() as f64 - 1.0) * p).round() as usize];
+    // Memory: a one-minute session beside a long one, played as fast as play goes.
+    let mut memory = Vec::new();
+    for minutes in [1, args.long_minutes] {
+        let file = dir.join(format!("session-{minutes}min.mcap"));
+        let messages = session_of(&file, minutes)?;
+        let bytes = std::fs::metadata(&file)?.len();
+        let peak = play_peak_kib(&file)?;
+        eprintln!("bench play: {minutes} min, {messages} messages, {bytes} B: peak {peak} KiB");
+        memory.push(serde_json::json!({
+            "minutes": minutes,
+            "messages": messages,
+            "file_bytes": bytes,
+            "play_peak_rss_kib": peak,
+        }));
+        let _ = std::fs::remove_file(&file);
+    }
     let _ = std::fs::remove_dir_all(&dir);
     let result = serde_json::json!({
         "command": "just bench-play",
         "messages": late.len(),
         "rate_hz": 1000,
         "lateness_ms": {"p50": q(0.5), "p99": q(0.99), "max": q(1.0)},
+        "memory": memory,
     });
     write_result(&args.out, &result)
 }

@@ -171,7 +171,7 @@ pub fn run(args: &GestureInstructArgs) -> anyhow::Result<ExitCode> {
     let references = match args.planner {
         Planner::Reference => deixis_planner::gesture_instruct::reference_programs()
             .map_err(|e| anyhow::anyhow!(e))?,
-        _ => Default::default(),
+        _ => std::collections::BTreeMap::default(),
     };
     let mut written: Vec<Vec<u8>> = Vec::new();
     let mut passes = Vec::new();

@@ -1,18 +1,22 @@
 //! `deixis play`: republish recorded sessions on Zenoh with their original timing.
 //!
-//! Messages of all files are merged in log-time order and each is sent when the monotonic
-//! clock reaches its recorded offset (divided by the rate): the schedule is absolute, so a
+//! Messages of all files are merged in log-time order (a file deixis wrote is streamed through
+//! its chunk index, a chunk per lane at a time, so memory does not grow with the session) and
+//! each is sent when the monotonic clock reaches its recorded offset (divided by the rate): the schedule is absolute, so a
 //! late message does not delay the ones after it (no sleeping of gaps). The last 200 µs before
 //! a deadline are spun, not slept. In a terminal, the space bar pauses and resumes (the
 //! schedule shifts by the pause); `q` stops.
 #![allow(clippy::disallowed_methods)] // playback is wall-clock by nature; it records nothing
 
+use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::process::ExitCode;
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use clap::Args;
 use deixis_recordings::MappedFile;
+use deixis_schemas::Key;
 use zenoh::qos::CongestionControl;
 use zenoh::Wait as _;
 
@@ -51,65 +55,244 @@ pub struct PlayArgs {
     bus: BusArgs,
 }
 
-struct Item {
-    log_ns: u64,
-    file: usize,
-    topic: String,
-    data: Vec<u8>,
+/// What the reader thread hands the player, in order.
+enum Play {
+    /// A pass over the files starts; offsets count from `from` (ns of log time).
+    Pass { from: u64 },
+    /// A message to send.
+    Message {
+        log_ns: u64,
+        topic: Arc<str>,
+        data: Vec<u8>,
+    },
 }
 
-/// Every selected message of the files, merged by (log time, file, order in file). Streams
-/// each file once (memory holds only the selected messages' index).
-fn messages(args: &PlayArgs, maps: &[MappedFile]) -> anyhow::Result<Vec<Item>> {
-    let include = args
-        .topics
-        .as_deref()
-        .map(regex::Regex::new)
-        .transpose()
-        .map_err(|e| anyhow::anyhow!("--topics: {e}"))?;
-    let exclude = args
-        .exclude
-        .as_deref()
-        .map(regex::Regex::new)
-        .transpose()
-        .map_err(|e| anyhow::anyhow!("--exclude: {e}"))?;
-    let mut all = Vec::new();
-    for (i, m) in maps.iter().enumerate() {
-        let stream = mcap::MessageStream::new(m.bytes())
-            .map_err(|e| anyhow::anyhow!("{}: {e}", m.path().display()))?;
-        for msg in stream {
-            let msg = msg.map_err(|e| {
-                anyhow::anyhow!(
-                    "{}: {e} (a cut file can be recovered with `deixis recover`)",
-                    m.path().display()
-                )
-            })?;
-            let topic = &msg.channel.topic;
-            if include.as_ref().is_some_and(|r| !r.is_match(topic))
-                || exclude.as_ref().is_some_and(|r| r.is_match(topic))
-            {
-                continue;
-            }
-            let topic = match &args.session {
-                Some(s) => {
-                    let mut parts: Vec<&str> = topic.splitn(4, '/').collect();
-                    if parts.len() == 4 {
-                        parts[2] = s;
-                    }
-                    parts.join("/")
+/// How many messages the reader may be ahead of the player: memory holds at most these (and
+/// a chunk per lane per file being read), however long the session.
+const READ_AHEAD: usize = 64;
+
+/// A message of one file: (log time, channel id, payload).
+type Owned = (u64, u16, Vec<u8>);
+
+/// One file's messages in log-time order.
+enum Ordered<'a> {
+    /// A file this version wrote, through its chunk index: each of its two lanes is in time
+    /// order, and the two are merged a chunk at a time.
+    Streamed(Box<deixis_replay::source::Source<'a>>),
+    /// Any other file, read whole and sorted by log time (memory holds all of it).
+    Sorted(std::vec::IntoIter<Owned>),
+}
+
+impl Ordered<'_> {
+    fn next(&mut self) -> Option<Result<Owned, String>> {
+        match self {
+            Self::Streamed(source) => match source.next()? {
+                Ok(deixis_replay::source::Item::Message(m)) => {
+                    Some(Ok((m.log_time, m.channel.id, m.data.into_owned())))
                 }
-                None => topic.clone(),
-            };
-            all.push(Item {
-                log_ns: msg.log_time,
-                file: i,
-                topic,
-                data: msg.data.into_owned(),
-            });
+                // Chunks are handed over whole only when asked for.
+                Ok(deixis_replay::source::Item::Copy(_)) => {
+                    Some(Err("a chunk to copy, unasked".into()))
+                }
+                Err(e) => Some(Err(e)),
+            },
+            Self::Sorted(items) => items.next().map(Ok),
         }
     }
-    all.sort_by_key(|m| (m.log_ns, m.file));
-    Ok(all)
+}
+
+/// A file ready to be read: its bytes, summary, and the topic each of its channels plays
+/// under (`None`: not selected).
+struct Input<'a> {
+    file: &'a MappedFile,
+    summary: Option<mcap::Summary>,
+    deixis: bool,
+    topics: BTreeMap<u16, Option<Arc<str>>>,
+}
+
+impl Input<'_> {
+    fn path(&self) -> String {
+        self.file.path().display().to_string()
+    }
+
+    fn ordered(&self) -> Result<Ordered<'_>, String> {
+        let bytes = self.file.bytes();
+        if self.deixis {
+            if let Some(summary) = &self.summary {
+                if let Some((source, _)) = deixis_replay::source::Source::new(bytes, summary, false)
+                {
+                    return Ok(Ordered::Streamed(Box::new(source)));
+                }
+            }
+        }
+        let stream = mcap::MessageStream::new(bytes).map_err(|e| e.to_string())?;
+        let mut all = Vec::new();
+        for msg in stream {
+            let msg = msg.map_err(|e| e.to_string())?;
+            if self
+                .topics
+                .get(&msg.channel.id)
+                .is_some_and(Option::is_some)
+            {
+                all.push((msg.log_time, msg.channel.id, msg.data.into_owned()));
+            }
+        }
+        // Stable: messages of one log time keep their file order.
+        all.sort_by_key(|m| m.0);
+        Ok(Ordered::Sorted(all.into_iter()))
+    }
+}
+
+/// The topics of a file's channels as they play: selected by `--topics`/`--exclude`, renamed
+/// by `--session`.
+fn channel_topics(
+    args: &PlayArgs,
+    file: &MappedFile,
+    summary: Option<&mcap::Summary>,
+) -> anyhow::Result<BTreeMap<u16, Option<Arc<str>>>> {
+    let pattern = |p: &Option<String>, flag: &str| {
+        p.as_deref()
+            .map(regex::Regex::new)
+            .transpose()
+            .map_err(|e| anyhow::anyhow!("{flag}: {e}"))
+    };
+    let include = pattern(&args.topics, "--topics")?;
+    let exclude = pattern(&args.exclude, "--exclude")?;
+    let channels: Vec<(u16, String)> = match summary {
+        Some(s) if !s.channels.is_empty() => s
+            .channels
+            .values()
+            .map(|c| (c.id, c.topic.clone()))
+            .collect(),
+        // No summary: the channels as the file declares them.
+        _ => {
+            let mut out = Vec::new();
+            for record in mcap::read::LinearReader::new(file.bytes())
+                .map_err(|e| anyhow::anyhow!("{}: {e}", file.path().display()))?
+            {
+                match record {
+                    Ok(mcap::records::Record::Channel(c)) => out.push((c.id, c.topic.clone())),
+                    Ok(_) => {}
+                    // What cannot be read is reported where the messages are read.
+                    Err(_) => break,
+                }
+            }
+            out
+        }
+    };
+    let mut topics = BTreeMap::new();
+    for (id, topic) in channels {
+        let selected = include.as_ref().is_none_or(|r| r.is_match(&topic))
+            && !exclude.as_ref().is_some_and(|r| r.is_match(&topic));
+        let played = match (&args.session, Key::parse(&topic)) {
+            (Some(s), Ok(key)) => Key::new(&key.study, s, &key.stream)
+                .map_err(|e| anyhow::anyhow!("--session: {e}"))?
+                .to_string(),
+            _ => topic,
+        };
+        topics.insert(id, selected.then(|| Arc::from(played.as_str())));
+    }
+    Ok(topics)
+}
+
+/// Reads the files' selected messages merged by (log time, file, order in file), pass after
+/// pass with `--loop`, and hands them to the player through a bounded channel: the reading and
+/// decompressing run ahead on their own thread, so a chunk being read never delays a send.
+fn read(
+    args: &PlayArgs,
+    inputs: &[Input<'_>],
+    tx: &std::sync::mpsc::SyncSender<Result<Play, String>>,
+) {
+    let mut from = None;
+    loop {
+        let mut files = Vec::with_capacity(inputs.len());
+        for input in inputs {
+            match input.ordered() {
+                Ok(o) => files.push((o, None::<Owned>)),
+                Err(e) => {
+                    let _ = tx.send(Err(format!("{}: {e}", input.path())));
+                    return;
+                }
+            }
+        }
+        let mut pass_started = false;
+        let mut to = u64::MAX;
+        loop {
+            // The earliest of the files' next selected messages (the lower file on a tie).
+            let mut best: Option<(u64, usize)> = None;
+            for (i, (ordered, peeked)) in files.iter_mut().enumerate() {
+                while peeked.is_none() {
+                    match ordered.next() {
+                        None => break,
+                        Some(Err(e)) => {
+                            let _ = tx.send(Err(format!(
+                                "{}: {e} (a cut file can be recovered with `deixis recover`)",
+                                inputs[i].path()
+                            )));
+                            return;
+                        }
+                        Some(Ok(m)) => {
+                            if inputs[i].topics.get(&m.1).is_some_and(Option::is_some) {
+                                *peeked = Some(m);
+                            }
+                        }
+                    }
+                }
+                if let Some(m) = peeked {
+                    if best.is_none_or(|(t, _)| m.0 < t) {
+                        best = Some((m.0, i));
+                    }
+                }
+            }
+            let Some((log_ns, i)) = best else { break };
+            let Some((_, channel, data)) = files[i].1.take() else {
+                break;
+            };
+            let start = *from.get_or_insert_with(|| {
+                log_ns + args.start.map_or(0, |s| (s.max(0.0) * 1e9) as u64)
+            });
+            if !pass_started {
+                let first = start - args.start.map_or(0, |s| (s.max(0.0) * 1e9) as u64);
+                to = args
+                    .end
+                    .map_or(u64::MAX, |e| first + (e.max(0.0) * 1e9) as u64);
+            }
+            if log_ns < start {
+                continue;
+            }
+            if log_ns > to {
+                break;
+            }
+            if !pass_started {
+                pass_started = true;
+                if tx.send(Ok(Play::Pass { from: start })).is_err() {
+                    return;
+                }
+            }
+            let Some(Some(topic)) = inputs[i].topics.get(&channel) else {
+                continue;
+            };
+            let item = Play::Message {
+                log_ns,
+                topic: Arc::clone(topic),
+                data,
+            };
+            if tx.send(Ok(item)).is_err() {
+                return;
+            }
+        }
+        if !pass_started {
+            let _ = tx.send(Err(if from.is_none() {
+                "nothing to play: no message matches".into()
+            } else {
+                "nothing to play between --start and --end".into()
+            }));
+            return;
+        }
+        if !args.repeat {
+            return;
+        }
+    }
 }
 
 pub fn run(args: &PlayArgs) -> anyhow::Result<ExitCode> {
@@ -118,105 +301,139 @@ pub fn run(args: &PlayArgs) -> anyhow::Result<ExitCode> {
         "--rate must be 0 or more, not {}",
         args.rate
     );
-    let maps: Vec<MappedFile> = args
-        .files
-        .iter()
-        .map(|p| deixis_recordings::info(p).and_then(|_| MappedFile::open(p)))
-        .collect::<Result<_, _>>()?;
-    let all = messages(args, &maps)?;
-    let Some(first) = all.first().map(|m| m.log_ns) else {
-        anyhow::bail!("nothing to play: no message matches");
+    let mut maps = Vec::with_capacity(args.files.len());
+    for path in &args.files {
+        let info = deixis_recordings::info(path)?;
+        maps.push((
+            info.library == deixis_recordings::LIBRARY,
+            MappedFile::open(path)?,
+        ));
+    }
+    let mut inputs = Vec::with_capacity(maps.len());
+    for (deixis, file) in &maps {
+        let summary = mcap::Summary::read(file.bytes()).ok().flatten();
+        let topics = channel_topics(args, file, summary.as_ref())?;
+        inputs.push(Input {
+            file,
+            summary,
+            deixis: *deixis,
+            topics,
+        });
+    }
+    let (tx, rx) = std::sync::mpsc::sync_channel::<Result<Play, String>>(READ_AHEAD);
+    std::thread::scope(|scope| {
+        let inputs = &inputs;
+        scope.spawn(move || read(args, inputs, &tx));
+        let result = play(args, &rx);
+        // A player that stopped early lets the reader go.
+        drop(rx);
+        result
+    })
+}
+
+/// Sends what the reader hands over, each message when the monotonic clock reaches its
+/// offset.
+fn play(
+    args: &PlayArgs,
+    rx: &std::sync::mpsc::Receiver<Result<Play, String>>,
+) -> anyhow::Result<ExitCode> {
+    // The first item says whether there is anything to play, before the bus is opened.
+    let first = match rx.recv() {
+        Ok(item) => item.map_err(anyhow::Error::msg)?,
+        Err(_) => anyhow::bail!("nothing to play: no message matches"),
     };
-    let from = first + args.start.map_or(0, |s| (s.max(0.0) * 1e9) as u64);
-    let to = args
-        .end
-        .map_or(u64::MAX, |e| first + (e.max(0.0) * 1e9) as u64);
-    let items: Vec<&Item> = all
-        .iter()
-        .filter(|m| m.log_ns >= from && m.log_ns <= to)
-        .collect();
-    anyhow::ensure!(
-        !items.is_empty(),
-        "nothing to play between --start and --end"
-    );
     let config = args.bus.resolve()?;
     let stop = stop_on_signals()?;
     let session = deixis_runtime::open_session(&config.bus)?;
-    let mut publishers = std::collections::BTreeMap::new();
+    let mut publishers: BTreeMap<Arc<str>, zenoh::pubsub::Publisher<'_>> = BTreeMap::new();
     let keys = Keys::start();
     let mut errors: Vec<i64> = Vec::new();
-    let total = items.len();
     let mut sent = 0_u64;
+    let mut from = 0;
+    let mut t0 = Instant::now();
+    let mut last_progress = Instant::now();
+    let mut pending = Some(first);
     'outer: loop {
-        let mut t0 = Instant::now();
-        let mut last_progress = Instant::now();
-        for (k, m) in items.iter().enumerate() {
-            let offset = m.log_ns - from;
-            if args.rate > 0.0 {
-                let due = t0 + Duration::from_secs_f64(offset as f64 / 1e9 / args.rate);
-                loop {
-                    if stop.is_set() {
-                        break 'outer;
-                    }
-                    match keys.poll() {
-                        Control::Quit => break 'outer,
-                        Control::Paused(d) => {
-                            t0 += d;
-                            continue;
-                        }
-                        Control::Go => {}
-                    }
-                    let now = Instant::now();
-                    if now >= t0 + Duration::from_secs_f64(offset as f64 / 1e9 / args.rate) {
-                        break;
-                    }
-                    let left = t0 + Duration::from_secs_f64(offset as f64 / 1e9 / args.rate) - now;
-                    if left > Duration::from_micros(300) {
-                        std::thread::sleep(
-                            left.saturating_sub(Duration::from_micros(200))
-                                .min(Duration::from_millis(50)),
-                        );
-                    } else {
-                        std::hint::spin_loop();
-                    }
+        let item = match pending.take() {
+            Some(item) => item,
+            None => match rx.recv() {
+                Ok(item) => item.map_err(anyhow::Error::msg)?,
+                Err(_) => break,
+            },
+        };
+        let (log_ns, topic, data) = match item {
+            Play::Pass { from: f } => {
+                from = f;
+                t0 = Instant::now();
+                continue;
+            }
+            Play::Message {
+                log_ns,
+                topic,
+                data,
+            } => (log_ns, topic, data),
+        };
+        let offset = log_ns - from;
+        if args.rate > 0.0 {
+            let due = t0 + Duration::from_secs_f64(offset as f64 / 1e9 / args.rate);
+            loop {
+                if stop.is_set() {
+                    break 'outer;
                 }
-                let late = Instant::now().saturating_duration_since(due).as_nanos() as i64;
-                if args.timing_out.is_some() {
-                    errors.push(late);
-                }
-            } else if stop.is_set() {
-                break 'outer;
-            }
-            if !publishers.contains_key(&m.topic) {
-                let p = session
-                    .declare_publisher(m.topic.clone())
-                    .congestion_control(CongestionControl::Block)
-                    .wait()
-                    .map_err(|e| anyhow::anyhow!("publisher {}: {e}", m.topic))?;
-                publishers.insert(m.topic.clone(), p);
-            }
-            if let Some(p) = publishers.get(&m.topic) {
-                p.put(m.data.clone())
-                    .wait()
-                    .map_err(|e| anyhow::anyhow!("publish {}: {e}", m.topic))?;
-            }
-            sent += 1;
-            if last_progress.elapsed() > Duration::from_millis(500) {
-                eprint!(
-                    "\rplaying {}/{total} at {:.3} s{}   ",
-                    k + 1,
-                    offset as f64 / 1e9,
-                    if keys.interactive() {
-                        " (space: pause, q: quit)"
-                    } else {
-                        ""
+                match keys.poll() {
+                    Control::Quit => break 'outer,
+                    Control::Paused(d) => {
+                        t0 += d;
+                        continue;
                     }
-                );
-                last_progress = Instant::now();
+                    Control::Go => {}
+                }
+                let now = Instant::now();
+                if now >= t0 + Duration::from_secs_f64(offset as f64 / 1e9 / args.rate) {
+                    break;
+                }
+                let left = t0 + Duration::from_secs_f64(offset as f64 / 1e9 / args.rate) - now;
+                if left > Duration::from_micros(300) {
+                    std::thread::sleep(
+                        left.saturating_sub(Duration::from_micros(200))
+                            .min(Duration::from_millis(50)),
+                    );
+                } else {
+                    std::hint::spin_loop();
+                }
             }
+            let late = Instant::now().saturating_duration_since(due).as_nanos() as i64;
+            if args.timing_out.is_some() {
+                errors.push(late);
+            }
+        } else if stop.is_set() {
+            break 'outer;
         }
-        if !args.repeat {
-            break;
+        if !publishers.contains_key(&topic) {
+            let p = session
+                .declare_publisher(topic.to_string())
+                .congestion_control(CongestionControl::Block)
+                .wait()
+                .map_err(|e| anyhow::anyhow!("publisher {topic}: {e}"))?;
+            publishers.insert(Arc::clone(&topic), p);
+        }
+        if let Some(p) = publishers.get(&topic) {
+            p.put(data)
+                .wait()
+                .map_err(|e| anyhow::anyhow!("publish {topic}: {e}"))?;
+        }
+        sent += 1;
+        if last_progress.elapsed() > Duration::from_millis(500) {
+            eprint!(
+                "\rplaying message {sent} at {:.3} s{}   ",
+                offset as f64 / 1e9,
+                if keys.interactive() {
+                    " (space: pause, q: quit)"
+                } else {
+                    ""
+                }
+            );
+            last_progress = Instant::now();
         }
     }
     keys.restore();

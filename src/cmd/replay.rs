@@ -95,31 +95,23 @@ pub(crate) fn replay_all(
             );
         }
     }
-    let next = std::sync::atomic::AtomicUsize::new(0);
-    let results: std::sync::Mutex<Vec<Option<Result<SessionDiff, String>>>> =
-        std::sync::Mutex::new(vec![None; files.len()]);
     let total = files.len();
-    let done = std::sync::atomic::AtomicUsize::new(0);
-    std::thread::scope(|scope| {
-        for _ in 0..threads.clamp(1, total.max(1)) {
-            scope.spawn(|| loop {
-                let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                let Some(file) = files.get(i) else { break };
-                let r = replay_session(file, out, swaps).map_err(|e| e.to_string());
-                let n = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
-                if let Ok(d) = &r {
-                    eprintln!("[{n}/{total}] {}: {} trials", d.session, d.trials.len());
-                }
-                if let Ok(mut all) = results.lock() {
-                    all[i] = Some(r);
-                }
-            });
-        }
-    });
-    let all = results
-        .into_inner()
-        .map_err(|_| anyhow::anyhow!("a replay worker failed"))?;
-    all.into_iter()
+    let mut done = 0;
+    let results = deixis_runtime::pool::ordered(
+        files,
+        threads,
+        |file| replay_session(file, out, swaps).map_err(|e| e.to_string()),
+        |_| false,
+        |_, r| {
+            done += 1;
+            if let Ok(d) = r {
+                eprintln!("[{done}/{total}] {}: {} trials", d.session, d.trials.len());
+            }
+        },
+    )
+    .map_err(anyhow::Error::msg)?;
+    results
+        .into_iter()
         .map(|r| match r {
             Some(Ok(d)) => Ok(d),
             Some(Err(e)) => Err(anyhow::anyhow!(e)),

@@ -47,7 +47,7 @@ pub struct HeardWord {
 
 /// A speech recogniser: mono 16-bit audio in, words with times out.
 pub trait Recogniser: Send {
-    /// Name recorded in the build id (`whisper-tiny.en`, `http:<model>`).
+    /// Name recorded in the build id (`whisper-tiny.en-<weights' hash>`, `http-<model>`).
     fn name(&self) -> String;
     /// Recognises one utterance.
     fn transcribe(&mut self, pcm: &[i16], rate_hz: u32) -> Result<Vec<HeardWord>, String>;
@@ -426,6 +426,25 @@ pub struct WhisperWorker {
     stderr_done: Receiver<()>,
     python: PathBuf,
     dead: bool,
+    /// The model as the worker names it (`whisper-tiny.en-<12 hex of its weights' SHA-256>`),
+    /// for the build id.
+    model: String,
+}
+
+/// The worker's model name as a build id may carry it: letters, digits, `.`, `_` and `-`
+/// only, at most 80 of them (a worker is not trusted to name itself tidily).
+fn model_name(reported: Option<String>) -> String {
+    let name: String = reported
+        .unwrap_or_default()
+        .chars()
+        .filter(|c| c.is_ascii_alphanumeric() || matches!(c, '.' | '_' | '-'))
+        .take(80)
+        .collect();
+    if name.is_empty() {
+        "whisper-unnamed".into()
+    } else {
+        name
+    }
 }
 
 impl WhisperWorker {
@@ -479,6 +498,7 @@ impl WhisperWorker {
             stderr_done,
             python: python.to_path_buf(),
             dead: false,
+            model: String::new(),
         };
         let ready = worker.answer(WORKER_START_TIMEOUT)?;
         if ready.ready != Some(true) {
@@ -488,7 +508,7 @@ impl WhisperWorker {
                 ready.error.unwrap_or_default()
             ));
         }
-        let _ = ready.model;
+        worker.model = model_name(ready.model);
         Ok(worker)
     }
 
@@ -538,12 +558,22 @@ impl Drop for WhisperWorker {
 
 impl Recogniser for WhisperWorker {
     fn name(&self) -> String {
-        "whisper-tiny.en".into()
+        self.model.clone()
     }
 
     fn transcribe(&mut self, pcm: &[i16], rate_hz: u32) -> Result<Vec<HeardWord>, String> {
         if self.dead {
+            // The build id was taken from the first worker: a restarted one must run the same
+            // model, or its words would be recorded under another model's name.
+            let model = self.model.clone();
             *self = Self::start(&self.python.clone())?;
+            if self.model != model {
+                let now = std::mem::replace(&mut self.model, model.clone());
+                self.dead = true;
+                return Err(format!(
+                    "ASR worker: restarted with model {now}, not {model}; the utterance is dropped"
+                ));
+            }
         }
         let bytes: Vec<u8> = pcm.iter().flat_map(|s| s.to_le_bytes()).collect();
         let request = serde_json::json!({

@@ -84,9 +84,20 @@ fn whisper_hears_what_espeak_says() {
     let dir = tempfile::tempdir().unwrap();
     let wav = speak("give me that tool", dir.path());
     let worker = WhisperWorker::start(&default_python()).unwrap_or_else(|e| panic!("{e}"));
+    // The build id names the model the worker loaded, by name and by its weights' hash.
+    let name = worker.name();
+    let hash = name.strip_prefix("whisper-tiny.en-").unwrap_or_default();
+    assert!(
+        hash.len() == 12 && hash.chars().all(|c| c.is_ascii_hexdigit()),
+        "{name}"
+    );
     let (heard, errors) = hear(wav, Box::new(worker));
     assert!(errors.is_empty(), "{errors:?}");
     assert_heard_give_me_that_tool(&heard);
+    assert!(
+        heard.iter().all(|w| w.envelope.build.contains(&name)),
+        "{heard:?}"
+    );
 }
 
 #[test]

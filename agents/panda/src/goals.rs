@@ -164,7 +164,7 @@ fn centre(points: &[[f64; 2]]) -> [f64; 2] {
             hi[i] = hi[i].max(p[i]);
         }
     }
-    [(lo[0] + hi[0]) / 2.0, (lo[1] + hi[1]) / 2.0]
+    [f64::midpoint(lo[0], hi[0]), f64::midpoint(lo[1], hi[1])]
 }
 
 /// Whether drawn points have a shape (see [`Goal::Drew`]).

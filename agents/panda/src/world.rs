@@ -77,10 +77,12 @@ pub struct Object {
     pub fill_m: f64,
 }
 
+#[allow(clippy::trivially_copy_pass_by_ref)] // serde's skip_serializing_if passes a reference
 fn is_false(b: &bool) -> bool {
     !*b
 }
 
+#[allow(clippy::trivially_copy_pass_by_ref)] // serde's skip_serializing_if passes a reference
 fn is_zero(v: &f64) -> bool {
     *v == 0.0
 }
@@ -237,7 +239,11 @@ impl Door {
 
     /// The handle's grasp point (the bar's centre) when the door stands at `angle`.
     pub fn handle_at(&self, angle: f64) -> Vector3<f64> {
-        let hinge = Vector3::new(self.hinge[0], self.hinge[1], (self.z[0] + self.z[1]) / 2.0);
+        let hinge = Vector3::new(
+            self.hinge[0],
+            self.hinge[1],
+            f64::midpoint(self.z[0], self.z[1]),
+        );
         hinge
             + self.along(angle) * (self.width.abs() - 0.04)
             + self.outward(angle) * (DOOR_HANDLE_DEPTH / 2.0)
@@ -265,7 +271,7 @@ impl Door {
 
     /// The panel and the handle as boxes: `(center, half_extents, yaw)`.
     pub fn boxes(&self) -> Vec<([f64; 3], [f64; 3], f64)> {
-        let zc = (self.z[0] + self.z[1]) / 2.0;
+        let zc = f64::midpoint(self.z[0], self.z[1]);
         let hinge = Vector3::new(self.hinge[0], self.hinge[1], zc);
         let yaw = self.side() * self.angle;
         let panel = hinge + self.along(self.angle) * (self.width.abs() / 2.0)

@@ -473,16 +473,17 @@ fn pouring_fills_to_the_height_and_keeps_the_volume() {
     );
     // More than the jug holds, deeper than the cup, or into something that is no container:
     // refused before anything moves.
-    let q = p.state.q;
     for (pos_m, height_m) in [([0.5, 0.0, 0.05], 0.09), ([0.5, 0.0, 0.05], 0.2)] {
         let mut jugless = p.clone();
         jugless.state.world.objects[1].fill_m = 0.01;
+        let before = jugless.state.clone();
         let e = jugless.start(&Primitive::PourIntoObjAtPos { pos_m, height_m });
         assert_eq!(
             e.map_err(|f| f.reason),
             Err(CommandFailure::InvalidArgument)
         );
-        assert_eq!(jugless.state.q, q);
+        assert!(!jugless.busy());
+        assert_eq!(jugless.state, before);
     }
     let mut empty = tools();
     let e = empty.start(&Primitive::PourIntoObjAtPos {
@@ -514,10 +515,11 @@ fn twisting_turns_what_the_gripper_holds_and_stops_at_the_wrist_limit() {
         .sum::<f64>()
         .sqrt();
     assert!(moved < 0.005, "it turns in place: moved {moved} m");
-    let q = p.state.q;
+    let before = p.state.clone();
     let e = p.start(&Primitive::TwistGripper { angle_rad: 5.0 });
     assert_eq!(e.map_err(|f| f.reason), Err(CommandFailure::Unreachable));
-    assert_eq!(p.state.q, q);
+    assert!(!p.busy());
+    assert_eq!(p.state, before);
     // Turning the arm about its base: joint 1, and only it.
     let mut r = tools();
     run_checked(&mut r, &Primitive::RotateInPlace { angle_rad: 1.5 }).unwrap();

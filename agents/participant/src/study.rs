@@ -578,56 +578,43 @@ pub fn generate_with(
         }
     }
     let total = plan.len();
-    let workers = std::thread::available_parallelism()
-        .map_or(1, std::num::NonZero::get)
-        .min(total.max(1));
-    let next = std::sync::atomic::AtomicUsize::new(0);
-    let (tx, rx) = std::sync::mpsc::channel::<(usize, Result<SessionReport, StudyError>)>();
-    let mut results: Vec<Option<SessionReport>> = vec![None; total];
-    let mut first_error: Option<(usize, StudyError)> = None;
-    std::thread::scope(|scope| {
-        for _ in 0..workers {
-            let tx = tx.clone();
-            let (plan, next) = (&plan, &next);
-            scope.spawn(move || loop {
-                let index = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                let Some((person, scene, condition)) = plan.get(index) else {
-                    break;
-                };
-                let result = session(config, config_text, out, person, scene, *condition, extra);
-                let failed = result.is_err();
-                if tx.send((index, result)).is_err() || failed {
-                    // Stop taking work; sessions already running finish.
-                    next.store(usize::MAX / 2, std::sync::atomic::Ordering::Relaxed);
-                    break;
-                }
-            });
-        }
-        drop(tx);
-        let mut done = 0;
-        for (index, result) in rx {
-            match result {
-                Ok(report) => {
-                    done += 1;
-                    progress(done, total, &report);
-                    results[index] = Some(report);
-                }
-                Err(e) => {
-                    if first_error.as_ref().is_none_or(|(i, _)| index < *i) {
-                        first_error = Some((index, e));
-                    }
-                }
+    let workers = std::thread::available_parallelism().map_or(1, std::num::NonZero::get);
+    let mut done = 0;
+    let results = deixis_runtime::pool::ordered(
+        &plan,
+        workers,
+        |(person, scene, condition)| {
+            session(config, config_text, out, person, scene, *condition, extra)
+        },
+        Result::is_err,
+        |_, result| {
+            if let Ok(report) = result {
+                done += 1;
+                progress(done, total, report);
+            }
+        },
+    )
+    .map_err(|reason| StudyError::Session {
+        session: out.display().to_string(),
+        reason,
+    })?;
+    // The first failure in plan order (sessions after a failure may not have started).
+    let mut sessions = Vec::with_capacity(total);
+    let mut first_error = None;
+    for result in results.into_iter().flatten() {
+        match result {
+            Ok(report) => sessions.push(report),
+            Err(e) => {
+                first_error.get_or_insert(e);
             }
         }
-    });
-    if let Some((_, e)) = first_error {
+    }
+    if let Some(e) = first_error {
         return Err(e);
     }
     // Sessions run in parallel but each is seeded and written on its own: the files do not
     // depend on the number of workers, and the report is in plan order.
-    Ok(StudyReport {
-        sessions: results.into_iter().flatten().collect(),
-    })
+    Ok(StudyReport { sessions })
 }
 
 /// The participant of session `name` of a study, with the session's seed: its targets are

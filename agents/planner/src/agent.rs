@@ -155,7 +155,10 @@ fn path_at(args: &[Value]) -> Result<Vec<[f64; 3]>, String> {
             hi[i] = hi[i].max(p[i]);
         }
     }
-    let shift = [at[0] - (lo[0] + hi[0]) / 2.0, at[1] - (lo[1] + hi[1]) / 2.0];
+    let shift = [
+        at[0] - f64::midpoint(lo[0], hi[0]),
+        at[1] - f64::midpoint(lo[1], hi[1]),
+    ];
     Ok(points
         .iter()
         .map(|p| [p[0] + shift[0], p[1] + shift[1], at[2]])

@@ -266,8 +266,8 @@ impl Setup {
                 name: format!("{}_cupboard", d.name),
                 center: [
                     d.hinge[0] + 0.005 + CUPBOARD_DEPTH / 2.0,
-                    (y0 + y1) / 2.0,
-                    (d.z[0] + d.z[1]) / 2.0,
+                    f64::midpoint(y0, y1),
+                    f64::midpoint(d.z[0], d.z[1]),
                 ],
                 half_extents: [
                     CUPBOARD_DEPTH / 2.0,

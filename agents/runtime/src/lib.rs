@@ -11,6 +11,7 @@ mod config;
 mod error;
 #[cfg(feature = "live")]
 mod live;
+pub mod pool;
 mod seed;
 mod sim;
 

@@ -50,7 +50,7 @@ fn camera_entity(frame_id: &str) -> String {
 }
 
 fn stream_of(topic: &str) -> &str {
-    topic.splitn(4, '/').nth(3).unwrap_or(topic)
+    deixis_schemas::Key::stream_of(topic).unwrap_or(topic)
 }
 
 /// Sends a session to a recording stream, on the recording's timeline (`time`, the log time):

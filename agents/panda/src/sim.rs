@@ -768,10 +768,22 @@ impl<'a> Planner<'a> {
             return Ok(());
         }
         let handle = self.scratch.world.drawers[d].handle();
+        self.first_that_works(handle_approaches(Vector3::x()), |p, (rot, standoff)| {
+            p.open_drawer_with(d, &handle, rot, standoff)
+        })
+    }
+
+    /// Tries each way in turn until one plans, undoing each failed try; the first try's
+    /// failure when none does.
+    fn first_that_works<A>(
+        &mut self,
+        ways: impl IntoIterator<Item = A>,
+        mut attempt: impl FnMut(&mut Self, A) -> Result<(), Failure>,
+    ) -> Result<(), Failure> {
         let (start, steps_before) = (self.scratch.clone(), self.steps.len());
         let mut first_failure = None;
-        for (rot, standoff) in handle_approaches(Vector3::x()) {
-            match self.open_drawer_with(d, &handle, rot, standoff) {
+        for way in ways {
+            match attempt(self, way) {
                 Ok(()) => return Ok(()),
                 Err(f) => {
                     first_failure.get_or_insert(f);
@@ -1022,22 +1034,7 @@ impl<'a> Planner<'a> {
         if door.angle >= DOOR_OPEN_RAD {
             return Ok(());
         }
-        let (start, steps_before) = (self.scratch.clone(), self.steps.len());
-        let mut first_failure = None;
-        for roll in 0..2 {
-            match self.open_door_with(d, &door, roll) {
-                Ok(()) => return Ok(()),
-                Err(f) => {
-                    first_failure.get_or_insert(f);
-                    self.rewind(&start, steps_before);
-                    self.ignore.clear();
-                }
-            }
-        }
-        Err(first_failure.unwrap_or(Failure {
-            reason: CommandFailure::Unreachable,
-            detail: String::new(),
-        }))
+        self.first_that_works(0..2, |p, roll| p.open_door_with(d, &door, roll))
     }
 
     fn open_door_with(
@@ -1074,8 +1071,6 @@ impl<'a> Planner<'a> {
 
     fn point_at(&mut self, pos: &Vector3<f64>) -> Result<(), Failure> {
         self.check_target(pos)?;
-        let start = self.scratch.clone();
-        let steps_before = self.steps.len();
         let yaw = yaw_of(&self.scratch.tcp().rotation);
         // From above, the gripper pointing down at it; else from the robot's side.
         let dir = Vector3::new(pos.x, pos.y, 0.0);
@@ -1097,23 +1092,12 @@ impl<'a> Planner<'a> {
             (pos - (a * Vector3::z()) * standoff, a),
             (pos - (b * Vector3::z()) * standoff, b),
         ];
-        let mut first_failure = None;
-        for (at, rot) in tries {
+        self.first_that_works(tries, |p, (at, rot)| {
             if held.is_none() {
-                self.gripper_to(0.0, false);
+                p.gripper_to(0.0, false);
             }
-            match self.move_joint(&at, rot) {
-                Ok(()) => return Ok(()),
-                Err(f) => {
-                    first_failure.get_or_insert(f);
-                    self.rewind(&start, steps_before);
-                }
-            }
-        }
-        Err(first_failure.unwrap_or(Failure {
-            reason: CommandFailure::Unreachable,
-            detail: String::new(),
-        }))
+            p.move_joint(&at, rot)
+        })
     }
 }
 

@@ -203,7 +203,7 @@ fn read(
     inputs: &[Input<'_>],
     tx: &std::sync::mpsc::SyncSender<Result<Play, String>>,
 ) {
-    let mut from = None;
+    let mut window: Option<(u64, u64)> = None;
     loop {
         let mut files = Vec::with_capacity(inputs.len());
         for input in inputs {
@@ -216,7 +216,6 @@ fn read(
             }
         }
         let mut pass_started = false;
-        let mut to = u64::MAX;
         loop {
             // The earliest of the files' next selected messages (the lower file on a tie).
             let mut best: Option<(u64, usize)> = None;
@@ -248,15 +247,14 @@ fn read(
             let Some((_, channel, data)) = files[i].1.take() else {
                 break;
             };
-            let start = *from.get_or_insert_with(|| {
-                log_ns + args.start.map_or(0, |s| (s.max(0.0) * 1e9) as u64)
+            // The window, from the first selected message of all the files: [start, to].
+            let (start, to) = *window.get_or_insert_with(|| {
+                let secs = |s: f64| (s.max(0.0) * 1e9) as u64;
+                (
+                    log_ns + args.start.map_or(0, secs),
+                    args.end.map_or(u64::MAX, |e| log_ns + secs(e)),
+                )
             });
-            if !pass_started {
-                let first = start - args.start.map_or(0, |s| (s.max(0.0) * 1e9) as u64);
-                to = args
-                    .end
-                    .map_or(u64::MAX, |e| first + (e.max(0.0) * 1e9) as u64);
-            }
             if log_ns < start {
                 continue;
             }
@@ -282,7 +280,7 @@ fn read(
             }
         }
         if !pass_started {
-            let _ = tx.send(Err(if from.is_none() {
+            let _ = tx.send(Err(if window.is_none() {
                 "nothing to play: no message matches".into()
             } else {
                 "nothing to play between --start and --end".into()

@@ -194,17 +194,6 @@ pub fn same_shape(drawn: &[[f64; 2]], shape: &[[f64; 2]], tolerance: f64) -> boo
         })
 }
 
-fn turned(from: f64, to: f64) -> f64 {
-    let mut d = to - from;
-    while d > std::f64::consts::PI {
-        d -= 2.0 * std::f64::consts::PI;
-    }
-    while d <= -std::f64::consts::PI {
-        d += 2.0 * std::f64::consts::PI;
-    }
-    d
-}
-
 impl Goal {
     /// Whether the goal was reached by going from `start` to `end` (the goals about motion
     /// compare the two; the others look at `end` only).
@@ -234,7 +223,7 @@ impl Goal {
             }
             Self::Turned { object, min_rad } => {
                 match (start.world.object(object), end.world.object(object)) {
-                    (Some(a), Some(b)) => turned(a.yaw, b.yaw) >= *min_rad,
+                    (Some(a), Some(b)) => crate::world::wrap_pi(b.yaw - a.yaw) >= *min_rad,
                     _ => false,
                 }
             }

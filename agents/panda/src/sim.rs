@@ -300,13 +300,9 @@ impl ArmState {
             Step::Pour { into, height } => {
                 let Some(g) = &self.held else { return };
                 let (from, into) = (g.object, *into);
-                let area = |o: &crate::world::Object| {
-                    4.0 * (o.half_extents[0] - crate::world::CONTAINER_WALL)
-                        * (o.half_extents[1] - crate::world::CONTAINER_WALL)
-                };
                 let (a_from, a_into) = (
-                    area(&self.world.objects[from]),
-                    area(&self.world.objects[into]),
+                    self.world.objects[from].inner_area(),
+                    self.world.objects[into].inner_area(),
                 );
                 let want = (height - self.world.objects[into].fill_m).max(0.0) * a_into;
                 let have = self.world.objects[from].fill_m * a_from;
@@ -928,11 +924,7 @@ impl<'a> Planner<'a> {
                 ),
             );
         }
-        let area = |o: &crate::world::Object| {
-            4.0 * (o.half_extents[0] - crate::world::CONTAINER_WALL)
-                * (o.half_extents[1] - crate::world::CONTAINER_WALL)
-        };
-        let need = (height - into.fill_m).max(0.0) * area(&into) / area(&from);
+        let need = (height - into.fill_m).max(0.0) * into.inner_area() / from.inner_area();
         if need > from.fill_m + 1e-9 {
             return fail(
                 CommandFailure::InvalidArgument,

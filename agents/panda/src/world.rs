@@ -87,6 +87,18 @@ fn is_zero(v: &f64) -> bool {
     *v == 0.0
 }
 
+/// An angle brought into (-pi, pi], radians.
+pub fn wrap_pi(mut a: f64) -> f64 {
+    use std::f64::consts::{PI, TAU};
+    while a > PI {
+        a -= TAU;
+    }
+    while a <= -PI {
+        a += TAU;
+    }
+    a
+}
+
 /// Thickness of a container's walls and floor, metres.
 pub const CONTAINER_WALL: f64 = 0.005;
 
@@ -129,6 +141,12 @@ impl Object {
     /// Height of its top, metres.
     pub fn top(&self) -> f64 {
         self.center[2] + self.half_extents[2]
+    }
+
+    /// A container's inner cross-section inside its walls, square metres (liquid height times
+    /// this is its volume).
+    pub fn inner_area(&self) -> f64 {
+        4.0 * (self.half_extents[0] - CONTAINER_WALL) * (self.half_extents[1] - CONTAINER_WALL)
     }
 
     /// Pose of the object's centre.
@@ -259,14 +277,7 @@ impl Door {
     pub fn angle_for(&self, p: &Vector3<f64>) -> f64 {
         let closed = self.handle_at(0.0);
         let phase = |q: &Vector3<f64>| (q.y - self.hinge[1]).atan2(q.x - self.hinge[0]);
-        let mut turn = phase(p) - phase(&closed);
-        while turn > std::f64::consts::PI {
-            turn -= 2.0 * std::f64::consts::PI;
-        }
-        while turn < -std::f64::consts::PI {
-            turn += 2.0 * std::f64::consts::PI;
-        }
-        (turn * self.side()).clamp(0.0, DOOR_MAX_RAD)
+        (wrap_pi(phase(p) - phase(&closed)) * self.side()).clamp(0.0, DOOR_MAX_RAD)
     }
 
     /// The panel and the handle as boxes: `(center, half_extents, yaw)`.

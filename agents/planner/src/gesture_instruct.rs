@@ -117,6 +117,19 @@ pub struct DoorSpec {
     pub z: [f64; 2],
 }
 
+impl DoorSpec {
+    /// The door, closed.
+    fn door(&self) -> Door {
+        Door {
+            name: self.name.clone(),
+            hinge: self.hinge,
+            width: self.width,
+            z: self.z,
+            angle: 0.0,
+        }
+    }
+}
+
 /// A call that satisfies a scenario.
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -275,13 +288,7 @@ impl Setup {
                     (d.z[1] - d.z[0]) / 2.0,
                 ],
             });
-            world.doors.push(Door {
-                name: d.name.clone(),
-                hinge: d.hinge,
-                width: d.width,
-                z: d.z,
-                angle: 0.0,
-            });
+            world.doors.push(d.door());
         }
         world
     }
@@ -452,19 +459,8 @@ impl ScenarioHost<'_> {
     }
     fn door(&self, name: &str) -> Option<[f64; 3]> {
         let d = self.setup.door.as_ref()?;
-        (describe_score(name, &d.name, None) > 0 || name.to_lowercase().contains("door")).then(
-            || {
-                Door {
-                    name: d.name.clone(),
-                    hinge: d.hinge,
-                    width: d.width,
-                    z: d.z,
-                    angle: 0.0,
-                }
-                .handle()
-                .into()
-            },
-        )
+        (describe_score(name, &d.name, None) > 0 || name.to_lowercase().contains("door"))
+            .then(|| d.door().handle().into())
     }
     fn pos_of(&self, label: &str) -> Option<[f64; 3]> {
         self.setup

@@ -7,6 +7,8 @@ export CARGO_TARGET_DIR := env_var_or_default("CARGO_TARGET_DIR", home_directory
 venv := home_directory() / ".cache/deixis/venv"
 bin := CARGO_TARGET_DIR / "debug/deixis"
 release_bin := CARGO_TARGET_DIR / "release/deixis"
+# The benchmarks: a binary of their own (bench/), beside the release CLI they drive.
+bench_bin := CARGO_TARGET_DIR / "release/deixis-bench"
 # espeak-ng (Debian) speaks the ASR tests' phrases and the studies with sound; nftables makes
 # packet loss in the multi-host tests; python3-rosbag writes the ROS 1 bags the import tests
 # bring in; installed as root or through sudo.
@@ -45,8 +47,8 @@ demo: build
 # A malformed flood: 200,000 payloads of 64 bytes that are not JSON on a known stream, beside
 # valid small events, recorder against the raw subscriber (bench/results/flood.json).
 bench-flood:
-    cargo build --release -p deixis
-    "{{release_bin}}" bench record --sizes garbage,small --rounds 5 --out bench/results/flood.json
+    cargo build --release -p deixis -p deixis-bench
+    "{{bench_bin}}" record --sizes garbage,small --rounds 5 --out bench/results/flood.json
 
 # The crash tests with each run's figures: 100 recordings killed at seeded points (what each
 # lane saved and how far back its loss reaches), killed study generation and replay.
@@ -88,32 +90,37 @@ schemas: build
     "{{bin}}" schemas --out schemas/json
 
 # All benchmarks (release build), results under bench/results.
-bench: bench-record bench-panda bench-study bench-planner bench-grounding bench-gesture bench-landmarks bench-replay bench-sensors bench-play bench-lab bench-tls
+bench: bench-micro bench-record bench-panda bench-study bench-planner bench-grounding bench-gesture bench-landmarks bench-replay bench-sensors bench-play bench-lab bench-tls
+
+# Micro-benchmarks under criterion: IK, the planner's interpreter, the static gesture model
+# through ONNX Runtime (criterion's report under the target directory).
+bench-micro: setup
+    cargo bench -p deixis-bench --bench micro
 
 # Recorder vs raw subscriber on loopback, 64 B-class events and 300 KB frames.
 bench-record:
-    cargo build --release -p deixis
-    "{{release_bin}}" bench record --out bench/results/record.json
+    cargo build --release -p deixis -p deixis-bench
+    "{{bench_bin}}" record --out bench/results/record.json
 
 # Simulated Panda: IK over 10,000 targets, a full trial, collision against 100 objects.
 bench-panda:
-    cargo build --release -p deixis
-    "{{release_bin}}" bench panda --out bench/results/panda.json
+    cargo build --release -p deixis -p deixis-bench
+    "{{bench_bin}}" panda --out bench/results/panda.json
 
 # Synthetic study: 3-camera rendering throughput and the time to generate the default study.
 bench-study:
-    cargo build --release -p deixis
-    "{{release_bin}}" bench study --out bench/results/study.json
+    cargo build --release -p deixis -p deixis-bench
+    "{{bench_bin}}" study --out bench/results/study.json
 
 # Planner: interpreter overhead for a typical 10-line robot program.
 bench-planner:
-    cargo build --release -p deixis
-    "{{release_bin}}" bench planner --out bench/results/planner.json
+    cargo build --release -p deixis -p deixis-bench
+    "{{bench_bin}}" planner --out bench/results/planner.json
 
 # Referent detection: the paper's spacing x distance experiment, paper heuristic vs ray cast.
 bench-grounding:
-    cargo build --release -p deixis
-    "{{release_bin}}" bench referent --out bench/results/referent.json
+    cargo build --release -p deixis -p deixis-bench
+    "{{bench_bin}}" referent --out bench/results/referent.json
 
 # Gesture classifiers on unseen hands: the rule library vs the ONNX model (accuracy, ort time per hand).
 bench-gesture: setup
@@ -122,13 +129,13 @@ bench-gesture: setup
 
 # MediaPipe's palm and landmark models (ONNX, ort) per frame at 320x240 and 640x480.
 bench-landmarks: setup
-    cargo build --release -p deixis
-    "{{release_bin}}" bench landmarks --out bench/results/landmarks.json
+    cargo build --release -p deixis -p deixis-bench
+    "{{bench_bin}}" landmarks --out bench/results/landmarks.json
 
 # Re-run the default study (generated with the whole pipeline) through planner=rules.
 bench-replay:
-    cargo build --release -p deixis
-    "{{release_bin}}" bench replay --out bench/results/replay.json
+    cargo build --release -p deixis -p deixis-bench
+    "{{bench_bin}}" replay --out bench/results/replay.json
 
 # Replay from pixels and sound: a study with audio at 640x480 re-run through the recorded sensors,
 # landmarks=mediapipe, speech=whisper and both; time per session and the paper's measures.
@@ -136,10 +143,11 @@ bench-sensors: setup
     cargo build --release -p deixis
     "{{venv}}/bin/python" scripts/bench_sensors.py "{{release_bin}}" bench/results/sensors.json
 
-# deixis play: lateness against the recorded times for a 1 kHz stream (p50, p99, max).
+# deixis play, taken at a subscriber in another process: timing against the recorded times for
+# a 1 kHz stream and 3 cameras at 30 Hz (p50, p99, max), and peak memory, 1 min against 60 min.
 bench-play:
-    cargo build --release -p deixis
-    "{{release_bin}}" bench play --out bench/results/play.json
+    cargo build --release -p deixis -p deixis-bench
+    "{{bench_bin}}" play --out bench/results/play.json
 
 # A live lab across network namespaces (root): fake-sensors' 3 cameras at 30 Hz through a router
 # to the recorder; up-to-alive time, frame latency, throughput (bench/results/lab.json).
@@ -148,8 +156,8 @@ bench-lab: setup
 
 # 230 KB frames through a router over mutual TLS against plain TCP, alternating rounds in one run.
 bench-tls:
-    cargo build --release -p deixis
-    "{{release_bin}}" bench tls --out bench/results/tls.json
+    cargo build --release -p deixis -p deixis-bench
+    "{{bench_bin}}" tls --out bench/results/tls.json
 
 # Regenerate the golden recordings (after an intended change to a component).
 golden: build

@@ -14,8 +14,6 @@ mod recover;
 pub mod ros;
 mod writer;
 
-mod canonical;
-pub use canonical::canonicalize_summary;
 pub use error::RecordingError;
 pub use info::{info, AttachmentInfo, ChannelInfo, FileInfo};
 pub use map::MappedFile;

@@ -1,19 +1,19 @@
 //! `recover`: rebuild a valid, indexed file from a truncated or damaged one.
 //!
 //! The input is read front to back, flattening chunks, until the first record that does not
-//! parse (or whose chunk CRC fails): everything before it is written again, with the original
-//! schema and channel ids, into a complete file with a summary.
+//! parse (or whose chunk CRC fails): everything before it is written again through the
+//! session writer, with the original schema and channel ids, into a complete file with a
+//! summary (the same byte-stable layout as every file deixis writes).
 
-use std::borrow::Cow;
 use std::collections::{BTreeMap, BTreeSet};
 use std::fs::File;
 use std::io::BufWriter;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
-use mcap::records::{MessageHeader, Record};
+use mcap::records::Record;
 use serde::Serialize;
 
-use crate::{MappedFile, RecordingError, LIBRARY, PROFILE, RECOVER_METADATA};
+use crate::{MappedFile, RecordingError, SessionWriter, WriteOptions, RECOVER_METADATA};
 
 /// What `recover` saved.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize)]
@@ -37,8 +37,7 @@ pub struct RecoverReport {
 }
 
 struct Rewriter {
-    out: mcap::Writer<BufWriter<File>>,
-    path: PathBuf,
+    out: SessionWriter<BufWriter<File>>,
     schemas: BTreeSet<u16>,
     channels: BTreeMap<u16, (String, bool)>,
     last_seq: BTreeMap<(String, String), u64>,
@@ -46,13 +45,6 @@ struct Rewriter {
 }
 
 impl Rewriter {
-    fn fail(&self, e: &mcap::McapError) -> RecordingError {
-        RecordingError::Write {
-            reason: e.to_string(),
-            path: self.path.clone(),
-        }
-    }
-
     /// Copies one record; returns false at the end of the data section.
     fn copy(&mut self, record: Record<'_>) -> Result<bool, RecordingError> {
         match record {
@@ -60,23 +52,20 @@ impl Rewriter {
                 if header.id != 0 && !self.schemas.contains(&header.id) =>
             {
                 self.out
-                    .add_schema_with_id(header.id, &header.name, &header.encoding, &data)
-                    .map_err(|e| self.fail(&e))?;
+                    .schema_as_is(header.id, &header.name, &header.encoding, &data)?;
                 self.schemas.insert(header.id);
             }
             Record::Channel(channel)
                 if !self.channels.contains_key(&channel.id)
                     && (channel.schema_id == 0 || self.schemas.contains(&channel.schema_id)) =>
             {
-                self.out
-                    .add_channel_with_id(
-                        channel.id,
-                        channel.schema_id,
-                        &channel.topic,
-                        &channel.message_encoding,
-                        &channel.metadata,
-                    )
-                    .map_err(|e| self.fail(&e))?;
+                self.out.channel_as_is(
+                    channel.id,
+                    channel.schema_id,
+                    &channel.topic,
+                    &channel.message_encoding,
+                    &channel.metadata,
+                )?;
                 let deixis_json =
                     channel.message_encoding == "json" && channel.topic.starts_with("deixis/");
                 self.channels
@@ -89,9 +78,13 @@ impl Rewriter {
                 if *deixis_json {
                     self.count_gap(&data);
                 }
-                self.out
-                    .write_to_known_channel(&header_copy(&header), &data)
-                    .map_err(|e| self.fail(&e))?;
+                self.out.write_as_is(
+                    header.channel_id,
+                    header.sequence,
+                    header.log_time,
+                    header.publish_time,
+                    &data,
+                )?;
                 let r = &mut self.report;
                 r.messages += 1;
                 r.start_ns = Some(
@@ -101,21 +94,17 @@ impl Rewriter {
                 r.end_ns = Some(r.end_ns.map_or(header.log_time, |e| e.max(header.log_time)));
             }
             Record::Metadata(metadata) => {
-                self.out
-                    .write_metadata(&metadata)
-                    .map_err(|e| self.fail(&e))?;
+                self.out.metadata(&metadata.name, &metadata.metadata)?;
                 self.report.metadata += 1;
             }
             Record::Attachment { header, data, .. } => {
-                self.out
-                    .attach(&mcap::Attachment {
-                        log_time: header.log_time,
-                        create_time: header.create_time,
-                        name: header.name,
-                        media_type: header.media_type,
-                        data: Cow::Borrowed(&data),
-                    })
-                    .map_err(|e| self.fail(&e))?;
+                self.out.attach_created(
+                    &header.name,
+                    &header.media_type,
+                    &data,
+                    header.log_time,
+                    header.create_time,
+                )?;
                 self.report.attachments += 1;
             }
             Record::DataEnd(_) => return Ok(false),
@@ -138,15 +127,6 @@ impl Rewriter {
     }
 }
 
-fn header_copy(h: &MessageHeader) -> MessageHeader {
-    MessageHeader {
-        channel_id: h.channel_id,
-        sequence: h.sequence,
-        log_time: h.log_time,
-        publish_time: h.publish_time,
-    }
-}
-
 /// Rebuilds `input` into `output`. The output is written beside it under a temporary name and
 /// renamed only when complete, so a failed recover leaves nothing half-written.
 pub fn recover(input: &Path, output: &Path) -> Result<RecoverReport, RecordingError> {
@@ -156,21 +136,9 @@ pub fn recover(input: &Path, output: &Path) -> Result<RecoverReport, RecordingEr
         source,
         path: path.to_path_buf(),
     };
-    let writer = File::create(&tmp).map_err(|e| io(e, &tmp))?;
-    let out = mcap::WriteOptions::new()
-        .library(LIBRARY)
-        .profile(PROFILE)
-        .compression(Some(mcap::Compression::Zstd))
-        .compression_level(1)
-        .compression_threads(0)
-        .create(BufWriter::with_capacity(1 << 20, writer))
-        .map_err(|e| RecordingError::Write {
-            reason: e.to_string(),
-            path: tmp.clone(),
-        })?;
+    let out = SessionWriter::create(&tmp, WriteOptions::default())?;
     let mut rewriter = Rewriter {
         out,
-        path: tmp.clone(),
         schemas: BTreeSet::new(),
         channels: BTreeMap::new(),
         last_seq: BTreeMap::new(),
@@ -196,20 +164,11 @@ pub fn recover(input: &Path, output: &Path) -> Result<RecoverReport, RecordingEr
         if let Some(reason) = &r.stopped_because {
             values.insert("stopped_because".to_string(), reason.clone());
         }
-        rewriter
-            .out
-            .write_metadata(&mcap::records::Metadata {
-                name: RECOVER_METADATA.to_string(),
-                metadata: values,
-            })
-            .and_then(|()| rewriter.out.finish().map(|_| ()))
-            .map_err(|e| rewriter.fail(&e))
+        rewriter.out.metadata(RECOVER_METADATA, &values)
     });
-    let report = rewriter.report.clone();
-    drop(rewriter);
-    match finished {
+    let Rewriter { out, report, .. } = rewriter;
+    match finished.and_then(|()| out.finish_synced().map(|_| ())) {
         Ok(()) => {
-            crate::canonical::canonicalize_summary(&tmp)?;
             std::fs::rename(&tmp, output).map_err(|e| io(e, output))?;
             Ok(report)
         }

@@ -159,6 +159,8 @@ pub struct SessionWriter<W: Write + Seek> {
     channel_records: BTreeMap<u16, Vec<u8>>,
     next_channel: u16,
     unknown_seq: BTreeMap<u16, u32>,
+    /// Channels declared as they were in another file, with the class that picks their lane.
+    as_is: BTreeMap<u16, ChannelClass>,
     lanes: [Lane; 2],
     chunk_index: Vec<ChunkEntry>,
     attachment_index: Vec<Vec<u8>>,
@@ -221,6 +223,7 @@ impl<W: Write + Seek> SessionWriter<W> {
             channel_records: BTreeMap::new(),
             next_channel: 1,
             unknown_seq: BTreeMap::new(),
+            as_is: BTreeMap::new(),
             lanes: [Lane::default(), Lane::default()],
             chunk_index: Vec::new(),
             attachment_index: Vec::new(),
@@ -287,7 +290,10 @@ impl<W: Write + Seek> SessionWriter<W> {
                     *id
                 } else {
                     let data = serde_json::to_vec(&kind.json_schema()).unwrap_or_default();
-                    let id = self.schemas.len() as u16 + 1;
+                    // The first free id (1, 2, ... when every schema is a known kind's).
+                    let id = (1..=u16::MAX)
+                        .find(|id| !self.schema_records.contains_key(id))
+                        .unwrap_or(u16::MAX);
                     let body = mcap_out::schema(id, name, "jsonschema", &data);
                     self.emit_record(op::SCHEMA, &body)?;
                     self.schema_records.insert(id, body);
@@ -354,6 +360,99 @@ impl<W: Write + Seek> SessionWriter<W> {
             });
         }
         self.new_channel(id, topic, class).map(|_| ())
+    }
+
+    /// Declares a schema of another file as it is, under its id (`recover`: a file of any
+    /// origin, not only deixis's event kinds). Refused if the id is 0 or taken.
+    pub fn schema_as_is(
+        &mut self,
+        id: u16,
+        name: &str,
+        encoding: &str,
+        data: &[u8],
+    ) -> Result<(), RecordingError> {
+        if id == 0 || self.schema_records.contains_key(&id) {
+            return Err(RecordingError::Write {
+                reason: format!("schema id {id} ({name}) is taken"),
+                path: self.path.clone(),
+            });
+        }
+        let body = mcap_out::schema(id, name, encoding, data);
+        self.emit_record(op::SCHEMA, &body)?;
+        self.schema_records.insert(id, body);
+        Ok(())
+    }
+
+    /// Declares a channel of another file as it is, under its id, with its schema (declared
+    /// first with [`schema_as_is`](Self::schema_as_is), or 0), encoding and metadata; its
+    /// messages go in with [`write_as_is`](Self::write_as_is). A deixis camera stream's
+    /// channel goes to the image lane, as [`write`](Self::write) would put it.
+    pub fn channel_as_is(
+        &mut self,
+        id: u16,
+        schema_id: u16,
+        topic: &str,
+        message_encoding: &str,
+        metadata: &BTreeMap<String, String>,
+    ) -> Result<(), RecordingError> {
+        if id == 0 || self.channel_records.contains_key(&id) {
+            return Err(RecordingError::Write {
+                reason: format!("channel id {id} for {topic} is taken"),
+                path: self.path.clone(),
+            });
+        }
+        if schema_id != 0 && !self.schema_records.contains_key(&schema_id) {
+            return Err(RecordingError::Write {
+                reason: format!(
+                    "channel {id} ({topic}) names schema {schema_id}, which is not declared"
+                ),
+                path: self.path.clone(),
+            });
+        }
+        let class = if metadata.contains_key(UNKNOWN_KEY) {
+            ChannelClass::Unknown
+        } else {
+            deixis_schemas::Key::stream_of(topic)
+                .and_then(EventKind::of_stream)
+                .filter(|_| message_encoding == "json")
+                .map_or(ChannelClass::Unknown, ChannelClass::Known)
+        };
+        let body = mcap_out::channel(id, schema_id, topic, message_encoding, metadata);
+        self.emit_record(op::CHANNEL, &body)?;
+        self.channel_records.insert(id, body);
+        self.next_channel = self.next_channel.max(id.saturating_add(1));
+        self.as_is.insert(id, class);
+        Ok(())
+    }
+
+    /// Writes one message of a channel declared with [`channel_as_is`](Self::channel_as_is),
+    /// its sequence and times as they were.
+    pub fn write_as_is(
+        &mut self,
+        channel_id: u16,
+        sequence: u32,
+        log_time_ns: u64,
+        publish_time_ns: u64,
+        payload: &[u8],
+    ) -> Result<(), RecordingError> {
+        let Some(&class) = self.as_is.get(&channel_id) else {
+            return Err(RecordingError::Write {
+                reason: format!("channel {channel_id} is not declared"),
+                path: self.path.clone(),
+            });
+        };
+        let which = lane_of(class);
+        let lane = &mut self.lanes[which];
+        let offset = lane.records.len();
+        mcap_out::message(
+            &mut lane.records,
+            channel_id,
+            sequence,
+            log_time_ns,
+            publish_time_ns,
+            payload,
+        );
+        self.added(which, channel_id, offset, log_time_ns, class)
     }
 
     /// Writes one message as it came: `log_time_ns` is when it was received, `publish_time_ns`
@@ -663,7 +762,7 @@ impl<W: Write + Seek> SessionWriter<W> {
         Ok(())
     }
 
-    /// Writes an attachment (calibration, prompts, configuration).
+    /// Writes an attachment (calibration, prompts, configuration), created when it is logged.
     pub fn attach(
         &mut self,
         name: &str,
@@ -671,9 +770,21 @@ impl<W: Write + Seek> SessionWriter<W> {
         data: &[u8],
         log_time_ns: u64,
     ) -> Result<(), RecordingError> {
+        self.attach_created(name, media_type, data, log_time_ns, log_time_ns)
+    }
+
+    /// Writes an attachment with its own creation time (`recover` keeps another file's).
+    pub fn attach_created(
+        &mut self,
+        name: &str,
+        media_type: &str,
+        data: &[u8],
+        log_time_ns: u64,
+        create_time_ns: u64,
+    ) -> Result<(), RecordingError> {
         let mut body = Body::default();
         body.u64(log_time_ns)
-            .u64(log_time_ns)
+            .u64(create_time_ns)
             .str(name)
             .str(media_type)
             .bytes64(data);
@@ -685,7 +796,7 @@ impl<W: Write + Seek> SessionWriter<W> {
             .u64(offset)
             .u64(self.pos - offset)
             .u64(log_time_ns)
-            .u64(log_time_ns)
+            .u64(create_time_ns)
             .u64(data.len() as u64)
             .str(name)
             .str(media_type);

@@ -65,9 +65,14 @@ impl Correction {
         self.mode
     }
 
+    /// The streams [`see`](Self::see) takes: the hosts' clock measurements, `lab/<host>/clock`.
+    pub fn reads(stream: &str) -> bool {
+        stream.starts_with("lab/") && stream.ends_with("/clock")
+    }
+
     /// Takes in one recorded message, keeping it if it is a clock measurement.
     pub fn see(&mut self, stream: &str, payload: &[u8]) {
-        if !(stream.starts_with("lab/") && stream.ends_with("/clock")) {
+        if !Self::reads(stream) {
             return;
         }
         if let Ok(sample) = decode::<ClockSample>(payload) {

@@ -282,11 +282,9 @@ fn session_read(path: &Path, clock: ClockMode) -> Result<(Vec<Trial>, Provenance
     };
     let mut correction = Correction::new(clock, &meta);
     let mut read = Vec::new();
-    for m in mcap::MessageStream::new(file.bytes()).map_err(bad)? {
-        let m = m.map_err(bad)?;
-        let stream = deixis_schemas::Key::stream_of(&m.channel.topic).unwrap_or("");
-        correction.see(stream, &m.data);
-        if matches!(
+    // Only the sparse streams are read: with the chunk index, the image chunks are skipped.
+    let wanted = |stream: &str| {
+        matches!(
             stream,
             "robot/say"
                 | "participant/answer"
@@ -295,10 +293,25 @@ fn session_read(path: &Path, clock: ClockMode) -> Result<(Vec<Trial>, Provenance
                 | "hand/gesture"
                 | "plan/program"
                 | "robot/result"
-        ) {
-            read.push((m.log_time, stream.to_string(), m.data.into_owned()));
+        ) || Correction::reads(stream)
+    };
+    let summary = mcap::Summary::read(file.bytes()).ok().flatten();
+    crate::source::sparse(file.bytes(), summary.as_ref(), &wanted, &mut |stream, m| {
+        correction.see(stream, &m.data);
+        if !Correction::reads(stream) {
+            read.push((m.log_time, stream.to_string(), m.data.to_vec()));
         }
-    }
+    })
+    .map_err(|e| match e {
+        crate::source::SparseError::Index(e) => ReplayError::Input {
+            path: path.into(),
+            reason: format!(
+                "{e}: its chunk index does not match the file; rebuild it with `deixis recover {} --out FIXED.mcap`",
+                path.display()
+            ),
+        },
+        crate::source::SparseError::Open(e) | crate::source::SparseError::Read(e) => bad(e),
+    })?;
     let mut ordered: Vec<(u64, String, Vec<u8>)> = read
         .into_iter()
         .map(|(log, stream, data)| (correction.time(&data, log), stream, data))

@@ -20,4 +20,4 @@ pub mod source;
 pub mod stats;
 
 pub use pipeline::{PlannerImpl, Swaps};
-pub use rerun::{replay_session, ReplayError, SessionDiff, TrialDiff};
+pub use rerun::{replay_all, replay_session, ReplayError, SessionDiff, TrialDiff};

@@ -170,3 +170,73 @@ impl<'a> Iterator for Source<'a> {
         lane.peeked.take().map(|m| Ok(Item::Message(m)))
     }
 }
+
+/// Why [`sparse`] stopped.
+#[derive(Debug)]
+pub enum SparseError {
+    /// The chunk index does not match the file (it needs rebuilding with `deixis recover`).
+    Index(mcap::McapError),
+    /// A file without a usable chunk index is not MCAP at its start.
+    Open(mcap::McapError),
+    /// A file without a usable chunk index could not be read on to its end (what came
+    /// before was visited).
+    Read(mcap::McapError),
+}
+
+/// Visits, in file order, the messages of the channels whose stream `wanted` accepts:
+/// sparse streams (trial markers, answers, programs) among camera frames. With a chunk index
+/// whose chunks all carry message indexes (every file deixis writes), only the chunks that
+/// hold such a channel are decompressed, so the image lane is never read; without one (a
+/// recovered or foreign file), the whole file is scanned.
+pub fn sparse<'a>(
+    bytes: &'a [u8],
+    summary: Option<&'a Summary>,
+    wanted: &dyn Fn(&str) -> bool,
+    visit: &mut dyn FnMut(&str, &Message<'a>),
+) -> Result<(), SparseError> {
+    let indexed = summary.filter(|s| {
+        !s.chunk_indexes.is_empty()
+            && s.chunk_indexes
+                .iter()
+                .all(|c| !c.message_index_offsets.is_empty())
+    });
+    let Some(summary) = indexed else {
+        for m in mcap::MessageStream::new(bytes).map_err(SparseError::Open)? {
+            let m = m.map_err(SparseError::Read)?;
+            if let Some(stream) = crate::rerun::stream_of(&m.channel.topic).filter(|s| wanted(s)) {
+                visit(stream, &m);
+            }
+        }
+        return Ok(());
+    };
+    let channels: BTreeSet<u16> = summary
+        .channels
+        .values()
+        .filter(|c| crate::rerun::stream_of(&c.topic).is_some_and(wanted))
+        .map(|c| c.id)
+        .collect();
+    let mut chunks: Vec<_> = summary
+        .chunk_indexes
+        .iter()
+        .filter(|c| {
+            c.message_index_offsets
+                .keys()
+                .any(|id| channels.contains(id))
+        })
+        .collect();
+    chunks.sort_by_key(|c| c.chunk_start_offset);
+    for chunk in chunks {
+        for m in summary
+            .stream_chunk(bytes, chunk)
+            .map_err(SparseError::Index)?
+        {
+            let m = m.map_err(SparseError::Index)?;
+            if channels.contains(&m.channel.id) {
+                if let Some(stream) = crate::rerun::stream_of(&m.channel.topic) {
+                    visit(stream, &m);
+                }
+            }
+        }
+    }
+    Ok(())
+}

@@ -1,13 +1,6 @@
 //! Subcommands, one file each.
 
 mod agent;
-mod bench;
-mod bench_landmarks;
-mod bench_panda;
-mod bench_planner;
-mod bench_replay;
-mod bench_security;
-mod bench_study;
 mod clocks;
 mod demo;
 mod eval;
@@ -159,9 +152,6 @@ enum Command {
     /// Check a release: checksums, schemas, splits, consent, and no register name anywhere.
     #[command(after_help = "Examples:\n  deixis validate release --register study/register.toml")]
     Validate(release::ValidateArgs),
-    /// Benchmark helpers (used by `just bench`).
-    #[command(subcommand, hide = true)]
-    Bench(bench::BenchCommand),
 }
 
 /// Runs a parsed command.
@@ -208,7 +198,6 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Gesture(command) => gesture::run(&command),
         Command::GestureInstruct(args) => gesture_instruct::run(&args),
         Command::Demo(args) => demo::run(&args),
-        Command::Bench(command) => bench::run(command),
     }
 }
 

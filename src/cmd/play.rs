@@ -48,9 +48,6 @@ pub struct PlayArgs {
     /// Publish under another session key (`deixis/<study>/<SESSION>/...`).
     #[arg(long, value_name = "SESSION")]
     session: Option<String>,
-    /// Write each message's send-time error (ns) to this file, one per line (for benchmarks).
-    #[arg(long, hide = true)]
-    timing_out: Option<PathBuf>,
     #[command(flatten)]
     bus: BusArgs,
 }
@@ -345,7 +342,6 @@ fn play(
     let session = deixis_runtime::open_session(&config.bus)?;
     let mut publishers: BTreeMap<Arc<str>, zenoh::pubsub::Publisher<'_>> = BTreeMap::new();
     let keys = Keys::start();
-    let mut errors: Vec<i64> = Vec::new();
     let mut sent = 0_u64;
     let mut from = 0;
     let mut t0 = Instant::now();
@@ -373,7 +369,9 @@ fn play(
         };
         let offset = log_ns - from;
         if args.rate > 0.0 {
-            let due = t0 + Duration::from_secs_f64(offset as f64 / 1e9 / args.rate);
+            // The offset of the message from the pass's start, in playback time (a pause
+            // moves `t0`, so the due time is taken anew on each turn).
+            let after = Duration::from_secs_f64(offset as f64 / 1e9 / args.rate);
             loop {
                 if stop.is_set() {
                     break 'outer;
@@ -387,10 +385,10 @@ fn play(
                     Control::Go => {}
                 }
                 let now = Instant::now();
-                if now >= t0 + Duration::from_secs_f64(offset as f64 / 1e9 / args.rate) {
+                if now >= t0 + after {
                     break;
                 }
-                let left = t0 + Duration::from_secs_f64(offset as f64 / 1e9 / args.rate) - now;
+                let left = t0 + after - now;
                 if left > Duration::from_micros(300) {
                     std::thread::sleep(
                         left.saturating_sub(Duration::from_micros(200))
@@ -399,10 +397,6 @@ fn play(
                 } else {
                     std::hint::spin_loop();
                 }
-            }
-            let late = Instant::now().saturating_duration_since(due).as_nanos() as i64;
-            if args.timing_out.is_some() {
-                errors.push(late);
             }
         } else if stop.is_set() {
             break 'outer;
@@ -436,14 +430,6 @@ fn play(
     }
     keys.restore();
     eprintln!("\rplayed {sent} messages from {} files", args.files.len());
-    if let Some(path) = &args.timing_out {
-        let text = errors.iter().fold(String::new(), |mut s, e| {
-            use std::fmt::Write as _;
-            let _ = writeln!(s, "{e}");
-            s
-        });
-        std::fs::write(path, text)?;
-    }
     Ok(ExitCode::SUCCESS)
 }
 

@@ -1,11 +1,11 @@
 //! `deixis replay`: re-run recorded sessions through swapped components; diff and check.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::Context as _;
 use clap::Args;
-use deixis_replay::{replay_session, SessionDiff, Swaps};
+use deixis_replay::{replay_all, Swaps};
 
 static SWAP_HELP: std::sync::LazyLock<String> = std::sync::LazyLock::new(|| {
     format!(
@@ -71,55 +71,6 @@ pub(crate) fn session_files(inputs: &[PathBuf]) -> anyhow::Result<Vec<PathBuf>> 
     Ok(files)
 }
 
-/// Replays `files` on `threads` workers; results in input order.
-pub(crate) fn replay_all(
-    files: &[PathBuf],
-    out: &Path,
-    swaps: &Swaps,
-    threads: usize,
-) -> anyhow::Result<Vec<SessionDiff>> {
-    // Outputs are named by their input's file name: two inputs of one name (`a/s.mcap`,
-    // `b/s.mcap`) would be written into one output, by two workers at once.
-    let mut names: std::collections::BTreeMap<&std::ffi::OsStr, &Path> =
-        std::collections::BTreeMap::new();
-    for file in files {
-        let Some(name) = file.file_name() else {
-            continue;
-        };
-        if let Some(first) = names.insert(name, file) {
-            anyhow::bail!(
-                "{} and {} would both be replayed into {}: replay them into different --out folders",
-                first.display(),
-                file.display(),
-                out.join(name).display()
-            );
-        }
-    }
-    let total = files.len();
-    let mut done = 0;
-    let results = deixis_runtime::pool::ordered(
-        files,
-        threads,
-        |file| replay_session(file, out, swaps).map_err(|e| e.to_string()),
-        |_| false,
-        |_, r| {
-            done += 1;
-            if let Ok(d) = r {
-                eprintln!("[{done}/{total}] {}: {} trials", d.session, d.trials.len());
-            }
-        },
-    )
-    .map_err(anyhow::Error::msg)?;
-    results
-        .into_iter()
-        .map(|r| match r {
-            Some(Ok(d)) => Ok(d),
-            Some(Err(e)) => Err(anyhow::anyhow!(e)),
-            None => Err(anyhow::anyhow!("a session was not replayed")),
-        })
-        .collect()
-}
-
 fn yes(v: Option<bool>) -> &'static str {
     match v {
         Some(true) => "ok",
@@ -143,7 +94,9 @@ pub fn run(args: &ReplayArgs) -> anyhow::Result<ExitCode> {
         }
     }
     let files = session_files(&args.inputs)?;
-    let diffs = replay_all(&files, &args.out, &swaps, args.threads)?;
+    let diffs = replay_all(&files, &args.out, &swaps, args.threads, |done, total, d| {
+        eprintln!("[{done}/{total}] {}: {} trials", d.session, d.trials.len());
+    })?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&diffs)?);
     }

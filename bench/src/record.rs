@@ -2,46 +2,22 @@
 //! that runs them against the recorder side by side (`just bench-record`).
 
 use std::path::PathBuf;
-use std::process::{Command, ExitCode, Stdio};
+use std::process::{Command, Stdio};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
 
 use anyhow::Context as _;
-use clap::{Args, Subcommand, ValueEnum};
+use clap::{Args, ValueEnum};
 use deixis_runtime::wall_clock_ns;
 use deixis_schemas::{CameraImage, Envelope, FoxgloveTime, Intrinsics, RobotSay, SayKind};
 use zenoh::qos::CongestionControl;
 use zenoh::Wait as _;
 
-use super::demo::free_port;
-use crate::bus::BusArgs;
-
-#[derive(Subcommand, Debug)]
-pub enum BenchCommand {
-    /// Publish COUNT valid events as fast as the bus takes them.
-    Publish(PublishArgs),
-    /// Count messages as they arrive (no decoding, no writing): the ceiling.
-    Count(CountArgs),
-    /// Run the recorder benchmark suite and write the results.
-    Record(SuiteArgs),
-    /// Run the simulated Panda's benchmarks and write the results.
-    Panda(super::bench_panda::PandaArgs),
-    /// Run the synthetic-study benchmarks and write the results.
-    Study(super::bench_study::StudyBenchArgs),
-    /// Run the planner's benchmark and write the results.
-    Planner(super::bench_planner::PlannerBenchArgs),
-    /// Referent detection over the paper's spacing x distance experiment.
-    Referent(super::bench_replay::ReferentBenchArgs),
-    /// MediaPipe's hand models (ONNX, ort) per frame.
-    Landmarks(super::bench_landmarks::LandmarksBenchArgs),
-    /// Re-run the default study through planner=rules.
-    Replay(super::bench_replay::ReplayBenchArgs),
-    /// `play` timing at 1 kHz.
-    Play(super::bench_replay::PlayBenchArgs),
-    /// Frames through a router over mutual TLS against plain TCP.
-    Tls(super::bench_security::TlsBenchArgs),
-}
+use crate::util::{
+    bench_exe, cpu_seconds, deixis_exe, free_port, interrupt, median, peak_rss, scratch,
+    write_result, Endpoints,
+};
 
 #[derive(Clone, Copy, Debug, ValueEnum)]
 enum Size {
@@ -53,6 +29,7 @@ enum Size {
     Garbage,
 }
 
+/// The flags of this benchmark.
 #[derive(Args, Debug)]
 pub struct PublishArgs {
     #[arg(long, value_enum)]
@@ -60,9 +37,10 @@ pub struct PublishArgs {
     #[arg(long)]
     count: u64,
     #[command(flatten)]
-    bus: BusArgs,
+    bus: Endpoints,
 }
 
+/// The flags of this benchmark.
 #[derive(Args, Debug)]
 pub struct CountArgs {
     #[arg(long, default_value = "deixis/**")]
@@ -75,9 +53,10 @@ pub struct CountArgs {
     #[arg(long)]
     write: Option<PathBuf>,
     #[command(flatten)]
-    bus: BusArgs,
+    bus: Endpoints,
 }
 
+/// The flags of this benchmark.
 #[derive(Args, Debug)]
 pub struct SuiteArgs {
     /// Where to write the JSON results.
@@ -98,22 +77,6 @@ pub struct SuiteArgs {
     sizes: Vec<String>,
 }
 
-pub fn run(command: BenchCommand) -> anyhow::Result<ExitCode> {
-    match command {
-        BenchCommand::Publish(args) => publish(&args),
-        BenchCommand::Count(args) => count(&args),
-        BenchCommand::Record(args) => suite(&args),
-        BenchCommand::Panda(args) => super::bench_panda::run(&args),
-        BenchCommand::Study(args) => super::bench_study::run(&args),
-        BenchCommand::Planner(args) => super::bench_planner::run(&args),
-        BenchCommand::Referent(args) => super::bench_replay::run_referent(&args),
-        BenchCommand::Landmarks(args) => super::bench_landmarks::run(&args),
-        BenchCommand::Replay(args) => super::bench_replay::run_replay(&args),
-        BenchCommand::Play(args) => super::bench_replay::run_play(&args),
-        BenchCommand::Tls(args) => super::bench_security::run(&args),
-    }
-}
-
 /// Splits an encoded event into (`{"envelope":`, rest after the envelope object).
 fn template(payload: &[u8]) -> (Vec<u8>, Vec<u8>) {
     let text = String::from_utf8_lossy(payload);
@@ -122,9 +85,9 @@ fn template(payload: &[u8]) -> (Vec<u8>, Vec<u8>) {
     (payload[..start].to_vec(), payload[end..].to_vec())
 }
 
-fn publish(args: &PublishArgs) -> anyhow::Result<ExitCode> {
-    let config = args.bus.resolve()?;
-    let session = deixis_runtime::open_session(&config.bus)?;
+/// Publishes `args.count` messages of one size as fast as the bus takes them.
+pub fn publish(args: &PublishArgs) -> anyhow::Result<()> {
+    let session = deixis_runtime::open_session(&args.bus.bus())?;
     anyhow::ensure!(
         deixis_runtime::wait_for_role(&session, "recorder", Duration::from_secs(20))?,
         "no subscriber appeared"
@@ -200,12 +163,12 @@ fn publish(args: &PublishArgs) -> anyhow::Result<ExitCode> {
         "{}",
         serde_json::json!({"published": args.count, "payload_bytes": payload.len(), "cpu_s": cpu_seconds("self")})
     );
-    Ok(ExitCode::SUCCESS)
+    Ok(())
 }
 
 /// `count` payloads of 64 bytes that are not JSON (printable, a different one each time) on
 /// `speech/words`, as a hostile or broken publisher would send them.
-fn publish_garbage(session: &zenoh::Session, count: u64) -> anyhow::Result<ExitCode> {
+fn publish_garbage(session: &zenoh::Session, count: u64) -> anyhow::Result<()> {
     let key = "deixis/bench/b1/speech/words";
     let publisher = session
         .declare_publisher(key)
@@ -231,12 +194,12 @@ fn publish_garbage(session: &zenoh::Session, count: u64) -> anyhow::Result<ExitC
         "{}",
         serde_json::json!({"published": count, "payload_bytes": payload.len(), "cpu_s": cpu_seconds("self")})
     );
-    Ok(ExitCode::SUCCESS)
+    Ok(())
 }
 
-fn count(args: &CountArgs) -> anyhow::Result<ExitCode> {
-    let config = args.bus.resolve()?;
-    let session = deixis_runtime::open_session(&config.bus)?;
+/// Counts (and, with `--write`, appends) what arrives until `args.count` have come or the bus is idle for 5 s; prints the figures as JSON.
+pub fn count(args: &CountArgs) -> anyhow::Result<()> {
+    let session = deixis_runtime::open_session(&args.bus.bus())?;
     let received = Arc::new(AtomicU64::new(0));
     let bytes = Arc::new(AtomicU64::new(0));
     let first = Arc::new(AtomicU64::new(0));
@@ -302,30 +265,7 @@ fn count(args: &CountArgs) -> anyhow::Result<ExitCode> {
         "{}",
         serde_json::json!({"received": received.load(Ordering::SeqCst), "payload_bytes": bytes.load(Ordering::SeqCst), "span_ns": span, "cpu_s": cpu_seconds("self")})
     );
-    Ok(ExitCode::SUCCESS)
-}
-
-/// CPU time a process has used so far, all its threads, user and system, seconds (Linux:
-/// `/proc/PID/stat`, in the kernel's fixed 100 ticks a second). `pid` may be `self`.
-pub(crate) fn cpu_seconds(pid: &str) -> Option<f64> {
-    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
-    // The fields after the command name, which is in parentheses and may hold spaces.
-    let mut fields = stat.get(stat.rfind(')')? + 2..)?.split_whitespace();
-    // utime and stime are fields 14 and 15 of the line, 12 and 13 after the name.
-    let user: f64 = fields.nth(11)?.parse().ok()?;
-    let system: f64 = fields.next()?.parse().ok()?;
-    Some((user + system) / 100.0)
-}
-
-/// Peak resident memory of a running process, bytes (Linux VmHWM).
-pub(crate) fn peak_rss(pid: u32) -> Option<u64> {
-    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
-    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
-    line.split_whitespace()
-        .nth(1)?
-        .parse::<u64>()
-        .ok()
-        .map(|kb| kb * 1024)
+    Ok(())
 }
 
 struct Run {
@@ -383,13 +323,17 @@ enum Sink {
 }
 
 fn spawn_sink(
-    exe: &std::path::Path,
+    exes: &Exes,
     sink: Sink,
     endpoint: &str,
     count: u64,
     file: &std::path::Path,
 ) -> anyhow::Result<std::process::Child> {
-    let mut command = Command::new(exe);
+    let mut command = Command::new(if sink == Sink::Recorder {
+        &exes.deixis
+    } else {
+        &exes.bench
+    });
     if sink == Sink::Recorder {
         command
             .args([
@@ -404,7 +348,6 @@ fn spawn_sink(
             .arg(file);
     } else {
         command.args([
-            "bench",
             "count",
             "--key",
             "deixis/bench/**",
@@ -423,9 +366,16 @@ fn spawn_sink(
         .context("cannot start the sink")
 }
 
+/// The two binaries a run starts: `deixis record` and `deixis info`, and this benchmark's own
+/// publisher and counting subscriber.
+struct Exes {
+    deixis: std::path::PathBuf,
+    bench: std::path::PathBuf,
+}
+
 /// One publisher against one sink; the recorder is stopped with SIGINT once the publisher is done.
 fn one_run(
-    exe: &std::path::Path,
+    exes: &Exes,
     kind: Sink,
     size: &str,
     count: u64,
@@ -434,10 +384,9 @@ fn one_run(
     let recorder = kind == Sink::Recorder;
     let endpoint = format!("tcp/127.0.0.1:{}", free_port()?);
     let file = dir.join(format!("bench-{size}.mcap"));
-    let sink = spawn_sink(exe, kind, &endpoint, count, &file)?;
-    let publisher = Command::new(exe)
+    let sink = spawn_sink(exes, kind, &endpoint, count, &file)?;
+    let publisher = Command::new(&exes.bench)
         .args([
-            "bench",
             "publish",
             "--size",
             size,
@@ -456,7 +405,7 @@ fn one_run(
     if recorder {
         std::thread::sleep(Duration::from_millis(500));
         sink_cpu_s = cpu_seconds(&sink.id().to_string()).unwrap_or(0.0);
-        super::demo::interrupt(&sink)?;
+        interrupt(&sink)?;
     }
     let output = sink.wait_with_output()?;
     anyhow::ensure!(output.status.success(), "sink failed");
@@ -490,16 +439,13 @@ fn one_run(
     })
 }
 
-/// The median of some ratios.
-fn median(values: &[f64]) -> f64 {
-    let mut v = values.to_vec();
-    v.sort_by(f64::total_cmp);
-    v.get(v.len() / 2).copied().unwrap_or(0.0)
-}
-
-fn suite(args: &SuiteArgs) -> anyhow::Result<ExitCode> {
-    let exe = std::env::current_exe()?;
-    let dir = tempfile_dir()?;
+/// The recorder against the raw subscriber and the bare writer, alternating rounds; writes `args.out`.
+pub fn suite(args: &SuiteArgs) -> anyhow::Result<()> {
+    let exes = Exes {
+        deixis: deixis_exe()?,
+        bench: bench_exe()?,
+    };
+    let dir = scratch("record")?;
     let mut rows = Vec::new();
     for size in &args.sizes {
         let (size, count) = match size.as_str() {
@@ -516,11 +462,11 @@ fn suite(args: &SuiteArgs) -> anyhow::Result<ExitCode> {
         let mut lost = 0;
         for round in 0..args.rounds.max(1) {
             eprintln!("bench: {size} events x {count}, round {round}: raw subscriber");
-            let ceiling = one_run(&exe, Sink::Ceiling, size, count, &dir)?;
+            let ceiling = one_run(&exes, Sink::Ceiling, size, count, &dir)?;
             eprintln!("bench: {size} events x {count}, round {round}: bare writer");
-            let bare = one_run(&exe, Sink::Bare, size, count, &dir)?;
+            let bare = one_run(&exes, Sink::Bare, size, count, &dir)?;
             eprintln!("bench: {size} events x {count}, round {round}: recorder");
-            let recorder = one_run(&exe, Sink::Recorder, size, count, &dir)?;
+            let recorder = one_run(&exes, Sink::Recorder, size, count, &dir)?;
             lost += ceiling.lost + bare.lost + recorder.lost;
             let of_ceiling = |r: &Run| r.rate() / ceiling.rate().max(1e-9);
             rounds.push((of_ceiling(&recorder), of_ceiling(&bare), ceiling, recorder));
@@ -550,7 +496,7 @@ fn suite(args: &SuiteArgs) -> anyhow::Result<ExitCode> {
     // `deixis info` on the largest file (the frame run's recording): it reads only the summary.
     let big = dir.join("bench-frame.mcap");
     let info = if big.exists() {
-        info_on(&exe, &big)?
+        info_on(&exes.deixis, &big)?
     } else {
         serde_json::Value::Null
     };
@@ -560,13 +506,8 @@ fn suite(args: &SuiteArgs) -> anyhow::Result<ExitCode> {
         "machine": format!("{} cores", std::thread::available_parallelism().map_or(0, std::num::NonZero::get)),
         "runs": rows,
     });
-    if let Some(parent) = args.out.parent() {
-        std::fs::create_dir_all(parent)?;
-    }
-    std::fs::write(&args.out, serde_json::to_string_pretty(&result)? + "\n")?;
-    println!("{}", serde_json::to_string_pretty(&result)?);
     let _ = std::fs::remove_dir_all(&dir);
-    Ok(ExitCode::SUCCESS)
+    write_result(&args.out, &result)
 }
 
 /// `deixis info` on a big file, 7 times: it reads only the summary.
@@ -591,10 +532,4 @@ fn info_on(exe: &std::path::Path, big: &std::path::Path) -> anyhow::Result<serde
         "max_ms": info_ms[info_ms.len() - 1],
         "note": "whole process: start, map the file, read the summary, print",
     }))
-}
-
-fn tempfile_dir() -> anyhow::Result<PathBuf> {
-    let dir = std::env::temp_dir().join(format!("deixis-bench-{}", std::process::id()));
-    std::fs::create_dir_all(&dir)?;
-    Ok(dir)
 }

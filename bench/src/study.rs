@@ -1,10 +1,8 @@
 //! Synthetic-study benchmarks (`just bench-study`): rendering throughput of the three cameras
 //! and the time to generate the default study. Timing uses the monotonic clock; nothing timed
 //! here reaches a recording.
-#![allow(clippy::disallowed_methods)]
 
 use std::path::PathBuf;
-use std::process::ExitCode;
 use std::time::Instant;
 
 use clap::Args;
@@ -16,6 +14,7 @@ use deixis_participant::{generate, Scene, StudyConfig};
 use deixis_schemas::Handedness;
 use nalgebra::Vector3;
 
+/// The flags of this benchmark.
 #[derive(Args, Debug)]
 pub struct StudyBenchArgs {
     /// Where to write the JSON results.
@@ -29,7 +28,8 @@ pub struct StudyBenchArgs {
     no_generate: bool,
 }
 
-pub fn run(args: &StudyBenchArgs) -> anyhow::Result<ExitCode> {
+/// Runs this benchmark and writes its result to `args.out`.
+pub fn run(args: &StudyBenchArgs) -> anyhow::Result<()> {
     let scene =
         Scene::built_in("fetch_tools").ok_or_else(|| anyhow::anyhow!("no fetch_tools scene"))?;
     let world = scene.world();
@@ -110,10 +110,5 @@ pub fn run(args: &StudyBenchArgs) -> anyhow::Result<ExitCode> {
         "render": render,
         "generate_default_study": generate_result,
     });
-    if let Some(parent) = args.out.parent() {
-        std::fs::create_dir_all(parent)?;
-    }
-    std::fs::write(&args.out, serde_json::to_string_pretty(&result)? + "\n")?;
-    println!("{}", serde_json::to_string_pretty(&result)?);
-    Ok(ExitCode::SUCCESS)
+    crate::util::write_result(&args.out, &result)
 }

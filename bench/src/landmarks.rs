@@ -2,10 +2,8 @@
 //! per frame, on the synthetic cameras' RGB frames at 320 x 240 and 640 x 480.
 
 // Timing on the wall clock is what a benchmark measures; nothing here is recorded.
-#![allow(clippy::disallowed_methods)]
 
 use std::path::PathBuf;
-use std::process::ExitCode;
 use std::time::Instant;
 
 use clap::Args;
@@ -14,6 +12,9 @@ use deixis_participant::Participant;
 use deixis_runtime::SimDriver;
 use deixis_schemas::{decode, CameraImage};
 
+use crate::util::median;
+
+/// The flags of this benchmark.
 #[derive(Args, Debug)]
 pub struct LandmarksBenchArgs {
     /// Where to write the JSON results.
@@ -41,7 +42,8 @@ fn frames(width: u32, height: u32, n: usize) -> Vec<CameraImage> {
     out.into_iter().step_by(step).take(n).collect()
 }
 
-pub fn run(args: &LandmarksBenchArgs) -> anyhow::Result<ExitCode> {
+/// Runs this benchmark and writes its result to `args.out`.
+pub fn run(args: &LandmarksBenchArgs) -> anyhow::Result<()> {
     let mut detector = MediaPipeHands::load(&default_dir()).map_err(anyhow::Error::msg)?;
     detector.min_palm_score = 0.3;
     let mut rows = serde_json::Map::new();
@@ -61,15 +63,7 @@ pub fn run(args: &LandmarksBenchArgs) -> anyhow::Result<ExitCode> {
                 with_palm_ms.push(ms);
             }
         }
-        let median = |v: &mut Vec<f64>| {
-            v.sort_by(f64::total_cmp);
-            v.get(v.len() / 2).copied().unwrap_or(0.0)
-        };
-        let (p, t, f) = (
-            median(&mut palm_ms),
-            median(&mut total_ms),
-            median(&mut with_palm_ms),
-        );
+        let (p, t, f) = (median(&palm_ms), median(&total_ms), median(&with_palm_ms));
         println!(
             "{w}x{h}: palm detection {p:.1} ms, whole detector {t:.1} ms per frame (median of {}); {f:.1} ms on the {} frames with a palm; {hands} hands found",
             images.len(),
@@ -85,9 +79,5 @@ pub fn run(args: &LandmarksBenchArgs) -> anyhow::Result<ExitCode> {
         "models": "MediaPipe palm_detection_full + hand_landmark_full (mediapipe 0.10.21), ONNX via tflite2onnx, ort 2.0.0-rc.15 on ONNX Runtime 1.32.0, 1 thread",
         "sizes": rows,
     });
-    if let Some(parent) = args.out.parent() {
-        std::fs::create_dir_all(parent)?;
-    }
-    std::fs::write(&args.out, serde_json::to_string_pretty(&result)? + "\n")?;
-    Ok(ExitCode::SUCCESS)
+    crate::util::write_result(&args.out, &result)
 }

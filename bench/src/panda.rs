@@ -1,10 +1,8 @@
 //! The simulated Panda's benchmarks (`just bench-panda`): IK over 10,000 reachable targets, a
 //! full pick-and-hand-over trial, and one collision check against a scene of 100 objects.
 //! Timing uses the monotonic clock; nothing timed here reaches a recording.
-#![allow(clippy::disallowed_methods)]
 
 use std::path::PathBuf;
-use std::process::ExitCode;
 use std::time::Instant;
 
 use clap::Args;
@@ -16,6 +14,9 @@ use deixis_panda::world::{Object, World, DEFAULT_TOOLS};
 use deixis_schemas::Primitive;
 use rand::{Rng as _, SeedableRng as _};
 
+use crate::util::percentile;
+
+/// The flags of this benchmark.
 #[derive(Args, Debug)]
 pub struct PandaArgs {
     /// Where to write the JSON results.
@@ -26,25 +27,16 @@ pub struct PandaArgs {
     targets: usize,
 }
 
-fn percentile(sorted: &[f64], p: f64) -> f64 {
-    if sorted.is_empty() {
-        return 0.0;
-    }
-    let i = ((sorted.len() - 1) as f64 * p).round() as usize;
-    sorted[i]
-}
-
 fn micros(start: Instant) -> f64 {
     start.elapsed().as_secs_f64() * 1e6
 }
 
-pub fn run(args: &PandaArgs) -> anyhow::Result<ExitCode> {
-    // IK: targets are TCP poses of random joint vectors inside the limits whose TCP lies above
-    // the table in front of the robot (reachable by construction); every solve starts from the
-    // ready pose.
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(42);
-    let mut targets = Vec::with_capacity(args.targets);
-    while targets.len() < args.targets {
+/// `n` IK targets: TCP poses of seeded random joint vectors inside the limits whose TCP lies
+/// above the table in front of the robot (reachable by construction).
+pub fn reachable_targets(n: usize, seed: u64) -> Vec<IkTarget> {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let mut targets = Vec::with_capacity(n);
+    while targets.len() < n {
         let q: [f64; 7] = std::array::from_fn(|i| rng.gen_range(Q_MIN[i]..Q_MAX[i]));
         let pose = tcp(&q);
         let p = pose.translation.vector;
@@ -52,6 +44,15 @@ pub fn run(args: &PandaArgs) -> anyhow::Result<ExitCode> {
             targets.push(IkTarget::from_pose(&pose));
         }
     }
+    targets
+}
+
+/// Runs the simulated Panda's benchmarks and writes `args.out`.
+pub fn run(args: &PandaArgs) -> anyhow::Result<()> {
+    // IK: targets are TCP poses of random joint vectors inside the limits whose TCP lies above
+    // the table in front of the robot (reachable by construction); every solve starts from the
+    // ready pose.
+    let targets = reachable_targets(args.targets, 42);
     let opts = IkOptions::default();
     let mut times = Vec::with_capacity(targets.len());
     let mut ok = 0usize;
@@ -157,10 +158,5 @@ pub fn run(args: &PandaArgs) -> anyhow::Result<ExitCode> {
         "trial": trial,
         "collision": collision,
     });
-    if let Some(parent) = args.out.parent() {
-        std::fs::create_dir_all(parent)?;
-    }
-    std::fs::write(&args.out, serde_json::to_string_pretty(&result)? + "\n")?;
-    println!("{}", serde_json::to_string_pretty(&result)?);
-    Ok(ExitCode::SUCCESS)
+    crate::util::write_result(&args.out, &result)
 }

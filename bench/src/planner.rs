@@ -1,15 +1,14 @@
 //! The planner's benchmark (`just bench-planner`): interpreter overhead for a typical
 //! 10-line robot program (parse, check and run against a host whose calls cost nothing).
 //! Timing uses the monotonic clock; nothing timed here reaches a recording.
-#![allow(clippy::disallowed_methods)]
 
 use std::path::PathBuf;
-use std::process::ExitCode;
 use std::time::Instant;
 
 use clap::Args;
 use deixis_planner::lang::{run as run_program, Host, Limits, Signature, Value};
 
+/// The flags of this benchmark.
 #[derive(Args, Debug)]
 pub struct PlannerBenchArgs {
     /// Where to write the JSON results.
@@ -33,7 +32,8 @@ if ask('Is this the one?'):
     open_gripper()
 ";
 
-struct Free;
+/// A host whose every call is free and answers at once: what is left is the interpreter.
+pub struct Free;
 
 impl Host for Free {
     fn signature(&self, name: &str) -> Option<Signature> {
@@ -68,7 +68,8 @@ impl Host for Free {
     }
 }
 
-pub fn run(args: &PlannerBenchArgs) -> anyhow::Result<ExitCode> {
+/// Runs the interpreter benchmark and writes `args.out`.
+pub fn run(args: &PlannerBenchArgs) -> anyhow::Result<()> {
     let mut times = Vec::with_capacity(args.runs);
     let mut steps = 0;
     for _ in 0..args.runs {
@@ -90,10 +91,5 @@ pub fn run(args: &PlannerBenchArgs) -> anyhow::Result<ExitCode> {
             "what": "lex + parse + check + run, host calls free",
         },
     });
-    if let Some(parent) = args.out.parent() {
-        std::fs::create_dir_all(parent)?;
-    }
-    std::fs::write(&args.out, serde_json::to_string_pretty(&result)? + "\n")?;
-    println!("{}", serde_json::to_string_pretty(&result)?);
-    Ok(ExitCode::SUCCESS)
+    crate::util::write_result(&args.out, &result)
 }

@@ -9,10 +9,8 @@
 //!
 //! The TLS runs use the lab's set-up: mutual TLS with certificates of a fresh lab CA, as
 //! `deixis certs` makes them. Timing uses the wall clock; nothing timed here is recorded.
-#![allow(clippy::disallowed_methods)]
 
 use std::path::{Path, PathBuf};
-use std::process::ExitCode;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -21,6 +19,9 @@ use clap::Args;
 use deixis_runtime::{BusConfig, Mode, TlsConfig};
 use zenoh::Wait as _;
 
+use crate::util::{free_port, median, percentile};
+
+/// The flags of this benchmark.
 #[derive(Args, Debug)]
 pub struct TlsBenchArgs {
     /// Where to write the JSON results.
@@ -38,12 +39,6 @@ pub struct TlsBenchArgs {
     /// Alternating (TCP, TLS) rounds; the median of each is reported.
     #[arg(long, default_value_t = 5)]
     rounds: u32,
-}
-
-fn free_port() -> anyhow::Result<u16> {
-    Ok(std::net::TcpListener::bind("127.0.0.1:0")?
-        .local_addr()?
-        .port())
 }
 
 fn bus(mode: Mode, scheme: &str, port: u16, certs: &Path, name: &str) -> BusConfig {
@@ -175,19 +170,8 @@ fn one_round(scheme: &str, args: &TlsBenchArgs, certs: &Path) -> anyhow::Result<
     })
 }
 
-fn percentile(sorted: &[f64], p: f64) -> f64 {
-    if sorted.is_empty() {
-        return 0.0;
-    }
-    sorted[((sorted.len() - 1) as f64 * p).round() as usize]
-}
-
-fn median(values: &mut [f64]) -> f64 {
-    values.sort_by(f64::total_cmp);
-    values.get(values.len() / 2).copied().unwrap_or(0.0)
-}
-
-pub fn run(args: &TlsBenchArgs) -> anyhow::Result<ExitCode> {
+/// Runs this benchmark and writes its result to `args.out`.
+pub fn run(args: &TlsBenchArgs) -> anyhow::Result<()> {
     let certs = std::env::temp_dir().join(format!("deixis-bench-tls-{}", std::process::id()));
     let sans = [(
         "router".to_string(),
@@ -211,21 +195,21 @@ pub fn run(args: &TlsBenchArgs) -> anyhow::Result<ExitCode> {
         }
     }
     let summary = |rounds: &[Round]| {
-        let mut fps: Vec<f64> = rounds.iter().map(|r| r.frames_per_s).collect();
-        let mut mbps: Vec<f64> = rounds.iter().map(|r| r.mb_per_s).collect();
-        let mut p50: Vec<f64> = rounds
+        let fps: Vec<f64> = rounds.iter().map(|r| r.frames_per_s).collect();
+        let mbps: Vec<f64> = rounds.iter().map(|r| r.mb_per_s).collect();
+        let p50: Vec<f64> = rounds
             .iter()
             .map(|r| percentile(&r.latency_ms, 0.5))
             .collect();
-        let mut p99: Vec<f64> = rounds
+        let p99: Vec<f64> = rounds
             .iter()
             .map(|r| percentile(&r.latency_ms, 0.99))
             .collect();
         serde_json::json!({
-            "frames_per_s": median(&mut fps),
-            "mb_per_s": median(&mut mbps),
-            "latency_p50_ms": median(&mut p50),
-            "latency_p99_ms": median(&mut p99),
+            "frames_per_s": median(&fps),
+            "mb_per_s": median(&mbps),
+            "latency_p50_ms": median(&p50),
+            "latency_p99_ms": median(&p99),
             "frames_per_s_by_round": rounds.iter().map(|r| r.frames_per_s).collect::<Vec<_>>(),
             "lost_by_round": rounds.iter().map(|r| r.lost).collect::<Vec<_>>(),
         })
@@ -246,10 +230,5 @@ pub fn run(args: &TlsBenchArgs) -> anyhow::Result<ExitCode> {
         "tls_over_tcp_throughput": ratio,
     });
     let _ = std::fs::remove_dir_all(&certs);
-    if let Some(dir) = args.out.parent() {
-        std::fs::create_dir_all(dir)?;
-    }
-    std::fs::write(&args.out, serde_json::to_string_pretty(&result)? + "\n")?;
-    println!("{}", serde_json::to_string_pretty(&result)?);
-    Ok(ExitCode::SUCCESS)
+    crate::util::write_result(&args.out, &result)
 }

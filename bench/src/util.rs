@@ -1,0 +1,127 @@
+//! What the benchmarks share: the `deixis` binary they drive, ports, processes, statistics and
+//! their one way of writing a result.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use anyhow::Context as _;
+
+/// The `deixis` binary built beside this one (`cargo build -p deixis -p deixis-bench` puts both
+/// in one target directory); `DEIXIS_BIN` overrides.
+pub fn deixis_exe() -> anyhow::Result<PathBuf> {
+    if let Some(path) = std::env::var_os("DEIXIS_BIN") {
+        return Ok(PathBuf::from(path));
+    }
+    let me = std::env::current_exe().context("cannot find this benchmark's own binary")?;
+    let exe = me.with_file_name(format!("deixis{}", std::env::consts::EXE_SUFFIX));
+    anyhow::ensure!(
+        exe.exists(),
+        "{} does not exist: build it with `cargo build --release -p deixis` (or set DEIXIS_BIN)",
+        exe.display()
+    );
+    Ok(exe)
+}
+
+/// This benchmark's own binary (its `publish` and `count` helpers run as processes of their own).
+pub fn bench_exe() -> anyhow::Result<PathBuf> {
+    std::env::current_exe().context("cannot find this benchmark's own binary")
+}
+
+/// A loopback TCP port nobody listens on (yet).
+pub fn free_port() -> anyhow::Result<u16> {
+    let listener =
+        std::net::TcpListener::bind("127.0.0.1:0").context("cannot find a free loopback port")?;
+    Ok(listener.local_addr()?.port())
+}
+
+/// Sends SIGINT to a child, as Ctrl-C would.
+pub fn interrupt(child: &std::process::Child) -> anyhow::Result<()> {
+    let status = Command::new("kill")
+        .arg("-INT")
+        .arg(child.id().to_string())
+        .status()
+        .context("cannot run kill")?;
+    anyhow::ensure!(status.success(), "kill -INT {} failed", child.id());
+    Ok(())
+}
+
+/// CPU time a process has used so far, all its threads, user and system, seconds (Linux:
+/// `/proc/PID/stat`, in the kernel's fixed 100 ticks a second). `pid` may be `self`.
+pub fn cpu_seconds(pid: &str) -> Option<f64> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    // The fields after the command name, which is in parentheses and may hold spaces.
+    let mut fields = stat.get(stat.rfind(')')? + 2..)?.split_whitespace();
+    // utime and stime are fields 14 and 15 of the line, 12 and 13 after the name.
+    let user: f64 = fields.nth(11)?.parse().ok()?;
+    let system: f64 = fields.next()?.parse().ok()?;
+    Some((user + system) / 100.0)
+}
+
+/// Peak resident memory of a running process, bytes (Linux VmHWM).
+pub fn peak_rss(pid: u32) -> Option<u64> {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    line.split_whitespace()
+        .nth(1)?
+        .parse::<u64>()
+        .ok()
+        .map(|kb| kb * 1024)
+}
+
+/// The value at fraction `p` of sorted values (nearest rank); 0 when there are none.
+pub fn percentile(sorted: &[f64], p: f64) -> f64 {
+    if sorted.is_empty() {
+        return 0.0;
+    }
+    sorted[((sorted.len() - 1) as f64 * p).round() as usize]
+}
+
+/// The median of some values (the upper one of an even count).
+pub fn median(values: &[f64]) -> f64 {
+    let mut v = values.to_vec();
+    v.sort_by(f64::total_cmp);
+    v.get(v.len() / 2).copied().unwrap_or(0.0)
+}
+
+/// Writes a benchmark's JSON result (and prints it).
+pub fn write_result(out: &Path, result: &serde_json::Value) -> anyhow::Result<()> {
+    if let Some(parent) = out.parent() {
+        std::fs::create_dir_all(parent)
+            .with_context(|| format!("cannot create {}", parent.display()))?;
+    }
+    let text = serde_json::to_string_pretty(result)?;
+    std::fs::write(out, text.clone() + "\n")
+        .with_context(|| format!("cannot write {}", out.display()))?;
+    println!("{text}");
+    Ok(())
+}
+
+/// A scratch folder of this run, under the system's temporary folder.
+pub fn scratch(name: &str) -> anyhow::Result<PathBuf> {
+    let dir = std::env::temp_dir().join(format!("deixis-bench-{name}-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    Ok(dir)
+}
+
+/// `--connect` and `--listen`: how a benchmark's helper process joins the bus (a peer with
+/// the defaults of config/default.toml otherwise).
+#[derive(clap::Args, Clone, Debug, Default)]
+pub struct Endpoints {
+    /// Zenoh endpoint to connect to (repeatable), e.g. tcp/127.0.0.1:7447.
+    #[arg(long, value_name = "EP")]
+    pub connect: Vec<String>,
+    /// Zenoh endpoint to listen on (repeatable).
+    #[arg(long, value_name = "EP")]
+    pub listen: Vec<String>,
+}
+
+impl Endpoints {
+    /// The bus configuration of a peer on these endpoints.
+    pub fn bus(&self) -> deixis_runtime::BusConfig {
+        deixis_runtime::BusConfig {
+            connect: self.connect.clone(),
+            listen: self.listen.clone(),
+            ..deixis_runtime::BusConfig::default()
+        }
+    }
+}

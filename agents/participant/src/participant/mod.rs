@@ -1,24 +1,34 @@
 //! The simulated participant: runs the protocol, speaks (with ASR errors), moves and points
 //! with a person-specific error, is seen by three calibrated RGB-D cameras, and answers the
 //! robot's confirmation questions from the trial's ground truth.
+//!
+//! This file is the protocol's state machine (trials, timeouts, answers, the trial markers);
+//! [`pose`] moves the person and renders what the cameras see, [`speech`] words the
+//! instruction, and [`outcome`] tells what became of a request.
 
-use deixis_panda::collision::arm_capsules;
+mod outcome;
+mod pose;
+mod speech;
+
+pub use outcome::{pointed_at, Outcome};
+use pose::same_joints;
+pub use pose::{static_bodies, target_position};
+use speech::CONFUSIONS;
+
 use deixis_panda::kinematics::{forward, Joints, READY};
-use deixis_panda::world::{Drawer, World};
+use deixis_panda::world::World;
 use deixis_runtime::{Component, ComponentError, Context, Incoming};
 use deixis_schemas::{
-    Answer, Calibration, CameraHands, CameraImage, Condition, Envelope, FoxgloveCalibration,
-    FoxgloveTime, FrameTransform, FrameTransforms, Handedness, ParticipantAnswer, Primitive,
-    RobotCommand, RobotResult, RobotSay, RobotState, SayKind, SpeechWords, StudyTrial, Target,
-    TrialPhase, Word, BASE_FRAME, DEPTH_ENCODING, RGB_ENCODING,
+    Answer, Calibration, Condition, Envelope, ParticipantAnswer, RobotSay, RobotState, SayKind,
+    SpeechWords, StudyTrial, Target, TrialPhase, Word,
 };
 use nalgebra::{Rotation3, Unit, Vector3};
 use rand::Rng;
 
-use crate::camera::{Body, Camera, Renderer, Shape};
+use crate::camera::{Body, Camera, Renderer};
 use crate::failure::TrialWatch;
-use crate::hand::{detect, gaussian, DetectorModel, Hand, HandShape};
-use crate::scene::{HandSide, Scene, Task};
+use crate::hand::{gaussian, DetectorModel};
+use crate::scene::Scene;
 use crate::voice::{Microphone, Voice, MIC_STREAM};
 
 /// Version of the participant's behaviour, part of its build id. 3: with a voice, answers
@@ -184,82 +194,6 @@ pub struct Participant {
     mic: Option<Microphone>,
 }
 
-/// Static bodies of a world, coloured from its scene.
-pub fn static_bodies(scene: &Scene, world: &World) -> Vec<Body> {
-    let mut out = Vec::new();
-    for (i, f) in world.fixtures.iter().enumerate() {
-        let color = if i == 0 {
-            [205, 190, 160]
-        } else {
-            [150, 150, 155]
-        };
-        out.push(Body {
-            shape: Shape::Box {
-                center: f.center,
-                half: f.half_extents,
-                yaw: 0.0,
-            },
-            color,
-        });
-    }
-    for d in &world.drawers {
-        for (center, half) in d.boxes() {
-            out.push(Body {
-                shape: Shape::Box {
-                    center,
-                    half,
-                    yaw: 0.0,
-                },
-                color: [110, 75, 40],
-            });
-        }
-    }
-    for o in &world.objects {
-        out.push(Body {
-            shape: Shape::Box {
-                center: o.center,
-                half: o.half_extents,
-                yaw: o.yaw,
-            },
-            color: scene.color(&o.id),
-        });
-    }
-    out
-}
-
-/// Where a target is, metres.
-pub fn target_position(world: &World, target: &Target) -> Option<Vector3<f64>> {
-    match target {
-        Target::Drawer { row, col } => world
-            .drawer(*row as usize, *col as usize)
-            .map(Drawer::handle),
-        Target::Object { id, .. } => world.object(id).map(|o| Vector3::from(o.center)),
-    }
-}
-
-fn ordinal(n: u32) -> &'static str {
-    [
-        "one", "two", "three", "four", "five", "six", "seven", "eight",
-    ]
-    .get(n as usize)
-    .copied()
-    .unwrap_or("many")
-}
-
-/// Words a recogniser mishears, as Whisper did on espeak's voice and on real speech.
-const CONFUSIONS: [(&str, &str); 10] = [
-    ("drawer", "door"),
-    ("screwdriver", "crew driver"),
-    ("row", "rose"),
-    ("column", "calm"),
-    ("three", "tree"),
-    ("tool", "two"),
-    ("that", "the"),
-    ("pliers", "players"),
-    ("hammer", "hammock"),
-    ("open", "hope"),
-];
-
 impl Participant {
     /// One pointing trial in the fetch-tools scene: a steady native speaker (P01) points at
     /// the object `id` and the trial ends `response_timeout_s` after the instruction; the study
@@ -358,321 +292,6 @@ impl Participant {
 
     fn target(&self) -> &Target {
         &self.protocol.targets[self.target_index]
-    }
-
-    fn shoulder(&self) -> Vector3<f64> {
-        let p = &self.scene.person;
-        let side = if p.hand == HandSide::Right {
-            -0.18
-        } else {
-            0.18
-        };
-        // Facing the robot's workspace: the right shoulder is to the person's right.
-        let to_work = (Vector3::new(0.5, 0.0, 0.0)
-            - Vector3::new(p.standing_m[0], p.standing_m[1], 0.0))
-        .normalize();
-        let right = to_work.cross(&Vector3::z());
-        Vector3::new(p.standing_m[0], p.standing_m[1], p.shoulder_height_m) - right * side
-    }
-
-    /// The hand at time `t` into the trial: at rest, reaching, holding, retracting.
-    fn hand_at(&self, t: f64) -> Hand {
-        let shoulder = self.shoulder();
-        let side = if self.scene.person.hand == HandSide::Right {
-            Handedness::Right
-        } else {
-            Handedness::Left
-        };
-        let rest = shoulder + Vector3::new(0.0, 0.0, -0.55);
-        let pointing = self.protocol.condition == Condition::N && self.phase != Phase::Idle;
-        let extended = self.extended_wrist();
-        // Reach 0.6..1.4 s, hold to 3.4 s, retract to 4.2 s.
-        let s = if !pointing || t < 0.6 {
-            0.0
-        } else if t < 1.4 {
-            smooth((t - 0.6) / 0.8)
-        } else if t < 3.4 {
-            1.0
-        } else {
-            1.0 - smooth(((t - 3.4) / 0.8).min(1.0))
-        };
-        let wrist = rest + (extended - rest) * s;
-        let (aim_forward, aim_normal) = self.point_axes;
-        let forward = (Vector3::new(0.0, 0.0, -1.0) * (1.0 - s) + aim_forward * s).normalize();
-        let shape = if s > 0.3 {
-            HandShape::Pointing
-        } else {
-            HandShape::Relaxed
-        };
-        let mut hand = Self::hand_pose(wrist, forward, shape, side);
-        // Turn the palm with the reach into the sighted pose (exact once the arm is out).
-        let normal = hand.normal * (1.0 - s) + aim_normal * s;
-        let normal = normal - forward * normal.dot(&forward);
-        if normal.norm() > 1e-6 {
-            hand.normal = normal.normalize();
-        }
-        hand
-    }
-
-    /// Where the wrist is with the arm stretched towards the aim: fully (0.55 m), or bent so
-    /// that the fingertip stays short of a target within reach.
-    fn extended_wrist(&self) -> Vector3<f64> {
-        let shoulder = self.shoulder();
-        let to_aim = self.aim - shoulder;
-        shoulder + to_aim.normalize() * (to_aim.norm() - 0.35).clamp(0.3, 0.55)
-    }
-
-    /// A hand at `wrist` whose fingers point along `forward`, palm turned down and inwards.
-    fn hand_pose(
-        wrist: Vector3<f64>,
-        forward: Vector3<f64>,
-        shape: HandShape,
-        side: Handedness,
-    ) -> Hand {
-        let sideways = forward.cross(&Vector3::z());
-        let sideways = if sideways.norm() < 1e-6 {
-            Vector3::y()
-        } else {
-            sideways.normalize()
-        };
-        let normal = sideways.cross(&forward).normalize() * -1.0;
-        Hand {
-            wrist,
-            forward,
-            normal,
-            shape,
-            side,
-            flex: [0.0; 5],
-        }
-    }
-
-    /// The hand's axes (forward, palm normal) for which the pointing hand's index ray (PIP to
-    /// tip) passes through the aim: the finger is offset from the hand's axis and not quite
-    /// parallel to it, so the whole hand is turned about the wrist until the finger's ray lands
-    /// where the person means. Exact in one step: the point of the finger's line (wrist-centred)
-    /// as far from the wrist as the aim is turned onto the aim.
-    fn sighted_axes(&self) -> (Vector3<f64>, Vector3<f64>) {
-        let wrist = self.extended_wrist();
-        let side = if self.scene.person.hand == HandSide::Right {
-            Handedness::Right
-        } else {
-            Handedness::Left
-        };
-        let hand = Self::hand_pose(
-            wrist,
-            (self.aim - self.shoulder()).normalize(),
-            HandShape::Pointing,
-            side,
-        );
-        let (tip, dir) = hand.pointing_ray();
-        let p = tip - wrist;
-        let a = self.aim - wrist;
-        // |p + t dir| = |a| for t > 0 (dir is a unit vector).
-        let b = p.dot(&dir);
-        let disc = b * b - (p.norm_squared() - a.norm_squared());
-        let on_line = if disc >= 0.0 {
-            p + dir * (-b + disc.sqrt()).max(0.0)
-        } else {
-            p + dir
-        };
-        match Rotation3::rotation_between(&on_line, &a) {
-            Some(r) => (
-                (r * hand.forward).normalize(),
-                (r * hand.normal).normalize(),
-            ),
-            None => (hand.forward, hand.normal),
-        }
-    }
-
-    fn person_bodies(&self, hand: &Hand) -> Vec<Body> {
-        let shoulder = self.shoulder();
-        let elbow = (shoulder + hand.wrist) / 2.0 + Vector3::new(0.0, 0.0, -0.06);
-        let mut out = vec![
-            Body {
-                shape: Shape::Capsule {
-                    a: shoulder.into(),
-                    b: elbow.into(),
-                    radius: 0.045,
-                },
-                color: SLEEVE,
-            },
-            Body {
-                shape: Shape::Capsule {
-                    a: elbow.into(),
-                    b: hand.wrist.into(),
-                    radius: 0.035,
-                },
-                color: SKIN,
-            },
-        ];
-        out.extend(hand.bodies(SKIN));
-        out
-    }
-
-    /// The torso: it stands still, so it is part of the static layer.
-    fn torso(&self) -> Body {
-        let p = &self.scene.person;
-        Body {
-            shape: Shape::Capsule {
-                a: [p.standing_m[0], p.standing_m[1], p.shoulder_height_m - 0.05],
-                b: [p.standing_m[0], p.standing_m[1], -0.4],
-                radius: 0.17,
-            },
-            color: SLEEVE,
-        }
-    }
-
-    /// The static layer: the world, the torso and, while it stands still, the robot.
-    fn refresh_static(&mut self, with_robot: bool) {
-        let mut statics = static_bodies(&self.scene, &self.world);
-        statics.push(self.torso());
-        if with_robot {
-            statics.extend(self.robot_bodies());
-        }
-        for r in &mut self.cameras {
-            r.set_static(&statics);
-        }
-        self.statics = statics;
-        self.robot_static_q = with_robot.then_some(self.robot_q);
-    }
-
-    fn robot_bodies(&self) -> Vec<Body> {
-        arm_capsules(&forward(&self.robot_q), self.robot_gripper)
-            .iter()
-            .map(|c| Body {
-                shape: Shape::Capsule {
-                    a: c.a.into(),
-                    b: c.b.into(),
-                    radius: c.radius,
-                },
-                color: [235, 235, 235],
-            })
-            .collect()
-    }
-
-    fn publish_frames(&mut self, ctx: &mut Context<'_>) {
-        let now = ctx.now_ns();
-        // The robot is drawn with the static layer while it stands still, and over it while it
-        // moves (re-rendering the static layer every frame would cost a full ray cast).
-        match self.robot_static_q {
-            Some(q) if !same_joints(&q, &self.robot_q) => self.refresh_static(false),
-            None if now.saturating_sub(self.robot_moved_ns) > 1_000_000_000 => {
-                self.refresh_static(true);
-            }
-            _ => {}
-        }
-        let t = now.saturating_sub(self.trial_start_ns) as f64 / 1e9;
-        let hand = self.hand_at(t);
-        let mut moving = self.person_bodies(&hand);
-        let person = moving.len();
-        if self.robot_static_q.is_none() {
-            moving.extend(self.robot_bodies());
-        }
-        let occluders = arm_occluders(&moving, person);
-        for r in &self.cameras {
-            let cam = r.camera();
-            let frame = r.render(&moving);
-            let k = cam.intrinsics;
-            let image = |encoding: &str, step: u32, data: Vec<u8>| CameraImage {
-                envelope: Envelope::default(),
-                timestamp: FoxgloveTime::from_ns(now),
-                frame_id: format!("camera_{}", cam.id),
-                width: k.width,
-                height: k.height,
-                encoding: encoding.into(),
-                step,
-                data,
-                intrinsics: k,
-            };
-            let mut depth = Vec::with_capacity(frame.depth_mm.len() * 2);
-            for d in &frame.depth_mm {
-                depth.extend_from_slice(&d.to_le_bytes());
-            }
-            ctx.publish(
-                &format!("camera/{}/rgb", cam.id),
-                image(RGB_ENCODING, k.width * 3, frame.rgb),
-            );
-            ctx.publish(
-                &format!("camera/{}/depth", cam.id),
-                image(DEPTH_ENCODING, k.width * 2, depth),
-            );
-            // Foxglove's 3D panel places the images through the camera's calibration, sent
-            // beside each image as ROS does with camera_info.
-            ctx.publish(
-                &format!("camera/{}/calibration", cam.id),
-                FoxgloveCalibration::pinhole(&format!("camera_{}", cam.id), &k, now),
-            );
-            // Hidden from this camera by the scene, the robot, or the person's own arm (the
-            // forearm up to 6 cm short of the wrist, so it does not hide the wrist it ends at).
-            let statics = &self.statics;
-            let arm = &occluders;
-            let occluded = |p: &Vector3<f64>| r.occluded(p, statics) || r.occluded(p, arm);
-            let seen =
-                if hand.shape == HandShape::Relaxed && self.protocol.condition == Condition::M {
-                    None
-                } else {
-                    detect(cam, &hand, &self.protocol.detector, &occluded, ctx.rng())
-                };
-            ctx.publish(
-                &format!("camera/{}/hands", cam.id),
-                CameraHands {
-                    envelope: Envelope::default(),
-                    camera_id: cam.id.clone(),
-                    frame_stamp_ns: now,
-                    hands: seen.into_iter().collect(),
-                },
-            );
-        }
-        // Where the cameras are (calibrated, so fixed), with every frame set so a viewer that
-        // opens the file anywhere has them.
-        ctx.publish(
-            "camera/tf",
-            FrameTransforms {
-                envelope: Envelope::default(),
-                transforms: self
-                    .cameras
-                    .iter()
-                    .map(|r| {
-                        let c = r.camera().calibration();
-                        FrameTransform::new(BASE_FRAME, &c.frame_id, c.base_from_camera, now)
-                    })
-                    .collect(),
-            },
-        );
-    }
-
-    fn instruction(&self) -> Vec<String> {
-        let words: &str = match (self.protocol.condition, self.target(), self.scene.task) {
-            (Condition::N, Target::Drawer { .. }, _) => "open that drawer",
-            (Condition::N, Target::Object { .. }, Task::FetchTools) => "give me that tool",
-            (Condition::N, Target::Object { .. }, _) => "give me that one",
-            (Condition::M, Target::Drawer { row, col }, _) => {
-                let (row, col) = self.counted.unwrap_or((*row, *col));
-                return format!(
-                    "open the drawer in row {} column {}",
-                    ordinal(row),
-                    ordinal(col)
-                )
-                .split(' ')
-                .map(str::to_string)
-                .collect();
-            }
-            (Condition::M, Target::Object { id, .. }, _) => {
-                let d =
-                    self.scene.objects.iter().find(|o| &o.id == id).map_or(
-                        "the thing",
-                        |o| match &o.vague_description {
-                            Some(vague) if self.person.lacks_tool_names => vague.as_str(),
-                            _ => o.description.as_str(),
-                        },
-                    );
-                return format!("give me {d}")
-                    .split(' ')
-                    .map(str::to_string)
-                    .collect();
-            }
-        };
-        words.split(' ').map(str::to_string).collect()
     }
 
     fn start_trial(&mut self, ctx: &mut Context<'_>) -> Result<(), ComponentError> {
@@ -779,38 +398,6 @@ impl Participant {
             end.max(now + 4_200_000_000) + self.wait_ns(),
             TIMER_TIMEOUT_BASE + self.trial,
         );
-        Ok(())
-    }
-
-    /// With a voice, the answer is said aloud as well, after the person's reaction time, and
-    /// the simulated recogniser reports it like an instruction (at the end of speech plus the
-    /// endpointer's delay). A planner hears it after `participant/answer` and drops it: a
-    /// bare yes or no is no instruction.
-    fn say_answer(&mut self, answer: Answer, ctx: &mut Context<'_>) -> Result<(), ComponentError> {
-        let Some(mic) = &mut self.mic else {
-            return Ok(());
-        };
-        let text = if answer == Answer::Yes { "yes" } else { "no" };
-        let start = ctx.now_ns() + ANSWER_REACTION_NS;
-        let until = mic
-            .say(text, start)
-            .map_err(|e| ComponentError::new(&self.id, format!("trial {}: {e}", self.trial)))?;
-        self.utterance += 1;
-        let words = SpeechWords {
-            envelope: Envelope::default(),
-            utterance: self.utterance,
-            words: vec![Word {
-                text: text.into(),
-                start_ns: start,
-                end_ns: until,
-                confidence: 0.93,
-            }],
-            text: text.into(),
-            is_final: true,
-        };
-        // A newer utterance (the next trial's instruction) replaces it unsaid.
-        self.pending_words = Some((words, until + ENDPOINT_DELAY_NS));
-        ctx.set_timer(until + ENDPOINT_DELAY_NS, TIMER_SPEECH_END);
         Ok(())
     }
 
@@ -1094,132 +681,6 @@ impl Component for Participant {
     fn finished(&self) -> bool {
         self.phase == Phase::Done
     }
-}
-
-/// Which candidate the robot's gripper points at: the one nearest the line along the
-/// gripper's z axis, in front of it.
-pub fn pointed_at(world: &World, tcp: &Vector3<f64>, axis: &Vector3<f64>) -> Option<Target> {
-    let mut candidates: Vec<(Target, Vector3<f64>)> = world
-        .objects
-        .iter()
-        .map(|o| {
-            (
-                Target::Object {
-                    id: o.id.clone(),
-                    label: o.label.clone(),
-                },
-                Vector3::from(o.center),
-            )
-        })
-        .collect();
-    candidates.extend(world.drawers.iter().map(|d| {
-        (
-            Target::Drawer {
-                row: d.row as u32,
-                col: d.col as u32,
-            },
-            d.handle(),
-        )
-    }));
-    let mut best: Option<(f64, Target)> = None;
-    for (t, p) in candidates {
-        let along = (p - tcp).dot(axis);
-        if along <= 0.0 {
-            continue;
-        }
-        let off = ((p - tcp) - axis * along).norm();
-        if best.as_ref().is_none_or(|(d, _)| off < *d) {
-            best = Some((off, t));
-        }
-    }
-    best.map(|(_, t)| t)
-}
-
-/// What became of a trial's request once the person said "yes": the command that carries
-/// out the goal (opening the drawer, handing the object over) and whether it succeeded.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub struct Outcome {
-    answered_yes: bool,
-    goal: Option<u64>,
-    executed: Option<bool>,
-}
-
-impl Outcome {
-    /// The person answered.
-    pub fn answer(&mut self, answer: Answer) {
-        self.answered_yes = answer == Answer::Yes;
-    }
-
-    /// A robot command or result (other streams and undecodable messages are ignored).
-    pub fn observe(&mut self, input: &Incoming) {
-        if input.stream == "robot/command" {
-            if let Ok(c) = input.decode::<RobotCommand>() {
-                let goal = matches!(
-                    c.primitive,
-                    Primitive::OpenDrawerAtPos { .. } | Primitive::HandOverAtPos { .. }
-                );
-                if self.answered_yes && goal {
-                    self.goal = Some(c.command_id);
-                    self.executed = None;
-                }
-            }
-        } else if let Ok(r) = input.decode::<RobotResult>() {
-            if self.goal == Some(r.command_id) {
-                self.executed = Some(r.ok);
-            }
-        }
-    }
-
-    /// The person said "yes" and the robot has reported the goal's result.
-    pub fn finished(&self) -> bool {
-        self.answered_yes && self.executed.is_some()
-    }
-
-    /// Execution success: `None` unless the person said "yes".
-    pub fn execution_ok(&self) -> Option<bool> {
-        self.answered_yes.then_some(self.executed == Some(true))
-    }
-}
-
-/// What can hide the hand from a camera besides the scene, from the frame's moving bodies (the
-/// first `person` of them the person's: upper arm, forearm, then the hand): the upper arm, the
-/// forearm short of the wrist, and the robot when it moves (the bodies after the person's).
-fn arm_occluders(moving: &[Body], person: usize) -> Vec<Body> {
-    let mut out = Vec::new();
-    if let Some(upper) = moving.first() {
-        out.push(*upper);
-    }
-    if let Some(Body {
-        shape: Shape::Capsule { a, b, radius },
-        color,
-    }) = moving.get(1).copied()
-    {
-        let (a3, b3) = (Vector3::from(a), Vector3::from(b));
-        let len = (b3 - a3).norm();
-        if len > 0.07 {
-            let end = a3 + (b3 - a3) * ((len - 0.06) / len);
-            out.push(Body {
-                shape: Shape::Capsule {
-                    a,
-                    b: end.into(),
-                    radius,
-                },
-                color,
-            });
-        }
-    }
-    out.extend(moving.iter().skip(person).copied());
-    out
-}
-
-/// Exactly the same joint values (bit for bit: the state stream is deterministic).
-fn same_joints(a: &Joints, b: &Joints) -> bool {
-    a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
-}
-
-fn smooth(x: f64) -> f64 {
-    let x = x.clamp(0.0, 1.0);
-    x * x * (3.0 - 2.0 * x)
 }
 
 #[cfg(test)]

@@ -280,7 +280,9 @@ pub fn speech_agent(
 }
 
 /// MediaPipe's landmark detector with the models in `dir`.
-pub fn landmarks_agent(dir: &std::path::Path) -> Result<Box<dyn Component>, String> {
+pub fn landmarks_agent(
+    dir: &std::path::Path,
+) -> Result<Box<dyn Component>, deixis_grounding::onnx::ModelError> {
     Ok(Box::new(deixis_grounding::mediapipe::LandmarkAgent::new(
         deixis_grounding::mediapipe::MediaPipeHands::load(dir)?,
     )))
@@ -311,7 +313,9 @@ pub fn hand() -> Box<dyn Component> {
 }
 
 /// The hand agent with a chosen classifier.
-pub fn hand_with(implementation: &HandImpl) -> Result<Box<dyn Component>, String> {
+pub fn hand_with(
+    implementation: &HandImpl,
+) -> Result<Box<dyn Component>, deixis_grounding::onnx::ModelError> {
     Ok(match implementation {
         HandImpl::Rules => hand(),
         HandImpl::Onnx(path) => Box::new(HandAgent::with_classifier(Box::new(

@@ -151,7 +151,7 @@ pub fn run_export(args: &ExportArgs) -> anyhow::Result<ExitCode> {
         let Some(detector) = detector.as_mut() else {
             return Ok(0);
         };
-        let faces = detector.detect(image)?;
+        let faces = detector.detect(image).map_err(|e| e.to_string())?;
         deixis_grounding::face::blur(image, &faces);
         Ok(faces.len())
     };

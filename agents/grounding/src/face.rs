@@ -13,7 +13,7 @@ use std::path::Path;
 use deixis_schemas::CameraImage;
 
 use crate::mediapipe::{box_iou, ssd_anchors, Rgb};
-use crate::onnx::Model;
+use crate::onnx::{Model, ModelError};
 
 const SIZE: usize = 128;
 const ANCHORS: usize = 896;
@@ -57,7 +57,7 @@ pub struct FaceDetector {
 
 impl FaceDetector {
     /// Loads `face_detection_short_range.onnx` from `dir` (see [`crate::mediapipe::default_dir`]).
-    pub fn load(dir: &Path) -> Result<Self, String> {
+    pub fn load(dir: &Path) -> Result<Self, ModelError> {
         let model = Model::load(
             &dir.join("face_detection_short_range.onnx"),
             &[&[1, 3, SIZE as i64, SIZE as i64]],
@@ -71,7 +71,7 @@ impl FaceDetector {
     }
 
     /// The faces in an `rgb8` frame, best first.
-    pub fn detect(&mut self, image: &CameraImage) -> Result<Vec<Face>, String> {
+    pub fn detect(&mut self, image: &CameraImage) -> Result<Vec<Face>, ModelError> {
         let rgb = Rgb::new(image)?;
         let (w, h) = (rgb.width as f32, rgb.height as f32);
         let scale = SIZE as f32 / w.max(h);

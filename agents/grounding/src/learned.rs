@@ -12,7 +12,7 @@ use crate::gesture::{
     SEQUENCE_FEATURES, WINDOW,
 };
 use crate::hand::GestureClassifier;
-use crate::onnx::Model;
+use crate::onnx::{Model, ModelError};
 
 /// Below this probability the classifier says `unknown` rather than guess.
 pub const DEFAULT_THRESHOLD: f32 = 0.6;
@@ -26,29 +26,31 @@ struct Labelled {
 
 impl Labelled {
     /// Loads `path` with input shape `input`, its labels from the metadata, each one of `known`.
-    fn load(path: &Path, input: &[i64], known: &[&str]) -> Result<Self, String> {
+    fn load(path: &Path, input: &[i64], known: &[&str]) -> Result<Self, ModelError> {
+        let unexpected = |reason: String| ModelError::Unexpected {
+            path: path.into(),
+            reason,
+        };
         let model = Model::load(path, &[input], &[&[-1, -1]])?;
         let labels: Vec<String> = model
             .metadata("labels")
-            .ok_or_else(|| format!("{}: no `labels` in the model's metadata", path.display()))?
+            .ok_or_else(|| unexpected("no `labels` in the model's metadata".into()))?
             .split(',')
             .map(|l| l.trim().to_string())
             .collect();
         if let Some(bad) = labels.iter().find(|l| !known.contains(&l.as_str())) {
-            return Err(format!(
-                "{}: label {bad:?} is not a gesture deixis knows ({})",
-                path.display(),
+            return Err(unexpected(format!(
+                "label {bad:?} is not a gesture deixis knows ({})",
                 known.join(", ")
-            ));
+            )));
         }
         let width = model.outputs[0].shape[1];
         if width != -1 && width != labels.len() as i64 {
-            return Err(format!(
-                "{}: {} outputs per input but {} labels",
-                path.display(),
+            return Err(unexpected(format!(
+                "{} outputs per input but {} labels",
                 width,
                 labels.len()
-            ));
+            )));
         }
         Ok(Self {
             model,
@@ -64,7 +66,7 @@ impl Labelled {
         shape: Vec<i64>,
         data: Vec<f32>,
         n: usize,
-    ) -> Result<Vec<(String, f32)>, String> {
+    ) -> Result<Vec<(String, f32)>, ModelError> {
         if n == 0 {
             return Ok(Vec::new());
         }
@@ -73,13 +75,16 @@ impl Labelled {
             .run(vec![(shape, data)])?
             .into_iter()
             .next()
-            .ok_or_else(|| format!("{}: no output", self.model.path.display()))?;
+            .ok_or_else(|| ModelError::Unexpected {
+                path: self.model.path.clone(),
+                reason: "no output".into(),
+            })?;
         let width = self.labels.len();
         if out_shape != [n as i64, width as i64] {
-            return Err(format!(
-                "{}: output has shape {out_shape:?}, expected [{n}, {width}]",
-                self.model.path.display(),
-            ));
+            return Err(ModelError::Unexpected {
+                path: self.model.path.clone(),
+                reason: format!("output has shape {out_shape:?}, expected [{n}, {width}]"),
+            });
         }
         Ok(probs
             .chunks(width)
@@ -95,7 +100,7 @@ pub struct OnnxClassifier(Labelled);
 
 impl OnnxClassifier {
     /// Loads a model; its shape and labels are checked here, not at the first hand.
-    pub fn load(path: &Path) -> Result<Self, String> {
+    pub fn load(path: &Path) -> Result<Self, ModelError> {
         Labelled::load(path, &[-1, MODEL_FEATURES as i64], &LABELS).map(Self)
     }
 
@@ -120,7 +125,7 @@ impl OnnxClassifier {
     pub fn classify_features(
         &mut self,
         batch: &[[f32; MODEL_FEATURES]],
-    ) -> Result<Vec<(String, f32)>, String> {
+    ) -> Result<Vec<(String, f32)>, ModelError> {
         let data: Vec<f32> = batch.iter().flatten().copied().collect();
         self.0.classify(
             vec![batch.len() as i64, MODEL_FEATURES as i64],
@@ -146,7 +151,8 @@ impl GestureClassifier for OnnxClassifier {
             hand.score,
             view,
         );
-        self.classify_features(&[f])?
+        self.classify_features(&[f])
+            .map_err(|e| e.to_string())?
             .pop()
             .ok_or_else(|| "no result".to_string())
     }
@@ -162,7 +168,7 @@ pub type Window = Vec<[f32; SEQUENCE_FEATURES]>;
 
 impl OnnxSequenceClassifier {
     /// Loads a model, checking its shape and labels.
-    pub fn load(path: &Path) -> Result<Self, String> {
+    pub fn load(path: &Path) -> Result<Self, ModelError> {
         Labelled::load(
             path,
             &[-1, WINDOW as i64, SEQUENCE_FEATURES as i64],
@@ -182,12 +188,15 @@ impl OnnxSequenceClassifier {
     }
 
     /// Classifies windows: (label, probability), `unknown` below the threshold.
-    pub fn classify_windows(&mut self, windows: &[Window]) -> Result<Vec<(String, f32)>, String> {
+    pub fn classify_windows(
+        &mut self,
+        windows: &[Window],
+    ) -> Result<Vec<(String, f32)>, ModelError> {
         if let Some(bad) = windows.iter().find(|w| w.len() != WINDOW) {
-            return Err(format!(
+            return Err(ModelError::Input(format!(
                 "a window of {} frames, expected {WINDOW}",
                 bad.len()
-            ));
+            )));
         }
         let data: Vec<f32> = windows.iter().flatten().flatten().copied().collect();
         self.0.classify(
@@ -207,11 +216,11 @@ impl OnnxSequenceClassifier {
         frames: &[[[f64; 3]; 21]],
         right: bool,
         score: f32,
-    ) -> Result<(String, f32), String> {
+    ) -> Result<(String, f32), ModelError> {
         let window = sequence_features(frames, right, score);
         self.classify_windows(&[window])?
             .pop()
-            .ok_or_else(|| "no result".to_string())
+            .ok_or_else(|| ModelError::Input("no result".into()))
     }
 }
 

@@ -13,7 +13,7 @@ use std::path::{Path, PathBuf};
 use deixis_runtime::{Component, ComponentError, Context, Incoming};
 use deixis_schemas::{CameraHands, CameraImage, Envelope, Hand2D, Handedness, Landmark2D};
 
-use crate::onnx::Model;
+use crate::onnx::{Model, ModelError};
 
 /// Version of the landmark agent's behaviour, part of its build id.
 pub const COMPONENT_VERSION: u32 = 1;
@@ -101,12 +101,12 @@ pub(crate) struct Rgb<'a> {
 }
 
 impl<'a> Rgb<'a> {
-    pub(crate) fn new(image: &'a CameraImage) -> Result<Self, String> {
+    pub(crate) fn new(image: &'a CameraImage) -> Result<Self, ModelError> {
         if image.encoding != "rgb8" {
-            return Err(format!(
+            return Err(ModelError::Input(format!(
                 "{}: encoding {:?}, expected rgb8",
                 image.frame_id, image.encoding
-            ));
+            )));
         }
         let (width, height, step) = (
             image.width as usize,
@@ -114,7 +114,7 @@ impl<'a> Rgb<'a> {
             image.step as usize,
         );
         if width == 0 || height == 0 || step < width * 3 || image.data.len() < step * height {
-            return Err(format!(
+            return Err(ModelError::Input(format!(
                 "{}: {}x{} rgb8 with step {} needs {} bytes, has {}",
                 image.frame_id,
                 width,
@@ -122,7 +122,7 @@ impl<'a> Rgb<'a> {
                 step,
                 step * height,
                 image.data.len()
-            ));
+            )));
         }
         Ok(Self {
             width,
@@ -210,7 +210,7 @@ pub struct MediaPipeHands {
 
 impl MediaPipeHands {
     /// Loads `palm_detection_full.onnx` and `hand_landmark_full.onnx` from `dir`.
-    pub fn load(dir: &Path) -> Result<Self, String> {
+    pub fn load(dir: &Path) -> Result<Self, ModelError> {
         let palm = Model::load(
             &dir.join("palm_detection_full.onnx"),
             &[&[1, 3, PALM_SIZE as i64, PALM_SIZE as i64]],
@@ -237,7 +237,11 @@ impl MediaPipeHands {
     }
 
     /// Runs a model on raw input data (for checks against the TFLite reference).
-    pub fn run_raw(&mut self, landmark: bool, input: Vec<f32>) -> Result<Vec<Vec<f32>>, String> {
+    pub fn run_raw(
+        &mut self,
+        landmark: bool,
+        input: Vec<f32>,
+    ) -> Result<Vec<Vec<f32>>, ModelError> {
         let (model, size) = if landmark {
             (&mut self.landmark, LANDMARK_SIZE)
         } else {
@@ -251,7 +255,7 @@ impl MediaPipeHands {
     }
 
     /// Palms in a frame.
-    pub fn palms(&mut self, image: &CameraImage) -> Result<Vec<Palm>, String> {
+    pub fn palms(&mut self, image: &CameraImage) -> Result<Vec<Palm>, ModelError> {
         let rgb = Rgb::new(image)?;
         let (w, h) = (rgb.width as f32, rgb.height as f32);
         let scale = PALM_SIZE as f32 / w.max(h);
@@ -308,7 +312,7 @@ impl MediaPipeHands {
     }
 
     /// The hands in a frame: landmarks normalised to the frame, with scores.
-    pub fn detect(&mut self, image: &CameraImage) -> Result<Vec<Hand2D>, String> {
+    pub fn detect(&mut self, image: &CameraImage) -> Result<Vec<Hand2D>, ModelError> {
         let palms = self.palms(image)?;
         let rgb = Rgb::new(image)?;
         let (w, h) = (rgb.width as f32, rgb.height as f32);

@@ -15,6 +15,45 @@ use ort::session::Session;
 use ort::value::{Tensor, TensorElementType, ValueType};
 use sha2::{Digest, Sha256};
 
+/// What went wrong with an ONNX model or the runtime that runs it; each names the file.
+#[derive(Debug, thiserror::Error)]
+pub enum ModelError {
+    /// ONNX Runtime's library could not be found, loaded or started (said once per process).
+    #[error("{0}")]
+    Runtime(String),
+    /// The model file could not be read.
+    #[error("{}: {source}", path.display())]
+    Read {
+        /// The model file.
+        path: PathBuf,
+        /// Why.
+        #[source]
+        source: std::io::Error,
+    },
+    /// ONNX Runtime refused the model or failed while running it.
+    #[error("{}: {what}: {source}", path.display())]
+    Ort {
+        /// The model file.
+        path: PathBuf,
+        /// What it was doing.
+        what: String,
+        /// ONNX Runtime's error.
+        #[source]
+        source: ort::Error,
+    },
+    /// The model is not what its caller expects (its ports, shapes, labels or outputs).
+    #[error("{}: {reason}", path.display())]
+    Unexpected {
+        /// The model file.
+        path: PathBuf,
+        /// What does not fit.
+        reason: String,
+    },
+    /// The caller's input does not fit the model.
+    #[error("{0}")]
+    Input(String),
+}
+
 /// Where `just setup` puts ONNX Runtime: the venv's `onnxruntime/capi` folder.
 fn default_library() -> Option<PathBuf> {
     let home = std::env::var_os("HOME")?;
@@ -38,24 +77,26 @@ fn default_library() -> Option<PathBuf> {
 }
 
 /// The ONNX Runtime shared library this process uses: `ORT_DYLIB_PATH`, else the venv's.
-pub fn runtime_library() -> Result<PathBuf, String> {
+pub fn runtime_library() -> Result<PathBuf, ModelError> {
     if let Some(path) = std::env::var_os("ORT_DYLIB_PATH") {
         return Ok(PathBuf::from(path));
     }
     default_library().ok_or_else(|| {
-        "ONNX Runtime not found: run `just setup` (installs the onnxruntime wheel into \
-         ~/.cache/deixis/venv) or set ORT_DYLIB_PATH to libonnxruntime.so"
-            .to_string()
+        ModelError::Runtime(
+            "ONNX Runtime not found: run `just setup` (installs the onnxruntime wheel into \
+             ~/.cache/deixis/venv) or set ORT_DYLIB_PATH to libonnxruntime.so"
+                .to_string(),
+        )
     })
 }
 
 static ENVIRONMENT: OnceLock<Result<Environment, String>> = OnceLock::new();
 
 /// The process's ONNX Runtime environment, loaded once.
-pub fn environment() -> Result<&'static Environment, String> {
+pub fn environment() -> Result<&'static Environment, ModelError> {
     ENVIRONMENT
         .get_or_init(|| {
-            let path = runtime_library()?;
+            let path = runtime_library().map_err(|e| e.to_string())?;
             if !path.exists() {
                 return Err(format!(
                     "{}: ONNX Runtime library does not exist (ORT_DYLIB_PATH)",
@@ -69,7 +110,7 @@ pub fn environment() -> Result<&'static Environment, String> {
                 .map_err(|e| format!("{}: cannot start ONNX Runtime: {e}", path.display()))
         })
         .as_ref()
-        .map_err(Clone::clone)
+        .map_err(|e| ModelError::Runtime(e.clone()))
 }
 
 /// The first 12 hex digits of a file's SHA-256: a model's build id.
@@ -108,7 +149,7 @@ pub struct Model {
     pub outputs: Vec<Port>,
 }
 
-fn ports(outlets: &[ort::value::Outlet], path: &Path) -> Result<Vec<Port>, String> {
+fn ports(outlets: &[ort::value::Outlet], path: &Path) -> Result<Vec<Port>, ModelError> {
     outlets
         .iter()
         .map(|o| match o.dtype() {
@@ -120,11 +161,10 @@ fn ports(outlets: &[ort::value::Outlet], path: &Path) -> Result<Vec<Port>, Strin
                 name: o.name().to_string(),
                 shape: shape.to_vec(),
             }),
-            other => Err(format!(
-                "{}: {:?} is {other:?}, expected a float32 tensor",
-                path.display(),
-                o.name()
-            )),
+            other => Err(ModelError::Unexpected {
+                path: path.into(),
+                reason: format!("{:?} is {other:?}, expected a float32 tensor", o.name()),
+            }),
         })
         .collect()
 }
@@ -148,8 +188,11 @@ fn shape_text(shape: &[i64]) -> String {
 
 impl Model {
     /// Loads `path`, checking that its inputs and outputs have the given shapes.
-    pub fn load(path: &Path, inputs: &[&[i64]], outputs: &[&[i64]]) -> Result<Self, String> {
-        let bytes = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    pub fn load(path: &Path, inputs: &[&[i64]], outputs: &[&[i64]]) -> Result<Self, ModelError> {
+        let bytes = std::fs::read(path).map_err(|source| ModelError::Read {
+            path: path.into(),
+            source,
+        })?;
         let env = environment()?;
         let session = Session::builder(env)
             .and_then(|b| {
@@ -162,7 +205,11 @@ impl Model {
                     })
             })
             .and_then(|mut b| b.commit_from_memory(&bytes))
-            .map_err(|e| format!("{}: not a model ONNX Runtime can run: {e}", path.display()))?;
+            .map_err(|source| ModelError::Ort {
+                path: path.into(),
+                what: "not a model ONNX Runtime can run".into(),
+                source,
+            })?;
         let model = Self {
             inputs: ports(session.inputs(), path)?,
             outputs: ports(session.outputs(), path)?,
@@ -175,22 +222,22 @@ impl Model {
             ("output", &model.outputs, outputs),
         ] {
             if have.len() != want.len() {
-                return Err(format!(
-                    "{}: has {} {what}s, expected {}",
-                    path.display(),
-                    have.len(),
-                    want.len()
-                ));
+                return Err(ModelError::Unexpected {
+                    path: path.into(),
+                    reason: format!("has {} {what}s, expected {}", have.len(), want.len()),
+                });
             }
             for (port, shape) in have.iter().zip(want) {
                 if !fits(&port.shape, shape) {
-                    return Err(format!(
-                        "{}: {what} {:?} has shape {}, expected {}",
-                        path.display(),
-                        port.name,
-                        shape_text(&port.shape),
-                        shape_text(shape)
-                    ));
+                    return Err(ModelError::Unexpected {
+                        path: path.into(),
+                        reason: format!(
+                            "{what} {:?} has shape {}, expected {}",
+                            port.name,
+                            shape_text(&port.shape),
+                            shape_text(shape)
+                        ),
+                    });
                 }
             }
         }
@@ -203,23 +250,30 @@ impl Model {
     }
 
     /// Runs the model on float inputs (shape, data) and returns every output's shape and data.
-    pub fn run(&mut self, inputs: Vec<FloatTensor>) -> Result<Vec<FloatTensor>, String> {
-        let path = self.path.display().to_string();
+    pub fn run(&mut self, inputs: Vec<FloatTensor>) -> Result<Vec<FloatTensor>, ModelError> {
+        let path = &self.path;
+        let ort = |what: String| {
+            move |source| ModelError::Ort {
+                path: path.clone(),
+                what,
+                source,
+            }
+        };
         let mut values = Vec::with_capacity(inputs.len());
         for (port, (shape, data)) in self.inputs.iter().zip(inputs) {
-            let tensor = Tensor::from_array((shape, data))
-                .map_err(|e| format!("{path}: input {:?}: {e}", port.name))?;
+            let tensor =
+                Tensor::from_array((shape, data)).map_err(ort(format!("input {:?}", port.name)))?;
             values.push((port.name.clone(), tensor.upcast()));
         }
         let outputs = self
             .session
             .run(values)
-            .map_err(|e| format!("{path}: inference failed: {e}"))?;
+            .map_err(ort("inference failed".into()))?;
         let mut out = Vec::new();
         for (_, value) in &outputs {
             let (shape, data) = value
                 .try_extract_tensor::<f32>()
-                .map_err(|e| format!("{path}: output: {e}"))?;
+                .map_err(ort("output".into()))?;
             out.push((shape.to_vec(), data.to_vec()));
         }
         Ok(out)

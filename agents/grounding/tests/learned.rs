@@ -79,7 +79,8 @@ fn unusable_models_are_clear_errors() {
     let wrong = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/data/wrong_input_shape.onnx");
     let e = OnnxClassifier::load(&wrong)
         .err()
-        .expect("wrong shape accepted");
+        .expect("wrong shape accepted")
+        .to_string();
     assert!(
         e.contains("wrong_input_shape.onnx")
             && e.contains("input \"x\" has shape [N, 12], expected [N, 140]"),
@@ -90,7 +91,8 @@ fn unusable_models_are_clear_errors() {
     std::fs::write(&corrupt, b"\x08\x07not a protobuf at all").unwrap();
     let e = OnnxClassifier::load(&corrupt)
         .err()
-        .expect("corrupt accepted");
+        .expect("corrupt accepted")
+        .to_string();
     assert!(
         e.contains("corrupt.onnx") && e.contains("not a model"),
         "{e}"
@@ -98,7 +100,8 @@ fn unusable_models_are_clear_errors() {
     let missing = dir.path().join("missing.onnx");
     let e = OnnxClassifier::load(&missing)
         .err()
-        .expect("missing accepted");
+        .expect("missing accepted")
+        .to_string();
     assert!(e.contains("missing.onnx"), "{e}");
 }
 
@@ -160,6 +163,7 @@ fn moving_gestures_are_recognised_on_unseen_windows() {
     assert!(model
         .classify_windows(&[short])
         .unwrap_err()
+        .to_string()
         .contains("5 frames"));
 }
 

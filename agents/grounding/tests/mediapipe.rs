@@ -82,14 +82,18 @@ fn no_hands_in_frames_without_hands_and_clear_errors_for_bad_frames() {
     assert!(d.detect(&table).unwrap().is_empty());
     let mut cut = black.clone();
     cut.data.truncate(1000);
-    let e = d.detect(&cut).unwrap_err();
+    let e = d.detect(&cut).unwrap_err().to_string();
     assert!(
         e.contains("camera_0") && e.contains("needs 230400 bytes, has 1000"),
         "{e}"
     );
     let mut depth = black;
     depth.encoding = "16UC1".into();
-    assert!(d.detect(&depth).unwrap_err().contains("expected rgb8"));
+    assert!(d
+        .detect(&depth)
+        .unwrap_err()
+        .to_string()
+        .contains("expected rgb8"));
 }
 
 #[test]
@@ -129,7 +133,10 @@ fn models_of_the_wrong_shape_are_refused() {
         "/../../models/gesture_static.onnx"
     );
     std::fs::copy(gesture, dir.path().join("palm_detection_full.onnx")).unwrap();
-    let e = MediaPipeHands::load(dir.path()).err().expect("accepted");
+    let e = MediaPipeHands::load(dir.path())
+        .err()
+        .expect("accepted")
+        .to_string();
     assert!(
         e.contains("palm_detection_full.onnx") && e.contains("expected [1, 3, 192, 192]"),
         "{e}"

@@ -145,7 +145,7 @@ impl Anew {
         ];
         if let Some(dir) = &swaps.landmarks {
             names.push(format!("landmarks=mediapipe:{}", dir.display()));
-            components.push(pipeline::landmarks_agent(dir).map_err(error)?);
+            components.push(pipeline::landmarks_agent(dir).map_err(|e| error(e.to_string()))?);
         }
         if let Some(s) = &swaps.speech {
             names.push(format!("speech={}", s.name()));
@@ -154,7 +154,8 @@ impl Anew {
         if self.hand {
             let implementation = swaps.hand.clone().unwrap_or(pipeline::HandImpl::Rules);
             names.push(format!("hand={}", implementation.name()));
-            components.push(pipeline::hand_with(&implementation).map_err(error)?);
+            components
+                .push(pipeline::hand_with(&implementation).map_err(|e| error(e.to_string()))?);
         }
         if self.scene {
             names.push("scene=depth".into());

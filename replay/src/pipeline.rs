@@ -268,13 +268,13 @@ pub fn speech_agent(
         SpeechImpl::Recorded => Box::new(RecordedRecogniser::from_exchanges(exchanges).ok_or(
             "speech=recorded: the recording holds no asr/exchange events (a re-run with speech=http:URL records them)",
         )?),
-        SpeechImpl::Whisper => Box::new(WhisperWorker::start(&default_python())?),
-        SpeechImpl::Http(url) => Box::new(HttpRecogniser::new(
-            url,
-            "whisper-1",
-            None,
-            std::time::Duration::from_mins(1),
-        )?),
+        SpeechImpl::Whisper => {
+            Box::new(WhisperWorker::start(&default_python()).map_err(|e| e.to_string())?)
+        }
+        SpeechImpl::Http(url) => Box::new(
+            HttpRecogniser::new(url, "whisper-1", None, std::time::Duration::from_mins(1))
+                .map_err(|e| e.to_string())?,
+        ),
     };
     Ok(Box::new(deixis_grounding::SpeechAgent::new(recogniser)))
 }

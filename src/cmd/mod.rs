@@ -161,12 +161,13 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         cli.command,
         Command::Up(_) | Command::Router(_) | Command::Record(_) | Command::Agent(_)
     ) {
-        // A long-running node's log (the supervisor keeps one per agent) carries zenoh's
-        // transport errors, on stderr: a transport closed under load is where messages go
-        // missing. RUST_LOG overrides (`RUST_LOG=zenoh_transport=debug` shows every link that
-        // closes and opens).
-        let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-            .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("zenoh_transport=error"));
+        // A long-running node's log (the supervisor keeps one per agent) carries its agents'
+        // rate-limited warnings (target `deixis`) and zenoh's transport errors, on stderr: a
+        // transport closed under load is where messages go missing. RUST_LOG overrides
+        // (`RUST_LOG=zenoh_transport=debug` shows every link that closes and opens).
+        let filter = tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| {
+            tracing_subscriber::EnvFilter::new("deixis=warn,zenoh_transport=error")
+        });
         let _ = tracing_subscriber::fmt()
             .with_env_filter(filter)
             .with_writer(std::io::stderr)

@@ -170,7 +170,8 @@ fn an_endpoint_that_never_answers_is_one_clear_error() {
 fn a_missing_python_is_an_error_naming_it() {
     let e = WhisperWorker::start(Path::new("/nonexistent/python3"))
         .err()
-        .expect("started");
+        .expect("started")
+        .to_string();
     assert!(e.contains("/nonexistent/python3"), "{e}");
 }
 
@@ -208,5 +209,6 @@ fn a_worker_that_logs_a_lot_is_not_blocked_and_its_last_word_is_reported() {
     else {
         panic!("the stand-in answers nothing");
     };
+    let e = e.to_string();
     assert!(e.contains("exited") && e.contains("the last word"), "{e}");
 }

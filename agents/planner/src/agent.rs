@@ -753,7 +753,7 @@ impl Component for PlannerAgent {
             return Ok(());
         };
         self.planning = Some(awaited.heard.clone());
-        let program = crate::llm::exchange_program(&exchange);
+        let program = crate::llm::exchange_program(&exchange).map_err(|e| e.to_string());
         self.proceed(awaited.words, &awaited.heard, program, ctx);
         Ok(())
     }

@@ -50,6 +50,55 @@ pub fn describe(label: &str) -> &'static str {
     }
 }
 
+/// Why the LLM planner could not get a program; each names the file or endpoint.
+#[derive(Debug, thiserror::Error)]
+pub enum LlmError {
+    /// A prompt, endpoint or key file could not be read.
+    #[error("{what}{}: {source}", path.display())]
+    File {
+        /// What the file is, with a trailing space (`prompt `), or nothing.
+        what: &'static str,
+        /// The file.
+        path: std::path::PathBuf,
+        /// Why.
+        #[source]
+        source: std::io::Error,
+    },
+    /// An endpoint file that does not parse.
+    #[error("{}: {reason}", path.display())]
+    Config {
+        /// The file.
+        path: std::path::PathBuf,
+        /// What is wrong, with its line.
+        reason: String,
+    },
+    /// The HTTP client could not be built.
+    #[error("HTTP client: {0}")]
+    Client(#[source] reqwest::Error),
+    /// The endpoint refused or answered with something that is not a completion.
+    #[error("{url}: {reason}")]
+    Endpoint {
+        /// The endpoint.
+        url: String,
+        /// What happened.
+        reason: String,
+    },
+    /// Every attempt failed for a reason worth retrying (a server error, a timeout).
+    #[error("{last} (after {attempts} attempts)")]
+    Retries {
+        /// The last attempt's failure.
+        last: String,
+        /// How many were made.
+        attempts: u32,
+    },
+    /// The answer holds no program (empty, or prose).
+    #[error("{0}")]
+    NoProgram(String),
+    /// The recorded exchange says the endpoint failed.
+    #[error("{0}")]
+    Recorded(String),
+}
+
 /// A prompt template.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct Prompt {
@@ -61,9 +110,12 @@ pub struct Prompt {
 
 impl Prompt {
     /// Loads a template file.
-    pub fn load(path: &Path, fidelity: Fidelity) -> Result<Self, String> {
-        let template =
-            std::fs::read_to_string(path).map_err(|e| format!("prompt {}: {e}", path.display()))?;
+    pub fn load(path: &Path, fidelity: Fidelity) -> Result<Self, LlmError> {
+        let template = std::fs::read_to_string(path).map_err(|source| LlmError::File {
+            what: "prompt ",
+            path: path.into(),
+            source,
+        })?;
         Ok(Self { template, fidelity })
     }
 
@@ -152,14 +204,15 @@ fn default_retries() -> u32 {
 
 impl LlmConfig {
     /// Reads an endpoint file (TOML: base_url, model, api_key_file, api, ...).
-    pub fn load(path: &Path) -> Result<Self, String> {
-        let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
-        toml::from_str(&text).map_err(|e| {
-            format!(
-                "{}: {}",
-                path.display(),
-                deixis_runtime::toml_error(&text, &e)
-            )
+    pub fn load(path: &Path) -> Result<Self, LlmError> {
+        let text = std::fs::read_to_string(path).map_err(|source| LlmError::File {
+            what: "",
+            path: path.into(),
+            source,
+        })?;
+        toml::from_str(&text).map_err(|e| LlmError::Config {
+            path: path.into(),
+            reason: deixis_runtime::toml_error(&text, &e),
         })
     }
 
@@ -216,7 +269,7 @@ pub fn request_hash(model: &str, parameters: &LlmParameters, prompt: &str) -> St
 
 /// The program in an LLM's answer: the code of a fenced block if there is one, else the text;
 /// an answer with no line that looks like code (a call or an assignment) is prose.
-pub fn extract_program(answer: &str) -> Result<String, String> {
+pub fn extract_program(answer: &str) -> Result<String, LlmError> {
     let text = if let Some(start) = answer.find("```") {
         let rest = &answer[start + 3..];
         let rest = rest.split_once('\n').map_or("", |(_, r)| r);
@@ -230,13 +283,13 @@ pub fn extract_program(answer: &str) -> Result<String, String> {
         !t.starts_with('#') && (t.contains('(') || t.contains('=')) && !t.ends_with('.')
     });
     if text.trim().is_empty() {
-        return Err("the LLM's answer is empty".into());
+        return Err(LlmError::NoProgram("the LLM's answer is empty".into()));
     }
     if !code_like {
         let first: String = text.lines().next().unwrap_or("").chars().take(60).collect();
-        return Err(format!(
+        return Err(LlmError::NoProgram(format!(
             "the LLM answered in prose, not a program: {first:?}"
-        ));
+        )));
     }
     Ok(format!("{text}\n"))
 }
@@ -251,11 +304,15 @@ pub struct Llm {
 
 impl Llm {
     /// A client for an endpoint; reads the key file now.
-    pub fn new(config: LlmConfig, prompt: Prompt) -> Result<Self, String> {
+    pub fn new(config: LlmConfig, prompt: Prompt) -> Result<Self, LlmError> {
         let key = match &config.api_key_file {
             Some(p) => Some(
                 std::fs::read_to_string(p)
-                    .map_err(|e| format!("API key file {}: {e}", p.display()))?
+                    .map_err(|source| LlmError::File {
+                        what: "API key file ",
+                        path: p.clone(),
+                        source,
+                    })?
                     .trim()
                     .to_string(),
             ),
@@ -264,7 +321,7 @@ impl Llm {
         let client = reqwest::blocking::Client::builder()
             .timeout(Duration::from_secs_f64(config.timeout_s.max(0.1)))
             .build()
-            .map_err(|e| format!("HTTP client: {e}"))?;
+            .map_err(LlmError::Client)?;
         Ok(Self {
             config,
             prompt,
@@ -281,7 +338,7 @@ impl Llm {
         }
     }
 
-    fn ask(&self, prompt: &str) -> Result<String, String> {
+    fn ask(&self, prompt: &str) -> Result<String, LlmError> {
         let c = &self.config;
         let body = match c.api {
             Api::Chat => serde_json::json!({
@@ -303,6 +360,10 @@ impl Llm {
             }),
         };
         let url = self.url();
+        let endpoint = |reason: String| LlmError::Endpoint {
+            url: url.clone(),
+            reason,
+        };
         let mut last = String::new();
         for attempt in 0..=c.retries {
             if attempt > 0 {
@@ -321,19 +382,19 @@ impl Llm {
                     let status = resp.status();
                     let text = resp
                         .text()
-                        .map_err(|e| format!("{url}: reading the answer: {e}"))?;
+                        .map_err(|e| endpoint(format!("reading the answer: {e}")))?;
                     if status.is_server_error() || status.as_u16() == 429 {
                         last = format!("{url}: HTTP {status}");
                         continue;
                     }
                     if !status.is_success() {
-                        return Err(format!(
-                            "{url}: HTTP {status}: {}",
+                        return Err(endpoint(format!(
+                            "HTTP {status}: {}",
                             text.chars().take(200).collect::<String>()
-                        ));
+                        )));
                     }
                     let v: serde_json::Value = serde_json::from_str(&text)
-                        .map_err(|e| format!("{url}: the answer is not JSON: {e}"))?;
+                        .map_err(|e| endpoint(format!("the answer is not JSON: {e}")))?;
                     let choice = &v["choices"][0];
                     let content = match c.api {
                         Api::Chat => choice["message"]["content"].as_str(),
@@ -341,12 +402,15 @@ impl Llm {
                     };
                     return content
                         .map(str::to_string)
-                        .ok_or_else(|| format!("{url}: the answer has no choices[0] text"));
+                        .ok_or_else(|| endpoint("the answer has no choices[0] text".into()));
                 }
                 Err(e) => last = format!("{url}: {e}"),
             }
         }
-        Err(format!("{last} (after {} attempts)", c.retries + 1))
+        Err(LlmError::Retries {
+            last,
+            attempts: c.retries + 1,
+        })
     }
 }
 
@@ -368,9 +432,9 @@ impl Llm {
             model: self.config.model.clone(),
             prompt,
             parameters,
-            response: answer.clone().unwrap_or_default(),
             latency_ms,
-            error: answer.err(),
+            error: answer.as_ref().err().map(ToString::to_string),
+            response: answer.unwrap_or_default(),
         }
     }
 
@@ -381,9 +445,9 @@ impl Llm {
 }
 
 /// The program an exchange answered with, or why there is none.
-pub fn exchange_program(exchange: &LlmExchange) -> Result<String, String> {
+pub fn exchange_program(exchange: &LlmExchange) -> Result<String, LlmError> {
     match &exchange.error {
-        Some(e) => Err(e.clone()),
+        Some(e) => Err(LlmError::Recorded(e.clone())),
         None => extract_program(&exchange.response),
     }
 }
@@ -395,7 +459,7 @@ impl ProgramSource for Llm {
 
     fn program(&mut self, request: &PlanRequest, ctx: &mut Context<'_>) -> Result<String, String> {
         let exchange = self.exchange(request, Envelope::default(), !ctx.virtual_clock());
-        let answer = exchange_program(&exchange);
+        let answer = exchange_program(&exchange).map_err(|e| e.to_string());
         ctx.publish("llm/exchange", exchange);
         answer
     }
@@ -469,7 +533,7 @@ impl ProgramSource for Recorded {
                 let mut again = e.clone();
                 again.envelope = Envelope::default();
                 ctx.publish("llm/exchange", again);
-                extract_program(&e.response)
+                extract_program(&e.response).map_err(|e| e.to_string())
             }
             None => match &mut self.fallback {
                 Some(f) => f.program(request, ctx),

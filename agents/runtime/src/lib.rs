@@ -21,10 +21,10 @@ pub use error::RuntimeError;
 #[cfg(feature = "live")]
 pub use live::{
     announce, clock_skew_ns, open_session, set_clock_skew_ns, wait_for_role, wall_clock_ns,
-    LiveDriver, LiveStats, StopFlag, KEPT_ERRORS, LATCHED_STREAMS,
+    LiveDriver, LiveStats, StopFlag, LATCHED_STREAMS,
 };
 pub use seed::{component_rng, stable_hash};
-pub use sim::{SimDriver, SimError};
+pub use sim::{SimDriver, SimError, KEPT_ERRORS};
 
 /// Wall-clock time for measurements that are recorded as data, never used for decisions (an
 /// LLM call's latency). The only clock outside the live driver.

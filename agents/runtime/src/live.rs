@@ -139,20 +139,18 @@ pub struct LiveStats {
     pub dropped_frames: u64,
     /// Errors components reported (an input they refused, a failed publish), in all.
     pub error_count: u64,
-    /// The first [`KEPT_ERRORS`] of those errors: a flood of bad inputs grows a count, not
+    /// The first [`KEPT_ERRORS`](crate::KEPT_ERRORS) of those errors: a flood of bad inputs grows a count, not
     /// memory.
     pub errors: Vec<ComponentError>,
     warnings: Warnings,
 }
 
-/// Errors a live run keeps ([`LiveStats::errors`]); the rest are counted.
-pub const KEPT_ERRORS: usize = 32;
-
 /// Warning lines printed per second at most; the rest are counted and said in one line.
 const WARNINGS_PER_SECOND: u32 = 5;
 
-/// The rate limit on warning lines (stderr): a flood of bad inputs must not become a flood of
-/// log lines, which would slow the agent more than the inputs do.
+/// The rate limit on warnings (`tracing`, target `deixis`; the CLI's agents log them on
+/// stderr): a flood of bad inputs must not become a flood of log lines, which would slow the
+/// agent more than the inputs do.
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
 struct Warnings {
     window_start_ns: u64,
@@ -169,7 +167,7 @@ impl Warnings {
             self.printed = 0;
         }
         if self.printed < WARNINGS_PER_SECOND {
-            eprintln!("warning: {}", line());
+            tracing::warn!(target: "deixis", "{}", line());
             self.printed += 1;
         } else {
             self.suppressed += 1;
@@ -178,8 +176,9 @@ impl Warnings {
 
     fn flush(&mut self) {
         if self.suppressed > 0 {
-            eprintln!(
-                "warning: {} more warnings in the last second were not shown",
+            tracing::warn!(
+                target: "deixis",
+                "{} more warnings in the last second were not shown",
                 self.suppressed
             );
             self.suppressed = 0;
@@ -188,12 +187,12 @@ impl Warnings {
 }
 
 impl LiveStats {
-    /// A component error: counted, kept while there are fewer than [`KEPT_ERRORS`], said in
+    /// A component error: counted, kept while there are fewer than [`KEPT_ERRORS`](crate::KEPT_ERRORS), said in
     /// a rate-limited warning.
     fn report(&mut self, error: ComponentError) {
         self.error_count += 1;
         self.warnings.warn(|| error.to_string());
-        if self.errors.len() < KEPT_ERRORS {
+        if self.errors.len() < crate::KEPT_ERRORS {
             self.errors.push(error);
         }
     }

@@ -47,6 +47,10 @@ struct Scheduled {
     work: Work,
 }
 
+/// Errors a run keeps ([`SimDriver::errors`], `LiveStats::errors`); the rest are counted, so a
+/// flood of bad inputs grows a count, not memory.
+pub const KEPT_ERRORS: usize = 32;
+
 /// Runs components on a virtual clock, in a total order, reproducibly.
 pub struct SimDriver {
     components: Vec<Box<dyn Component>>,
@@ -56,7 +60,10 @@ pub struct SimDriver {
     now_ns: u64,
     seed: u64,
     started: bool,
+    /// The first [`KEPT_ERRORS`] errors components reported.
     errors: Vec<ComponentError>,
+    /// Errors components reported, in all.
+    error_count: u64,
     /// Each component's subscriptions, read once when it is added.
     subscriptions: Vec<Vec<String>>,
 }
@@ -73,6 +80,7 @@ impl SimDriver {
             seed,
             started: false,
             errors: Vec::new(),
+            error_count: 0,
             subscriptions: Vec::new(),
         }
     }
@@ -131,9 +139,21 @@ impl SimDriver {
         self.now_ns
     }
 
-    /// Errors components reported so far, in order.
+    /// The first [`KEPT_ERRORS`] errors components reported, in order.
     pub fn errors(&self) -> &[ComponentError] {
         &self.errors
+    }
+
+    /// How many errors components reported, in all.
+    pub fn error_count(&self) -> u64 {
+        self.error_count
+    }
+
+    fn report(&mut self, error: ComponentError) {
+        self.error_count += 1;
+        if self.errors.len() < KEPT_ERRORS {
+            self.errors.push(error);
+        }
     }
 
     /// Whether the component with this id says it is finished (false when there is none).
@@ -205,7 +225,7 @@ impl SimDriver {
             offloads: &mut offloads,
         };
         if let Err(error) = f(self.components[index].as_mut(), &mut ctx) {
-            self.errors.push(error);
+            self.report(error);
         }
         // Offloaded jobs run now, in the order they were asked for, at the same virtual time;
         // each result is published, then handed to its component (which may offload more).
@@ -223,7 +243,7 @@ impl SimDriver {
             });
             if let Err(reason) = published {
                 let id = self.states[index].source.clone();
-                self.errors.push(ComponentError::new(&id, reason));
+                self.report(ComponentError::new(&id, reason));
             }
             let answers: Vec<Outgoing> = out[first..].to_vec();
             for answer in answers {
@@ -239,7 +259,7 @@ impl SimDriver {
                     offloads: &mut offloads,
                 };
                 if let Err(error) = self.components[index].on_answer(&input, &mut ctx) {
-                    self.errors.push(error);
+                    self.report(error);
                 }
             }
         }

@@ -202,7 +202,8 @@ fn planner(
         ""
     };
     if let Some(config) = &swaps.llm {
-        let llm = deixis_planner::llm::Llm::new(config.clone(), prompt).map_err(error)?;
+        let llm = deixis_planner::llm::Llm::new(config.clone(), prompt)
+            .map_err(|e| error(e.to_string()))?;
         return Ok((
             format!("planner=llm:{}{raycast}", config.model),
             pipeline::planner_llm(llm, method),

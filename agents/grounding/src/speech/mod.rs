@@ -13,11 +13,66 @@
 //! In synthetic studies the participant publishes `speech/words` itself; the planner reads
 //! the stream either way.
 
+use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 
 use deixis_runtime::{Component, ComponentError, Context, Incoming};
 use deixis_schemas::{AsrExchange, AsrWord, AudioChunk, Envelope, SpeechWords, Word};
 use sha2::Digest as _;
+
+/// Why audio could not be read or recognised; each names the file, worker or endpoint.
+#[derive(Debug, thiserror::Error)]
+pub enum SpeechError {
+    /// Audio that is not a WAV file deixis reads.
+    #[error("{0}")]
+    Wav(String),
+    /// The ASR worker process could not be started.
+    #[error("{}: cannot start the ASR worker: {source} (run `just setup`)", python.display())]
+    WorkerStart {
+        /// The Python that was to run it.
+        python: PathBuf,
+        /// Why.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The ASR worker did not start, exited or did not answer in time.
+    #[error("{}: {reason}", python.display())]
+    Worker {
+        /// The Python that runs it.
+        python: PathBuf,
+        /// What happened.
+        reason: String,
+    },
+    /// The audio could not be sent to the worker.
+    #[error("ASR worker: cannot send audio: {0}")]
+    WorkerPipe(#[source] std::io::Error),
+    /// The worker's answer was an error, or not an answer.
+    #[error("ASR worker: {0}")]
+    WorkerAnswer(String),
+    /// The transcription endpoint could not be reached or read.
+    #[error("{url}: {}", if source.is_timeout() { "timed out".to_string() } else { source.to_string() })]
+    Http {
+        /// The endpoint.
+        url: String,
+        /// The client's error.
+        #[source]
+        source: reqwest::Error,
+    },
+    /// The endpoint answered, but not with word timestamps.
+    #[error("{url}: {reason}")]
+    Endpoint {
+        /// The endpoint.
+        url: String,
+        /// What was wrong with its answer.
+        reason: String,
+    },
+    /// A recorded recogniser holds no answer for this audio.
+    #[error("speech=recorded: the recording holds no answer for this utterance (audio {0})")]
+    NotRecorded(String),
+    /// The recogniser failed on an earlier utterance (its lock is poisoned).
+    #[error("the recogniser failed on an earlier utterance")]
+    Earlier,
+}
 
 /// Version of the speech agent's behaviour, part of its build id.
 pub const COMPONENT_VERSION: u32 = 1;
@@ -43,7 +98,7 @@ pub trait Recogniser: Send {
     /// Name recorded in the build id (`whisper-tiny.en-<weights' hash>`, `http-<model>`).
     fn name(&self) -> String;
     /// Recognises one utterance.
-    fn transcribe(&mut self, pcm: &[i16], rate_hz: u32) -> Result<Vec<HeardWord>, String>;
+    fn transcribe(&mut self, pcm: &[i16], rate_hz: u32) -> Result<Vec<HeardWord>, SpeechError>;
     /// A remote recogniser's endpoint and model: its answers are recorded (`asr/exchange`) so
     /// a re-run can serve them offline. `None` for one that runs here.
     fn endpoint(&self) -> Option<(String, String)> {
@@ -91,14 +146,12 @@ impl Recogniser for RecordedRecogniser {
         "recorded".into()
     }
 
-    fn transcribe(&mut self, pcm: &[i16], rate_hz: u32) -> Result<Vec<HeardWord>, String> {
+    fn transcribe(&mut self, pcm: &[i16], rate_hz: u32) -> Result<Vec<HeardWord>, SpeechError> {
         let hash = audio_hash(pcm, rate_hz);
-        let e = self.answers.get(&hash).ok_or_else(|| {
-            format!(
-                "speech=recorded: the recording holds no answer for this utterance (audio {})",
-                &hash[..12]
-            )
-        })?;
+        let e = self
+            .answers
+            .get(&hash)
+            .ok_or_else(|| SpeechError::NotRecorded(hash[..12].to_string()))?;
         Ok(e.words
             .iter()
             .map(|w| HeardWord {
@@ -162,7 +215,7 @@ impl SpeechAgent {
         let number = self.next_utterance;
         self.next_utterance += 1;
         let recogniser = self.recogniser.clone();
-        let dropped = move |e: String, u: &Utterance| {
+        let dropped = move |e: SpeechError, u: &Utterance| {
             format!(
                 "utterance {number} at {:.3} s dropped: {e}",
                 u.start_ns as f64 / 1e9
@@ -172,7 +225,7 @@ impl SpeechAgent {
             ctx.offload("speech/words", move || {
                 let heard = recogniser
                     .lock()
-                    .map_err(|_| "the recogniser failed on an earlier utterance".to_string())
+                    .map_err(|_| SpeechError::Earlier)
                     .and_then(|mut r| r.transcribe(&u.samples, u.rate_hz))
                     .map_err(|e| dropped(e, &u))?;
                 Ok(words_event(number, &u, heard))
@@ -186,7 +239,7 @@ impl SpeechAgent {
         ctx.offload("asr/exchange", move || {
             let heard = recogniser
                 .lock()
-                .map_err(|_| "the recogniser failed on an earlier utterance".to_string())
+                .map_err(|_| SpeechError::Earlier)
                 .and_then(|mut r| r.transcribe(&u.samples, u.rate_hz))
                 .map_err(|e| dropped(e, &u))?;
             let exchange = AsrExchange {
@@ -327,10 +380,16 @@ mod tests {
         let wav = read_wav(&wav_bytes(&pcm, 16_000)).unwrap();
         assert_eq!((wav.rate_hz, wav.channels), (16_000, 1));
         assert_eq!(wav.samples, pcm);
-        assert!(read_wav(b"hello").unwrap_err().contains("not a WAV"));
+        assert!(read_wav(b"hello")
+            .unwrap_err()
+            .to_string()
+            .contains("not a WAV"));
         let mut float = wav_bytes(&pcm, 16_000);
         float[20] = 3; // IEEE float
-        assert!(read_wav(&float).unwrap_err().contains("only 16-bit PCM"));
+        assert!(read_wav(&float)
+            .unwrap_err()
+            .to_string()
+            .contains("only 16-bit PCM"));
         let cut = &wav_bytes(&pcm, 16_000)[..30];
         assert!(read_wav(cut).is_err());
     }

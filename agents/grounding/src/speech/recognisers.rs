@@ -12,7 +12,7 @@ use base64::Engine as _;
 use serde::Deserialize;
 
 use super::wav::wav_bytes;
-use super::{HeardWord, Recogniser, WORKER_SCRIPT};
+use super::{HeardWord, Recogniser, SpeechError, WORKER_SCRIPT};
 
 /// The project's venv Python (`just setup` installs faster-whisper and the model there), or
 /// `DEIXIS_PYTHON`.
@@ -86,7 +86,7 @@ fn model_name(reported: Option<String>) -> String {
 
 impl WhisperWorker {
     /// Starts the worker with `python` (and waits until the model is loaded).
-    pub fn start(python: &Path) -> Result<Self, String> {
+    pub fn start(python: &Path) -> Result<Self, SpeechError> {
         let mut child = Command::new(python)
             .arg("-c")
             .arg(WORKER_SCRIPT)
@@ -94,14 +94,13 @@ impl WhisperWorker {
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())
             .spawn()
-            .map_err(|e| {
-                format!(
-                    "{}: cannot start the ASR worker: {e} (run `just setup`)",
-                    python.display()
-                )
+            .map_err(|source| SpeechError::WorkerStart {
+                python: python.to_path_buf(),
+                source,
             })?;
-        let stdin = child.stdin.take().ok_or("ASR worker: no stdin")?;
-        let stdout = BufReader::new(child.stdout.take().ok_or("ASR worker: no stdout")?);
+        let no = |what: &str| SpeechError::WorkerAnswer(format!("no {what}"));
+        let stdin = child.stdin.take().ok_or_else(|| no("stdin"))?;
+        let stdout = BufReader::new(child.stdout.take().ok_or_else(|| no("stdout"))?);
         let (tx, lines) = channel();
         std::thread::spawn(move || {
             for line in stdout.lines() {
@@ -139,11 +138,13 @@ impl WhisperWorker {
         };
         let ready = worker.answer(WORKER_START_TIMEOUT)?;
         if ready.ready != Some(true) {
-            return Err(format!(
-                "{}: the ASR worker did not start: {}",
-                python.display(),
-                ready.error.unwrap_or_default()
-            ));
+            return Err(SpeechError::Worker {
+                python: python.to_path_buf(),
+                reason: format!(
+                    "the ASR worker did not start: {}",
+                    ready.error.unwrap_or_default()
+                ),
+            });
         }
         worker.model = model_name(ready.model);
         Ok(worker)
@@ -161,28 +162,31 @@ impl WhisperWorker {
             .unwrap_or_default()
     }
 
-    fn answer(&mut self, timeout: Duration) -> Result<WorkerAnswer, String> {
+    fn answer(&mut self, timeout: Duration) -> Result<WorkerAnswer, SpeechError> {
         let line = match self.lines.recv_timeout(timeout) {
             Ok(line) => line,
             Err(RecvTimeoutError::Timeout) => {
                 self.dead = true;
                 let _ = self.child.kill();
-                return Err(format!(
-                    "{}: the ASR worker did not answer within {} s (killed; the next utterance starts a new one)",
-                    self.python.display(),
-                    timeout.as_secs()
-                ));
+                return Err(SpeechError::Worker {
+                    python: self.python.clone(),
+                    reason: format!(
+                        "the ASR worker did not answer within {} s (killed; the next utterance starts a new one)",
+                        timeout.as_secs()
+                    ),
+                });
             }
             Err(RecvTimeoutError::Disconnected) => {
                 self.dead = true;
                 let why = self.stderr_tail();
-                return Err(format!(
-                    "{}: the ASR worker exited: {why}",
-                    self.python.display()
-                ));
+                return Err(SpeechError::Worker {
+                    python: self.python.clone(),
+                    reason: format!("the ASR worker exited: {why}"),
+                });
             }
         };
-        serde_json::from_str(&line).map_err(|e| format!("ASR worker: bad answer {line:?}: {e}"))
+        serde_json::from_str(&line)
+            .map_err(|e| SpeechError::WorkerAnswer(format!("bad answer {line:?}: {e}")))
     }
 }
 
@@ -198,7 +202,7 @@ impl Recogniser for WhisperWorker {
         self.model.clone()
     }
 
-    fn transcribe(&mut self, pcm: &[i16], rate_hz: u32) -> Result<Vec<HeardWord>, String> {
+    fn transcribe(&mut self, pcm: &[i16], rate_hz: u32) -> Result<Vec<HeardWord>, SpeechError> {
         if self.dead {
             // The build id was taken from the first worker: a restarted one must run the same
             // model, or its words would be recorded under another model's name.
@@ -207,9 +211,9 @@ impl Recogniser for WhisperWorker {
             if self.model != model {
                 let now = std::mem::replace(&mut self.model, model.clone());
                 self.dead = true;
-                return Err(format!(
-                    "ASR worker: restarted with model {now}, not {model}; the utterance is dropped"
-                ));
+                return Err(SpeechError::WorkerAnswer(format!(
+                    "restarted with model {now}, not {model}; the utterance is dropped"
+                )));
             }
         }
         let bytes: Vec<u8> = pcm.iter().flat_map(|s| s.to_le_bytes()).collect();
@@ -219,11 +223,11 @@ impl Recogniser for WhisperWorker {
         });
         if let Err(e) = writeln!(self.stdin, "{request}").and_then(|()| self.stdin.flush()) {
             self.dead = true;
-            return Err(format!("ASR worker: cannot send audio: {e}"));
+            return Err(SpeechError::WorkerPipe(e));
         }
         let answer = self.answer(WORKER_ANSWER_TIMEOUT)?;
         if let Some(e) = answer.error {
-            return Err(format!("ASR worker: {e}"));
+            return Err(SpeechError::WorkerAnswer(e));
         }
         Ok(answer
             .words
@@ -268,11 +272,14 @@ impl HttpRecogniser {
         model: &str,
         api_key: Option<String>,
         timeout: Duration,
-    ) -> Result<Self, String> {
+    ) -> Result<Self, SpeechError> {
         let client = reqwest::blocking::Client::builder()
             .timeout(timeout)
             .build()
-            .map_err(|e| format!("{base_url}: {e}"))?;
+            .map_err(|source| SpeechError::Http {
+                url: base_url.to_string(),
+                source,
+            })?;
         Ok(Self {
             client,
             url: format!("{}/audio/transcriptions", base_url.trim_end_matches('/')),
@@ -291,7 +298,7 @@ impl Recogniser for HttpRecogniser {
         Some((self.url.clone(), self.model.clone()))
     }
 
-    fn transcribe(&mut self, pcm: &[i16], rate_hz: u32) -> Result<Vec<HeardWord>, String> {
+    fn transcribe(&mut self, pcm: &[i16], rate_hz: u32) -> Result<Vec<HeardWord>, SpeechError> {
         // multipart/form-data by hand (a fixed boundary that cannot occur in the text fields).
         let boundary = "deixis-8c1f0d3e2b7a49c6";
         let mut body = Vec::new();
@@ -328,26 +335,25 @@ impl Recogniser for HttpRecogniser {
         if let Some(key) = &self.api_key {
             request = request.bearer_auth(key);
         }
-        let response = request.send().map_err(|e| {
-            if e.is_timeout() {
-                format!("{}: timed out", self.url)
-            } else {
-                format!("{}: {e}", self.url)
-            }
-        })?;
+        let http = |source| SpeechError::Http {
+            url: self.url.clone(),
+            source,
+        };
+        let endpoint = |reason: String| SpeechError::Endpoint {
+            url: self.url.clone(),
+            reason,
+        };
+        let response = request.send().map_err(http)?;
         let status = response.status();
-        let text = response.text().map_err(|e| format!("{}: {e}", self.url))?;
+        let text = response.text().map_err(http)?;
         if !status.is_success() {
             let head: String = text.chars().take(200).collect();
-            return Err(format!("{}: HTTP {status}: {head}", self.url));
+            return Err(endpoint(format!("HTTP {status}: {head}")));
         }
         let answer: HttpAnswer = serde_json::from_str(&text)
-            .map_err(|e| format!("{}: not a transcription: {e}", self.url))?;
+            .map_err(|e| endpoint(format!("not a transcription: {e}")))?;
         let words = answer.words.ok_or_else(|| {
-            format!(
-                "{}: the answer has no word timestamps (timestamp_granularities[]=word)",
-                self.url
-            )
+            endpoint("the answer has no word timestamps (timestamp_granularities[]=word)".into())
         })?;
         Ok(words
             .into_iter()

@@ -1,5 +1,7 @@
 //! WAV files: reading (PCM16, any channel count to mono) and writing.
 
+use super::SpeechError;
+
 /// Decoded PCM audio.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct Wav {
@@ -30,9 +32,11 @@ pub(super) fn mono(samples: &[i16], channels: u16) -> Vec<i16> {
 }
 
 /// Reads a RIFF/WAVE file of 16-bit PCM.
-pub fn read_wav(bytes: &[u8]) -> Result<Wav, String> {
+pub fn read_wav(bytes: &[u8]) -> Result<Wav, SpeechError> {
     if bytes.len() < 12 || &bytes[..4] != b"RIFF" || &bytes[8..12] != b"WAVE" {
-        return Err("not a WAV file (no RIFF/WAVE header)".into());
+        return Err(SpeechError::Wav(
+            "not a WAV file (no RIFF/WAVE header)".into(),
+        ));
     }
     let mut at = 12;
     let mut format: Option<(u16, u16, u32, u16)> = None;
@@ -44,25 +48,26 @@ pub fn read_wav(bytes: &[u8]) -> Result<Wav, String> {
         match id {
             b"fmt " => {
                 if size < 16 || body.len() < 16 {
-                    return Err("WAV fmt chunk is too short".into());
+                    return Err(SpeechError::Wav("WAV fmt chunk is too short".into()));
                 }
                 let u16_at = |k: usize| u16::from_le_bytes([body[k], body[k + 1]]);
                 let rate = u32::from_le_bytes([body[4], body[5], body[6], body[7]]);
                 format = Some((u16_at(0), u16_at(2), rate, u16_at(14)));
             }
             b"data" => {
-                let (tag, channels, rate, bits) =
-                    format.ok_or("WAV data chunk before its fmt chunk")?;
+                let (tag, channels, rate, bits) = format.ok_or_else(|| {
+                    SpeechError::Wav("WAV data chunk before its fmt chunk".into())
+                })?;
                 // 1 is PCM; 0xFFFE (extensible) carries PCM in these files too.
                 if !(tag == 1 || tag == 0xFFFE) || bits != 16 {
-                    return Err(format!(
+                    return Err(SpeechError::Wav(format!(
                         "WAV format {tag} with {bits}-bit samples: only 16-bit PCM is read"
-                    ));
+                    )));
                 }
                 if channels == 0 || rate == 0 {
-                    return Err(format!(
+                    return Err(SpeechError::Wav(format!(
                         "WAV with {channels} channels at {rate} Hz is not audio"
-                    ));
+                    )));
                 }
                 // espeak-ng writes a size of 0x7fffffff when streaming; take what is there.
                 let data = &body[..size.min(body.len())];
@@ -80,7 +85,7 @@ pub fn read_wav(bytes: &[u8]) -> Result<Wav, String> {
         }
         at += 8 + size + (size & 1);
     }
-    Err("WAV file has no data chunk".into())
+    Err(SpeechError::Wav("WAV file has no data chunk".into()))
 }
 
 /// A mono 16-bit PCM WAV file.

@@ -2,7 +2,6 @@
 //! their one way of writing a result.
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
 use anyhow::Context as _;
 
@@ -29,20 +28,12 @@ pub fn bench_exe() -> anyhow::Result<PathBuf> {
 
 /// A loopback TCP port nobody listens on (yet).
 pub fn free_port() -> anyhow::Result<u16> {
-    let listener =
-        std::net::TcpListener::bind("127.0.0.1:0").context("cannot find a free loopback port")?;
-    Ok(listener.local_addr()?.port())
+    deixis_runtime::process::free_loopback_port().context("cannot find a free loopback port")
 }
 
 /// Sends SIGINT to a child, as Ctrl-C would.
 pub fn interrupt(child: &std::process::Child) -> anyhow::Result<()> {
-    let status = Command::new("kill")
-        .arg("-INT")
-        .arg(child.id().to_string())
-        .status()
-        .context("cannot run kill")?;
-    anyhow::ensure!(status.success(), "kill -INT {} failed", child.id());
-    Ok(())
+    deixis_runtime::process::interrupt(child).context("cannot interrupt a child")
 }
 
 /// CPU time a process has used so far, all its threads, user and system, seconds (Linux:

@@ -441,6 +441,26 @@ impl<W: Write + Seek> SessionWriter<W> {
                 path: self.path.clone(),
             });
         };
+        self.append(
+            class,
+            channel_id,
+            sequence,
+            log_time_ns,
+            publish_time_ns,
+            payload,
+        )
+    }
+
+    /// Appends a message record of a declared channel to its lane's chunk.
+    fn append(
+        &mut self,
+        class: ChannelClass,
+        channel_id: u16,
+        sequence: u32,
+        log_time_ns: u64,
+        publish_time_ns: u64,
+        payload: &[u8],
+    ) -> Result<(), RecordingError> {
         let which = lane_of(class);
         let lane = &mut self.lanes[which];
         let offset = lane.records.len();
@@ -474,18 +494,14 @@ impl<W: Write + Seek> SessionWriter<W> {
         } else {
             seq as u32
         };
-        let which = lane_of(class);
-        let lane = &mut self.lanes[which];
-        let offset = lane.records.len();
-        mcap_out::message(
-            &mut lane.records,
+        self.append(
+            class,
             channel_id,
             sequence,
             log_time_ns,
             publish_time_ns,
             payload,
-        );
-        self.added(which, channel_id, offset, log_time_ns, class)
+        )
     }
 
     /// Writes one message of a known kind, checked as its payload is copied into the chunk:

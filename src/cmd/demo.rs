@@ -26,22 +26,14 @@ pub struct DemoArgs {
     timeout_s: f64,
 }
 
-/// A free loopback TCP port (bound, then released for zenoh to take).
+/// A loopback TCP port nobody listens on (yet).
 pub(crate) fn free_port() -> anyhow::Result<u16> {
-    let listener =
-        std::net::TcpListener::bind("127.0.0.1:0").context("cannot find a free loopback port")?;
-    Ok(listener.local_addr()?.port())
+    deixis_runtime::process::free_loopback_port().context("cannot find a free loopback port")
 }
 
 /// Sends SIGINT to a child, as Ctrl-C would.
 pub(crate) fn interrupt(child: &std::process::Child) -> anyhow::Result<()> {
-    let status = Command::new("kill")
-        .arg("-INT")
-        .arg(child.id().to_string())
-        .status()
-        .context("cannot run kill")?;
-    anyhow::ensure!(status.success(), "kill -INT {} failed", child.id());
-    Ok(())
+    deixis_runtime::process::interrupt(child).context("cannot run kill -INT")
 }
 
 /// Children stopped with SIGINT (and waited for) when the demo ends, however it ends.

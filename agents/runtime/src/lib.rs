@@ -12,6 +12,7 @@ mod error;
 #[cfg(feature = "live")]
 mod live;
 pub mod pool;
+pub mod process;
 mod seed;
 mod sim;
 

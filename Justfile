@@ -90,7 +90,7 @@ schemas: build
     "{{bin}}" schemas --out schemas/json
 
 # All benchmarks (release build), results under bench/results.
-bench: bench-micro bench-record bench-panda bench-study bench-planner bench-grounding bench-gesture bench-landmarks bench-replay bench-sensors bench-play bench-lab bench-tls
+bench: bench-micro bench-record bench-panda bench-study bench-planner bench-grounding bench-gesture bench-landmarks bench-replay bench-sensors bench-play bench-lab bench-tls bench-peers
 
 # Micro-benchmarks under criterion: IK, the planner's interpreter, the static gesture model
 # through ONNX Runtime (criterion's report under the target directory).
@@ -148,6 +148,20 @@ bench-sensors: setup
 bench-play:
     cargo build --release -p deixis -p deixis-bench
     "{{bench_bin}}" play --out bench/results/play.json
+
+# deixis beside ROS 1's rosbag record and a hand-written Python recorder (eclipse-zenoh + mcap),
+# with the ceilings (zenoh's and roscpp's raw subscribers, a bare writer, the disk): zero-loss
+# rates over a ladder, bursts, kill -9, and playback timed at a subscriber against rosbag play
+# (bench/results/peers.json, bench/peers.svg). Installs ROS 1 from Debian's packages and
+# eclipse-zenoh into the venv, and compiles the roscpp publisher and subscriber.
+bench-peers: setup
+    @test -x /usr/lib/rosbag/record -a -f /usr/include/std_msgs/UInt8MultiArray.h || {{apt}} ros-core ros-core-dev librosbag-dev python3-rosbag python3-std-msgs libstd-msgs-dev g++ >/dev/null || ({{apt_update}} && {{apt}} ros-core ros-core-dev librosbag-dev python3-rosbag python3-std-msgs libstd-msgs-dev g++ >/dev/null)
+    @"{{venv}}/bin/pip" install --quiet --disable-pip-version-check -r bench/peers/requirements.txt
+    mkdir -p "{{CARGO_TARGET_DIR}}/peers"
+    g++ -O2 -std=c++17 bench/peers/ros_pub.cpp -o "{{CARGO_TARGET_DIR}}/peers/ros_pub" $(pkg-config --cflags --libs roscpp std_msgs)
+    g++ -O2 -std=c++17 bench/peers/ros_count.cpp -o "{{CARGO_TARGET_DIR}}/peers/ros_count" $(pkg-config --cflags --libs roscpp std_msgs)
+    cargo build --release -p deixis -p deixis-bench
+    "{{bench_bin}}" peers --ros-bin "{{CARGO_TARGET_DIR}}/peers" --python "{{venv}}/bin/python" --out bench/results/peers.json --svg bench/peers.svg
 
 # A live lab across network namespaces (root): fake-sensors' 3 cameras at 30 Hz through a router
 # to the recorder; up-to-alive time, frame latency, throughput (bench/results/lab.json).

@@ -59,6 +59,8 @@ pub struct RecordSection {
     pub chunk_max_age_ms: u64,
     /// zstd level.
     pub zstd_level: u32,
+    /// The camera images' chunks: `zstd`, `lz4` or `none`.
+    pub image_compression: String,
     /// Queue bound, bytes.
     pub queue_bytes: usize,
 }
@@ -70,6 +72,7 @@ impl Default for RecordSection {
             chunk_bytes: 4 << 20,
             chunk_max_age_ms: 1000,
             zstd_level: 1,
+            image_compression: "zstd".into(),
             queue_bytes: 64 << 20,
         }
     }

@@ -7,8 +7,10 @@
 //! nothing that is replayed.
 #![allow(clippy::disallowed_methods)]
 
+pub mod compression;
 pub mod landmarks;
 pub mod panda;
+pub mod peers;
 pub mod planner;
 pub mod play;
 pub mod record;

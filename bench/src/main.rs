@@ -7,7 +7,9 @@
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
-use deixis_bench::{landmarks, panda, planner, play, record, referent, replay, study, tls};
+use deixis_bench::{
+    compression, landmarks, panda, peers, planner, play, record, referent, replay, study, tls,
+};
 
 /// deixis's benchmarks (`just bench`); results under bench/results.
 #[derive(Parser, Debug)]
@@ -43,6 +45,10 @@ enum Command {
     Arrivals(play::ArrivalsArgs),
     /// Frames through a router over mutual TLS against plain TCP.
     Tls(tls::TlsBenchArgs),
+    /// The image lane's compression (none, lz4, zstd 1) on rendered and noisy frames.
+    Compression(compression::CompressionArgs),
+    /// deixis beside ROS 1's rosbag, a hand-written Python recorder and the ceilings.
+    Peers(peers::PeersArgs),
 }
 
 fn main() -> ExitCode {
@@ -60,6 +66,8 @@ fn main() -> ExitCode {
         Command::Play(args) => play::run(&args),
         Command::Tls(args) => tls::run(&args),
         Command::Arrivals(args) => play::arrivals(&args),
+        Command::Peers(args) => peers::run(&args),
+        Command::Compression(args) => compression::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -247,7 +247,7 @@ fn load_file(
 /// Timing errors at the subscriber, µs: each message's lateness against the most punctual
 /// one (arrival minus recorded time, less the least of these), and the error of each
 /// inter-arrival time against the recorded one (consecutive messages of the whole load).
-fn timing(recorded: &[u64], arrivals: &[(u64, u64)], warmup: u64) -> serde_json::Value {
+pub(crate) fn timing(recorded: &[u64], arrivals: &[(u64, u64)], warmup: u64) -> serde_json::Value {
     let mut got: Vec<(u64, u64)> = arrivals
         .iter()
         .filter(|(seq, _)| *seq >= warmup && (*seq as usize) < recorded.len())
@@ -282,9 +282,14 @@ fn timing(recorded: &[u64], arrivals: &[(u64, u64)], warmup: u64) -> serde_json:
     })
 }
 
-/// Plays `file` at rate 1 with `deixis play` to a subscriber process of this benchmark and
-/// returns its arrivals.
-fn play_to_subscriber(file: &Path, count: u64, dir: &Path) -> anyhow::Result<Vec<(u64, u64)>> {
+/// Plays `file` at `rate` (0: as fast as it goes) with `deixis play` to a subscriber process
+/// of this benchmark and returns its arrivals.
+pub(crate) fn play_to_subscriber(
+    file: &Path,
+    count: u64,
+    dir: &Path,
+    rate: f64,
+) -> anyhow::Result<Vec<(u64, u64)>> {
     let endpoint = format!("tcp/127.0.0.1:{}", free_port()?);
     let out = dir.join("arrivals.txt");
     let mut subscriber = Command::new(bench_exe()?)
@@ -310,7 +315,7 @@ fn play_to_subscriber(file: &Path, count: u64, dir: &Path) -> anyhow::Result<Vec
     let status = Command::new(deixis_exe()?)
         .arg("play")
         .arg(file)
-        .args(["--rate", "1", "--connect", &endpoint])
+        .args(["--rate", &rate.to_string(), "--connect", &endpoint])
         .stdin(Stdio::null())
         .stderr(Stdio::null())
         .status()
@@ -328,19 +333,14 @@ fn play_to_subscriber(file: &Path, count: u64, dir: &Path) -> anyhow::Result<Vec
         .collect())
 }
 
-/// `play` timing where the messages arrive, against the recorded times: a 1 kHz stream of
-/// small events, and 3 cameras' RGB frames at 30 Hz; each played at rate 1 by a `deixis play`
-/// process to a subscriber in another. The first 0.5 s of each (while the subscriber's
-/// interest reaches the player) is left out.
-pub fn run(args: &PlayBenchArgs) -> anyhow::Result<()> {
+/// A 1 kHz stream of small events (`robot/say`) for `seconds`; the recorded time of each.
+pub(crate) fn small_file(file: &Path, seconds: f64) -> anyhow::Result<Vec<u64>> {
     use deixis_schemas::{RobotSay, SayKind};
-    let dir = scratch("play")?;
-    let file = dir.join("khz.mcap");
-    let small = load_file(
-        &file,
+    load_file(
+        file,
         &[("deixis/bench/play/robot/say", EventKind::RobotSay)],
         1_000_000,
-        args.seconds,
+        seconds,
         &|_, seq, at| {
             deixis_schemas::encode(&RobotSay {
                 envelope: Envelope {
@@ -353,8 +353,18 @@ pub fn run(args: &PlayBenchArgs) -> anyhow::Result<()> {
                 kind: SayKind::Statement,
             })
         },
-    )?;
-    let arrived = play_to_subscriber(&file, small.len() as u64, &dir)?;
+    )
+}
+
+/// `play` timing where the messages arrive, against the recorded times: a 1 kHz stream of
+/// small events, and 3 cameras' RGB frames at 30 Hz; each played at rate 1 by a `deixis play`
+/// process to a subscriber in another. The first 0.5 s of each (while the subscriber's
+/// interest reaches the player) is left out.
+pub fn run(args: &PlayBenchArgs) -> anyhow::Result<()> {
+    let dir = scratch("play")?;
+    let file = dir.join("khz.mcap");
+    let small = small_file(&file, args.seconds)?;
+    let arrived = play_to_subscriber(&file, small.len() as u64, &dir, 1.0)?;
     let small_timing = timing(&small, &arrived, 500);
     eprintln!("bench play: 1 kHz small events: {small_timing}");
     let _ = std::fs::remove_file(&file);
@@ -395,7 +405,7 @@ pub fn run(args: &PlayBenchArgs) -> anyhow::Result<()> {
         })
     };
     let frames = load_file(&file, &cameras, 33_333_333, args.frame_seconds, &frame)?;
-    let arrived = play_to_subscriber(&file, frames.len() as u64, &dir)?;
+    let arrived = play_to_subscriber(&file, frames.len() as u64, &dir, 1.0)?;
     // 0.5 s of 3 cameras at 30 Hz.
     let frame_timing = timing(&frames, &arrived, 45);
     eprintln!("bench play: 3 cameras at 30 Hz: {frame_timing}");

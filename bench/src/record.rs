@@ -36,6 +36,9 @@ pub struct PublishArgs {
     size: Size,
     #[arg(long)]
     count: u64,
+    /// Messages a second, on an absolute schedule (0: as fast as the bus takes them).
+    #[arg(long, default_value_t = 0.0)]
+    rate: f64,
     #[command(flatten)]
     bus: Endpoints,
 }
@@ -139,7 +142,14 @@ pub fn publish(args: &PublishArgs) -> anyhow::Result<()> {
         .wait()
         .map_err(|e| anyhow::anyhow!("cannot declare publisher on {key}: {e}"))?;
     let mut payload = Vec::with_capacity(sample.len() + 64);
+    let start = std::time::Instant::now();
     for seq in 0..args.count {
+        if args.rate > 0.0 {
+            let due = start + Duration::from_secs_f64(seq as f64 / args.rate);
+            if let Some(wait) = due.checked_duration_since(std::time::Instant::now()) {
+                std::thread::sleep(wait);
+            }
+        }
         let envelope = Envelope {
             source: "bench".into(),
             build: "bench/1".into(),

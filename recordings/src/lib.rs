@@ -19,8 +19,8 @@ pub use info::{info, AttachmentInfo, ChannelInfo, FileInfo};
 pub use map::MappedFile;
 pub use recover::{recover, RecoverReport};
 pub use writer::{
-    rename_synced, ChannelClass, RawChunk, SessionWriter, WriteOptions, WriterStats, LIBRARY,
-    PROFILE,
+    rename_synced, ChannelClass, ImageCompression, RawChunk, SessionWriter, WriteOptions,
+    WriterStats, LIBRARY, PROFILE,
 };
 
 /// Metadata record written when a session starts: study, session, participant, versions.

@@ -23,6 +23,42 @@ pub struct WriteOptions {
     pub chunk_max_age_ns: u64,
     /// zstd level (1 is fast; 0 means zstd's default).
     pub zstd_level: u32,
+    /// How the camera images' chunks are compressed (the events' are always zstd).
+    pub image_compression: ImageCompression,
+}
+
+/// How the image lane's chunks are compressed: what `just bench-compression` weighs (CPU per
+/// frame against bytes on disk, on rendered and on noisy frames).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum ImageCompression {
+    /// zstd at the writer's level.
+    #[default]
+    Zstd,
+    /// LZ4 (frame format, as MCAP's `lz4`).
+    Lz4,
+    /// None: the records as they are.
+    None,
+}
+
+impl ImageCompression {
+    /// Parses `zstd`, `lz4` or `none`.
+    pub fn parse(text: &str) -> Option<Self> {
+        match text {
+            "zstd" => Some(Self::Zstd),
+            "lz4" => Some(Self::Lz4),
+            "none" => Some(Self::None),
+            _ => None,
+        }
+    }
+
+    /// The chunk's compression as MCAP names it.
+    fn mcap_name(self) -> &'static str {
+        match self {
+            Self::Zstd => "zstd",
+            Self::Lz4 => "lz4",
+            Self::None => "",
+        }
+    }
 }
 
 impl Default for WriteOptions {
@@ -31,6 +67,7 @@ impl Default for WriteOptions {
             chunk_bytes: 4 << 20,
             chunk_max_age_ns: 1_000_000_000,
             zstd_level: 1,
+            image_compression: ImageCompression::Zstd,
         }
     }
 }
@@ -127,6 +164,19 @@ fn check_chunk(records: &[u8], compression: &str, size: u64, crc: u32) -> Result
             zstd::bulk::decompress(records, size as usize)
                 .map_err(|e| format!("the chunk does not decompress: {e}"))?,
         ),
+        "lz4" => {
+            let mut out = Vec::new();
+            std::io::Read::read_to_end(
+                &mut std::io::Read::take(
+                    lz4::Decoder::new(records)
+                        .map_err(|e| format!("the chunk does not decompress: {e}"))?,
+                    size + 1,
+                ),
+                &mut out,
+            )
+            .map_err(|e| format!("the chunk does not decompress: {e}"))?;
+            std::borrow::Cow::Owned(out)
+        }
         other => return Err(format!("cannot check a chunk compressed with {other:?}")),
     };
     if data.len() as u64 != size {
@@ -636,18 +686,44 @@ impl<W: Write + Seek> SessionWriter<W> {
         // (no fresh pages, no copy into the record body).
         let mut compressed = std::mem::take(&mut self.compressed);
         compressed.clear();
-        compressed.reserve(zstd::zstd_safe::compress_bound(lane.records.len()));
-        self.compressor
-            .compress_to_buffer(&lane.records, &mut compressed)
-            .map_err(|e| self.io(e))?;
+        let compression = if which == FRAMES {
+            self.options.image_compression
+        } else {
+            ImageCompression::Zstd
+        };
+        match compression {
+            ImageCompression::Zstd => {
+                compressed.reserve(zstd::zstd_safe::compress_bound(lane.records.len()));
+                self.compressor
+                    .compress_to_buffer(&lane.records, &mut compressed)
+                    .map_err(|e| self.io(e))?;
+            }
+            ImageCompression::Lz4 => {
+                let mut encoder = lz4::EncoderBuilder::new()
+                    .level(1)
+                    .build(std::mem::take(&mut compressed))
+                    .map_err(|e| self.io(e))?;
+                encoder.write_all(&lane.records).map_err(|e| self.io(e))?;
+                let (out, result) = encoder.finish();
+                result.map_err(|e| self.io(e))?;
+                compressed = out;
+            }
+            ImageCompression::None => {}
+        }
+        let body: &[u8] = if compression == ImageCompression::None {
+            &lane.records
+        } else {
+            &compressed
+        };
         let mut head = Body::default();
         head.u64(lane.start_ns)
             .u64(lane.end_ns)
             .u64(lane.records.len() as u64)
             .u32(lane.crc.finalize())
-            .str("zstd")
-            .u64(compressed.len() as u64);
-        let offset = self.emit_record_parts(op::CHUNK, &[&head.0, &compressed])?;
+            .str(compression.mcap_name())
+            .u64(body.len() as u64);
+        let compressed_size = body.len() as u64;
+        let offset = self.emit_record_parts(op::CHUNK, &[&head.0, body])?;
         let length = self.pos - offset;
         let mut message_index_offsets = BTreeMap::new();
         let index_start = self.pos;
@@ -663,8 +739,8 @@ impl<W: Write + Seek> SessionWriter<W> {
             length,
             message_index_offsets,
             message_index_length: self.pos - index_start,
-            compression: "zstd".into(),
-            compressed_size: compressed.len() as u64,
+            compression: compression.mcap_name().into(),
+            compressed_size,
             uncompressed_size: lane.records.len() as u64,
         });
         self.stats.chunks += 1;

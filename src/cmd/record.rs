@@ -80,10 +80,20 @@ pub fn run(args: &RecordArgs) -> anyhow::Result<ExitCode> {
     recorder.key = args.key.clone().unwrap_or(config.record.key.clone());
     recorder.duration = args.duration.map(Duration::from_secs_f64);
     recorder.queue_bytes = config.record.queue_bytes;
+    let image_compression = deixis_recordings::ImageCompression::parse(
+        &config.record.image_compression,
+    )
+    .ok_or_else(|| {
+        anyhow::anyhow!(
+            "[record] image_compression = {:?}: expected zstd, lz4 or none",
+            config.record.image_compression
+        )
+    })?;
     recorder.write = WriteOptions {
         chunk_bytes: config.record.chunk_bytes,
         chunk_max_age_ns: config.record.chunk_max_age_ms * 1_000_000,
         zstd_level: config.record.zstd_level,
+        image_compression,
     };
     let mut session = BTreeMap::new();
     let pick =

@@ -1,0 +1,194 @@
+//! Image-lane compression (`just bench-compression`): what none, lz4 and zstd level 1 cost and
+//! save on the frames a recorder stores. The frames are camera events as deixis records them
+//! (JSON, base64 pixels): the default study's scene seen by its 3 cameras at 640 x 480 (RGB and
+//! depth), as rendered, and with camera-like noise (Gaussian, 3 levels per colour channel, 4 mm
+//! of depth). Each option writes the same frames through the session writer; the figures are
+//! the writer's time per frame set and the bytes on disk, medians of alternating rounds.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use clap::Args;
+use deixis_participant::camera::{Body, Camera, Renderer};
+use deixis_participant::participant::static_bodies;
+use deixis_participant::Scene;
+use deixis_recordings::{ChannelClass, ImageCompression, SessionWriter, WriteOptions};
+use deixis_schemas::{CameraImage, Envelope, EventKind, FoxgloveTime};
+use rand::SeedableRng as _;
+
+use crate::util::{median, scratch, write_result};
+
+/// The flags of this benchmark.
+#[derive(Args, Debug)]
+pub struct CompressionArgs {
+    /// Where to write the JSON results.
+    #[arg(long, default_value = "bench/results/compression.json")]
+    out: PathBuf,
+    /// Frame sets (3 cameras, RGB and depth each) per file.
+    #[arg(long, default_value_t = 60)]
+    frames: usize,
+    /// Alternating rounds over the options.
+    #[arg(long, default_value_t = 5)]
+    rounds: usize,
+}
+
+/// One camera's RGB and depth events of a frame set.
+fn events(camera: &Camera, rgb: Vec<u8>, depth_mm: &[u16], seq: u64, at: u64) -> [Vec<u8>; 2] {
+    let intrinsics = camera.intrinsics;
+    let (w, h) = (intrinsics.width, intrinsics.height);
+    let image = |encoding: &str, step: u32, data: Vec<u8>| {
+        deixis_schemas::encode(&CameraImage {
+            envelope: Envelope {
+                source: "bench".into(),
+                seq,
+                stamp_ns: at,
+                ..Envelope::default()
+            },
+            timestamp: FoxgloveTime::default(),
+            frame_id: format!("camera_{}", camera.id),
+            width: w,
+            height: h,
+            encoding: encoding.into(),
+            step,
+            data,
+            intrinsics,
+        })
+    };
+    let depth: Vec<u8> = depth_mm.iter().flat_map(|d| d.to_le_bytes()).collect();
+    [image("rgb8", w * 3, rgb), image("16UC1", w * 2, depth)]
+}
+
+/// A frame set: each camera's (topic, event) pairs.
+type FrameSet = Vec<(String, Vec<u8>)>;
+
+/// The frame sets: each camera's events, rendered or with noise added.
+fn frame_sets(frames: usize, noisy: bool) -> anyhow::Result<Vec<FrameSet>> {
+    let scene =
+        Scene::built_in("fetch_tools").ok_or_else(|| anyhow::anyhow!("no fetch_tools scene"))?;
+    let world = scene.world();
+    let statics: Vec<Body> = static_bodies(&scene, &world);
+    let cameras = Camera::study_rig(640, 480);
+    let renderers: Vec<Renderer> = cameras
+        .iter()
+        .map(|c| Renderer::new(c.clone(), &statics))
+        .collect();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+    let mut sets = Vec::with_capacity(frames);
+    for k in 0..frames {
+        let at = 1_700_000_000_000_000_000 + k as u64 * 33_333_333;
+        let mut set = Vec::new();
+        for (camera, renderer) in cameras.iter().zip(&renderers) {
+            let frame = renderer.render(&[]);
+            let (mut rgb, mut depth) = (frame.rgb, frame.depth_mm);
+            if noisy {
+                for v in &mut rgb {
+                    let n: f64 = deixis_participant::hand::gaussian(&mut rng) * 3.0;
+                    *v = (f64::from(*v) + n).round().clamp(0.0, 255.0) as u8;
+                }
+                for d in depth.iter_mut().filter(|d| **d > 0) {
+                    let n: f64 = deixis_participant::hand::gaussian(&mut rng) * 4.0;
+                    *d = (f64::from(*d) + n).round().clamp(1.0, 65535.0) as u16;
+                }
+            }
+            let [rgb, depth] = events(camera, rgb, &depth, k as u64, at);
+            set.push((format!("deixis/bench/c/camera/{}/rgb", camera.id), rgb));
+            set.push((format!("deixis/bench/c/camera/{}/depth", camera.id), depth));
+        }
+        sets.push(set);
+    }
+    Ok(sets)
+}
+
+/// Writes the frame sets with one option: (seconds, file bytes).
+fn write(
+    sets: &[FrameSet],
+    option: ImageCompression,
+    file: &std::path::Path,
+) -> anyhow::Result<(f64, u64)> {
+    let start = Instant::now();
+    let mut w = SessionWriter::create(
+        file,
+        WriteOptions {
+            image_compression: option,
+            ..WriteOptions::default()
+        },
+    )?;
+    for (k, set) in sets.iter().enumerate() {
+        let at = 1_700_000_000_000_000_000 + k as u64 * 33_333_333;
+        for (topic, payload) in set {
+            w.write(
+                topic,
+                ChannelClass::Known(EventKind::CameraImage),
+                payload,
+                at,
+                at,
+                k as u64,
+            )?;
+        }
+        w.tick(at)?;
+    }
+    w.finish()?;
+    let seconds = start.elapsed().as_secs_f64();
+    Ok((seconds, std::fs::metadata(file)?.len()))
+}
+
+/// Runs this benchmark and writes its result to `args.out`.
+pub fn run(args: &CompressionArgs) -> anyhow::Result<()> {
+    let dir = scratch("compression")?;
+    let options = [
+        ("none", ImageCompression::None),
+        ("lz4", ImageCompression::Lz4),
+        ("zstd1", ImageCompression::Zstd),
+    ];
+    let mut rows = serde_json::Map::new();
+    for (kind, noisy) in [("rendered", false), ("noisy", true)] {
+        let sets = frame_sets(args.frames, noisy)?;
+        let input: u64 = sets.iter().flatten().map(|(_, p)| p.len() as u64).sum();
+        let mut times: Vec<Vec<f64>> = vec![Vec::new(); options.len()];
+        let mut sizes = vec![0_u64; options.len()];
+        for round in 0..args.rounds.max(1) {
+            for k in 0..options.len() {
+                let i = (k + round) % options.len();
+                let file = dir.join(format!("{}.mcap", options[i].0));
+                let (s, bytes) = write(&sets, options[i].1, &file)?;
+                times[i].push(s);
+                sizes[i] = bytes;
+                let _ = std::fs::remove_file(&file);
+            }
+        }
+        let mut by_option = serde_json::Map::new();
+        for (i, (name, _)) in options.iter().enumerate() {
+            let s = median(&times[i]);
+            by_option.insert(
+                (*name).into(),
+                serde_json::json!({
+                    "ms_per_frame_set": s * 1e3 / sets.len() as f64,
+                    "input_mb_per_s": input as f64 / 1e6 / s,
+                    "file_mb": sizes[i] as f64 / 1e6,
+                    "ratio_of_input": sizes[i] as f64 / input as f64,
+                    // Of one core: the writer's share of a 30 Hz stream of these frame sets.
+                    "core_share_at_30_hz": s / sets.len() as f64 * 30.0,
+                }),
+            );
+        }
+        eprintln!(
+            "bench compression: {kind}: {}",
+            serde_json::Value::Object(by_option.clone())
+        );
+        rows.insert(
+            kind.into(),
+            serde_json::json!({"frame_sets": sets.len(), "input_mb": input as f64 / 1e6, "options": by_option}),
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+    let result = serde_json::json!({
+        "command": "just bench-compression",
+        "cameras": 3,
+        "width": 640,
+        "height": 480,
+        "streams": "rgb8 and 16UC1 depth per camera, as JSON events (base64)",
+        "rounds": args.rounds,
+        "frames": rows,
+    });
+    write_result(&args.out, &result)
+}

@@ -1,0 +1,730 @@
+//! deixis beside its peers (`just bench-peers`): ROS 1's `rosbag record` (Debian's packages, a
+//! roscpp publisher), a hand-written Python recorder (the official `eclipse-zenoh` and `mcap`
+//! packages), and the ceilings: zenoh's raw subscriber, a bare writer (each payload appended to
+//! a file from zenoh's callback), ROS's raw subscriber, and the disk's sequential write rate.
+//!
+//! Every sink gets the same load on the same machine in the same run: small events (a
+//! `robot/say` of about 100 bytes; 100-byte `std_msgs/UInt8MultiArray` for ROS) and camera
+//! frames (a 320 x 240 RGB image: 300 KB as deixis's JSON, 230 KB raw for ROS). For each sink
+//! and load, a ladder of rates is climbed until a rung loses a message: the highest rung with
+//! no loss is the sink's zero-loss rate in that round; then one run as fast as the publisher
+//! goes says what is lost past it. Rounds alternate the order of the sinks; the figures are
+//! medians over the rounds. A kill -9 of each recorder after a run says what a crash costs,
+//! and `play` is timed against `rosbag play` at a subscriber of each.
+
+use std::io::BufRead as _;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use anyhow::Context as _;
+use clap::Args;
+
+use crate::util::{
+    bench_exe, cpu_seconds, deixis_exe, free_port, interrupt, median, peak_rss, scratch,
+    write_result,
+};
+
+/// The flags of this benchmark.
+#[derive(Args, Debug)]
+pub struct PeersArgs {
+    /// Where to write the JSON results.
+    #[arg(long, default_value = "bench/results/peers.json")]
+    out: PathBuf,
+    /// Where to write the plot.
+    #[arg(long, default_value = "bench/peers.svg")]
+    svg: PathBuf,
+    /// Rounds (the sinks in a rotated order each round); medians are reported.
+    #[arg(long, default_value_t = 5)]
+    rounds: usize,
+    /// Seconds of publishing per rung of the ladder.
+    #[arg(long, default_value_t = 2.0)]
+    seconds: f64,
+    /// The ladder for small events, messages a second.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "1000,2000,5000,10000,20000,50000,100000,200000"
+    )]
+    small_rates: Vec<f64>,
+    /// The ladder for frames, frames a second.
+    #[arg(long, value_delimiter = ',', default_value = "30,90,180,300,600,1000")]
+    frame_rates: Vec<f64>,
+    /// Messages of the as-fast-as-possible run, small events.
+    #[arg(long, default_value_t = 100_000)]
+    burst_small: u64,
+    /// Messages of the as-fast-as-possible run, frames.
+    #[arg(long, default_value_t = 1_500)]
+    burst_frames: u64,
+    /// The folder of the compiled ROS helpers (`ros_pub`, `ros_count`).
+    #[arg(long)]
+    ros_bin: PathBuf,
+    /// The venv's Python (eclipse-zenoh and mcap installed).
+    #[arg(long)]
+    python: PathBuf,
+    /// The Python with Debian's ROS modules (python3-rosbag).
+    #[arg(long, default_value = "/usr/bin/python3")]
+    ros_python: PathBuf,
+    /// The folder of the peers' scripts (py_recorder.py, count_mcap.py, count_bag.py).
+    #[arg(long, default_value = "bench/peers")]
+    scripts: PathBuf,
+}
+
+/// Who receives the load.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Sink {
+    /// zenoh's raw subscriber, counting only.
+    ZenohRaw,
+    /// zenoh's raw subscriber appending each payload to a file.
+    BareWriter,
+    /// `deixis record`.
+    Deixis,
+    /// The hand-written Python recorder.
+    Python,
+    /// roscpp's raw subscriber, counting only.
+    RosRaw,
+    /// `rosbag record` (its C++ recorder, signalled directly).
+    Rosbag,
+}
+
+const SINKS: [Sink; 6] = [
+    Sink::ZenohRaw,
+    Sink::BareWriter,
+    Sink::Deixis,
+    Sink::Python,
+    Sink::RosRaw,
+    Sink::Rosbag,
+];
+
+impl Sink {
+    fn name(self) -> &'static str {
+        match self {
+            Sink::ZenohRaw => "zenoh raw subscriber (ceiling)",
+            Sink::BareWriter => "bare writer (ceiling)",
+            Sink::Deixis => "deixis record",
+            Sink::Python => "Python recorder (eclipse-zenoh + mcap)",
+            Sink::RosRaw => "roscpp raw subscriber (ROS ceiling)",
+            Sink::Rosbag => "rosbag record (ROS 1)",
+        }
+    }
+    /// The file a sink writes (rosbag names its own `.bag`).
+    fn file(self, dir: &Path) -> PathBuf {
+        dir.join(match self {
+            Sink::Rosbag => "rosbag.bag".to_string(),
+            Sink::Deixis | Sink::Python => format!("{}.mcap", self.key()),
+            _ => format!("{}.out", self.key()),
+        })
+    }
+    fn key(self) -> &'static str {
+        match self {
+            Sink::ZenohRaw => "zenoh_raw",
+            Sink::BareWriter => "bare_writer",
+            Sink::Deixis => "deixis",
+            Sink::Python => "python",
+            Sink::RosRaw => "ros_raw",
+            Sink::Rosbag => "rosbag",
+        }
+    }
+    fn ros(self) -> bool {
+        matches!(self, Sink::RosRaw | Sink::Rosbag)
+    }
+}
+
+/// The two loads.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Load {
+    Small,
+    Frame,
+}
+
+impl Load {
+    fn key(self) -> &'static str {
+        match self {
+            Load::Small => "small",
+            Load::Frame => "frame",
+        }
+    }
+    /// The payload's size for ROS (deixis's is its JSON event, measured).
+    fn ros_bytes(self) -> u64 {
+        match self {
+            Load::Small => 100,
+            Load::Frame => 320 * 240 * 3,
+        }
+    }
+}
+
+/// What one run gave.
+#[derive(Clone, Debug, Default)]
+struct Run {
+    sent: u64,
+    received: u64,
+    payload_bytes: u64,
+    span_ns: u64,
+    cpu_s: Option<f64>,
+    peak_rss: Option<u64>,
+}
+
+impl Run {
+    fn lost(&self) -> u64 {
+        self.sent.saturating_sub(self.received)
+    }
+}
+
+/// A running ROS master on its own port, stopped when dropped.
+struct RosMaster {
+    child: Child,
+    uri: String,
+}
+
+impl RosMaster {
+    fn start(dir: &Path) -> anyhow::Result<Self> {
+        let port = free_port()?;
+        let child = Command::new("rosmaster")
+            .args(["--core", "-p", &port.to_string()])
+            .env("ROS_HOME", dir.join("ros"))
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .context("cannot start rosmaster (run `just bench-peers`, which installs ROS 1)")?;
+        std::thread::sleep(Duration::from_secs(2));
+        Ok(Self {
+            child,
+            uri: format!("http://127.0.0.1:{port}"),
+        })
+    }
+}
+
+impl Drop for RosMaster {
+    fn drop(&mut self) {
+        let _ = interrupt(&self.child);
+        let _ = self.child.wait();
+    }
+}
+
+/// Everything a run needs.
+struct Bench<'a> {
+    args: &'a PeersArgs,
+    deixis: PathBuf,
+    helpers: PathBuf,
+    dir: PathBuf,
+    master: RosMaster,
+}
+
+impl Bench<'_> {
+    fn ros(&self, program: &Path) -> Command {
+        let mut c = Command::new(program);
+        c.env("ROS_MASTER_URI", &self.master.uri)
+            .env("ROS_HOSTNAME", "127.0.0.1")
+            .env("ROS_HOME", self.dir.join("ros"));
+        c
+    }
+
+    fn json_of(out: &[u8]) -> serde_json::Value {
+        String::from_utf8_lossy(out)
+            .lines()
+            .rev()
+            .find_map(|l| serde_json::from_str(l).ok())
+            .unwrap_or(serde_json::Value::Null)
+    }
+
+    /// Starts a sink; returns it and the file it writes (if any).
+    fn start_sink(&self, sink: Sink, endpoint: &str, count: u64) -> anyhow::Result<Child> {
+        let file = sink.file(&self.dir);
+        let _ = std::fs::remove_file(&file);
+        let _ = std::fs::remove_file(format!("{}.active", file.display()));
+        let mut command = match sink {
+            Sink::ZenohRaw | Sink::BareWriter => {
+                let mut c = Command::new(&self.helpers);
+                c.args(["count", "--key", "deixis/bench/**", "--listen", endpoint]);
+                c.args(["--count", &count.to_string()]);
+                if sink == Sink::BareWriter {
+                    c.arg("--write").arg(&file);
+                }
+                c
+            }
+            Sink::Deixis => {
+                let mut c = Command::new(&self.deixis);
+                c.args(["record", "--json", "--key", "deixis/bench/**", "--listen"]);
+                c.arg(endpoint).arg("--out").arg(&file);
+                c
+            }
+            Sink::Python => {
+                let mut c = Command::new(&self.args.python);
+                c.arg(self.args.scripts.join("py_recorder.py"));
+                c.args(["--key", "deixis/bench/**", "--listen", endpoint, "--out"]);
+                c.arg(&file);
+                c
+            }
+            Sink::RosRaw => {
+                let mut c = self.ros(&self.args.ros_bin.join("ros_count"));
+                c.args(["/deixis_bench", &count.to_string()]).arg(&file);
+                c
+            }
+            Sink::Rosbag => {
+                let mut c = self.ros(Path::new("/usr/lib/rosbag/record"));
+                c.arg("-O").arg(&file).arg("/deixis_bench");
+                c
+            }
+        };
+        let mut child = command
+            .stdin(Stdio::null())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::null())
+            .spawn()
+            .with_context(|| format!("cannot start {}", sink.name()))?;
+        if sink == Sink::RosRaw {
+            let mut ready = String::new();
+            if let Some(out) = child.stdout.as_mut() {
+                std::io::BufReader::new(out).read_line(&mut ready)?;
+            }
+        }
+        Ok(child)
+    }
+
+    /// The publisher for a sink: deixis-bench's zenoh publisher or the roscpp one.
+    fn publish(
+        &self,
+        sink: Sink,
+        load: Load,
+        endpoint: &str,
+        count: u64,
+        rate: f64,
+    ) -> anyhow::Result<()> {
+        let out = if sink.ros() {
+            self.ros(&self.args.ros_bin.join("ros_pub"))
+                .arg("/deixis_bench")
+                .arg(count.to_string())
+                .arg(load.ros_bytes().to_string())
+                .arg(rate.to_string())
+                .arg("1")
+                .stderr(Stdio::null())
+                .output()
+        } else {
+            Command::new(&self.helpers)
+                .args(["publish", "--size", load.key(), "--connect", endpoint])
+                .args(["--count", &count.to_string(), "--rate", &rate.to_string()])
+                .stderr(Stdio::null())
+                .output()
+        }
+        .context("cannot run the publisher")?;
+        anyhow::ensure!(
+            out.status.success(),
+            "the publisher for {} failed",
+            sink.name()
+        );
+        Ok(())
+    }
+
+    /// How many messages a recorder's file holds.
+    fn count_file(&self, sink: Sink) -> anyhow::Result<u64> {
+        let file = sink.file(&self.dir);
+        let out = match sink {
+            Sink::Deixis | Sink::Python => Command::new(&self.args.python)
+                .arg(self.args.scripts.join("count_mcap.py"))
+                .arg(&file)
+                .output()?,
+            Sink::Rosbag => {
+                let active = PathBuf::from(format!("{}.active", file.display()));
+                let path = if file.exists() { file } else { active };
+                Command::new(&self.args.ros_python)
+                    .arg(self.args.scripts.join("count_bag.py"))
+                    .arg(&path)
+                    .output()?
+            }
+            _ => anyhow::bail!("{} writes no file", sink.name()),
+        };
+        Ok(Self::json_of(&out.stdout)["messages"].as_u64().unwrap_or(0))
+    }
+
+    /// One run: the sink, then `count` messages at `rate` (0: as fast as it goes).
+    fn run(&self, sink: Sink, load: Load, count: u64, rate: f64) -> anyhow::Result<Run> {
+        let endpoint = format!("tcp/127.0.0.1:{}", free_port()?);
+        let child = self.start_sink(sink, &endpoint, count)?;
+        let started = Instant::now();
+        if sink == Sink::Rosbag {
+            // rosbag subscribes once it has asked the master; the publisher waits for it too.
+            std::thread::sleep(Duration::from_millis(500));
+        }
+        let published = self.publish(sink, load, &endpoint, count, rate);
+        let pid = child.id();
+        let (cpu_s, peak) = (cpu_seconds(&pid.to_string()), peak_rss(pid));
+        let recorder = matches!(sink, Sink::Deixis | Sink::Python | Sink::Rosbag);
+        if recorder {
+            interrupt(&child)?;
+        }
+        let output = child.wait_with_output()?;
+        published?;
+        let json = Self::json_of(&output.stdout);
+        let received = match sink {
+            Sink::Rosbag => self.count_file(sink)?,
+            _ => json
+                .get("messages")
+                .or(json.get("received"))
+                .and_then(serde_json::Value::as_u64)
+                .unwrap_or(0),
+        };
+        let payload_bytes = json["payload_bytes"]
+            .as_u64()
+            .unwrap_or_else(|| received * load.ros_bytes());
+        let span_ns = json["span"]["end_ns"]
+            .as_u64()
+            .zip(json["span"]["start_ns"].as_u64())
+            .map(|(e, s)| e - s)
+            .or(json["span_ns"].as_u64())
+            .unwrap_or_else(|| started.elapsed().as_nanos() as u64);
+        Ok(Run {
+            sent: count,
+            received,
+            payload_bytes,
+            span_ns,
+            cpu_s: if recorder { cpu_s } else { None },
+            peak_rss: if recorder { peak } else { None },
+        })
+    }
+
+    /// What a kill -9 right after the last message costs a recorder: the messages its file
+    /// holds then (deixis's after `deixis recover`, rosbag's after a reindex).
+    fn killed(&self, sink: Sink, count: u64, rate: f64) -> anyhow::Result<serde_json::Value> {
+        let endpoint = format!("tcp/127.0.0.1:{}", free_port()?);
+        let mut child = self.start_sink(sink, &endpoint, count)?;
+        if sink == Sink::Rosbag {
+            std::thread::sleep(Duration::from_millis(500));
+        }
+        let published = self.publish(sink, Load::Small, &endpoint, count, rate);
+        child.kill()?;
+        child.wait()?;
+        published?;
+        let readable = if sink == Sink::Deixis {
+            let file = Sink::Deixis.file(&self.dir);
+            let fixed = self.dir.join("deixis-recovered.mcap");
+            let status = Command::new(&self.deixis)
+                .arg("recover")
+                .arg(&file)
+                .arg("--out")
+                .arg(&fixed)
+                .stdout(Stdio::null())
+                .stderr(Stdio::null())
+                .status()?;
+            anyhow::ensure!(status.success(), "deixis recover failed");
+            std::fs::rename(&fixed, &file)?;
+            self.count_file(sink)?
+        } else {
+            self.count_file(sink)?
+        };
+        Ok(serde_json::json!({
+            "sent": count,
+            "readable_after_kill_9": readable,
+            "lost": count.saturating_sub(readable),
+        }))
+    }
+}
+
+/// The disk's sequential write rate: 1 GiB through dd with fdatasync, MB/s.
+fn disk_rate(dir: &Path) -> anyhow::Result<f64> {
+    let file = dir.join("dd.bin");
+    let out = Command::new("dd")
+        .args(["if=/dev/zero", "bs=1M", "count=1024", "conv=fdatasync"])
+        .arg(format!("of={}", file.display()))
+        .output()
+        .context("cannot run dd")?;
+    let _ = std::fs::remove_file(&file);
+    let text = String::from_utf8_lossy(&out.stderr);
+    // "1073741824 bytes (1.1 GB, 1.0 GiB) copied, 2.1 s, 511 MB/s"
+    let rate = text
+        .rsplit(", ")
+        .next()
+        .and_then(|r| {
+            let (v, unit) = r.trim().split_once(' ')?;
+            let v: f64 = v.parse().ok()?;
+            Some(match unit {
+                u if u.starts_with("GB") => v * 1e3,
+                u if u.starts_with("kB") => v / 1e3,
+                _ => v,
+            })
+        })
+        .ok_or_else(|| anyhow::anyhow!("dd printed no rate: {text}"))?;
+    Ok(rate)
+}
+
+/// `rosbag play` and `deixis play` of a 1 kHz stream, each timed at a subscriber of its own
+/// bus in another process (ROS: roscpp's; deixis: zenoh's).
+fn playback(bench: &Bench<'_>, seconds: f64) -> anyhow::Result<serde_json::Value> {
+    let n = (seconds * 1000.0) as u64;
+    let bag = bench.dir.join("khz.bag");
+    let status = Command::new(&bench.args.ros_python)
+        .arg(bench.args.scripts.join("write_bag.py"))
+        .arg(&bag)
+        .arg(n.to_string())
+        .status()
+        .context("cannot write the bag")?;
+    anyhow::ensure!(status.success(), "write_bag.py failed");
+    let recorded: Vec<u64> = (0..n).map(|i| i * 1_000_000).collect();
+    let mut rounds = Vec::new();
+    for immediate in [false, true] {
+        let arrivals = bench.dir.join("ros-arrivals.txt");
+        let mut counter = bench
+            .ros(&bench.args.ros_bin.join("ros_count"))
+            .args(["/deixis_bench", &n.to_string()])
+            .arg(&arrivals)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::null())
+            .spawn()?;
+        let mut ready = String::new();
+        if let Some(out) = counter.stdout.as_mut() {
+            std::io::BufReader::new(out).read_line(&mut ready)?;
+        }
+        let start = Instant::now();
+        let mut play = bench.ros(Path::new("/usr/lib/rosbag/play"));
+        play.arg("--wait-for-subscribers").arg("-q");
+        if immediate {
+            play.arg("--immediate");
+        }
+        let status = play
+            .arg(&bag)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .status()?;
+        let wall = start.elapsed().as_secs_f64();
+        anyhow::ensure!(status.success(), "rosbag play failed");
+        counter.wait()?;
+        let got = read_arrivals(&arrivals)?;
+        rounds.push((immediate, wall, got));
+    }
+    let (_, _, ros_timed) = &rounds[0];
+    let ros_timing = crate::play::timing(&recorded, ros_timed, 500);
+    let (_, ros_fast_wall, ros_fast) = &rounds[1];
+    // deixis play of the same stream: the play benchmark's file and subscriber.
+    let file = bench.dir.join("khz.mcap");
+    let deixis_recorded = crate::play::small_file(&file, seconds)?;
+    let arrived = crate::play::play_to_subscriber(&file, n, &bench.dir, 1.0)?;
+    let deixis_timing = crate::play::timing(&deixis_recorded, &arrived, 500);
+    let start = Instant::now();
+    let fast = crate::play::play_to_subscriber(&file, n, &bench.dir, 0.0)?;
+    let deixis_fast_wall = start.elapsed().as_secs_f64();
+    Ok(serde_json::json!({
+        "messages": n,
+        "rate_hz": 1000,
+        "rosbag_play": {"timing": ros_timing, "immediate": {"received": ros_fast.len(), "wall_s": ros_fast_wall, "note": "rosbag play --immediate, wall time of the whole process"}},
+        "deixis_play": {"timing": deixis_timing, "as_fast_as_possible": {"received": fast.len(), "wall_s": deixis_fast_wall, "note": "deixis play --rate 0 with its subscriber, wall time of the whole run"}},
+    }))
+}
+
+fn read_arrivals(path: &Path) -> anyhow::Result<Vec<(u64, u64)>> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    Ok(text
+        .lines()
+        .filter_map(|l| {
+            let (seq, at) = l.split_once(' ')?;
+            Some((seq.parse().ok()?, at.parse().ok()?))
+        })
+        .collect())
+}
+
+/// One sink's figures for one load over the rounds.
+#[derive(Default)]
+struct Figures {
+    zero_loss_rates: Vec<f64>,
+    zero_loss_mb_s: Vec<f64>,
+    burst_rates: Vec<f64>,
+    burst_lost: Vec<u64>,
+    cpu_share: Vec<f64>,
+    peak_rss_mb: Vec<f64>,
+}
+
+/// Runs the benchmark and writes `args.out` and `args.svg`.
+pub fn run(args: &PeersArgs) -> anyhow::Result<()> {
+    let dir = scratch("peers")?;
+    let bench = Bench {
+        args,
+        deixis: deixis_exe()?,
+        helpers: bench_exe()?,
+        master: RosMaster::start(&dir)?,
+        dir: dir.clone(),
+    };
+    let disk_mb_s = disk_rate(&dir)?;
+    eprintln!("bench peers: disk {disk_mb_s:.0} MB/s (dd, 1 GiB, fdatasync)");
+    let mut results = serde_json::Map::new();
+    for load in [Load::Small, Load::Frame] {
+        let (ladder, burst) = match load {
+            Load::Small => (&args.small_rates, args.burst_small),
+            Load::Frame => (&args.frame_rates, args.burst_frames),
+        };
+        let mut figures: Vec<Figures> = SINKS.iter().map(|_| Figures::default()).collect();
+        for round in 0..args.rounds.max(1) {
+            for k in 0..SINKS.len() {
+                let i = (k + round) % SINKS.len();
+                let sink = SINKS[i];
+                let mut best = (0.0, 0.0);
+                let mut at_best: Option<Run> = None;
+                for &rate in ladder {
+                    let count = ((rate * args.seconds) as u64).max(10);
+                    let r = bench.run(sink, load, count, rate)?;
+                    eprintln!(
+                        "bench peers: {} {} round {round}: {rate} /s -> {} of {} ({} lost)",
+                        load.key(),
+                        sink.key(),
+                        r.received,
+                        r.sent,
+                        r.lost()
+                    );
+                    if r.lost() > 0 {
+                        break;
+                    }
+                    let per = r.payload_bytes as f64 / r.received.max(1) as f64;
+                    best = (rate, rate * per / 1e6);
+                    at_best = Some(r);
+                }
+                let f = &mut figures[i];
+                f.zero_loss_rates.push(best.0);
+                f.zero_loss_mb_s.push(best.1);
+                if let Some(r) = at_best {
+                    if let Some(cpu) = r.cpu_s {
+                        f.cpu_share.push(cpu / (r.span_ns.max(1) as f64 / 1e9));
+                    }
+                    if let Some(peak) = r.peak_rss {
+                        f.peak_rss_mb.push(peak as f64 / 1e6);
+                    }
+                }
+                let r = bench.run(sink, load, burst, 0.0)?;
+                eprintln!(
+                    "bench peers: {} {} round {round}: as fast as it goes -> {} of {}",
+                    load.key(),
+                    sink.key(),
+                    r.received,
+                    r.sent
+                );
+                f.burst_rates
+                    .push(r.received as f64 / (r.span_ns.max(1) as f64 / 1e9));
+                f.burst_lost.push(r.lost());
+            }
+        }
+        let mut rows = serde_json::Map::new();
+        for (sink, f) in SINKS.iter().zip(&figures) {
+            let lost: Vec<f64> = f.burst_lost.iter().map(|l| *l as f64).collect();
+            rows.insert(
+                sink.key().into(),
+                serde_json::json!({
+                    "name": sink.name(),
+                    "zero_loss_msgs_per_s": median(&f.zero_loss_rates),
+                    "zero_loss_mb_per_s": median(&f.zero_loss_mb_s),
+                    "zero_loss_by_round": f.zero_loss_rates,
+                    "burst": {"messages": burst, "received_per_s": median(&f.burst_rates), "lost": median(&lost), "lost_by_round": f.burst_lost},
+                    "cpu_cores_at_zero_loss_rate": (!f.cpu_share.is_empty()).then(|| median(&f.cpu_share)),
+                    "peak_rss_mb_at_zero_loss_rate": (!f.peak_rss_mb.is_empty()).then(|| median(&f.peak_rss_mb)),
+                }),
+            );
+        }
+        let rate = |k: &str| rows[k]["zero_loss_msgs_per_s"].as_f64().unwrap_or(0.0);
+        let ratio = |a: &str, b: &str| {
+            let d = rate(b);
+            (d > 0.0).then(|| rate(a) / d)
+        };
+        let ratios = serde_json::json!({
+            "deixis_over_rosbag": ratio("deixis", "rosbag"),
+            "deixis_over_python": ratio("deixis", "python"),
+            "deixis_over_bare_writer": ratio("deixis", "bare_writer"),
+            "deixis_over_zenoh_raw": ratio("deixis", "zenoh_raw"),
+            "rosbag_over_ros_raw": ratio("rosbag", "ros_raw"),
+        });
+        results.insert(
+            load.key().into(),
+            serde_json::json!({"sinks": rows, "ratios_of_zero_loss_rates": ratios, "ladder_per_s": ladder, "seconds_per_rung": args.seconds}),
+        );
+    }
+    let mut killed = serde_json::Map::new();
+    for sink in [Sink::Deixis, Sink::Python, Sink::Rosbag] {
+        let k = bench.killed(sink, 6_000, 2_000.0)?;
+        eprintln!("bench peers: kill -9 {}: {k}", sink.key());
+        killed.insert(sink.key().into(), k);
+    }
+    let playback = playback(&bench, 5.0)?;
+    eprintln!("bench peers: playback {playback}");
+    let result = serde_json::json!({
+        "command": "just bench-peers",
+        "machine": format!("{} cores", std::thread::available_parallelism().map_or(0, std::num::NonZero::get)),
+        "rounds": args.rounds,
+        "disk_sequential_write_mb_per_s": disk_mb_s,
+        "loads": results,
+        "kill_9_after_6000_small_events_at_2000_per_s": killed,
+        "playback_1khz": playback,
+    });
+    std::fs::write(&args.svg, svg(&result))
+        .with_context(|| format!("cannot write {}", args.svg.display()))?;
+    let _ = std::fs::remove_dir_all(&dir);
+    write_result(&args.out, &result)
+}
+
+/// The plot: each sink's zero-loss rate for each load, as bars on a log scale.
+fn svg(result: &serde_json::Value) -> String {
+    use std::fmt::Write as _;
+    let (w, row, left) = (860.0, 22.0, 330.0);
+    let mut out = String::new();
+    let loads = [
+        ("small", "small events (~100 B), messages/s"),
+        ("frame", "320x240 RGB frames, frames/s"),
+    ];
+    let height = 60.0 + loads.len() as f64 * (SINKS.len() as f64 * row + 50.0);
+    let _ = write!(
+        out,
+        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{height}" font-family="sans-serif" font-size="12">"#
+    );
+    let _ = write!(
+        out,
+        r#"<text x="10" y="22" font-size="15" font-weight="bold">Zero-loss rate, median of rounds (just bench-peers; log scale)</text>"#
+    );
+    let mut y = 50.0;
+    for (load, title) in loads {
+        let _ = write!(
+            out,
+            r#"<text x="10" y="{y}" font-weight="bold">{title}</text>"#
+        );
+        y += 10.0;
+        let rates: Vec<f64> = SINKS
+            .iter()
+            .map(|s| {
+                result["loads"][load]["sinks"][s.key()]["zero_loss_msgs_per_s"]
+                    .as_f64()
+                    .unwrap_or(0.0)
+            })
+            .collect();
+        let top = rates
+            .iter()
+            .copied()
+            .fold(1.0_f64, f64::max)
+            .log10()
+            .ceil()
+            .max(1.0);
+        for (sink, rate) in SINKS.iter().zip(&rates) {
+            let len = if *rate >= 1.0 {
+                (rate.log10() / top) * (w - left - 90.0)
+            } else {
+                0.0
+            };
+            let colour = match sink {
+                Sink::Deixis => "#2b6cb0",
+                Sink::ZenohRaw | Sink::BareWriter | Sink::RosRaw => "#a0aec0",
+                _ => "#dd6b20",
+            };
+            let _ = write!(
+                out,
+                r#"<text x="10" y="{}">{}</text><rect x="{left}" y="{}" width="{len:.1}" height="{}" fill="{colour}"/><text x="{:.1}" y="{}">{}</text>"#,
+                y + 14.0,
+                sink.name(),
+                y + 3.0,
+                row - 6.0,
+                left + len + 6.0,
+                y + 14.0,
+                if *rate > 0.0 {
+                    format!("{rate:.0}")
+                } else {
+                    "below the ladder".into()
+                }
+            );
+            y += row;
+        }
+        y += 40.0;
+    }
+    out.push_str("</svg>\n");
+    out
+}

@@ -90,7 +90,7 @@ schemas: build
     "{{bin}}" schemas --out schemas/json
 
 # All benchmarks (release build), results under bench/results.
-bench: bench-micro bench-record bench-panda bench-study bench-planner bench-grounding bench-gesture bench-landmarks bench-replay bench-sensors bench-play bench-lab bench-tls bench-peers
+bench: bench-micro bench-record bench-panda bench-study bench-planner bench-grounding bench-gesture bench-landmarks bench-replay bench-sensors bench-play bench-compression bench-lab bench-tls bench-peers
 
 # Micro-benchmarks under criterion: IK, the planner's interpreter, the static gesture model
 # through ONNX Runtime (criterion's report under the target directory).
@@ -162,6 +162,13 @@ bench-peers: setup
     g++ -O2 -std=c++17 bench/peers/ros_count.cpp -o "{{CARGO_TARGET_DIR}}/peers/ros_count" $(pkg-config --cflags --libs roscpp std_msgs)
     cargo build --release -p deixis -p deixis-bench
     "{{bench_bin}}" peers --ros-bin "{{CARGO_TARGET_DIR}}/peers" --python "{{venv}}/bin/python" --out bench/results/peers.json --svg bench/peers.svg
+    "{{bench_bin}}" peers-info --python "{{venv}}/bin/python" --out bench/results/info-5gb.json
+
+# The image lane's compression (none, lz4, zstd level 1) on rendered and on noisy 640x480 RGB-D
+# frames of the study's 3 cameras: writer time per frame set and bytes on disk.
+bench-compression:
+    cargo build --release -p deixis -p deixis-bench
+    "{{bench_bin}}" compression --out bench/results/compression.json
 
 # A live lab across network namespaces (root): fake-sensors' 3 cameras at 30 Hz through a router
 # to the recorder; up-to-alive time, frame latency, throughput (bench/results/lab.json).

@@ -1,7 +1,7 @@
 //! Image-lane compression (`just bench-compression`): what none, lz4 and zstd level 1 cost and
 //! save on the frames a recorder stores. The frames are camera events as deixis records them
 //! (JSON, base64 pixels): the default study's scene seen by its 3 cameras at 640 x 480 (RGB and
-//! depth), as rendered, and with camera-like noise (Gaussian, 3 levels per colour channel, 4 mm
+//! depth) with a pointing arm sweeping over it, as rendered, and with camera-like noise (Gaussian, 3 levels per colour channel, 4 mm
 //! of depth). Each option writes the same frames through the session writer; the figures are
 //! the writer's time per frame set and the bytes on disk, medians of alternating rounds.
 
@@ -77,8 +77,9 @@ fn frame_sets(frames: usize, noisy: bool) -> anyhow::Result<Vec<FrameSet>> {
     for k in 0..frames {
         let at = 1_700_000_000_000_000_000 + k as u64 * 33_333_333;
         let mut set = Vec::new();
+        let moving = crate::study::pointing_arm(k);
         for (camera, renderer) in cameras.iter().zip(&renderers) {
-            let frame = renderer.render(&[]);
+            let frame = renderer.render(&moving);
             let (mut rgb, mut depth) = (frame.rgb, frame.depth_mm);
             if noisy {
                 for v in &mut rgb {

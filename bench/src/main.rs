@@ -45,6 +45,8 @@ enum Command {
     Arrivals(play::ArrivalsArgs),
     /// Frames through a router over mutual TLS against plain TCP.
     Tls(tls::TlsBenchArgs),
+    /// `info` on 5 GB files: deixis, the Python mcap reader, rosbag.
+    PeersInfo(peers::InfoArgs),
     /// The image lane's compression (none, lz4, zstd 1) on rendered and noisy frames.
     Compression(compression::CompressionArgs),
     /// deixis beside ROS 1's rosbag, a hand-written Python recorder and the ceilings.
@@ -68,6 +70,7 @@ fn main() -> ExitCode {
         Command::Arrivals(args) => play::arrivals(&args),
         Command::Peers(args) => peers::run(&args),
         Command::Compression(args) => compression::run(&args),
+        Command::PeersInfo(args) => peers::info(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -6,8 +6,9 @@
 //! Every sink gets the same load on the same machine in the same run: small events (a
 //! `robot/say` of about 100 bytes; 100-byte `std_msgs/UInt8MultiArray` for ROS) and camera
 //! frames (a 320 x 240 RGB image: 300 KB as deixis's JSON, 230 KB raw for ROS). For each sink
-//! and load, a ladder of rates is climbed until a rung loses a message: the highest rung with
-//! no loss is the sink's zero-loss rate in that round; then one run as fast as the publisher
+//! and load, a ladder of rates is climbed until a rung loses a message or slows the publisher
+//! (zenoh's blocking congestion holds a publisher back rather than drop): the highest rung
+//! with neither is the sink's zero-loss rate in that round; then one run as fast as the publisher
 //! goes says what is lost past it. Rounds alternate the order of the sinks; the figures are
 //! medians over the rounds. A kill -9 of each recorder after a run says what a crash costs,
 //! and `play` is timed against `rosbag play` at a subscriber of each.
@@ -48,7 +49,11 @@ pub struct PeersArgs {
     )]
     small_rates: Vec<f64>,
     /// The ladder for frames, frames a second.
-    #[arg(long, value_delimiter = ',', default_value = "30,90,180,300,600,1000")]
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "30,90,180,300,600,1000,1500,2000,3000,4000,6000"
+    )]
     frame_rates: Vec<f64>,
     /// Messages of the as-fast-as-possible run, small events.
     #[arg(long, default_value_t = 100_000)]
@@ -68,6 +73,13 @@ pub struct PeersArgs {
     /// The folder of the peers' scripts (py_recorder.py, count_mcap.py, count_bag.py).
     #[arg(long, default_value = "bench/peers")]
     scripts: PathBuf,
+    /// Only these sinks (zenoh_raw, bare_writer, deixis, python, ros_raw, rosbag), and no
+    /// kill -9 or playback runs: a part of the benchmark again, a ladder higher, say.
+    #[arg(long, value_delimiter = ',')]
+    sinks: Vec<String>,
+    /// Only these loads (small, frame).
+    #[arg(long, value_delimiter = ',', default_value = "small,frame")]
+    loads: Vec<String>,
 }
 
 /// Who receives the load.
@@ -156,6 +168,8 @@ impl Load {
 /// What one run gave.
 #[derive(Clone, Debug, Default)]
 struct Run {
+    /// How long the publisher took to send them.
+    publish_s: f64,
     sent: u64,
     received: u64,
     payload_bytes: u64,
@@ -167,6 +181,13 @@ struct Run {
 impl Run {
     fn lost(&self) -> u64 {
         self.sent.saturating_sub(self.received)
+    }
+
+    /// Whether the sink kept up with `rate`: nothing lost, and the publisher was not slowed
+    /// by more than 5 % (zenoh's blocking congestion slows a publisher whose sink falls
+    /// behind, instead of dropping).
+    fn kept_up(&self, rate: f64) -> bool {
+        self.lost() == 0 && self.publish_s <= self.sent as f64 / rate * 1.05 + 0.05
     }
 }
 
@@ -281,7 +302,8 @@ impl Bench<'_> {
         Ok(child)
     }
 
-    /// The publisher for a sink: deixis-bench's zenoh publisher or the roscpp one.
+    /// Runs the publisher for a sink (deixis-bench's zenoh publisher or the roscpp one);
+    /// returns how long publishing took, seconds, as the publisher measured it.
     fn publish(
         &self,
         sink: Sink,
@@ -289,7 +311,7 @@ impl Bench<'_> {
         endpoint: &str,
         count: u64,
         rate: f64,
-    ) -> anyhow::Result<()> {
+    ) -> anyhow::Result<f64> {
         let out = if sink.ros() {
             self.ros(&self.args.ros_bin.join("ros_pub"))
                 .arg("/deixis_bench")
@@ -312,7 +334,9 @@ impl Bench<'_> {
             "the publisher for {} failed",
             sink.name()
         );
-        Ok(())
+        Ok(Self::json_of(&out.stdout)["seconds"]
+            .as_f64()
+            .unwrap_or(0.0))
     }
 
     /// How many messages a recorder's file holds.
@@ -340,7 +364,6 @@ impl Bench<'_> {
     fn run(&self, sink: Sink, load: Load, count: u64, rate: f64) -> anyhow::Result<Run> {
         let endpoint = format!("tcp/127.0.0.1:{}", free_port()?);
         let child = self.start_sink(sink, &endpoint, count)?;
-        let started = Instant::now();
         if sink == Sink::Rosbag {
             // rosbag subscribes once it has asked the master; the publisher waits for it too.
             std::thread::sleep(Duration::from_millis(500));
@@ -353,7 +376,7 @@ impl Bench<'_> {
             interrupt(&child)?;
         }
         let output = child.wait_with_output()?;
-        published?;
+        let publish_s = published?;
         let json = Self::json_of(&output.stdout);
         let received = match sink {
             Sink::Rosbag => self.count_file(sink)?,
@@ -371,8 +394,10 @@ impl Bench<'_> {
             .zip(json["span"]["start_ns"].as_u64())
             .map(|(e, s)| e - s)
             .or(json["span_ns"].as_u64())
-            .unwrap_or_else(|| started.elapsed().as_nanos() as u64);
+            // rosbag says nothing of its timing: the publisher's time stands for the span.
+            .unwrap_or((publish_s * 1e9) as u64);
         Ok(Run {
+            publish_s,
             sent: count,
             received,
             payload_bytes,
@@ -544,31 +569,40 @@ pub fn run(args: &PeersArgs) -> anyhow::Result<()> {
     };
     let disk_mb_s = disk_rate(&dir)?;
     eprintln!("bench peers: disk {disk_mb_s:.0} MB/s (dd, 1 GiB, fdatasync)");
+    let sinks: Vec<Sink> = SINKS
+        .iter()
+        .copied()
+        .filter(|s| args.sinks.is_empty() || args.sinks.iter().any(|k| k == s.key()))
+        .collect();
     let mut results = serde_json::Map::new();
     for load in [Load::Small, Load::Frame] {
+        if !args.loads.iter().any(|l| l == load.key()) {
+            continue;
+        }
         let (ladder, burst) = match load {
             Load::Small => (&args.small_rates, args.burst_small),
             Load::Frame => (&args.frame_rates, args.burst_frames),
         };
-        let mut figures: Vec<Figures> = SINKS.iter().map(|_| Figures::default()).collect();
+        let mut figures: Vec<Figures> = sinks.iter().map(|_| Figures::default()).collect();
         for round in 0..args.rounds.max(1) {
-            for k in 0..SINKS.len() {
-                let i = (k + round) % SINKS.len();
-                let sink = SINKS[i];
+            for k in 0..sinks.len() {
+                let i = (k + round) % sinks.len();
+                let sink = sinks[i];
                 let mut best = (0.0, 0.0);
                 let mut at_best: Option<Run> = None;
                 for &rate in ladder {
                     let count = ((rate * args.seconds) as u64).max(10);
                     let r = bench.run(sink, load, count, rate)?;
                     eprintln!(
-                        "bench peers: {} {} round {round}: {rate} /s -> {} of {} ({} lost)",
+                        "bench peers: {} {} round {round}: {rate} /s -> {} of {} ({} lost), published in {:.2} s",
                         load.key(),
                         sink.key(),
                         r.received,
                         r.sent,
-                        r.lost()
+                        r.lost(),
+                        r.publish_s
                     );
-                    if r.lost() > 0 {
+                    if !r.kept_up(rate) {
                         break;
                     }
                     let per = r.payload_bytes as f64 / r.received.max(1) as f64;
@@ -600,7 +634,7 @@ pub fn run(args: &PeersArgs) -> anyhow::Result<()> {
             }
         }
         let mut rows = serde_json::Map::new();
-        for (sink, f) in SINKS.iter().zip(&figures) {
+        for (sink, f) in sinks.iter().zip(&figures) {
             let lost: Vec<f64> = f.burst_lost.iter().map(|l| *l as f64).collect();
             rows.insert(
                 sink.key().into(),
@@ -615,7 +649,11 @@ pub fn run(args: &PeersArgs) -> anyhow::Result<()> {
                 }),
             );
         }
-        let rate = |k: &str| rows[k]["zero_loss_msgs_per_s"].as_f64().unwrap_or(0.0);
+        let rate = |k: &str| {
+            rows.get(k)
+                .and_then(|r| r["zero_loss_msgs_per_s"].as_f64())
+                .unwrap_or(0.0)
+        };
         let ratio = |a: &str, b: &str| {
             let d = rate(b);
             (d > 0.0).then(|| rate(a) / d)
@@ -632,25 +670,33 @@ pub fn run(args: &PeersArgs) -> anyhow::Result<()> {
             serde_json::json!({"sinks": rows, "ratios_of_zero_loss_rates": ratios, "ladder_per_s": ladder, "seconds_per_rung": args.seconds}),
         );
     }
+    let whole = args.sinks.is_empty() && results.len() == 2;
     let mut killed = serde_json::Map::new();
-    for sink in [Sink::Deixis, Sink::Python, Sink::Rosbag] {
-        let k = bench.killed(sink, 6_000, 2_000.0)?;
-        eprintln!("bench peers: kill -9 {}: {k}", sink.key());
-        killed.insert(sink.key().into(), k);
+    let mut played = serde_json::Value::Null;
+    if whole {
+        for sink in [Sink::Deixis, Sink::Python, Sink::Rosbag] {
+            let k = bench.killed(sink, 6_000, 2_000.0)?;
+            eprintln!("bench peers: kill -9 {}: {k}", sink.key());
+            killed.insert(sink.key().into(), k);
+        }
+        played = playback(&bench, 5.0)?;
+        eprintln!("bench peers: playback {played}");
     }
-    let playback = playback(&bench, 5.0)?;
-    eprintln!("bench peers: playback {playback}");
     let result = serde_json::json!({
         "command": "just bench-peers",
         "machine": format!("{} cores", std::thread::available_parallelism().map_or(0, std::num::NonZero::get)),
         "rounds": args.rounds,
         "disk_sequential_write_mb_per_s": disk_mb_s,
         "loads": results,
+        "sinks_run": sinks.iter().map(|s| s.key()).collect::<Vec<_>>(),
+        "command_line": std::env::args().skip(1).collect::<Vec<_>>().join(" "),
         "kill_9_after_6000_small_events_at_2000_per_s": killed,
-        "playback_1khz": playback,
+        "playback_1khz": played,
     });
-    std::fs::write(&args.svg, svg(&result))
-        .with_context(|| format!("cannot write {}", args.svg.display()))?;
+    if whole {
+        std::fs::write(&args.svg, svg(&result))
+            .with_context(|| format!("cannot write {}", args.svg.display()))?;
+    }
     let _ = std::fs::remove_dir_all(&dir);
     write_result(&args.out, &result)
 }
@@ -727,4 +773,142 @@ fn svg(result: &serde_json::Value) -> String {
     }
     out.push_str("</svg>\n");
     out
+}
+
+/// The flags of `deixis-bench peers-info`.
+#[derive(Args, Debug)]
+pub struct InfoArgs {
+    /// Where to write the JSON results.
+    #[arg(long, default_value = "bench/results/info-5gb.json")]
+    out: PathBuf,
+    /// The files' size, GB.
+    #[arg(long, default_value_t = 5.0)]
+    gigabytes: f64,
+    /// Runs of each reader; the median is reported.
+    #[arg(long, default_value_t = 5)]
+    runs: usize,
+    /// The venv's Python (mcap installed).
+    #[arg(long)]
+    python: PathBuf,
+    /// The Python with Debian's ROS modules (python3-rosbag).
+    #[arg(long, default_value = "/usr/bin/python3")]
+    ros_python: PathBuf,
+    /// The folder of the peers' scripts.
+    #[arg(long, default_value = "bench/peers")]
+    scripts: PathBuf,
+}
+
+/// The median wall time of `runs` runs of a command, seconds.
+fn timed(runs: usize, command: &mut dyn FnMut() -> Command) -> anyhow::Result<f64> {
+    let mut times = Vec::new();
+    for _ in 0..runs.max(1) {
+        let start = Instant::now();
+        let out = command()
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .output()
+            .context("cannot run the reader")?;
+        anyhow::ensure!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+                .lines()
+                .last()
+                .unwrap_or("failed")
+        );
+        times.push(start.elapsed().as_secs_f64());
+    }
+    Ok(median(&times))
+}
+
+/// `info` on a big file: `deixis info` on a deixis session, the official Python `mcap`
+/// reader's summary of the same file, and `rosbag info` on a ROS 1 bag of the same size (each a
+/// whole process: start, open, read the summary or index, print).
+pub fn info(args: &InfoArgs) -> anyhow::Result<()> {
+    use deixis_recordings::{ChannelClass, ImageCompression, SessionWriter, WriteOptions};
+    use deixis_schemas::{CameraImage, Envelope, EventKind, FoxgloveTime, Intrinsics};
+    let dir = scratch("info")?;
+    let bytes = (args.gigabytes * 1e9) as u64;
+    // A deixis session of 320 x 240 RGB frames at 30 Hz (stored uncompressed, so the file is
+    // as big as its frames).
+    let file = dir.join("big.mcap");
+    let (w, h) = (320_u32, 240_u32);
+    let payload = deixis_schemas::encode(&CameraImage {
+        envelope: Envelope::default(),
+        timestamp: FoxgloveTime::default(),
+        frame_id: "camera_0".into(),
+        width: w,
+        height: h,
+        encoding: "rgb8".into(),
+        step: w * 3,
+        data: (0..w * h * 3)
+            .map(|i| (i.wrapping_mul(2_654_435_761) >> 13) as u8)
+            .collect(),
+        intrinsics: Intrinsics {
+            width: w,
+            height: h,
+            fx: 288.0,
+            fy: 288.0,
+            cx: 160.0,
+            cy: 120.0,
+        },
+    });
+    let mut writer = SessionWriter::create(
+        &file,
+        WriteOptions {
+            image_compression: ImageCompression::None,
+            ..WriteOptions::default()
+        },
+    )?;
+    let frames = bytes / payload.len() as u64 + 1;
+    for k in 0..frames {
+        let at = 1_700_000_000_000_000_000 + k * 33_333_333;
+        writer.write(
+            "deixis/bench/big/camera/0/rgb",
+            ChannelClass::Known(EventKind::CameraImage),
+            &payload,
+            at,
+            at,
+            k,
+        )?;
+    }
+    writer.finish()?;
+    let deixis_bytes = std::fs::metadata(&file)?.len();
+    let deixis = deixis_exe()?;
+    let deixis_s = timed(args.runs, &mut || {
+        let mut c = Command::new(&deixis);
+        c.arg("info").arg(&file);
+        c
+    })?;
+    let python_s = timed(args.runs, &mut || {
+        let mut c = Command::new(&args.python);
+        c.arg(args.scripts.join("mcap_summary.py")).arg(&file);
+        c
+    })?;
+    let _ = std::fs::remove_file(&file);
+    let bag = dir.join("big.bag");
+    let status = Command::new(&args.ros_python)
+        .arg(args.scripts.join("write_big_bag.py"))
+        .arg(&bag)
+        .arg(bytes.to_string())
+        .stdout(Stdio::null())
+        .status()
+        .context("cannot write the bag")?;
+    anyhow::ensure!(status.success(), "write_big_bag.py failed");
+    let bag_bytes = std::fs::metadata(&bag)?.len();
+    let rosbag_s = timed(args.runs, &mut || {
+        let mut c = Command::new("rosbag");
+        c.arg("info").arg(&bag);
+        c
+    })?;
+    let _ = std::fs::remove_dir_all(&dir);
+    let result = serde_json::json!({
+        "command": "just bench-peers (deixis-bench peers-info)",
+        "runs": args.runs,
+        "deixis_info": {"file_gb": deixis_bytes as f64 / 1e9, "median_s": deixis_s},
+        "python_mcap_summary": {"file_gb": deixis_bytes as f64 / 1e9, "median_s": python_s, "note": "the same file, mcap.reader.make_reader(f).get_summary()"},
+        "rosbag_info": {"file_gb": bag_bytes as f64 / 1e9, "median_s": rosbag_s},
+        "note": "each a whole process: start, open, read the summary or index, print",
+    });
+    write_result(&args.out, &result)
 }

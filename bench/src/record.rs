@@ -78,6 +78,9 @@ pub struct SuiteArgs {
     /// garbage (64 bytes that are not JSON, on a known stream).
     #[arg(long, value_delimiter = ',', default_value = "small,frame")]
     sizes: Vec<String>,
+    /// The recorder's image-lane compression (`[record] image_compression`): zstd, lz4, none.
+    #[arg(long, default_value = "zstd")]
+    image_compression: String,
 }
 
 /// Splits an encoded event into (`{"envelope":`, rest after the envelope object).
@@ -167,11 +170,14 @@ pub fn publish(args: &PublishArgs) -> anyhow::Result<()> {
             .wait()
             .map_err(|e| anyhow::anyhow!("publish failed: {e}"))?;
     }
+    // How long publishing took: with blocking congestion, a sink that cannot keep up slows
+    // the publisher below its rate instead of losing messages.
+    let seconds = start.elapsed().as_secs_f64();
     // Let the last samples leave before the session closes.
     std::thread::sleep(Duration::from_millis(500));
     println!(
         "{}",
-        serde_json::json!({"published": args.count, "payload_bytes": payload.len(), "cpu_s": cpu_seconds("self")})
+        serde_json::json!({"published": args.count, "payload_bytes": payload.len(), "cpu_s": cpu_seconds("self"), "seconds": seconds})
     );
     Ok(())
 }
@@ -339,6 +345,7 @@ fn spawn_sink(
     count: u64,
     file: &std::path::Path,
 ) -> anyhow::Result<std::process::Child> {
+    let config = file.with_extension("toml");
     let mut command = Command::new(if sink == Sink::Recorder {
         &exes.deixis
     } else {
@@ -356,6 +363,13 @@ fn spawn_sink(
                 "--out",
             ])
             .arg(file);
+        if let Some(compression) = &exes.image_compression {
+            std::fs::write(
+                &config,
+                format!("[record]\nimage_compression = {compression:?}\n"),
+            )?;
+            command.arg("--config").arg(&config);
+        }
     } else {
         command.args([
             "count",
@@ -381,6 +395,8 @@ fn spawn_sink(
 struct Exes {
     deixis: std::path::PathBuf,
     bench: std::path::PathBuf,
+    /// The recorder's image compression when it is not the default.
+    image_compression: Option<String>,
 }
 
 /// One publisher against one sink; the recorder is stopped with SIGINT once the publisher is done.
@@ -454,6 +470,8 @@ pub fn suite(args: &SuiteArgs) -> anyhow::Result<()> {
     let exes = Exes {
         deixis: deixis_exe()?,
         bench: bench_exe()?,
+        image_compression: (args.image_compression != "zstd")
+            .then(|| args.image_compression.clone()),
     };
     let dir = scratch("record")?;
     let mut rows = Vec::new();
@@ -513,6 +531,7 @@ pub fn suite(args: &SuiteArgs) -> anyhow::Result<()> {
     let result = serde_json::json!({
         "command": if args.sizes.iter().any(|s| s == "garbage") { "just bench-flood" } else { "just bench-record" },
         "info": info,
+        "image_compression": args.image_compression,
         "machine": format!("{} cores", std::thread::available_parallelism().map_or(0, std::num::NonZero::get)),
         "runs": rows,
     });

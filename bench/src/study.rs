@@ -28,6 +28,34 @@ pub struct StudyBenchArgs {
     no_generate: bool,
 }
 
+/// The moving bodies of frame `k`: a pointing hand sweeping slowly, with its forearm.
+pub fn pointing_arm(k: usize) -> Vec<Body> {
+    let t = k as f64 / 15.0;
+    let wrist = Vector3::new(
+        0.95 - 0.05 * (t * 0.7).sin(),
+        -0.1 + 0.05 * (t * 0.5).cos(),
+        0.35,
+    );
+    let hand = Hand {
+        wrist,
+        forward: Vector3::new(-1.0, 0.1, -0.5),
+        normal: Vector3::new(0.0, 0.0, -1.0),
+        shape: HandShape::Pointing,
+        side: Handedness::Right,
+        flex: [0.0; 5],
+    };
+    let mut moving = hand.bodies([224, 172, 140]);
+    moving.push(Body {
+        shape: Shape::Capsule {
+            a: [1.3, -0.18, 0.65],
+            b: wrist.into(),
+            radius: 0.04,
+        },
+        color: [60, 90, 150],
+    });
+    moving
+}
+
 /// Runs this benchmark and writes its result to `args.out`.
 pub fn run(args: &StudyBenchArgs) -> anyhow::Result<()> {
     let scene =
@@ -41,30 +69,7 @@ pub fn run(args: &StudyBenchArgs) -> anyhow::Result<()> {
     let start = Instant::now();
     let mut checksum = 0_u64;
     for k in 0..args.frames {
-        // A pointing hand sweeping slowly, with its forearm.
-        let t = k as f64 / 15.0;
-        let wrist = Vector3::new(
-            0.95 - 0.05 * (t * 0.7).sin(),
-            -0.1 + 0.05 * (t * 0.5).cos(),
-            0.35,
-        );
-        let hand = Hand {
-            wrist,
-            forward: Vector3::new(-1.0, 0.1, -0.5),
-            normal: Vector3::new(0.0, 0.0, -1.0),
-            shape: HandShape::Pointing,
-            side: Handedness::Right,
-            flex: [0.0; 5],
-        };
-        let mut moving = hand.bodies([224, 172, 140]);
-        moving.push(Body {
-            shape: Shape::Capsule {
-                a: [1.3, -0.18, 0.65],
-                b: wrist.into(),
-                radius: 0.04,
-            },
-            color: [60, 90, 150],
-        });
+        let moving = pointing_arm(k);
         for r in &renderers {
             let f = r.render(&moving);
             checksum = checksum.wrapping_add(f.depth_mm.iter().map(|d| u64::from(*d)).sum::<u64>());

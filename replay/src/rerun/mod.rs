@@ -387,6 +387,28 @@ pub fn replay_session(
     if let Some(end) = source.as_ref().and_then(|(s, _)| s.copied_end_ns()) {
         last_ns = end;
     }
+    // Hands the pending messages whose time plus the hold is at most `until` to the re-run,
+    // in order of their time.
+    let mut release = |pending: &mut BinaryHeap<Reverse<Pending>>, out: &mut Out, until: u64| {
+        while pending
+            .peek()
+            .is_some_and(|Reverse(p)| p.at.saturating_add(hold_ns) <= until)
+        {
+            let Some(Reverse(p)) = pending.pop() else {
+                break;
+            };
+            released_ns = p.at.max(released_ns);
+            feed(
+                p,
+                released_ns,
+                &mut sim,
+                out,
+                &mut recorded,
+                &mut calibration,
+                &runs,
+            );
+        }
+    };
     loop {
         let next = match (&mut source, &mut stream_in_file_order) {
             (Some((s, _)), _) => s.next(),
@@ -396,7 +418,11 @@ pub fn replay_session(
             }),
             (None, None) => None,
         };
-        let Some(next) = next else { break };
+        // At the end of the file, everything pending is released.
+        let Some(next) = next else {
+            release(&mut pending, &mut out, u64::MAX);
+            break;
+        };
         let m = match next {
             Ok(crate::source::Item::Message(m)) => m,
             Ok(crate::source::Item::Copy(raw)) => {
@@ -437,38 +463,8 @@ pub fn replay_session(
             sequence: m.sequence,
         }));
         read += 1;
-        // Released: everything whose time plus the hold is past this message's log time;
-        // at the end of the file, everything.
-        while pending
-            .peek()
-            .is_some_and(|Reverse(p)| p.at.saturating_add(hold_ns) <= m.log_time)
-        {
-            let Some(Reverse(p)) = pending.pop() else {
-                break;
-            };
-            released_ns = p.at.max(released_ns);
-            feed(
-                p,
-                released_ns,
-                &mut sim,
-                &mut out,
-                &mut recorded,
-                &mut calibration,
-                &runs,
-            );
-        }
-    }
-    while let Some(Reverse(p)) = pending.pop() {
-        released_ns = p.at.max(released_ns);
-        feed(
-            p,
-            released_ns,
-            &mut sim,
-            &mut out,
-            &mut recorded,
-            &mut calibration,
-            &runs,
-        );
+        // Released: everything whose time plus the hold is past this message's log time.
+        release(&mut pending, &mut out, m.log_time);
     }
     last_ns = last_ns.max(released_ns);
     // Let the last trial's robot finish what it was doing.

@@ -64,6 +64,20 @@ pub struct PeersArgs {
     /// The folder of the compiled ROS helpers (`ros_pub`, `ros_count`).
     #[arg(long)]
     ros_bin: PathBuf,
+    #[command(flatten)]
+    tools: Tools,
+    /// Only these sinks (zenoh_raw, bare_writer, deixis, python, ros_raw, rosbag), and no
+    /// kill -9 or playback runs: a part of the benchmark again, a ladder higher, say.
+    #[arg(long, value_delimiter = ',')]
+    sinks: Vec<String>,
+    /// Only these loads (small, frame).
+    #[arg(long, value_delimiter = ',', default_value = "small,frame")]
+    loads: Vec<String>,
+}
+
+/// The Pythons and scripts the peers' side runs.
+#[derive(Args, Debug)]
+pub struct Tools {
     /// The venv's Python (eclipse-zenoh and mcap installed).
     #[arg(long)]
     python: PathBuf,
@@ -73,13 +87,6 @@ pub struct PeersArgs {
     /// The folder of the peers' scripts (py_recorder.py, count_mcap.py, count_bag.py).
     #[arg(long, default_value = "bench/peers")]
     scripts: PathBuf,
-    /// Only these sinks (zenoh_raw, bare_writer, deixis, python, ros_raw, rosbag), and no
-    /// kill -9 or playback runs: a part of the benchmark again, a ladder higher, say.
-    #[arg(long, value_delimiter = ',')]
-    sinks: Vec<String>,
-    /// Only these loads (small, frame).
-    #[arg(long, value_delimiter = ',', default_value = "small,frame")]
-    loads: Vec<String>,
 }
 
 /// Who receives the load.
@@ -270,8 +277,8 @@ impl Bench<'_> {
                 c
             }
             Sink::Python => {
-                let mut c = Command::new(&self.args.python);
-                c.arg(self.args.scripts.join("py_recorder.py"));
+                let mut c = Command::new(&self.args.tools.python);
+                c.arg(self.args.tools.scripts.join("py_recorder.py"));
                 c.args(["--key", "deixis/bench/**", "--listen", endpoint, "--out"]);
                 c.arg(&file);
                 c
@@ -343,15 +350,15 @@ impl Bench<'_> {
     fn count_file(&self, sink: Sink) -> anyhow::Result<u64> {
         let file = sink.file(&self.dir);
         let out = match sink {
-            Sink::Deixis | Sink::Python => Command::new(&self.args.python)
-                .arg(self.args.scripts.join("count_mcap.py"))
+            Sink::Deixis | Sink::Python => Command::new(&self.args.tools.python)
+                .arg(self.args.tools.scripts.join("count_mcap.py"))
                 .arg(&file)
                 .output()?,
             Sink::Rosbag => {
                 let active = PathBuf::from(format!("{}.active", file.display()));
                 let path = if file.exists() { file } else { active };
-                Command::new(&self.args.ros_python)
-                    .arg(self.args.scripts.join("count_bag.py"))
+                Command::new(&self.args.tools.ros_python)
+                    .arg(self.args.tools.scripts.join("count_bag.py"))
                     .arg(&path)
                     .output()?
             }
@@ -476,8 +483,8 @@ fn disk_rate(dir: &Path) -> anyhow::Result<f64> {
 fn playback(bench: &Bench<'_>, seconds: f64) -> anyhow::Result<serde_json::Value> {
     let n = (seconds * 1000.0) as u64;
     let bag = bench.dir.join("khz.bag");
-    let status = Command::new(&bench.args.ros_python)
-        .arg(bench.args.scripts.join("write_bag.py"))
+    let status = Command::new(&bench.args.tools.ros_python)
+        .arg(bench.args.tools.scripts.join("write_bag.py"))
         .arg(&bag)
         .arg(n.to_string())
         .status()
@@ -512,7 +519,7 @@ fn playback(bench: &Bench<'_>, seconds: f64) -> anyhow::Result<serde_json::Value
         let wall = start.elapsed().as_secs_f64();
         anyhow::ensure!(status.success(), "rosbag play failed");
         counter.wait()?;
-        let got = read_arrivals(&arrivals)?;
+        let got = crate::util::read_arrivals(&arrivals)?;
         rounds.push((immediate, wall, got));
     }
     let (_, _, ros_timed) = &rounds[0];
@@ -532,18 +539,6 @@ fn playback(bench: &Bench<'_>, seconds: f64) -> anyhow::Result<serde_json::Value
         "rosbag_play": {"timing": ros_timing, "immediate": {"received": ros_fast.len(), "wall_s": ros_fast_wall, "note": "rosbag play --immediate, wall time of the whole process"}},
         "deixis_play": {"timing": deixis_timing, "as_fast_as_possible": {"received": fast.len(), "wall_s": deixis_fast_wall, "note": "deixis play --rate 0 with its subscriber, wall time of the whole run"}},
     }))
-}
-
-fn read_arrivals(path: &Path) -> anyhow::Result<Vec<(u64, u64)>> {
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
-    Ok(text
-        .lines()
-        .filter_map(|l| {
-            let (seq, at) = l.split_once(' ')?;
-            Some((seq.parse().ok()?, at.parse().ok()?))
-        })
-        .collect())
 }
 
 /// One sink's figures for one load over the rounds.
@@ -787,15 +782,8 @@ pub struct InfoArgs {
     /// Runs of each reader; the median is reported.
     #[arg(long, default_value_t = 5)]
     runs: usize,
-    /// The venv's Python (mcap installed).
-    #[arg(long)]
-    python: PathBuf,
-    /// The Python with Debian's ROS modules (python3-rosbag).
-    #[arg(long, default_value = "/usr/bin/python3")]
-    ros_python: PathBuf,
-    /// The folder of the peers' scripts.
-    #[arg(long, default_value = "bench/peers")]
-    scripts: PathBuf,
+    #[command(flatten)]
+    tools: Tools,
 }
 
 /// The median wall time of `runs` runs of a command, seconds.
@@ -826,33 +814,19 @@ fn timed(runs: usize, command: &mut dyn FnMut() -> Command) -> anyhow::Result<f6
 /// whole process: start, open, read the summary or index, print).
 pub fn info(args: &InfoArgs) -> anyhow::Result<()> {
     use deixis_recordings::{ChannelClass, ImageCompression, SessionWriter, WriteOptions};
-    use deixis_schemas::{CameraImage, Envelope, EventKind, FoxgloveTime, Intrinsics};
+    use deixis_schemas::{Envelope, EventKind};
     let dir = scratch("info")?;
     let bytes = (args.gigabytes * 1e9) as u64;
     // A deixis session of 320 x 240 RGB frames at 30 Hz (stored uncompressed, so the file is
     // as big as its frames).
     let file = dir.join("big.mcap");
     let (w, h) = (320_u32, 240_u32);
-    let payload = deixis_schemas::encode(&CameraImage {
-        envelope: Envelope::default(),
-        timestamp: FoxgloveTime::default(),
-        frame_id: "camera_0".into(),
-        width: w,
-        height: h,
-        encoding: "rgb8".into(),
-        step: w * 3,
-        data: (0..w * h * 3)
-            .map(|i| (i.wrapping_mul(2_654_435_761) >> 13) as u8)
-            .collect(),
-        intrinsics: Intrinsics {
-            width: w,
-            height: h,
-            fx: 288.0,
-            fy: 288.0,
-            cx: 160.0,
-            cy: 120.0,
-        },
-    });
+    let payload = deixis_schemas::encode(&crate::util::rgb_frame(
+        w,
+        h,
+        "camera_0",
+        Envelope::default(),
+    ));
     let mut writer = SessionWriter::create(
         &file,
         WriteOptions {
@@ -881,14 +855,14 @@ pub fn info(args: &InfoArgs) -> anyhow::Result<()> {
         c
     })?;
     let python_s = timed(args.runs, &mut || {
-        let mut c = Command::new(&args.python);
-        c.arg(args.scripts.join("mcap_summary.py")).arg(&file);
+        let mut c = Command::new(&args.tools.python);
+        c.arg(args.tools.scripts.join("mcap_summary.py")).arg(&file);
         c
     })?;
     let _ = std::fs::remove_file(&file);
     let bag = dir.join("big.bag");
-    let status = Command::new(&args.ros_python)
-        .arg(args.scripts.join("write_big_bag.py"))
+    let status = Command::new(&args.tools.ros_python)
+        .arg(args.tools.scripts.join("write_big_bag.py"))
         .arg(&bag)
         .arg(bytes.to_string())
         .stdout(Stdio::null())

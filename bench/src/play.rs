@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 use anyhow::Context as _;
 use clap::Args;
 use deixis_recordings::{ChannelClass, SessionWriter, WriteOptions};
-use deixis_schemas::{CameraImage, Envelope, EventKind, FoxgloveTime, Intrinsics};
+use deixis_schemas::{CameraImage, Envelope, EventKind};
 use zenoh::Wait as _;
 
 use crate::util::{bench_exe, deixis_exe, free_port, percentile, scratch, write_result, Endpoints};
@@ -75,28 +75,15 @@ fn session_of(path: &std::path::Path, minutes: u64) -> anyhow::Result<u64> {
             let data: Vec<u8> = (0..width * height * 3)
                 .map(|i| ((i as u64).wrapping_mul(2_654_435_761).wrapping_add(k) >> 13) as u8)
                 .collect();
+            let envelope = Envelope {
+                source: "bench".into(),
+                seq: k / 10,
+                stamp_ns: at,
+                ..Envelope::default()
+            };
             let image = CameraImage {
-                envelope: Envelope {
-                    source: "bench".into(),
-                    seq: k / 10,
-                    stamp_ns: at,
-                    ..Envelope::default()
-                },
-                timestamp: FoxgloveTime::default(),
-                frame_id: "camera_0".into(),
-                width,
-                height,
-                encoding: "rgb8".into(),
-                step: width * 3,
                 data,
-                intrinsics: Intrinsics {
-                    width,
-                    height,
-                    fx: 58.0,
-                    fy: 58.0,
-                    cx: 32.0,
-                    cy: 24.0,
-                },
+                ..crate::util::rgb_frame(width, height, "camera_0", envelope)
             };
             w.write(
                 "deixis/bench/memory/camera/0/rgb",
@@ -322,15 +309,7 @@ pub(crate) fn play_to_subscriber(
         .context("cannot run deixis play")?;
     anyhow::ensure!(status.success(), "deixis play {} failed", file.display());
     anyhow::ensure!(subscriber.wait()?.success(), "the subscriber failed");
-    let text =
-        std::fs::read_to_string(&out).with_context(|| format!("cannot read {}", out.display()))?;
-    Ok(text
-        .lines()
-        .filter_map(|l| {
-            let (seq, at) = l.split_once(' ')?;
-            Some((seq.parse().ok()?, at.parse().ok()?))
-        })
-        .collect())
+    crate::util::read_arrivals(&out)
 }
 
 /// A 1 kHz stream of small events (`robot/say`) for `seconds`; the recorded time of each.
@@ -370,9 +349,6 @@ pub fn run(args: &PlayBenchArgs) -> anyhow::Result<()> {
     let _ = std::fs::remove_file(&file);
 
     let (w, h) = (args.frame_width, args.frame_height);
-    let pixels: Vec<u8> = (0..w * h * 3)
-        .map(|i| (i.wrapping_mul(2_654_435_761) >> 13) as u8)
-        .collect();
     let file = dir.join("frames.mcap");
     let cameras = [
         ("deixis/bench/play/camera/0/rgb", EventKind::CameraImage),
@@ -380,29 +356,18 @@ pub fn run(args: &PlayBenchArgs) -> anyhow::Result<()> {
         ("deixis/bench/play/camera/2/rgb", EventKind::CameraImage),
     ];
     let frame = |k: usize, seq: u64, at: u64| {
-        deixis_schemas::encode(&CameraImage {
-            envelope: Envelope {
-                source: "bench".into(),
-                seq,
-                stamp_ns: at,
-                ..Envelope::default()
-            },
-            timestamp: FoxgloveTime::default(),
-            frame_id: format!("camera_{k}"),
-            width: w,
-            height: h,
-            encoding: "rgb8".into(),
-            step: w * 3,
-            data: pixels.clone(),
-            intrinsics: Intrinsics {
-                width: w,
-                height: h,
-                fx: f64::from(w) * 0.9,
-                fy: f64::from(w) * 0.9,
-                cx: f64::from(w) / 2.0,
-                cy: f64::from(h) / 2.0,
-            },
-        })
+        let envelope = Envelope {
+            source: "bench".into(),
+            seq,
+            stamp_ns: at,
+            ..Envelope::default()
+        };
+        deixis_schemas::encode(&crate::util::rgb_frame(
+            w,
+            h,
+            &format!("camera_{k}"),
+            envelope,
+        ))
     };
     let frames = load_file(&file, &cameras, 33_333_333, args.frame_seconds, &frame)?;
     let arrived = play_to_subscriber(&file, frames.len() as u64, &dir, 1.0)?;

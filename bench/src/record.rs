@@ -10,7 +10,7 @@ use std::time::Duration;
 use anyhow::Context as _;
 use clap::{Args, ValueEnum};
 use deixis_runtime::wall_clock_ns;
-use deixis_schemas::{CameraImage, Envelope, FoxgloveTime, Intrinsics, RobotSay, SayKind};
+use deixis_schemas::{Envelope, RobotSay, SayKind};
 use zenoh::qos::CongestionControl;
 use zenoh::Wait as _;
 
@@ -112,27 +112,7 @@ pub fn publish(args: &PublishArgs) -> anyhow::Result<()> {
         ),
         Size::Frame => {
             let (w, h) = (320_u32, 240_u32);
-            let data: Vec<u8> = (0..w * h * 3)
-                .map(|i| (i.wrapping_mul(2_654_435_761) >> 13) as u8)
-                .collect();
-            let image = CameraImage {
-                envelope: Envelope::default(),
-                timestamp: FoxgloveTime::default(),
-                frame_id: "camera_0".into(),
-                width: w,
-                height: h,
-                encoding: "rgb8".into(),
-                step: w * 3,
-                data,
-                intrinsics: Intrinsics {
-                    width: w,
-                    height: h,
-                    fx: 288.0,
-                    fy: 288.0,
-                    cx: 160.0,
-                    cy: 120.0,
-                },
-            };
+            let image = crate::util::rgb_frame(w, h, "camera_0", Envelope::default());
             ("camera/0/rgb", deixis_schemas::encode(&image))
         }
         Size::Garbage => unreachable!("published above"),

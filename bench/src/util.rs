@@ -116,3 +116,46 @@ impl Endpoints {
         }
     }
 }
+
+/// A `width` x `height` RGB camera image of pseudo-random pixels (the same each time), as the
+/// frame loads publish and store it.
+pub fn rgb_frame(
+    width: u32,
+    height: u32,
+    frame_id: &str,
+    envelope: deixis_schemas::Envelope,
+) -> deixis_schemas::CameraImage {
+    deixis_schemas::CameraImage {
+        envelope,
+        timestamp: deixis_schemas::FoxgloveTime::default(),
+        frame_id: frame_id.into(),
+        width,
+        height,
+        encoding: "rgb8".into(),
+        step: width * 3,
+        data: (0..width * height * 3)
+            .map(|i| (i.wrapping_mul(2_654_435_761) >> 13) as u8)
+            .collect(),
+        intrinsics: deixis_schemas::Intrinsics {
+            width,
+            height,
+            fx: f64::from(width) * 0.9,
+            fy: f64::from(width) * 0.9,
+            cx: f64::from(width) / 2.0,
+            cy: f64::from(height) / 2.0,
+        },
+    }
+}
+
+/// `seq arrival_ns` lines, as the arrival-taking subscribers write them.
+pub fn read_arrivals(path: &Path) -> anyhow::Result<Vec<(u64, u64)>> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    Ok(text
+        .lines()
+        .filter_map(|l| {
+            let (seq, at) = l.split_once(' ')?;
+            Some((seq.parse().ok()?, at.parse().ok()?))
+        })
+        .collect())
+}

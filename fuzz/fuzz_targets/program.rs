@@ -24,5 +24,9 @@ fuzz_target!(|data: &[u8]| {
     };
     let all = scenarios();
     let (scenario, setup) = &all[pick as usize % all.len()];
-    let _ = score(scenario, setup, extract_program(answer));
+    let _ = score(
+        scenario,
+        setup,
+        extract_program(answer).map_err(|e| e.to_string()),
+    );
 });

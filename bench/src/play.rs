@@ -101,30 +101,14 @@ fn session_of(path: &std::path::Path, minutes: u64) -> anyhow::Result<u64> {
     Ok(n)
 }
 
-/// Peak resident memory of `deixis play FILE --rate 0` (as fast as it goes), KiB, from
-/// `/usr/bin/time`.
-fn play_peak_kib(file: &std::path::Path) -> anyhow::Result<u64> {
-    let exe = deixis_exe()?;
-    let out = std::process::Command::new("/usr/bin/time")
-        .args(["-f", "peak-kib %M"])
-        .arg(exe)
-        .arg("play")
-        .arg(file)
-        .args(["--rate", "0"])
-        .stdin(std::process::Stdio::null())
-        .output()
-        .map_err(|e| anyhow::anyhow!("/usr/bin/time: {e}"))?;
-    anyhow::ensure!(
-        out.status.success(),
-        "deixis play {}: {}",
-        file.display(),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8_lossy(&out.stderr)
-        .lines()
-        .filter_map(|l| l.strip_prefix("peak-kib "))
-        .find_map(|v| v.trim().parse().ok())
-        .ok_or_else(|| anyhow::anyhow!("/usr/bin/time printed no peak"))
+/// Memory of `deixis play FILE --rate 0` (as fast as it goes) at its peak.
+fn play_peak(file: &std::path::Path) -> anyhow::Result<crate::util::MemoryPeak> {
+    crate::util::run_sampling_memory(
+        std::process::Command::new(deixis_exe()?)
+            .arg("play")
+            .arg(file)
+            .args(["--rate", "0"]),
+    )
 }
 
 /// The flags of the arrival-taking subscriber (`deixis-bench arrivals`).
@@ -382,13 +366,18 @@ pub fn run(args: &PlayBenchArgs) -> anyhow::Result<()> {
         let file = dir.join(format!("session-{minutes}min.mcap"));
         let messages = session_of(&file, minutes)?;
         let bytes = std::fs::metadata(&file)?.len();
-        let peak = play_peak_kib(&file)?;
-        eprintln!("bench play: {minutes} min, {messages} messages, {bytes} B: peak {peak} KiB");
+        let peak = play_peak(&file)?;
+        eprintln!(
+            "bench play: {minutes} min, {messages} messages, {bytes} B: peak {} KiB ({} KiB anonymous)",
+            peak.hwm_kib, peak.anon_kib
+        );
         memory.push(serde_json::json!({
             "minutes": minutes,
             "messages": messages,
             "file_bytes": bytes,
-            "play_peak_rss_kib": peak,
+            "play_peak_rss_kib": peak.hwm_kib,
+            "play_peak_anon_kib": peak.anon_kib,
+            "play_peak_file_kib": peak.file_kib,
         }));
         let _ = std::fs::remove_file(&file);
     }

@@ -1,6 +1,8 @@
 //! Replay (`just bench-replay`): the default study generated once with the whole pipeline,
 //! then re-run through `planner=rules`; the ratio of virtual to wall time, and the re-run's
-//! peak memory.
+//! peak memory. Then memory against a session's length: a one-minute session and a
+//! one-hour one (the same protocol, more targets), each re-run by `deixis replay` in a
+//! process of its own, its memory sampled.
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -22,6 +24,80 @@ pub struct ReplayBenchArgs {
     /// Worker threads for the re-run.
     #[arg(long, default_value_t = 2)]
     threads: usize,
+    /// Trials of the long session of the memory measure (each about a minute long); 0 skips
+    /// the measure.
+    #[arg(long, default_value_t = 60)]
+    long_trials: u32,
+}
+
+/// The memory measure's study: one person opening drawers with pointing, each trial a
+/// minute long (the person waits 57 s for the robot; recorded without the robot, so the
+/// re-run runs grounding, planner and Panda anew on every frame), 3 cameras at 160 x 120 and
+/// 15 Hz (a long session at 320 x 240 would take 10 GB of disk twice).
+fn memory_study(trials: u32) -> String {
+    format!(
+        "name = \"memory\"\nseed = 7\nparticipants = 1\nnative_speakers = 1\n\
+         tasks = [\"open_drawers\"]\nconditions = [\"N\"]\ntargets_per_task = {trials}\n\
+         max_trials_per_target = 1\nresponse_timeout_s = 57.0\n\
+         [cameras]\nwidth = 160\nheight = 120\nrate_hz = 15.0\n\
+         [speech]\nasr_error_native = 0.0\nasr_error_non_native = 0.0\n\
+         [pointing]\nstd_deg_min = 0.5\nstd_deg_max = 2.0\nvague_fraction = 0.3\n"
+    )
+}
+
+/// Re-runs a one-trial session and a `long_trials` one through `planner=rules` in a
+/// `deixis replay` process each: its memory beside the session's length.
+fn memory_by_length(dir: &std::path::Path, long_trials: u32) -> anyhow::Result<serde_json::Value> {
+    let deixis = crate::util::deixis_exe()?;
+    let mut rows = Vec::new();
+    for trials in [1, long_trials] {
+        let text = memory_study(trials);
+        let config = deixis_participant::StudyConfig::parse(&text, "memory study")?;
+        let recorded = dir.join(format!("memory-{trials}"));
+        let report = deixis_participant::generate_with(
+            &config,
+            &text,
+            &recorded,
+            &|_| Vec::new(),
+            &mut |_, _, _| {},
+        )?;
+        let session = report
+            .sessions
+            .first()
+            .ok_or_else(|| anyhow::anyhow!("the memory study made no session"))?;
+        let bytes = std::fs::metadata(&session.path)?.len();
+        let out = dir.join(format!("memory-{trials}-replayed"));
+        let start = Instant::now();
+        let peak = crate::util::run_sampling_memory(
+            std::process::Command::new(&deixis)
+                .arg("replay")
+                .arg(&session.path)
+                .args(["--swap", "planner=rules", "--threads", "1", "--out"])
+                .arg(&out),
+        )?;
+        let seconds = start.elapsed().as_secs_f64();
+        eprintln!(
+            "bench replay: {:.0} s session, {bytes} B: re-run peak {} KiB, anonymous {} KiB, in {seconds:.1} s",
+            session.duration_s, peak.hwm_kib, peak.anon_kib
+        );
+        rows.push(serde_json::json!({
+            "trials": session.trials,
+            "session_s": session.duration_s,
+            "messages": session.messages,
+            "file_bytes": bytes,
+            "replay_s": seconds,
+            "peak_rss_kib": peak.hwm_kib,
+            "peak_anon_kib": peak.anon_kib,
+            "peak_file_kib": peak.file_kib,
+        }));
+        let _ = std::fs::remove_dir_all(&recorded);
+        let _ = std::fs::remove_dir_all(&out);
+    }
+    Ok(serde_json::json!({
+        "command": "just bench-replay",
+        "what": "deixis replay SESSION --swap planner=rules --threads 1, a session recorded without the robot (grounding, planner and Panda run anew), 3 cameras at 160 x 120 and 15 Hz; memory sampled every 10 ms from /proc",
+        "sessions": rows,
+    }))
 }
 
 /// Runs this benchmark and writes its result to `args.out`.
@@ -70,6 +146,13 @@ pub fn run(args: &ReplayBenchArgs) -> anyhow::Result<()> {
         .flat_map(|d| &d.trials)
         .filter(|t| t.program_changed || t.outcome_changed)
         .count();
+    let _ = std::fs::remove_dir_all(dir.join("recorded"));
+    let _ = std::fs::remove_dir_all(dir.join("replayed"));
+    let memory = if args.long_trials > 0 {
+        memory_by_length(&dir, args.long_trials)?
+    } else {
+        serde_json::Value::Null
+    };
     let _ = std::fs::remove_dir_all(&dir);
     let result = serde_json::json!({
         "command": "just bench-replay",
@@ -84,6 +167,7 @@ pub fn run(args: &ReplayBenchArgs) -> anyhow::Result<()> {
         "trials_changed": changed,
         "generate_peak_rss_mb": rss_before.map(|b| b as f64 / 1e6),
         "replay_peak_rss_mb": if reset { replay_peak_rss.map(|b| b as f64 / 1e6) } else { None },
+        "memory_by_session_length": memory,
     });
     write_result(&args.out, &result)
 }

@@ -159,3 +159,50 @@ pub fn read_arrivals(path: &Path) -> anyhow::Result<Vec<(u64, u64)>> {
         })
         .collect())
 }
+
+/// A process's memory at its peak, KiB: `hwm` is the kernel's high-water mark of its
+/// resident set (VmHWM, pages of mapped files included), `anon` the largest anonymous
+/// resident memory seen (RssAnon: the heap and stacks, what a program holds itself).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct MemoryPeak {
+    /// VmHWM at the last sample, KiB.
+    pub hwm_kib: u64,
+    /// The largest RssAnon sampled, KiB.
+    pub anon_kib: u64,
+    /// The largest RssFile sampled, KiB.
+    pub file_kib: u64,
+}
+
+/// Runs `command` to its end, sampling its memory every 10 ms (Linux `/proc/PID/status`); an
+/// error names the command and how it ended. A peak between the last sample and the exit is
+/// missed, so a figure is a lower bound by at most 10 ms of growth.
+pub fn run_sampling_memory(command: &mut std::process::Command) -> anyhow::Result<MemoryPeak> {
+    let what = format!("{command:?}");
+    let mut child = command
+        .stdin(std::process::Stdio::null())
+        .stdout(std::process::Stdio::null())
+        .spawn()
+        .with_context(|| format!("cannot start {what}"))?;
+    let mut peak = MemoryPeak::default();
+    loop {
+        if let Ok(status) = std::fs::read_to_string(format!("/proc/{}/status", child.id())) {
+            let field = |name: &str| -> Option<u64> {
+                status
+                    .lines()
+                    .find(|l| l.starts_with(name))?
+                    .split_whitespace()
+                    .nth(1)?
+                    .parse()
+                    .ok()
+            };
+            peak.hwm_kib = peak.hwm_kib.max(field("VmHWM:").unwrap_or(0));
+            peak.anon_kib = peak.anon_kib.max(field("RssAnon:").unwrap_or(0));
+            peak.file_kib = peak.file_kib.max(field("RssFile:").unwrap_or(0));
+        }
+        if let Some(status) = child.try_wait()? {
+            anyhow::ensure!(status.success(), "{what} failed: {status}");
+            return Ok(peak);
+        }
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+}

@@ -26,6 +26,10 @@ use crate::depth::DepthView;
 /// Version of the scene agent's behaviour, part of its build id.
 pub const COMPONENT_VERSION: u32 = 2;
 
+/// The label of a cluster that fits none of the known objects (a piece of furniture the
+/// cameras see in parts, the person's arm over the table, a thing the study does not list).
+pub const UNKNOWN_LABEL: &str = "unknown";
+
 const VOXEL_M: f64 = 0.01;
 /// Points this close above the table are the table.
 const TABLE_MARGIN_M: f64 = 0.006;
@@ -357,7 +361,7 @@ pub fn label(clusters: &[Cluster], known: &[KnownObject]) -> Vec<SceneObject> {
                     known[j].label.clone(),
                     (1.0 - cost / 1.5).clamp(0.05, 1.0) as f32,
                 ),
-                None => (format!("cluster-{i}"), "unknown".to_string(), 0.1),
+                None => (format!("cluster-{i}"), UNKNOWN_LABEL.to_string(), 0.1),
             };
             SceneObject {
                 id,

@@ -318,7 +318,10 @@ impl Scene {
     pub fn world(&self) -> World {
         let mut world = match self.task {
             Task::OpenDrawers => World::open_drawers_task(),
-            Task::FetchTools | Task::Referent => World::fetch_tools_task(&[]),
+            Task::FetchTools => World::fetch_tools_task(&[]),
+            // The paper's referent experiment: three cups on a bare table, no tool rack
+            // (which stands where the hand points from and hid it from the side cameras).
+            Task::Referent => World::empty(),
         };
         for o in &self.objects {
             world.objects.push(Object::resting(

@@ -26,7 +26,10 @@ use crate::lang::{check, parse, parser::Stmt, Host, Interpreter, Limits, Signatu
 /// answers the robot's question, and is never planned as an instruction. 3: why there is no
 /// program, or why the program stopped, is typed on `plan/program`. 4: the API has twisting,
 /// squeezing, pouring, drawing, doors and turning in place, and the traced and drawn paths.
-pub const COMPONENT_VERSION: u32 = 4;
+/// 5: clusters the scene agent could not name are referents only when nothing in view is
+/// named; a deictic instruction whose hand was not called pointing is typed as pointing not
+/// detected.
+pub const COMPONENT_VERSION: u32 = 5;
 
 /// A yes or a no in words, as a recogniser writes it ("Yes.", "no, that's not it", "yeah"):
 /// a short utterance (at most four words) that starts with one. Anything else is an

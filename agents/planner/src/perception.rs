@@ -7,6 +7,7 @@
 use std::collections::VecDeque;
 
 use deixis_grounding::referent::{self, Candidate, Method, Taxonomy};
+use deixis_grounding::scene::UNKNOWN_LABEL;
 use deixis_panda::world::{Drawer, DRAWER_GRID, DRAWER_SIZE};
 use deixis_schemas::{Gesture, HandState, PointingRay, SceneObjects, SpeechWords};
 
@@ -147,7 +148,10 @@ fn is_drawer(name: &str) -> bool {
 
 impl Perception<'_> {
     /// Candidates a name may refer to: drawers (their handles) or scene objects through the
-    /// semantic filter.
+    /// semantic filter. Clusters the scene agent could not name (`unknown`: a rack seen in
+    /// pieces, the person's own hand over the table) are candidates only when nothing in view
+    /// is named: "that one" means one of the things the robot recognises, and the hand that
+    /// points lies on its own ray.
     fn candidates(&self, name: &str) -> Vec<Candidate> {
         if is_drawer(name) && self.world.cabinet {
             let mut out = Vec::new();
@@ -173,7 +177,15 @@ impl Perception<'_> {
             return Vec::new();
         };
         let labels = self.world.labels();
-        let allowed = self.world.taxonomy.filter(name, &labels);
+        let named: Vec<String> = labels
+            .iter()
+            .filter(|l| *l != UNKNOWN_LABEL)
+            .cloned()
+            .collect();
+        let allowed = self
+            .world
+            .taxonomy
+            .filter(name, if named.is_empty() { &labels } else { &named });
         objects
             .objects
             .iter()
@@ -211,7 +223,8 @@ impl Perception<'_> {
     }
 
     /// Whether the instruction refers by gesture ("that", "there") and no pointing was seen
-    /// around it: why a planner has no program for it, whatever the planner says.
+    /// around it (no ray, or the hand seen with the words was not called pointing): why a
+    /// planner has no program for it, whatever the planner says.
     pub fn pointing_missing(&self) -> bool {
         let deictic = self.words.words.iter().any(|w| {
             crate::rules::DEICTIC.contains(
@@ -220,7 +233,11 @@ impl Perception<'_> {
                     .trim_matches(|c: char| !c.is_alphanumeric()),
             )
         });
-        deictic && self.ray().is_err()
+        let pointed = self
+            .world
+            .gesture_for(self.words)
+            .is_some_and(|g| g.label == "pointing");
+        deictic && (self.ray().is_err() || !pointed)
     }
 
     /// The referent chosen for `name`: (candidate, how sure).
@@ -426,4 +443,130 @@ pub fn describe_score(description: &str, label: &str, rgb: Option<[u8; 3]>) -> u
         }
     }
     score
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use deixis_schemas::{Envelope, Handedness, SceneObject, Word};
+
+    fn object(id: &str, label: &str, center: [f64; 3]) -> SceneObject {
+        SceneObject {
+            id: id.into(),
+            label: label.into(),
+            center_base_m: center,
+            extent_m: [0.05, 0.05, 0.09],
+            yaw_rad: 0.0,
+            color_rgb: None,
+            confidence: if label == UNKNOWN_LABEL { 0.1 } else { 0.9 },
+        }
+    }
+
+    /// The fingertip of the pointing hand, and its ray: toward (0.5, 0.23, 0.045), 3 cm
+    /// beside the cup at (0.5, 0.2).
+    const TIP: [f64; 3] = [0.95, 0.2, 0.3];
+
+    fn ray_direction() -> [f64; 3] {
+        let to = [0.5 - TIP[0], 0.23 - TIP[1], 0.045 - TIP[2]];
+        let n = (to[0] * to[0] + to[1] * to[1] + to[2] * to[2]).sqrt();
+        [to[0] / n, to[1] / n, to[2] / n]
+    }
+
+    /// A world holding `objects` and one ray along [`ray_direction`], 1 s into the session.
+    fn world_with(objects: Vec<SceneObject>) -> World {
+        let mut world = World::new(false, Method::Paper);
+        world.objects = Some(SceneObjects {
+            envelope: Envelope::default(),
+            frame_stamp_ns: 0,
+            objects,
+        });
+        world.ray(PointingRay {
+            envelope: Envelope::default(),
+            handedness: Handedness::Right,
+            frame_stamp_ns: 1_000_000_000,
+            origin_base_m: TIP,
+            direction_base: ray_direction(),
+            angular_std_rad: 0.05,
+        });
+        world
+    }
+
+    /// "give me that one", its words 0.2 s apart from 0.8 s.
+    fn that_one() -> SpeechWords {
+        SpeechWords {
+            envelope: Envelope::default(),
+            utterance: 0,
+            words: ["give", "me", "that", "one"]
+                .iter()
+                .enumerate()
+                .map(|(i, w)| Word {
+                    text: (*w).into(),
+                    start_ns: 800_000_000 + 200_000_000 * i as u64,
+                    end_ns: 950_000_000 + 200_000_000 * i as u64,
+                    confidence: 1.0,
+                })
+                .collect(),
+            text: "give me that one".into(),
+            is_final: true,
+        }
+    }
+
+    /// "give me that one", pointed along [`ray_direction`] in a world holding `objects`.
+    fn referent_of(objects: Vec<SceneObject>) -> Result<String, String> {
+        let world = world_with(objects);
+        let words = that_one();
+        let p = Perception {
+            world: &world,
+            words: &words,
+        };
+        p.referent("one").map(|(c, _)| c.id)
+    }
+
+    /// A deictic instruction whose hand the hand agent called something else than pointing,
+    /// though it sent a ray, is pointing not detected; called pointing, it is not.
+    #[test]
+    fn a_hand_not_called_pointing_is_pointing_missing() {
+        let words = that_one();
+        for (label, missing) in [("fist", true), ("pointing", false)] {
+            let mut world = world_with(Vec::new());
+            world.gesture(Gesture {
+                envelope: Envelope::default(),
+                handedness: Handedness::Right,
+                label: label.into(),
+                confidence: 0.9,
+                start_ns: 900_000_000,
+                end_ns: 1_300_000_000,
+                size_m: None,
+            });
+            let p = Perception {
+                world: &world,
+                words: &words,
+            };
+            assert_eq!(p.pointing_missing(), missing, "{label}");
+        }
+    }
+
+    #[test]
+    fn that_one_is_a_named_object_not_the_pointing_hand() {
+        // The person's hand over the table, seen as a cluster 4 cm along the ray, lies
+        // nearer the ray than any cup: it is not "that one" while cups are in view.
+        let d = ray_direction();
+        let hand = [
+            TIP[0] + 0.04 * d[0],
+            TIP[1] + 0.04 * d[1],
+            TIP[2] + 0.04 * d[2],
+        ];
+        let objects = vec![
+            object("obj-1", "cup", [0.5, 0.0, 0.045]),
+            object("obj-2", "cup", [0.5, 0.2, 0.045]),
+            object("cluster-6", UNKNOWN_LABEL, hand),
+        ];
+        assert_eq!(referent_of(objects).as_deref(), Ok("obj-2"));
+        // With nothing named in view, what the robot cannot name is still offered.
+        let objects = vec![
+            object("cluster-1", UNKNOWN_LABEL, [0.5, 0.2, 0.045]),
+            object("cluster-2", UNKNOWN_LABEL, [0.5, -0.2, 0.045]),
+        ];
+        assert_eq!(referent_of(objects).as_deref(), Ok("cluster-1"));
+    }
 }

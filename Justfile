@@ -90,7 +90,7 @@ schemas: build
     "{{bin}}" schemas --out schemas/json
 
 # All benchmarks (release build), results under bench/results.
-bench: bench-micro bench-record bench-panda bench-study bench-planner bench-grounding bench-gesture bench-landmarks bench-replay bench-sensors bench-play bench-compression bench-lab bench-tls bench-peers
+bench: bench-micro bench-record bench-panda bench-study bench-planner bench-grounding bench-gesture bench-landmarks bench-replay bench-lab-load bench-sensors bench-play bench-compression bench-lab bench-tls bench-peers
 
 # Micro-benchmarks under criterion: IK, the planner's interpreter, the static gesture model
 # through ONNX Runtime (criterion's report under the target directory).
@@ -136,6 +136,12 @@ bench-landmarks: setup
 bench-replay:
     cargo build --release -p deixis -p deixis-bench
     "{{bench_bin}}" replay --out bench/results/replay.json
+
+# A lab's load into one recorder over loopback: 3 RGB-D cameras at 640x480 and 30 Hz with hands
+# and speech (fake-sensors), the simulated Panda, a 16 kHz microphone; loss, rates, CPU per process.
+bench-lab-load:
+    cargo build --release -p deixis -p deixis-bench
+    "{{bench_bin}}" lab-load --out bench/results/lab-load.json
 
 # Replay from pixels and sound: a study with audio at 640x480 re-run through the recorded sensors,
 # landmarks=mediapipe, speech=whisper and both; time per session and the paper's measures.

@@ -8,6 +8,7 @@
 #![allow(clippy::disallowed_methods)]
 
 pub mod compression;
+pub mod lab_load;
 pub mod landmarks;
 pub mod panda;
 pub mod peers;

@@ -8,7 +8,8 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 use deixis_bench::{
-    compression, landmarks, panda, peers, planner, play, record, referent, replay, study, tls,
+    compression, lab_load, landmarks, panda, peers, planner, play, record, referent, replay, study,
+    tls,
 };
 
 /// deixis's benchmarks (`just bench`); results under bench/results.
@@ -51,6 +52,9 @@ enum Command {
     Compression(compression::CompressionArgs),
     /// deixis beside ROS 1's rosbag, a hand-written Python recorder and the ceilings.
     Peers(peers::PeersArgs),
+    /// A lab's load (3 RGB-D cameras at 640 x 480 and 30 Hz, hands, speech, the Panda, a
+    /// microphone) into one recorder: loss, rates and each process's CPU.
+    LabLoad(lab_load::LabLoadArgs),
 }
 
 fn main() -> ExitCode {
@@ -71,6 +75,7 @@ fn main() -> ExitCode {
         Command::Peers(args) => peers::run(&args),
         Command::Compression(args) => compression::run(&args),
         Command::PeersInfo(args) => peers::info(&args),
+        Command::LabLoad(args) => lab_load::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -27,6 +27,8 @@ enum Size {
     Frame,
     /// 64 bytes that are not JSON, on a known stream (`speech/words`): a malformed flood.
     Garbage,
+    /// 20 ms of 16 kHz mono microphone audio (`audio/mic0`, 640 bytes of samples).
+    Audio,
 }
 
 /// The flags of this benchmark.
@@ -115,6 +117,16 @@ pub fn publish(args: &PublishArgs) -> anyhow::Result<()> {
             let image = crate::util::rgb_frame(w, h, "camera_0", Envelope::default());
             ("camera/0/rgb", deixis_schemas::encode(&image))
         }
+        Size::Audio => (
+            "audio/mic0",
+            deixis_schemas::encode(&deixis_schemas::AudioChunk {
+                envelope: Envelope::default(),
+                stamp_ns: 0,
+                sample_rate_hz: 16_000,
+                channels: 1,
+                data: vec![0; 640],
+            }),
+        ),
         Size::Garbage => unreachable!("published above"),
     };
     let (head, tail) = template(&sample);

@@ -23,8 +23,9 @@ use serde::Deserialize;
 use crate::camera::Camera;
 use crate::depth::DepthView;
 
-/// Version of the scene agent's behaviour, part of its build id.
-pub const COMPONENT_VERSION: u32 = 2;
+/// Version of the scene agent's behaviour, part of its build id. 3: a cluster as long as
+/// several known objects side by side is cut into them.
+pub const COMPONENT_VERSION: u32 = 3;
 
 /// The label of a cluster that fits none of the known objects (a piece of furniture the
 /// cameras see in parts, the person's arm over the table, a thing the study does not list).
@@ -220,11 +221,66 @@ pub fn cluster(
                 }
             }
         }
-        if let Some(c) = measure(&members, &cells, table_z) {
-            out.push(c);
+        for piece in split_by_known(members, &cells, table_z, &config.objects) {
+            if let Some(c) = measure(&piece, &cells, table_z) {
+                out.push(c);
+            }
         }
     }
     out
+}
+
+/// Identical objects standing close in a row (cups 1.5 cm apart, less than two voxels) join
+/// into one cluster. A cluster as high and as wide as a known object, too long to be any
+/// known object but as long as several of them side by side, is cut across its long axis
+/// into that many equal lengths, at most as many as the study lists of that size.
+fn split_by_known(
+    members: Vec<(i64, i64, i64)>,
+    cells: &BTreeMap<(i64, i64, i64), Cell>,
+    table_z: f64,
+    known: &[KnownObject],
+) -> Vec<Vec<(i64, i64, i64)>> {
+    let Some(whole) = measure(&members, cells, table_z) else {
+        return vec![members];
+    };
+    let [length, width, height] = whole.extent;
+    let footprint = |k: &KnownObject| (k.size_m[0].max(k.size_m[1]), k.size_m[0].min(k.size_m[1]));
+    if known.iter().any(|k| footprint(k).0 >= 0.7 * length) {
+        return vec![members];
+    }
+    let fits = |k: &KnownObject| {
+        let (long, short) = footprint(k);
+        (height - k.size_m[2]).abs() <= 0.3 * k.size_m[2]
+            && width <= short * 1.5 + VOXEL_M
+            && length >= 1.6 * long
+    };
+    let Some(model) = known.iter().find(|k| fits(k)) else {
+        return vec![members];
+    };
+    let alike = known
+        .iter()
+        .filter(|k| (footprint(k).0 - footprint(model).0).abs() < 0.01 && fits(k))
+        .count();
+    let n = (((length + VOXEL_M) / footprint(model).0).floor() as usize).min(alike);
+    if n < 2 {
+        return vec![members];
+    }
+    let axis = nalgebra::Vector2::new(whole.yaw.cos(), whole.yaw.sin());
+    let along = |k: &(i64, i64, i64)| {
+        let c = &cells[k];
+        (c.sum[0] * axis.x + c.sum[1] * axis.y) / c.n as f64
+    };
+    let (lo, hi) = members
+        .iter()
+        .map(along)
+        .fold((f64::MAX, f64::MIN), |(lo, hi), a| (lo.min(a), hi.max(a)));
+    let span = (hi - lo).max(1e-9);
+    let mut pieces = vec![Vec::new(); n];
+    for k in members {
+        let i = (((along(&k) - lo) / span * n as f64) as usize).min(n - 1);
+        pieces[i].push(k);
+    }
+    pieces
 }
 
 fn measure(

@@ -382,3 +382,47 @@ fn taxonomy_survives_mishearings() {
     assert_eq!(t.filter("give me that one", &labels).len(), 5);
     assert_eq!(t.filter("the hammock please", &labels), vec!["hammer"]);
 }
+
+/// The referent experiment's compact spacing: three identical cups 6 cm apart (1.5 cm
+/// between them, under two voxels) join into one cluster of depth points; the scene agent cuts
+/// it into the three cups the study lists, each found within 2 cm of where it stands. At the
+/// sparse spacing nothing is cut.
+#[test]
+fn cups_side_by_side_are_found_one_by_one() {
+    for name in ["referent_compact", "referent_neutral", "referent_sparse"] {
+        let scene = Scene::built_in(name).unwrap();
+        let statics = static_bodies(&scene, &scene.world());
+        let cameras = scene.cameras(320, 240);
+        let mut points = Vec::new();
+        for cam in &cameras {
+            let frame = Renderer::new(cam.clone(), &statics).render(&[]);
+            let image = depth_image(cam, &frame.depth_mm);
+            let view = DepthView::new(&image).unwrap();
+            let rgb = CameraImage {
+                encoding: "rgb8".into(),
+                step: image.width * 3,
+                data: frame.rgb.clone(),
+                ..image.clone()
+            };
+            points.extend(deixis_grounding::scene::points(cam, &view, Some(&rgb)));
+        }
+        let table = deixis_grounding::scene::table_height(&points).unwrap();
+        let config = known(&scene);
+        let clusters = deixis_grounding::scene::cluster(&points, table, &config, &[]);
+        let objects = deixis_grounding::scene::label(&clusters, &config.objects);
+        let cups: Vec<_> = objects.iter().filter(|o| o.label == "cup").collect();
+        assert_eq!(cups.len(), 3, "{name}: {objects:?}");
+        // Identical cups: which id goes where is the labeller's guess; where they are is not.
+        for o in &scene.objects {
+            let off = cups
+                .iter()
+                .map(|c| {
+                    ((c.center_base_m[0] - o.xy_m[0]).powi(2)
+                        + (c.center_base_m[1] - o.xy_m[1]).powi(2))
+                    .sqrt()
+                })
+                .fold(f64::MAX, f64::min);
+            assert!(off < 0.02, "{name}: {} {off:.3} m off: {objects:?}", o.id);
+        }
+    }
+}

@@ -55,6 +55,7 @@ struct Round {
     recorded: BTreeMap<String, u64>,
     gaps: u64,
     sensors_s: f64,
+    camera_hz: f64,
     record_span_s: f64,
     payload_bytes: u64,
     cpu: BTreeMap<&'static str, f64>,
@@ -125,16 +126,16 @@ pub fn run(args: &LabLoadArgs) -> anyhow::Result<()> {
         "rounds": args.rounds,
         "camera_frames_expected_per_camera": frames_expected,
         "camera_frames_recorded_all_cameras_median": median(&camera_frames),
-        "camera_rate_achieved_hz_median": median(
-            &rounds.iter().map(|r| frames_expected as f64 / r.sensors_s.max(1e-9)).collect::<Vec<_>>()
+        "camera_rate_at_the_recorder_hz_median": median(
+            &rounds.iter().map(|r| r.camera_hz).collect::<Vec<_>>()
         ),
         "lost_median": median(&lost),
         "lost_by_round": lost,
         "recorder_gaps_by_round": rounds.iter().map(|r| r.gaps).collect::<Vec<_>>(),
-        "throughput_mb_s_median": median(
+        "mb_per_s_over_the_recording_median": median(
             &rounds.iter().map(|r| r.payload_bytes as f64 / 1e6 / r.record_span_s.max(1e-9)).collect::<Vec<_>>()
         ),
-        "messages_per_s_median": median(
+        "messages_per_s_over_the_recording_median": median(
             &rounds.iter().map(|r| r.recorded.values().sum::<u64>() as f64 / r.record_span_s.max(1e-9)).collect::<Vec<_>>()
         ),
         "cpu_cores_median": {
@@ -236,6 +237,7 @@ fn one_round(
         .iter()
         .map(|c| (c.topic.clone(), c.messages))
         .collect();
+    let camera_hz = camera_rate(file)?;
     let span = json["span"]["end_ns"]
         .as_u64()
         .zip(json["span"]["start_ns"].as_u64())
@@ -247,6 +249,7 @@ fn one_round(
         recorded,
         gaps: json["gaps"].as_u64().unwrap_or(0),
         sensors_s,
+        camera_hz,
         record_span_s: span,
         payload_bytes: json["payload_bytes"].as_u64().unwrap_or(0),
         cpu: BTreeMap::from([
@@ -296,4 +299,26 @@ fn wait_listening(endpoint: &str) -> anyhow::Result<()> {
         std::thread::sleep(Duration::from_millis(50));
     }
     Ok(())
+}
+
+/// Camera 0's frame rate as the recorder received it: frames less one over the span of their
+/// receive times (the file's log times).
+fn camera_rate(file: &std::path::Path) -> anyhow::Result<f64> {
+    let map = deixis_recordings::MappedFile::open(file)
+        .with_context(|| format!("cannot open {}", file.display()))?;
+    let (mut first, mut last, mut n) = (u64::MAX, 0_u64, 0_u64);
+    for message in mcap::MessageStream::new(map.bytes())? {
+        let message = message?;
+        if message.channel.topic.ends_with("/camera/0/rgb") {
+            first = first.min(message.log_time);
+            last = last.max(message.log_time);
+            n += 1;
+        }
+    }
+    anyhow::ensure!(
+        n > 1,
+        "{}: fewer than two frames of camera 0",
+        file.display()
+    );
+    Ok((n - 1) as f64 / ((last - first) as f64 / 1e9))
 }

@@ -45,7 +45,7 @@ pub struct PeersArgs {
     #[arg(
         long,
         value_delimiter = ',',
-        default_value = "1000,2000,5000,10000,20000,50000,100000,200000"
+        default_value = "1000,2000,5000,10000,20000,50000,100000,200000,300000,400000,500000,700000"
     )]
     small_rates: Vec<f64>,
     /// The ladder for frames, frames a second.

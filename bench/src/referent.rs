@@ -157,7 +157,7 @@ fn study_config(args: &ReferentBenchArgs) -> anyhow::Result<String> {
     study.speech.asr_error_native = 0.0;
     study.speech.asr_error_non_native = 0.0;
     study.speech.audio = false;
-    study.consent = Default::default();
+    study.consent = deixis_participant::study::ConsentConfig::default();
     Ok(toml::to_string(&study)?)
 }
 

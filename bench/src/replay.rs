@@ -24,34 +24,35 @@ pub struct ReplayBenchArgs {
     /// Worker threads for the re-run.
     #[arg(long, default_value_t = 2)]
     threads: usize,
-    /// Trials of the long session of the memory measure (each about a minute long); 0 skips
-    /// the measure.
-    #[arg(long, default_value_t = 60)]
-    long_trials: u32,
+    /// Leave out the memory measure (a one-minute and a one-hour session).
+    #[arg(long)]
+    skip_memory: bool,
 }
 
-/// The memory measure's study: one person opening drawers with pointing, each trial a
-/// minute long (the person waits 57 s for the robot; recorded without the robot, so the
-/// re-run runs grounding, planner and Panda anew on every frame), 3 cameras at 160 x 120 and
-/// 15 Hz (a long session at 320 x 240 would take 10 GB of disk twice).
-fn memory_study(trials: u32) -> String {
+/// The memory measure's study: one person opening drawers with pointing, recorded without
+/// the robot (so the re-run runs grounding, planner and Panda anew on every frame), 3 cameras
+/// at 160 x 120 and 15 Hz (an hour at 320 x 240 would take 10 GB of disk twice). The person
+/// waits `wait_s` for the robot in each trial; without one, every trial fails and is tried
+/// again, up to `attempts` times. One target, one attempt, 57 s: a minute. The 16 drawers of
+/// the highlighted area, 3 attempts, 75 s: about an hour.
+fn memory_study(targets: u32, attempts: u32, wait_s: f64) -> String {
     format!(
         "name = \"memory\"\nseed = 7\nparticipants = 1\nnative_speakers = 1\n\
-         tasks = [\"open_drawers\"]\nconditions = [\"N\"]\ntargets_per_task = {trials}\n\
-         max_trials_per_target = 1\nresponse_timeout_s = 57.0\n\
+         tasks = [\"open_drawers\"]\nconditions = [\"N\"]\ntargets_per_task = {targets}\n\
+         max_trials_per_target = {attempts}\nresponse_timeout_s = {wait_s:.1}\n\
          [cameras]\nwidth = 160\nheight = 120\nrate_hz = 15.0\n\
          [speech]\nasr_error_native = 0.0\nasr_error_non_native = 0.0\n\
          [pointing]\nstd_deg_min = 0.5\nstd_deg_max = 2.0\nvague_fraction = 0.3\n"
     )
 }
 
-/// Re-runs a one-trial session and a `long_trials` one through `planner=rules` in a
+/// Re-runs a one-minute session and a one-hour one through `planner=rules` in a
 /// `deixis replay` process each: its memory beside the session's length.
-fn memory_by_length(dir: &std::path::Path, long_trials: u32) -> anyhow::Result<serde_json::Value> {
+fn memory_by_length(dir: &std::path::Path) -> anyhow::Result<serde_json::Value> {
     let deixis = crate::util::deixis_exe()?;
     let mut rows = Vec::new();
-    for trials in [1, long_trials] {
-        let text = memory_study(trials);
+    for (trials, attempts, wait_s) in [(1, 1, 57.0), (16, 3, 75.0)] {
+        let text = memory_study(trials, attempts, wait_s);
         let config = deixis_participant::StudyConfig::parse(&text, "memory study")?;
         let recorded = dir.join(format!("memory-{trials}"));
         let report = deixis_participant::generate_with(
@@ -148,10 +149,10 @@ pub fn run(args: &ReplayBenchArgs) -> anyhow::Result<()> {
         .count();
     let _ = std::fs::remove_dir_all(dir.join("recorded"));
     let _ = std::fs::remove_dir_all(dir.join("replayed"));
-    let memory = if args.long_trials > 0 {
-        memory_by_length(&dir, args.long_trials)?
-    } else {
+    let memory = if args.skip_memory {
         serde_json::Value::Null
+    } else {
+        memory_by_length(&dir)?
     };
     let _ = std::fs::remove_dir_all(&dir);
     let result = serde_json::json!({

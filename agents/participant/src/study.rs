@@ -373,11 +373,7 @@ impl StudyConfig {
                 };
                 scene
             };
-            let available = if scene.task == Task::OpenDrawers {
-                64
-            } else {
-                scene.objects.len()
-            };
+            let available = available_targets(&scene);
             if config.targets_per_task == 0 || config.targets_per_task as usize > available {
                 return bad(format!(
                     "targets_per_task = {}: scene {t} has {available} targets",
@@ -506,11 +502,24 @@ fn merge_tables(base: &mut toml::Table, over: toml::Table) {
     }
 }
 
+/// The rows and columns of the cabinet's highlighted area, where drawer targets are drawn.
+const DRAWER_TARGET_SPAN: std::ops::RangeInclusive<u32> = 2..=5;
+
+/// How many distinct targets a scene offers: the highlighted drawers, or its objects.
+fn available_targets(scene: &Scene) -> usize {
+    if scene.task == Task::OpenDrawers {
+        DRAWER_TARGET_SPAN.count().pow(2)
+    } else {
+        scene.objects.len()
+    }
+}
+
 fn targets(scene: &Scene, n: u32, rng: &mut rand_chacha::ChaCha8Rng) -> Vec<Target> {
     if scene.task == Task::OpenDrawers {
-        // Three distinct drawers inside the highlighted area (rows and columns 2..=5).
-        let mut cells: Vec<(u32, u32)> =
-            (2..=5).flat_map(|r| (2..=5).map(move |c| (r, c))).collect();
+        // Distinct drawers inside the highlighted area (rows and columns 2..=5).
+        let mut cells: Vec<(u32, u32)> = DRAWER_TARGET_SPAN
+            .flat_map(|r| DRAWER_TARGET_SPAN.map(move |c| (r, c)))
+            .collect();
         cells.shuffle(rng);
         cells
             .into_iter()

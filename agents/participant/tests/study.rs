@@ -321,6 +321,18 @@ fn bad_configs_name_the_key_and_write_nothing() {
         e.contains("targets_per_task") && e.contains("fetch_tools"),
         "{e}"
     );
+    // Drawer targets are drawn from the highlighted 4 x 4 area: a 17th is refused, not
+    // silently left out.
+    let text = DEFAULT_STUDY
+        .replace("targets_per_task = 3", "targets_per_task = 17")
+        .replace("\"open_drawers\", \"fetch_tools\"", "\"open_drawers\"");
+    let e = StudyConfig::parse(&text, "study.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("targets_per_task = 17") && e.contains("open_drawers has 16 targets"),
+        "{e}"
+    );
     let text = DEFAULT_STUDY.replace("\"fetch_tools\"]", "\"kitchen\"]");
     let e = StudyConfig::parse(&text, "study.toml")
         .unwrap_err()

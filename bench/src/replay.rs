@@ -1,6 +1,8 @@
 //! Replay (`just bench-replay`): the default study generated once with the whole pipeline,
 //! then re-run through `planner=rules`; the ratio of virtual to wall time, and the re-run's
-//! peak memory. Then memory against a session's length: a one-minute session and a
+//! peak memory; the same re-run with the files' data-section CRCs as written and with them
+//! unstated (so each copied image chunk is decompressed to be checked), in alternating rounds.
+//! Then memory against a session's length: a one-minute session and a
 //! one-hour one (the same protocol, more targets), each re-run by `deixis replay` in a
 //! process of its own, its memory sampled.
 
@@ -10,7 +12,7 @@ use std::time::Instant;
 use clap::Args;
 use deixis_grounding::referent::Method;
 
-use crate::util::{peak_rss, write_result};
+use crate::util::{median, peak_rss, write_result};
 
 /// The flags of this benchmark.
 #[derive(Args, Debug)]
@@ -27,6 +29,70 @@ pub struct ReplayBenchArgs {
     /// Leave out the memory measure (a one-minute and a one-hour session).
     #[arg(long)]
     skip_memory: bool,
+    /// Rounds of the chunk-check comparison (0 leaves it out).
+    #[arg(long, default_value_t = 3)]
+    check_rounds: usize,
+}
+
+/// Writes each file's data-section CRC as it was written (`stated`) or as 0 (unstated).
+fn set_data_crc(files: &[(PathBuf, usize, [u8; 4])], stated: bool) -> anyhow::Result<()> {
+    use std::io::{Seek, SeekFrom, Write};
+    for (path, at, crc) in files {
+        let mut f = std::fs::OpenOptions::new().write(true).open(path)?;
+        f.seek(SeekFrom::Start(*at as u64))?;
+        f.write_all(if stated { crc } else { &[0; 4] })?;
+        f.sync_data()?;
+    }
+    Ok(())
+}
+
+/// The re-run of `files` with their data-section CRCs as written (checked once per file)
+/// against the same files with the CRC zeroed, so every copied image chunk is decompressed
+/// and checked against its own CRC: `rounds` alternating rounds, medians.
+fn chunk_check_cost(
+    files: &[PathBuf],
+    dir: &std::path::Path,
+    swaps: &deixis_replay::Swaps,
+    threads: usize,
+    rounds: usize,
+) -> anyhow::Result<serde_json::Value> {
+    let mut crcs = Vec::new();
+    for path in files {
+        let bytes = std::fs::read(path)?;
+        let at = deixis_recordings::data_end_at(&bytes)
+            .ok_or_else(|| anyhow::anyhow!("{}: no Data End record", path.display()))?
+            + deixis_recordings::DATA_END_RECORD
+            - 4;
+        let mut crc = [0; 4];
+        crc.copy_from_slice(&bytes[at..at + 4]);
+        crcs.push((path.clone(), at, crc));
+    }
+    let (mut stated, mut unstated) = (Vec::new(), Vec::new());
+    let run = |crc: bool| -> anyhow::Result<f64> {
+        set_data_crc(&crcs, crc)?;
+        let out = dir.join("checked");
+        let start = Instant::now();
+        deixis_replay::replay_all(files, &out, swaps, threads, |_, _, _| {})?;
+        let s = start.elapsed().as_secs_f64();
+        let _ = std::fs::remove_dir_all(&out);
+        Ok(s)
+    };
+    for round in 0..rounds {
+        eprintln!("bench replay: chunk check, round {round}");
+        stated.push(run(true)?);
+        unstated.push(run(false)?);
+    }
+    set_data_crc(&crcs, true)?;
+    let (a, b) = (median(&stated), median(&unstated));
+    Ok(serde_json::json!({
+        "what": "the same re-run (--swap planner=rules) with the files' data-section CRCs as written (one CRC pass per file, image chunks copied unchecked) against the same files with the CRC zeroed (each copied image chunk decompressed and checked), alternating rounds",
+        "rounds": rounds,
+        "crc_stated_s": stated,
+        "crc_zeroed_s": unstated,
+        "crc_stated_median_s": a,
+        "crc_zeroed_median_s": b,
+        "speedup": b / a,
+    }))
 }
 
 /// The memory measure's study: one person opening drawers with pointing, recorded without
@@ -147,8 +213,13 @@ pub fn run(args: &ReplayBenchArgs) -> anyhow::Result<()> {
         .flat_map(|d| &d.trials)
         .filter(|t| t.program_changed || t.outcome_changed)
         .count();
-    let _ = std::fs::remove_dir_all(dir.join("recorded"));
     let _ = std::fs::remove_dir_all(dir.join("replayed"));
+    let check = if args.check_rounds == 0 {
+        serde_json::Value::Null
+    } else {
+        chunk_check_cost(&files, &dir, &swaps, args.threads, args.check_rounds)?
+    };
+    let _ = std::fs::remove_dir_all(dir.join("recorded"));
     let memory = if args.skip_memory {
         serde_json::Value::Null
     } else {
@@ -168,6 +239,7 @@ pub fn run(args: &ReplayBenchArgs) -> anyhow::Result<()> {
         "trials_changed": changed,
         "generate_peak_rss_mb": rss_before.map(|b| b as f64 / 1e6),
         "replay_peak_rss_mb": if reset { replay_peak_rss.map(|b| b as f64 / 1e6) } else { None },
+        "chunk_check": check,
         "memory_by_session_length": memory,
     });
     write_result(&args.out, &result)

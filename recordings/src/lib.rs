@@ -19,8 +19,8 @@ pub use info::{info, AttachmentInfo, ChannelInfo, FileInfo};
 pub use map::MappedFile;
 pub use recover::{recover, RecoverReport};
 pub use writer::{
-    rename_synced, ChannelClass, ImageCompression, RawChunk, SessionWriter, WriteOptions,
-    WriterStats, LIBRARY, PROFILE,
+    check_data_section, data_end_at, rename_synced, ChannelClass, DataSection, ImageCompression,
+    RawChunk, SessionWriter, WriteOptions, WriterStats, DATA_END_RECORD, LIBRARY, PROFILE,
 };
 
 /// Metadata record written when a session starts: study, session, participant, versions.

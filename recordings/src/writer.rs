@@ -191,6 +191,68 @@ fn check_chunk(records: &[u8], compression: &str, size: u64, crc: u32) -> Result
     Ok(())
 }
 
+/// What a file's data-section CRC (in its Data End record) says of the bytes before it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum DataSection {
+    /// The CRC is stated and matches: nothing before the summary changed since it was
+    /// written.
+    Holds,
+    /// The CRC is stated and does not match: some byte before the summary changed.
+    Broken,
+    /// No Data End record where the footer puts it, or one that states no CRC (0).
+    Unstated,
+}
+
+/// Where the Data End record of `bytes` (a whole MCAP file) is, found from its footer: the
+/// data-section CRC covers the bytes before it and is the record's last 4 bytes. `None` when
+/// the file does not end in a footer pointing at one.
+pub fn data_end_at(bytes: &[u8]) -> Option<usize> {
+    const FOOTER_RECORD: usize = 1 + 8 + 8 + 8 + 4;
+    let u64_at = |at: usize| -> Option<u64> {
+        Some(u64::from_le_bytes(bytes.get(at..at + 8)?.try_into().ok()?))
+    };
+    let footer = bytes.len().checked_sub(MAGIC.len() + FOOTER_RECORD)?;
+    if bytes.get(footer + FOOTER_RECORD..)? != MAGIC
+        || bytes[footer] != op::FOOTER
+        || u64_at(footer + 1)? != (FOOTER_RECORD - 9) as u64
+    {
+        return None;
+    }
+    let summary_start = usize::try_from(u64_at(footer + 9)?).ok()?;
+    let data_end = if summary_start == 0 {
+        footer
+    } else {
+        summary_start
+    }
+    .checked_sub(DATA_END_RECORD)?;
+    if *bytes.get(data_end)? != op::DATA_END || u64_at(data_end + 1)? != 4 {
+        return None;
+    }
+    Some(data_end)
+}
+
+/// A Data End record's length: opcode, length, CRC.
+pub const DATA_END_RECORD: usize = 1 + 8 + 4;
+
+/// Checks `bytes` (a whole MCAP file) against its data-section CRC: one pass over the
+/// compressed bytes, where checking each chunk decompresses it.
+pub fn check_data_section(bytes: &[u8]) -> DataSection {
+    let Some(end) = data_end_at(bytes) else {
+        return DataSection::Unstated;
+    };
+    let stated = bytes
+        .get(end + 9..end + DATA_END_RECORD)
+        .and_then(|b| b.try_into().ok())
+        .map_or(0, u32::from_le_bytes);
+    if stated == 0 {
+        DataSection::Unstated
+    } else if crc32fast::hash(&bytes[..end]) == stated {
+        DataSection::Holds
+    } else {
+        DataSection::Broken
+    }
+}
+
 /// Writes one session to an MCAP file.
 pub struct SessionWriter<W: Write + Seek> {
     out: W,
@@ -758,6 +820,22 @@ impl<W: Write + Seek> SessionWriter<W> {
     /// under the same id. Refused (nothing written) if the records are malformed or name an
     /// undeclared channel.
     pub fn copy_chunk(&mut self, raw: &RawChunk<'_>) -> Result<(), RecordingError> {
+        self.copy_chunk_from(raw, false)
+    }
+
+    /// [`copy_chunk`](Self::copy_chunk) from a file whose data-section CRC
+    /// [holds](DataSection::Holds): its records are not decompressed again to be checked
+    /// (the CRC covers every byte of the chunk as it was written); their framing and message
+    /// indexes still are.
+    pub fn copy_chunk_of_checked_file(&mut self, raw: &RawChunk<'_>) -> Result<(), RecordingError> {
+        self.copy_chunk_from(raw, true)
+    }
+
+    fn copy_chunk_from(
+        &mut self,
+        raw: &RawChunk<'_>,
+        file_checked: bool,
+    ) -> Result<(), RecordingError> {
         let bad = |reason: String| RecordingError::Write {
             reason: format!("copying a chunk: {reason}"),
             path: self.path.clone(),
@@ -782,7 +860,9 @@ impl<W: Write + Seek> SessionWriter<W> {
             .ok_or_else(|| bad("the chunk's records are cut".into()))?;
         let compressed_size = records.len() as u64;
         // Checked before it is copied: a corrupt chunk is not passed on as a good one.
-        check_chunk(records, &compression, uncompressed_size, crc).map_err(bad)?;
+        if !file_checked {
+            check_chunk(records, &compression, uncompressed_size, crc).map_err(bad)?;
+        }
         // The message indexes: which channels, how many messages.
         let mut indexes = Vec::new();
         let mut at = 0;

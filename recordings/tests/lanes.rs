@@ -291,3 +291,57 @@ fn checked_writes_fill_in_valid_and_divert_invalid() {
         "{channels:?}"
     );
 }
+
+/// The data-section CRC: it holds for a file as written, breaks with any byte changed before
+/// the summary, and is unstated for a file cut short, one written without it, or junk.
+#[test]
+fn data_section_crc_holds_breaks_or_is_unstated() {
+    use deixis_recordings::{check_data_section, DataSection};
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("a.mcap");
+    write_session(&path);
+    let bytes = std::fs::read(&path).unwrap();
+    assert_eq!(check_data_section(&bytes), DataSection::Holds);
+    let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+    let last = summary
+        .chunk_indexes
+        .iter()
+        .map(|c| c.chunk_start_offset + c.chunk_length)
+        .max()
+        .unwrap() as usize;
+    for at in [9, last / 2, last - 1] {
+        let mut changed = bytes.clone();
+        changed[at] ^= 1;
+        assert_eq!(
+            check_data_section(&changed),
+            DataSection::Broken,
+            "byte {at}"
+        );
+    }
+    assert_eq!(
+        check_data_section(&bytes[..bytes.len() - 1]),
+        DataSection::Unstated
+    );
+    assert_eq!(check_data_section(b"not mcap"), DataSection::Unstated);
+    let mut other = std::io::Cursor::new(Vec::new());
+    let mut w = mcap::WriteOptions::new()
+        .calculate_data_section_crc(false)
+        .create(&mut other)
+        .unwrap();
+    let channel = w.add_channel(0, "x", "json", &BTreeMap::new()).unwrap();
+    w.write_to_known_channel(
+        &mcap::records::MessageHeader {
+            channel_id: channel,
+            sequence: 0,
+            log_time: 1,
+            publish_time: 1,
+        },
+        b"{}",
+    )
+    .unwrap();
+    w.finish().unwrap();
+    drop(w);
+    let other = other.into_inner();
+    assert!(mcap::Summary::read(&other).unwrap().is_some());
+    assert_eq!(check_data_section(&other), DataSection::Unstated);
+}

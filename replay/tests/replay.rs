@@ -145,6 +145,55 @@ fn replay_is_byte_identical_and_diffs_per_trial() {
     );
 }
 
+/// A camera image chunk changed on disk: the file's CRC no longer holds, so each copied chunk
+/// is checked, the corrupt one is named with the input, and no output is left.
+#[test]
+fn a_corrupt_image_chunk_is_refused_not_copied() {
+    let dir = tempfile::tempdir().unwrap();
+    // Recorded with the pipeline, so a planner swap copies the image chunks whole.
+    let input = generate(&dir.path().join("rec"), true);
+    let mut bytes = std::fs::read(&input).unwrap();
+    assert_eq!(
+        deixis_recordings::check_data_section(&bytes),
+        deixis_recordings::DataSection::Holds
+    );
+    let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+    let images: Vec<u16> = summary
+        .channels
+        .values()
+        .filter(|c| c.topic.ends_with("/rgb") || c.topic.ends_with("/depth"))
+        .map(|c| c.id)
+        .collect();
+    let chunk = summary
+        .chunk_indexes
+        .iter()
+        .find(|c| c.message_index_offsets.keys().all(|id| images.contains(id)))
+        .expect("an image chunk");
+    // A byte in the middle of its compressed records.
+    let at = (chunk.chunk_start_offset + chunk.chunk_length / 2) as usize;
+    bytes[at] ^= 0x5a;
+    assert_eq!(
+        deixis_recordings::check_data_section(&bytes),
+        deixis_recordings::DataSection::Broken
+    );
+    let corrupt = dir.path().join("corrupt.mcap");
+    std::fs::write(&corrupt, &bytes).unwrap();
+    let mut swaps = Swaps::default();
+    swaps.add("planner=language-baseline").unwrap();
+    let e = replay_session(&corrupt, &dir.path().join("out"), &swaps)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("corrupt.mcap"), "{e}");
+    assert!(
+        e.contains(&format!("the chunk at byte {}", chunk.chunk_start_offset)),
+        "{e}"
+    );
+    let left: Vec<_> = std::fs::read_dir(dir.path().join("out"))
+        .map(|d| d.map(|e| e.unwrap().file_name()).collect())
+        .unwrap_or_default();
+    assert!(left.is_empty(), "{left:?}");
+}
+
 #[test]
 fn raw_session_runs_the_whole_pipeline() {
     let dir = tempfile::tempdir().unwrap();

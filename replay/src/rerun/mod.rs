@@ -409,6 +409,7 @@ pub fn replay_session(
             );
         }
     };
+    let mut file_checked: Option<bool> = None;
     loop {
         let next = match (&mut source, &mut stream_in_file_order) {
             (Some((s, _)), _) => s.next(),
@@ -426,10 +427,33 @@ pub fn replay_session(
         let m = match next {
             Ok(crate::source::Item::Message(m)) => m,
             Ok(crate::source::Item::Copy(raw)) => {
-                if out.error.is_none() {
-                    if let Err(e) = out.writer.copy_chunk(&raw) {
-                        out.error = Some(e.to_string());
-                    }
+                // The file's CRC is checked once, at the first chunk copied: when it holds,
+                // no chunk is decompressed to be checked (that was half the re-run's time);
+                // when it does not, each chunk is, so the corrupt one is named.
+                let checked = *file_checked.get_or_insert_with(|| {
+                    deixis_recordings::check_data_section(file.bytes())
+                        == deixis_recordings::DataSection::Holds
+                });
+                let copied = if checked {
+                    out.writer.copy_chunk_of_checked_file(&raw)
+                } else {
+                    out.writer.copy_chunk(&raw)
+                };
+                if let Err(e) = copied {
+                    let _ = std::fs::remove_file(&partial);
+                    // A chunk that cannot be copied is the input's fault, unless writing
+                    // failed.
+                    return Err(match e {
+                        deixis_recordings::RecordingError::Write { reason, .. } => {
+                            let at = (raw.record.as_ptr() as usize)
+                                .saturating_sub(file.bytes().as_ptr() as usize);
+                            ReplayError::Input {
+                                path: input.into(),
+                                reason: format!("the chunk at byte {at}: {reason}"),
+                            }
+                        }
+                        other => fail(other.to_string()),
+                    });
                 }
                 continue;
             }

@@ -58,8 +58,9 @@ fn chunk_check_cost(
 ) -> anyhow::Result<serde_json::Value> {
     let mut crcs = Vec::new();
     for path in files {
-        let bytes = std::fs::read(path)?;
-        let at = deixis_recordings::data_end_at(&bytes)
+        let file = deixis_recordings::MappedFile::open(path)?;
+        let bytes = file.bytes();
+        let at = deixis_recordings::data_end_at(bytes)
             .ok_or_else(|| anyhow::anyhow!("{}: no Data End record", path.display()))?
             + deixis_recordings::DATA_END_RECORD
             - 4;

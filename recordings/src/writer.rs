@@ -208,27 +208,15 @@ pub enum DataSection {
 /// the file does not end in a footer pointing at one.
 pub fn data_end_at(bytes: &[u8]) -> Option<usize> {
     const FOOTER_RECORD: usize = 1 + 8 + 8 + 8 + 4;
-    let u64_at = |at: usize| -> Option<u64> {
-        Some(u64::from_le_bytes(bytes.get(at..at + 8)?.try_into().ok()?))
-    };
-    let footer = bytes.len().checked_sub(MAGIC.len() + FOOTER_RECORD)?;
-    if bytes.get(footer + FOOTER_RECORD..)? != MAGIC
-        || bytes[footer] != op::FOOTER
-        || u64_at(footer + 1)? != (FOOTER_RECORD - 9) as u64
-    {
-        return None;
-    }
-    let summary_start = usize::try_from(u64_at(footer + 9)?).ok()?;
-    let data_end = if summary_start == 0 {
-        footer
-    } else {
-        summary_start
+    let summary_start = usize::try_from(mcap::read::footer(bytes).ok()?.summary_start).ok()?;
+    let data_end = match summary_start {
+        // No summary: the Data End record comes right before the footer record.
+        0 => bytes.len().checked_sub(MAGIC.len() + FOOTER_RECORD)?,
+        start => start,
     }
     .checked_sub(DATA_END_RECORD)?;
-    if *bytes.get(data_end)? != op::DATA_END || u64_at(data_end + 1)? != 4 {
-        return None;
-    }
-    Some(data_end)
+    let head = bytes.get(data_end..data_end + 9)?;
+    (head[0] == op::DATA_END && head[1..] == 4_u64.to_le_bytes()).then_some(data_end)
 }
 
 /// A Data End record's length: opcode, length, CRC.

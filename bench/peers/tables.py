@@ -1,6 +1,7 @@
 """The tables of bench/README.md's peers section, from bench/results/peers.json.
 
 Usage: python3 bench/peers/tables.py [bench/results/peers.json]
+(a part run's file, such as results/peers-frames.json, gives its load's table alone)
 Prints Markdown: per load, each sink's zero-loss rate (and by round), MB/s at it, the burst,
 CPU and peak RSS, then the ratios; then kill -9 and playback.
 """
@@ -56,10 +57,14 @@ def main(path):
             + ", ".join(
                 f"{k.replace('_over_', ' / ').replace('_', ' ')} {v:.2f}"
                 for k, v in ratios.items()
+                if v is not None
             )
             + ".\n"
         )
     kill = d["kill_9_after_6000_small_events_at_2000_per_s"]
+    if not kill:
+        # A part run (`--sinks`, `--loads`): no kill -9 or playback runs.
+        return
     print(
         f"**kill -9** right after 6,000 small events at 2,000/s: deixis lost {number(kill['deixis']['lost'])}, "
         f"the Python recorder {number(kill['python']['lost'])}, rosbag {number(kill['rosbag']['lost'])}.\n"

@@ -52,7 +52,7 @@ pub struct PeersArgs {
     #[arg(
         long,
         value_delimiter = ',',
-        default_value = "30,90,180,300,600,1000,1500,2000,3000,4000,6000"
+        default_value = "30,90,180,300,600,1000,1250,1500,1750,2000,2500,3000,3500,4000,4500,5000,6000"
     )]
     frame_rates: Vec<f64>,
     /// Messages of the as-fast-as-possible run, small events.
@@ -235,13 +235,15 @@ struct Bench<'a> {
     deixis: PathBuf,
     helpers: PathBuf,
     dir: PathBuf,
-    master: RosMaster,
+    /// Started only when a ROS sink runs.
+    master: Option<RosMaster>,
 }
 
 impl Bench<'_> {
     fn ros(&self, program: &Path) -> Command {
         let mut c = Command::new(program);
-        c.env("ROS_MASTER_URI", &self.master.uri)
+        let uri = self.master.as_ref().map_or("", |m| m.uri.as_str());
+        c.env("ROS_MASTER_URI", uri)
             .env("ROS_HOSTNAME", "127.0.0.1")
             .env("ROS_HOME", self.dir.join("ros"));
         c
@@ -555,20 +557,25 @@ struct Figures {
 /// Runs the benchmark and writes `args.out` and `args.svg`.
 pub fn run(args: &PeersArgs) -> anyhow::Result<()> {
     let dir = scratch("peers")?;
-    let bench = Bench {
-        args,
-        deixis: deixis_exe()?,
-        helpers: bench_exe()?,
-        master: RosMaster::start(&dir)?,
-        dir: dir.clone(),
-    };
-    let disk_mb_s = disk_rate(&dir)?;
-    eprintln!("bench peers: disk {disk_mb_s:.0} MB/s (dd, 1 GiB, fdatasync)");
     let sinks: Vec<Sink> = SINKS
         .iter()
         .copied()
         .filter(|s| args.sinks.is_empty() || args.sinks.iter().any(|k| k == s.key()))
         .collect();
+    let whole = args.sinks.is_empty();
+    let bench = Bench {
+        args,
+        deixis: deixis_exe()?,
+        helpers: bench_exe()?,
+        master: if whole || sinks.iter().any(|s| s.ros()) {
+            Some(RosMaster::start(&dir)?)
+        } else {
+            None
+        },
+        dir: dir.clone(),
+    };
+    let disk_mb_s = disk_rate(&dir)?;
+    eprintln!("bench peers: disk {disk_mb_s:.0} MB/s (dd, 1 GiB, fdatasync)");
     let mut results = serde_json::Map::new();
     for load in [Load::Small, Load::Frame] {
         if !args.loads.iter().any(|l| l == load.key()) {
@@ -665,7 +672,7 @@ pub fn run(args: &PeersArgs) -> anyhow::Result<()> {
             serde_json::json!({"sinks": rows, "ratios_of_zero_loss_rates": ratios, "ladder_per_s": ladder, "seconds_per_rung": args.seconds}),
         );
     }
-    let whole = args.sinks.is_empty() && results.len() == 2;
+    let whole = whole && results.len() == 2;
     let mut killed = serde_json::Map::new();
     let mut played = serde_json::Value::Null;
     if whole {

@@ -23,7 +23,8 @@ use crate::util::{
 enum Size {
     /// A small event (a robot/say of about 100 bytes).
     Small,
-    /// A 320x240 RGB frame (about 300 KB as JSON).
+    /// A 320x240 RGB camera-like frame (about 300 KB as JSON), a different one each time (16
+    /// in turn).
     Frame,
     /// 64 bytes that are not JSON, on a known stream (`speech/words`): a malformed flood.
     Garbage,
@@ -85,6 +86,10 @@ pub struct SuiteArgs {
     image_compression: String,
 }
 
+/// Distinct frames the frame load cycles through: 16 of 307 KB are 4.9 MB, farther apart than
+/// a chunk (4 MiB) and zstd's window, so no frame is stored as a reference to an earlier one.
+const FRAME_POOL: usize = 16;
+
 /// Splits an encoded event into (`{"envelope":`, rest after the envelope object).
 fn template(payload: &[u8]) -> (Vec<u8>, Vec<u8>) {
     let text = String::from_utf8_lossy(payload);
@@ -103,40 +108,49 @@ pub fn publish(args: &PublishArgs) -> anyhow::Result<()> {
     if let Size::Garbage = args.size {
         return publish_garbage(&session, args.count);
     }
-    let (stream, sample) = match args.size {
+    // The payloads cycled through: the frame load's are distinct camera-like frames.
+    let (stream, samples) = match args.size {
         Size::Small => (
             "robot/say",
-            deixis_schemas::encode(&RobotSay {
+            vec![deixis_schemas::encode(&RobotSay {
                 envelope: Envelope::default(),
                 text: String::new(),
                 kind: SayKind::Statement,
-            }),
+            })],
         ),
         Size::Frame => {
             let (w, h) = (320_u32, 240_u32);
-            let image = crate::util::rgb_frame(w, h, "camera_0", Envelope::default());
-            ("camera/0/rgb", deixis_schemas::encode(&image))
+            let frames = crate::util::camera_like_pixels(w, h, FRAME_POOL)
+                .into_iter()
+                .map(|data| {
+                    deixis_schemas::encode(&deixis_schemas::CameraImage {
+                        data,
+                        ..crate::util::rgb_frame(w, h, "camera_0", Envelope::default())
+                    })
+                })
+                .collect();
+            ("camera/0/rgb", frames)
         }
         Size::Audio => (
             "audio/mic0",
-            deixis_schemas::encode(&deixis_schemas::AudioChunk {
+            vec![deixis_schemas::encode(&deixis_schemas::AudioChunk {
                 envelope: Envelope::default(),
                 stamp_ns: 0,
                 sample_rate_hz: 16_000,
                 channels: 1,
                 data: vec![0; 640],
-            }),
+            })],
         ),
         Size::Garbage => unreachable!("published above"),
     };
-    let (head, tail) = template(&sample);
+    let templates: Vec<(Vec<u8>, Vec<u8>)> = samples.iter().map(|s| template(s)).collect();
     let key = format!("deixis/bench/b1/{stream}");
     let publisher = session
         .declare_publisher(key.clone())
         .congestion_control(CongestionControl::Block)
         .wait()
         .map_err(|e| anyhow::anyhow!("cannot declare publisher on {key}: {e}"))?;
-    let mut payload = Vec::with_capacity(sample.len() + 64);
+    let mut payload = Vec::with_capacity(samples[0].len() + 64);
     let start = std::time::Instant::now();
     for seq in 0..args.count {
         if args.rate > 0.0 {
@@ -153,10 +167,11 @@ pub fn publish(args: &PublishArgs) -> anyhow::Result<()> {
             stamp_ns: wall_clock_ns(),
             causes: vec![],
         };
+        let (head, tail) = &templates[seq as usize % templates.len()];
         payload.clear();
-        payload.extend_from_slice(&head);
+        payload.extend_from_slice(head);
         serde_json::to_writer(&mut payload, &envelope)?;
-        payload.extend_from_slice(&tail);
+        payload.extend_from_slice(tail);
         publisher
             .put(payload.clone())
             .wait()

@@ -117,6 +117,38 @@ impl Endpoints {
     }
 }
 
+/// Frames a camera would give, `count` of them, no two alike: a shaded table with a hand-sized
+/// patch moving across it, and sensor noise (Gaussian, 3 levels per channel, seeded). The frame
+/// loads of `bench record` and `bench peers` cycle through them, so a compressor meets new
+/// pixels in every frame (one frame sent again and again would be a back-reference to it).
+pub fn camera_like_pixels(width: u32, height: u32, count: usize) -> Vec<Vec<u8>> {
+    use rand::SeedableRng as _;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+    let (w, h) = (width as usize, height as usize);
+    (0..count)
+        .map(|k| {
+            let (px, py) = ((w / 8 + k * w / (2 * count.max(1))), h / 3);
+            let mut data = Vec::with_capacity(w * h * 3);
+            for y in 0..h {
+                for x in 0..w {
+                    let patch = x.abs_diff(px) < w / 10 && y.abs_diff(py) < h / 8;
+                    for c in 0..3 {
+                        let base = if patch {
+                            200.0 - 30.0 * c as f64
+                        } else {
+                            60.0 + 100.0 * (x as f64 / w as f64) + 50.0 * (y as f64 / h as f64)
+                                - 15.0 * c as f64
+                        };
+                        let n = deixis_participant::hand::gaussian(&mut rng) * 3.0;
+                        data.push((base + n).round().clamp(0.0, 255.0) as u8);
+                    }
+                }
+            }
+            data
+        })
+        .collect()
+}
+
 /// A `width` x `height` RGB camera image of pseudo-random pixels (the same each time), as the
 /// frame loads publish and store it.
 pub fn rgb_frame(
@@ -204,5 +236,69 @@ pub fn run_sampling_memory(command: &mut std::process::Command) -> anyhow::Resul
             return Ok(peak);
         }
         std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Bytes on disk of `frames` written as camera events through the session writer (zstd).
+    fn stored(frames: &[Vec<u8>]) -> u64 {
+        let path = std::env::temp_dir().join(format!(
+            "deixis-bench-frames-{}-{}.mcap",
+            std::process::id(),
+            frames.as_ptr() as usize
+        ));
+        let mut writer = deixis_recordings::SessionWriter::create(
+            &path,
+            deixis_recordings::WriteOptions::default(),
+        )
+        .unwrap();
+        let class = deixis_recordings::ChannelClass::Known(deixis_schemas::EventKind::CameraImage);
+        for (seq, data) in frames.iter().enumerate() {
+            let image = deixis_schemas::CameraImage {
+                data: data.clone(),
+                ..rgb_frame(320, 240, "camera_0", deixis_schemas::Envelope::default())
+            };
+            let payload = deixis_schemas::encode(&image);
+            let at = seq as u64 * 1_000_000;
+            writer
+                .write(
+                    "deixis/b/s/camera/0/rgb",
+                    class,
+                    &payload,
+                    at,
+                    at,
+                    seq as u64,
+                )
+                .unwrap();
+        }
+        writer.finish().unwrap();
+        let len = std::fs::metadata(&path).unwrap().len();
+        std::fs::remove_file(&path).unwrap();
+        len
+    }
+
+    /// The frame load's frames are each new to the compressor: 8 of them take about 8 times
+    /// the room of one, where one frame sent 8 times takes barely more than once.
+    #[test]
+    fn camera_like_frames_do_not_compress_into_each_other() {
+        let frames = camera_like_pixels(320, 240, 8);
+        assert_eq!(frames.len(), 8);
+        assert!(frames.iter().all(|f| f.len() == 320 * 240 * 3));
+        let one = stored(&frames[..1]);
+        let distinct = stored(&frames);
+        let repeated = stored(&vec![frames[0].clone(); 8]);
+        assert!(
+            distinct > one * 7,
+            "8 distinct frames: {distinct} B, one: {one} B"
+        );
+        assert!(
+            repeated < one * 2,
+            "one frame 8 times: {repeated} B, one: {one} B"
+        );
+        // Still a camera's picture, not noise: zstd keeps it well under its base64 size.
+        assert!(one < 320 * 240 * 4, "one frame: {one} B");
     }
 }

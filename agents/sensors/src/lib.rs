@@ -50,6 +50,8 @@ pub struct FakeSensors {
     started_ns: u64,
     rgb: Vec<u8>,
     depth: Vec<u8>,
+    /// One row's noise.
+    noise: Vec<u8>,
 }
 
 const TOKEN_FRAME: u64 = 0;
@@ -63,6 +65,7 @@ impl FakeSensors {
             started_ns: 0,
             rgb: Vec::new(),
             depth: Vec::new(),
+            noise: Vec::new(),
         }
     }
 
@@ -91,14 +94,16 @@ impl FakeSensors {
         let blob_x = (0.5 + 0.3 * (t * 0.7 + f64::from(camera)).sin()) * w as f64;
         let blob_y = (0.5 + 0.2 * (t * 0.5).cos()) * h as f64;
         let radius2 = (h as f64 * 0.12).powi(2);
-        let mut noise = [0_u8; 64];
+        // Sensor noise, drawn anew for every pixel (a pattern that repeated along a row would
+        // let a compressor store it as references).
+        self.noise.resize(w, 0);
         for y in 0..h {
-            ctx.rng().fill_bytes(&mut noise);
+            ctx.rng().fill_bytes(&mut self.noise);
             for x in 0..w {
                 let dx = x as f64 - blob_x;
                 let dy = y as f64 - blob_y;
                 let in_blob = dx * dx + dy * dy < radius2;
-                let n = noise[x % 64] >> 5;
+                let n = self.noise[x] >> 5;
                 let i = (y * w + x) * 3;
                 let (r, g, b) = if in_blob {
                     (210, 160, 130)

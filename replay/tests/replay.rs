@@ -87,12 +87,7 @@ fn replay_is_byte_identical_and_diffs_per_trial() {
     // output byte for byte, and the output holds the same images.
     let bi = std::fs::read(&input).unwrap();
     let si = mcap::Summary::read(&bi).unwrap().unwrap();
-    let image_ids: Vec<u16> = si
-        .channels
-        .values()
-        .filter(|c| c.topic.ends_with("/rgb") || c.topic.ends_with("/depth"))
-        .map(|c| c.id)
-        .collect();
+    let image_ids = image_channels(&si);
     let image_chunks: Vec<_> = si
         .chunk_indexes
         .iter()
@@ -147,6 +142,16 @@ fn replay_is_byte_identical_and_diffs_per_trial() {
 
 /// A camera image chunk changed on disk: the file's CRC no longer holds, so each copied chunk
 /// is checked, the corrupt one is named with the input, and no output is left.
+/// The ids of a recording's camera image channels (RGB and depth).
+fn image_channels(summary: &mcap::Summary) -> Vec<u16> {
+    summary
+        .channels
+        .values()
+        .filter(|c| c.topic.ends_with("/rgb") || c.topic.ends_with("/depth"))
+        .map(|c| c.id)
+        .collect()
+}
+
 #[test]
 fn a_corrupt_image_chunk_is_refused_not_copied() {
     let dir = tempfile::tempdir().unwrap();
@@ -158,12 +163,7 @@ fn a_corrupt_image_chunk_is_refused_not_copied() {
         deixis_recordings::DataSection::Holds
     );
     let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
-    let images: Vec<u16> = summary
-        .channels
-        .values()
-        .filter(|c| c.topic.ends_with("/rgb") || c.topic.ends_with("/depth"))
-        .map(|c| c.id)
-        .collect();
+    let images = image_channels(&summary);
     let chunk = summary
         .chunk_indexes
         .iter()

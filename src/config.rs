@@ -61,6 +61,8 @@ pub struct RecordSection {
     pub zstd_level: u32,
     /// The camera images' chunks: `zstd`, `lz4` or `none`.
     pub image_compression: String,
+    /// Store image chunks uncompressed while the writer is behind the cameras.
+    pub image_raw_when_behind: bool,
     /// Queue bound, bytes.
     pub queue_bytes: usize,
 }
@@ -73,6 +75,7 @@ impl Default for RecordSection {
             chunk_max_age_ms: 1000,
             zstd_level: 1,
             image_compression: "zstd".into(),
+            image_raw_when_behind: true,
             queue_bytes: 64 << 20,
         }
     }

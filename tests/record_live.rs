@@ -83,6 +83,10 @@ fn records_every_message_byte_for_byte() {
     assert_eq!(report["messages"], expected.len() as u64 + 2);
     assert_eq!(report["unknown"], 2);
     assert_eq!(report["gaps"], 0);
+    // 4 MB of small frames never put the writer a quarter of its 64 MB queue behind: every
+    // image chunk is compressed.
+    assert!(report["image_chunks"].as_u64().unwrap() >= 1, "{report}");
+    assert_eq!(report["image_chunks_uncompressed"], 0, "{report}");
 
     let recorded = messages(&file);
     let known: Vec<_> = recorded
@@ -113,6 +117,74 @@ fn records_every_message_byte_for_byte() {
     assert!(metadata
         .iter()
         .any(|m| m[0] == "deixis.session" && m[1]["study"] == "t"));
+}
+
+/// Behind its cameras, the recorder stores image chunks uncompressed rather than hold them
+/// back: with a queue of 64 KB, any batch holding a 320 x 240 frame (307 KB) is a quarter of
+/// it, so the chunks that fill during the burst are stored as they are. Every frame still
+/// arrives byte for byte, the file names each chunk's compression, and the recorder's closing
+/// metadata counts them.
+#[test]
+fn behind_the_cameras_image_chunks_are_stored_uncompressed() {
+    let dir = scratch();
+    let file = path_in(&dir, "behind.mcap");
+    let config = path_in(&dir, "small-queue.toml");
+    std::fs::write(&config, "[record]\nqueue_bytes = 65536\n").unwrap();
+    let ep = endpoint();
+    let recorder = Guard::spawn(
+        common::recorder_command(
+            &ep,
+            &file,
+            std::process::Stdio::piped(),
+            std::process::Stdio::inherit(),
+        )
+        .arg("--json")
+        .arg("--config")
+        .arg(&config),
+    );
+    let session = publisher_session(&ep);
+    let mut sim = SimDriver::new(3, 1_700_000_000_000_000_000);
+    sim.add(Box::new(FakeSensors::new(FakeSensorsConfig {
+        width: 320,
+        height: 240,
+        frames: Some(20),
+        ..FakeSensorsConfig::default()
+    })))
+    .unwrap();
+    let mut expected = Vec::new();
+    sim.run_until(u64::MAX, &mut |m| expected.push(m.clone()));
+    publish_all(&session, &expected, None);
+    std::thread::sleep(Duration::from_millis(500));
+    recorder.signal("INT");
+    let output = recorder.wait_output();
+    assert!(output.status.success());
+    let report: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap();
+    assert_eq!(report["messages"], expected.len() as u64);
+    let raw = report["image_chunks_uncompressed"].as_u64().unwrap();
+    assert!(raw >= 2, "{report}");
+    let recorded = messages(&file);
+    assert_eq!(recorded.len(), expected.len());
+    for (got, want) in recorded.iter().zip(&expected) {
+        assert!(got.3 == want.payload, "bytes differ on {}", want.stream);
+    }
+    let bytes = std::fs::read(&file).unwrap();
+    let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+    let uncompressed = summary
+        .chunk_indexes
+        .iter()
+        .filter(|c| c.compression.is_empty())
+        .count() as u64;
+    assert_eq!(uncompressed, raw);
+    let info = run(&["info", "--json", file.to_str().unwrap()]);
+    let info: serde_json::Value = serde_json::from_slice(&info.stdout).unwrap();
+    let metadata = info["metadata"].as_array().unwrap();
+    assert!(
+        metadata
+            .iter()
+            .any(|m| m[0] == "deixis.recorder"
+                && m[1]["image_chunks_uncompressed"] == raw.to_string()),
+        "{metadata:?}"
+    );
 }
 
 #[test]

@@ -84,6 +84,10 @@ pub struct SuiteArgs {
     /// The recorder's image-lane compression (`[record] image_compression`): zstd, lz4, none.
     #[arg(long, default_value = "zstd")]
     image_compression: String,
+    /// The recorder stores image chunks uncompressed while it is behind
+    /// (`[record] image_raw_when_behind`).
+    #[arg(long, default_value_t = true, action = clap::ArgAction::Set)]
+    image_raw_when_behind: bool,
 }
 
 /// Distinct frames the frame load cycles through: 16 of 307 KB are 4.9 MB, farther apart than
@@ -301,6 +305,10 @@ struct Run {
     /// writing, not its closing) and of the publisher.
     sink_cpu_s: f64,
     publisher_cpu_s: f64,
+    /// The recorder's image chunks and how many of them it stored uncompressed; its file's
+    /// size.
+    image_chunks: (u64, u64),
+    file_bytes: u64,
 }
 
 impl Run {
@@ -328,6 +336,9 @@ impl Run {
             "peak_rss_mb": self.peak_rss as f64 / 1e6,
             "sink_cpu_us_per_msg": sink,
             "publisher_cpu_us_per_msg": publisher,
+            "image_chunks": self.image_chunks.0,
+            "image_chunks_uncompressed": self.image_chunks.1,
+            "file_mb": self.file_bytes as f64 / 1e6,
             "cores_busy": self.cores_busy(),
         })
     }
@@ -370,13 +381,15 @@ fn spawn_sink(
                 "--out",
             ])
             .arg(file);
-        if let Some(compression) = &exes.image_compression {
-            std::fs::write(
-                &config,
-                format!("[record]\nimage_compression = {compression:?}\n"),
-            )?;
-            command.arg("--config").arg(&config);
-        }
+        let compression = exes.image_compression.as_deref().unwrap_or("zstd");
+        std::fs::write(
+            &config,
+            format!(
+                "[record]\nimage_compression = {compression:?}\nimage_raw_when_behind = {}\n",
+                exes.image_raw_when_behind
+            ),
+        )?;
+        command.arg("--config").arg(&config);
     } else {
         command.args([
             "count",
@@ -404,6 +417,8 @@ struct Exes {
     bench: std::path::PathBuf,
     /// The recorder's image compression when it is not the default.
     image_compression: Option<String>,
+    /// `[record] image_raw_when_behind`.
+    image_raw_when_behind: bool,
 }
 
 /// One publisher against one sink; the recorder is stopped with SIGINT once the publisher is done.
@@ -458,6 +473,7 @@ fn one_run(
     if !recorder {
         sink_cpu_s = json["cpu_s"].as_f64().unwrap_or(0.0);
     }
+    let file_bytes = std::fs::metadata(&file).map_or(0, |m| m.len());
     if !(recorder && size == "frame") {
         let _ = std::fs::remove_file(&file);
     }
@@ -469,6 +485,11 @@ fn one_run(
         peak_rss: peak,
         sink_cpu_s,
         publisher_cpu_s: published["cpu_s"].as_f64().unwrap_or(0.0),
+        image_chunks: (
+            json["image_chunks"].as_u64().unwrap_or(0),
+            json["image_chunks_uncompressed"].as_u64().unwrap_or(0),
+        ),
+        file_bytes,
     })
 }
 
@@ -479,6 +500,7 @@ pub fn suite(args: &SuiteArgs) -> anyhow::Result<()> {
         bench: bench_exe()?,
         image_compression: (args.image_compression != "zstd")
             .then(|| args.image_compression.clone()),
+        image_raw_when_behind: args.image_raw_when_behind,
     };
     let dir = scratch("record")?;
     let mut rows = Vec::new();
@@ -539,6 +561,7 @@ pub fn suite(args: &SuiteArgs) -> anyhow::Result<()> {
         "command": if args.sizes.iter().any(|s| s == "garbage") { "just bench-flood" } else { "just bench-record" },
         "info": info,
         "image_compression": args.image_compression,
+        "image_raw_when_behind": args.image_raw_when_behind,
         "machine": format!("{} cores", std::thread::available_parallelism().map_or(0, std::num::NonZero::get)),
         "runs": rows,
     });

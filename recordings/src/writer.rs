@@ -92,11 +92,20 @@ pub struct WriterStats {
     pub payload_bytes: u64,
     /// Chunks closed.
     pub chunks: u64,
+    /// Of which held camera images.
+    pub image_chunks: u64,
+    /// Of those, stored uncompressed (`ImageCompression::None`, chosen or set for the chunk by
+    /// [`SessionWriter::set_image_compression`]).
+    pub image_chunks_uncompressed: u64,
     /// Earliest log time, ns.
     pub start_ns: Option<u64>,
     /// Latest log time, ns.
     pub end_ns: Option<u64>,
 }
+
+/// The most [`SessionWriter`] hands the OS in one write, and its buffer for small records (a
+/// piece this long goes past the buffer).
+const WRITE_PIECE: usize = 256 << 10;
 
 /// The chunk lanes: camera images go in chunks of their own, so a re-run that keeps them can
 /// copy their chunks whole (compressed) instead of decompressing and compressing them again.
@@ -276,7 +285,7 @@ impl SessionWriter<BufWriter<File>> {
             source,
             path: path.to_path_buf(),
         })?;
-        Self::new(BufWriter::with_capacity(1 << 20, file), path, options)
+        Self::new(BufWriter::with_capacity(WRITE_PIECE, file), path, options)
     }
 
     /// [`finish`](SessionWriter::finish), then the file's bytes are synced to the disk, so a
@@ -338,6 +347,18 @@ impl<W: Write + Seek> SessionWriter<W> {
         Ok(w)
     }
 
+    /// How the image chunks closed from now on are compressed. The recorder stores them as
+    /// they are while it is behind (`[record] image_raw_when_behind`), so compression never
+    /// holds a camera back; a chunk already open takes the setting in force when it closes.
+    pub fn set_image_compression(&mut self, compression: ImageCompression) {
+        self.options.image_compression = compression;
+    }
+
+    /// The image chunks' compression in force.
+    pub fn image_compression(&self) -> ImageCompression {
+        self.options.image_compression
+    }
+
     /// Counts so far.
     pub fn stats(&self) -> &WriterStats {
         &self.stats
@@ -351,9 +372,17 @@ impl<W: Write + Seek> SessionWriter<W> {
     }
 
     /// Writes bytes of the data section.
+    /// Writes `bytes` in pieces of at most [`WRITE_PIECE`]: each piece's CRC pulls it into
+    /// this core's cache and the write copies it from there. On this kernel a write's length
+    /// also sets the size of the page-cache folios it fills: one write of a 4 MiB chunk took
+    /// 2 to 5 times the system time of the same bytes in 256 KiB writes (`dd bs=4M` against
+    /// `bs=256K` here), and the recorder's writer spent 7 times the bare writer's time in the
+    /// kernel's copy for the same frames.
     fn emit(&mut self, bytes: &[u8]) -> Result<(), RecordingError> {
-        self.out.write_all(bytes).map_err(|e| self.io(e))?;
-        self.data_crc.update(bytes);
+        for piece in bytes.chunks(WRITE_PIECE) {
+            self.data_crc.update(piece);
+            self.out.write_all(piece).map_err(|e| self.io(e))?;
+        }
         self.pos += bytes.len() as u64;
         Ok(())
     }
@@ -364,14 +393,34 @@ impl<W: Write + Seek> SessionWriter<W> {
 
     /// A record whose body is `parts` one after the other; returns its offset.
     fn emit_record_parts(&mut self, opcode: u8, parts: &[&[u8]]) -> Result<u64, RecordingError> {
+        self.emit_record_parts_then(opcode, parts, None)
+    }
+
+    /// [`emit_record_parts`](Self::emit_record_parts), then `tail`, whose CRC is already known
+    /// (an uncompressed chunk's records: the chunk's own CRC), so it is not read a second time
+    /// for the data section's.
+    fn emit_record_parts_then(
+        &mut self,
+        opcode: u8,
+        parts: &[&[u8]],
+        tail: Option<(&[u8], &crc32fast::Hasher)>,
+    ) -> Result<u64, RecordingError> {
         let at = self.pos;
         let mut head = [0u8; 9];
         head[0] = opcode;
-        let len: usize = parts.iter().map(|p| p.len()).sum();
+        let len: usize =
+            parts.iter().map(|p| p.len()).sum::<usize>() + tail.map_or(0, |(t, _)| t.len());
         head[1..].copy_from_slice(&(len as u64).to_le_bytes());
         self.emit(&head)?;
         for part in parts {
             self.emit(part)?;
+        }
+        if let Some((bytes, crc)) = tail {
+            for piece in bytes.chunks(WRITE_PIECE) {
+                self.out.write_all(piece).map_err(|e| self.io(e))?;
+            }
+            self.data_crc.combine(crc);
+            self.pos += bytes.len() as u64;
         }
         Ok(at)
     }
@@ -765,6 +814,7 @@ impl<W: Write + Seek> SessionWriter<W> {
         } else {
             &compressed
         };
+        let records_crc = lane.crc.clone();
         let mut head = Body::default();
         head.u64(lane.start_ns)
             .u64(lane.end_ns)
@@ -773,7 +823,11 @@ impl<W: Write + Seek> SessionWriter<W> {
             .str(compression.mcap_name())
             .u64(body.len() as u64);
         let compressed_size = body.len() as u64;
-        let offset = self.emit_record_parts(op::CHUNK, &[&head.0, body])?;
+        let offset = if compression == ImageCompression::None {
+            self.emit_record_parts_then(op::CHUNK, &[&head.0], Some((body, &records_crc)))?
+        } else {
+            self.emit_record_parts(op::CHUNK, &[&head.0, body])?
+        };
         let length = self.pos - offset;
         let mut message_index_offsets = BTreeMap::new();
         let index_start = self.pos;
@@ -794,6 +848,11 @@ impl<W: Write + Seek> SessionWriter<W> {
             uncompressed_size: lane.records.len() as u64,
         });
         self.stats.chunks += 1;
+        if which == FRAMES {
+            self.stats.image_chunks += 1;
+            self.stats.image_chunks_uncompressed +=
+                u64::from(compression == ImageCompression::None);
+        }
         self.out.flush().map_err(|e| self.io(e))?;
         self.compressed = compressed;
         // Keep the lane's buffers for the next chunk.

@@ -345,3 +345,77 @@ fn data_section_crc_holds_breaks_or_is_unstated() {
     assert!(mcap::Summary::read(&other).unwrap().is_some());
     assert_eq!(check_data_section(&other), DataSection::Unstated);
 }
+
+/// The recorder stores image chunks uncompressed while it is behind and compressed again once
+/// it has caught up: a file whose image chunks change compression midway reads back whole,
+/// each chunk names its own compression, the events' chunks stay zstd, and the counts agree.
+#[test]
+fn image_chunks_change_compression_midway_and_read_back() {
+    use deixis_recordings::ImageCompression;
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("mixed.mcap");
+    let mut w = SessionWriter::create(&path, WriteOptions::default()).unwrap();
+    let mut sent = Vec::new();
+    for k in 0..30_u64 {
+        let t = 1_000_000_000 + k * 100_000_000;
+        // Seconds 1 and 3 as they are; 0 and 2 zstd.
+        w.set_image_compression(if (k / 10) % 2 == 1 {
+            ImageCompression::None
+        } else {
+            ImageCompression::Zstd
+        });
+        let data = vec![(k % 7) as u8; 50_000];
+        w.write(
+            RGB,
+            ChannelClass::Known(EventKind::CameraImage),
+            &data,
+            t,
+            t,
+            k,
+        )
+        .unwrap();
+        sent.push((RGB.to_string(), t, data));
+        let state = format!("{{\"k\":{k}}}").into_bytes();
+        w.write(
+            STATE,
+            ChannelClass::Known(EventKind::RobotState),
+            &state,
+            t,
+            t,
+            k,
+        )
+        .unwrap();
+        sent.push((STATE.to_string(), t, state));
+        if k % 10 == 9 {
+            w.close_chunk().unwrap();
+        }
+    }
+    let stats = w.stats().clone();
+    w.finish().unwrap();
+    assert_eq!(
+        (stats.image_chunks, stats.image_chunks_uncompressed),
+        (3, 1)
+    );
+    let bytes = std::fs::read(&path).unwrap();
+    sent.sort_by(|a, b| (a.1, &a.0).cmp(&(b.1, &b.0)));
+    assert_eq!(read_all(&bytes), sent);
+    let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+    let rgb = channel_id(&summary, RGB);
+    let mut image: Vec<(u64, String)> = Vec::new();
+    for c in &summary.chunk_indexes {
+        if c.message_index_offsets.contains_key(&rgb) {
+            image.push((c.message_start_time, c.compression.clone()));
+        } else {
+            assert_eq!(c.compression, "zstd");
+        }
+    }
+    image.sort();
+    let names: Vec<&str> = image.iter().map(|(_, c)| c.as_str()).collect();
+    assert_eq!(names, ["zstd", "", "zstd"]);
+    // The uncompressed chunk's records (500 KB, two writes) enter the data section's CRC
+    // through the chunk's own CRC.
+    assert_eq!(
+        deixis_recordings::check_data_section(&bytes),
+        deixis_recordings::DataSection::Holds
+    );
+}

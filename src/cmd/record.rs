@@ -80,6 +80,7 @@ pub fn run(args: &RecordArgs) -> anyhow::Result<ExitCode> {
     recorder.key = args.key.clone().unwrap_or(config.record.key.clone());
     recorder.duration = args.duration.map(Duration::from_secs_f64);
     recorder.queue_bytes = config.record.queue_bytes;
+    recorder.image_raw_when_behind = config.record.image_raw_when_behind;
     let image_compression = deixis_recordings::ImageCompression::parse(
         &config.record.image_compression,
     )
@@ -226,6 +227,7 @@ pub fn run(args: &RecordArgs) -> anyhow::Result<ExitCode> {
             "file": args.out, "messages": report.messages, "unknown": report.unknown,
             "payload_bytes": report.payload_bytes, "gaps": report.gaps, "out_of_order": report.out_of_order,
             "publishers": report.publishers, "span": span, "gaps_by_publisher": report.gaps_by_publisher,
+            "image_chunks": report.image_chunks, "image_chunks_uncompressed": report.image_chunks_uncompressed,
         });
         println!("{json}");
     } else {
@@ -240,6 +242,16 @@ pub fn run(args: &RecordArgs) -> anyhow::Result<ExitCode> {
             report.publishers,
             args.out.display()
         );
+        let (compressed, raw) = (
+            report.image_chunks - report.image_chunks_uncompressed,
+            report.image_chunks_uncompressed,
+        );
+        if raw > 0 && compressed > 0 {
+            println!(
+                "{raw} of {} image chunks stored uncompressed: the writer was behind the cameras then",
+                report.image_chunks
+            );
+        }
     }
     Ok(ExitCode::SUCCESS)
 }

@@ -14,7 +14,8 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use deixis_recordings::{
-    RecordingError, SessionWriter, WriteOptions, RECORDER_METADATA, SESSION_METADATA,
+    ImageCompression, RecordingError, SessionWriter, WriteOptions, RECORDER_METADATA,
+    SESSION_METADATA,
 };
 use deixis_runtime::{wall_clock_ns, StopFlag};
 use deixis_schemas::{Envelope, EventKind, Key};
@@ -61,6 +62,9 @@ pub struct RecorderConfig {
     pub attachments: Vec<(String, String, Vec<u8>)>,
     /// Bound on bytes waiting between zenoh and the writer.
     pub queue_bytes: usize,
+    /// Store image chunks uncompressed while the writer is behind ([`Backlog`]), so that
+    /// compressing them never holds a camera back.
+    pub image_raw_when_behind: bool,
     /// More values for the closing `deixis.recorder` metadata, filled while recording (the
     /// lab's clock offsets).
     pub closing: Arc<std::sync::Mutex<BTreeMap<String, String>>>,
@@ -77,6 +81,7 @@ impl RecorderConfig {
             session: BTreeMap::new(),
             attachments: Vec::new(),
             queue_bytes: 64 << 20,
+            image_raw_when_behind: true,
             closing: Arc::default(),
         }
     }
@@ -104,6 +109,42 @@ pub struct RecordReport {
     pub untracked: u64,
     /// First and last log time, ns.
     pub span_ns: Option<(u64, u64)>,
+    /// Chunks of camera images closed.
+    pub image_chunks: u64,
+    /// Of which stored uncompressed (the writer was behind, or `image_compression = "none"`).
+    pub image_chunks_uncompressed: u64,
+}
+
+/// Whether the writer is behind, from the bytes each batch it takes from the queue holds. A
+/// writer that keeps up takes what a few milliseconds bring; one that falls behind takes more
+/// each time, until the queue is full and zenoh holds the publishers back, and a camera that is
+/// held back drops frames. So while it is behind, image chunks are stored as they are (about a
+/// quarter of a zstd chunk's CPU on noisy frames), and compression resumes once it has caught up.
+/// With hysteresis: behind from a batch of a quarter of the queue's bound, caught up again at a
+/// batch of a thirty-second.
+#[derive(Clone, Copy, Debug)]
+struct Backlog {
+    budget: usize,
+    behind: bool,
+}
+
+impl Backlog {
+    fn new(budget: usize) -> Self {
+        Self {
+            budget,
+            behind: false,
+        }
+    }
+
+    /// Takes the size of the batch just taken; returns whether the writer is behind.
+    fn after_batch(&mut self, moved: usize) -> bool {
+        if self.behind {
+            self.behind = moved > self.budget / 32;
+        } else {
+            self.behind = moved >= self.budget / 4;
+        }
+        self.behind
+    }
 }
 
 /// Publishers (stream and source) and key expressions the recorder keeps track of, at most:
@@ -290,6 +331,8 @@ pub fn record_with_status(
     let every_ns = every.map(|d| d.as_nanos() as u64);
     let mut next_status_ns = every_ns.map(|e| start_ns + e);
     let mut last_message_ns = start_ns;
+    let compression = config.write.image_compression;
+    let mut backlog = Backlog::new(config.queue_bytes);
     loop {
         let stopping = stop.is_set() || end_ns.is_some_and(|end| wall_clock_ns() >= end);
         if stopping {
@@ -310,6 +353,13 @@ pub fn record_with_status(
             break;
         }
         let moved = queue.pop_batch(&mut batch);
+        if config.image_raw_when_behind && compression != ImageCompression::None {
+            writer.set_image_compression(if backlog.after_batch(moved) {
+                ImageCompression::None
+            } else {
+                compression
+            });
+        }
         write_batch(&mut writer, &mut tracker, &batch)?;
         let now_ns = wall_clock_ns();
         writer.tick(now_ns)?;
@@ -341,6 +391,8 @@ pub fn record_with_status(
         }
     }
 
+    // The open chunks are closed first, so the counts of image chunks include them.
+    writer.close_chunk()?;
     let stats = writer.stats().clone();
     let publishers = tracker.publishers();
     let mut report = tracker.report;
@@ -349,6 +401,8 @@ pub fn record_with_status(
     report.payload_bytes = stats.payload_bytes;
     report.publishers = publishers;
     report.span_ns = stats.start_ns.zip(stats.end_ns);
+    report.image_chunks = stats.image_chunks;
+    report.image_chunks_uncompressed = stats.image_chunks_uncompressed;
     if let Some(calibration) = &tracker.calibration {
         writer.attach(
             "calibration.json",
@@ -364,6 +418,11 @@ pub fn record_with_status(
     closing.insert("out_of_order".into(), report.out_of_order.to_string());
     closing.insert("publishers".into(), report.publishers.to_string());
     closing.insert("untracked".into(), report.untracked.to_string());
+    closing.insert("image_chunks".into(), report.image_chunks.to_string());
+    closing.insert(
+        "image_chunks_uncompressed".into(),
+        report.image_chunks_uncompressed.to_string(),
+    );
     closing.insert("stopped_ns".into(), wall_clock_ns().to_string());
     for (publisher, gaps) in &report.gaps_by_publisher {
         closing.insert(format!("gaps/{publisher}"), gaps.to_string());
@@ -453,5 +512,29 @@ mod tests {
         }
         assert_eq!(t.publishers(), MAX_TRACKED as u64);
         assert_eq!(t.report.untracked, 5);
+    }
+
+    /// Behind from a batch of a quarter of the queue's bound, caught up again only at a
+    /// thirty-second: batches between the two keep whichever state the writer was in.
+    #[test]
+    fn the_writer_is_behind_from_a_quarter_of_the_queue_until_a_thirty_second() {
+        let mut b = Backlog::new(64 << 20);
+        let states: Vec<bool> = [
+            0,
+            1 << 20,
+            15 << 20,
+            16 << 20,
+            8 << 20,
+            3 << 20,
+            2 << 20,
+            8 << 20,
+        ]
+        .into_iter()
+        .map(|moved| b.after_batch(moved))
+        .collect();
+        assert_eq!(
+            states,
+            [false, false, false, true, true, true, false, false]
+        );
     }
 }

@@ -1,7 +1,7 @@
 """The tables of bench/README.md's peers section, from bench/results/peers.json.
 
 Usage: python3 bench/peers/tables.py [bench/results/peers.json]
-(a part run's file, such as results/peers-frames.json, gives its load's table alone)
+(a part run's file, `deixis-bench peers --sinks ... --out FILE`, gives its loads' tables alone)
 Prints Markdown: per load, each sink's zero-loss rate (and by round), MB/s at it, the burst,
 CPU and peak RSS, then the ratios; then kill -9 and playback.
 """

@@ -60,6 +60,10 @@ struct Round {
     payload_bytes: u64,
     cpu: BTreeMap<&'static str, f64>,
     recorder_peak_rss: Option<u64>,
+    /// The recorder's image chunks, of which stored uncompressed (it was behind), and the
+    /// file's size.
+    image_chunks: (u64, u64),
+    file_bytes: u64,
 }
 
 /// Runs this benchmark and writes its result to `args.out`.
@@ -147,6 +151,10 @@ pub fn run(args: &LabLoadArgs) -> anyhow::Result<()> {
         "recorder_peak_rss_mb_median": median(
             &rounds.iter().filter_map(|r| r.recorder_peak_rss).map(|b| b as f64 / 1e6).collect::<Vec<_>>()
         ),
+        // Stored uncompressed only while the recorder was behind its cameras.
+        "image_chunks_by_round": rounds.iter().map(|r| r.image_chunks.0).collect::<Vec<_>>(),
+        "image_chunks_uncompressed_by_round": rounds.iter().map(|r| r.image_chunks.1).collect::<Vec<_>>(),
+        "file_of_payload_by_round": rounds.iter().map(|r| r.file_bytes as f64 / r.payload_bytes.max(1) as f64).collect::<Vec<_>>(),
         "recorded_per_stream_round_0": rounds.first().map(|r| r.recorded.clone()),
     });
     write_result(&args.out, &result)
@@ -238,6 +246,7 @@ fn one_round(
         .map(|c| (c.topic.clone(), c.messages))
         .collect();
     let camera_hz = camera_rate(file)?;
+    let file_bytes = std::fs::metadata(file).map_or(0, |m| m.len());
     let span = json["span"]["end_ns"]
         .as_u64()
         .zip(json["span"]["start_ns"].as_u64())
@@ -259,6 +268,11 @@ fn one_round(
             ("microphone", microphone_cpu.0),
         ]),
         recorder_peak_rss,
+        image_chunks: (
+            json["image_chunks"].as_u64().unwrap_or(0),
+            json["image_chunks_uncompressed"].as_u64().unwrap_or(0),
+        ),
+        file_bytes,
     })
 }
 

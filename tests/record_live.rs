@@ -179,10 +179,11 @@ fn behind_the_cameras_image_chunks_are_stored_uncompressed() {
     let info: serde_json::Value = serde_json::from_slice(&info.stdout).unwrap();
     let metadata = info["metadata"].as_array().unwrap();
     assert!(
-        metadata
-            .iter()
-            .any(|m| m[0] == "deixis.recorder"
-                && m[1]["image_chunks_uncompressed"] == raw.to_string()),
+        metadata.iter().any(|m| m[0] == "deixis.recorder"
+            && m[1]["image_chunks_uncompressed"]
+                .as_str()
+                .and_then(|v| v.parse::<u64>().ok())
+                == Some(raw)),
         "{metadata:?}"
     );
 }

@@ -354,11 +354,6 @@ impl<W: Write + Seek> SessionWriter<W> {
         self.options.image_compression = compression;
     }
 
-    /// The image chunks' compression in force.
-    pub fn image_compression(&self) -> ImageCompression {
-        self.options.image_compression
-    }
-
     /// Counts so far.
     pub fn stats(&self) -> &WriterStats {
         &self.stats
@@ -371,13 +366,12 @@ impl<W: Write + Seek> SessionWriter<W> {
         }
     }
 
-    /// Writes bytes of the data section.
-    /// Writes `bytes` in pieces of at most [`WRITE_PIECE`]: each piece's CRC pulls it into
-    /// this core's cache and the write copies it from there. On this kernel a write's length
-    /// also sets the size of the page-cache folios it fills: one write of a 4 MiB chunk took
-    /// 2 to 5 times the system time of the same bytes in 256 KiB writes (`dd bs=4M` against
-    /// `bs=256K` here), and the recorder's writer spent 7 times the bare writer's time in the
-    /// kernel's copy for the same frames.
+    /// Writes bytes of the data section, in pieces of at most [`WRITE_PIECE`]: each piece's CRC
+    /// pulls it into this core's cache and the write copies it from there. On this kernel a
+    /// write's length also sets the size of the page-cache folios it fills: one write of a
+    /// 4 MiB chunk took 2 to 5 times the system time of the same bytes in 256 KiB writes
+    /// (`dd bs=4M` against `bs=256K` here), and the recorder's writer spent 7 times the bare
+    /// writer's time in the kernel's copy for the same frames.
     fn emit(&mut self, bytes: &[u8]) -> Result<(), RecordingError> {
         for piece in bytes.chunks(WRITE_PIECE) {
             self.data_crc.update(piece);

@@ -13,10 +13,15 @@ use zenoh::Wait as _;
 
 /// Deterministic sensor messages (small images) to publish from the test.
 fn sensor_messages(frames: u64) -> Vec<Outgoing> {
+    sensor_messages_at(64, 48, frames)
+}
+
+/// Deterministic sensor messages with `width` x `height` images.
+fn sensor_messages_at(width: u32, height: u32, frames: u64) -> Vec<Outgoing> {
     let mut sim = SimDriver::new(3, 1_700_000_000_000_000_000);
     let config = FakeSensorsConfig {
-        width: 64,
-        height: 48,
+        width,
+        height,
         frames: Some(frames),
         ..FakeSensorsConfig::default()
     };
@@ -143,16 +148,7 @@ fn behind_the_cameras_image_chunks_are_stored_uncompressed() {
         .arg(&config),
     );
     let session = publisher_session(&ep);
-    let mut sim = SimDriver::new(3, 1_700_000_000_000_000_000);
-    sim.add(Box::new(FakeSensors::new(FakeSensorsConfig {
-        width: 320,
-        height: 240,
-        frames: Some(20),
-        ..FakeSensorsConfig::default()
-    })))
-    .unwrap();
-    let mut expected = Vec::new();
-    sim.run_until(u64::MAX, &mut |m| expected.push(m.clone()));
+    let expected = sensor_messages_at(320, 240, 20);
     publish_all(&session, &expected, None);
     std::thread::sleep(Duration::from_millis(500));
     recorder.signal("INT");

@@ -48,11 +48,12 @@ pub struct PeersArgs {
         default_value = "1000,2000,5000,10000,20000,50000,100000,200000,300000,400000,500000,700000"
     )]
     small_rates: Vec<f64>,
-    /// The ladder for frames, frames a second.
+    /// The ladder for frames, frames a second: from 3,000 up in steps of 200 (5 to 7 %), so
+    /// a ratio near the target of 0.95 of the bare writer is resolved, not rounded to a rung.
     #[arg(
         long,
         value_delimiter = ',',
-        default_value = "30,90,180,300,600,1000,1250,1500,1750,2000,2500,3000,3500,4000,4500,5000,6000"
+        default_value = "30,90,180,300,600,1000,1250,1500,1750,2000,2250,2500,2750,3000,3200,3400,3600,3800,4000,4200,4400,4600,4800,5000,5500,6000"
     )]
     frame_rates: Vec<f64>,
     /// Messages of the as-fast-as-possible run, small events.

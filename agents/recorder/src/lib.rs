@@ -121,27 +121,39 @@ pub struct RecordReport {
 /// held back drops frames. So while it is behind, image chunks are stored as they are (about a
 /// quarter of a zstd chunk's CPU on noisy frames), and compression resumes once it has caught up.
 /// With hysteresis: behind from a batch of a quarter of the queue's bound, caught up again at a
-/// batch of a thirty-second.
+/// batch of a thirty-second, and no sooner than [`BEHIND_HOLD_NS`] after the last batch of a
+/// quarter. Without the hold, a load just past what zstd keeps up with swings between the two
+/// every few chunks, and every swing back compresses a queue's worth on the cores the cameras
+/// need.
 #[derive(Clone, Copy, Debug)]
 struct Backlog {
     budget: usize,
     behind: bool,
+    /// When the last batch of a quarter of the bound was taken.
+    last_big_ns: u64,
 }
+
+/// How long the writer stays behind after a batch of a quarter of the queue's bound.
+const BEHIND_HOLD_NS: u64 = 1_000_000_000;
 
 impl Backlog {
     fn new(budget: usize) -> Self {
         Self {
             budget,
             behind: false,
+            last_big_ns: 0,
         }
     }
 
-    /// Takes the size of the batch just taken; returns whether the writer is behind.
-    fn after_batch(&mut self, moved: usize) -> bool {
-        if self.behind {
-            self.behind = moved > self.budget / 32;
-        } else {
-            self.behind = moved >= self.budget / 4;
+    /// Takes the size of the batch just taken at `now_ns`; returns whether the writer is
+    /// behind.
+    fn after_batch(&mut self, moved: usize, now_ns: u64) -> bool {
+        if moved >= self.budget / 4 {
+            self.behind = true;
+            self.last_big_ns = now_ns;
+        } else if self.behind {
+            self.behind = moved > self.budget / 32
+                || now_ns.saturating_sub(self.last_big_ns) < BEHIND_HOLD_NS;
         }
         self.behind
     }
@@ -354,7 +366,7 @@ pub fn record_with_status(
         }
         let moved = queue.pop_batch(&mut batch);
         if config.image_raw_when_behind && compression != ImageCompression::None {
-            writer.set_image_compression(if backlog.after_batch(moved) {
+            writer.set_image_compression(if backlog.after_batch(moved, wall_clock_ns()) {
                 ImageCompression::None
             } else {
                 compression
@@ -515,26 +527,32 @@ mod tests {
     }
 
     /// Behind from a batch of a quarter of the queue's bound, caught up again only at a
-    /// thirty-second: batches between the two keep whichever state the writer was in.
+    /// thirty-second and a second after the last batch of a quarter: batches between the two
+    /// keep whichever state the writer was in.
     #[test]
-    fn the_writer_is_behind_from_a_quarter_of_the_queue_until_a_thirty_second() {
+    fn the_writer_is_behind_from_a_quarter_of_the_queue_until_a_thirty_second_a_second_on() {
         let mut b = Backlog::new(64 << 20);
+        let ms = 1_000_000;
         let states: Vec<bool> = [
-            0,
-            1 << 20,
-            15 << 20,
-            16 << 20,
-            8 << 20,
-            3 << 20,
-            2 << 20,
-            8 << 20,
+            (0, 0),
+            (1 << 20, 10),
+            (15 << 20, 20),
+            (16 << 20, 30),
+            (8 << 20, 40),
+            (1 << 20, 500),
+            (3 << 20, 1_100),
+            (2 << 20, 1_200),
+            (8 << 20, 1_300),
+            (20 << 20, 1_400),
+            (0, 2_399),
+            (0, 2_400),
         ]
         .into_iter()
-        .map(|moved| b.after_batch(moved))
+        .map(|(moved, at)| b.after_batch(moved, at * ms))
         .collect();
         assert_eq!(
             states,
-            [false, false, false, true, true, true, false, false]
+            [false, false, false, true, true, true, true, false, false, true, true, false]
         );
     }
 }

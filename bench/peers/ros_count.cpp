@@ -1,6 +1,8 @@
 // The ROS 1 counting subscriber of `just bench-peers`: counts std_msgs/UInt8MultiArray
 // messages on TOPIC (no copy, no write: ROS's ceiling) until COUNT have come or none for 3 s,
-// and writes each one's sequence number and arrival time (steady clock, ns) to OUT.
+// and writes each one's sequence number and arrival time (steady clock, ns) to OUT. Its last
+// line is JSON: the count, bytes, span, and its own CPU seconds and peak RSS (it exits before
+// the bench could read them from /proc).
 //
 // g++ -O2 -std=c++17 ros_count.cpp -o ros_count $(pkg-config --cflags --libs roscpp std_msgs)
 #include <chrono>
@@ -9,6 +11,8 @@
 #include <cstdlib>
 #include <cstring>
 #include <vector>
+
+#include <sys/resource.h>
 
 #include <ros/ros.h>
 #include <std_msgs/UInt8MultiArray.h>
@@ -59,7 +63,13 @@ int main(int argc, char** argv) {
   for (auto& [seq, at] : seen) std::fprintf(out, "%llu %lld\n", static_cast<unsigned long long>(seq), static_cast<long long>(at));
   std::fclose(out);
   const int64_t span = seen.size() > 1 ? seen.back().second - seen.front().second : 0;
-  std::printf("{\"received\": %zu, \"payload_bytes\": %llu, \"span_ns\": %lld}\n", seen.size(),
-              static_cast<unsigned long long>(bytes), static_cast<long long>(span));
+  // Its own CPU (user + system) and peak resident memory: it exits before the bench could ask.
+  struct rusage usage {};
+  getrusage(RUSAGE_SELF, &usage);
+  const double cpu_s = usage.ru_utime.tv_sec + usage.ru_utime.tv_usec / 1e6 + usage.ru_stime.tv_sec +
+                       usage.ru_stime.tv_usec / 1e6;
+  std::printf("{\"received\": %zu, \"payload_bytes\": %llu, \"span_ns\": %lld, \"cpu_s\": %.3f, \"peak_rss\": %lld}\n",
+              seen.size(), static_cast<unsigned long long>(bytes), static_cast<long long>(span), cpu_s,
+              static_cast<long long>(usage.ru_maxrss) * 1024);
   return 0;
 }

@@ -3,7 +3,7 @@
 Usage: python3 bench/peers/tables.py [bench/results/peers.json]
 (a part run's file, `deixis-bench peers --sinks ... --out FILE`, gives its loads' tables alone)
 Prints Markdown: per load, each sink's zero-loss rate (and by round), MB/s at it, the burst,
-CPU and peak RSS, then the ratios; then kill -9 and playback.
+CPU and peak RSS, then the ratios; then the disk (dd), kill -9 and playback.
 """
 
 import json
@@ -51,16 +51,20 @@ def main(path):
             print(
                 f"| {s['name']} | {rate(s, ladder)} ({rounds}) | {s['zero_loss_mb_per_s']:,.1f} | {received}, {number(s['burst']['lost'])} | {'-' if cpu is None else f'{cpu:.2f}'} | {'-' if rss is None else f'{rss:.1f} MB'} |"
             )
-        ratios = block["ratios_of_zero_loss_rates"]
-        print(
-            f"\nBurst: {number(burst)} messages. Ratios of zero-loss rates: "
-            + ", ".join(
-                f"{k.replace('_over_', ' / ').replace('_', ' ')} {v:.2f}"
-                for k, v in ratios.items()
-                if v is not None
-            )
-            + ".\n"
+        ratios = ", ".join(
+            f"{k.replace('_over_', ' / ').replace('_', ' ')} {v:.2f}"
+            for k, v in block["ratios_of_zero_loss_rates"].items()
+            if v is not None
         )
+        print(f"\nBurst: {number(burst)} messages." + (f" Ratios of zero-loss rates: {ratios}." if ratios else "") + "\n")
+    disk, dd = d["disk_sequential_write_mb_per_s"], d.get("disk_dd") or {}
+    line = f"**Disk** (dd of 1 GiB from /dev/zero, fdatasync): {number(disk)} MB/s"
+    if dd.get("cpu_s") is not None:
+        seconds = 1024 * 1024 * 1024 / 1e6 / disk
+        line += f", dd's CPU {dd['cpu_s']:.2f} s ({dd['cpu_s'] / seconds:.2f} cores over its {seconds:.1f} s)"
+    if dd.get("peak_rss_mb") is not None:
+        line += f", peak RSS {dd['peak_rss_mb']:.1f} MB"
+    print(line + ".\n")
     kill = d["kill_9_after_6000_small_events_at_2000_per_s"]
     if not kill:
         # A part run (`--sinks`, `--loads`): no kill -9 or playback runs.

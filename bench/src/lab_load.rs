@@ -230,7 +230,7 @@ fn one_round(
     std::thread::sleep(Duration::from_secs(1));
     let recorder_pid = recorder.id().to_string();
     let recorder_cpu = cpu_seconds(&recorder_pid).unwrap_or(0.0);
-    let recorder_peak_rss = peak_rss(recorder.id());
+    let recorder_peak_rss = peak_rss(&recorder.id().to_string());
     let panda_cpu = cpu_seconds(&panda.id().to_string()).unwrap_or(0.0);
     interrupt(&panda)?;
     interrupt(&recorder)?;

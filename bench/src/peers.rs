@@ -380,7 +380,7 @@ impl Bench<'_> {
         }
         let published = self.publish(sink, load, &endpoint, count, rate);
         let pid = child.id();
-        let (cpu_s, peak) = (cpu_seconds(&pid.to_string()), peak_rss(pid));
+        let (cpu_s, peak) = (cpu_seconds(&pid.to_string()), peak_rss(&pid.to_string()));
         let recorder = matches!(sink, Sink::Deixis | Sink::Python | Sink::Rosbag);
         if recorder {
             interrupt(&child)?;
@@ -412,8 +412,18 @@ impl Bench<'_> {
             received,
             payload_bytes,
             span_ns,
-            cpu_s: if recorder { cpu_s } else { None },
-            peak_rss: if recorder { peak } else { None },
+            // A counting sink (zenoh's raw subscriber, the bare writer, roscpp's) exits once
+            // the count is in, before the publisher returns: it reports its own CPU and peak.
+            cpu_s: if recorder {
+                cpu_s
+            } else {
+                json["cpu_s"].as_f64()
+            },
+            peak_rss: if recorder {
+                peak
+            } else {
+                json["peak_rss"].as_u64()
+            },
         })
     }
 
@@ -454,14 +464,32 @@ impl Bench<'_> {
     }
 }
 
-/// The disk's sequential write rate: 1 GiB through dd with fdatasync, MB/s.
-fn disk_rate(dir: &Path) -> anyhow::Result<f64> {
+/// The disk's sequential write rate: 1 GiB through dd with fdatasync, MB/s; with dd's CPU
+/// seconds and peak RSS (bytes), read from /proc while it runs and once it has exited (a
+/// zombie still shows its CPU time until it is reaped).
+fn disk_rate(dir: &Path) -> anyhow::Result<(f64, Option<f64>, Option<u64>)> {
     let file = dir.join("dd.bin");
-    let out = Command::new("dd")
+    let child = Command::new("dd")
         .args(["if=/dev/zero", "bs=1M", "count=1024", "conv=fdatasync"])
         .arg(format!("of={}", file.display()))
-        .output()
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
         .context("cannot run dd")?;
+    let pid = child.id().to_string();
+    let (mut cpu, mut peak) = (None, None);
+    loop {
+        let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
+        peak = peak_rss(&pid).max(peak);
+        cpu = cpu_seconds(&pid).or(cpu);
+        let state = stat.rfind(')').and_then(|i| stat.get(i + 2..i + 3));
+        if !matches!(state, Some(s) if s != "Z") {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let out = child.wait_with_output().context("cannot run dd")?;
     let _ = std::fs::remove_file(&file);
     let text = String::from_utf8_lossy(&out.stderr);
     // "1073741824 bytes (1.1 GB, 1.0 GiB) copied, 2.1 s, 511 MB/s"
@@ -477,8 +505,8 @@ fn disk_rate(dir: &Path) -> anyhow::Result<f64> {
                 _ => v,
             })
         })
-        .ok_or_else(|| anyhow::anyhow!("dd printed no rate: {text}"))?;
-    Ok(rate)
+        .ok_or_else(|| anyhow::anyhow!("dd printed no rate: {}", text.trim()))?;
+    Ok((rate, cpu, peak))
 }
 
 /// `rosbag play` and `deixis play` of a 1 kHz stream, each timed at a subscriber of its own
@@ -575,7 +603,7 @@ pub fn run(args: &PeersArgs) -> anyhow::Result<()> {
         },
         dir: dir.clone(),
     };
-    let disk_mb_s = disk_rate(&dir)?;
+    let (disk_mb_s, disk_cpu_s, disk_peak) = disk_rate(&dir)?;
     eprintln!("bench peers: disk {disk_mb_s:.0} MB/s (dd, 1 GiB, fdatasync)");
     let mut results = serde_json::Map::new();
     for load in [Load::Small, Load::Frame] {
@@ -652,14 +680,11 @@ pub fn run(args: &PeersArgs) -> anyhow::Result<()> {
                 }),
             );
         }
-        let rate = |k: &str| {
-            rows.get(k)
-                .and_then(|r| r["zero_loss_msgs_per_s"].as_f64())
-                .unwrap_or(0.0)
-        };
+        // A ratio only where both sinks ran (a part run, `--sinks`, leaves some out).
+        let rate = |k: &str| rows.get(k).and_then(|r| r["zero_loss_msgs_per_s"].as_f64());
         let ratio = |a: &str, b: &str| {
-            let d = rate(b);
-            (d > 0.0).then(|| rate(a) / d)
+            let (a, b) = (rate(a)?, rate(b)?);
+            (b > 0.0).then(|| a / b)
         };
         let ratios = serde_json::json!({
             "deixis_over_rosbag": ratio("deixis", "rosbag"),
@@ -690,6 +715,7 @@ pub fn run(args: &PeersArgs) -> anyhow::Result<()> {
         "machine": format!("{} cores", std::thread::available_parallelism().map_or(0, std::num::NonZero::get)),
         "rounds": args.rounds,
         "disk_sequential_write_mb_per_s": disk_mb_s,
+        "disk_dd": {"cpu_s": disk_cpu_s, "peak_rss_mb": disk_peak.map(|p| p as f64 / 1e6)},
         "loads": results,
         "sinks_run": sinks.iter().map(|s| s.key()).collect::<Vec<_>>(),
         "command_line": std::env::args().skip(1).collect::<Vec<_>>().join(" "),

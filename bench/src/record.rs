@@ -290,7 +290,7 @@ pub fn count(args: &CountArgs) -> anyhow::Result<()> {
     }
     println!(
         "{}",
-        serde_json::json!({"received": received.load(Ordering::SeqCst), "payload_bytes": bytes.load(Ordering::SeqCst), "span_ns": span, "cpu_s": cpu_seconds("self")})
+        serde_json::json!({"received": received.load(Ordering::SeqCst), "payload_bytes": bytes.load(Ordering::SeqCst), "span_ns": span, "cpu_s": cpu_seconds("self"), "peak_rss": peak_rss("self")})
     );
     Ok(())
 }
@@ -448,7 +448,7 @@ fn one_run(
     anyhow::ensure!(publisher.status.success(), "bench publisher failed");
     let published: serde_json::Value =
         serde_json::from_slice(&publisher.stdout).context("the publisher printed no JSON")?;
-    let peak = peak_rss(sink.id()).unwrap_or(0);
+    let mut peak = peak_rss(&sink.id().to_string()).unwrap_or(0);
     let mut sink_cpu_s = 0.0;
     if recorder {
         std::thread::sleep(Duration::from_millis(500));
@@ -471,7 +471,9 @@ fn one_run(
         json["span_ns"].as_u64().unwrap_or(0)
     };
     if !recorder {
+        // A counting sink exits once the count is in: it reports its own CPU and peak.
         sink_cpu_s = json["cpu_s"].as_f64().unwrap_or(0.0);
+        peak = json["peak_rss"].as_u64().unwrap_or(peak);
     }
     let file_bytes = std::fs::metadata(&file).map_or(0, |m| m.len());
     if !(recorder && size == "frame") {

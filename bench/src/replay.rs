@@ -197,7 +197,7 @@ pub fn run(args: &ReplayBenchArgs) -> anyhow::Result<()> {
     swaps.add("planner=rules").map_err(|e| anyhow::anyhow!(e))?;
     // Peak memory of the re-run alone: reset this process's high-water mark (Linux: writing
     // 5 to clear_refs), then read VmHWM after.
-    let rss_before = peak_rss(std::process::id());
+    let rss_before = peak_rss("self");
     let reset = std::fs::write("/proc/self/clear_refs", "5").is_ok();
     let start = Instant::now();
     let diffs = deixis_replay::replay_all(
@@ -208,7 +208,7 @@ pub fn run(args: &ReplayBenchArgs) -> anyhow::Result<()> {
         |_, _, _| {},
     )?;
     let replay_s = start.elapsed().as_secs_f64();
-    let replay_peak_rss = peak_rss(std::process::id());
+    let replay_peak_rss = peak_rss("self");
     let changed: usize = diffs
         .iter()
         .flat_map(|d| &d.trials)

@@ -48,8 +48,8 @@ pub fn cpu_seconds(pid: &str) -> Option<f64> {
     Some((user + system) / 100.0)
 }
 
-/// Peak resident memory of a running process, bytes (Linux VmHWM).
-pub fn peak_rss(pid: u32) -> Option<u64> {
+/// Peak resident memory of a running process (a pid, or "self"), bytes (Linux VmHWM).
+pub fn peak_rss(pid: &str) -> Option<u64> {
     let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
     let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
     line.split_whitespace()

@@ -379,9 +379,14 @@ impl Bench<'_> {
             std::thread::sleep(Duration::from_millis(500));
         }
         let published = self.publish(sink, load, &endpoint, count, rate);
-        let pid = child.id();
-        let (cpu_s, peak) = (cpu_seconds(&pid.to_string()), peak_rss(&pid.to_string()));
         let recorder = matches!(sink, Sink::Deixis | Sink::Python | Sink::Rosbag);
+        // A recorder runs until it is stopped: its CPU and peak are read from /proc first. A
+        // counting sink (zenoh's raw subscriber, the bare writer, roscpp's) exits once the
+        // count is in, before the publisher returns: it reports its own.
+        let measured = recorder.then(|| {
+            let pid = child.id().to_string();
+            (cpu_seconds(&pid), peak_rss(&pid))
+        });
         if recorder {
             interrupt(&child)?;
         }
@@ -406,24 +411,16 @@ impl Bench<'_> {
             .or(json["span_ns"].as_u64())
             // rosbag says nothing of its timing: the publisher's time stands for the span.
             .unwrap_or((publish_s * 1e9) as u64);
+        let (cpu_s, peak_rss) =
+            measured.unwrap_or_else(|| (json["cpu_s"].as_f64(), json["peak_rss"].as_u64()));
         Ok(Run {
             publish_s,
             sent: count,
             received,
             payload_bytes,
             span_ns,
-            // A counting sink (zenoh's raw subscriber, the bare writer, roscpp's) exits once
-            // the count is in, before the publisher returns: it reports its own CPU and peak.
-            cpu_s: if recorder {
-                cpu_s
-            } else {
-                json["cpu_s"].as_f64()
-            },
-            peak_rss: if recorder {
-                peak
-            } else {
-                json["peak_rss"].as_u64()
-            },
+            cpu_s,
+            peak_rss,
         })
     }
 
@@ -484,7 +481,7 @@ fn disk_rate(dir: &Path) -> anyhow::Result<(f64, Option<f64>, Option<u64>)> {
         peak = peak_rss(&pid).max(peak);
         cpu = cpu_seconds(&pid).or(cpu);
         let state = stat.rfind(')').and_then(|i| stat.get(i + 2..i + 3));
-        if !matches!(state, Some(s) if s != "Z") {
+        if matches!(state, None | Some("Z")) {
             break;
         }
         std::thread::sleep(Duration::from_millis(10));

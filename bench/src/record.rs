@@ -102,6 +102,10 @@ fn template(payload: &[u8]) -> (Vec<u8>, Vec<u8>) {
     (payload[..start].to_vec(), payload[end..].to_vec())
 }
 
+/// Where [`publish`] publishes: the streams of its loads under this prefix.
+const PUBLISHED_PREFIX: &str = "deixis/bench/b1";
+const PUBLISHED_STREAMS: [&str; 4] = ["robot/say", "camera/0/rgb", "audio/mic0", "speech/words"];
+
 /// Publishes `args.count` messages of one size as fast as the bus takes them.
 pub fn publish(args: &PublishArgs) -> anyhow::Result<()> {
     let session = deixis_runtime::open_session(&args.bus.bus())?;
@@ -148,7 +152,7 @@ pub fn publish(args: &PublishArgs) -> anyhow::Result<()> {
         Size::Garbage => unreachable!("published above"),
     };
     let templates: Vec<(Vec<u8>, Vec<u8>)> = samples.iter().map(|s| template(s)).collect();
-    let key = format!("deixis/bench/b1/{stream}");
+    let key = format!("{PUBLISHED_PREFIX}/{stream}");
     let publisher = session
         .declare_publisher(key.clone())
         .congestion_control(CongestionControl::Block)
@@ -196,9 +200,9 @@ pub fn publish(args: &PublishArgs) -> anyhow::Result<()> {
 /// `count` payloads of 64 bytes that are not JSON (printable, a different one each time) on
 /// `speech/words`, as a hostile or broken publisher would send them.
 fn publish_garbage(session: &zenoh::Session, count: u64) -> anyhow::Result<()> {
-    let key = "deixis/bench/b1/speech/words";
+    let key = format!("{PUBLISHED_PREFIX}/speech/words");
     let publisher = session
-        .declare_publisher(key)
+        .declare_publisher(key.clone())
         .congestion_control(CongestionControl::Block)
         .wait()
         .map_err(|e| anyhow::anyhow!("cannot declare publisher on {key}: {e}"))?;
@@ -227,6 +231,19 @@ fn publish_garbage(session: &zenoh::Session, count: u64) -> anyhow::Result<()> {
 /// Counts (and, with `--write`, appends) what arrives until `args.count` have come or the bus is idle for 5 s; prints the figures as JSON.
 pub fn count(args: &CountArgs) -> anyhow::Result<()> {
     let session = deixis_runtime::open_session(&args.bus.bus())?;
+    // The publisher's keys, declared before anything arrives: `deixis record` declares each key
+    // once it has seen it, so zenoh routes the key's messages by a cached route instead of
+    // matching each against every subscription again; a ceiling gets it from the start.
+    let _declared = PUBLISHED_STREAMS
+        .iter()
+        .map(|stream| {
+            let key = format!("{PUBLISHED_PREFIX}/{stream}");
+            session
+                .declare_keyexpr(key.clone())
+                .wait()
+                .map_err(|e| anyhow::anyhow!("cannot declare {key}: {e}"))
+        })
+        .collect::<anyhow::Result<Vec<_>>>()?;
     let received = Arc::new(AtomicU64::new(0));
     let bytes = Arc::new(AtomicU64::new(0));
     let first = Arc::new(AtomicU64::new(0));

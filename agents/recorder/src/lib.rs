@@ -165,6 +165,13 @@ impl Backlog {
 /// ([`RecordReport::untracked`]).
 const MAX_TRACKED: usize = 65_536;
 
+/// Key expressions the recorder declares on its session, at most (a lab's session has a few
+/// dozen streams): zenoh 1.10 caches a data route only for a key its routing tables hold, so a
+/// message on a key it does not hold is matched against every subscription again where it
+/// arrives. Declared once it has been seen, a key's messages take the cached route: at 200,000
+/// small events a second that matching was a quarter of the recorder's CPU (bench/README.md).
+const MAX_DECLARED: usize = 1024;
+
 struct Tracker {
     /// Last sequence number per stream and source (nested so a lookup allocates nothing).
     last: BTreeMap<String, BTreeMap<String, u64>>,
@@ -174,6 +181,10 @@ struct Tracker {
     kinds: BTreeMap<String, Option<(String, EventKind)>>,
     report: RecordReport,
     calibration: Option<Vec<u8>>,
+    /// Keys seen for the first time, to declare on the session ([`MAX_DECLARED`]).
+    new_keys: Vec<String>,
+    /// Keys handed to `new_keys` so far.
+    keys_declared: usize,
 }
 
 impl Tracker {
@@ -184,6 +195,8 @@ impl Tracker {
             kinds: BTreeMap::new(),
             report: RecordReport::default(),
             calibration: None,
+            new_keys: Vec::new(),
+            keys_declared: 0,
         }
     }
 
@@ -204,6 +217,10 @@ impl Tracker {
                 return None;
             }
             self.kinds.insert(key.to_string(), kind);
+            if self.keys_declared < MAX_DECLARED {
+                self.keys_declared += 1;
+                self.new_keys.push(key.to_string());
+            }
         }
         self.kinds
             .get(key)
@@ -345,6 +362,7 @@ pub fn record_with_status(
     let mut last_message_ns = start_ns;
     let compression = config.write.image_compression;
     let mut backlog = Backlog::new(config.queue_bytes);
+    let mut declared = Vec::new();
     loop {
         let stopping = stop.is_set() || end_ns.is_some_and(|end| wall_clock_ns() >= end);
         if stopping {
@@ -373,6 +391,12 @@ pub fn record_with_status(
             });
         }
         write_batch(&mut writer, &mut tracker, &batch)?;
+        for key in tracker.new_keys.drain(..) {
+            // Only a faster route is lost if a declaration fails.
+            if let Ok(expr) = session.declare_keyexpr(key).wait() {
+                declared.push(expr);
+            }
+        }
         let now_ns = wall_clock_ns();
         writer.tick(now_ns)?;
         if moved > 0 {
@@ -403,6 +427,9 @@ pub fn record_with_status(
         }
     }
 
+    for expr in declared {
+        let _ = session.undeclare(expr).wait();
+    }
     // The open chunks are closed first, so the counts of image chunks include them.
     writer.close_chunk()?;
     let stats = writer.stats().clone();
@@ -516,6 +543,14 @@ mod tests {
         }
         assert_eq!(t.kinds.len(), MAX_TRACKED);
         assert_eq!(t.report.untracked, 10);
+        // Only the first keys are declared on the session, each once.
+        assert_eq!(t.new_keys.len(), MAX_DECLARED);
+        assert_eq!(
+            t.new_keys[MAX_DECLARED - 1],
+            format!("deixis/s/p01/made/up/{}", MAX_DECLARED - 1)
+        );
+        t.kind_of("deixis/s/p01/made/up/0");
+        assert_eq!(t.new_keys.len(), MAX_DECLARED);
         let mut t = Tracker::new();
         let key = "deixis/s/p01/robot/state";
         let kind = t.kind_of(key).unwrap();

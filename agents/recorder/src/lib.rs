@@ -169,7 +169,7 @@ const MAX_TRACKED: usize = 65_536;
 /// dozen streams): zenoh 1.10 caches a data route only for a key its routing tables hold, so a
 /// message on a key it does not hold is matched against every subscription again where it
 /// arrives. Declared once it has been seen, a key's messages take the cached route: at 200,000
-/// small events a second that matching was a quarter of the recorder's CPU (bench/README.md).
+/// small events a second that matching was about 30 % of the recorder's CPU (bench/README.md).
 const MAX_DECLARED: usize = 1024;
 
 struct Tracker {

@@ -181,10 +181,8 @@ struct Tracker {
     kinds: BTreeMap<String, Option<(String, EventKind)>>,
     report: RecordReport,
     calibration: Option<Vec<u8>>,
-    /// Keys seen for the first time, to declare on the session ([`MAX_DECLARED`]).
+    /// Keys seen for the first time, to declare on the session (the first [`MAX_DECLARED`]).
     new_keys: Vec<String>,
-    /// Keys handed to `new_keys` so far.
-    keys_declared: usize,
 }
 
 impl Tracker {
@@ -196,7 +194,6 @@ impl Tracker {
             report: RecordReport::default(),
             calibration: None,
             new_keys: Vec::new(),
-            keys_declared: 0,
         }
     }
 
@@ -217,8 +214,7 @@ impl Tracker {
                 return None;
             }
             self.kinds.insert(key.to_string(), kind);
-            if self.keys_declared < MAX_DECLARED {
-                self.keys_declared += 1;
+            if self.kinds.len() <= MAX_DECLARED {
                 self.new_keys.push(key.to_string());
             }
         }

@@ -707,15 +707,22 @@ pub fn run(args: &PeersArgs) -> anyhow::Result<()> {
         played = playback(&bench, 5.0)?;
         eprintln!("bench peers: playback {played}");
     }
+    let command_line = std::env::args().skip(1).collect::<Vec<_>>().join(" ");
+    // A part run (some sinks or loads) is not what `just bench-peers` runs: name its flags.
+    let command = if whole {
+        "just bench-peers".to_owned()
+    } else {
+        format!("deixis-bench {command_line}")
+    };
     let result = serde_json::json!({
-        "command": "just bench-peers",
+        "command": command,
         "machine": format!("{} cores", std::thread::available_parallelism().map_or(0, std::num::NonZero::get)),
         "rounds": args.rounds,
         "disk_sequential_write_mb_per_s": disk_mb_s,
         "disk_dd": {"cpu_s": disk_cpu_s, "peak_rss_mb": disk_peak.map(|p| p as f64 / 1e6)},
         "loads": results,
         "sinks_run": sinks.iter().map(|s| s.key()).collect::<Vec<_>>(),
-        "command_line": std::env::args().skip(1).collect::<Vec<_>>().join(" "),
+        "command_line": command_line,
         "kill_9_after_6000_small_events_at_2000_per_s": killed,
         "playback_1khz": played,
     });

@@ -102,9 +102,22 @@ fn template(payload: &[u8]) -> (Vec<u8>, Vec<u8>) {
     (payload[..start].to_vec(), payload[end..].to_vec())
 }
 
-/// Where [`publish`] publishes: the streams of its loads under this prefix.
+/// Where [`publish`] publishes: each size's stream under this prefix.
 const PUBLISHED_PREFIX: &str = "deixis/bench/b1";
-const PUBLISHED_STREAMS: [&str; 4] = ["robot/say", "camera/0/rgb", "audio/mic0", "speech/words"];
+
+impl Size {
+    const ALL: [Size; 4] = [Size::Small, Size::Frame, Size::Garbage, Size::Audio];
+
+    /// The stream [`publish`] puts this size's messages on.
+    fn stream(self) -> &'static str {
+        match self {
+            Size::Small => "robot/say",
+            Size::Frame => "camera/0/rgb",
+            Size::Garbage => "speech/words",
+            Size::Audio => "audio/mic0",
+        }
+    }
+}
 
 /// Publishes `args.count` messages of one size as fast as the bus takes them.
 pub fn publish(args: &PublishArgs) -> anyhow::Result<()> {
@@ -117,18 +130,15 @@ pub fn publish(args: &PublishArgs) -> anyhow::Result<()> {
         return publish_garbage(&session, args.count);
     }
     // The payloads cycled through: the frame load's are distinct camera-like frames.
-    let (stream, samples) = match args.size {
-        Size::Small => (
-            "robot/say",
-            vec![deixis_schemas::encode(&RobotSay {
-                envelope: Envelope::default(),
-                text: String::new(),
-                kind: SayKind::Statement,
-            })],
-        ),
+    let samples = match args.size {
+        Size::Small => vec![deixis_schemas::encode(&RobotSay {
+            envelope: Envelope::default(),
+            text: String::new(),
+            kind: SayKind::Statement,
+        })],
         Size::Frame => {
             let (w, h) = (320_u32, 240_u32);
-            let frames = crate::util::camera_like_pixels(w, h, FRAME_POOL)
+            crate::util::camera_like_pixels(w, h, FRAME_POOL)
                 .into_iter()
                 .map(|data| {
                     deixis_schemas::encode(&deixis_schemas::CameraImage {
@@ -136,23 +146,19 @@ pub fn publish(args: &PublishArgs) -> anyhow::Result<()> {
                         ..crate::util::rgb_frame(w, h, "camera_0", Envelope::default())
                     })
                 })
-                .collect();
-            ("camera/0/rgb", frames)
+                .collect()
         }
-        Size::Audio => (
-            "audio/mic0",
-            vec![deixis_schemas::encode(&deixis_schemas::AudioChunk {
-                envelope: Envelope::default(),
-                stamp_ns: 0,
-                sample_rate_hz: 16_000,
-                channels: 1,
-                data: vec![0; 640],
-            })],
-        ),
+        Size::Audio => vec![deixis_schemas::encode(&deixis_schemas::AudioChunk {
+            envelope: Envelope::default(),
+            stamp_ns: 0,
+            sample_rate_hz: 16_000,
+            channels: 1,
+            data: vec![0; 640],
+        })],
         Size::Garbage => unreachable!("published above"),
     };
     let templates: Vec<(Vec<u8>, Vec<u8>)> = samples.iter().map(|s| template(s)).collect();
-    let key = format!("{PUBLISHED_PREFIX}/{stream}");
+    let key = format!("{PUBLISHED_PREFIX}/{}", args.size.stream());
     let publisher = session
         .declare_publisher(key.clone())
         .congestion_control(CongestionControl::Block)
@@ -170,7 +176,7 @@ pub fn publish(args: &PublishArgs) -> anyhow::Result<()> {
         let envelope = Envelope {
             source: "bench".into(),
             build: "bench/1".into(),
-            stream: stream.into(),
+            stream: args.size.stream().into(),
             seq,
             stamp_ns: wall_clock_ns(),
             causes: vec![],
@@ -200,7 +206,7 @@ pub fn publish(args: &PublishArgs) -> anyhow::Result<()> {
 /// `count` payloads of 64 bytes that are not JSON (printable, a different one each time) on
 /// `speech/words`, as a hostile or broken publisher would send them.
 fn publish_garbage(session: &zenoh::Session, count: u64) -> anyhow::Result<()> {
-    let key = format!("{PUBLISHED_PREFIX}/speech/words");
+    let key = format!("{PUBLISHED_PREFIX}/{}", Size::Garbage.stream());
     let publisher = session
         .declare_publisher(key.clone())
         .congestion_control(CongestionControl::Block)
@@ -234,10 +240,10 @@ pub fn count(args: &CountArgs) -> anyhow::Result<()> {
     // The publisher's keys, declared before anything arrives: `deixis record` declares each key
     // once it has seen it, so zenoh routes the key's messages by a cached route instead of
     // matching each against every subscription again; a ceiling gets it from the start.
-    let _declared = PUBLISHED_STREAMS
+    let _declared = Size::ALL
         .iter()
-        .map(|stream| {
-            let key = format!("{PUBLISHED_PREFIX}/{stream}");
+        .map(|size| {
+            let key = format!("{PUBLISHED_PREFIX}/{}", size.stream());
             session
                 .declare_keyexpr(key.clone())
                 .wait()

@@ -25,7 +25,7 @@ setup:
     @scripts/setup-mediapipe.sh "{{venv}}"
     @command -v espeak-ng >/dev/null || {{apt}} espeak-ng >/dev/null || ({{apt_update}} && {{apt}} espeak-ng >/dev/null)
     @command -v nft >/dev/null || {{apt}} nftables iproute2 >/dev/null || ({{apt_update}} && {{apt}} nftables iproute2 >/dev/null)
-    @test -f /usr/lib/python3/dist-packages/rosbag/bag.py || {{apt}} python3-rosbag python3-sensor-msgs python3-genpy >/dev/null || ({{apt_update}} && {{apt}} python3-rosbag python3-sensor-msgs python3-genpy >/dev/null)
+    @test -f /usr/lib/python3/dist-packages/rosbag/bag.py -a -d /usr/lib/python3/dist-packages/sensor_msgs -a -d /usr/lib/python3/dist-packages/genpy || {{apt}} python3-rosbag python3-sensor-msgs python3-genpy >/dev/null || ({{apt_update}} && {{apt}} python3-rosbag python3-sensor-msgs python3-genpy >/dev/null)
 
 # Build the CLI (debug profile: tests and CI run it). A cold build took 39 minutes on two
 # cores; cargo prints each crate as it compiles it.

@@ -106,8 +106,6 @@ fn template(payload: &[u8]) -> (Vec<u8>, Vec<u8>) {
 const PUBLISHED_PREFIX: &str = "deixis/bench/b1";
 
 impl Size {
-    const ALL: [Size; 4] = [Size::Small, Size::Frame, Size::Garbage, Size::Audio];
-
     /// The stream [`publish`] puts this size's messages on.
     fn stream(self) -> &'static str {
         match self {
@@ -158,7 +156,8 @@ pub fn publish(args: &PublishArgs) -> anyhow::Result<()> {
         Size::Garbage => unreachable!("published above"),
     };
     let templates: Vec<(Vec<u8>, Vec<u8>)> = samples.iter().map(|s| template(s)).collect();
-    let key = format!("{PUBLISHED_PREFIX}/{}", args.size.stream());
+    let stream = args.size.stream();
+    let key = format!("{PUBLISHED_PREFIX}/{stream}");
     let publisher = session
         .declare_publisher(key.clone())
         .congestion_control(CongestionControl::Block)
@@ -176,7 +175,7 @@ pub fn publish(args: &PublishArgs) -> anyhow::Result<()> {
         let envelope = Envelope {
             source: "bench".into(),
             build: "bench/1".into(),
-            stream: args.size.stream().into(),
+            stream: stream.into(),
             seq,
             stamp_ns: wall_clock_ns(),
             causes: vec![],
@@ -240,7 +239,7 @@ pub fn count(args: &CountArgs) -> anyhow::Result<()> {
     // The publisher's keys, declared before anything arrives: `deixis record` declares each key
     // once it has seen it, so zenoh routes the key's messages by a cached route instead of
     // matching each against every subscription again; a ceiling gets it from the start.
-    let _declared = Size::ALL
+    let _declared = Size::value_variants()
         .iter()
         .map(|size| {
             let key = format!("{PUBLISHED_PREFIX}/{}", size.stream());

@@ -70,7 +70,7 @@ pub struct RecordSection {
 impl Default for RecordSection {
     fn default() -> Self {
         Self {
-            key: "deixis/**".into(),
+            key: deixis_schemas::key::EVERYTHING.into(),
             chunk_bytes: 4 << 20,
             chunk_max_age_ms: 1000,
             zstd_level: 1,

@@ -91,12 +91,15 @@ fn a_folder_where_a_file_is_expected_is_named_as_such() {
     // Nothing is evaluated (or printed) before the bad argument is found.
     assert!(o.stdout.is_empty());
     // export checks the study before it makes a release key.
-    let out = path_in(&dir, "release");
+    let out = path_in(&dir, "out/release");
+    let key = path_in(&dir, "release.key");
     let o = run(&[
         "export",
         "/nonexistent/study",
         "--out",
         out.to_str().unwrap(),
+        "--new-key",
+        key.to_str().unwrap(),
     ]);
     assert_one_line_error(&o, "/nonexistent/study");
     assert!(

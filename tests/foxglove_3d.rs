@@ -341,7 +341,7 @@ fn recorded_replayed_and_released_sessions_open_in_foxglove_3d() {
     ]);
     let key = dir.path().join("release.key");
     std::fs::write(&key, "a release key of the lab, 32 bytes").unwrap();
-    let release = dir.path().join("release");
+    let release = dir.path().join("out/release");
     let out = run(&[
         "export",
         &s(&study),

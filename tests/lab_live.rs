@@ -168,12 +168,16 @@ fn a_pedal_driven_session_on_loopback_is_recorded_with_its_supervision() {
         .1;
     assert_eq!(meta["consent/video"], "true");
     assert_eq!(meta["consent/transcript"], "false");
-    let release = dir.path().join("release");
+    let release = dir.path().join("out/release");
+    let key = dir.path().join("release.key");
     let out = run(&[
         "export",
         sessions.to_str().unwrap(),
         "--out",
         release.to_str().unwrap(),
+        "--new-key",
+        key.to_str().unwrap(),
+        "--no-register",
     ]);
     assert!(
         out.status.success(),
@@ -187,12 +191,15 @@ fn a_pedal_driven_session_on_loopback_is_recorded_with_its_supervision() {
         .map(|(topic, ..)| topic.splitn(4, '/').nth(3).unwrap().to_string())
         .collect();
     assert!(
-        topics.contains("camera/0/rgb") && topics.contains("robot/command"),
+        topics.contains("camera/0/rgb") && topics.contains("robot/state"),
         "{topics:?}"
     );
+    // A robot command can be words for the person (`say`, quoting what was said): without
+    // transcript consent none is released.
     for gone in [
         "speech/words",
         "plan/request",
+        "robot/command",
         "lab/local/agent",
         "lab/local/clock",
     ] {

@@ -133,6 +133,20 @@ fn plant(path: &Path, name: &str) {
     std::fs::rename(&planted, path).unwrap();
 }
 
+/// `deixis export STUDY --out OUT --key KEY` and more.
+fn export(study: &Path, out: &Path, key: &Path, more: &[&str]) -> std::process::Output {
+    let mut args = vec![
+        "export",
+        study.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--key",
+        key.to_str().unwrap(),
+    ];
+    args.extend_from_slice(more);
+    run(&args)
+}
+
 fn streams_of(path: &Path) -> BTreeMap<String, usize> {
     let mut out = BTreeMap::new();
     for (topic, ..) in common::messages(path) {
@@ -200,17 +214,13 @@ fn a_study_is_released_with_consent_pseudonyms_no_names_and_tables() {
     std::fs::write(&empty, "").unwrap();
     let key = dir.path().join("release.key");
     std::fs::write(&key, "a release key of the lab, 32 bytes").unwrap();
-    let leaky = dir.path().join("leaky");
-    let out = run(&[
-        "export",
-        study.to_str().unwrap(),
-        "--out",
-        leaky.to_str().unwrap(),
-        "--key",
-        key.to_str().unwrap(),
-        "--register",
-        empty.to_str().unwrap(),
-    ]);
+    let leaky = dir.path().join("out/leaky");
+    let out = export(
+        &study,
+        &leaky,
+        &key,
+        &["--register", empty.to_str().unwrap()],
+    );
     assert!(
         out.status.success(),
         "{}",
@@ -237,17 +247,8 @@ fn a_study_is_released_with_consent_pseudonyms_no_names_and_tables() {
     }
 
     // The real release.
-    let release = dir.path().join("release");
-    let out = run(&[
-        "export",
-        study.to_str().unwrap(),
-        "--out",
-        release.to_str().unwrap(),
-        "--key",
-        key.to_str().unwrap(),
-        "--shift-dates",
-        "-30",
-    ]);
+    let release = dir.path().join("out/release");
+    let out = export(&study, &release, &key, &["--shift-dates", "-30"]);
     assert!(
         out.status.success(),
         "{}",
@@ -286,6 +287,14 @@ fn a_study_is_released_with_consent_pseudonyms_no_names_and_tables() {
         serde_json::from_slice(&std::fs::read(release.join("manifest.json")).unwrap()).unwrap();
     let sessions = manifest["sessions"].as_array().unwrap();
     assert_eq!(sessions.len(), 3);
+    // Issue 43: sessions in pseudonym order, not the recorded ids'.
+    let order: Vec<&str> = sessions
+        .iter()
+        .map(|s| s["participant"].as_str().unwrap())
+        .collect();
+    let mut sorted = order.clone();
+    sorted.sort_unstable();
+    assert_eq!(order, sorted);
     for s in sessions {
         assert!(s["participant"].as_str().unwrap().starts_with('p'));
         let file = s["file"].as_str().unwrap();
@@ -307,6 +316,63 @@ fn a_study_is_released_with_consent_pseudonyms_no_names_and_tables() {
     assert!(p1.contains_key("camera/0/rgb") && p1.contains_key("speech/words"));
     assert!(!p2.keys().any(|s| s.ends_with("/rgb")) && p2.contains_key("camera/0/depth"));
     assert!(!p3.contains_key("speech/words") && p3.contains_key("camera/0/rgb"));
+    // Issue 43: what P03 said leaves in no field of theirs: not the trial markers' `said`,
+    // not the robot's words quoting it, not the planner's program or detail.
+    let said: Vec<String> = common::messages(&study.join("p03-fetch-tools-n.mcap"))
+        .into_iter()
+        .filter(|(topic, ..)| topic.ends_with("/study/trial"))
+        .filter_map(|(_, _, _, data)| {
+            deixis_schemas::decode::<deixis_schemas::StudyTrial>(&data)
+                .ok()?
+                .said
+        })
+        .collect();
+    assert!(!said.is_empty(), "P03's trials record what was said");
+    let mut fields = 0;
+    for (topic, _, _, data) in common::messages(&file_of("P03")) {
+        let text = String::from_utf8_lossy(&data).to_lowercase();
+        for phrase in &said {
+            assert!(
+                !text.contains(&phrase.to_lowercase()),
+                "{topic} quotes {phrase:?}"
+            );
+        }
+        let value: serde_json::Value = serde_json::from_slice(&data).unwrap();
+        let blank = |field: &str| value.get(field).is_none_or(|v| v.is_null() || v == "");
+        let withheld: &[&str] = match deixis_schemas::Key::stream_of(&topic).unwrap_or("") {
+            "study/trial" => &["said"],
+            "robot/say" => &["text"],
+            "plan/program" => &["program", "detail"],
+            _ => &[],
+        };
+        for field in withheld {
+            assert!(
+                blank(field),
+                "{topic}.{field} left without transcript consent"
+            );
+            fields += 1;
+        }
+    }
+    assert!(
+        fields > 0,
+        "P03's release holds no trial markers, words or programs"
+    );
+    // Issue 43: no bare hash of personal content: the planted exchange's request hash is
+    // re-keyed with the release key.
+    let hashes: Vec<String> = common::messages(&file_of("P01"))
+        .into_iter()
+        .filter(|(topic, ..)| topic.ends_with("/llm/exchange"))
+        .map(|(_, _, _, data)| {
+            deixis_schemas::decode::<deixis_schemas::LlmExchange>(&data)
+                .unwrap()
+                .request_hash
+        })
+        .collect();
+    assert!(!hashes.is_empty(), "P01's release has the planted exchange");
+    assert!(
+        hashes.iter().all(|h| h.len() == 64 && *h != "0".repeat(64)),
+        "{hashes:?}"
+    );
     // Blurring faces keeps what places the cameras in 3D (they are not images); without video
     // consent they go with the images.
     for stream in ["camera/0/calibration", "camera/tf"] {
@@ -337,6 +403,9 @@ for file in manifest["tables"]:
     assert a.num_rows == b.height, file
     assert set(["session", "participant", "trial", "log_time_ns"]) <= set(b.columns), b.columns
     out[file] = b.height
+    # In pseudonym order, then session and time (issue 43).
+    keys = list(zip(b["participant"].to_list(), b["session"].to_list(), b["log_time_ns"].to_list()))
+    assert keys == sorted(keys), file
 print(json.dumps(out))
 "#;
     let out = Command::new(common::venv_python())
@@ -366,6 +435,36 @@ print(json.dumps(out))
     let sheet = std::fs::read_to_string(release.join("DATASHEET.md")).unwrap();
     assert!(sheet.contains("TO BE WRITTEN") && sheet.contains("## Collection process"));
 
+    // Issue 43: a withdrawn id that matches nobody is an error (never a silent release of
+    // the participant it meant); one in another case is that participant.
+    let typo = dir.path().join("out/typo");
+    let out = export(&study, &typo, &key, &["--withdrawn", "P1"]);
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("--withdrawn P1: no participant"), "{err}");
+    assert!(!typo.exists());
+    let lower = dir.path().join("out/lower");
+    let out = export(&study, &lower, &key, &["--withdrawn", "p01"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(!lower
+        .join(format!("sessions/{}-fetch-tools-n.mcap", pseudonym("P01")))
+        .exists());
+
+    // Issue 43: splits are stable: withdrawing P01 moves nobody else.
+    let lower_manifest: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(lower.join("manifest.json")).unwrap()).unwrap();
+    for id in ["P02", "P03"] {
+        assert_eq!(
+            lower_manifest["splits"][pseudonym(id)],
+            manifest["splits"][pseudonym(id)],
+            "{id} moved split when P01 withdrew"
+        );
+    }
+
     // A file changed after the release fails its checksum.
     let target = file_of("P01");
     let mut bytes = std::fs::read(&target).unwrap();
@@ -383,21 +482,118 @@ fn a_failed_export_leaves_nothing_that_looks_like_a_release() {
     let study = dir.path().join("study");
     std::fs::create_dir_all(&study).unwrap();
     std::fs::write(study.join("cut.mcap"), b"\x89MCAP0\r\nnot a recording").unwrap();
-    let release = dir.path().join("release");
-    let out = run(&[
-        "export",
-        study.to_str().unwrap(),
-        "--out",
-        release.to_str().unwrap(),
-    ]);
+    let release = dir.path().join("out/release");
+    let key = dir.path().join("release.key");
+    let export = |flag: &str| {
+        run(&[
+            "export",
+            study.to_str().unwrap(),
+            "--out",
+            release.to_str().unwrap(),
+            flag,
+            key.to_str().unwrap(),
+            "--no-register",
+        ])
+    };
+    let out = export("--new-key");
     assert!(!out.status.success());
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(stderr.contains("cut.mcap"), "{stderr}");
     assert!(!stderr.contains("panicked"), "{stderr}");
     assert!(!release.exists());
-    assert!(!dir.path().join(".release.partial").exists());
-    // The key made for it is kept (so a retry uses the same pseudonyms), beside the release.
-    assert!(dir.path().join("release.key").exists());
+    assert!(!dir.path().join("out/.release.partial").exists());
+    // The key made for it is kept (so a retry uses the same pseudonyms), mode 0600, and is
+    // never made again over itself.
+    let mode =
+        std::os::unix::fs::PermissionsExt::mode(&std::fs::metadata(&key).unwrap().permissions());
+    assert_eq!(mode & 0o777, 0o600);
+    let again = export("--new-key");
+    assert!(String::from_utf8_lossy(&again.stderr).contains("a key is never written over"));
+    assert!(String::from_utf8_lossy(&export("--key").stderr).contains("cut.mcap"));
+}
+
+/// Issue 43: a release key is never inside the folder the release is made in (whoever gets
+/// that folder gets the key), and export makes none unasked.
+#[test]
+fn a_release_key_is_kept_out_of_the_releases_folder() {
+    let dir = scratch();
+    let study = dir.path().join("study");
+    std::fs::create_dir_all(&study).unwrap();
+    let out_dir = dir.path().join("out");
+    std::fs::create_dir_all(&out_dir).unwrap();
+    let release = out_dir.join("release");
+    let export = |args: &[&str]| {
+        let mut all = vec![
+            "export",
+            study.to_str().unwrap(),
+            "--out",
+            release.to_str().unwrap(),
+        ];
+        all.extend_from_slice(args);
+        run(&all)
+    };
+    let o = export(&[]);
+    assert_eq!(
+        o.status.code(),
+        Some(2),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    for key in [
+        out_dir.join("release.key"),
+        out_dir.join("keys/k"),
+        out_dir.join("..").join("out").join("k"),
+    ] {
+        for flag in ["--key", "--new-key"] {
+            let o = export(&[flag, key.to_str().unwrap()]);
+            let err = String::from_utf8_lossy(&o.stderr);
+            assert!(!o.status.success(), "{flag} {}", key.display());
+            assert!(err.contains("the folder the release is made in"), "{err}");
+        }
+    }
+    assert!(!out_dir.join("release.key").exists() && !out_dir.join("keys").exists());
+}
+
+/// Issue 43: a study without a participant register is released only when told, and the
+/// datasheet then says no name was scrubbed.
+#[test]
+fn a_study_without_a_register_is_refused_unless_told() {
+    let dir = scratch();
+    let study = dir.path().join("study");
+    let config = dir.path().join("study.toml");
+    std::fs::write(
+        &config,
+        STUDY
+            .replace("participants = 4", "participants = 1")
+            .replace("native_speakers = 4", "native_speakers = 1"),
+    )
+    .unwrap();
+    let o = run(&[
+        "study",
+        "generate",
+        "--config",
+        config.to_str().unwrap(),
+        "--out",
+        study.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    std::fs::remove_file(study.join("register.toml")).unwrap();
+    let key = dir.path().join("k");
+    std::fs::write(&key, "a release key of the lab, 32 bytes").unwrap();
+    let release = dir.path().join("out/release");
+    let o = export(&study, &release, &key, &[]);
+    assert_eq!(o.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("no participant register") && err.contains("--no-register"),
+        "{err}"
+    );
+    assert!(!release.exists());
+    let o = export(&study, &release, &key, &["--no-register"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let sheet = std::fs::read_to_string(release.join("DATASHEET.md")).unwrap();
+    assert!(sheet.contains("no name was scrubbed"), "{sheet}");
+    assert!(!sheet.contains("names of the participant register replaced"));
 }
 
 /// scikit-image's astronaut photo (`just setup` takes it out of the scikit-image wheel), as
@@ -469,7 +665,7 @@ fn a_face_in_a_camera_stream_is_blurred_in_the_release() {
     .iter()
     .map(|(k, v)| ((*k).to_string(), (*v).to_string()))
     .collect();
-    for kind in deixis_release::CONSENT_KINDS {
+    for kind in deixis_schemas::Consent::ASKED {
         meta.insert(format!("consent/{kind}"), "true".into());
     }
     meta.insert("consent/withdrawn".into(), "false".into());
@@ -503,18 +699,10 @@ fn a_face_in_a_camera_stream_is_blurred_in_the_release() {
     let (w, h) = (photo.width as usize, photo.height as usize);
     let face = faces[0].bounds(0.0, w, h);
 
-    let release = dir.path().join("release");
+    let release = dir.path().join("out/release");
     let key = dir.path().join("key");
     std::fs::write(&key, "another release key of 32 bytes!").unwrap();
-    let out = run(&[
-        "export",
-        study.to_str().unwrap(),
-        "--out",
-        release.to_str().unwrap(),
-        "--key",
-        key.to_str().unwrap(),
-        "--blur-faces",
-    ]);
+    let out = export(&study, &release, &key, &["--no-register", "--blur-faces"]);
     assert!(
         out.status.success(),
         "{}",

@@ -32,3 +32,22 @@ fn shipped_json_schemas_are_fresh() {
         );
     }
 }
+
+#[test]
+fn readmes_table_of_streams_is_made_from_the_table() {
+    let readme =
+        std::fs::read_to_string(std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("README.md"))
+            .unwrap();
+    let (_, rest) = readme
+        .split_once("<!-- streams: begin -->\n")
+        .expect("README has a streams section");
+    let (shipped, _) = rest.split_once("<!-- streams: end -->").unwrap();
+    let out = common::run(&["schemas", "--streams"]);
+    assert!(out.status.success());
+    let made = String::from_utf8(out.stdout).unwrap();
+    assert_eq!(made, deixis_schemas::stream::markdown_table());
+    assert!(
+        shipped == made,
+        "README's table of streams is stale: replace it with `deixis schemas --streams`:\n{made}"
+    );
+}

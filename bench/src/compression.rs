@@ -92,8 +92,11 @@ fn frame_sets(frames: usize, noisy: bool) -> anyhow::Result<Vec<FrameSet>> {
                 }
             }
             let [rgb, depth] = events(camera, rgb, &depth, k as u64, at);
-            set.push((format!("deixis/bench/c/camera/{}/rgb", camera.id), rgb));
-            set.push((format!("deixis/bench/c/camera/{}/depth", camera.id), depth));
+            let topic = |family: deixis_schemas::Family<deixis_schemas::CameraImage>| {
+                deixis_schemas::Key::topic("bench", "c", family.of(&camera.id).name())
+            };
+            set.push((topic(deixis_schemas::streams::CAMERA_RGB), rgb));
+            set.push((topic(deixis_schemas::streams::CAMERA_DEPTH), depth));
         }
         sets.push(set);
     }

@@ -876,7 +876,11 @@ pub fn info(args: &InfoArgs) -> anyhow::Result<()> {
     for k in 0..frames {
         let at = 1_700_000_000_000_000_000 + k * 33_333_333;
         writer.write(
-            "deixis/bench/big/camera/0/rgb",
+            &deixis_schemas::Key::topic(
+                "bench",
+                "big",
+                deixis_schemas::streams::CAMERA_RGB.of(0).name(),
+            ),
             ChannelClass::Known(EventKind::CameraImage),
             &payload,
             at,

@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 use anyhow::Context as _;
 use clap::Args;
 use deixis_recordings::{ChannelClass, SessionWriter, WriteOptions};
-use deixis_schemas::{CameraImage, Envelope, EventKind};
+use deixis_schemas::{streams, CameraImage, Envelope, EventKind, Key};
 use zenoh::Wait as _;
 
 use crate::util::{bench_exe, deixis_exe, free_port, percentile, scratch, write_result, Endpoints};
@@ -63,7 +63,7 @@ fn session_of(path: &std::path::Path, minutes: u64) -> anyhow::Result<u64> {
         };
         let payload = deixis_schemas::encode(&state);
         w.write(
-            "deixis/bench/memory/robot/state",
+            &Key::topic("bench", "memory", streams::ROBOT_STATE.name()),
             ChannelClass::Known(EventKind::RobotState),
             &payload,
             at,
@@ -86,7 +86,7 @@ fn session_of(path: &std::path::Path, minutes: u64) -> anyhow::Result<u64> {
                 ..crate::util::rgb_frame(width, height, "camera_0", envelope)
             };
             w.write(
-                "deixis/bench/memory/camera/0/rgb",
+                &Key::topic("bench", "memory", streams::CAMERA_RGB.of(0).name()),
                 ChannelClass::Known(EventKind::CameraImage),
                 &deixis_schemas::encode(&image),
                 at,
@@ -301,7 +301,10 @@ pub(crate) fn small_file(file: &Path, seconds: f64) -> anyhow::Result<Vec<u64>> 
     use deixis_schemas::{RobotSay, SayKind};
     load_file(
         file,
-        &[("deixis/bench/play/robot/say", EventKind::RobotSay)],
+        &[(
+            &Key::topic("bench", "play", streams::ROBOT_SAY.name()),
+            EventKind::RobotSay,
+        )],
         1_000_000,
         seconds,
         &|_, seq, at| {
@@ -334,11 +337,13 @@ pub fn run(args: &PlayBenchArgs) -> anyhow::Result<()> {
 
     let (w, h) = (args.frame_width, args.frame_height);
     let file = dir.join("frames.mcap");
-    let cameras = [
-        ("deixis/bench/play/camera/0/rgb", EventKind::CameraImage),
-        ("deixis/bench/play/camera/1/rgb", EventKind::CameraImage),
-        ("deixis/bench/play/camera/2/rgb", EventKind::CameraImage),
-    ];
+    let topics: Vec<String> = (0..3)
+        .map(|c| Key::topic("bench", "play", streams::CAMERA_RGB.of(c).name()))
+        .collect();
+    let cameras: Vec<(&str, EventKind)> = topics
+        .iter()
+        .map(|t| (t.as_str(), EventKind::CameraImage))
+        .collect();
     let frame = |k: usize, seq: u64, at: u64| {
         let envelope = Envelope {
             source: "bench".into(),

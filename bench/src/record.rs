@@ -10,7 +10,7 @@ use std::time::Duration;
 use anyhow::Context as _;
 use clap::{Args, ValueEnum};
 use deixis_runtime::wall_clock_ns;
-use deixis_schemas::{Envelope, RobotSay, SayKind};
+use deixis_schemas::{streams, Envelope, Key, RobotSay, SayKind};
 use zenoh::qos::CongestionControl;
 use zenoh::Wait as _;
 
@@ -102,18 +102,20 @@ fn template(payload: &[u8]) -> (Vec<u8>, Vec<u8>) {
     (payload[..start].to_vec(), payload[end..].to_vec())
 }
 
-/// Where [`publish`] publishes: each size's stream under this prefix.
-const PUBLISHED_PREFIX: &str = "deixis/bench/b1";
-
 impl Size {
     /// The stream [`publish`] puts this size's messages on.
-    fn stream(self) -> &'static str {
+    fn stream(self) -> String {
         match self {
-            Size::Small => "robot/say",
-            Size::Frame => "camera/0/rgb",
-            Size::Garbage => "speech/words",
-            Size::Audio => "audio/mic0",
+            Size::Small => streams::ROBOT_SAY.name().to_string(),
+            Size::Frame => streams::CAMERA_RGB.of(0).name().to_string(),
+            Size::Garbage => streams::SPEECH_WORDS.name().to_string(),
+            Size::Audio => streams::AUDIO.of("mic0").name().to_string(),
         }
+    }
+
+    /// The key [`publish`] puts this size's messages on (study `bench`, session `b1`).
+    fn key(self) -> String {
+        Key::topic("bench", "b1", &self.stream())
     }
 }
 
@@ -157,7 +159,7 @@ pub fn publish(args: &PublishArgs) -> anyhow::Result<()> {
     };
     let templates: Vec<(Vec<u8>, Vec<u8>)> = samples.iter().map(|s| template(s)).collect();
     let stream = args.size.stream();
-    let key = format!("{PUBLISHED_PREFIX}/{stream}");
+    let key = args.size.key();
     let publisher = session
         .declare_publisher(key.clone())
         .congestion_control(CongestionControl::Block)
@@ -175,7 +177,7 @@ pub fn publish(args: &PublishArgs) -> anyhow::Result<()> {
         let envelope = Envelope {
             source: "bench".into(),
             build: "bench/1".into(),
-            stream: stream.into(),
+            stream: stream.clone(),
             seq,
             stamp_ns: wall_clock_ns(),
             causes: vec![],
@@ -205,7 +207,7 @@ pub fn publish(args: &PublishArgs) -> anyhow::Result<()> {
 /// `count` payloads of 64 bytes that are not JSON (printable, a different one each time) on
 /// `speech/words`, as a hostile or broken publisher would send them.
 fn publish_garbage(session: &zenoh::Session, count: u64) -> anyhow::Result<()> {
-    let key = format!("{PUBLISHED_PREFIX}/{}", Size::Garbage.stream());
+    let key = Size::Garbage.key();
     let publisher = session
         .declare_publisher(key.clone())
         .congestion_control(CongestionControl::Block)
@@ -242,7 +244,7 @@ pub fn count(args: &CountArgs) -> anyhow::Result<()> {
     let _declared = Size::value_variants()
         .iter()
         .map(|size| {
-            let key = format!("{PUBLISHED_PREFIX}/{}", size.stream());
+            let key = size.key();
             session
                 .declare_keyexpr(key.clone())
                 .wait()

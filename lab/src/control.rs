@@ -82,8 +82,9 @@ pub fn hosts_up(session: &zenoh::Session, lab: &Lab) -> Result<Vec<String>, LabE
 
 /// `host/agent` of every agent holding its liveliness token (`deixis up` gives each one).
 pub fn agents_alive(session: &zenoh::Session, lab: &Lab) -> Result<Vec<String>, LabError> {
-    let prefix = format!("deixis/@lab/{}/alive/", lab.name);
-    Ok(tokens(session, &format!("{prefix}**"))?
+    let all = crate::lab_key(&lab.name, "alive", "**");
+    let prefix = all.trim_end_matches("**").to_string();
+    Ok(tokens(session, &all)?
         .into_iter()
         .filter_map(|k| k.strip_prefix(&prefix).map(str::to_string))
         .collect())
@@ -273,7 +274,7 @@ pub fn stream_rates(
     session_name: &str,
     window: Duration,
 ) -> Result<Vec<StreamRate>, LabError> {
-    let key = format!("deixis/{}/{session_name}/**", lab.study);
+    let key = deixis_schemas::Key::session_streams(&lab.study, session_name);
     let subscriber = session
         .declare_subscriber(&key)
         .wait()

@@ -6,24 +6,11 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
+use deixis_schemas::AgentKind;
 use serde::Deserialize;
 use toml::Spanned;
 
 use crate::LabError;
-
-/// Agent kinds `deixis up` can start, with the command that runs each.
-pub const AGENT_KINDS: &[&str] = &[
-    "participant",
-    "fake-sensors",
-    "landmarks",
-    "hand",
-    "scene",
-    "speech",
-    "mic",
-    "planner",
-    "panda",
-    "recorder",
-];
 
 /// A parsed and validated lab file.
 #[derive(Clone, Debug, PartialEq)]
@@ -97,8 +84,8 @@ pub struct Host {
 pub struct Agent {
     /// Its name (unique in the lab).
     pub name: String,
-    /// Its kind, one of [`AGENT_KINDS`].
-    pub kind: String,
+    /// Its kind (one a lab file can start).
+    pub kind: AgentKind,
     /// The host it runs on.
     pub host: String,
     /// Extra arguments for its command.
@@ -280,16 +267,7 @@ impl Lab {
         for spanned in &raw.agent {
             let at = spanned.span().start;
             let a = spanned.get_ref();
-            if !AGENT_KINDS.contains(&a.kind.as_str()) {
-                return Err(error(
-                    at,
-                    format!(
-                        "unknown agent kind {:?} (one of {})",
-                        a.kind,
-                        AGENT_KINDS.join(", ")
-                    ),
-                ));
-            }
+            let kind: AgentKind = a.kind.parse().map_err(|e| error(at, format!("{e}")))?;
             let name = a.name.clone().unwrap_or_else(|| a.kind.clone());
             if !valid_name(&name) {
                 return Err(error(
@@ -321,7 +299,7 @@ impl Lab {
                     ),
                 ));
             }
-            if a.kind == "recorder" {
+            if kind == AgentKind::Recorder {
                 if let Some(first) = recorder_line {
                     return Err(error(
                         at,
@@ -332,7 +310,7 @@ impl Lab {
             }
             agents.push(Agent {
                 name,
-                kind: a.kind.clone(),
+                kind,
                 host: a.host.clone(),
                 args: a.args.clone(),
                 restart: a.restart,
@@ -396,7 +374,7 @@ impl Lab {
     pub fn recorder_host(&self) -> Option<&str> {
         self.agents
             .iter()
-            .find(|a| a.kind == "recorder")
+            .find(|a| a.kind == AgentKind::Recorder)
             .map(|a| a.host.as_str())
     }
 

@@ -19,10 +19,11 @@
 pub mod clock;
 pub mod control;
 mod file;
+pub mod launch;
 pub mod security;
 pub mod supervise;
 
-pub use file::{valid_name, Agent, Host, Lab, Router, SessionDefaults, AGENT_KINDS};
+pub use file::{valid_name, Agent, Host, Lab, Router, SessionDefaults};
 
 use std::path::PathBuf;
 
@@ -80,7 +81,7 @@ pub enum LabError {
 
 /// The key prefix of a lab's own expressions.
 pub fn lab_key(lab: &str, what: &str, host: &str) -> String {
-    format!("deixis/@lab/{lab}/{what}/{host}")
+    deixis_schemas::Key::lab(lab, what, host)
 }
 
 /// The session name for a participant, task and condition (`p01-fetch-tools-n`), as the

@@ -17,6 +17,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use deixis_runtime::{BusConfig, Mode, TlsConfig};
+use deixis_schemas::{key, streams, AgentKind, Key};
 use serde_json::{json, Value};
 
 use crate::{Lab, LabError};
@@ -37,90 +38,32 @@ pub struct Security {
     pub acl: bool,
 }
 
-/// What one agent kind puts and subscribes to (session-relative streams), and whether it
-/// serves or asks for the latched calibration.
+/// What one agent kind puts and subscribes to (session-relative patterns), read from the
+/// table of streams, and which latched streams it serves and asks for.
 struct Role {
-    puts: &'static [&'static str],
-    subs: &'static [&'static str],
-    serves_calibration: bool,
+    puts: Vec<&'static str>,
+    subs: Vec<&'static str>,
+    serves: Vec<&'static str>,
+    asks: Vec<&'static str>,
 }
 
-/// The streams each kind produces and consumes: ARCHITECTURE.md's "streams belong to
-/// producers", and each component's subscriptions.
-fn role(kind: &str) -> Role {
-    let (puts, subs, serves): (&[&str], &[&str], bool) = match kind {
-        "participant" => (
-            &[
-                "camera/**",
-                "calibration",
-                "audio/**",
-                "speech/words",
-                "participant/answer",
-                "study/trial",
-            ],
-            &[
-                "robot/state",
-                "robot/say",
-                "robot/command",
-                "robot/result",
-                "speech/words",
-                "plan/program",
-                "hand/gesture",
-                "study/pedal",
-            ],
-            true,
-        ),
-        "fake-sensors" => (&["camera/**", "calibration", "hand/state"], &[], true),
-        "landmarks" => (&["camera/*/hands"], &["camera/*/rgb"], false),
-        "hand" => (
-            &["hand/**"],
-            &["calibration", "camera/*/depth", "camera/*/hands"],
-            false,
-        ),
-        "scene" => (
-            &["scene/objects", "scene/3d"],
-            &[
-                "calibration",
-                "camera/*/depth",
-                "camera/*/rgb",
-                "detector/objects",
-                "robot/state",
-            ],
-            false,
-        ),
-        "speech" => (&["speech/words"], &["audio/*"], false),
-        "mic" => (&["audio/**"], &[], false),
-        "planner" => (
-            &["plan/**", "llm/exchange", "robot/command"],
-            &[
-                "speech/words",
-                "robot/result",
-                "participant/answer",
-                "scene/objects",
-                "hand/ray",
-                "hand/gesture",
-                "hand/state",
-            ],
-            false,
-        ),
-        "panda" => (
-            &[
-                "robot/result",
-                "robot/state",
-                "robot/say",
-                "robot/tf",
-                "robot/3d",
-            ],
-            &["robot/command"],
-            false,
-        ),
-        "recorder" => (&["lab/*/clock"], &[], false),
-        _ => (&[], &[], false),
+/// The streams a kind produces and consumes: the table of streams' producers and consumers
+/// (`deixis_schemas::stream`), nothing kept beside it.
+fn role(kind: AgentKind) -> Role {
+    let latched = |patterns: &[&'static str]| -> Vec<&'static str> {
+        patterns
+            .iter()
+            .copied()
+            .filter(|p| deixis_schemas::stream::spec_of(p).is_some_and(|s| s.latched))
+            .collect()
     };
+    let puts = deixis_schemas::stream::produced_by(kind);
+    let subs = deixis_schemas::stream::consumed_by(kind);
     Role {
+        serves: latched(&puts),
+        asks: latched(&subs),
         puts,
         subs,
-        serves_calibration: serves,
     }
 }
 
@@ -147,23 +90,6 @@ impl Security {
             self.certs.join(format!("{name}.key")),
             self.certs.join(format!("{name}.pwd")),
         )
-    }
-
-    /// The bus arguments of an agent (paths only: no secret is ever on a command line).
-    pub fn agent_args(&self, name: &str) -> Vec<String> {
-        let (cert, key, pwd) = self.files(name);
-        let mut args = vec![
-            "--tls-ca".to_string(),
-            self.ca().display().to_string(),
-            "--tls-cert".into(),
-            cert.display().to_string(),
-            "--tls-key".into(),
-            key.display().to_string(),
-        ];
-        if self.passwords {
-            args.extend(["--auth-file".into(), pwd.display().to_string()]);
-        }
-        args
     }
 
     /// Gives a bus configuration node `name`'s certificate, key and (with passwords) password.
@@ -235,11 +161,14 @@ impl Lab {
 /// The Zenoh `access_control` section for a lab: default deny; per node, rules for exactly
 /// what it produces and consumes.
 pub fn access_control(lab: &Lab) -> Value {
-    let study = format!("deixis/{}/*", lab.study);
-    let lab_keys = format!("deixis/@lab/{}/**", lab.name);
+    let lab_keys = Key::lab_all(&lab.name);
     let keys = |streams: &[&str]| -> Vec<String> {
-        streams.iter().map(|s| format!("{study}/{s}")).collect()
+        streams
+            .iter()
+            .map(|s| Key::every_session(&lab.study, s))
+            .collect()
     };
+    let recorder_role = Key::role(AgentKind::Recorder.name(), "**");
     let mut rules: Vec<Value> = Vec::new();
     let mut subjects: Vec<Value> = Vec::new();
     let mut policies: Vec<Value> = Vec::new();
@@ -260,7 +189,7 @@ pub fn access_control(lab: &Lab) -> Value {
             "declarations".into(),
             &["declare_subscriber", "declare_queryable"],
             &["egress"],
-            vec!["deixis/**".into(), lab_keys.clone()],
+            vec![key::EVERYTHING.into(), lab_keys.clone()],
         ),
         rule(
             "liveliness".into(),
@@ -270,7 +199,7 @@ pub fn access_control(lab: &Lab) -> Value {
                 "declare_liveliness_subscriber",
             ],
             &["ingress", "egress"],
-            vec![lab_keys.clone(), "deixis/@recorder/**".into()],
+            vec![lab_keys.clone(), recorder_role.clone()],
         ),
     ]
     .into_iter()
@@ -304,14 +233,14 @@ pub fn access_control(lab: &Lab) -> Value {
                 "declare_liveliness_subscriber",
             ],
             &["ingress", "egress"],
-            vec!["**".into(), lab_keys.clone(), "deixis/@recorder/**".into()],
+            vec!["**".into(), lab_keys.clone(), recorder_role.clone()],
         );
         plan.push((router.name.clone(), vec![all]));
     }
     for host in lab.hosts.keys() {
         // A supervisor: its agents' lifecycle events, and the control, status and clock
         // queries addressed to it.
-        let served = vec![format!("deixis/@lab/{}/*/{host}", lab.name)];
+        let served = vec![Key::lab(&lab.name, "*", host)];
         plan.push((
             host.clone(),
             vec![
@@ -319,7 +248,7 @@ pub fn access_control(lab: &Lab) -> Value {
                     format!("{host}-put"),
                     &["put"],
                     &["ingress"],
-                    keys(&[&format!("lab/{host}/agent")]),
+                    keys(&[streams::LAB_AGENT.of(host).name()]),
                 ),
                 rule(
                     format!("{host}-serve"),
@@ -340,66 +269,66 @@ pub fn access_control(lab: &Lab) -> Value {
     }
     for agent in &lab.agents {
         let name = &agent.name;
-        let r = role(&agent.kind);
+        let r = role(agent.kind);
         let mut own = vec![
-            rule(format!("{name}-put"), &["put"], &["ingress"], keys(r.puts)),
+            rule(format!("{name}-put"), &["put"], &["ingress"], keys(&r.puts)),
             rule(
                 format!("{name}-subscribe"),
                 &["declare_subscriber"],
                 &["ingress"],
-                keys(r.subs),
+                keys(&r.subs),
             ),
             rule(
                 format!("{name}-receive"),
                 &["put"],
                 &["egress"],
-                keys(r.subs),
+                keys(&r.subs),
             ),
         ];
-        if r.serves_calibration {
+        if !r.serves.is_empty() {
             own.push(rule(
                 format!("{name}-serve"),
                 &["declare_queryable", "reply"],
                 &["ingress"],
-                keys(&["calibration"]),
+                keys(&r.serves),
             ));
             own.push(rule(
                 format!("{name}-asked"),
                 &["query"],
                 &["egress"],
-                keys(&["calibration"]),
+                keys(&r.serves),
             ));
         }
-        if r.subs.contains(&"calibration") {
+        if !r.asks.is_empty() {
             own.push(rule(
                 format!("{name}-ask"),
                 &["query"],
                 &["ingress"],
-                keys(&["calibration"]),
+                keys(&r.asks),
             ));
             own.push(rule(
                 format!("{name}-answered"),
                 &["reply"],
                 &["egress"],
-                keys(&["calibration"]),
+                keys(&r.asks),
             ));
         }
-        if agent.kind == "recorder" {
+        if agent.kind == AgentKind::Recorder {
             // Only the recorder reads everything: a subscription on `deixis/**` is matched
             // only by a rule on `deixis/**` (zenoh 1.10).
             own.push(rule(
                 format!("{name}-record"),
                 &["declare_subscriber"],
                 &["ingress"],
-                vec!["deixis/**".into()],
+                vec![key::EVERYTHING.into()],
             ));
             own.push(rule(
                 format!("{name}-recorded"),
                 &["put"],
                 &["egress"],
-                vec!["deixis/**".into()],
+                vec![key::EVERYTHING.into()],
             ));
-            let clocks = vec![format!("deixis/@lab/{}/clock/*", lab.name)];
+            let clocks = vec![Key::lab(&lab.name, "clock", "*")];
             own.push(rule(
                 format!("{name}-clocks"),
                 &["query"],
@@ -415,7 +344,11 @@ pub fn access_control(lab: &Lab) -> Value {
         }
         plan.push((name.clone(), own));
     }
-    // The experimenter: session control and status, the foot pedal, and the emergency stop.
+    // The experimenter: session control and status, the foot pedal and the trial markers it
+    // waits for (`deixis session trial --wait`).
+    let watched = keys(&deixis_schemas::stream::consumed_by(
+        AgentKind::Experimenter,
+    ));
     plan.push((
         EXPERIMENTER.into(),
         vec![
@@ -435,7 +368,21 @@ pub fn access_control(lab: &Lab) -> Value {
                 "experimenter-put".into(),
                 &["put"],
                 &["ingress"],
-                keys(&["study/pedal", "robot/command"]),
+                keys(&deixis_schemas::stream::produced_by(
+                    AgentKind::Experimenter,
+                )),
+            ),
+            rule(
+                "experimenter-watch".into(),
+                &["declare_subscriber"],
+                &["ingress"],
+                watched.clone(),
+            ),
+            rule(
+                "experimenter-watched".into(),
+                &["put"],
+                &["egress"],
+                watched,
             ),
         ],
     ));

@@ -13,12 +13,13 @@ use std::path::PathBuf;
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
-use deixis_runtime::{wall_clock_ns, BusConfig, StopFlag};
-use deixis_schemas::{AgentChange, Envelope, LabAgent};
+use deixis_runtime::{wall_clock_ns, BusConfig, OneShot, StopFlag};
+use deixis_schemas::{streams, AgentChange, AgentKind, Consent, Envelope, LabAgent};
 use serde::{Deserialize, Serialize};
 use zenoh::Wait as _;
 
 use crate::clock::ClockReply;
+use crate::launch::Launch;
 use crate::{lab_key, Agent, Lab, LabError};
 
 const FIRST_BACKOFF_MS: u64 = 100;
@@ -58,16 +59,7 @@ pub struct SessionSpec {
     /// `transcript`, `hand`, `robot`), recorded in the session's metadata; `None`: not
     /// asked, and `deixis export` will not release the session.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub consent: Option<Vec<String>>,
-}
-
-/// `--consent`'s value for a list of kinds (`none` for an empty one).
-fn consent_arg(kinds: &[String]) -> String {
-    if kinds.is_empty() {
-        "none".into()
-    } else {
-        kinds.join(",")
-    }
+    pub consent: Option<Vec<Consent>>,
 }
 
 /// A request to a supervisor's control queryable.
@@ -144,7 +136,8 @@ pub struct Supervisor<'a> {
     session: zenoh::Session,
     agents: Vec<Supervised>,
     active: Option<SessionSpec>,
-    seq: u64,
+    /// Its lifecycle events' publisher (sequence numbers run on across sessions).
+    events: OneShot,
 }
 
 /// The bus configuration of `host`'s supervisor: a Zenoh client of its routers (with the
@@ -186,7 +179,10 @@ impl<'a> Supervisor<'a> {
             session,
             agents,
             active: None,
-            seq: 0,
+            events: OneShot::new(
+                format!("supervisor-{host}"),
+                concat!("deixis-lab/", env!("CARGO_PKG_VERSION")),
+            ),
         })
     }
 
@@ -330,7 +326,11 @@ impl<'a> Supervisor<'a> {
     }
 
     fn start_session(&mut self, spec: &SessionSpec) -> Result<Vec<String>, LabError> {
-        if self.agents.iter().any(|a| a.agent.kind == "recorder") {
+        if self
+            .agents
+            .iter()
+            .any(|a| a.agent.kind == AgentKind::Recorder)
+        {
             let file = self.recording(spec, 0);
             if file.exists() {
                 return Err(LabError::Usage {
@@ -351,7 +351,7 @@ impl<'a> Supervisor<'a> {
         }
         // The recorder first, and only once it listens do the others start.
         let mut order: Vec<usize> = (0..self.agents.len()).collect();
-        order.sort_by_key(|&i| self.agents[i].agent.kind != "recorder");
+        order.sort_by_key(|&i| self.agents[i].agent.kind != AgentKind::Recorder);
         let mut started = Vec::new();
         for i in order {
             self.spawn(i, AgentChange::Start)?;
@@ -382,83 +382,14 @@ impl<'a> Supervisor<'a> {
 
     /// The command line of an agent in the running session (after `restarts` restarts).
     pub fn command(&self, agent: &Agent, spec: &SessionSpec, restarts: u32) -> Vec<String> {
-        let mut args: Vec<String> = Vec::new();
-        match agent.kind.as_str() {
-            "recorder" => {
-                let file = self.recording(spec, restarts);
-                args.extend([
-                    "record".into(),
-                    "--out".into(),
-                    file.display().to_string(),
-                    "--participant".into(),
-                    spec.participant.clone(),
-                    "--condition".into(),
-                    spec.condition.clone(),
-                    "--task".into(),
-                    spec.task.clone(),
-                    "--lab".into(),
-                    self.lab.path.display().to_string(),
-                    "--status-secs".into(),
-                    "0".into(),
-                ]);
-                if let Some(kinds) = &spec.consent {
-                    args.extend(["--consent".into(), consent_arg(kinds)]);
-                }
-            }
-            "participant" => {
-                args.extend([
-                    "agent".into(),
-                    "participant".into(),
-                    "--participant".into(),
-                    spec.participant.clone(),
-                    "--task".into(),
-                    spec.task.clone(),
-                    "--condition".into(),
-                    spec.condition.clone(),
-                ]);
-            }
-            "panda" => {
-                args.extend(["agent".into(), "panda".into()]);
-                args.extend(["--task".into(), spec.task.clone()]);
-            }
-            "scene" => {
-                args.extend(["agent".into(), "scene".into()]);
-                args.extend(["--scene".into(), spec.task.clone()]);
-            }
-            kind => args.extend(["agent".into(), kind.to_string()]),
-        }
-        args.extend([
-            "--study".into(),
-            self.lab.study.clone(),
-            "--session".into(),
-            spec.name.clone(),
-            "--mode".into(),
-            "client".into(),
-        ]);
-        if let Ok(host) = self.lab.host(&agent.host) {
-            for endpoint in &host.connect {
-                args.extend(["--connect".into(), endpoint.clone()]);
-            }
-        }
-        args.extend([
-            "--liveliness".into(),
-            format!(
-                "{}/{}",
-                lab_key(&self.lab.name, "alive", &agent.host),
-                agent.name
-            ),
-        ]);
-        if let Some(security) = &self.lab.security {
-            args.extend(security.agent_args(&agent.name));
-        }
-        if self.options.clock_skew_ms != 0 {
-            args.extend([
-                "--clock-skew-ms".into(),
-                self.options.clock_skew_ms.to_string(),
-            ]);
-        }
-        args.extend(agent.args.iter().cloned());
-        args
+        Launch::new(
+            self.lab,
+            &self.options,
+            agent,
+            spec,
+            self.recording(spec, restarts),
+        )
+        .argv()
     }
 
     fn spawn(&mut self, index: usize, change: AgentChange) -> Result<(), LabError> {
@@ -478,7 +409,7 @@ impl<'a> Supervisor<'a> {
             std::fs::create_dir_all(dir)
                 .map_err(|e| spawn_error(format!("{}: {e}", dir.display())))?;
         }
-        if agent.kind == "recorder" {
+        if agent.kind == AgentKind::Recorder {
             std::fs::create_dir_all(&self.options.out_dir)
                 .map_err(|e| spawn_error(format!("{}: {e}", self.options.out_dir.display())))?;
         }
@@ -509,9 +440,13 @@ impl<'a> Supervisor<'a> {
             agent.name,
             log.display()
         );
-        if agent.kind == "recorder" {
+        if agent.kind == AgentKind::Recorder {
             // Said once it listens, so its own file holds it.
-            if !deixis_runtime::wait_for_role(&self.session, "recorder", Duration::from_secs(20))? {
+            if !deixis_runtime::wait_for_role(
+                &self.session,
+                AgentKind::Recorder.name(),
+                Duration::from_secs(20),
+            )? {
                 return Err(LabError::Host {
                     host: self.host.clone(),
                     reason: format!(
@@ -601,7 +536,7 @@ impl<'a> Supervisor<'a> {
     /// Stops every agent, the recorder last; returns their names.
     fn stop_all(&mut self) -> Vec<String> {
         let mut order: Vec<usize> = (0..self.agents.len()).collect();
-        order.sort_by_key(|&i| self.agents[i].agent.kind == "recorder");
+        order.sort_by_key(|&i| self.agents[i].agent.kind == AgentKind::Recorder);
         let mut stopped = Vec::new();
         for i in order {
             self.agents[i].restart_at_ns = None;
@@ -609,7 +544,7 @@ impl<'a> Supervisor<'a> {
                 continue;
             };
             let pid = child.id();
-            let grace = if self.agents[i].agent.kind == "recorder" {
+            let grace = if self.agents[i].agent.kind == AgentKind::Recorder {
                 RECORDER_GRACE
             } else {
                 GRACE
@@ -636,7 +571,7 @@ impl<'a> Supervisor<'a> {
                 .iter()
                 .map(|a| AgentStatus {
                     name: a.agent.name.clone(),
-                    kind: a.agent.kind.clone(),
+                    kind: a.agent.kind.name().to_string(),
                     running: a.process.is_some(),
                     pid: a.process.as_ref().map(std::process::Child::id),
                     uptime_s: a
@@ -665,19 +600,11 @@ impl<'a> Supervisor<'a> {
         let Some(spec) = &self.active else {
             return;
         };
-        let stream = format!("lab/{}/agent", self.host);
         let event = LabAgent {
-            envelope: Envelope {
-                source: format!("supervisor-{}", self.host),
-                build: format!("deixis-lab/{}", env!("CARGO_PKG_VERSION")),
-                stream: stream.clone(),
-                seq: self.seq,
-                stamp_ns: wall_clock_ns(),
-                causes: Vec::new(),
-            },
+            envelope: Envelope::default(),
             host: self.host.clone(),
             agent: agent.name.clone(),
-            kind: agent.kind.clone(),
+            kind: agent.kind.name().to_string(),
             change,
             pid,
             exit_code,
@@ -685,15 +612,12 @@ impl<'a> Supervisor<'a> {
             restarts,
             backoff_ms,
         };
-        self.seq += 1;
-        let key = format!("deixis/{}/{}/{stream}", self.lab.study, spec.name);
+        let stream = streams::LAB_AGENT.of(&self.host);
         if let Err(e) = self
-            .session
-            .put(&key, deixis_schemas::encode(&event))
-            .congestion_control(zenoh::qos::CongestionControl::Block)
-            .wait()
+            .events
+            .put(&self.session, &self.lab.study, &spec.name, &stream, event)
         {
-            eprintln!("up: cannot publish on {key}: {e}");
+            eprintln!("up: {e}");
         }
     }
 }

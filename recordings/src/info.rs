@@ -72,6 +72,16 @@ pub struct FileInfo {
     pub attachments: Vec<AttachmentInfo>,
 }
 
+impl FileInfo {
+    /// The session's metadata (`deixis.session`), typed; `None` when the file has none.
+    pub fn session(&self) -> Option<crate::SessionMeta> {
+        self.metadata
+            .iter()
+            .find(|(name, _)| name == crate::SESSION_METADATA)
+            .map(|(_, entries)| crate::SessionMeta::from_entries(entries))
+    }
+}
+
 /// Describes a recording.
 pub fn info(path: &Path) -> Result<FileInfo, RecordingError> {
     let file = MappedFile::open(path)?;

@@ -12,12 +12,14 @@ mod map;
 mod mcap_out;
 mod recover;
 pub mod ros;
+mod session_meta;
 mod writer;
 
 pub use error::RecordingError;
 pub use info::{info, AttachmentInfo, ChannelInfo, FileInfo};
 pub use map::MappedFile;
 pub use recover::{recover, RecoverReport};
+pub use session_meta::SessionMeta;
 pub use writer::{
     check_data_section, data_end_at, rename_synced, ChannelClass, DataSection, ImageCompression,
     RawChunk, SessionWriter, WriteOptions, WriterStats, DATA_END_RECORD, LIBRARY, PROFILE,

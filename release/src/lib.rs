@@ -17,6 +17,7 @@
 //! The release is built in a hidden sibling folder and renamed into place at the end, so a
 //! failed export leaves nothing that looks like a release. [`validate`] re-checks a release.
 
+mod consent;
 mod tables;
 mod text;
 
@@ -26,7 +27,7 @@ use std::path::{Path, PathBuf};
 use deixis_recordings::{
     ChannelClass, MappedFile, RawChunk, SessionWriter, WriteOptions, SESSION_METADATA,
 };
-use deixis_schemas::EventKind;
+use deixis_schemas::{Consent, EventKind};
 use hmac::Mac as _;
 use serde::{Deserialize, Serialize};
 use sha2::Digest as _;
@@ -35,9 +36,6 @@ pub use text::Scrubber;
 
 /// Name of the metadata record a release adds to each session file.
 pub const RELEASE_METADATA: &str = "deixis.release";
-
-/// The kinds of data consent is given for (session metadata `consent/<kind>`).
-pub const CONSENT_KINDS: [&str; 6] = ["video", "depth", "audio", "transcript", "hand", "robot"];
 
 /// A failed export or an unreadable release.
 #[derive(Debug, thiserror::Error)]
@@ -61,38 +59,6 @@ fn file_error(path: &Path, reason: impl ToString) -> ReleaseError {
     ReleaseError::File {
         path: path.to_path_buf(),
         reason: reason.to_string(),
-    }
-}
-
-/// The consent kind a stream belongs to; `None` for what is always released (trial markers,
-/// answers, scene objects, calibration, programs). `Some("")`: never released (the lab's
-/// own operational streams: supervisors and clocks).
-pub fn consent_kind(stream: &str) -> Option<&'static str> {
-    if let Some(rest) = stream.strip_prefix("camera/") {
-        return Some(if rest.ends_with("/depth") {
-            "depth"
-        } else if rest.ends_with("/hands") {
-            "hand"
-        } else {
-            "video"
-        });
-    }
-    if stream.starts_with("audio/") {
-        return Some("audio");
-    }
-    if stream.starts_with("hand/") {
-        return Some("hand");
-    }
-    if stream.starts_with("robot/") {
-        return Some("robot");
-    }
-    if stream.starts_with("lab/") {
-        return Some("");
-    }
-    match stream {
-        // What the person said, and the prompts and requests that quote it.
-        "speech/words" | "asr/exchange" | "plan/request" | "llm/exchange" => Some("transcript"),
-        _ => None,
     }
 }
 
@@ -131,8 +97,11 @@ pub struct ExportOptions {
     pub key: Vec<u8>,
     /// The participant register; default `<study>/register.toml` when it exists.
     pub register: Option<PathBuf>,
-    /// Only these consent kinds (and the always-released streams); `None`: all consented.
-    pub streams: Option<Vec<String>>,
+    /// Release without a register (no name scrubbed); without it and without a register the
+    /// export is refused.
+    pub no_register: bool,
+    /// Only these consent kinds (and the always-released fields); `None`: all consented.
+    pub streams: Option<Vec<Consent>>,
     /// Move every absolute time by this many days.
     pub shift_days: Option<i64>,
     /// Fractions of participants in train and validation; the rest is test.
@@ -261,17 +230,41 @@ fn chunk_messages<'a>(
     })
 }
 
-/// A participant's pseudonym: `p` and 10 hex digits of HMAC-SHA256(key, id).
-pub fn pseudonym(key: &[u8], participant: &str) -> String {
+/// HMAC-SHA256 under the release key of `parts`, one after the other: what every keyed
+/// value of a release (pseudonyms, splits, re-keyed hashes) is made from.
+pub(crate) fn keyed(key: &[u8], parts: &[&[u8]]) -> [u8; 32] {
     let mut mac = hmac::Hmac::<sha2::Sha256>::new_from_slice(key)
         .unwrap_or_else(|_| unreachable!("HMAC takes a key of any length"));
-    mac.update(participant.as_bytes());
-    let digest = mac.finalize().into_bytes();
-    format!("p{}", hex(&digest[..5]))
+    for part in parts {
+        mac.update(part);
+    }
+    mac.finalize().into_bytes().into()
+}
+
+/// A participant's pseudonym: `p` and 10 hex digits of HMAC-SHA256(key, id).
+pub fn pseudonym(key: &[u8], participant: &str) -> String {
+    format!("p{}", hex(&keyed(key, &[participant.as_bytes()])[..5]))
+}
+
+/// The split of a participant (by pseudonym): the key's HMAC of it as a fraction in [0, 1),
+/// against the train and validation fractions. A participant's split depends on the key and
+/// the pseudonym only, never on who else is released.
+fn split_of(key: &[u8], pseudonym: &str, (train, validation): (f64, f64)) -> &'static str {
+    let digest = keyed(key, &[b"split:", pseudonym.as_bytes()]);
+    let mut first = [0_u8; 8];
+    first.copy_from_slice(&digest[..8]);
+    let at = (u64::from_be_bytes(first) >> 11) as f64 / (1_u64 << 53) as f64;
+    if at < train {
+        "train"
+    } else if at < train + validation {
+        "validation"
+    } else {
+        "test"
+    }
 }
 
 /// Bytes as lower-case hex.
-fn hex(bytes: &[u8]) -> String {
+pub(crate) fn hex(bytes: &[u8]) -> String {
     use std::fmt::Write as _;
     bytes.iter().fold(String::new(), |mut out, b| {
         let _ = write!(out, "{b:02x}");
@@ -348,6 +341,10 @@ pub struct Manifest {
     pub tables: BTreeMap<String, u64>,
     /// Sessions left out because their participant withdrew.
     pub withdrawn_sessions_left_out: usize,
+    /// Names in the participant register that was scrubbed from every text (0: released
+    /// without a register, `--no-register`).
+    #[serde(default)]
+    pub register_names: usize,
     /// Every file of the release but this one → SHA-256.
     pub files: BTreeMap<String, String>,
 }
@@ -390,11 +387,22 @@ pub fn export(
         let p = options.study.join("register.toml");
         p.is_file().then_some(p)
     });
-    let names = match &register {
-        Some(path) => register_names(path)?,
-        None => Vec::new(),
+    let names = match (&register, options.no_register) {
+        (Some(path), _) => register_names(path)?,
+        (None, true) => Vec::new(),
+        (None, false) => {
+            return Err(ReleaseError::Invalid(format!(
+                "{}: no participant register (register.toml), so no name could be scrubbed: give --register FILE, or --no-register to release without (the datasheet then says no name was scrubbed)",
+                options.study.display()
+            )))
+        }
     };
     let scrubber = Scrubber::new(&names);
+    let withdrawn = withdrawn_ids(options, &inputs)?;
+    let options = &ExportOptions {
+        withdrawn,
+        ..options.clone()
+    };
     let name = options
         .out
         .file_name()
@@ -422,6 +430,38 @@ pub fn export(
     }
 }
 
+/// The recorded ids of `--withdrawn`: each must be a participant of the study (matched
+/// without regard to case); an id that matches nobody is an error, never a silent no-op that
+/// would release the participant it meant.
+fn withdrawn_ids(options: &ExportOptions, inputs: &[PathBuf]) -> Result<Vec<String>, ReleaseError> {
+    if options.withdrawn.is_empty() {
+        return Ok(Vec::new());
+    }
+    let mut participants = BTreeSet::new();
+    for input in inputs {
+        let info = deixis_recordings::info(input).map_err(|e| file_error(input, e))?;
+        if let Some(p) = info.session().and_then(|m| m.participant) {
+            participants.insert(p);
+        }
+    }
+    options
+        .withdrawn
+        .iter()
+        .map(|id| {
+            participants
+                .iter()
+                .find(|p| p.eq_ignore_ascii_case(id.trim()))
+                .cloned()
+                .ok_or_else(|| {
+                    ReleaseError::Invalid(format!(
+                        "--withdrawn {id}: no participant of the study has that id (they are: {})",
+                        participants.iter().cloned().collect::<Vec<_>>().join(", ")
+                    ))
+                })
+        })
+        .collect()
+}
+
 fn build(
     options: &ExportOptions,
     inputs: &[PathBuf],
@@ -446,53 +486,52 @@ fn build(
     let mut studies = BTreeSet::new();
     for (done, input) in inputs.iter().enumerate() {
         let info = deixis_recordings::info(input).map_err(|e| file_error(input, e))?;
-        let meta = info
-            .metadata
-            .iter()
-            .find(|(n, _)| n == SESSION_METADATA)
-            .map(|(_, m)| m.clone())
+        let session_meta = info
+            .session()
             .ok_or_else(|| file_error(input, "no deixis.session metadata"))?;
-        let participant = meta.get("participant").cloned().unwrap_or_default();
+        let participant = session_meta.participant.clone().unwrap_or_default();
         let mut consent = BTreeMap::new();
-        for kind in CONSENT_KINDS {
-            let given = meta.get(&format!("consent/{kind}")).ok_or_else(|| {
+        for kind in Consent::ASKED {
+            let given = session_meta.consented(kind).ok_or_else(|| {
                 file_error(
                     input,
                     format!(
-                        "no consent/{kind} in its metadata: a session without recorded consent is never released"
+                        "no consent/{kind} (true or false) in its metadata: a session without recorded consent is never released"
                     ),
                 )
             })?;
-            consent.insert(kind.to_string(), given == "true");
+            consent.insert(kind.to_string(), given);
         }
-        if meta.get("consent/withdrawn").is_some_and(|w| w == "true")
-            || options.withdrawn.contains(&participant)
-        {
+        if session_meta.withdrawn == Some(true) || options.withdrawn.contains(&participant) {
             summary.withdrawn_sessions += 1;
             progress(done + 1, inputs.len());
             continue;
         }
         let pseudonym = pseudonym(&options.key, &participant);
-        let study = meta.get("study").cloned().unwrap_or_else(|| "study".into());
+        let study = session_meta.study.clone().unwrap_or_else(|| "study".into());
         studies.insert(study.clone());
-        let old_session = meta.get("session").cloned().unwrap_or_default();
+        let old_session = session_meta.session.clone().unwrap_or_default();
         let session = renamed_session(&old_session, &participant, &pseudonym);
-        // A stream of a consent kind goes out if the participant consented and the export
-        // asks for it; the lab's operational streams (kind "") never do.
-        let wanted = |kind: &str| {
-            !kind.is_empty()
-                && consent.get(kind).copied().unwrap_or(false)
-                && options
-                    .streams
-                    .as_ref()
-                    .is_none_or(|s| s.iter().any(|x| x == kind))
+        // A field of a consent class goes out if the participant consented and the export
+        // asks for it; `always` always does, `never` (the lab's own streams) never.
+        let wanted = |class: Consent| match class {
+            Consent::Always => true,
+            Consent::Never => false,
+            asked => {
+                consent.get(asked.name()).copied().unwrap_or(false)
+                    && options.streams.as_ref().is_none_or(|s| s.contains(&asked))
+            }
+        };
+        let keeps = |stream: &str| {
+            deixis_schemas::stream::spec_of(stream)
+                .map_or(consent::Keep::Nothing, |spec| consent::keep(spec, &wanted))
         };
         let file_name = format!("sessions/{session}.mcap");
         let path = building.join(&file_name);
         let mut writer = SessionWriter::create(&path, WriteOptions::default())
             .map_err(|e| file_error(&path, e))?;
         let file = MappedFile::open(input).map_err(|e| file_error(input, e))?;
-        let prefix = format!("deixis/{study}/{old_session}/");
+        let prefix = deixis_schemas::Key::session_prefix(&study, &old_session);
         let index = mcap::Summary::read(file.bytes()).ok().flatten();
         // The camera images go over in their chunks, compressed as they are, when nothing
         // changes them: no faces to blur, no dates to shift, every image stream released, and
@@ -504,7 +543,7 @@ fn build(
                     && info.library == deixis_recordings::LIBRARY =>
             {
                 image_chunks(file.bytes(), index, &prefix, &|stream| {
-                    consent_kind(stream).is_none_or(wanted)
+                    keeps(stream) == consent::Keep::All
                 })
             }
             _ => None,
@@ -514,7 +553,7 @@ fn build(
                 writer
                     .channel_with_id(
                         *id,
-                        &format!("deixis/{study}/{session}/{stream}"),
+                        &deixis_schemas::Key::topic(&study, &session, stream),
                         ChannelClass::Known(*kind),
                     )
                     .map_err(|e| file_error(&path, e))?;
@@ -523,7 +562,7 @@ fn build(
         // Metadata: what a dataset's user needs, renamed and scrubbed; nothing else (no host
         // names, no configs with paths, no recorder counts of streams that are gone).
         let mut out_meta = BTreeMap::new();
-        for (k, v) in &meta {
+        for (k, v) in &session_meta.entries {
             let keep = matches!(
                 k.as_str(),
                 "study"
@@ -546,7 +585,7 @@ fn build(
         }
         out_meta.insert("session".into(), session.clone());
         out_meta.insert("participant".into(), pseudonym.clone());
-        if let Some(started) = meta.get("started_ns").and_then(|s| s.parse::<u64>().ok()) {
+        if let Some(started) = session_meta.started_ns {
             out_meta.insert(
                 "started_ns".into(),
                 started.saturating_add_signed(shift_ns).to_string(),
@@ -572,8 +611,8 @@ fn build(
             file: file_name.clone(),
             session: session.clone(),
             participant: pseudonym.clone(),
-            task: meta.get("task").cloned().unwrap_or_default(),
-            condition: meta.get("condition").cloned().unwrap_or_default(),
+            task: session_meta.task.clone().unwrap_or_default(),
+            condition: session_meta.condition.clone().unwrap_or_default(),
             consent: consent.clone(),
             ..SessionEntry::default()
         };
@@ -605,14 +644,14 @@ fn build(
                 .channel
                 .metadata
                 .contains_key(deixis_recordings::UNKNOWN_KEY);
-            let allowed = consent_kind(&stream).is_none_or(wanted);
-            let (Some(kind), false, true) = (kind, unknown, allowed) else {
+            let keep = keeps(&stream);
+            let (Some(kind), false, false) = (kind, unknown, keep == consent::Keep::Nothing) else {
                 summary.dropped_messages += 1;
                 continue;
             };
             // Faces are looked for in camera images; the rest of the video kind (each camera's
             // calibration and transform) is kept as it is.
-            let video = consent_kind(&stream) == Some("video") && kind.is_image();
+            let video = kind.is_image() && kind.spec().classes() == [Consent::Video];
             let blurring = video && faces.is_some();
             if blurring && kind != EventKind::CameraImage {
                 // A compressed frame cannot be looked into for faces: it is not released.
@@ -638,19 +677,33 @@ fn build(
                     continue;
                 };
                 (bytes, 0)
-            } else if kind.is_image() && shift_ns == 0 {
+            } else if kind.is_image() && shift_ns == 0 && keep == consent::Keep::All {
                 (m.data.to_vec(), 0)
             } else {
                 let Ok(mut value) = serde_json::from_slice::<serde_json::Value>(&m.data) else {
                     summary.dropped_messages += 1;
                     continue;
                 };
+                if let Some(field) = consent::unclassed(kind.spec(), &value) {
+                    return Err(file_error(
+                        input,
+                        format!(
+                            "{stream} message {}: field `{field}` has no consent class in the table of streams; nothing is released that cannot be classified",
+                            m.sequence
+                        ),
+                    ));
+                }
                 let mut n = 0;
                 if !kind.is_image() {
                     n = text::scrub_value(&mut value, scrubber, &participant, &pseudonym);
+                    consent::rekey(&options.key, kind, &mut value);
                 }
                 text::shift_times(&mut value, shift_ns);
-                let Ok(bytes) = kind.reencode(value) else {
+                let encoded = match &keep {
+                    consent::Keep::Without(fields) => consent::withhold(kind, &value, fields),
+                    _ => kind.reencode(value).ok(),
+                };
+                let Some(bytes) = encoded else {
                     summary.dropped_messages += 1;
                     continue;
                 };
@@ -661,7 +714,7 @@ fn build(
             let publish = m.publish_time.saturating_add_signed(shift_ns);
             writer
                 .write(
-                    &format!("deixis/{study}/{session}/{stream}"),
+                    &deixis_schemas::Key::topic(&study, &session, &stream),
                     ChannelClass::Known(kind),
                     &payload,
                     log,
@@ -673,7 +726,7 @@ fn build(
             first = first.min(log);
             last = last.max(log);
             *entry.streams.entry(stream.clone()).or_insert(0) += 1;
-            if stream == "study/trial" {
+            if kind == EventKind::StudyTrial {
                 if let Ok(t) = deixis_schemas::decode::<deixis_schemas::StudyTrial>(&payload) {
                     if t.phase == deixis_schemas::TrialPhase::Start {
                         trial = Some(t.trial);
@@ -738,27 +791,22 @@ fn build(
             "nothing to release: every session's participant withdrew".into(),
         ));
     }
-    // Splits by participant, in an order drawn from the key: no participant in two splits.
-    let mut people: Vec<String> = manifest
+    // Splits by participant: each falls in a bucket drawn from the key alone, so no
+    // participant is in two splits and withdrawing one moves nobody else.
+    // By pseudonym: the manifest's order says nothing of the recorded ids.
+    manifest
+        .sessions
+        .sort_by(|a, b| (&a.participant, &a.session).cmp(&(&b.participant, &b.session)));
+    let people: BTreeSet<String> = manifest
         .sessions
         .iter()
         .map(|s| s.participant.clone())
-        .collect::<BTreeSet<_>>()
-        .into_iter()
         .collect();
-    people.sort_by_key(|p| pseudonym(&options.key, &format!("split:{p}")));
     let n = people.len();
-    let train = ((n as f64 * options.split.0).round() as usize).clamp(1, n);
-    let validation = ((n as f64 * options.split.1).round() as usize).min(n - train);
-    for (i, p) in people.iter().enumerate() {
-        let split = if i < train {
-            "train"
-        } else if i < train + validation {
-            "validation"
-        } else {
-            "test"
-        };
-        manifest.splits.insert(p.clone(), split.into());
+    for p in &people {
+        manifest
+            .splits
+            .insert(p.clone(), split_of(&options.key, p, options.split).into());
     }
     for s in &mut manifest.sessions {
         s.split = manifest.splits[&s.participant].clone();
@@ -766,6 +814,7 @@ fn build(
     summary.participants = n;
     manifest.studies = studies.into_iter().collect();
     manifest.withdrawn_sessions_left_out = summary.withdrawn_sessions;
+    manifest.register_names = scrubber.len();
     std::fs::create_dir_all(building.join("tables")).map_err(|e| file_error(building, e))?;
     for (file, count) in rows.write(&building.join("tables"))? {
         summary.table_rows += count;
@@ -914,13 +963,8 @@ fn check_session(path: &Path, file: &str, scrubber: &Scrubber, problems: &mut Ve
             return;
         }
     };
-    let meta = info
-        .metadata
-        .iter()
-        .find(|(n, _)| n == SESSION_METADATA)
-        .map(|(_, m)| m.clone())
-        .unwrap_or_default();
-    if meta.get("consent/withdrawn").is_none_or(|w| w != "false") {
+    let meta = info.session().unwrap_or_default();
+    if meta.withdrawn != Some(false) {
         problems.push(format!(
             "{file}: its participant withdrew, or its consent is not recorded"
         ));
@@ -954,11 +998,7 @@ fn check_session(path: &Path, file: &str, scrubber: &Scrubber, problems: &mut Ve
                 return;
             }
         };
-        let stream = m
-            .channel
-            .topic
-            .splitn(4, '/')
-            .nth(3)
+        let stream = deixis_schemas::Key::stream_of(&m.channel.topic)
             .unwrap_or("")
             .to_string();
         match EventKind::of_stream(&stream) {
@@ -978,19 +1018,50 @@ fn check_session(path: &Path, file: &str, scrubber: &Scrubber, problems: &mut Ve
             }
             None => problems.push(format!("{file}: {stream} is not a deixis stream")),
         }
-        if let Some(kind) = consent_kind(&stream) {
-            let consented = !kind.is_empty()
-                && meta
-                    .get(&format!("consent/{kind}"))
-                    .is_some_and(|v| v == "true");
-            if !consented && reported.insert(stream.clone()) {
+        let Some(spec) = deixis_schemas::stream::spec_of(&stream) else {
+            continue;
+        };
+        let consented = |class: Consent| match class {
+            Consent::Always => true,
+            Consent::Never => false,
+            asked => meta.consented(asked) == Some(true),
+        };
+        let withheld = match consent::keep(spec, &consented) {
+            consent::Keep::All => continue,
+            consent::Keep::Nothing => None,
+            consent::Keep::Without(fields) => Some(fields),
+        };
+        let value: serde_json::Value = serde_json::from_slice(&m.data).unwrap_or_default();
+        let leaked: Vec<&str> = match &withheld {
+            None => vec![],
+            Some(fields) => fields
+                .iter()
+                .copied()
+                .filter(|f| value.get(*f).is_some_and(|v| !consent::is_blank(v)))
+                .collect(),
+        };
+        let class_of = |field: &str| {
+            spec.field_classes(field)
+                .map_or("?".to_string(), |classes| {
+                    classes
+                        .iter()
+                        .map(|c| c.name())
+                        .collect::<Vec<_>>()
+                        .join(" and ")
+                })
+        };
+        if withheld.is_none() && reported.insert(stream.clone()) {
+            let classes: Vec<&str> = spec.classes().into_iter().map(Consent::name).collect();
+            problems.push(format!(
+                "{file}: {stream} is released without consent to {}",
+                classes.join(", ")
+            ));
+        }
+        for field in leaked {
+            if reported.insert(format!("{stream}.{field}")) {
                 problems.push(format!(
-                    "{file}: {stream} is released without consent to {}",
-                    if kind.is_empty() {
-                        "release lab streams"
-                    } else {
-                        kind
-                    }
+                    "{file}: {stream}.{field} is released without consent to {}",
+                    class_of(field)
                 ));
             }
         }

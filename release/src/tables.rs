@@ -16,22 +16,24 @@ use parquet::arrow::ArrowWriter;
 use parquet::basic::Compression;
 use parquet::file::properties::WriterProperties;
 
+use deixis_schemas::EventKind;
+
 use crate::{file_error, ReleaseError};
 
 /// The streams that get a table (`speech/words` → `tables/speech_words.parquet`).
-pub const TABLE_STREAMS: [&str; 12] = [
-    "speech/words",
-    "hand/gesture",
-    "hand/ray",
-    "scene/objects",
-    "plan/request",
-    "plan/program",
-    "llm/exchange",
-    "robot/command",
-    "robot/result",
-    "robot/say",
-    "study/trial",
-    "participant/answer",
+pub const TABLE_STREAMS: [EventKind; 12] = [
+    EventKind::SpeechWords,
+    EventKind::Gesture,
+    EventKind::PointingRay,
+    EventKind::SceneObjects,
+    EventKind::PlanRequest,
+    EventKind::PlanProgram,
+    EventKind::LlmExchange,
+    EventKind::RobotCommand,
+    EventKind::RobotResult,
+    EventKind::RobotSay,
+    EventKind::StudyTrial,
+    EventKind::ParticipantAnswer,
 ];
 
 /// The columns every table starts with.
@@ -70,7 +72,7 @@ impl Rows {
         log_ns: u64,
         payload: &[u8],
     ) {
-        if !TABLE_STREAMS.contains(&stream) {
+        if !EventKind::of_stream(stream).is_some_and(|k| TABLE_STREAMS.contains(&k)) {
             return;
         }
         let Ok(event) = serde_json::from_slice(payload) else {
@@ -91,7 +93,12 @@ impl Rows {
     /// Writes every table into `dir`; (file name, rows) of each.
     pub fn write(self, dir: &Path) -> Result<Vec<(String, u64)>, ReleaseError> {
         let mut written = Vec::new();
-        for (stream, rows) in self.by_stream {
+        for (stream, mut rows) in self.by_stream {
+            // By pseudonym, then session and time: the order says nothing of the recorded ids
+            // (the sessions were read in P01, P02, ... order).
+            rows.sort_by(|a, b| {
+                (&a.participant, &a.session, a.log_ns).cmp(&(&b.participant, &b.session, b.log_ns))
+            });
             let file = format!("{}.parquet", stream.replace('/', "_"));
             let path = dir.join(&file);
             let batch = batch(&rows).map_err(|e| file_error(&path, e))?;

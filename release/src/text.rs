@@ -16,6 +16,7 @@ pub const REDACTED: &str = "[name]";
 #[derive(Clone, Debug)]
 pub struct Scrubber {
     pattern: Option<Regex>,
+    names: usize,
 }
 
 impl Scrubber {
@@ -40,7 +41,20 @@ impl Scrubber {
             Regex::new(&format!(r"(?i)\b(?:{})\b", alternatives.join("|")))
                 .unwrap_or_else(|_| unreachable!("escaped names make a valid pattern"))
         });
-        Self { pattern }
+        Self {
+            pattern,
+            names: names.len(),
+        }
+    }
+
+    /// How many names it scrubs.
+    pub fn len(&self) -> usize {
+        self.names
+    }
+
+    /// Whether it scrubs no name.
+    pub fn is_empty(&self) -> bool {
+        self.names == 0
     }
 
     /// `text` with every name replaced, and how many were.
@@ -241,7 +255,7 @@ pub fn datasheet(m: &Manifest) -> String {
         .count();
     let hours: f64 = m.sessions.iter().map(|s| s.duration_s).sum::<f64>() / 3600.0;
     let mut consent_lines = String::new();
-    for kind in crate::CONSENT_KINDS {
+    for kind in deixis_schemas::Consent::ASKED.map(deixis_schemas::Consent::name) {
         let without = m
             .sessions
             .iter()
@@ -267,10 +281,13 @@ pub fn datasheet(m: &Manifest) -> String {
          a person (faces in video are not blurred by this release unless stated here).\n\n\
          ## Collection process\n\n{TO_WRITE} how participants were recruited, what they were told, \
          the consent form, the ethics approval, where and when sessions took place.\n\n\
-         ## Preprocessing\n\n- Participant ids replaced by keyed pseudonyms; every name of the \
-         participant register replaced by `[name]` in every text (transcripts, plans, LLM \
-         exchanges, metadata).\n- Streams without the participant's consent removed; the lab's \
-         operational streams (supervisors, clocks) removed; metadata reduced to the study's own \
+         ## Preprocessing\n\n- Participant ids replaced by keyed pseudonyms; {names}\n- What the participant did not consent to removed field by field, \
+         by each field's consent class: a message with nothing consented left out, a field \
+         without consent left blank (what the participant said, and what quotes it: words, \
+         plan requests, LLM exchanges, a trial's `said`, the robot's words, the planner's \
+         programs; robot commands, which can be words for the person, go with transcripts); \
+         hashes of prompts and audio re-keyed with the release key; the lab's operational \
+         streams (supervisors, clocks) removed; metadata reduced to the study's own \
          variables.\n- Dates {dates}.\n\n## Uses\n\n{TO_WRITE} tasks the dataset suits, and uses \
          it must not be put to.\n\n## Distribution\n\n{TO_WRITE} where it is published and under \
          which licence.\n\n## Maintenance\n\n{TO_WRITE} who maintains it, how errata and \
@@ -281,6 +298,18 @@ pub fn datasheet(m: &Manifest) -> String {
         studies = m.studies.join(", "),
         tasks = tasks.join(", "),
         withdrawn = m.withdrawn_sessions_left_out,
+        names = if m.register_names == 0 {
+            "no participant register was given (`--no-register`): no name was scrubbed, and \
+             names said in the sessions are in them."
+                .to_string()
+        } else {
+            format!(
+                "the {} names of the participant register replaced by `[name]` in every text \
+                 (transcripts, plans, LLM exchanges, metadata); names not in the register \
+                 (misheard ones among them) are not.",
+                m.register_names
+            )
+        },
         dates = if m.dates_shifted {
             "shifted by one offset for the whole release"
         } else {

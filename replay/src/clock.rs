@@ -67,7 +67,7 @@ impl Correction {
 
     /// The streams [`see`](Self::see) takes: the hosts' clock measurements, `lab/<host>/clock`.
     pub fn reads(stream: &str) -> bool {
-        stream.starts_with("lab/") && stream.ends_with("/clock")
+        deixis_schemas::streams::LAB_CLOCK.id_of(stream).is_some()
     }
 
     /// Takes in one recorded message, keeping it if it is a clock measurement.

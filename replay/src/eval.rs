@@ -5,9 +5,10 @@ use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::Path;
 
-use deixis_recordings::{MappedFile, SESSION_METADATA};
+use deixis_recordings::MappedFile;
 use deixis_schemas::{
-    decode, ParticipantAnswer, RobotSay, SpeechWords, StudyTrial, TrialFailure, TrialPhase,
+    decode, EventKind, ParticipantAnswer, RobotSay, SpeechWords, StudyTrial, TrialFailure,
+    TrialPhase,
 };
 use serde::Serialize;
 
@@ -219,22 +220,21 @@ fn provenance(path: &Path, info: &deixis_recordings::FileInfo) -> Provenance {
             .map(|(_, m)| m.clone())
             .unwrap_or_default()
     };
-    let session = of(SESSION_METADATA);
-    let get = |k: &str| session.get(k).cloned().unwrap_or_default();
+    let session = info.session().unwrap_or_default();
     Provenance {
         file: path.to_path_buf(),
-        session: session.get("session").cloned().unwrap_or_else(|| {
+        session: session.session.clone().unwrap_or_else(|| {
             path.file_stem()
                 .map(|s| s.to_string_lossy().into_owned())
                 .unwrap_or_default()
         }),
-        participant: get("participant"),
-        study: get("study"),
-        config: get("config"),
+        participant: session.participant.clone().unwrap_or_default(),
+        study: session.study.clone().unwrap_or_default(),
+        config: session.config.clone().unwrap_or_default(),
         generator: session
-            .get("generator")
-            .or_else(|| session.get("host"))
-            .cloned()
+            .generator
+            .clone()
+            .or_else(|| session.host.clone())
             .unwrap_or_default(),
         replay: of("deixis.replay"),
         planner: String::new(),
@@ -263,12 +263,7 @@ fn session_read(path: &Path, clock: ClockMode) -> Result<(Vec<Trial>, Provenance
     use deixis_schemas::{Gesture, PlanProgram, RobotResult};
     let info = deixis_recordings::info(path)?;
     let mut provenance = provenance(path, &info);
-    let meta = info
-        .metadata
-        .iter()
-        .find(|(n, _)| n == SESSION_METADATA)
-        .map(|(_, m)| m.clone())
-        .unwrap_or_default();
+    let meta = info.session().unwrap_or_default();
     let file = MappedFile::open(path)?;
     let mut out = Vec::new();
     let mut start = 0_u64;
@@ -280,19 +275,21 @@ fn session_read(path: &Path, clock: ClockMode) -> Result<(Vec<Trial>, Provenance
         path: path.into(),
         reason: format!("{e} (a cut file can be recovered with `deixis recover`)"),
     };
-    let mut correction = Correction::new(clock, &meta);
+    let mut correction = Correction::new(clock, &meta.entries);
     let mut read = Vec::new();
     // Only the sparse streams are read: with the chunk index, the image chunks are skipped.
     let wanted = |stream: &str| {
         matches!(
-            stream,
-            "robot/say"
-                | "participant/answer"
-                | "speech/words"
-                | "study/trial"
-                | "hand/gesture"
-                | "plan/program"
-                | "robot/result"
+            EventKind::of_stream(stream),
+            Some(
+                EventKind::RobotSay
+                    | EventKind::ParticipantAnswer
+                    | EventKind::SpeechWords
+                    | EventKind::StudyTrial
+                    | EventKind::Gesture
+                    | EventKind::PlanProgram
+                    | EventKind::RobotResult
+            )
         ) || Correction::reads(stream)
     };
     let summary = mcap::Summary::read(file.bytes()).ok().flatten();
@@ -325,13 +322,13 @@ fn session_read(path: &Path, clock: ClockMode) -> Result<(Vec<Trial>, Provenance
         label,
     };
     for (at, stream, data) in ordered {
-        match stream.as_str() {
-            "robot/say" => {
+        match EventKind::of_stream(&stream) {
+            Some(EventKind::RobotSay) => {
                 if let Ok(s) = decode::<RobotSay>(&data) {
                     timeline.push(mark(at, at, "robot", format!("says: {}", s.text)));
                 }
             }
-            "participant/answer" => {
+            Some(EventKind::ParticipantAnswer) => {
                 if let Ok(a) = decode::<ParticipantAnswer>(&data) {
                     timeline.push(mark(
                         at,
@@ -341,7 +338,7 @@ fn session_read(path: &Path, clock: ClockMode) -> Result<(Vec<Trial>, Provenance
                     ));
                 }
             }
-            "speech/words" => {
+            Some(EventKind::SpeechWords) => {
                 if let Ok(w) = decode::<SpeechWords>(&data) {
                     if w.is_final {
                         let (from, to) = match (w.words.first(), w.words.last()) {
@@ -361,7 +358,7 @@ fn session_read(path: &Path, clock: ClockMode) -> Result<(Vec<Trial>, Provenance
                     }
                 }
             }
-            "hand/gesture" => {
+            Some(EventKind::Gesture) => {
                 if let Ok(g) = decode::<Gesture>(&data) {
                     if g.label != "unknown" {
                         if gesture.is_none() {
@@ -371,7 +368,7 @@ fn session_read(path: &Path, clock: ClockMode) -> Result<(Vec<Trial>, Provenance
                     }
                 }
             }
-            "plan/program" => {
+            Some(EventKind::PlanProgram) => {
                 if let Ok(p) = decode::<PlanProgram>(&data) {
                     if provenance.planner.is_empty() {
                         provenance.planner.clone_from(&p.planner);
@@ -389,7 +386,7 @@ fn session_read(path: &Path, clock: ClockMode) -> Result<(Vec<Trial>, Provenance
                     timeline.push(mark(at, at, "plan", label));
                 }
             }
-            "robot/result" => {
+            Some(EventKind::RobotResult) => {
                 if let Ok(r) = decode::<RobotResult>(&data) {
                     let label = if r.ok {
                         "done".to_string()
@@ -399,7 +396,7 @@ fn session_read(path: &Path, clock: ClockMode) -> Result<(Vec<Trial>, Provenance
                     timeline.push(mark(at, at, "result", label));
                 }
             }
-            "study/trial" => {
+            Some(EventKind::StudyTrial) => {
                 let Ok(t) = decode::<StudyTrial>(&data) else {
                     continue;
                 };
@@ -423,8 +420,8 @@ fn session_read(path: &Path, clock: ClockMode) -> Result<(Vec<Trial>, Provenance
                     None => (None, None),
                 };
                 out.push(Trial {
-                    participant: meta.get("participant").cloned().unwrap_or_default(),
-                    native_speaker: meta.get("native_speaker").and_then(|v| v.parse().ok()),
+                    participant: meta.participant.clone().unwrap_or_default(),
+                    native_speaker: meta.native_speaker,
                     task: t.task.clone(),
                     condition: format!("{:?}", t.condition),
                     target_index: t.target_index,

@@ -6,7 +6,7 @@ use std::path::Path;
 
 use deixis_panda::render::Image;
 use deixis_recordings::MappedFile;
-use deixis_schemas::{decode, CameraImage, DEPTH_ENCODING, RGB_ENCODING};
+use deixis_schemas::{decode, streams, CameraImage, Key, DEPTH_ENCODING, RGB_ENCODING};
 
 use crate::rerun::ReplayError;
 
@@ -46,10 +46,8 @@ pub fn cameras(path: &Path) -> Result<Vec<String>, ReplayError> {
         .channels
         .iter()
         .filter_map(|c| {
-            let stream = c.topic.splitn(4, '/').nth(3)?;
-            let rest = stream.strip_prefix("camera/")?;
-            let (id, kind) = rest.split_once('/')?;
-            (kind == "rgb").then(|| id.to_string())
+            let stream = Key::stream_of(&c.topic)?;
+            streams::CAMERA_RGB.id_of(stream).map(str::to_string)
         })
         .collect();
     ids.sort();
@@ -73,7 +71,11 @@ pub fn frame(path: &Path, camera: &str, depth: bool, pick: Pick) -> Result<Frame
             ),
         ));
     }
-    let stream = format!("camera/{camera}/{}", if depth { "depth" } else { "rgb" });
+    let stream = if depth {
+        streams::CAMERA_DEPTH.of(camera).name().to_string()
+    } else {
+        streams::CAMERA_RGB.of(camera).name().to_string()
+    };
     let file = MappedFile::open(path)?;
     let bad = |e: mcap::McapError| {
         input(
@@ -85,7 +87,7 @@ pub fn frame(path: &Path, camera: &str, depth: bool, pick: Pick) -> Result<Frame
     let mut last: Option<(usize, mcap::Message<'_>)> = None;
     for message in mcap::MessageStream::new(file.bytes()).map_err(bad)? {
         let message = message.map_err(bad)?;
-        if message.channel.topic.splitn(4, '/').nth(3) != Some(stream.as_str()) {
+        if Key::stream_of(&message.channel.topic) != Some(stream.as_str()) {
             continue;
         }
         let hit = match pick {
@@ -193,7 +195,7 @@ pub fn frames_at(
     camera: &str,
     times: &[u64],
 ) -> Result<Vec<Option<Frame>>, ReplayError> {
-    let stream = format!("camera/{camera}/rgb");
+    let stream = streams::CAMERA_RGB.of(camera).name().to_string();
     let file = MappedFile::open(path)?;
     let bad = |e: mcap::McapError| {
         input(
@@ -210,7 +212,7 @@ pub fn frames_at(
             break;
         }
         let message = message.map_err(bad)?;
-        if message.channel.topic.splitn(4, '/').nth(3) != Some(stream.as_str()) {
+        if Key::stream_of(&message.channel.topic) != Some(stream.as_str()) {
             continue;
         }
         let (due, rest): (Vec<usize>, Vec<usize>) =

@@ -96,7 +96,52 @@ impl Key {
     pub fn session_wildcard(study: &str, session: &str) -> Result<String, KeyError> {
         check("study", study, false)?;
         check("session", session, false)?;
-        Ok(format!("{ROOT}/{study}/{session}/**"))
+        Ok(Self::session_streams(study, session))
+    }
+}
+
+/// Every deixis key expression (what the recorder subscribes to).
+pub const EVERYTHING: &str = "deixis/**";
+
+/// The key expressions deixis uses besides a session's streams, built in this one place.
+/// The names in them (study, session, lab, host, role) are checked where they enter (a lab
+/// file, the CLI, a control query); these only join them.
+impl Key {
+    /// `deixis/<study>/<session>/<stream>` from names already checked.
+    pub fn topic(study: &str, session: &str, stream: &str) -> String {
+        format!("{ROOT}/{study}/{session}/{stream}")
+    }
+
+    /// `deixis/<study>/<session>/`: what every key of a session starts with.
+    pub fn session_prefix(study: &str, session: &str) -> String {
+        format!("{ROOT}/{study}/{session}/")
+    }
+
+    /// `deixis/<study>/<session>/**`: every stream of a session, names already checked.
+    pub fn session_streams(study: &str, session: &str) -> String {
+        format!("{ROOT}/{study}/{session}/**")
+    }
+
+    /// `deixis/<study>/*/<pattern>`: a stream pattern in every session of a study (the
+    /// access control's keys).
+    pub fn every_session(study: &str, pattern: &str) -> String {
+        format!("{ROOT}/{study}/*/{pattern}")
+    }
+
+    /// `deixis/@lab/<lab>/<what>/<host>`: a lab's own expressions (control, status, clock,
+    /// liveliness per host); `host` may be `*` or `**`.
+    pub fn lab(lab: &str, what: &str, host: &str) -> String {
+        format!("{ROOT}/@lab/{lab}/{what}/{host}")
+    }
+
+    /// `deixis/@lab/<lab>/**`: all of a lab's own expressions.
+    pub fn lab_all(lab: &str) -> String {
+        format!("{ROOT}/@lab/{lab}/**")
+    }
+
+    /// `deixis/@<role>/<id>`: a role's liveliness token (`recorder`); `id` may be `*` or `**`.
+    pub fn role(role: &str, id: &str) -> String {
+        format!("{ROOT}/@{role}/{id}")
     }
 }
 
@@ -111,6 +156,22 @@ pub fn matches(pattern: &str, key: &str) -> bool {
     let pattern: Vec<&str> = pattern.split('/').collect();
     let key: Vec<&str> = key.split('/').collect();
     matches_chunks(&pattern, &key)
+}
+
+/// [`matches`] for a pattern without `**`, with no allocation (every message's stream is
+/// looked up this way).
+pub(crate) fn matches_chunks_of(pattern: &str, key: &str) -> bool {
+    if pattern.contains("**") {
+        return matches(pattern, key);
+    }
+    let (mut p, mut k) = (pattern.split('/'), key.split('/'));
+    loop {
+        match (p.next(), k.next()) {
+            (None, None) => return true,
+            (Some(want), Some(chunk)) if want == chunk || want == "*" => {}
+            _ => return false,
+        }
+    }
 }
 
 fn matches_chunks(pattern: &[&str], key: &[&str]) -> bool {
@@ -171,5 +232,20 @@ mod tests {
         assert!(matches("**/rgb", "camera/0/rgb"));
         assert!(matches("deixis/**", "deixis"));
         assert!(!matches("robot/state", "robot/say"));
+        for (pattern, key) in [
+            ("camera/*/rgb", "camera/0/rgb"),
+            ("camera/*/rgb", "camera/0/1/rgb"),
+            ("camera/*/rgb", "camera/0"),
+            ("robot/state", "robot/state"),
+            ("robot/state", "robot/say"),
+            ("audio/*", "audio/mic0"),
+            ("audio/*", "audio"),
+        ] {
+            assert_eq!(
+                matches_chunks_of(pattern, key),
+                matches(pattern, key),
+                "{pattern} {key}"
+            );
+        }
     }
 }

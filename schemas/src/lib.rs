@@ -9,6 +9,7 @@
 
 mod camera;
 mod codec;
+mod consent;
 mod envelope;
 mod foxglove;
 mod hand;
@@ -19,6 +20,7 @@ mod plan;
 mod robot;
 mod scene;
 mod speech;
+pub mod stream;
 mod study;
 
 pub use camera::{
@@ -26,6 +28,7 @@ pub use camera::{
     DEPTH_ENCODING, RGB_ENCODING,
 };
 pub use codec::{decode, decode_envelope, encode, validate, DecodeError};
+pub use consent::{AgentKind, Consent, UnknownAgentKind};
 pub use envelope::{Envelope, Event, EventId};
 pub use foxglove::{
     ArrowPrimitive, Color, CubePrimitive, CylinderPrimitive, FoxgloveCalibration, FoxgloveDuration,
@@ -46,6 +49,9 @@ pub use robot::{
 };
 pub use scene::{SceneObject, SceneObjects};
 pub use speech::{AsrExchange, AsrWord, AudioChunk, SpeechWords, Word};
+pub use stream::{
+    streams, Congestion, Family, OnStream, Priority, Scope, Stream, StreamSpec, Topic, SPECS,
+};
 pub use study::{
     Answer, Condition, ParticipantAnswer, Pedal, StudyTrial, Target, TrialFailure, TrialPhase,
 };

@@ -563,7 +563,7 @@ fn fake_sensors(args: &FakeSensorsArgs) -> anyhow::Result<ExitCode> {
     if args.wait_for_recorder > 0.0 {
         let found = deixis_runtime::wait_for_role(
             &session,
-            "recorder",
+            deixis_schemas::AgentKind::Recorder.name(),
             Duration::from_secs_f64(args.wait_for_recorder),
         )?;
         anyhow::ensure!(

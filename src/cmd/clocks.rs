@@ -7,9 +7,8 @@ use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use deixis_lab::{control, Lab};
-use deixis_runtime::StopFlag;
-use deixis_schemas::{ClockSample, Envelope};
-use zenoh::Wait as _;
+use deixis_runtime::{OneShot, StopFlag};
+use deixis_schemas::{streams, AgentKind, ClockSample, Envelope};
 
 /// Seconds between two measurements of every host.
 const EVERY_S: u64 = 5;
@@ -25,7 +24,10 @@ pub fn measure(
     closing: &Arc<Mutex<BTreeMap<String, String>>>,
     stop: &StopFlag,
 ) {
-    let mut seq: BTreeMap<String, u64> = BTreeMap::new();
+    let mut samples = OneShot::new(
+        AgentKind::Recorder.name(),
+        concat!("deixis/", env!("CARGO_PKG_VERSION")),
+    );
     let mut worst: BTreeMap<String, i64> = BTreeMap::new();
     loop {
         for host in lab.hosts.keys() {
@@ -34,23 +36,13 @@ pub fn measure(
             };
             let offset_ns = exchange.offset_ns();
             let over_bound = offset_ns.unsigned_abs() > lab.clock_bound_ms * 1_000_000;
-            let stream = format!("lab/{host}/clock");
-            let n = seq.entry(host.clone()).or_insert(0);
             let sample = ClockSample {
-                envelope: Envelope {
-                    source: "recorder".into(),
-                    build: format!("deixis/{}", env!("CARGO_PKG_VERSION")),
-                    stream: stream.clone(),
-                    seq: *n,
-                    stamp_ns: deixis_runtime::wall_clock_ns(),
-                    causes: Vec::new(),
-                },
+                envelope: Envelope::default(),
                 host: host.clone(),
                 offset_ns,
                 rtt_ns: exchange.rtt_ns(),
                 over_bound,
             };
-            *n += 1;
             if over_bound && !worst.contains_key(host) {
                 eprintln!(
                     "warning: host {host}'s clock is {:+.1} ms off the recorder's (bound {} ms); recorded as lab/{host}/clock",
@@ -62,11 +54,7 @@ pub fn measure(
             if offset_ns.abs() >= w.abs() {
                 *w = offset_ns;
             }
-            let key = format!("deixis/{study}/{name}/{stream}");
-            let _ = session
-                .put(&key, deixis_schemas::encode(&sample))
-                .congestion_control(zenoh::qos::CongestionControl::Block)
-                .wait();
+            let _ = samples.put(session, study, name, streams::LAB_CLOCK.of(host), sample);
             if let Ok(mut closing) = closing.lock() {
                 closing.insert(
                     format!("clock/{host}/offset_ms"),

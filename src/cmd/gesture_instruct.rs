@@ -125,7 +125,7 @@ fn ask(
     }))
     .map_err(|e| anyhow::anyhow!(e.to_string()))?;
     sim.run_until(1, &mut |o| {
-        if o.stream == "llm/exchange" {
+        if deixis_schemas::streams::LLM_EXCHANGE.is(&o.stream) {
             exchanges.push(o.payload.clone());
         }
     });

@@ -17,7 +17,7 @@ use deixis_recordings::ros::{
 };
 use deixis_recordings::{ChannelClass, SessionWriter, WriteOptions, SESSION_METADATA};
 use deixis_schemas::{
-    encode, AudioChunk, Calibration, CameraCalibration, CameraImage, Envelope, EventKind,
+    streams, AudioChunk, Calibration, CameraCalibration, CameraImage, Envelope, EventKind,
     FoxgloveTime, Intrinsics, Pose, DEPTH_ENCODING, RGB_ENCODING,
 };
 
@@ -61,17 +61,19 @@ enum Target {
 
 impl Target {
     fn parse(stream: &str) -> Option<Self> {
-        let parts: Vec<&str> = stream.split('/').collect();
         let id_ok = |s: &str| {
             !s.is_empty()
                 && s.chars()
                     .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
         };
-        match parts.as_slice() {
-            ["camera", id, "rgb"] if id_ok(id) => Some(Self::Rgb((*id).into())),
-            ["camera", id, "depth"] if id_ok(id) => Some(Self::Depth((*id).into())),
-            ["camera", id, "calibration"] if id_ok(id) => Some(Self::Info((*id).into())),
-            ["audio", mic] if id_ok(mic) => Some(Self::Audio((*mic).into())),
+        if let Some(mic) = streams::AUDIO.id_of(stream) {
+            return id_ok(mic).then(|| Self::Audio(mic.into()));
+        }
+        match EventKind::of_camera_stream(stream)? {
+            (id, _) if !id_ok(id) => None,
+            (id, EventKind::CameraImage) => Some(Self::Rgb(id.into())),
+            (id, EventKind::DepthImage) => Some(Self::Depth(id.into())),
+            (id, EventKind::FoxgloveCalibration) => Some(Self::Info(id.into())),
             _ => None,
         }
     }
@@ -287,23 +289,12 @@ fn write(
         deixis_schemas::SCHEMA_VERSION.to_string(),
     );
     writer.metadata(SESSION_METADATA, &meta)?;
-    let prefix = format!("deixis/{}/{session}/", args.study);
-    let build = format!("deixis-import/{}", env!("CARGO_PKG_VERSION"));
-    let mut seqs: BTreeMap<String, u64> = BTreeMap::new();
+    let prefix = deixis_schemas::Key::session_prefix(&args.study, session);
+    let mut events = deixis_runtime::OneShot::new(
+        "import",
+        concat!("deixis-import/", env!("CARGO_PKG_VERSION")),
+    );
     let mut counts: BTreeMap<String, u64> = BTreeMap::new();
-    let mut envelope = |stream: &str, stamp_ns: u64| {
-        let seq = seqs.entry(stream.to_string()).or_insert(0);
-        let e = Envelope {
-            source: "import".into(),
-            build: build.clone(),
-            stream: stream.to_string(),
-            seq: *seq,
-            stamp_ns,
-            causes: Vec::new(),
-        };
-        *seq += 1;
-        e
-    };
     let mut put = |writer: &mut SessionWriter<_>,
                    stream: &str,
                    payload: &[u8],
@@ -346,12 +337,18 @@ fn write(
             })
             .collect();
         let c = Calibration {
-            envelope: envelope("calibration", at),
+            envelope: Envelope::default(),
             cameras,
         };
-        let payload = encode(&c);
-        let seq = c.envelope.seq;
-        put(&mut writer, "calibration", &payload, at, at, seq)?;
+        let (seq, payload) = events.encode(&streams::CALIBRATION, c, at);
+        put(
+            &mut writer,
+            streams::CALIBRATION.name(),
+            &payload,
+            at,
+            at,
+            seq,
+        )?;
         calibration = Some((payload, at));
     }
     for m in messages {
@@ -366,7 +363,11 @@ fn write(
                 let image = RosImage::decode(m).map_err(|e| anyhow::anyhow!("{input}: {e}"))?;
                 let depth = matches!(target, Target::Depth(_));
                 let (encoding, step, data) = convert(&image, depth).map_err(bad)?;
-                let stream = format!("camera/{id}/{}", if depth { "depth" } else { "rgb" });
+                let stream = if depth {
+                    streams::CAMERA_DEPTH.of(id)
+                } else {
+                    streams::CAMERA_RGB.of(id)
+                };
                 let intrinsics = infos.get(id).map_or_else(
                     // No CameraInfo: a 60-degree lens centred on the image.
                     || {
@@ -388,7 +389,7 @@ fn write(
                     at
                 };
                 let event = CameraImage {
-                    envelope: envelope(&stream, stamp),
+                    envelope: Envelope::default(),
                     timestamp: FoxgloveTime::from_ns(stamp),
                     frame_id: if image.frame_id.is_empty() {
                         format!("camera_{id}")
@@ -402,8 +403,8 @@ fn write(
                     data,
                     intrinsics,
                 };
-                let seq = event.envelope.seq;
-                put(&mut writer, &stream, &encode(&event), at, stamp, seq)?;
+                let (seq, payload) = events.encode(&stream, event, stamp);
+                put(&mut writer, stream.name(), &payload, at, stamp, seq)?;
             }
             Target::Audio(mic) => {
                 let audio = RosAudio::decode(m).map_err(|e| anyhow::anyhow!("{input}: {e}"))?;
@@ -415,21 +416,21 @@ fn write(
                         args.audio_channels
                     )));
                 }
-                let stream = format!("audio/{mic}");
+                let stream = streams::AUDIO.of(mic);
                 // An unstamped chunk was captured its own length before it was recorded.
                 let captured = audio.stamp_ns.unwrap_or_else(|| {
                     let frames = (audio.data.len() / frame) as u64;
                     at.saturating_sub(frames * 1_000_000_000 / u64::from(args.audio_rate_hz))
                 });
                 let event = AudioChunk {
-                    envelope: envelope(&stream, captured),
+                    envelope: Envelope::default(),
                     stamp_ns: captured,
                     sample_rate_hz: args.audio_rate_hz,
                     channels: args.audio_channels,
                     data: audio.data,
                 };
-                let seq = event.envelope.seq;
-                put(&mut writer, &stream, &encode(&event), at, captured, seq)?;
+                let (seq, payload) = events.encode(&stream, event, captured);
+                put(&mut writer, stream.name(), &payload, at, captured, seq)?;
             }
         }
     }

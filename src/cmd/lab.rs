@@ -9,6 +9,7 @@ use anyhow::Context as _;
 use clap::{Args, Subcommand};
 use deixis_lab::supervise::{host_bus_as, SessionSpec, Supervisor, UpOptions};
 use deixis_lab::{control, Lab};
+use deixis_schemas::{streams, AgentKind, Key};
 
 use crate::bus::stop_on_signals;
 
@@ -275,31 +276,27 @@ fn trial(args: &TrialArgs) -> anyhow::Result<ExitCode> {
     let Some(running) = control::running_session(&session, &lab)? else {
         anyhow::bail!("no session is running in lab {}", lab.name);
     };
-    let prefix = format!("deixis/{}/{}", lab.study, running.name);
+    let trials_key = Key::topic(&lab.study, &running.name, streams::STUDY_TRIAL.name());
     let trials = session
-        .declare_subscriber(format!("{prefix}/study/trial"))
+        .declare_subscriber(&trials_key)
         .wait()
-        .map_err(|e| anyhow::anyhow!("subscriber {prefix}/study/trial: {e}"))?;
+        .map_err(|e| anyhow::anyhow!("subscriber {trials_key}: {e}"))?;
     let pedal = deixis_schemas::Pedal {
-        envelope: deixis_schemas::Envelope {
-            source: "experimenter".into(),
-            build: format!("deixis/{}", env!("CARGO_PKG_VERSION")),
-            stream: "study/pedal".into(),
-            // One press per process: the stamp, not the sequence, tells presses apart.
-            seq: 0,
-            stamp_ns: deixis_runtime::wall_clock_ns(),
-            causes: Vec::new(),
-        },
+        envelope: deixis_schemas::Envelope::default(),
         by: "console".into(),
     };
-    session
-        .put(
-            format!("{prefix}/study/pedal"),
-            deixis_schemas::encode(&pedal),
-        )
-        .congestion_control(zenoh::qos::CongestionControl::Block)
-        .wait()
-        .map_err(|e| anyhow::anyhow!("cannot publish {prefix}/study/pedal: {e}"))?;
+    // One press per process: the stamp, not the sequence, tells presses apart.
+    deixis_runtime::OneShot::new(
+        AgentKind::Experimenter.name(),
+        concat!("deixis/", env!("CARGO_PKG_VERSION")),
+    )
+    .put(
+        &session,
+        &lab.study,
+        &running.name,
+        streams::STUDY_PEDAL,
+        pedal,
+    )?;
     println!("pedal pressed in session {}", running.name);
     if !args.wait {
         return Ok(ExitCode::SUCCESS);

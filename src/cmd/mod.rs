@@ -145,8 +145,8 @@ enum Command {
     Acl(security::AclArgs),
     /// Release a study as a dataset: consented streams, pseudonyms, scrubbed names, tables.
     #[command(
-        after_help = "Examples:\n  deixis export study --out release --blur-faces --shift-dates -30
-  deixis export study --out release --key release.key --streams video,hand,robot"
+        after_help = "Examples:\n  deixis export study --out releases/giraf --new-key keys/giraf.key --blur-faces --shift-dates -30
+  deixis export study --out releases/giraf --key keys/giraf.key --streams video,hand,robot"
     )]
     Export(release::ExportArgs),
     /// Check a release: checksums, schemas, splits, consent, and no register name anywhere.
@@ -276,5 +276,73 @@ mod tests {
             missing.is_empty(),
             "subcommands without examples: {missing:?}"
         );
+    }
+
+    /// Every argv a supervisor builds (each agent kind, secured with passwords, with consent,
+    /// a clock skew, and the shipped lab files' own `args`) parses with the CLI's clap
+    /// definition, as the subcommand it names.
+    #[test]
+    fn every_argv_a_supervisor_builds_parses() {
+        use deixis_lab::launch::Launch;
+        use deixis_lab::supervise::{SessionSpec, UpOptions};
+        use deixis_schemas::{AgentKind, Consent};
+        use std::fmt::Write as _;
+        let mut text = String::from(
+            "name = \"lab\"\nstudy = \"giraf\"\n\n[[router]]\nname = \"hub\"\nhost = \"rig\"\nlisten = [\"tcp/127.0.0.1:7447\"]\n\n[[host]]\nname = \"rig\"\nconnect = [\"tcp/127.0.0.1:7447\"]\n\n",
+        );
+        for kind in AgentKind::lab() {
+            // A microphone needs its sound: the one flag a lab file must give.
+            let args = if kind == AgentKind::Mic {
+                "args = [\"--wav\", \"voice.wav\"]\n"
+            } else {
+                ""
+            };
+            let _ = writeln!(text, "[[agent]]\nkind = \"{kind}\"\nhost = \"rig\"\n{args}");
+        }
+        text.push_str("[security]\ncerts = \"certs\"\npasswords = true\n");
+        let secured = deixis_lab::Lab::parse(&text, std::path::Path::new("lab.toml")).unwrap();
+        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+        let mut labs = vec![secured];
+        for file in ["config/lab.toml", "config/lab-demo.toml"] {
+            labs.push(deixis_lab::Lab::load(&root.join(file)).unwrap());
+        }
+        let options = UpOptions {
+            exe: "deixis".into(),
+            out_dir: "out".into(),
+            log_dir: "logs".into(),
+            clock_skew_ms: -40,
+        };
+        let mut seen = std::collections::BTreeSet::new();
+        for lab in &labs {
+            for consent in [
+                None,
+                Some(vec![]),
+                Some(vec![Consent::Video, Consent::Hand]),
+            ] {
+                let spec = SessionSpec {
+                    name: "p03-open-drawers-n".into(),
+                    participant: "P03".into(),
+                    task: "open_drawers".into(),
+                    condition: "N".into(),
+                    consent,
+                };
+                for agent in &lab.agents {
+                    let argv = Launch::new(lab, &options, agent, &spec, "out/s.mcap".into()).argv();
+                    let parsed = super::Cli::try_parse_from(
+                        std::iter::once("deixis".to_string()).chain(argv.iter().cloned()),
+                    )
+                    .unwrap_or_else(|e| panic!("{}: {argv:?}: {e}", agent.kind));
+                    assert_eq!(parsed.clock_skew_ms, -40);
+                    let named = match (&parsed.command, agent.kind) {
+                        (super::Command::Record(_), AgentKind::Recorder) => true,
+                        (super::Command::Agent(_), kind) => argv[1] == kind.name(),
+                        _ => false,
+                    };
+                    assert!(named, "{}: {argv:?} runs another command", agent.kind);
+                    seen.insert(agent.kind);
+                }
+            }
+        }
+        assert_eq!(seen.len(), AgentKind::lab().count(), "{seen:?}");
     }
 }

@@ -9,6 +9,7 @@ use anyhow::Context as _;
 use clap::Args;
 use deixis_recorder::{record_with_status, RecordStatus, RecorderConfig};
 use deixis_recordings::WriteOptions;
+use deixis_schemas::Consent;
 
 use crate::bus::{stop_on_signals, BusArgs};
 
@@ -151,11 +152,10 @@ pub fn run(args: &RecordArgs) -> anyhow::Result<ExitCode> {
     };
     if let Some(text) = &args.consent {
         let kinds = consent_kinds(text).map_err(|e| anyhow::anyhow!("--consent {text}: {e}"))?;
-        for kind in deixis_release::CONSENT_KINDS {
-            recorder.session.insert(
-                format!("consent/{kind}"),
-                kinds.iter().any(|k| k == kind).to_string(),
-            );
+        for kind in Consent::ASKED {
+            recorder
+                .session
+                .insert(format!("consent/{kind}"), kinds.contains(&kind).to_string());
         }
         recorder
             .session
@@ -258,19 +258,19 @@ pub fn run(args: &RecordArgs) -> anyhow::Result<ExitCode> {
 
 /// One status line on stderr; a warning instead when nothing has arrived for `quiet_s`.
 /// The kinds of a `--consent` value (`video,hand`, or `none`), each checked.
-pub fn consent_kinds(text: &str) -> Result<Vec<String>, String> {
+pub fn consent_kinds(text: &str) -> Result<Vec<Consent>, String> {
     if text.trim() == "none" {
         return Ok(Vec::new());
     }
     let mut kinds = Vec::new();
     for kind in text.split(',').map(str::trim) {
-        if !deixis_release::CONSENT_KINDS.contains(&kind) {
+        let Some(asked) = Consent::asked(kind) else {
             return Err(format!(
                 "{kind:?} is not a kind of data ({}, or none)",
-                deixis_release::CONSENT_KINDS.join(", ")
+                Consent::asked_list()
             ));
-        }
-        kinds.push(kind.to_string());
+        };
+        kinds.push(asked);
     }
     Ok(kinds)
 }

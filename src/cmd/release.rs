@@ -15,14 +15,27 @@ pub struct ExportArgs {
     /// The release folder to make (it must not exist).
     #[arg(long, value_name = "RELEASE_DIR")]
     out: PathBuf,
-    /// The release key (any file of 16 bytes or more): pseudonyms are keyed hashes under it.
-    /// Without it, the key in RELEASE_DIR.key beside the release, made (mode 0600) if there is
-    /// none; keep it out of the release, and reuse it for the same pseudonyms later.
-    #[arg(long, value_name = "FILE")]
+    /// The release key (any file of 16 bytes or more): pseudonyms, splits and re-keyed hashes
+    /// are keyed under it; reuse it for the same pseudonyms later. It must lie outside the
+    /// folder the release is made in (what gets uploaded).
+    #[arg(
+        long,
+        value_name = "FILE",
+        required_unless_present = "new_key",
+        conflicts_with = "new_key"
+    )]
     key: Option<PathBuf>,
-    /// The participant register (default: STUDY/register.toml): every name in it is scrubbed.
+    /// Make a new release key in FILE (mode 0600; never over an existing file), outside the
+    /// folder the release is made in, and release under it.
     #[arg(long, value_name = "FILE")]
+    new_key: Option<PathBuf>,
+    /// The participant register (default: STUDY/register.toml): every name in it is scrubbed.
+    #[arg(long, value_name = "FILE", conflicts_with = "no_register")]
     register: Option<PathBuf>,
+    /// Release a study that has no register: no name is scrubbed (the datasheet says so).
+    /// Without a register and without this, export refuses.
+    #[arg(long)]
+    no_register: bool,
     /// Only these kinds of data (and what is always released), comma-separated:
     /// video, depth, audio, transcript, hand, robot. Consent still applies.
     #[arg(long, value_delimiter = ',', value_name = "KINDS")]
@@ -74,6 +87,41 @@ fn new_key(path: &Path) -> anyhow::Result<Vec<u8>> {
     Ok(hex.into_bytes())
 }
 
+/// Refuses a key inside the folder the release is made in: uploading that folder (a Hugging
+/// Face repository, an archive of it) would publish the key with the release.
+fn outside_release(flag: &str, key: &Path, out: &Path) -> anyhow::Result<()> {
+    let absolute = |p: &Path| -> anyhow::Result<PathBuf> {
+        let p = std::path::absolute(p).with_context(|| format!("{}", p.display()))?;
+        // Resolve what exists (symbolic links, `..`), keep the rest as written.
+        let mut existing = p.as_path();
+        let mut rest = Vec::new();
+        while !existing.exists() {
+            let (Some(parent), Some(name)) = (existing.parent(), existing.file_name()) else {
+                break;
+            };
+            rest.push(name.to_os_string());
+            existing = parent;
+        }
+        let mut resolved = existing
+            .canonicalize()
+            .unwrap_or_else(|_| existing.to_path_buf());
+        resolved.extend(rest.iter().rev());
+        Ok(resolved)
+    };
+    let folder = out
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let (key_at, folder_at) = (absolute(key)?, absolute(folder)?);
+    anyhow::ensure!(
+        !key_at.starts_with(&folder_at),
+        "{flag} {}: inside {}, the folder the release is made in (whoever gets that folder gets the key): keep the key elsewhere",
+        key.display(),
+        folder_at.display()
+    );
+    Ok(())
+}
+
 pub fn run_export(args: &ExportArgs) -> anyhow::Result<ExitCode> {
     // The study is checked before anything is made (a release key included).
     match std::fs::metadata(&args.study) {
@@ -84,48 +132,54 @@ pub fn run_export(args: &ExportArgs) -> anyhow::Result<ExitCode> {
         ),
         Err(e) => anyhow::bail!("{}: {e}", args.study.display()),
     }
-    if let Some(kinds) = &args.streams {
-        for kind in kinds {
-            anyhow::ensure!(
-                deixis_release::CONSENT_KINDS.contains(&kind.as_str()),
-                "--streams {kind}: not a kind of data ({})",
-                deixis_release::CONSENT_KINDS.join(", ")
-            );
-        }
-    }
-    let key = if let Some(path) = &args.key {
+    let streams = match &args.streams {
+        None => None,
+        Some(kinds) => Some(
+            kinds
+                .iter()
+                .map(|kind| {
+                    deixis_schemas::Consent::asked(kind).ok_or_else(|| {
+                        anyhow::anyhow!(
+                            "--streams {kind}: not a kind of data ({})",
+                            deixis_schemas::Consent::asked_list()
+                        )
+                    })
+                })
+                .collect::<anyhow::Result<Vec<_>>>()?,
+        ),
+    };
+    anyhow::ensure!(
+        !args.out.exists(),
+        "{} exists: a release is never written over",
+        args.out.display()
+    );
+    let (flag, path) = match (&args.key, &args.new_key) {
+        (Some(path), _) => ("--key", path),
+        (None, Some(path)) => ("--new-key", path),
+        (None, None) => anyhow::bail!("export needs --key FILE, or --new-key FILE to make one"),
+    };
+    outside_release(flag, path, &args.out)?;
+    let key = if args.key.is_some() {
         let text = std::fs::read(path)
             .with_context(|| format!("--key {}: cannot read it", path.display()))?;
         text.trim_ascii().to_vec()
     } else {
         anyhow::ensure!(
-            !args.out.exists(),
-            "{} exists: a release is never written over",
-            args.out.display()
+            !path.exists(),
+            "--new-key {}: exists; a key is never written over (reuse it with --key)",
+            path.display()
         );
-        // A key left by an earlier attempt at this release is used again: same pseudonyms.
-        let path = PathBuf::from(format!("{}.key", args.out.display()));
-        if path.exists() {
-            eprintln!("export: using the release key in {}", path.display());
-            std::fs::read(&path)
-                .with_context(|| format!("{}: cannot read the release key", path.display()))?
-                .trim_ascii()
-                .to_vec()
-        } else {
-            let key = new_key(&path)?;
-            eprintln!(
-                "export: a new release key in {} (keep it out of the release)",
-                path.display()
-            );
-            key
-        }
+        let key = new_key(path)?;
+        eprintln!("export: a new release key in {}", path.display());
+        key
     };
     let options = ExportOptions {
         study: args.study.clone(),
         out: args.out.clone(),
         key,
         register: args.register.clone(),
-        streams: args.streams.clone(),
+        no_register: args.no_register,
+        streams,
         shift_days: args.shift_dates,
         split: (0.7, 0.15),
         withdrawn: args.withdrawn.clone(),

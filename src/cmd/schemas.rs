@@ -11,6 +11,10 @@ pub struct SchemasArgs {
     /// Folder to write `<schema name>.json` files into.
     #[arg(long, value_name = "DIR", default_value = "schemas/json")]
     out: PathBuf,
+    /// Print README's table of streams (made from the table in `schemas/src/stream.rs`)
+    /// instead of writing the schema files.
+    #[arg(long)]
+    streams: bool,
 }
 
 /// The schema files' contents, by file name.
@@ -27,6 +31,10 @@ pub fn rendered() -> Vec<(String, String)> {
 }
 
 pub fn run(args: &SchemasArgs) -> anyhow::Result<ExitCode> {
+    if args.streams {
+        print!("{}", deixis_schemas::stream::markdown_table());
+        return Ok(ExitCode::SUCCESS);
+    }
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create {}", args.out.display()))?;
     for (name, text) in rendered() {

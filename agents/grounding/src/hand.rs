@@ -14,6 +14,7 @@
 use std::collections::BTreeMap;
 
 use deixis_runtime::{Component, ComponentError, Context, Incoming};
+use deixis_schemas::{streams, EventKind};
 use deixis_schemas::{
     ArrowPrimitive, Calibration, CameraHands, CameraImage, Color, Envelope, FoxgloveDuration,
     FoxglovePose, Gesture, Hand2D, Hand3D, HandState, Handedness, PointingRay, Quaternion,
@@ -526,7 +527,7 @@ impl HandAgent {
         if self.moving.get(&hand.handedness) != Some(&label) {
             self.moving.insert(hand.handedness, label.clone());
             ctx.publish(
-                "hand/gesture",
+                streams::HAND_GESTURE,
                 Gesture {
                     envelope: Envelope::default(),
                     handedness: hand.handedness,
@@ -590,7 +591,7 @@ impl HandAgent {
         };
         let views: Vec<Option<ImageView>> = fused.iter().map(|h| best_view(h.handedness)).collect();
         ctx.publish(
-            "hand/state",
+            streams::HAND_STATE,
             HandState {
                 envelope: Envelope::default(),
                 frame_stamp_ns: stamp,
@@ -620,11 +621,11 @@ impl HandAgent {
             if label == "pointing" {
                 let (origin, direction, std) = pointing_ray(&steady, hand.cameras.len() * frames);
                 ctx.publish(
-                    "hand/3d",
+                    streams::HAND_3D,
                     ray_update(hand.handedness, origin, direction, stamp),
                 );
                 ctx.publish(
-                    "hand/ray",
+                    streams::HAND_RAY,
                     PointingRay {
                         envelope: Envelope::default(),
                         handedness: hand.handedness,
@@ -693,7 +694,7 @@ impl HandAgent {
 
 fn publish_gesture(ctx: &mut Context<'_>, side: Handedness, t: &Track, end_ns: u64) {
     ctx.publish(
-        "hand/gesture",
+        streams::HAND_GESTURE,
         Gesture {
             envelope: Envelope::default(),
             handedness: side,
@@ -730,9 +731,9 @@ impl Component for HandAgent {
 
     fn subscriptions(&self) -> Vec<String> {
         vec![
-            "calibration".into(),
-            "camera/*/depth".into(),
-            "camera/*/hands".into(),
+            streams::CALIBRATION.subscription(),
+            streams::CAMERA_DEPTH.subscription(),
+            streams::CAMERA_HANDS.subscription(),
         ]
     }
 
@@ -743,21 +744,19 @@ impl Component for HandAgent {
                 format!("{} message {}: {e}", input.stream, input.envelope.seq),
             )
         };
-        if input.stream == "calibration" {
+        if streams::CALIBRATION.is(&input.stream) {
             let c: Calibration = input.decode().map_err(bad)?;
             self.cameras = c.cameras.iter().map(Camera::from_calibration).collect();
             return Ok(());
         }
-        let mut parts = input.stream.split('/');
-        let (Some("camera"), Some(camera), Some(kind)) = (parts.next(), parts.next(), parts.next())
-        else {
+        let Some((camera, kind)) = EventKind::of_camera_stream(&input.stream) else {
             return Ok(());
         };
         match kind {
-            "depth" => {
+            EventKind::DepthImage => {
                 self.depth.insert(camera.to_string(), input.clone());
             }
-            "hands" => {
+            EventKind::CameraHands => {
                 let hands: CameraHands = input.decode().map_err(bad)?;
                 let stamp = hands.frame_stamp_ns;
                 // A new frame set: finish the previous one first.

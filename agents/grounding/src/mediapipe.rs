@@ -11,6 +11,7 @@
 use std::path::{Path, PathBuf};
 
 use deixis_runtime::{Component, ComponentError, Context, Incoming};
+use deixis_schemas::streams;
 use deixis_schemas::{CameraHands, CameraImage, Envelope, Hand2D, Handedness, Landmark2D};
 
 use crate::onnx::{Model, ModelError};
@@ -376,6 +377,11 @@ impl LandmarkAgent {
     pub fn new(detector: MediaPipeHands) -> Self {
         Self { detector }
     }
+
+    /// What it subscribes to (known without loading the models).
+    pub fn streams() -> Vec<String> {
+        vec![streams::CAMERA_RGB.subscription()]
+    }
 }
 
 impl Component for LandmarkAgent {
@@ -392,11 +398,13 @@ impl Component for LandmarkAgent {
     }
 
     fn subscriptions(&self) -> Vec<String> {
-        vec!["camera/*/rgb".into()]
+        Self::streams()
     }
 
     fn handle(&mut self, input: &Incoming, ctx: &mut Context<'_>) -> Result<(), ComponentError> {
-        let camera = input.stream.split('/').nth(1).unwrap_or("").to_string();
+        let Some(camera) = streams::CAMERA_RGB.id_of(&input.stream).map(str::to_string) else {
+            return Ok(());
+        };
         let image: CameraImage = input
             .decode()
             .map_err(|e| ComponentError::new("landmarks", format!("{}: {e}", input.stream)))?;
@@ -405,7 +413,7 @@ impl Component for LandmarkAgent {
         let result = self.detector.detect(&image);
         let hands = result.as_ref().map_or_else(|_| Vec::new(), Clone::clone);
         ctx.publish(
-            &format!("camera/{camera}/hands"),
+            streams::CAMERA_HANDS.of(&camera),
             CameraHands {
                 envelope: Envelope::default(),
                 camera_id: camera.clone(),

@@ -13,6 +13,7 @@ use std::collections::{BTreeMap, BTreeSet};
 use deixis_panda::collision::arm_capsules;
 use deixis_panda::kinematics::forward;
 use deixis_runtime::{Component, ComponentError, Context, Incoming};
+use deixis_schemas::{streams, EventKind};
 use deixis_schemas::{
     Calibration, CameraImage, Color, CubePrimitive, Envelope, FoxglovePose, Quaternion, RobotState,
     SceneEntity, SceneEntityDeletion, SceneObject, SceneObjects, SceneUpdate, TextPrimitive,
@@ -514,11 +515,11 @@ impl Component for SceneAgent {
 
     fn subscriptions(&self) -> Vec<String> {
         vec![
-            "calibration".into(),
-            "camera/*/depth".into(),
-            "camera/*/rgb".into(),
-            "detector/objects".into(),
-            "robot/state".into(),
+            streams::CALIBRATION.subscription(),
+            streams::CAMERA_DEPTH.subscription(),
+            streams::CAMERA_RGB.subscription(),
+            streams::DETECTOR_OBJECTS.subscription(),
+            streams::ROBOT_STATE.subscription(),
         ]
     }
 
@@ -529,31 +530,28 @@ impl Component for SceneAgent {
                 format!("{} message {}: {e}", input.stream, input.envelope.seq),
             )
         };
-        if input.stream == "calibration" {
+        if streams::CALIBRATION.is(&input.stream) {
             let c: Calibration = input.decode().map_err(bad)?;
             self.cameras = c.cameras.iter().map(Camera::from_calibration).collect();
             return Ok(());
         }
-        if input.stream == "detector/objects" {
+        if streams::DETECTOR_OBJECTS.is(&input.stream) {
             let d: SceneObjects = input.decode().map_err(bad)?;
             self.detected = Some(d);
             return Ok(());
         }
-        if input.stream == "robot/state" {
+        if streams::ROBOT_STATE.is(&input.stream) {
             let s: RobotState = input.decode().map_err(bad)?;
             if s.joint_pos_rad.iter().all(|v| v.is_finite()) {
                 self.robot = Some(s);
             }
             return Ok(());
         }
-        let mut parts = input.stream.split('/');
-        let (Some("camera"), Some(camera), Some(kind)) = (parts.next(), parts.next(), parts.next())
+        let Some((camera, kind @ (EventKind::DepthImage | EventKind::CameraImage))) =
+            EventKind::of_camera_stream(&input.stream)
         else {
             return Ok(());
         };
-        if kind != "depth" && kind != "rgb" {
-            return Ok(());
-        }
         let period_ns = (self.config.period_s * 1e9) as u64;
         let stamp_of = |i: &Incoming| i.envelope.stamp_ns;
         if self
@@ -564,7 +562,7 @@ impl Component for SceneAgent {
         }
         let image: CameraImage = input.decode().map_err(bad)?;
         let stamp = image.timestamp.to_ns();
-        let store = if kind == "depth" {
+        let store = if kind == EventKind::DepthImage {
             &mut self.depth
         } else {
             &mut self.rgb
@@ -578,9 +576,9 @@ impl Component for SceneAgent {
         if complete {
             self.last_ns = Some(stamp);
             if let Some(objects) = self.observe(stamp) {
-                ctx.publish("scene/3d", scene_update(&objects, stamp));
+                ctx.publish(streams::SCENE_3D, scene_update(&objects, stamp));
                 ctx.publish(
-                    "scene/objects",
+                    streams::SCENE_OBJECTS,
                     SceneObjects {
                         envelope: Envelope::default(),
                         frame_stamp_ns: stamp,

@@ -5,6 +5,7 @@
 //! driver (virtual clock).
 
 use deixis_runtime::{Component, ComponentError, Context, Incoming};
+use deixis_schemas::streams;
 use deixis_schemas::{
     Color, CommandFailure, CubePrimitive, CylinderPrimitive, Envelope, EventId, FoxglovePose,
     FrameTransform, FrameTransforms, Pose, Primitive, Quaternion, RobotCommand, RobotResult,
@@ -80,7 +81,7 @@ impl RobotAgent {
             ..Envelope::default()
         };
         ctx.publish(
-            "robot/result",
+            streams::ROBOT_RESULT,
             RobotResult {
                 envelope,
                 command_id,
@@ -104,7 +105,7 @@ impl RobotAgent {
             held_object: s.held_id().map(str::to_string),
             active_command: self.active.as_ref().map(|a| a.command_id),
         };
-        ctx.publish("robot/state", event);
+        ctx.publish(streams::ROBOT_STATE, event);
     }
 
     /// The arm's frames and the arm as cylinders; with the table, fixtures, drawers and
@@ -142,7 +143,7 @@ impl RobotAgent {
             transforms.push(FrameTransform::new(BASE_FRAME, "table", top, now));
         }
         ctx.publish(
-            "robot/tf",
+            streams::ROBOT_TF,
             FrameTransforms {
                 envelope: Envelope::default(),
                 transforms,
@@ -181,7 +182,7 @@ impl RobotAgent {
             update.entities.extend(world_entities(&s.world, now));
             self.shown = Some(s.world.clone());
         }
-        ctx.publish("robot/3d", update);
+        ctx.publish(streams::ROBOT_3D, update);
     }
 }
 
@@ -274,7 +275,7 @@ impl Component for RobotAgent {
     }
 
     fn subscriptions(&self) -> Vec<String> {
-        vec!["robot/command".into()]
+        vec![streams::ROBOT_COMMAND.subscription()]
     }
 
     fn start(&mut self, ctx: &mut Context<'_>) -> Result<(), ComponentError> {
@@ -304,7 +305,7 @@ impl Component for RobotAgent {
                     ..Envelope::default()
                 };
                 ctx.publish(
-                    "robot/say",
+                    streams::ROBOT_SAY,
                     RobotSay {
                         envelope,
                         text: text.clone(),

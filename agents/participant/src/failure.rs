@@ -5,7 +5,7 @@
 //! a planner that phrases its apologies differently is counted the same.
 
 use deixis_runtime::Incoming;
-use deixis_schemas::{Gesture, PlanFailure, PlanProgram, SpeechWords, TrialFailure};
+use deixis_schemas::{EventKind, Gesture, PlanFailure, PlanProgram, SpeechWords, TrialFailure};
 
 /// What one trial's reports said, gathered as they arrive.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -34,20 +34,20 @@ impl TrialWatch {
     /// Takes a report; other streams, and messages that do not decode, are ignored (each
     /// agent's own decoder counts those).
     pub fn observe(&mut self, input: &Incoming) {
-        match input.stream.as_str() {
-            "speech/words" => {
+        match input.kind() {
+            Some(EventKind::SpeechWords) => {
                 if let Ok(w) = input.decode::<SpeechWords>() {
                     self.heard(&w);
                 }
             }
-            "plan/program" => {
+            Some(EventKind::PlanProgram) => {
                 if let Ok(p) = input.decode::<PlanProgram>() {
                     if p.failure.is_some() {
                         self.plan_failure = p.failure;
                     }
                 }
             }
-            "hand/gesture" => {
+            Some(EventKind::Gesture) => {
                 if let Ok(g) = input.decode::<Gesture>() {
                     if g.label != "unknown" && !self.gestures.contains(&g.label) {
                         self.gestures.push(g.label);

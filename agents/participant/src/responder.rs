@@ -12,6 +12,7 @@ use std::collections::BTreeMap;
 use deixis_panda::kinematics::forward;
 use deixis_panda::world::World;
 use deixis_runtime::{Component, ComponentError, Context, Incoming};
+use deixis_schemas::{streams, EventKind};
 use deixis_schemas::{
     Answer, Condition, Envelope, ParticipantAnswer, RobotSay, RobotState, SayKind, SpeechWords,
     StudyTrial, TrialPhase,
@@ -24,9 +25,6 @@ use crate::participant::{pointed_at, Outcome};
 /// Version of the responder's behaviour, part of its build id. 2: the trial's end marker
 /// carries why it failed.
 pub const COMPONENT_VERSION: u32 = 2;
-
-/// The stream recorded trial markers are fed on.
-pub const RECORDED_TRIALS: &str = "recorded/study/trial";
 
 /// The replay-mode participant.
 pub struct Responder {
@@ -78,14 +76,14 @@ impl Component for Responder {
 
     fn subscriptions(&self) -> Vec<String> {
         vec![
-            RECORDED_TRIALS.into(),
-            "robot/state".into(),
-            "robot/say".into(),
-            "speech/words".into(),
-            "robot/command".into(),
-            "robot/result".into(),
-            "plan/program".into(),
-            "hand/gesture".into(),
+            streams::RECORDED_TRIALS.subscription(),
+            streams::ROBOT_STATE.subscription(),
+            streams::ROBOT_SAY.subscription(),
+            streams::SPEECH_WORDS.subscription(),
+            streams::ROBOT_COMMAND.subscription(),
+            streams::ROBOT_RESULT.subscription(),
+            streams::PLAN_PROGRAM.subscription(),
+            streams::HAND_GESTURE.subscription(),
         ]
     }
 
@@ -97,8 +95,8 @@ impl Component for Responder {
             )
         };
         self.watch.observe(input);
-        match input.stream.as_str() {
-            RECORDED_TRIALS => {
+        match input.kind() {
+            Some(EventKind::RecordedTrial) => {
                 let mut marker: StudyTrial = input.decode().map_err(bad)?;
                 marker.envelope = Envelope::default();
                 match marker.phase {
@@ -125,21 +123,21 @@ impl Component for Responder {
                         self.trial = None;
                     }
                 }
-                ctx.publish("study/trial", marker);
+                ctx.publish(streams::STUDY_TRIAL, marker);
             }
-            "robot/state" => {
+            Some(EventKind::RobotState) => {
                 let s: RobotState = input.decode().map_err(bad)?;
                 if s.joint_pos_rad.iter().all(|v| v.is_finite()) {
                     let f = forward(&s.joint_pos_rad).tcp;
                     self.tcp = Some((f.translation.vector, f.rotation * Vector3::z()));
                 }
             }
-            "robot/command" | "robot/result" => self.outcome.observe(input),
-            "speech/words" => {
+            Some(EventKind::RobotCommand | EventKind::RobotResult) => self.outcome.observe(input),
+            Some(EventKind::SpeechWords) => {
                 let words: SpeechWords = input.decode().map_err(bad)?;
                 self.spoken |= self.trial.is_some() && words.is_final;
             }
-            "robot/say" => {
+            Some(EventKind::RobotSay) => {
                 let say: RobotSay = input.decode().map_err(bad)?;
                 let Some(trial) = &self.trial else {
                     return Ok(());
@@ -158,7 +156,7 @@ impl Component for Responder {
                 self.answered = Some(answer);
                 self.outcome.answer(answer);
                 ctx.publish(
-                    "participant/answer",
+                    streams::PARTICIPANT_ANSWER,
                     ParticipantAnswer {
                         envelope: Envelope::default(),
                         answer,
@@ -223,7 +221,8 @@ mod tests {
             text: "open the drawer in row 3, column 6".into(),
             is_final: true,
         };
-        sim.inject(RECORDED_TRIALS, encode(&marker), s).unwrap();
+        sim.inject(streams::RECORDED_TRIALS.name(), encode(&marker), s)
+            .unwrap();
         sim.inject("robot/say", encode(&question(0)), 2 * s)
             .unwrap();
         sim.inject("speech/words", encode(&words), 3 * s).unwrap();

@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 
 use deixis_recordings::{ChannelClass, SessionWriter, WriteOptions};
 use deixis_runtime::SimDriver;
-use deixis_schemas::{Condition, EventKind, Target};
+use deixis_schemas::{streams, Condition, Consent, EventKind, Target};
 use rand::seq::SliceRandom as _;
 use rand::{Rng as _, SeedableRng as _};
 use serde::{Deserialize, Serialize};
@@ -118,9 +118,6 @@ pub struct StudyConfig {
     pub scenes: Vec<Scene>,
 }
 
-/// The stream kinds consent is given for, as session metadata names them (`consent/video`).
-pub const CONSENT_KINDS: [&str; 6] = ["video", "depth", "audio", "transcript", "hand", "robot"];
-
 /// Consent per participant (by pseudonym, `P01`): everyone consents to everything unless
 /// listed. Recorded in each session's metadata (`consent/<kind>`, `consent/withdrawn`);
 /// `deixis export` releases only what was consented and nothing of who withdrew.
@@ -144,24 +141,26 @@ pub struct ConsentConfig {
 }
 
 impl ConsentConfig {
-    /// Whether `participant` consented to releasing `kind` (one of [`CONSENT_KINDS`]).
-    pub fn allows(&self, participant: &str, kind: &str) -> bool {
+    /// Whether `participant` consented to releasing `kind` (one of [`Consent::ASKED`]; never
+    /// for `never`, always for `always`).
+    pub fn allows(&self, participant: &str, kind: Consent) -> bool {
         let list = match kind {
-            "video" => &self.no_video,
-            "depth" => &self.no_depth,
-            "audio" => &self.no_audio,
-            "transcript" => &self.no_transcript,
-            "hand" => &self.no_hand,
-            "robot" => &self.no_robot,
-            _ => return false,
+            Consent::Video => &self.no_video,
+            Consent::Depth => &self.no_depth,
+            Consent::Audio => &self.no_audio,
+            Consent::Transcript => &self.no_transcript,
+            Consent::Hand => &self.no_hand,
+            Consent::Robot => &self.no_robot,
+            Consent::Always => return true,
+            Consent::Never => return false,
         };
         !list.iter().any(|p| p == participant)
     }
 
     /// The `consent/...` metadata of a participant's sessions.
     pub fn metadata(&self, participant: &str) -> BTreeMap<String, String> {
-        let mut meta: BTreeMap<String, String> = CONSENT_KINDS
-            .iter()
+        let mut meta: BTreeMap<String, String> = Consent::ASKED
+            .into_iter()
             .map(|k| {
                 (
                     format!("consent/{k}"),
@@ -750,13 +749,15 @@ fn session(
         if write_error.is_some() {
             return;
         }
-        let topic = format!("deixis/{}/{name}/{}", config.name, m.stream);
+        let topic = deixis_schemas::Key::topic(&config.name, &name, &m.stream);
         let class =
             EventKind::of_stream(&m.stream).map_or(ChannelClass::Unknown, ChannelClass::Known);
-        if m.stream == "calibration" && calibration.is_none() {
+        if streams::CALIBRATION.is(&m.stream) && calibration.is_none() {
             calibration = Some((m.payload.clone(), m.stamp_ns));
         }
-        if m.stream == "study/trial" && m.payload.windows(13).any(|w| w == b"\"phase\":\"end\"") {
+        if streams::STUDY_TRIAL.is(&m.stream)
+            && m.payload.windows(13).any(|w| w == b"\"phase\":\"end\"")
+        {
             trials += 1;
         }
         if let Err(e) = writer

@@ -17,8 +17,9 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::hand::gaussian;
 
-/// The microphone's stream, as `deixis agent mic` names its default microphone.
-pub const MIC_STREAM: &str = "audio/mic0";
+/// The microphone's id (its stream is `audio/mic0`), as `deixis agent mic` names its default
+/// microphone.
+pub const MIC_ID: &str = "mic0";
 /// Samples per second on the microphone (espeak-ng's own rate).
 pub const RATE_HZ: u32 = 22_050;
 /// Samples per chunk: 100 ms, as the microphone agent sends them.

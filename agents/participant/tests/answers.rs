@@ -27,12 +27,12 @@ impl Component for PointingRobot {
         // A real arm publishes its state at 100 Hz; one state ahead of the question is enough
         // here (same-time messages are ordered by stream name, and `robot/say` sorts first).
         let state = common::robot_state(self.q);
-        ctx.publish("robot/state", state);
+        ctx.publish(deixis_schemas::streams::ROBOT_STATE, state);
         Ok(())
     }
     fn handle(&mut self, _input: &Incoming, ctx: &mut Context<'_>) -> Result<(), ComponentError> {
         ctx.publish(
-            "robot/say",
+            deixis_schemas::streams::ROBOT_SAY,
             RobotSay {
                 envelope: Envelope::default(),
                 text: "Is it this one?".into(),

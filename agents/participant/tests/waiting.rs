@@ -47,7 +47,7 @@ impl Component for SlowRobot {
         } else if decode::<ParticipantAnswer>(&input.payload).is_ok_and(|a| a.answer == Answer::Yes)
         {
             ctx.publish(
-                "robot/command",
+                deixis_schemas::streams::ROBOT_COMMAND,
                 RobotCommand {
                     envelope: Envelope::default(),
                     command_id: 7,
@@ -70,13 +70,16 @@ impl Component for SlowRobot {
                 // On the way: joints that change every tick.
                 let mut q = self.q;
                 q[0] += (self.until_ns - now) as f64 / S as f64 * 0.05;
-                ctx.publish("robot/state", common::robot_state(q));
+                ctx.publish(deixis_schemas::streams::ROBOT_STATE, common::robot_state(q));
                 ctx.set_timer(now + S / 10, TICK);
             }
             ASK => {
-                ctx.publish("robot/state", common::robot_state(self.q));
                 ctx.publish(
-                    "robot/say",
+                    deixis_schemas::streams::ROBOT_STATE,
+                    common::robot_state(self.q),
+                );
+                ctx.publish(
+                    deixis_schemas::streams::ROBOT_SAY,
                     RobotSay {
                         envelope: Envelope::default(),
                         text: "Is it this one?".into(),
@@ -86,7 +89,7 @@ impl Component for SlowRobot {
             }
             DONE => {
                 ctx.publish(
-                    "robot/result",
+                    deixis_schemas::streams::ROBOT_RESULT,
                     RobotResult {
                         envelope: Envelope::default(),
                         command_id: 7,

@@ -13,6 +13,7 @@
 
 use deixis_grounding::referent::Method;
 use deixis_runtime::{Component, ComponentError, Context, Incoming};
+use deixis_schemas::{streams, EventKind};
 use deixis_schemas::{
     Answer, Envelope, Gesture, HandState, LlmExchange, ParticipantAnswer, PlanFailure, PlanProgram,
     PlanRequest, PointingRay, Primitive, RobotCommand, RobotResult, SceneObjects, SpeechWords,
@@ -415,7 +416,7 @@ impl PlannerAgent {
         let id = self.next_command;
         self.next_command += 1;
         ctx.publish(
-            "robot/command",
+            streams::ROBOT_COMMAND,
             RobotCommand {
                 envelope: self.envelope(ctx),
                 command_id: id,
@@ -433,7 +434,7 @@ impl PlannerAgent {
     /// program stopped, and why (typed, for the trial's failure cause).
     fn failed(&mut self, ctx: &mut Context<'_>, trial: u64, failure: PlanFailure, detail: String) {
         ctx.publish(
-            "plan/program",
+            streams::PLAN_PROGRAM,
             PlanProgram {
                 envelope: self.envelope(ctx),
                 trial,
@@ -533,7 +534,7 @@ impl PlannerAgent {
             gesture: gesture.clone(),
             scene_labels: self.world.labels(),
         };
-        let request_id = ctx.publish("plan/request", request.clone());
+        let request_id = ctx.publish(streams::PLAN_REQUEST, request.clone());
         let program = match &mut self.backend {
             Backend::Llm(llm) => {
                 // Asked off the event loop: the answer comes back as an `llm/exchange` event
@@ -545,7 +546,7 @@ impl PlannerAgent {
                     ..Envelope::default()
                 };
                 let timed = !ctx.virtual_clock();
-                ctx.offload("llm/exchange", move || {
+                ctx.offload(streams::LLM_EXCHANGE, move || {
                     Ok(Some(llm.exchange(&request, envelope, timed)))
                 });
                 self.awaiting = Some(AwaitedPlan {
@@ -609,7 +610,7 @@ impl PlannerAgent {
             check(&p, &host).map(|()| p)
         });
         ctx.publish(
-            "plan/program",
+            streams::PLAN_PROGRAM,
             PlanProgram {
                 envelope: caused(),
                 trial: self.utterances,
@@ -654,13 +655,13 @@ impl Component for PlannerAgent {
 
     fn subscriptions(&self) -> Vec<String> {
         vec![
-            "speech/words".into(),
-            "robot/result".into(),
-            "participant/answer".into(),
-            "scene/objects".into(),
-            "hand/ray".into(),
-            "hand/gesture".into(),
-            "hand/state".into(),
+            streams::SPEECH_WORDS.subscription(),
+            streams::ROBOT_RESULT.subscription(),
+            streams::PARTICIPANT_ANSWER.subscription(),
+            streams::SCENE_OBJECTS.subscription(),
+            streams::HAND_RAY.subscription(),
+            streams::HAND_GESTURE.subscription(),
+            streams::HAND_STATE.subscription(),
         ]
     }
 
@@ -671,8 +672,8 @@ impl Component for PlannerAgent {
                 format!("{} message {}: {e}", input.stream, input.envelope.seq),
             )
         };
-        match input.stream.as_str() {
-            "speech/words" => {
+        match input.kind() {
+            Some(EventKind::SpeechWords) => {
                 let words: SpeechWords = input.decode().map_err(bad)?;
                 if words.is_final {
                     // A spoken yes or no answers the question the robot asked (whichever comes
@@ -685,13 +686,19 @@ impl Component for PlannerAgent {
                     }
                 }
             }
-            "scene/objects" => {
+            Some(EventKind::SceneObjects) => {
                 self.world.objects = Some(input.decode::<SceneObjects>().map_err(bad)?);
             }
-            "hand/state" => self.world.hands = Some(input.decode::<HandState>().map_err(bad)?),
-            "hand/ray" => self.world.ray(input.decode::<PointingRay>().map_err(bad)?),
-            "hand/gesture" => self.world.gesture(input.decode::<Gesture>().map_err(bad)?),
-            "robot/result" => {
+            Some(EventKind::HandState) => {
+                self.world.hands = Some(input.decode::<HandState>().map_err(bad)?);
+            }
+            Some(EventKind::PointingRay) => {
+                self.world.ray(input.decode::<PointingRay>().map_err(bad)?);
+            }
+            Some(EventKind::Gesture) => {
+                self.world.gesture(input.decode::<Gesture>().map_err(bad)?);
+            }
+            Some(EventKind::RobotResult) => {
                 let result: RobotResult = input.decode().map_err(bad)?;
                 let waiting_for = self.run.as_ref().and_then(|r| r.waiting);
                 if waiting_for == Some(Waiting::Command(result.command_id)) {
@@ -719,7 +726,7 @@ impl Component for PlannerAgent {
                     }
                 }
             }
-            "participant/answer" => {
+            Some(EventKind::ParticipantAnswer) => {
                 let answer: ParticipantAnswer = input.decode().map_err(bad)?;
                 self.answered(answer.answer, ctx);
             }
@@ -740,13 +747,13 @@ impl Component for PlannerAgent {
         answer: &Incoming,
         ctx: &mut Context<'_>,
     ) -> Result<(), ComponentError> {
-        if answer.stream != "llm/exchange" {
+        if !streams::LLM_EXCHANGE.is(&answer.stream) {
             return Ok(());
         }
         let exchange: LlmExchange = answer.decode().map_err(|e| {
             ComponentError::new(
                 "planner",
-                format!("llm/exchange {}: {e}", answer.envelope.seq),
+                format!("{} {}: {e}", answer.stream, answer.envelope.seq),
             )
         })?;
         let Some(awaited) = self

@@ -13,6 +13,7 @@ use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use deixis_runtime::{Context, Stopwatch};
+use deixis_schemas::streams;
 use deixis_schemas::{Envelope, LlmExchange, LlmParameters, PlanRequest};
 use serde::Deserialize;
 use sha2::Digest;
@@ -460,7 +461,7 @@ impl ProgramSource for Llm {
     fn program(&mut self, request: &PlanRequest, ctx: &mut Context<'_>) -> Result<String, String> {
         let exchange = self.exchange(request, Envelope::default(), !ctx.virtual_clock());
         let answer = exchange_program(&exchange).map_err(|e| e.to_string());
-        ctx.publish("llm/exchange", exchange);
+        ctx.publish(streams::LLM_EXCHANGE, exchange);
         answer
     }
 }
@@ -532,7 +533,7 @@ impl ProgramSource for Recorded {
             Some(e) => {
                 let mut again = e.clone();
                 again.envelope = Envelope::default();
-                ctx.publish("llm/exchange", again);
+                ctx.publish(streams::LLM_EXCHANGE, again);
                 extract_program(&e.response).map_err(|e| e.to_string())
             }
             None => match &mut self.fallback {

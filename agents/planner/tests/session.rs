@@ -161,7 +161,7 @@ impl deixis_runtime::Component for Speaker {
         &mut self,
         ctx: &mut deixis_runtime::Context<'_>,
     ) -> Result<(), deixis_runtime::ComponentError> {
-        ctx.publish("speech/words", self.0.clone());
+        ctx.publish(deixis_schemas::streams::SPEECH_WORDS, self.0.clone());
         Ok(())
     }
     fn handle(

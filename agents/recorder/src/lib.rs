@@ -75,7 +75,7 @@ impl RecorderConfig {
     pub fn new(out: PathBuf) -> Self {
         Self {
             out,
-            key: "deixis/**".into(),
+            key: deixis_schemas::key::EVERYTHING.into(),
             duration: None,
             write: WriteOptions::default(),
             session: BTreeMap::new(),
@@ -340,8 +340,8 @@ pub fn record_with_status(
             reason: e.to_string(),
             key: config.key.clone(),
         })?;
-    let token =
-        deixis_runtime::announce(session, "recorder").map_err(|e| RecorderError::Subscribe {
+    let token = deixis_runtime::announce(session, deixis_schemas::AgentKind::Recorder.name())
+        .map_err(|e| RecorderError::Subscribe {
             reason: e.to_string(),
             key: config.key.clone(),
         })?;

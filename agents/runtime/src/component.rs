@@ -2,7 +2,7 @@
 
 use std::collections::BTreeMap;
 
-use deixis_schemas::{decode, DecodeError, Envelope, Event, EventId};
+use deixis_schemas::{decode, DecodeError, Envelope, Event, EventId, EventKind, OnStream, Topic};
 use rand_chacha::ChaCha8Rng;
 use serde::de::DeserializeOwned;
 
@@ -46,6 +46,12 @@ impl Incoming {
             envelope,
             payload,
         })
+    }
+
+    /// The kind of event its stream carries, from the table of streams (`None` for a stream
+    /// the table does not know).
+    pub fn kind(&self) -> Option<EventKind> {
+        EventKind::of_stream(&self.stream)
     }
 
     /// Decodes the payload as a typed event.
@@ -172,12 +178,14 @@ impl Context<'_> {
     /// jobs run in order on a worker thread of its own, so a slow one holds up nothing but the
     /// jobs after it, and the result is stamped when it is published. Under the
     /// [`crate::SimDriver`] the job runs at once, at the same virtual time: deterministic.
-    pub fn offload<T, F>(&mut self, stream: &str, job: F)
+    // A topic made at the call site (`streams::CAMERA_RGB.of(id)`) is handed over whole.
+    #[allow(clippy::needless_pass_by_value)]
+    pub fn offload<T, F>(&mut self, stream: impl OnStream<T>, job: F)
     where
         T: Event + Send + 'static,
         F: FnOnce() -> Result<Option<T>, String> + Send + 'static,
     {
-        let stream = stream.to_string();
+        let stream: Topic<T> = stream.topic();
         self.offloads.push(Offload {
             cause: self.cause.clone(),
             job: Box::new(move || {
@@ -199,9 +207,13 @@ impl Context<'_> {
         self.state.virtual_clock
     }
 
-    /// Publishes an event on a session-relative stream. The envelope's source, build, stream,
-    /// sequence and stamp are filled in; its causes default to the input being handled.
-    pub fn publish<T: Event>(&mut self, stream: &str, mut event: T) -> EventId {
+    /// Publishes an event on one of its type's streams (a [`deixis_schemas::Stream`] or a
+    /// member of a family). The envelope's source, build, stream, sequence and stamp are
+    /// filled in; its causes default to the input being handled.
+    // A topic made at the call site (`streams::CAMERA_RGB.of(id)`) is handed over whole.
+    #[allow(clippy::needless_pass_by_value)]
+    pub fn publish<T: Event>(&mut self, stream: impl OnStream<T>, mut event: T) -> EventId {
+        let stream = stream.stream_name();
         let seq = self.state.next_seq.entry(stream.to_string()).or_insert(0);
         let envelope = event.envelope_mut();
         envelope.source.clone_from(&self.state.source);

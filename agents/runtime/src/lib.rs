@@ -11,6 +11,7 @@ mod config;
 mod error;
 #[cfg(feature = "live")]
 mod live;
+mod oneshot;
 pub mod pool;
 pub mod process;
 mod seed;
@@ -22,8 +23,9 @@ pub use error::RuntimeError;
 #[cfg(feature = "live")]
 pub use live::{
     announce, clock_skew_ns, open_session, set_clock_skew_ns, wait_for_role, wall_clock_ns,
-    LiveDriver, LiveStats, StopFlag, LATCHED_STREAMS,
+    LiveDriver, LiveStats, StopFlag,
 };
+pub use oneshot::OneShot;
 pub use seed::{component_rng, stable_hash};
 pub use sim::{SimDriver, SimError, KEPT_ERRORS};
 

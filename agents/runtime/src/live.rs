@@ -57,7 +57,7 @@ pub fn announce(
     session: &zenoh::Session,
     role: &str,
 ) -> Result<zenoh::liveliness::LivelinessToken, RuntimeError> {
-    let key = format!("deixis/@{role}/{}", session.zid());
+    let key = deixis_schemas::Key::role(role, &session.zid().to_string());
     session
         .liveliness()
         .declare_token(&key)
@@ -75,7 +75,7 @@ pub fn wait_for_role(
     role: &str,
     timeout: Duration,
 ) -> Result<bool, RuntimeError> {
-    let key = format!("deixis/@{role}/*");
+    let key = deixis_schemas::Key::role(role, "*");
     let deadline = wall_clock_ns() + timeout.as_nanos() as u64;
     loop {
         let replies = session
@@ -97,11 +97,6 @@ pub fn wait_for_role(
         std::thread::sleep(Duration::from_millis(100));
     }
 }
-
-/// Streams whose latest message a late joiner needs (an agent restarted mid-session): the
-/// live driver that publishes one serves its latest message from a Zenoh queryable on the
-/// same key, and a driver whose component subscribes to one asks for it at start.
-pub const LATCHED_STREAMS: &[&str] = &["calibration"];
 
 /// Set to stop a live driver or recorder (from a signal handler, a timer, a test).
 #[derive(Clone, Debug, Default)]
@@ -300,7 +295,7 @@ impl LiveDriver {
         let mut subscribers = Vec::new();
         for (index, component) in self.components.iter().enumerate() {
             for pattern in component.subscriptions() {
-                let key = format!("deixis/{}/{}/{pattern}", self.study, self.session_name);
+                let key = deixis_schemas::Key::topic(&self.study, &self.session_name, &pattern);
                 let tx = tx.clone();
                 let (queued, dropped) = (queued_frames.clone(), dropped_frames.clone());
                 let subscriber = self
@@ -337,10 +332,10 @@ impl LiveDriver {
         // Late joiners: what was published once before this process started.
         for (index, component) in self.components.iter().enumerate() {
             for pattern in component.subscriptions() {
-                if !LATCHED_STREAMS.contains(&pattern.as_str()) {
+                if !is_latched(&pattern) {
                     continue;
                 }
-                let key = format!("deixis/{}/{}/{pattern}", self.study, self.session_name);
+                let key = deixis_schemas::Key::topic(&self.study, &self.session_name, &pattern);
                 let Ok(replies) = self
                     .session
                     .get(&key)
@@ -546,11 +541,8 @@ impl LiveDriver {
         stats: &mut LiveStats,
     ) -> Result<(), RuntimeError> {
         for message in outputs.drain(..) {
-            let key = format!(
-                "deixis/{}/{}/{}",
-                self.study, self.session_name, message.stream
-            );
-            if LATCHED_STREAMS.contains(&message.stream.as_str()) {
+            let key = deixis_schemas::Key::topic(&self.study, &self.session_name, &message.stream);
+            if is_latched(&message.stream) {
                 latched.keep(&self.session, &key, &message.payload)?;
             }
             if !publishers.contains_key(&key) {
@@ -591,27 +583,31 @@ fn is_frame(stream: &str) -> bool {
     deixis_schemas::EventKind::of_stream(stream).is_some_and(deixis_schemas::EventKind::is_image)
 }
 
-/// Camera frames are dropped when the network or a subscriber cannot keep up (the recorder's
-/// sequence-gap count records each one); every other stream blocks, so a command, a result or
-/// a plan is never lost and never waits behind a frame that is.
-fn congestion(stream: &str) -> CongestionControl {
-    if deixis_schemas::EventKind::of_stream(stream).is_some_and(deixis_schemas::EventKind::is_image)
-    {
-        CongestionControl::Drop
-    } else {
-        CongestionControl::Block
+/// Whether the table of streams latches a stream (its latest message served to late
+/// joiners).
+fn is_latched(stream: &str) -> bool {
+    deixis_schemas::stream::spec_of(stream).is_some_and(|s| s.latched)
+}
+
+/// The table's congestion: camera frames are dropped when the network or a subscriber cannot
+/// keep up (the recorder's sequence-gap count records each one); every other stream blocks,
+/// so a command, a result or a plan is never lost and never waits behind a frame that is.
+/// A stream the table does not know blocks.
+pub(crate) fn congestion(stream: &str) -> CongestionControl {
+    match deixis_schemas::stream::spec_of(stream).map(|s| s.congestion) {
+        Some(deixis_schemas::Congestion::Drop) => CongestionControl::Drop,
+        _ => CongestionControl::Block,
     }
 }
 
-/// Zenoh keeps a queue per priority: a robot command or result never waits behind frames.
-/// Everything else shares one priority, so a camera's hands never overtake its depth image
-/// (the hand agent lifts each frame's landmarks through that frame's depth).
-fn priority(stream: &str) -> zenoh::qos::Priority {
+/// The table's priority: zenoh keeps a queue per priority, so a robot command or result never
+/// waits behind frames. Everything else shares one priority, so a camera's hands never
+/// overtake its depth image (the hand agent lifts each frame's landmarks through that
+/// frame's depth).
+pub(crate) fn priority(stream: &str) -> zenoh::qos::Priority {
     use zenoh::qos::Priority;
-    match deixis_schemas::EventKind::of_stream(stream) {
-        Some(deixis_schemas::EventKind::RobotCommand | deixis_schemas::EventKind::RobotResult) => {
-            Priority::RealTime
-        }
+    match deixis_schemas::stream::spec_of(stream).map(|s| s.priority) {
+        Some(deixis_schemas::Priority::RealTime) => Priority::RealTime,
         _ => Priority::Data,
     }
 }

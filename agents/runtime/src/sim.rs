@@ -307,7 +307,7 @@ impl SimDriver {
 
 #[cfg(test)]
 mod tests {
-    use deixis_schemas::{Envelope, RobotSay, SayKind};
+    use deixis_schemas::{streams, Envelope, RobotSay, SayKind};
     use rand::Rng;
 
     use super::*;
@@ -337,7 +337,7 @@ mod tests {
         fn on_timer(&mut self, _: u64, ctx: &mut Context<'_>) -> Result<(), ComponentError> {
             let n: u32 = ctx.rng().gen_range(0..1000);
             ctx.publish(
-                "robot/say",
+                streams::ROBOT_SAY,
                 RobotSay {
                     envelope: Envelope::default(),
                     text: n.to_string(),
@@ -378,7 +378,7 @@ mod tests {
                 .map_err(|e| ComponentError::new("echo", e.to_string()))?;
             if say.kind == SayKind::Statement {
                 ctx.publish(
-                    "robot/say",
+                    streams::ROBOT_SAY,
                     RobotSay {
                         envelope: Envelope::default(),
                         text: say.text,
@@ -436,7 +436,7 @@ mod tests {
             "offloader/1".into()
         }
         fn subscriptions(&self) -> Vec<String> {
-            vec!["robot/say".into()]
+            vec![streams::ROBOT_SAY.subscription()]
         }
         fn handle(
             &mut self,
@@ -447,16 +447,19 @@ mod tests {
                 .decode::<RobotSay>()
                 .map(|s| s.text)
                 .unwrap_or_default();
-            ctx.offload("plan/say", move || {
-                if text == "fail" {
-                    return Err("the job failed".into());
-                }
-                Ok(Some(RobotSay {
-                    envelope: Envelope::default(),
-                    text: format!("heard {text}"),
-                    kind: SayKind::Statement,
-                }))
-            });
+            ctx.offload(
+                deixis_schemas::Topic::<RobotSay>::unlisted("plan/say"),
+                move || {
+                    if text == "fail" {
+                        return Err("the job failed".into());
+                    }
+                    Ok(Some(RobotSay {
+                        envelope: Envelope::default(),
+                        text: format!("heard {text}"),
+                        kind: SayKind::Statement,
+                    }))
+                },
+            );
             Ok(())
         }
         fn on_answer(
@@ -494,7 +497,7 @@ mod tests {
         let say = RobotSay {
             envelope: Envelope {
                 source: "x".into(),
-                stream: "robot/say".into(),
+                stream: streams::ROBOT_SAY.subscription(),
                 ..Envelope::default()
             },
             text: "fail".into(),

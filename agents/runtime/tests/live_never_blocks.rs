@@ -116,7 +116,7 @@ impl Component for Asker {
     }
     fn handle(&mut self, _input: &Incoming, ctx: &mut Context<'_>) -> Result<(), ComponentError> {
         if self.seen.fetch_add(1, Ordering::SeqCst) == 0 {
-            ctx.offload("robot/say", || {
+            ctx.offload(deixis_schemas::streams::ROBOT_SAY, || {
                 std::thread::sleep(Duration::from_secs(3));
                 Ok(Some(deixis_schemas::RobotSay {
                     envelope: Envelope::default(),

@@ -6,6 +6,7 @@
 //! ray-cast cameras of a synthetic study are a different agent.
 
 use deixis_runtime::{Component, ComponentError, Context, Incoming};
+use deixis_schemas::streams;
 use deixis_schemas::{
     Calibration, CameraCalibration, CameraHands, CameraImage, Envelope, FoxgloveTime, Gesture,
     Hand2D, Hand3D, HandState, Handedness, Intrinsics, Landmark2D, Pose, SpeechWords, Word,
@@ -162,8 +163,8 @@ impl FakeSensors {
             };
             let rgb = image(RGB_ENCODING, intrinsics.width * 3, self.rgb.clone());
             let depth = image(DEPTH_ENCODING, intrinsics.width * 2, self.depth.clone());
-            ctx.publish(&format!("camera/{camera}/rgb"), rgb);
-            ctx.publish(&format!("camera/{camera}/depth"), depth);
+            ctx.publish(streams::CAMERA_RGB.of(camera), rgb);
+            ctx.publish(streams::CAMERA_DEPTH.of(camera), depth);
             let mut landmarks = [Landmark2D::default(); LANDMARK_COUNT];
             for (i, l) in landmarks.iter_mut().enumerate() {
                 *l = Landmark2D {
@@ -183,7 +184,7 @@ impl FakeSensors {
                     landmarks,
                 }],
             };
-            ctx.publish(&format!("camera/{camera}/hands"), hands);
+            ctx.publish(streams::CAMERA_HANDS.of(camera), hands);
         }
         let state = HandState {
             envelope: Envelope::default(),
@@ -195,7 +196,7 @@ impl FakeSensors {
                 cameras: (0..self.config.cameras).map(|c| c.to_string()).collect(),
             }],
         };
-        ctx.publish("hand/state", state);
+        ctx.publish(streams::HAND_STATE, state);
         let every = (self.config.utterance_every_s * self.config.rate_hz).max(1.0) as u64;
         if self.frame % every == every / 2 {
             let words: Vec<Word> = ["give", "me", "that", "tool"]
@@ -210,7 +211,7 @@ impl FakeSensors {
                 .collect();
             let text = "give me that tool".to_string();
             ctx.publish(
-                "speech/words",
+                streams::SPEECH_WORDS,
                 SpeechWords {
                     envelope: Envelope::default(),
                     utterance: self.frame / every,
@@ -220,7 +221,7 @@ impl FakeSensors {
                 },
             );
             ctx.publish(
-                "hand/gesture",
+                streams::HAND_GESTURE,
                 Gesture {
                     envelope: Envelope::default(),
                     handedness: Handedness::Right,
@@ -267,7 +268,7 @@ impl Component for FakeSensors {
             })
             .collect();
         ctx.publish(
-            "calibration",
+            streams::CALIBRATION,
             Calibration {
                 envelope: Envelope::default(),
                 cameras,

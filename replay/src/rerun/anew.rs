@@ -11,23 +11,32 @@ use deixis_grounding::referent::Method;
 use deixis_participant::responder::Responder;
 use deixis_participant::Scene;
 use deixis_runtime::Component;
-use deixis_schemas::{Answer, AsrExchange, LlmExchange};
+use deixis_schemas::{AgentKind, Answer, AsrExchange, EventKind, LlmExchange};
 
 use super::ReplayError;
 use crate::pipeline::{self, PlannerImpl, Swaps};
 
-/// Streams each component publishes.
-pub(super) fn producer(stream: &str) -> &'static str {
-    match stream {
-        "hand/state" | "hand/gesture" | "hand/ray" | "hand/3d" => "hand",
-        "scene/objects" | "scene/3d" => "scene",
-        "plan/request" | "plan/program" | "llm/exchange" | "robot/command" => "planner",
-        "robot/result" | "robot/state" | "robot/say" | "robot/tf" | "robot/3d" => "robot",
-        "participant/answer" | "study/trial" => "responder",
-        "speech/words" | "asr/exchange" => "speech",
-        s if s.starts_with("camera/") && s.ends_with("/hands") => "landmarks",
-        _ => "sensors",
-    }
+/// The agent kinds a re-run can run anew (the Panda as the simulated one, the responder in
+/// the participant's place).
+const RERUNNABLE: [AgentKind; 7] = [
+    AgentKind::Hand,
+    AgentKind::Scene,
+    AgentKind::Planner,
+    AgentKind::Panda,
+    AgentKind::Responder,
+    AgentKind::Speech,
+    AgentKind::Landmarks,
+];
+
+/// The component that makes a stream in a re-run: the first of the stream's producers in the
+/// table of streams that a re-run can run anew; `None` for what only the sensors, the
+/// participant or the lab make (kept as recorded), or a stream the table does not know.
+pub(super) fn producer(stream: &str) -> Option<AgentKind> {
+    deixis_schemas::stream::spec_of(stream)?
+        .producers
+        .iter()
+        .copied()
+        .find(|kind| RERUNNABLE.contains(kind))
 }
 
 /// The components that run, with their names as the provenance gives them.
@@ -60,11 +69,11 @@ impl Anew {
         swaps: &Swaps,
         streams: &[String],
     ) -> Result<Self, ReplayError> {
-        let has = |p: &str| streams.iter().any(|s| producer(s) == p);
-        let needs = |swap: &str, what: &str, prefix: &str, suffix: &str| {
+        let has = |p: AgentKind| streams.iter().any(|s| producer(s) == Some(p));
+        let needs = |swap: &str, what: &str, kind: EventKind| {
             if streams
                 .iter()
-                .any(|s| s.starts_with(prefix) && s.ends_with(suffix))
+                .any(|s| EventKind::of_stream(s) == Some(kind))
             {
                 Ok(())
             } else {
@@ -80,20 +89,18 @@ impl Anew {
             needs(
                 "landmarks=mediapipe",
                 "camera/*/rgb frames",
-                "camera/",
-                "/rgb",
+                EventKind::CameraImage,
             )?;
         }
         if let Some(s) = &swaps.speech {
             needs(
                 &format!("speech={}", s.name()),
                 "microphone audio (audio/*; a study records it with `[speech] audio = true`)",
-                "audio/",
-                "",
+                EventKind::AudioChunk,
             )?;
         }
-        let hand = swaps.hand.is_some() || landmarks || !has("hand");
-        let scene = swaps.scene || !has("scene");
+        let hand = swaps.hand.is_some() || landmarks || !has(AgentKind::Hand);
+        let scene = swaps.scene || !has(AgentKind::Scene);
         let planner = swaps.planner.is_some()
             || swaps.llm.is_some()
             || swaps.recorded.is_some()
@@ -101,7 +108,7 @@ impl Anew {
             || hand
             || scene
             || speech
-            || !has("planner");
+            || !has(AgentKind::Planner);
         Ok(Self {
             hand,
             scene,
@@ -115,12 +122,12 @@ impl Anew {
     /// dropped, to be produced again).
     pub(super) fn runs(self, stream: &str) -> bool {
         match producer(stream) {
-            "hand" => self.hand,
-            "scene" => self.scene,
-            "planner" => self.planner,
-            "robot" | "responder" => true,
-            "landmarks" => self.landmarks,
-            "speech" => self.speech,
+            Some(AgentKind::Hand) => self.hand,
+            Some(AgentKind::Scene) => self.scene,
+            Some(AgentKind::Planner) => self.planner,
+            Some(AgentKind::Panda | AgentKind::Responder) => true,
+            Some(AgentKind::Landmarks) => self.landmarks,
+            Some(AgentKind::Speech) => self.speech,
             _ => false,
         }
     }

@@ -5,7 +5,8 @@ use std::collections::{BTreeMap, VecDeque};
 use std::path::PathBuf;
 
 use deixis_schemas::{
-    decode, ParticipantAnswer, PlanProgram, Primitive, RobotCommand, StudyTrial, TrialPhase,
+    decode, AgentKind, EventKind, ParticipantAnswer, PlanProgram, Primitive, RobotCommand,
+    StudyTrial, TrialPhase,
 };
 use serde::Serialize;
 
@@ -103,10 +104,11 @@ pub struct SessionDiff {
 /// Streams compared for the first divergence (robot state is implied by commands; per-frame
 /// landmarks by the gestures they make).
 fn compared(stream: &str) -> bool {
+    use EventKind::{HandState, ObjectScene, RayScene, RobotScene, RobotState, RobotTransforms};
     !matches!(
-        stream,
-        "robot/state" | "hand/state" | "robot/tf" | "robot/3d" | "scene/3d" | "hand/3d"
-    ) && !matches!(producer(stream), "sensors" | "landmarks")
+        EventKind::of_stream(stream),
+        Some(RobotState | HandState | RobotTransforms | RobotScene | ObjectScene | RayScene)
+    ) && !matches!(producer(stream), None | Some(AgentKind::Landmarks))
 }
 
 fn content(payload: &[u8]) -> String {
@@ -184,8 +186,8 @@ impl Collector {
             self.events
                 .push_back((stream.to_string(), stamp_ns, causes, content(payload)));
         }
-        match stream {
-            "study/trial" => {
+        match EventKind::of_stream(stream) {
+            Some(EventKind::StudyTrial) => {
                 if let Ok(m) = decode::<StudyTrial>(payload) {
                     let key = m.trial;
                     match m.phase {
@@ -204,7 +206,7 @@ impl Collector {
                     }
                 }
             }
-            "plan/program" => {
+            Some(EventKind::PlanProgram) => {
                 if let (Some(k), Ok(p)) = (self.current, decode::<PlanProgram>(payload)) {
                     // A planner's report of no program (or of its program's failure) is no
                     // program; the cause is on the trial's end marker.
@@ -213,7 +215,7 @@ impl Collector {
                     }
                 }
             }
-            "robot/command" => {
+            Some(EventKind::RobotCommand) => {
                 if let (Some(k), Ok(c)) = (self.current, decode::<RobotCommand>(payload)) {
                     if let (Some((_, s)), Primitive::PointAtPos { pos_m }) =
                         (self.trials.get_mut(&k), c.primitive)
@@ -222,7 +224,7 @@ impl Collector {
                     }
                 }
             }
-            "participant/answer" => {
+            Some(EventKind::ParticipantAnswer) => {
                 if let (Some(k), Ok(a)) = (self.current, decode::<ParticipantAnswer>(payload)) {
                     if let Some((_, s)) = self.trials.get_mut(&k) {
                         s.counterfactual |= a.counterfactual;

@@ -24,11 +24,12 @@ use std::cmp::Reverse;
 use std::collections::{BTreeMap, BinaryHeap};
 use std::path::{Path, PathBuf};
 
-use deixis_participant::responder::RECORDED_TRIALS;
 use deixis_participant::{Scene, StudyConfig};
-use deixis_recordings::{ChannelClass, MappedFile, SessionWriter, WriteOptions, SESSION_METADATA};
+use deixis_recordings::{
+    ChannelClass, MappedFile, SessionMeta, SessionWriter, WriteOptions, SESSION_METADATA,
+};
 use deixis_runtime::SimDriver;
-use deixis_schemas::EventKind;
+use deixis_schemas::{streams, EventKind};
 
 pub use diff::{Divergence, SessionDiff, TrialDiff, TrialSummary};
 
@@ -114,8 +115,11 @@ fn feed(
     recorded.see(&p.stream, &p.data, at);
     sim.run_until(at.saturating_sub(1), &mut |o| out.component(o));
     align(recorded, &mut out.replayed, &mut out.first_divergence, runs);
-    if p.stream == "study/trial" {
-        if sim.inject(RECORDED_TRIALS, p.data, at).is_err() {
+    if streams::STUDY_TRIAL.is(&p.stream) {
+        if sim
+            .inject(streams::RECORDED_TRIALS.name(), p.data, at)
+            .is_err()
+        {
             out.rejected += 1;
         }
         return;
@@ -123,7 +127,7 @@ fn feed(
     if runs(&p.stream) {
         return;
     }
-    if p.stream == "calibration" && calibration.is_none() {
+    if streams::CALIBRATION.is(&p.stream) && calibration.is_none() {
         *calibration = Some((p.data.clone(), at));
     }
     // Kept: fed to the components that run, and copied as recorded.
@@ -151,12 +155,12 @@ pub(crate) fn stream_of(topic: &str) -> Option<&str> {
     deixis_schemas::Key::stream_of(topic)
 }
 
-fn scene_of(meta: &BTreeMap<String, String>, path: &Path) -> Result<Scene, ReplayError> {
-    let name = meta.get("scene").ok_or_else(|| ReplayError::Input {
+fn scene_of(meta: &SessionMeta, path: &Path) -> Result<Scene, ReplayError> {
+    let name = meta.scene.as_ref().ok_or_else(|| ReplayError::Input {
         path: path.into(),
         reason: "no scene in the session metadata: not a deixis study session".into(),
     })?;
-    if let Some(config) = meta.get("config") {
+    if let Some(config) = &meta.config {
         if let Ok(c) = StudyConfig::parse(config, "recorded study config") {
             if let Some(s) = c.scenes.into_iter().find(|s| &s.name == name) {
                 return Ok(s);
@@ -223,16 +227,11 @@ pub fn replay_all(
 fn session_of(
     input: &Path,
     info: &deixis_recordings::FileInfo,
-) -> Result<(BTreeMap<String, String>, Scene), ReplayError> {
-    let meta: BTreeMap<String, String> = info
-        .metadata
-        .iter()
-        .find(|(n, _)| n == SESSION_METADATA)
-        .map(|(_, m)| m.clone())
-        .ok_or_else(|| ReplayError::Input {
-            path: input.into(),
-            reason: "no deixis.session metadata".into(),
-        })?;
+) -> Result<(SessionMeta, Scene), ReplayError> {
+    let meta = info.session().ok_or_else(|| ReplayError::Input {
+        path: input.into(),
+        reason: "no deixis.session metadata".into(),
+    })?;
     let scene = scene_of(&meta, input)?;
     Ok((meta, scene))
 }
@@ -246,13 +245,13 @@ pub fn replay_session(
     let info = deixis_recordings::info(input)?;
     info.check_schema_versions(input)?;
     let (meta, scene) = session_of(input, &info)?;
-    let study = meta.get("study").cloned().unwrap_or_else(|| "study".into());
-    let session = meta.get("session").cloned().unwrap_or_else(|| {
+    let study = meta.study.clone().unwrap_or_else(|| "study".into());
+    let session = meta.session.clone().unwrap_or_else(|| {
         input
             .file_stem()
             .map_or("session".into(), |s| s.to_string_lossy().into_owned())
     });
-    let seed: u64 = meta.get("seed").and_then(|s| s.parse().ok()).unwrap_or(0);
+    let seed: u64 = meta.seed.unwrap_or(0);
     let streams: Vec<String> = info
         .channels
         .iter()
@@ -273,7 +272,7 @@ pub fn replay_session(
         file.bytes(),
         summary.as_ref(),
         input,
-        Correction::new(swaps.clock, &meta),
+        Correction::new(swaps.clock, &meta.entries),
     )?;
     let (names, components) = anew.components(
         input,
@@ -322,9 +321,11 @@ pub fn replay_session(
     // The recorded images go over whole when nothing that runs needs them (the common case:
     // a planner or referent swap) and this version wrote the file (its image chunks hold
     // image messages only).
-    let images_wanted = ["camera/0/rgb", "camera/0/depth", "camera/0/compressed"]
-        .iter()
-        .any(|s| sim.wanted(s));
+    let images_wanted = info.channels.iter().any(|c| {
+        deixis_schemas::Key::stream_of(&c.topic).is_some_and(|s| {
+            EventKind::of_stream(s).is_some_and(EventKind::is_image) && sim.wanted(s)
+        })
+    });
     let copy_images = !images_wanted && info.library == deixis_recordings::LIBRARY;
     let mut source = summary
         .as_ref()
@@ -348,7 +349,7 @@ pub fn replay_session(
         }
     }
     writer
-        .metadata(SESSION_METADATA, &meta)
+        .metadata(SESSION_METADATA, &meta.entries)
         .map_err(|e| fail(e.to_string()))?;
     writer
         .metadata(
@@ -364,7 +365,7 @@ pub fn replay_session(
         first_divergence: None,
         error: None,
         rejected: 0,
-        prefix: format!("deixis/{study}/{session}/"),
+        prefix: deixis_schemas::Key::session_prefix(&study, &session),
     };
     let mut calibration: Option<(Vec<u8>, u64)> = None;
     let mut last_ns = 0_u64;

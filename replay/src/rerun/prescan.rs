@@ -3,7 +3,9 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use deixis_schemas::{decode, Answer, ParticipantAnswer, PlanProgram, StudyTrial, TrialPhase};
+use deixis_schemas::{
+    decode, Answer, EventKind, ParticipantAnswer, PlanProgram, StudyTrial, TrialPhase,
+};
 
 use super::ReplayError;
 use crate::clock::Correction;
@@ -24,28 +26,28 @@ pub(super) struct Prescan {
 impl Prescan {
     fn see(&mut self, trial: &mut Option<u64>, stream: &str, data: &[u8]) {
         self.correction.see(stream, data);
-        match stream {
-            "study/trial" => {
+        match EventKind::of_stream(stream) {
+            Some(EventKind::StudyTrial) => {
                 if let Ok(t) = decode::<StudyTrial>(data) {
                     *trial = (t.phase == TrialPhase::Start).then_some(t.trial);
                 }
             }
-            "participant/answer" => {
+            Some(EventKind::ParticipantAnswer) => {
                 if let (Some(t), Ok(a)) = (*trial, decode::<ParticipantAnswer>(data)) {
                     self.answers.entry(t).or_insert(a.answer);
                 }
             }
-            "llm/exchange" => {
+            Some(EventKind::LlmExchange) => {
                 if let Ok(e) = decode::<deixis_schemas::LlmExchange>(data) {
                     self.exchanges.push(e);
                 }
             }
-            "asr/exchange" => {
+            Some(EventKind::AsrExchange) => {
                 if let Ok(e) = decode::<deixis_schemas::AsrExchange>(data) {
                     self.asr.push(e);
                 }
             }
-            "plan/program" if self.recorded_planner.is_none() => {
+            Some(EventKind::PlanProgram) if self.recorded_planner.is_none() => {
                 self.recorded_planner = decode::<PlanProgram>(data).ok().map(|p| p.planner);
             }
             _ => {}
@@ -56,8 +58,14 @@ impl Prescan {
 /// The streams [`Prescan`] reads.
 fn prescanned(stream: &str) -> bool {
     matches!(
-        stream,
-        "study/trial" | "participant/answer" | "llm/exchange" | "asr/exchange" | "plan/program"
+        EventKind::of_stream(stream),
+        Some(
+            EventKind::StudyTrial
+                | EventKind::ParticipantAnswer
+                | EventKind::LlmExchange
+                | EventKind::AsrExchange
+                | EventKind::PlanProgram
+        )
     ) || Correction::reads(stream)
 }
 

@@ -61,8 +61,9 @@ pub fn log_session(
     path: &std::path::Path,
 ) -> Result<ViewStats, String> {
     use deixis_schemas::{
-        decode, CameraImage, FoxgloveCalibration, FrameTransforms, HandState, ParticipantAnswer,
-        PlanProgram, PointingRay, RobotSay, RobotState, SceneObjects, SpeechWords, StudyTrial,
+        decode, CameraImage, EventKind, FoxgloveCalibration, FrameTransforms, HandState,
+        ParticipantAnswer, PlanProgram, PointingRay, RobotSay, RobotState, SceneObjects,
+        SpeechWords, StudyTrial,
     };
     // A camera's placement and intrinsics are sent with every frame; logged when they change.
     let mut placed: std::collections::BTreeMap<String, ([f64; 3], [f64; 4])> =
@@ -85,13 +86,14 @@ pub fn log_session(
         })?;
         stats.messages += 1;
         let s = stream_of(&m.channel.topic);
+        let kind = EventKind::of_stream(s);
         rec.set_timestamp_nanos_since_epoch("time", m.log_time as i64);
         let mut log = |entity: String, r: Result<(), rerun::RecordingStreamError>| {
             stats.logged += 1;
             stats.entities.insert(entity);
             r.map_err(|e| e.to_string())
         };
-        if s == "camera/tf" {
+        if kind == Some(EventKind::CameraTransforms) {
             let Ok(tf) = decode::<FrameTransforms>(&m.data) else {
                 continue;
             };
@@ -117,7 +119,7 @@ pub fn log_session(
             }
             continue;
         }
-        if s.starts_with("camera/") && s.ends_with("/calibration") {
+        if kind == Some(EventKind::FoxgloveCalibration) {
             let Ok(c) = decode::<FoxgloveCalibration>(&m.data) else {
                 continue;
             };
@@ -138,7 +140,7 @@ pub fn log_session(
             intrinsics.insert(c.frame_id, v);
             continue;
         }
-        let logged = if s.starts_with("camera/") && (s.ends_with("/rgb") || s.ends_with("/depth")) {
+        let logged = if matches!(kind, Some(EventKind::CameraImage | EventKind::DepthImage)) {
             let Ok(img) = decode::<CameraImage>(&m.data) else {
                 continue;
             };
@@ -164,8 +166,8 @@ pub fn log_session(
             };
             (entity, r)
         } else {
-            match s {
-                "hand/state" => {
+            match kind {
+                Some(EventKind::HandState) => {
                     let Ok(h) = decode::<HandState>(&m.data) else {
                         continue;
                     };
@@ -182,7 +184,7 @@ pub fn log_session(
                         ),
                     )
                 }
-                "hand/ray" => {
+                Some(EventKind::PointingRay) => {
                     let Ok(r) = decode::<PointingRay>(&m.data) else {
                         continue;
                     };
@@ -196,7 +198,7 @@ pub fn log_session(
                         ),
                     )
                 }
-                "scene/objects" => {
+                Some(EventKind::SceneObjects) => {
                     let Ok(o) = decode::<SceneObjects>(&m.data) else {
                         continue;
                     };
@@ -220,7 +222,7 @@ pub fn log_session(
                         ),
                     )
                 }
-                "robot/state" => {
+                Some(EventKind::RobotState) => {
                     let Ok(st) = decode::<RobotState>(&m.data) else {
                         continue;
                     };
@@ -256,23 +258,23 @@ pub fn log_session(
                         ),
                     )
                 }
-                "speech/words" => match decode::<SpeechWords>(&m.data) {
+                Some(EventKind::SpeechWords) => match decode::<SpeechWords>(&m.data) {
                     Ok(w) => text(rec, "text/speech", w.text),
                     Err(_) => continue,
                 },
-                "plan/program" => match decode::<PlanProgram>(&m.data) {
+                Some(EventKind::PlanProgram) => match decode::<PlanProgram>(&m.data) {
                     Ok(p) => text(rec, "text/plan", p.program),
                     Err(_) => continue,
                 },
-                "robot/say" => match decode::<RobotSay>(&m.data) {
+                Some(EventKind::RobotSay) => match decode::<RobotSay>(&m.data) {
                     Ok(r) => text(rec, "text/robot", r.text),
                     Err(_) => continue,
                 },
-                "participant/answer" => match decode::<ParticipantAnswer>(&m.data) {
+                Some(EventKind::ParticipantAnswer) => match decode::<ParticipantAnswer>(&m.data) {
                     Ok(a) => text(rec, "text/answer", format!("{:?}", a.answer)),
                     Err(_) => continue,
                 },
-                "study/trial" => match decode::<StudyTrial>(&m.data) {
+                Some(EventKind::StudyTrial) => match decode::<StudyTrial>(&m.data) {
                     Ok(t) => text(
                         rec,
                         "text/trial",

@@ -1,7 +1,7 @@
 //! A microphone from a file: a WAV played into `audio/<id>` in 100 ms chunks.
 
 use deixis_runtime::{Component, ComponentError, Context, Incoming};
-use deixis_schemas::{AudioChunk, Envelope};
+use deixis_schemas::{streams, AudioChunk, Envelope, Topic};
 
 use super::{Wav, COMPONENT_VERSION};
 
@@ -9,7 +9,7 @@ use super::{Wav, COMPONENT_VERSION};
 /// second of silence so the last utterance ends.
 pub struct WavSource {
     id: String,
-    stream: String,
+    stream: Topic<AudioChunk>,
     wav: Wav,
     chunk: usize,
     next: usize,
@@ -27,7 +27,7 @@ impl WavSource {
         let total = wav.samples.len() / usize::from(wav.channels.max(1)) + wav.rate_hz as usize;
         Self {
             id: format!("mic-{mic}"),
-            stream: format!("audio/{mic}"),
+            stream: streams::AUDIO.of(mic),
             wav,
             chunk,
             next: 0,
@@ -83,7 +83,7 @@ impl Component for WavSource {
         let stamp_ns = self.start_ns + self.ns_of(self.next);
         let stream = self.stream.clone();
         ctx.publish(
-            &stream,
+            stream,
             AudioChunk {
                 envelope: Envelope::default(),
                 stamp_ns,

@@ -17,6 +17,7 @@ use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 
 use deixis_runtime::{Component, ComponentError, Context, Incoming};
+use deixis_schemas::streams;
 use deixis_schemas::{AsrExchange, AsrWord, AudioChunk, Envelope, SpeechWords, Word};
 use sha2::Digest as _;
 
@@ -222,7 +223,7 @@ impl SpeechAgent {
             )
         };
         let Some((url, model)) = self.endpoint.clone() else {
-            ctx.offload("speech/words", move || {
+            ctx.offload(streams::SPEECH_WORDS, move || {
                 let heard = recogniser
                     .lock()
                     .map_err(|_| SpeechError::Earlier)
@@ -236,7 +237,7 @@ impl SpeechAgent {
         // are made of it. The component's jobs run in order, so the second finds the first's.
         let answer: Arc<Mutex<Option<Heard>>> = Arc::new(Mutex::new(None));
         let slot = answer.clone();
-        ctx.offload("asr/exchange", move || {
+        ctx.offload(streams::ASR_EXCHANGE, move || {
             let heard = recogniser
                 .lock()
                 .map_err(|_| SpeechError::Earlier)
@@ -263,7 +264,7 @@ impl SpeechAgent {
             }
             Ok(Some(exchange))
         });
-        ctx.offload("speech/words", move || {
+        ctx.offload(streams::SPEECH_WORDS, move || {
             Ok(answer
                 .lock()
                 .ok()
@@ -319,7 +320,7 @@ impl Component for SpeechAgent {
     }
 
     fn subscriptions(&self) -> Vec<String> {
-        vec!["audio/*".into()]
+        vec![streams::AUDIO.subscription()]
     }
 
     fn handle(&mut self, input: &Incoming, ctx: &mut Context<'_>) -> Result<(), ComponentError> {

@@ -18,6 +18,7 @@ use speech::CONFUSIONS;
 use deixis_panda::kinematics::{forward, Joints, READY};
 use deixis_panda::world::World;
 use deixis_runtime::{Component, ComponentError, Context, Incoming};
+use deixis_schemas::{streams, EventKind};
 use deixis_schemas::{
     Answer, Calibration, Condition, Envelope, ParticipantAnswer, RobotSay, RobotState, SayKind,
     SpeechWords, StudyTrial, Target, TrialPhase, Word,
@@ -29,7 +30,7 @@ use crate::camera::{Body, Camera, Renderer};
 use crate::failure::TrialWatch;
 use crate::hand::{gaussian, DetectorModel};
 use crate::scene::Scene;
-use crate::voice::{Microphone, Voice, MIC_STREAM};
+use crate::voice::{Microphone, Voice, MIC_ID};
 
 /// Version of the participant's behaviour, part of its build id. 3: with a voice, answers
 /// are said aloud too. 4: trial markers carry what was said and why a trial failed.
@@ -331,7 +332,7 @@ impl Participant {
         self.said = Some(words.join(" "));
         let mut marker = self.trial_marker(target, TrialPhase::Start, None);
         marker.said.clone_from(&self.said);
-        ctx.publish("study/trial", marker);
+        ctx.publish(streams::STUDY_TRIAL, marker);
         let start = now + 500_000_000;
         // Heard on the microphone too: said as meant (a recogniser may mishear it); when it
         // ends there is when the words end.
@@ -488,7 +489,7 @@ impl Participant {
             self.protocol.condition == Condition::N,
             self.answer_no,
         );
-        ctx.publish("study/trial", marker);
+        ctx.publish(streams::STUDY_TRIAL, marker);
         self.trial += 1;
         if planning_ok == Some(true) || self.attempt + 1 >= self.protocol.max_trials {
             self.target_index += 1;
@@ -527,16 +528,16 @@ impl Component for Participant {
 
     fn subscriptions(&self) -> Vec<String> {
         let mut streams = vec![
-            "robot/state".into(),
-            "robot/say".into(),
-            "robot/command".into(),
-            "robot/result".into(),
-            "speech/words".into(),
-            "plan/program".into(),
-            "hand/gesture".into(),
+            streams::ROBOT_STATE.subscription(),
+            streams::ROBOT_SAY.subscription(),
+            streams::ROBOT_COMMAND.subscription(),
+            streams::ROBOT_RESULT.subscription(),
+            streams::SPEECH_WORDS.subscription(),
+            streams::PLAN_PROGRAM.subscription(),
+            streams::HAND_GESTURE.subscription(),
         ];
         if self.pedal {
-            streams.push("study/pedal".into());
+            streams.push(streams::STUDY_PEDAL.subscription());
         }
         streams
     }
@@ -550,7 +551,7 @@ impl Component for Participant {
                 .map(|r| r.camera().calibration())
                 .collect(),
         };
-        ctx.publish("calibration", calibration);
+        ctx.publish(streams::CALIBRATION, calibration);
         if self.protocol.targets.is_empty() {
             self.phase = Phase::Done;
             return Ok(());
@@ -569,15 +570,16 @@ impl Component for Participant {
 
     fn handle(&mut self, input: &Incoming, ctx: &mut Context<'_>) -> Result<(), ComponentError> {
         self.watch.observe(input);
-        if input.stream == "study/pedal" {
+        let kind = input.kind();
+        if kind == Some(EventKind::Pedal) {
             if self.pedal && self.phase == Phase::Idle {
                 self.start_trial(ctx)?;
             }
-        } else if input.stream == "robot/state" {
+        } else if kind == Some(EventKind::RobotState) {
             let s: RobotState = input.decode().map_err(|e| {
                 ComponentError::new(
                     &self.id,
-                    format!("robot/state message {}: {e}", input.envelope.seq),
+                    format!("{} message {}: {e}", input.stream, input.envelope.seq),
                 )
             })?;
             if s.joint_pos_rad.iter().all(|v| v.is_finite()) {
@@ -589,7 +591,7 @@ impl Component for Participant {
                 let f = forward(&self.robot_q).tcp;
                 self.robot_tcp = Some((f.translation.vector, f.rotation * Vector3::z()));
             }
-        } else if input.stream == "robot/command" || input.stream == "robot/result" {
+        } else if matches!(kind, Some(EventKind::RobotCommand | EventKind::RobotResult)) {
             let was = self.outcome.finished();
             self.outcome.observe(input);
             if !was && self.outcome.finished() && self.phase == Phase::Waiting {
@@ -598,12 +600,12 @@ impl Component for Participant {
                     TIMER_TIMEOUT_BASE + self.trial,
                 );
             }
-        } else if input.stream == "robot/say" {
+        } else if kind == Some(EventKind::RobotSay) {
             self.robot_said_ns = ctx.now_ns();
             let say: RobotSay = input.decode().map_err(|e| {
                 ComponentError::new(
                     &self.id,
-                    format!("robot/say message {}: {e}", input.envelope.seq),
+                    format!("{} message {}: {e}", input.stream, input.envelope.seq),
                 )
             })?;
             if say.kind == SayKind::Question
@@ -623,7 +625,7 @@ impl Component for Participant {
                 self.answered = Some(answer);
                 self.outcome.answer(answer);
                 ctx.publish(
-                    "participant/answer",
+                    streams::PARTICIPANT_ANSWER,
                     ParticipantAnswer {
                         envelope: Envelope::default(),
                         answer,
@@ -647,7 +649,7 @@ impl Component for Participant {
             TIMER_TRIAL if self.phase == Phase::Idle => self.start_trial(ctx)?,
             TIMER_AUDIO => {
                 if let Some(mic) = &mut self.mic {
-                    ctx.publish(MIC_STREAM, mic.chunk());
+                    ctx.publish(streams::AUDIO.of(MIC_ID), mic.chunk());
                     if self.phase != Phase::Done {
                         ctx.set_timer(mic.next_due_ns(), TIMER_AUDIO);
                     }
@@ -661,7 +663,7 @@ impl Component for Participant {
                     // The person's own recogniser: heard as published (a bus does not send a
                     // message back to its publisher).
                     self.watch.heard(&words);
-                    ctx.publish("speech/words", words);
+                    ctx.publish(streams::SPEECH_WORDS, words);
                 }
                 if self.phase == Phase::Instructing {
                     self.phase = Phase::Waiting;

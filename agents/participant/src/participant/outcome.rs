@@ -3,7 +3,7 @@
 
 use deixis_panda::world::World;
 use deixis_runtime::Incoming;
-use deixis_schemas::{Answer, Primitive, RobotCommand, RobotResult, Target};
+use deixis_schemas::{streams, Answer, Primitive, RobotCommand, RobotResult, Target};
 use nalgebra::Vector3;
 
 /// Which candidate the robot's gripper points at: the one nearest the line along the
@@ -62,7 +62,7 @@ impl Outcome {
 
     /// A robot command or result (other streams and undecodable messages are ignored).
     pub fn observe(&mut self, input: &Incoming) {
-        if input.stream == "robot/command" {
+        if streams::ROBOT_COMMAND.is(&input.stream) {
             if let Ok(c) = input.decode::<RobotCommand>() {
                 let goal = matches!(
                     c.primitive,

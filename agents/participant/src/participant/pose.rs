@@ -6,6 +6,7 @@ use deixis_panda::kinematics::{forward, Joints};
 use deixis_panda::world::Drawer;
 use deixis_panda::world::World;
 use deixis_runtime::Context;
+use deixis_schemas::streams;
 use deixis_schemas::{
     CameraHands, CameraImage, Condition, Envelope, FoxgloveCalibration, FoxgloveTime,
     FrameTransform, FrameTransforms, Handedness, Target, BASE_FRAME, DEPTH_ENCODING, RGB_ENCODING,
@@ -301,17 +302,17 @@ impl Participant {
                 depth.extend_from_slice(&d.to_le_bytes());
             }
             ctx.publish(
-                &format!("camera/{}/rgb", cam.id),
+                streams::CAMERA_RGB.of(&cam.id),
                 image(RGB_ENCODING, k.width * 3, frame.rgb),
             );
             ctx.publish(
-                &format!("camera/{}/depth", cam.id),
+                streams::CAMERA_DEPTH.of(&cam.id),
                 image(DEPTH_ENCODING, k.width * 2, depth),
             );
             // Foxglove's 3D panel places the images through the camera's calibration, sent
             // beside each image as ROS does with camera_info.
             ctx.publish(
-                &format!("camera/{}/calibration", cam.id),
+                streams::CAMERA_CALIBRATION.of(&cam.id),
                 FoxgloveCalibration::pinhole(&format!("camera_{}", cam.id), &k, now),
             );
             // Hidden from this camera by the scene, the robot, or the person's own arm (the
@@ -326,7 +327,7 @@ impl Participant {
                     detect(cam, &hand, &self.protocol.detector, &occluded, ctx.rng())
                 };
             ctx.publish(
-                &format!("camera/{}/hands", cam.id),
+                streams::CAMERA_HANDS.of(&cam.id),
                 CameraHands {
                     envelope: Envelope::default(),
                     camera_id: cam.id.clone(),
@@ -338,7 +339,7 @@ impl Participant {
         // Where the cameras are (calibrated, so fixed), with every frame set so a viewer that
         // opens the file anywhere has them.
         ctx.publish(
-            "camera/tf",
+            streams::CAMERA_TF,
             FrameTransforms {
                 envelope: Envelope::default(),
                 transforms: self

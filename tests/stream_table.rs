@@ -1,0 +1,479 @@
+//! Issue 40: one table of streams. Every component declares what the table says its kind
+//! consumes; the generated access control grants each agent exactly what the table says its
+//! kind produces and consumes; and no Rust source outside the table and the key module
+//! spells a stream or builds a key by hand.
+
+use std::collections::BTreeSet;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use deixis_runtime::Component;
+use deixis_schemas::stream::{consumed_by, produced_by, SPECS};
+use deixis_schemas::AgentKind;
+
+fn set(streams: impl IntoIterator<Item = impl Into<String>>) -> BTreeSet<String> {
+    streams.into_iter().map(Into::into).collect()
+}
+
+/// Each lab kind's components, built as `deixis agent <kind>` builds them.
+fn components() -> Vec<(AgentKind, Vec<String>)> {
+    use deixis_participant::study::DEFAULT_STUDY;
+    use deixis_participant::{Person, Scene, StudyConfig};
+    let config = StudyConfig::parse(DEFAULT_STUDY, "built-in study").unwrap();
+    let scene = Scene::built_in("fetch_tools").unwrap();
+    let person = Person::steady("P01");
+    let (_, participant) = deixis_participant::session_participant(
+        &config,
+        "p01",
+        &person,
+        &scene,
+        deixis_schemas::Condition::N,
+    );
+    let wav = deixis_grounding::speech::Wav {
+        rate_hz: 16_000,
+        channels: 1,
+        samples: vec![0; 1600],
+    };
+    let recogniser = deixis_grounding::speech::RecordedRecogniser::from_exchanges(vec![
+        deixis_schemas::AsrExchange {
+            envelope: deixis_schemas::Envelope::default(),
+            endpoint: "e".into(),
+            model: "m".into(),
+            audio_hash: "h".into(),
+            utterance_start_ns: 0,
+            words: Vec::new(),
+        },
+    ])
+    .unwrap();
+    let boxed: Vec<(AgentKind, Box<dyn Component>)> = vec![
+        (AgentKind::Participant, Box::new(participant.with_pedal())),
+        (
+            AgentKind::FakeSensors,
+            Box::new(deixis_sensors::FakeSensors::new(
+                deixis_sensors::FakeSensorsConfig::default(),
+            )),
+        ),
+        (
+            AgentKind::Hand,
+            Box::new(deixis_grounding::HandAgent::new()),
+        ),
+        (
+            AgentKind::Scene,
+            Box::new(deixis_grounding::SceneAgent::new(
+                deixis_grounding::scene::SceneConfig::with_objects(Vec::new()),
+            )),
+        ),
+        (
+            AgentKind::Speech,
+            Box::new(deixis_grounding::SpeechAgent::new(Box::new(recogniser))),
+        ),
+        (
+            AgentKind::Mic,
+            Box::new(deixis_grounding::speech::WavSource::new(wav, "mic0")),
+        ),
+        (
+            AgentKind::Planner,
+            Box::new(deixis_planner::PlannerAgent::new()),
+        ),
+        (
+            AgentKind::Panda,
+            Box::new(deixis_panda::RobotAgent::new(
+                scene.world(),
+                deixis_panda::Safety::default(),
+            )),
+        ),
+        (
+            AgentKind::Responder,
+            Box::new(deixis_participant::responder::Responder::new(
+                scene.world(),
+                std::collections::BTreeMap::new(),
+            )),
+        ),
+    ];
+    let mut out: Vec<(AgentKind, Vec<String>)> = boxed
+        .into_iter()
+        .map(|(kind, c)| (kind, c.subscriptions()))
+        .collect();
+    // The landmark agent's models are not needed to know what it reads.
+    out.push((
+        AgentKind::Landmarks,
+        deixis_grounding::mediapipe::LandmarkAgent::streams(),
+    ));
+    out
+}
+
+#[test]
+fn every_component_subscribes_to_what_the_table_says_its_kind_consumes() {
+    let built = components();
+    for kind in AgentKind::ALL {
+        let declared: Vec<&Vec<String>> = built
+            .iter()
+            .filter(|(k, _)| k == kind)
+            .map(|(_, s)| s)
+            .collect();
+        match (kind, declared.as_slice()) {
+            // Not components: the recorder takes everything, the supervisor nothing of a
+            // session's; the experimenter's console (not a component) waits for trial markers.
+            (AgentKind::Recorder | AgentKind::Supervisor, []) => {
+                assert!(consumed_by(*kind).is_empty(), "{kind}");
+            }
+            (AgentKind::Experimenter, []) => {
+                assert_eq!(
+                    consumed_by(*kind),
+                    [deixis_schemas::streams::STUDY_TRIAL.name()]
+                );
+            }
+            (_, [subscriptions]) => assert_eq!(
+                set(subscriptions.iter().cloned()),
+                set(consumed_by(*kind)),
+                "{kind}: its subscriptions against the table's consumers"
+            ),
+            _ => panic!("{kind}: no component built for it"),
+        }
+    }
+}
+
+#[test]
+fn a_participant_without_the_pedal_subscribes_to_the_table_but_the_pedal() {
+    use deixis_participant::study::DEFAULT_STUDY;
+    use deixis_participant::{Person, Scene, StudyConfig};
+    let config = StudyConfig::parse(DEFAULT_STUDY, "built-in study").unwrap();
+    let scene = Scene::built_in("open_drawers").unwrap();
+    let (_, participant) = deixis_participant::session_participant(
+        &config,
+        "p01",
+        &Person::steady("P01"),
+        &scene,
+        deixis_schemas::Condition::M,
+    );
+    let mut want = set(consumed_by(AgentKind::Participant));
+    want.remove(deixis_schemas::streams::STUDY_PEDAL.name());
+    assert_eq!(set(participant.subscriptions()), want);
+}
+
+/// The access control's rules of `node` whose messages include `message`, as
+/// session-relative patterns (`deixis/<study>/*/<pattern>`).
+fn granted(acl: &serde_json::Value, node: &str, message: &str, flow: &str) -> BTreeSet<String> {
+    let policy = acl["policies"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|p| p["id"] == format!("policy-{node}"))
+        .unwrap_or_else(|| panic!("no policy for {node}"));
+    let ids: BTreeSet<&str> = policy["rules"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r.as_str().unwrap())
+        .collect();
+    let mut out = BTreeSet::new();
+    for rule in acl["rules"].as_array().unwrap() {
+        let id = rule["id"].as_str().unwrap();
+        let has = |field: &str, v: &str| {
+            rule[field]
+                .as_array()
+                .unwrap()
+                .iter()
+                .any(|m| m.as_str() == Some(v))
+        };
+        if !ids.contains(id) || !has("messages", message) || !has("flows", flow) {
+            continue;
+        }
+        for key in rule["key_exprs"].as_array().unwrap() {
+            let key = key.as_str().unwrap();
+            if let Some(stream) = key.strip_prefix("deixis/giraf/*/") {
+                out.insert(stream.to_string());
+            }
+        }
+    }
+    out
+}
+
+#[test]
+fn the_access_control_grants_each_agent_exactly_its_kinds_streams() {
+    let mut text = String::from(
+        "name = \"lab\"\nstudy = \"giraf\"\n\n[[router]]\nname = \"hub\"\nhost = \"rig\"\nlisten = [\"tcp/127.0.0.1:7447\"]\n\n[[host]]\nname = \"rig\"\nconnect = [\"tcp/127.0.0.1:7447\"]\n\n",
+    );
+    for kind in AgentKind::lab() {
+        let _ = write!(text, "[[agent]]\nkind = \"{kind}\"\nhost = \"rig\"\n\n");
+    }
+    text.push_str("[security]\ncerts = \"certs\"\n");
+    let lab = deixis_lab::Lab::parse(&text, Path::new("lab.toml")).unwrap();
+    let acl = deixis_lab::security::access_control(&lab);
+    for kind in AgentKind::lab() {
+        let name = kind.name();
+        assert_eq!(
+            granted(&acl, name, "put", "ingress"),
+            set(produced_by(kind)),
+            "{name}: puts"
+        );
+        assert_eq!(
+            granted(&acl, name, "declare_subscriber", "ingress"),
+            set(consumed_by(kind)),
+            "{name}: subscriptions"
+        );
+        assert_eq!(
+            granted(&acl, name, "put", "egress"),
+            set(consumed_by(kind)),
+            "{name}: what it receives"
+        );
+    }
+    let experimenter = deixis_lab::security::EXPERIMENTER;
+    assert_eq!(
+        granted(&acl, experimenter, "put", "ingress"),
+        set(produced_by(AgentKind::Experimenter))
+    );
+    for (message, flow) in [("declare_subscriber", "ingress"), ("put", "egress")] {
+        assert_eq!(
+            granted(&acl, experimenter, message, flow),
+            set(consumed_by(AgentKind::Experimenter)),
+            "experimenter: {message} {flow}"
+        );
+    }
+    // No node but the planner commands the robot.
+    for name in AgentKind::lab().map(AgentKind::name).chain([experimenter]) {
+        let commands = granted(&acl, name, "put", "ingress")
+            .contains(deixis_schemas::streams::ROBOT_COMMAND.name());
+        assert_eq!(commands, name == "planner", "{name} may command the robot");
+    }
+    // Every stream a lab agent produces is granted to someone (the detector's is an outside
+    // client's, and the responder's and replay's never leave a re-run).
+    for spec in SPECS {
+        let lab_made = spec
+            .producers
+            .iter()
+            .any(|k| k.in_lab() || *k == AgentKind::Experimenter);
+        if lab_made && spec.scope != deixis_schemas::Scope::Lab {
+            let anyone = AgentKind::lab()
+                .map(AgentKind::name)
+                .chain([deixis_lab::security::EXPERIMENTER])
+                .any(|n| granted(&acl, n, "put", "ingress").contains(spec.pattern));
+            assert!(anyone, "{}: no node may put it", spec.pattern);
+        }
+    }
+}
+
+/// Rust sources that are not tests: `src/` of every crate (without `#[cfg(test)]` modules).
+fn sources() -> Vec<PathBuf> {
+    fn walk(dir: &Path, out: &mut Vec<PathBuf>) {
+        let Ok(entries) = std::fs::read_dir(dir) else {
+            return;
+        };
+        let mut entries: Vec<_> = entries.flatten().map(|e| e.path()).collect();
+        entries.sort();
+        for path in entries {
+            let name = path.file_name().unwrap().to_string_lossy().to_string();
+            if path.is_dir() {
+                if !matches!(
+                    name.as_str(),
+                    "tests" | "target" | "vendor" | "fuzz" | ".git"
+                ) {
+                    walk(&path, out);
+                }
+            } else if path.extension().is_some_and(|e| e == "rs")
+                && path.components().any(|c| c.as_os_str() == "src")
+            {
+                out.push(path);
+            }
+        }
+    }
+    let mut out = Vec::new();
+    walk(Path::new(env!("CARGO_MANIFEST_DIR")), &mut out);
+    out
+}
+
+/// A source without its test module (`#[cfg(test)]` on a `mod`, which ends the file in
+/// this codebase); an item marked `#[cfg(test)]` that is not a module is kept.
+fn without_tests(text: &str) -> &str {
+    let mut from = 0;
+    while let Some(at) = text[from..].find("#[cfg(test)]") {
+        let at = from + at;
+        let next = text[at + "#[cfg(test)]".len()..].trim_start();
+        if next.starts_with("mod ") || next.starts_with("pub mod ") {
+            return &text[..at];
+        }
+        from = at + 1;
+    }
+    text
+}
+
+/// The string literals of a source, outside its test module, with their line numbers (an
+/// escaped quote does not end one).
+fn literals(text: &str) -> Vec<(usize, String)> {
+    let mut out = Vec::new();
+    for (n, line) in without_tests(text).lines().enumerate() {
+        if line.trim_start().starts_with("//") {
+            continue;
+        }
+        let mut chars = line.chars();
+        let mut current: Option<String> = None;
+        while let Some(c) = chars.next() {
+            match (&mut current, c) {
+                (None, '"') => current = Some(String::new()),
+                (Some(s), '\\') => {
+                    if let Some(next) = chars.next() {
+                        s.push(next);
+                    }
+                }
+                (Some(_), '"') => out.push((n + 1, current.take().unwrap_or_default())),
+                (Some(s), c) => s.push(c),
+                (None, _) => {}
+            }
+        }
+    }
+    out
+}
+
+/// Whether a literal names a stream of the table (`robot/state`, `camera/0/rgb`, or a whole
+/// key ending in one).
+fn names_a_stream(literal: &str) -> bool {
+    let stream = literal
+        .strip_prefix("deixis/")
+        .and_then(|rest| rest.splitn(3, '/').nth(2))
+        .unwrap_or(literal);
+    deixis_schemas::stream::spec_of(stream).is_some() || SPECS.iter().any(|s| s.pattern == stream)
+}
+
+#[test]
+fn no_stream_name_or_hand_built_key_outside_the_table_and_the_key_module() {
+    let table = Path::new("schemas/src/stream.rs");
+    let key_module = Path::new("schemas/src/key.rs");
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let mut found = Vec::new();
+    for path in sources() {
+        let relative = path.strip_prefix(root).unwrap();
+        if relative == table || relative == key_module {
+            continue;
+        }
+        let text = std::fs::read_to_string(&path).unwrap();
+        for (n, literal) in literals(&text) {
+            // A format string that starts a key (on the `format!` line or the next).
+            if (literal.starts_with("deixis/") || literal.starts_with("{ROOT}/"))
+                && literal.contains('{')
+            {
+                found.push(format!(
+                    "{}:{n}: a key built by hand ({literal:?})",
+                    relative.display()
+                ));
+            }
+            if names_a_stream(&literal) {
+                found.push(format!(
+                    "{}:{n}: the stream {literal:?} spelled out (use deixis_schemas::streams)",
+                    relative.display()
+                ));
+            }
+        }
+    }
+    assert!(found.is_empty(), "{}", found.join("\n"));
+    // The check itself sees what it looks for.
+    assert!(names_a_stream("camera/2/rgb"));
+    assert!(names_a_stream("deixis/giraf/p01/robot/state"));
+    assert!(names_a_stream("audio/*"));
+    assert!(!names_a_stream("camera/*/rgb frames"));
+    assert!(!names_a_stream("hand"));
+    let sample = "let k = format!(\n    \"deixis/{study}/x\",\n);\n#[cfg(test)]\nconst A: &str = \"robot/say\";\n#[cfg(test)]\nmod tests { const B: &str = \"robot/state\"; }\n";
+    let seen: Vec<String> = literals(sample).into_iter().map(|(_, l)| l).collect();
+    assert_eq!(seen, ["deixis/{study}/x", "robot/say"]);
+    let quoted: Vec<String> = literals(r#"f("a \"quoted\" word", "camera/0/rgb")"#)
+        .into_iter()
+        .map(|(_, l)| l)
+        .collect();
+    assert_eq!(quoted, [r#"a "quoted" word"#, "camera/0/rgb"]);
+}
+
+/// The kinds a message's source may be (`participant` is the participant live and the
+/// responder in a re-run; `mic-<id>` a microphone).
+fn kinds_of(source: &str) -> Vec<AgentKind> {
+    match source {
+        "participant" => vec![AgentKind::Participant, AgentKind::Responder],
+        s if s.starts_with("mic-") => vec![AgentKind::Mic],
+        s => AgentKind::ALL
+            .iter()
+            .copied()
+            .filter(|k| k.name() == s)
+            .collect(),
+    }
+}
+
+fn check_producer(source: &str, stream: &str, wrong: &mut BTreeSet<String>) {
+    let spec = deixis_schemas::stream::spec_of(stream)
+        .unwrap_or_else(|| panic!("{source} published {stream}, which the table does not know"));
+    let kinds = kinds_of(source);
+    assert!(!kinds.is_empty(), "source {source:?} is no agent kind");
+    if !kinds.iter().any(|k| spec.produced_by(*k)) {
+        wrong.insert(format!(
+            "{source} publishes {stream}, not a producer in the table"
+        ));
+    }
+}
+
+#[test]
+fn what_the_components_publish_is_what_the_table_says_they_produce() {
+    // The golden studies, recorded and replayed: participant, hand, scene, planner, Panda.
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("recordings");
+    let mut wrong = BTreeSet::new();
+    let mut pairs = BTreeSet::new();
+    for golden in ["golden", "golden-n"] {
+        for part in ["input", "expected"] {
+            let Ok(entries) = std::fs::read_dir(root.join(golden).join(part)) else {
+                continue;
+            };
+            for path in entries.flatten().map(|e| e.path()) {
+                if path.extension().is_none_or(|e| e != "mcap") {
+                    continue;
+                }
+                let bytes = std::fs::read(&path).unwrap();
+                for m in mcap::MessageStream::new(&bytes).unwrap() {
+                    let m = m.unwrap();
+                    let stream = deixis_schemas::Key::stream_of(&m.channel.topic).unwrap();
+                    let envelope = deixis_schemas::decode_envelope(&m.data).unwrap();
+                    if pairs.insert((envelope.source.clone(), stream.to_string())) {
+                        check_producer(&envelope.source, stream, &mut wrong);
+                    }
+                }
+            }
+        }
+    }
+    // The load generator and a microphone, run for a while on the virtual clock.
+    let mut sim = deixis_runtime::SimDriver::new(1, 0);
+    sim.add(Box::new(deixis_sensors::FakeSensors::new(
+        deixis_sensors::FakeSensorsConfig::default(),
+    )))
+    .unwrap();
+    sim.add(Box::new(deixis_grounding::speech::WavSource::new(
+        deixis_grounding::speech::Wav {
+            rate_hz: 16_000,
+            channels: 1,
+            samples: vec![0; 16_000],
+        },
+        "mic0",
+    )))
+    .unwrap();
+    let mut seen = Vec::new();
+    sim.run_until(5_000_000_000, &mut |o| {
+        let source = deixis_schemas::decode_envelope(&o.payload).unwrap().source;
+        seen.push((source, o.stream.clone()));
+    });
+    for (source, stream) in &seen {
+        if pairs.insert((source.clone(), stream.clone())) {
+            check_producer(source, stream, &mut wrong);
+        }
+    }
+    assert!(wrong.is_empty(), "{wrong:#?}");
+    // Every kind that ran was seen, so the check saw something of each.
+    let sources: BTreeSet<&str> = pairs.iter().map(|(s, _)| s.as_str()).collect();
+    for source in [
+        "participant",
+        "hand",
+        "scene",
+        "planner",
+        "panda",
+        "fake-sensors",
+        "mic-mic0",
+    ] {
+        assert!(
+            sources.contains(source),
+            "nothing from {source}: {sources:?}"
+        );
+    }
+}

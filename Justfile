@@ -90,7 +90,7 @@ schemas: build
     "{{bin}}" schemas --out schemas/json
 
 # All benchmarks (release build), results under bench/results.
-bench: bench-micro bench-record bench-panda bench-study bench-planner bench-grounding bench-gesture bench-landmarks bench-replay bench-lab-load bench-sensors bench-play bench-compression bench-lab bench-tls bench-peers
+bench: bench-micro bench-record bench-panda bench-study bench-planner bench-grounding bench-gesture bench-landmarks bench-replay bench-lab-load bench-sensors bench-play bench-compression bench-lab bench-tls bench-peers figures
 
 # Micro-benchmarks under criterion: IK, the planner's interpreter, the static gesture model
 # through ONNX Runtime (criterion's report under the target directory).
@@ -185,6 +185,12 @@ bench-lab: setup
 bench-tls:
     cargo build --release -p deixis -p deixis-bench
     "{{bench_bin}}" tls --out bench/results/tls.json
+
+# Make every measured figure the documents quote (README.md, bench/README.md, ...) from
+# bench/results: run it after a bench-*; `cargo x test` fails while a figure and its results
+# disagree (bench/figures).
+figures:
+    cargo run --quiet -p deixis-figures
 
 # Regenerate the golden recordings (after an intended change to a component).
 golden: build

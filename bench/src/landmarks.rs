@@ -1,4 +1,4 @@
-//! `deixis bench landmarks`: MediaPipe's palm detection and hand landmark models (ONNX, ort)
+//! `deixis-bench landmarks` (`just bench-landmarks`): MediaPipe's palm detection and hand landmark models (ONNX, ort)
 //! per frame, on the synthetic cameras' RGB frames at 320 x 240 and 640 x 480.
 
 // Timing on the wall clock is what a benchmark measures; nothing here is recorded.
@@ -75,7 +75,7 @@ pub fn run(args: &LandmarksBenchArgs) -> anyhow::Result<()> {
         );
     }
     let result = serde_json::json!({
-        "command": "deixis bench landmarks",
+        "command": "just bench-landmarks",
         "models": "MediaPipe palm_detection_full + hand_landmark_full (mediapipe 0.10.21), ONNX via tflite2onnx, ort 2.0.0-rc.15 on ONNX Runtime 1.32.0, 1 thread",
         "sizes": rows,
     });

@@ -219,7 +219,7 @@ pub fn run(args: &TlsBenchArgs) -> anyhow::Result<()> {
     let ratio = tls["frames_per_s"].as_f64().unwrap_or(0.0)
         / tcp["frames_per_s"].as_f64().unwrap_or(1.0).max(1e-9);
     let result = serde_json::json!({
-        "command": "deixis bench tls",
+        "command": "just bench-tls",
         "profile": if cfg!(debug_assertions) { "debug" } else { "release" },
         "frame_bytes": args.bytes,
         "throughput_frames": args.count,

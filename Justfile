@@ -27,6 +27,11 @@ setup:
     @command -v nft >/dev/null || {{apt}} nftables iproute2 >/dev/null || ({{apt_update}} && {{apt}} nftables iproute2 >/dev/null)
     @test -f /usr/lib/python3/dist-packages/rosbag/bag.py -a -d /usr/lib/python3/dist-packages/sensor_msgs -a -d /usr/lib/python3/dist-packages/genpy || {{apt}} python3-rosbag python3-sensor-msgs python3-genpy >/dev/null || ({{apt_update}} && {{apt}} python3-rosbag python3-sensor-msgs python3-genpy >/dev/null)
 
+# The CLI alone, what the demo runs (debug profile): no test targets, no benchmarks.
+build-cli:
+    @echo "building the deixis CLI (debug) into {{CARGO_TARGET_DIR}}; the tests' targets build when cargo x test needs them"
+    cargo build -p deixis --bin deixis
+
 # Build the CLI (debug profile: tests and CI run it). A cold build took 39 minutes on two
 # cores; cargo prints each crate as it compiles it.
 build:
@@ -36,7 +41,7 @@ build:
 # Record a short live session of publishing agents and print its summary; then a simulated
 # study (participant, grounding, rules planner, simulated Panda), replayed through the
 # language-only baseline, and both evaluated.
-demo: build
+demo: build-cli
     "{{bin}}" demo --out out/demo
     "{{bin}}" study generate --config config/demo-study.toml --out out/demo/study
     "{{bin}}" replay out/demo/study --swap planner=language-baseline --out out/demo/replay-baseline

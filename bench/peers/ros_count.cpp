@@ -1,5 +1,6 @@
 // The ROS 1 counting subscriber of `just bench-peers`: counts std_msgs/UInt8MultiArray
-// messages on TOPIC (no copy, no write: ROS's ceiling) until COUNT have come or none for 3 s,
+// messages on TOPIC (no copy, no write: ROS's ceiling; tcpNoDelay, a queue of 100,000, each
+// arrival stamped in its callback, served as it comes) until COUNT have come or none for 3 s,
 // and writes each one's sequence number and arrival time (steady clock, ns) to OUT. Its last
 // line is JSON: the count, bytes, span, and its own CPU seconds and peak RSS (it exits before
 // the bench could read them from /proc).
@@ -14,6 +15,7 @@
 
 #include <sys/resource.h>
 
+#include <ros/callback_queue.h>
 #include <ros/ros.h>
 #include <std_msgs/UInt8MultiArray.h>
 
@@ -47,15 +49,17 @@ int main(int argc, char** argv) {
   std::fflush(stdout);
   int64_t last_change = now_ns();
   size_t last = 0;
+  // The callback queue is served as messages arrive: callAvailable blocks on the queue's
+  // condition variable until a callback is queued (or 10 ms pass, to check the end), so an
+  // arrival is stamped as soon as roscpp hands it over, with no polling sleep in between.
+  ros::CallbackQueue* queue = ros::getGlobalCallbackQueue();
   while (ros::ok() && seen.size() < count) {
-    ros::spinOnce();
+    queue->callAvailable(ros::WallDuration(0.01));
     if (seen.size() != last) {
       last = seen.size();
       last_change = now_ns();
     } else if (now_ns() - last_change > (last == 0 ? 60'000'000'000LL : 3'000'000'000LL)) {
       break;
-    } else {
-      ros::Duration(0.0002).sleep();
     }
   }
   FILE* out = std::fopen(argv[3], "w");

@@ -71,9 +71,17 @@ pub struct PeersArgs {
     /// kill -9 or playback runs: a part of the benchmark again, a ladder higher, say.
     #[arg(long, value_delimiter = ',')]
     sinks: Vec<String>,
-    /// Only these loads (small, frame).
-    #[arg(long, value_delimiter = ',', default_value = "small,frame")]
+    /// Only these loads (small, frame, sustained).
+    #[arg(long, value_delimiter = ',', default_value = "small,frame,sustained")]
     loads: Vec<String>,
+    /// Seconds of a sustained rung: long enough to fill the kernel's dirty pages, so the disk
+    /// and not the page cache sets the rate. Each rung's file is synced before it counts and
+    /// deleted before the next.
+    #[arg(long, default_value_t = 60.0)]
+    sustained_seconds: f64,
+    /// Frames a second of the sustained ladder, climbed by the sinks that write a file.
+    #[arg(long, value_delimiter = ',', default_value = "1000,1500,2000,2500")]
+    sustained_rates: Vec<f64>,
 }
 
 /// The Pythons and scripts the peers' side runs.
@@ -85,7 +93,7 @@ pub struct Tools {
     /// The Python with Debian's ROS modules (python3-rosbag).
     #[arg(long, default_value = "/usr/bin/python3")]
     ros_python: PathBuf,
-    /// The folder of the peers' scripts (py_recorder.py, count_mcap.py, count_bag.py).
+    /// The folder of the peers' scripts (py_recorder.py, count_bag.py, mcap_summary.py, bag_info.py).
     #[arg(long, default_value = "bench/peers")]
     scripts: PathBuf,
 }
@@ -103,18 +111,26 @@ enum Sink {
     Python,
     /// roscpp's raw subscriber, counting only.
     RosRaw,
-    /// `rosbag record` (its C++ recorder, signalled directly).
+    /// `rosbag record` (its C++ recorder, signalled directly) with `--tcpnodelay` and its
+    /// default `--buffsize` of 256 MB.
     Rosbag,
+    /// The same with `--buffsize 2048`: the sweep of its one queue setting (its subscriber
+    /// queue of 100 is fixed in its source).
+    RosbagBuffer,
 }
 
-const SINKS: [Sink; 6] = [
+const SINKS: [Sink; 7] = [
     Sink::ZenohRaw,
     Sink::BareWriter,
     Sink::Deixis,
     Sink::Python,
     Sink::RosRaw,
     Sink::Rosbag,
+    Sink::RosbagBuffer,
 ];
+
+/// rosbag record's `--buffsize` (MB) for each of its two sinks.
+const ROSBAG_BUFFSIZE_MB: [(Sink, u32); 2] = [(Sink::Rosbag, 256), (Sink::RosbagBuffer, 2048)];
 
 impl Sink {
     fn name(self) -> &'static str {
@@ -124,13 +140,14 @@ impl Sink {
             Sink::Deixis => "deixis record",
             Sink::Python => "Python recorder (eclipse-zenoh + mcap)",
             Sink::RosRaw => "roscpp raw subscriber (ROS ceiling)",
-            Sink::Rosbag => "rosbag record (ROS 1)",
+            Sink::Rosbag => "rosbag record (ROS 1), --tcpnodelay, --buffsize 256",
+            Sink::RosbagBuffer => "rosbag record (ROS 1), --tcpnodelay, --buffsize 2048",
         }
     }
     /// The file a sink writes (rosbag names its own `.bag`).
     fn file(self, dir: &Path) -> PathBuf {
         dir.join(match self {
-            Sink::Rosbag => "rosbag.bag".to_string(),
+            Sink::Rosbag | Sink::RosbagBuffer => format!("{}.bag", self.key()),
             Sink::Deixis | Sink::Python => format!("{}.mcap", self.key()),
             _ => format!("{}.out", self.key()),
         })
@@ -143,10 +160,46 @@ impl Sink {
             Sink::Python => "python",
             Sink::RosRaw => "ros_raw",
             Sink::Rosbag => "rosbag",
+            Sink::RosbagBuffer => "rosbag_buffsize_2048",
         }
     }
     fn ros(self) -> bool {
-        matches!(self, Sink::RosRaw | Sink::Rosbag)
+        matches!(self, Sink::RosRaw | Sink::Rosbag | Sink::RosbagBuffer)
+    }
+    fn rosbag(self) -> bool {
+        matches!(self, Sink::Rosbag | Sink::RosbagBuffer)
+    }
+    /// Whether the sink is a recorder (run until stopped, counted from the file it wrote).
+    fn recorder(self) -> bool {
+        matches!(self, Sink::Deixis | Sink::Python) || self.rosbag()
+    }
+    /// The settings it runs with beyond its defaults, for the results.
+    fn settings(self, load: Load) -> serde_json::Value {
+        match self {
+            Sink::Deixis => serde_json::json!("the recorder's defaults (zstd 1 events, image chunks uncompressed while behind, 4 MiB chunks, 64 MiB queue, keys declared)"),
+            Sink::Python => serde_json::json!({"compression": Python::compression(load), "zstd_level": 1, "chunk_size": "4 MiB", "queue": "64 MiB, blocking", "keys": "declared"}),
+            Sink::BareWriter => serde_json::json!("a writer thread, writes of at most 256 KiB, 64 MiB queue, keys declared"),
+            Sink::ZenohRaw => serde_json::json!("counts in its callback, keys declared"),
+            Sink::RosRaw => serde_json::json!("tcpNoDelay, queue 100,000, a callback queue served as it fills (no polling sleep)"),
+            Sink::Rosbag | Sink::RosbagBuffer => {
+                let mb = ROSBAG_BUFFSIZE_MB.iter().find(|(s, _)| *s == self).map_or(256, |(_, b)| *b);
+                serde_json::json!({"tcpnodelay": true, "buffsize_mb": mb, "subscriber_queue": "100 (fixed in rosbag's recorder)"})
+            }
+        }
+    }
+}
+
+/// The Python recorder's settings, as deixis's recorder runs.
+struct Python;
+
+impl Python {
+    /// deixis stores events with zstd 1 and, at the frame ladder's rates, image chunks
+    /// uncompressed: the Python recorder the same.
+    fn compression(load: Load) -> &'static str {
+        match load {
+            Load::Small => "zstd",
+            Load::Frame => "none",
+        }
     }
 }
 
@@ -259,7 +312,13 @@ impl Bench<'_> {
     }
 
     /// Starts a sink; returns it and the file it writes (if any).
-    fn start_sink(&self, sink: Sink, endpoint: &str, count: u64) -> anyhow::Result<Child> {
+    fn start_sink(
+        &self,
+        sink: Sink,
+        load: Load,
+        endpoint: &str,
+        count: u64,
+    ) -> anyhow::Result<Child> {
         let file = sink.file(&self.dir);
         let _ = std::fs::remove_file(&file);
         let _ = std::fs::remove_file(format!("{}.active", file.display()));
@@ -284,6 +343,14 @@ impl Bench<'_> {
                 c.arg(self.args.tools.scripts.join("py_recorder.py"));
                 c.args(["--key", "deixis/bench/**", "--listen", endpoint, "--out"]);
                 c.arg(&file);
+                c.args([
+                    "--compression",
+                    Python::compression(load),
+                    "--zstd-level",
+                    "1",
+                ]);
+                c.args(["--chunk-size", &(4 << 20).to_string()]);
+                c.args(["--queue-bytes", &(64 << 20).to_string()]);
                 c
             }
             Sink::RosRaw => {
@@ -291,8 +358,13 @@ impl Bench<'_> {
                 c.args(["/deixis_bench", &count.to_string()]).arg(&file);
                 c
             }
-            Sink::Rosbag => {
+            Sink::Rosbag | Sink::RosbagBuffer => {
+                let mb = ROSBAG_BUFFSIZE_MB
+                    .iter()
+                    .find(|(s, _)| *s == sink)
+                    .map_or(256, |(_, b)| *b);
                 let mut c = self.ros(Path::new("/usr/lib/rosbag/record"));
+                c.args(["--tcpnodelay", "--buffsize", &mb.to_string()]);
                 c.arg("-O").arg(&file).arg("/deixis_bench");
                 c
             }
@@ -349,15 +421,13 @@ impl Bench<'_> {
             .unwrap_or(0.0))
     }
 
-    /// How many messages a recorder's file holds.
+    /// How many messages a recorder's file holds: every MCAP writer's by the same reader (the
+    /// mcap crate's message stream, read up to a cut), rosbag's by rosbag's own.
     fn count_file(&self, sink: Sink) -> anyhow::Result<u64> {
         let file = sink.file(&self.dir);
         let out = match sink {
-            Sink::Deixis | Sink::Python => Command::new(&self.args.tools.python)
-                .arg(self.args.tools.scripts.join("count_mcap.py"))
-                .arg(&file)
-                .output()?,
-            Sink::Rosbag => {
+            Sink::Deixis | Sink::Python => return crate::util::count_mcap_messages(&file),
+            Sink::Rosbag | Sink::RosbagBuffer => {
                 let active = PathBuf::from(format!("{}.active", file.display()));
                 let path = if file.exists() { file } else { active };
                 Command::new(&self.args.tools.ros_python)
@@ -373,13 +443,13 @@ impl Bench<'_> {
     /// One run: the sink, then `count` messages at `rate` (0: as fast as it goes).
     fn run(&self, sink: Sink, load: Load, count: u64, rate: f64) -> anyhow::Result<Run> {
         let endpoint = format!("tcp/127.0.0.1:{}", free_port()?);
-        let child = self.start_sink(sink, &endpoint, count)?;
-        if sink == Sink::Rosbag {
+        let child = self.start_sink(sink, load, &endpoint, count)?;
+        if sink.rosbag() {
             // rosbag subscribes once it has asked the master; the publisher waits for it too.
             std::thread::sleep(Duration::from_millis(500));
         }
         let published = self.publish(sink, load, &endpoint, count, rate);
-        let recorder = matches!(sink, Sink::Deixis | Sink::Python | Sink::Rosbag);
+        let recorder = sink.recorder();
         // A recorder runs until it is stopped: its CPU and peak are read from /proc first. A
         // counting sink (zenoh's raw subscriber, the bare writer, roscpp's) exits once the
         // count is in, before the publisher returns: it reports its own.
@@ -393,8 +463,9 @@ impl Bench<'_> {
         let output = child.wait_with_output()?;
         let publish_s = published?;
         let json = Self::json_of(&output.stdout);
+        // Every recorder is counted from the file it wrote, not by its own report.
         let received = match sink {
-            Sink::Rosbag => self.count_file(sink)?,
+            _ if recorder => self.count_file(sink)?,
             _ => json
                 .get("messages")
                 .or(json.get("received"))
@@ -428,8 +499,8 @@ impl Bench<'_> {
     /// holds then (deixis's after `deixis recover`, rosbag's after a reindex).
     fn killed(&self, sink: Sink, count: u64, rate: f64) -> anyhow::Result<serde_json::Value> {
         let endpoint = format!("tcp/127.0.0.1:{}", free_port()?);
-        let mut child = self.start_sink(sink, &endpoint, count)?;
-        if sink == Sink::Rosbag {
+        let mut child = self.start_sink(sink, Load::Small, &endpoint, count)?;
+        if sink.rosbag() {
             std::thread::sleep(Duration::from_millis(500));
         }
         let published = self.publish(sink, Load::Small, &endpoint, count, rate);
@@ -466,7 +537,7 @@ impl Bench<'_> {
 /// zombie still shows its CPU time until it is reaped).
 fn disk_rate(dir: &Path) -> anyhow::Result<(f64, Option<f64>, Option<u64>)> {
     let file = dir.join("dd.bin");
-    let child = Command::new("dd")
+    let mut child = Command::new("dd")
         .args(["if=/dev/zero", "bs=1M", "count=1024", "conv=fdatasync"])
         .arg(format!("of={}", file.display()))
         .stdin(Stdio::null())
@@ -474,21 +545,15 @@ fn disk_rate(dir: &Path) -> anyhow::Result<(f64, Option<f64>, Option<u64>)> {
         .stderr(Stdio::piped())
         .spawn()
         .context("cannot run dd")?;
-    let pid = child.id().to_string();
-    let (mut cpu, mut peak) = (None, None);
-    loop {
-        let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
-        peak = peak_rss(&pid).max(peak);
-        cpu = cpu_seconds(&pid).or(cpu);
-        let state = stat.rfind(')').and_then(|i| stat.get(i + 2..i + 3));
-        if matches!(state, None | Some("Z")) {
-            break;
-        }
-        std::thread::sleep(Duration::from_millis(10));
+    let mut stderr = child.stderr.take();
+    let (status, cpu, peak) = crate::util::wait_measured(child)?;
+    anyhow::ensure!(status.success(), "dd failed");
+    let mut err = Vec::new();
+    if let Some(e) = stderr.as_mut() {
+        std::io::Read::read_to_end(e, &mut err).context("cannot read dd's report")?;
     }
-    let out = child.wait_with_output().context("cannot run dd")?;
     let _ = std::fs::remove_file(&file);
-    let text = String::from_utf8_lossy(&out.stderr);
+    let text = String::from_utf8_lossy(&err);
     // "1073741824 bytes (1.1 GB, 1.0 GiB) copied, 2.1 s, 511 MB/s"
     let rate = text
         .rsplit(", ")
@@ -535,37 +600,151 @@ fn playback(bench: &Bench<'_>, seconds: f64) -> anyhow::Result<serde_json::Value
         }
         let start = Instant::now();
         let mut play = bench.ros(Path::new("/usr/lib/rosbag/play"));
-        play.arg("--wait-for-subscribers").arg("-q");
+        // `-q` is quiet; `--queue` is its outgoing queue (100 by default, which drops most of
+        // an `--immediate` run): large enough for the whole stream.
+        play.arg("--wait-for-subscribers")
+            .arg("-q")
+            .args(["--queue", &n.to_string()]);
         if immediate {
             play.arg("--immediate");
         }
-        let status = play
+        let player = play
             .arg(&bag)
             .stdout(Stdio::null())
             .stderr(Stdio::null())
-            .status()?;
+            .spawn()?;
+        let (status, cpu_s, _) = crate::util::wait_measured(player)?;
         let wall = start.elapsed().as_secs_f64();
         anyhow::ensure!(status.success(), "rosbag play failed");
         counter.wait()?;
         let got = crate::util::read_arrivals(&arrivals)?;
-        rounds.push((immediate, wall, got));
+        rounds.push((immediate, wall, got, cpu_s));
     }
-    let (_, _, ros_timed) = &rounds[0];
+    let (_, _, ros_timed, ros_cpu_s) = &rounds[0];
     let ros_timing = crate::play::timing(&recorded, ros_timed, 500);
-    let (_, ros_fast_wall, ros_fast) = &rounds[1];
+    let (_, ros_fast_wall, ros_fast, _) = &rounds[1];
     // deixis play of the same stream: the play benchmark's file and subscriber.
     let file = bench.dir.join("khz.mcap");
     let deixis_recorded = crate::play::small_file(&file, seconds)?;
-    let arrived = crate::play::play_to_subscriber(&file, n, &bench.dir, 1.0)?;
+    let (arrived, deixis_cpu_s) = crate::play::play_to_subscriber(&file, n, &bench.dir, 1.0)?;
     let deixis_timing = crate::play::timing(&deixis_recorded, &arrived, 500);
     let start = Instant::now();
-    let fast = crate::play::play_to_subscriber(&file, n, &bench.dir, 0.0)?;
+    let (fast, _) = crate::play::play_to_subscriber(&file, n, &bench.dir, 0.0)?;
     let deixis_fast_wall = start.elapsed().as_secs_f64();
     Ok(serde_json::json!({
         "messages": n,
         "rate_hz": 1000,
-        "rosbag_play": {"timing": ros_timing, "immediate": {"received": ros_fast.len(), "wall_s": ros_fast_wall, "note": "rosbag play --immediate, wall time of the whole process"}},
-        "deixis_play": {"timing": deixis_timing, "as_fast_as_possible": {"received": fast.len(), "wall_s": deixis_fast_wall, "note": "deixis play --rate 0 with its subscriber, wall time of the whole run"}},
+        "rosbag_play": {"timing": ros_timing, "cpu_s": ros_cpu_s, "queue": n, "immediate": {"received": ros_fast.len(), "wall_s": ros_fast_wall, "note": "rosbag play --immediate --queue N, wall time of the whole process"}},
+        "deixis_play": {"timing": deixis_timing, "cpu_s": deixis_cpu_s, "as_fast_as_possible": {"received": fast.len(), "wall_s": deixis_fast_wall, "note": "deixis play --rate 0 with its subscriber, wall time of the whole run"}},
+        "cpu_note": "each player's CPU seconds over its whole timed run (start-up, the 5 s stream, exit), read from /proc; deixis play spins for the last 200 us before each deadline",
+    }))
+}
+
+/// Free bytes on the file system that holds `dir` (`df`).
+fn free_bytes(dir: &Path) -> anyhow::Result<u64> {
+    let out = Command::new("df")
+        .args(["--output=avail", "-B1"])
+        .arg(dir)
+        .output()
+        .context("cannot run df")?;
+    String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .nth(1)
+        .and_then(|l| l.trim().parse().ok())
+        .ok_or_else(|| anyhow::anyhow!("df printed no free space for {}", dir.display()))
+}
+
+/// The sustained ladder: each sink that writes a file takes frames for `sustained_seconds` a
+/// rung, its file synced (fdatasync) once it has stopped, and keeps up only if nothing was
+/// lost and publishing plus the sync took at most 5 % longer than the rung. One round: a rung
+/// at the disk's rate writes tens of gigabytes.
+fn sustained(bench: &Bench<'_>, disk_mb_s: f64) -> anyhow::Result<serde_json::Value> {
+    let args = bench.args;
+    let mut rows = serde_json::Map::new();
+    for sink in [Sink::BareWriter, Sink::Deixis, Sink::Python, Sink::Rosbag] {
+        if !args.sinks.is_empty() && !args.sinks.iter().any(|k| k == sink.key()) {
+            continue;
+        }
+        let mut rungs = Vec::new();
+        let mut best: Option<(f64, f64)> = None;
+        for &rate in &args.sustained_rates {
+            let count = (rate * args.sustained_seconds) as u64;
+            // A frame is about 307 KB as deixis's JSON (230 KB for ROS): room for it and a margin.
+            let need = count * 320 * 1024 + (2 << 30);
+            let free = free_bytes(&bench.dir)?;
+            if free < need {
+                eprintln!(
+                    "bench peers: sustained {} {rate} /s skipped: {} GB free, {} GB needed",
+                    sink.key(),
+                    free / 1_000_000_000,
+                    need / 1_000_000_000
+                );
+                rungs.push(serde_json::json!({"rate_per_s": rate, "skipped": format!("{free} bytes free, {need} needed")}));
+                break;
+            }
+            let r = bench.run(sink, Load::Frame, count, rate)?;
+            let file = sink.file(&bench.dir);
+            let synced = Instant::now();
+            std::fs::File::open(&file)
+                .and_then(|f| f.sync_data())
+                .with_context(|| format!("cannot sync {}", file.display()))?;
+            let sync_s = synced.elapsed().as_secs_f64();
+            let bytes = std::fs::metadata(&file).map_or(0, |m| m.len());
+            let _ = std::fs::remove_file(&file);
+            let kept = r.lost() == 0 && r.publish_s + sync_s <= r.sent as f64 / rate * 1.05 + 0.05;
+            eprintln!(
+                "bench peers: sustained {} {rate} /s for {} s -> {} of {} ({} lost), published in {:.1} s, synced in {:.1} s",
+                sink.key(),
+                args.sustained_seconds,
+                r.received,
+                r.sent,
+                r.lost(),
+                r.publish_s,
+                sync_s
+            );
+            let per = r.payload_bytes as f64 / r.received.max(1) as f64;
+            rungs.push(serde_json::json!({
+                "rate_per_s": rate, "sent": r.sent, "received": r.received, "lost": r.lost(),
+                "publish_s": r.publish_s, "sync_s": sync_s, "file_bytes": bytes,
+                "cpu_cores": r.cpu_s.map(|c| c / (r.span_ns.max(1) as f64 / 1e9)),
+                "kept_up": kept,
+            }));
+            if !kept {
+                break;
+            }
+            best = Some((rate, rate * per / 1e6));
+        }
+        rows.insert(
+            sink.key().into(),
+            serde_json::json!({
+                "name": sink.name(),
+                "settings": sink.settings(Load::Frame),
+                "sustained_zero_loss_msgs_per_s": best.map(|b| b.0),
+                "sustained_zero_loss_mb_per_s": best.map(|b| b.1),
+                "of_the_disk": best.map(|b| b.1 / disk_mb_s),
+                "rungs": rungs,
+            }),
+        );
+    }
+    let rate = |k: &str| {
+        rows.get(k)
+            .and_then(|r| r["sustained_zero_loss_msgs_per_s"].as_f64())
+    };
+    let ratio = |a: &str, b: &str| {
+        let (a, b) = (rate(a)?, rate(b)?);
+        (b > 0.0).then(|| a / b)
+    };
+    Ok(serde_json::json!({
+        "seconds_per_rung": args.sustained_seconds,
+        "ladder_per_s": args.sustained_rates,
+        "disk_mb_per_s": disk_mb_s,
+        "sinks": rows,
+        "ratios_of_sustained_rates": {
+            "deixis_over_bare_writer": ratio("deixis", "bare_writer"),
+            "deixis_over_python": ratio("deixis", "python"),
+            "deixis_over_rosbag": ratio("deixis", "rosbag"),
+        },
+        "what": "frames for the rung's length, the file synced once the sink stopped; kept up when nothing was lost and publishing plus the sync took at most 5 % longer than the rung",
     }))
 }
 
@@ -668,6 +847,7 @@ pub fn run(args: &PeersArgs) -> anyhow::Result<()> {
                 sink.key().into(),
                 serde_json::json!({
                     "name": sink.name(),
+                    "settings": sink.settings(load),
                     "zero_loss_msgs_per_s": median(&f.zero_loss_rates),
                     "zero_loss_mb_per_s": median(&f.zero_loss_mb_s),
                     "zero_loss_by_round": f.zero_loss_rates,
@@ -683,8 +863,14 @@ pub fn run(args: &PeersArgs) -> anyhow::Result<()> {
             let (a, b) = (rate(a)?, rate(b)?);
             (b > 0.0).then(|| a / b)
         };
+        // rosbag at its best of the two buffer sizes.
+        let best_rosbag = [rate("rosbag"), rate("rosbag_buffsize_2048")]
+            .into_iter()
+            .flatten()
+            .reduce(f64::max);
         let ratios = serde_json::json!({
-            "deixis_over_rosbag": ratio("deixis", "rosbag"),
+            "deixis_over_rosbag": rate("deixis").zip(best_rosbag).and_then(|(a, b)| (b > 0.0).then(|| a / b)),
+            "deixis_over_rosbag_default_buffsize": ratio("deixis", "rosbag"),
             "deixis_over_python": ratio("deixis", "python"),
             "deixis_over_bare_writer": ratio("deixis", "bare_writer"),
             "deixis_over_zenoh_raw": ratio("deixis", "zenoh_raw"),
@@ -695,7 +881,12 @@ pub fn run(args: &PeersArgs) -> anyhow::Result<()> {
             serde_json::json!({"sinks": rows, "ratios_of_zero_loss_rates": ratios, "ladder_per_s": ladder, "seconds_per_rung": args.seconds}),
         );
     }
-    let whole = whole && results.len() == 2;
+    if args.loads.iter().any(|l| l == "sustained") {
+        let s = sustained(&bench, disk_mb_s)?;
+        eprintln!("bench peers: sustained {s}");
+        results.insert("sustained".into(), s);
+    }
+    let whole = whole && results.len() == 3;
     let mut killed = serde_json::Map::new();
     let mut played = serde_json::Value::Null;
     if whole {
@@ -847,21 +1038,148 @@ fn timed(runs: usize, command: &mut dyn FnMut() -> Command) -> anyhow::Result<f6
     Ok(median(&times))
 }
 
-/// `info` on a big file: `deixis info` on a deixis session, the official Python `mcap`
-/// reader's summary of the same file, and `rosbag info` on a ROS 1 bag of the same size (each a
-/// whole process: start, open, read the summary or index, print).
+/// The median time of `runs` calls of `f`, seconds: a reader's work in its own process,
+/// without a process's start-up.
+fn timed_in_process(runs: usize, f: &mut dyn FnMut() -> anyhow::Result<()>) -> anyhow::Result<f64> {
+    let mut times = Vec::new();
+    for _ in 0..runs.max(1) {
+        let start = Instant::now();
+        f()?;
+        times.push(start.elapsed().as_secs_f64());
+    }
+    Ok(median(&times))
+}
+
+/// A Python script's own in-process median (it prints `{"median_s": ...}` after timing the
+/// call `runs` times past its imports).
+fn python_in_process(
+    python: &Path,
+    script: &Path,
+    file: &Path,
+    runs: usize,
+) -> anyhow::Result<f64> {
+    let out = Command::new(python)
+        .arg(script)
+        .arg(file)
+        .args(["--runs", &runs.to_string()])
+        .stderr(Stdio::piped())
+        .output()
+        .with_context(|| format!("cannot run {}", script.display()))?;
+    anyhow::ensure!(
+        out.status.success(),
+        "{}: {}",
+        script.display(),
+        String::from_utf8_lossy(&out.stderr)
+            .lines()
+            .last()
+            .unwrap_or("failed")
+    );
+    Bench::json_of(&out.stdout)["median_s"]
+        .as_f64()
+        .ok_or_else(|| anyhow::anyhow!("{} printed no median_s", script.display()))
+}
+
+/// Every reader of one MCAP file and one bag, in-process and as a whole process.
+fn readers(args: &InfoArgs, mcap_file: &Path, bag: &Path) -> anyhow::Result<serde_json::Value> {
+    let deixis = deixis_exe()?;
+    let deixis_process_s = timed(args.runs, &mut || {
+        let mut c = Command::new(&deixis);
+        c.arg("info").arg(mcap_file);
+        c
+    })?;
+    let deixis_s = timed_in_process(args.runs, &mut || {
+        deixis_recordings::info(mcap_file)?;
+        Ok(())
+    })?;
+    let mcap_crate_s = timed_in_process(args.runs, &mut || {
+        let map = deixis_recordings::MappedFile::open(mcap_file)?;
+        anyhow::ensure!(mcap::Summary::read(map.bytes())?.is_some(), "no summary");
+        Ok(())
+    })?;
+    let summary = args.tools.scripts.join("mcap_summary.py");
+    let python_process_s = timed(args.runs, &mut || {
+        let mut c = Command::new(&args.tools.python);
+        c.arg(&summary).arg(mcap_file);
+        c
+    })?;
+    let python_s = python_in_process(&args.tools.python, &summary, mcap_file, args.runs)?;
+    let rosbag_process_s = timed(args.runs, &mut || {
+        let mut c = Command::new("rosbag");
+        c.arg("info").arg(bag);
+        c
+    })?;
+    let rosbag_s = python_in_process(
+        &args.tools.ros_python,
+        &args.tools.scripts.join("bag_info.py"),
+        bag,
+        args.runs,
+    )?;
+    let gb = |p: &Path| std::fs::metadata(p).map_or(0.0, |m| m.len() as f64 / 1e9);
+    let map = deixis_recordings::MappedFile::open(mcap_file)?;
+    let chunks = mcap::Summary::read(map.bytes())?.map_or(0, |s| s.chunk_indexes.len());
+    Ok(serde_json::json!({
+        "mcap_file_gb": gb(mcap_file),
+        "mcap_chunks": chunks,
+        "bag_gb": gb(bag),
+        "in_process_median_s": {
+            "deixis_info": deixis_s,
+            "mcap_crate_summary": mcap_crate_s,
+            "python_mcap_summary": python_s,
+            "rosbag_bag_info": rosbag_s,
+        },
+        "whole_process_median_s": {
+            "deixis_info": deixis_process_s,
+            "python_mcap_summary": python_process_s,
+            "rosbag_info": rosbag_process_s,
+        },
+    }))
+}
+
+/// A ROS 1 bag written by `write_big_bag.py`: `bytes` of frames of `frame_bytes`, chunks of
+/// `chunk` bytes.
+fn write_bag(
+    args: &InfoArgs,
+    bag: &Path,
+    bytes: u64,
+    frame_bytes: u64,
+    chunk: u64,
+) -> anyhow::Result<()> {
+    let status = Command::new(&args.tools.ros_python)
+        .arg(args.tools.scripts.join("write_big_bag.py"))
+        .arg(bag)
+        .arg(bytes.to_string())
+        .args([
+            "--frame-bytes",
+            &frame_bytes.to_string(),
+            "--chunk-bytes",
+            &chunk.to_string(),
+        ])
+        .stdout(Stdio::null())
+        .status()
+        .context("cannot write the bag")?;
+    anyhow::ensure!(status.success(), "write_big_bag.py failed");
+    Ok(())
+}
+
+/// `info` on a big file and on a file with an hour of a lab's chunks: deixis's own summary
+/// read, the mcap crate's, the official Python reader's and rosbag's, each timed in its own
+/// process past its start-up (the format's cost) and as a whole process (what a user waits).
 pub fn info(args: &InfoArgs) -> anyhow::Result<()> {
     use deixis_recordings::{ChannelClass, ImageCompression, SessionWriter, WriteOptions};
-    use deixis_schemas::{Envelope, EventKind};
+    use deixis_schemas::{Envelope, EventKind, Key};
     let dir = scratch("info")?;
     let bytes = (args.gigabytes * 1e9) as u64;
+    let camera = Key::topic(
+        "bench",
+        "big",
+        deixis_schemas::streams::CAMERA_RGB.of(0).name(),
+    );
     // A deixis session of 320 x 240 RGB frames at 30 Hz (stored uncompressed, so the file is
     // as big as its frames).
     let file = dir.join("big.mcap");
-    let (w, h) = (320_u32, 240_u32);
     let payload = deixis_schemas::encode(&crate::util::rgb_frame(
-        w,
-        h,
+        320,
+        240,
         "camera_0",
         Envelope::default(),
     ));
@@ -876,11 +1194,7 @@ pub fn info(args: &InfoArgs) -> anyhow::Result<()> {
     for k in 0..frames {
         let at = 1_700_000_000_000_000_000 + k * 33_333_333;
         writer.write(
-            &deixis_schemas::Key::topic(
-                "bench",
-                "big",
-                deixis_schemas::streams::CAMERA_RGB.of(0).name(),
-            ),
+            &camera,
             ChannelClass::Known(EventKind::CameraImage),
             &payload,
             at,
@@ -889,42 +1203,76 @@ pub fn info(args: &InfoArgs) -> anyhow::Result<()> {
         )?;
     }
     writer.finish()?;
-    let deixis_bytes = std::fs::metadata(&file)?.len();
-    let deixis = deixis_exe()?;
-    let deixis_s = timed(args.runs, &mut || {
-        let mut c = Command::new(&deixis);
-        c.arg("info").arg(&file);
-        c
-    })?;
-    let python_s = timed(args.runs, &mut || {
-        let mut c = Command::new(&args.tools.python);
-        c.arg(args.tools.scripts.join("mcap_summary.py")).arg(&file);
-        c
-    })?;
-    let _ = std::fs::remove_file(&file);
     let bag = dir.join("big.bag");
-    let status = Command::new(&args.tools.ros_python)
-        .arg(args.tools.scripts.join("write_big_bag.py"))
-        .arg(&bag)
-        .arg(bytes.to_string())
-        .stdout(Stdio::null())
-        .status()
-        .context("cannot write the bag")?;
-    anyhow::ensure!(status.success(), "write_big_bag.py failed");
-    let bag_bytes = std::fs::metadata(&bag)?.len();
-    let rosbag_s = timed(args.runs, &mut || {
-        let mut c = Command::new("rosbag");
-        c.arg("info").arg(&bag);
-        c
-    })?;
+    write_bag(args, &bag, bytes, 320 * 240 * 3, 768 * 1024)?;
+    let big = readers(args, &file, &bag)?;
+    let _ = std::fs::remove_file(&file);
+    let _ = std::fs::remove_file(&bag);
+    // An hour of the lab load's chunks (`just bench-lab-load`: 36 image chunks a second, 720 in
+    // a 20 s round, and the event lane's chunk each second): 133,200 chunks, each image chunk
+    // closed by size around one small frame so the file stays small; what `info` reads grows
+    // with the chunk count, not the bytes.
+    let hour = dir.join("hour.mcap");
+    let small = deixis_schemas::encode(&crate::util::rgb_frame(
+        32,
+        32,
+        "camera_0",
+        Envelope::default(),
+    ));
+    let say = Key::topic("bench", "big", deixis_schemas::streams::ROBOT_SAY.name());
+    let event = deixis_schemas::encode(&deixis_schemas::RobotSay {
+        envelope: Envelope::default(),
+        text: "ok".into(),
+        kind: deixis_schemas::SayKind::Statement,
+    });
+    let mut writer = SessionWriter::create(
+        &hour,
+        WriteOptions {
+            chunk_bytes: small.len() as u64,
+            image_compression: ImageCompression::None,
+            ..WriteOptions::default()
+        },
+    )?;
+    let mut seq = 0;
+    for second in 0..3600_u64 {
+        let base = 1_700_000_000_000_000_000 + second * 1_000_000_000;
+        for k in 0..36_u64 {
+            let at = base + k * 27_000_000;
+            writer.write(
+                &camera,
+                ChannelClass::Known(EventKind::CameraImage),
+                &small,
+                at,
+                at,
+                seq,
+            )?;
+            seq += 1;
+        }
+        writer.write(
+            &say,
+            ChannelClass::Known(EventKind::RobotSay),
+            &event,
+            base,
+            base,
+            seq,
+        )?;
+        seq += 1;
+    }
+    writer.finish()?;
+    let hour_bag = dir.join("hour.bag");
+    write_bag(args, &hour_bag, 3600 * 37 * 3072, 3072, 3072)?;
+    let hour_figures = readers(args, &hour, &hour_bag)?;
     let _ = std::fs::remove_dir_all(&dir);
+    let whole = &big["whole_process_median_s"];
     let result = serde_json::json!({
         "command": "just bench-peers (deixis-bench peers-info)",
         "runs": args.runs,
-        "deixis_info": {"file_gb": deixis_bytes as f64 / 1e9, "median_s": deixis_s},
-        "python_mcap_summary": {"file_gb": deixis_bytes as f64 / 1e9, "median_s": python_s, "note": "the same file, mcap.reader.make_reader(f).get_summary()"},
-        "rosbag_info": {"file_gb": bag_bytes as f64 / 1e9, "median_s": rosbag_s},
-        "note": "each a whole process: start, open, read the summary or index, print",
+        "deixis_info": {"file_gb": big["mcap_file_gb"], "median_s": whole["deixis_info"]},
+        "python_mcap_summary": {"file_gb": big["mcap_file_gb"], "median_s": whole["python_mcap_summary"], "note": "the same file, mcap.reader.make_reader(f).get_summary()"},
+        "rosbag_info": {"file_gb": big["bag_gb"], "median_s": whole["rosbag_info"]},
+        "note": "deixis_info, python_mcap_summary and rosbag_info: each a whole process (start, open, read the summary or index, print); big and hour_of_lab_load_chunks give each reader in-process too, timed past its start-up and imports",
+        "big": big,
+        "hour_of_lab_load_chunks": hour_figures,
     });
     write_result(&args.out, &result)
 }

@@ -35,6 +35,43 @@ pub struct PlayBenchArgs {
     /// Minutes of the long session of the memory comparison (the short one is a minute).
     #[arg(long, default_value_t = 60)]
     long_minutes: u64,
+    /// Gigabytes of the other writer's file whose play is measured for memory (0: none).
+    #[arg(long, default_value_t = 10.0)]
+    foreign_gigabytes: f64,
+}
+
+/// Another writer's file (the mcap crate's writer, its default 768 KiB chunks, uncompressed)
+/// of about `bytes`: one camera's 230,400-byte frames at 30 Hz, written in log-time order but
+/// with every tenth frame stamped a second late, so its chunks overlap in time and a player must
+/// merge them. Returns the messages written.
+fn foreign_file(path: &std::path::Path, bytes: u64) -> anyhow::Result<u64> {
+    let out = std::io::BufWriter::new(std::fs::File::create(path)?);
+    let mut writer = mcap::WriteOptions::new().compression(None).create(out)?;
+    let channel = writer.add_channel(
+        0,
+        &Key::topic("bench", "foreign", streams::CAMERA_RGB.of(0).name()),
+        "application/octet-stream",
+        &std::collections::BTreeMap::new(),
+    )?;
+    let frame: Vec<u8> = (0..320 * 240 * 3)
+        .map(|i: u32| (i.wrapping_mul(2_654_435_761) >> 24) as u8)
+        .collect();
+    let n = bytes / frame.len() as u64 + 1;
+    for k in 0..n {
+        let late = if k % 10 == 9 { 1_000_000_000 } else { 0 };
+        let at = 1_700_000_000_000_000_000 + k * 33_333_333 + late;
+        writer.write_to_known_channel(
+            &mcap::records::MessageHeader {
+                channel_id: channel,
+                sequence: k as u32,
+                log_time: at,
+                publish_time: at,
+            },
+            &frame,
+        )?;
+    }
+    writer.finish()?;
+    Ok(n)
 }
 
 /// A synthetic session of `minutes`: robot states at 100 Hz (about 400 B each) in the event
@@ -253,14 +290,17 @@ pub(crate) fn timing(recorded: &[u64], arrivals: &[(u64, u64)], warmup: u64) -> 
     })
 }
 
+/// Each message's (sequence, arrival ns) at the subscriber.
+pub(crate) type Arrivals = Vec<(u64, u64)>;
+
 /// Plays `file` at `rate` (0: as fast as it goes) with `deixis play` to a subscriber process
-/// of this benchmark and returns its arrivals.
+/// of this benchmark and returns its arrivals and `deixis play`'s CPU seconds over the run.
 pub(crate) fn play_to_subscriber(
     file: &Path,
     count: u64,
     dir: &Path,
     rate: f64,
-) -> anyhow::Result<Vec<(u64, u64)>> {
+) -> anyhow::Result<(Arrivals, Option<f64>)> {
     let endpoint = format!("tcp/127.0.0.1:{}", free_port()?);
     let out = dir.join("arrivals.txt");
     let mut subscriber = Command::new(bench_exe()?)
@@ -283,17 +323,18 @@ pub(crate) fn play_to_subscriber(
         std::io::BufReader::new(stdout).read_line(&mut ready)?;
     }
     anyhow::ensure!(ready.trim() == "ready", "the subscriber did not start");
-    let status = Command::new(deixis_exe()?)
+    let player = Command::new(deixis_exe()?)
         .arg("play")
         .arg(file)
         .args(["--rate", &rate.to_string(), "--connect", &endpoint])
         .stdin(Stdio::null())
         .stderr(Stdio::null())
-        .status()
+        .spawn()
         .context("cannot run deixis play")?;
+    let (status, cpu_s, _) = crate::util::wait_measured(player)?;
     anyhow::ensure!(status.success(), "deixis play {} failed", file.display());
     anyhow::ensure!(subscriber.wait()?.success(), "the subscriber failed");
-    crate::util::read_arrivals(&out)
+    Ok((crate::util::read_arrivals(&out)?, cpu_s))
 }
 
 /// A 1 kHz stream of small events (`robot/say`) for `seconds`; the recorded time of each.
@@ -330,7 +371,7 @@ pub fn run(args: &PlayBenchArgs) -> anyhow::Result<()> {
     let dir = scratch("play")?;
     let file = dir.join("khz.mcap");
     let small = small_file(&file, args.seconds)?;
-    let arrived = play_to_subscriber(&file, small.len() as u64, &dir, 1.0)?;
+    let (arrived, _) = play_to_subscriber(&file, small.len() as u64, &dir, 1.0)?;
     let small_timing = timing(&small, &arrived, 500);
     eprintln!("bench play: 1 kHz small events: {small_timing}");
     let _ = std::fs::remove_file(&file);
@@ -359,7 +400,7 @@ pub fn run(args: &PlayBenchArgs) -> anyhow::Result<()> {
         ))
     };
     let frames = load_file(&file, &cameras, 33_333_333, args.frame_seconds, &frame)?;
-    let arrived = play_to_subscriber(&file, frames.len() as u64, &dir, 1.0)?;
+    let (arrived, _) = play_to_subscriber(&file, frames.len() as u64, &dir, 1.0)?;
     // 0.5 s of 3 cameras at 30 Hz.
     let frame_timing = timing(&frames, &arrived, 45);
     eprintln!("bench play: 3 cameras at 30 Hz: {frame_timing}");
@@ -386,6 +427,26 @@ pub fn run(args: &PlayBenchArgs) -> anyhow::Result<()> {
         }));
         let _ = std::fs::remove_file(&file);
     }
+    let mut foreign = serde_json::Value::Null;
+    if args.foreign_gigabytes > 0.0 {
+        let file = dir.join("foreign.mcap");
+        let messages = foreign_file(&file, (args.foreign_gigabytes * 1e9) as u64)?;
+        let bytes = std::fs::metadata(&file)?.len();
+        let peak = play_peak(&file)?;
+        eprintln!(
+            "bench play: another writer's {bytes} B file, {messages} messages: peak {} KiB ({} KiB anonymous)",
+            peak.hwm_kib, peak.anon_kib
+        );
+        foreign = serde_json::json!({
+            "what": "deixis play --rate 0 of another writer's file (the mcap crate's writer, 768 KiB uncompressed chunks overlapping in time), streamed through its chunk index",
+            "messages": messages,
+            "file_bytes": bytes,
+            "play_peak_rss_kib": peak.hwm_kib,
+            "play_peak_anon_kib": peak.anon_kib,
+            "play_peak_file_kib": peak.file_kib,
+        });
+        let _ = std::fs::remove_file(&file);
+    }
     let _ = std::fs::remove_dir_all(&dir);
     let ms = |v: &serde_json::Value| {
         serde_json::json!({
@@ -408,6 +469,7 @@ pub fn run(args: &PlayBenchArgs) -> anyhow::Result<()> {
             "timing": frame_timing,
         },
         "memory": memory,
+        "memory_other_writer": foreign,
     });
     write_result(&args.out, &result)
 }

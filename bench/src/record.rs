@@ -9,6 +9,7 @@ use std::time::Duration;
 
 use anyhow::Context as _;
 use clap::{Args, ValueEnum};
+use deixis_recordings::WRITE_PIECE;
 use deixis_runtime::wall_clock_ns;
 use deixis_schemas::{streams, Envelope, Key, RobotSay, SayKind};
 use zenoh::qos::CongestionControl;
@@ -54,8 +55,9 @@ pub struct CountArgs {
     /// Stop after this many messages.
     #[arg(long)]
     count: u64,
-    /// Also append every payload, as it came, to this file from zenoh's callback: the least
-    /// any recorder must do (no check, no index, no compression, no queue).
+    /// Also append every payload, as it came, to this file through a queue and a writer thread
+    /// of its own, in writes of at most the recorder's size: the least a two-thread recorder
+    /// must do (no check, no index, no framing, no compression).
     #[arg(long)]
     write: Option<PathBuf>,
     #[command(flatten)]
@@ -235,6 +237,99 @@ fn publish_garbage(session: &zenoh::Session, count: u64) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// The bare writer's queue: zenoh's callback appends each payload's bytes (a copy, as the
+/// recorder's queue makes one), waiting while a budget's worth is queued (the recorder's 64 MiB),
+/// so a slow disk holds the publisher back as it holds the recorder's back; its writer thread
+/// takes everything queued at once.
+struct ByteBuffer {
+    pending: std::sync::Mutex<(Vec<u8>, bool)>,
+    changed: std::sync::Condvar,
+    budget: usize,
+}
+
+impl ByteBuffer {
+    fn push<'p>(&self, parts: impl Iterator<Item = &'p [u8]>) {
+        let mut state = self
+            .pending
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        while state.0.len() >= self.budget && !state.1 {
+            state = self
+                .changed
+                .wait(state)
+                .unwrap_or_else(std::sync::PoisonError::into_inner);
+        }
+        let was_empty = state.0.is_empty();
+        for part in parts {
+            state.0.extend_from_slice(part);
+        }
+        if was_empty {
+            self.changed.notify_all();
+        }
+    }
+}
+
+/// A ceiling for a recorder that stores the bytes: its own writer thread, writes of at most
+/// the recorder's [`WRITE_PIECE`], the recorder's queue budget; no check, index, framing or
+/// compression.
+struct BareWriter {
+    queue: Arc<ByteBuffer>,
+    thread: std::thread::JoinHandle<std::io::Result<()>>,
+}
+
+impl BareWriter {
+    fn start(mut file: std::fs::File) -> Self {
+        use std::io::Write as _;
+        let queue = Arc::new(ByteBuffer {
+            pending: std::sync::Mutex::new((Vec::new(), false)),
+            changed: std::sync::Condvar::new(),
+            budget: 64 << 20,
+        });
+        let q = queue.clone();
+        let thread = std::thread::spawn(move || {
+            let mut taken = Vec::new();
+            loop {
+                let done = {
+                    let mut state = q
+                        .pending
+                        .lock()
+                        .unwrap_or_else(std::sync::PoisonError::into_inner);
+                    while state.0.is_empty() && !state.1 {
+                        state = q
+                            .changed
+                            .wait(state)
+                            .unwrap_or_else(std::sync::PoisonError::into_inner);
+                    }
+                    std::mem::swap(&mut state.0, &mut taken);
+                    q.changed.notify_all();
+                    state.1 && taken.is_empty()
+                };
+                if done {
+                    return file.flush();
+                }
+                for piece in taken.chunks(WRITE_PIECE) {
+                    file.write_all(piece)?;
+                }
+                taken.clear();
+            }
+        });
+        Self { queue, thread }
+    }
+
+    /// Writes what is queued, then ends the writer thread.
+    fn finish(self) -> std::io::Result<()> {
+        self.queue
+            .pending
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+            .1 = true;
+        self.queue.changed.notify_all();
+        self.thread
+            .join()
+            .unwrap_or_else(|_| Err(std::io::Error::other("the bare writer's thread panicked")))
+    }
+}
+
 /// Counts (and, with `--write`, appends) what arrives until `args.count` have come or the bus is idle for 5 s; prints the figures as JSON.
 pub fn count(args: &CountArgs) -> anyhow::Result<()> {
     let session = deixis_runtime::open_session(&args.bus.bus())?;
@@ -256,30 +351,19 @@ pub fn count(args: &CountArgs) -> anyhow::Result<()> {
     let first = Arc::new(AtomicU64::new(0));
     let last = Arc::new(AtomicU64::new(0));
     let (r, b, f, l) = (received.clone(), bytes.clone(), first.clone(), last.clone());
-    let file = match &args.write {
-        Some(path) => Some(std::sync::Mutex::new(std::io::BufWriter::with_capacity(
-            1 << 20,
+    let writer = match &args.write {
+        Some(path) => Some(BareWriter::start(
             std::fs::File::create(path)
                 .with_context(|| format!("cannot create {}", path.display()))?,
-        ))),
+        )),
         None => None,
     };
-    let file = Arc::new(file);
-    let sink = file.clone();
+    let queue = writer.as_ref().map(|w| w.queue.clone());
     let _subscriber = session
         .declare_subscriber(&args.key)
         .callback(move |sample| {
-            if let Some(out) = sink.as_ref() {
-                use std::io::Write as _;
-                let mut out = out
-                    .lock()
-                    .unwrap_or_else(std::sync::PoisonError::into_inner);
-                for part in sample.payload().slices() {
-                    // A bench sink: a full disk shows as a short count.
-                    if out.write_all(part).is_err() {
-                        return;
-                    }
-                }
+            if let Some(queue) = &queue {
+                queue.push(sample.payload().slices());
             }
             let now = wall_clock_ns();
             let _ = f.compare_exchange(0, now, Ordering::SeqCst, Ordering::SeqCst);
@@ -305,12 +389,8 @@ pub fn count(args: &CountArgs) -> anyhow::Result<()> {
     let span = last
         .load(Ordering::SeqCst)
         .saturating_sub(first.load(Ordering::SeqCst));
-    if let Some(out) = file.as_ref() {
-        use std::io::Write as _;
-        out.lock()
-            .unwrap_or_else(std::sync::PoisonError::into_inner)
-            .flush()
-            .context("cannot write the bench file")?;
+    if let Some(writer) = writer {
+        writer.finish().context("cannot write the bench file")?;
     }
     println!(
         "{}",
@@ -617,4 +697,29 @@ fn info_on(exe: &std::path::Path, big: &std::path::Path) -> anyhow::Result<serde
         "max_ms": info_ms[info_ms.len() - 1],
         "note": "whole process: start, map the file, read the summary, print",
     }))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The bare writer's file is every payload, in order, byte for byte, however the writer
+    /// thread's takes fall (payloads larger and smaller than a write, more than a budget
+    /// queued while the writer is behind).
+    #[test]
+    fn the_bare_writer_writes_every_payload_in_order() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("bare.out");
+        let writer = BareWriter::start(std::fs::File::create(&path).unwrap());
+        let mut expected = Vec::new();
+        for k in 0..300_u32 {
+            let len = [17, WRITE_PIECE + 5, 300 << 10, 1][k as usize % 4];
+            let payload: Vec<u8> = (0..len).map(|i| (i as u32 ^ k) as u8).collect();
+            let (a, b) = payload.split_at(len / 2);
+            writer.queue.push([a, b].into_iter());
+            expected.extend_from_slice(&payload);
+        }
+        writer.finish().unwrap();
+        assert!(std::fs::read(&path).unwrap() == expected);
+    }
 }

@@ -239,6 +239,49 @@ pub fn run_sampling_memory(command: &mut std::process::Command) -> anyhow::Resul
     }
 }
 
+/// The messages an MCAP file holds, read by the mcap crate's message stream (the same reader
+/// for every MCAP writer a benchmark compares), up to the first record that does not read: a
+/// file a kill -9 cut short counts what it holds before the cut.
+pub fn count_mcap_messages(file: &Path) -> anyhow::Result<u64> {
+    let map = deixis_recordings::MappedFile::open(file)
+        .with_context(|| format!("cannot open {}", file.display()))?;
+    let mut n = 0;
+    let Ok(stream) = mcap::MessageStream::new(map.bytes()) else {
+        return Ok(0);
+    };
+    for message in stream {
+        if message.is_err() {
+            break;
+        }
+        n += 1;
+    }
+    Ok(n)
+}
+
+/// Waits for `child`, reading its CPU seconds and peak RSS from /proc every 10 ms until it has
+/// exited (a zombie still shows its CPU time until it is reaped): a process the benchmark does
+/// not stop itself, whose figures would be gone by the time `wait` returns.
+pub fn wait_measured(
+    mut child: std::process::Child,
+) -> anyhow::Result<(std::process::ExitStatus, Option<f64>, Option<u64>)> {
+    let pid = child.id().to_string();
+    let (mut cpu, mut peak) = (None, None);
+    loop {
+        let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
+        peak = peak_rss(&pid).max(peak);
+        cpu = cpu_seconds(&pid).or(cpu);
+        let state = stat.rfind(')').and_then(|i| stat.get(i + 2..i + 3));
+        if matches!(state, None | Some("Z")) {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+    let status = child
+        .wait()
+        .context("cannot wait for a benchmark process")?;
+    Ok((status, cpu, peak))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -23,6 +23,7 @@ pub use session_meta::SessionMeta;
 pub use writer::{
     check_data_section, data_end_at, rename_synced, ChannelClass, DataSection, ImageCompression,
     RawChunk, SessionWriter, WriteOptions, WriterStats, DATA_END_RECORD, LIBRARY, PROFILE,
+    WRITE_PIECE,
 };
 
 /// Metadata record written when a session starts: study, session, participant, versions.

@@ -104,8 +104,9 @@ pub struct WriterStats {
 }
 
 /// The most [`SessionWriter`] hands the OS in one write, and its buffer for small records (a
-/// piece this long goes past the buffer).
-const WRITE_PIECE: usize = 256 << 10;
+/// piece this long goes past the buffer). The benchmarks' bare writer writes in pieces of the
+/// same size.
+pub const WRITE_PIECE: usize = 256 << 10;
 
 /// The chunk lanes: camera images go in chunks of their own, so a re-run that keeps them can
 /// copy their chunks whole (compressed) instead of decompressing and compressing them again.

@@ -68,16 +68,34 @@ enum Play {
 /// a chunk per lane per file being read), however long the session.
 const READ_AHEAD: usize = 64;
 
+/// The longest record (and a chunk's compressed or uncompressed length) the indexed reader
+/// accepts from another writer's file: past it the file is refused, not allocated for.
+const MAX_RECORD: usize = 1 << 30;
+
 /// A message of one file: (log time, channel id, payload).
 type Owned = (u64, u16, Vec<u8>);
 
-/// One file's messages in log-time order.
+/// One file's messages in log-time order, streamed: memory holds what the file's index says
+/// must be open at once, not the file.
 enum Ordered<'a> {
     /// A file this version wrote, through its chunk index: each of its two lanes is in time
     /// order, and the two are merged a chunk at a time.
     Streamed(Box<deixis_replay::source::Source<'a>>),
-    /// Any other file, read whole and sorted by log time (memory holds all of it).
-    Sorted(std::vec::IntoIter<Owned>),
+    /// Any other file with a chunk index (another writer's, an older deixis's): the mcap
+    /// crate's indexed reader opens the chunks whose times overlap and yields their messages
+    /// in log-time order (equal times in file order).
+    Indexed {
+        reader: Box<mcap::sans_io::indexed_reader::IndexedReader>,
+        bytes: &'a [u8],
+    },
+    /// A file without a chunk index (no summary, or unchunked), in file order: it plays only
+    /// while its log times do not go back; a message older than the one before it ends the
+    /// play with where it is, since ordering it would mean holding the file.
+    Linear {
+        stream: Box<mcap::MessageStream<'a>>,
+        last: u64,
+        read: u64,
+    },
 }
 
 impl Ordered<'_> {
@@ -93,7 +111,48 @@ impl Ordered<'_> {
                 }
                 Err(e) => Some(Err(e)),
             },
-            Self::Sorted(items) => items.next().map(Ok),
+            Self::Indexed { reader, bytes } => loop {
+                use mcap::sans_io::indexed_reader::IndexedReadEvent;
+                match reader.next_event()? {
+                    Err(e) => return Some(Err(e.to_string())),
+                    Ok(IndexedReadEvent::ReadChunkRequest { offset, length }) => {
+                        let chunk = usize::try_from(offset)
+                            .ok()
+                            .and_then(|o| Some(o..o.checked_add(length)?))
+                            .and_then(|range| bytes.get(range));
+                        let Some(chunk) = chunk else {
+                            return Some(Err(format!(
+                                "the chunk index points past the file (offset {offset}, {length} bytes)"
+                            )));
+                        };
+                        if let Err(e) = reader.insert_chunk_record_data(offset, chunk) {
+                            return Some(Err(e.to_string()));
+                        }
+                    }
+                    Ok(IndexedReadEvent::Message { header, data }) => {
+                        return Some(Ok((header.log_time, header.channel_id, data.to_vec())));
+                    }
+                }
+            },
+            Self::Linear { stream, last, read } => {
+                let message = match stream.next()? {
+                    Ok(m) => m,
+                    Err(e) => return Some(Err(e.to_string())),
+                };
+                *read += 1;
+                if message.log_time < *last {
+                    return Some(Err(format!(
+                        "message {} (log time {} ns) is older than the one before it, and the file has no chunk index to order it by; `deixis recover` writes an indexed copy",
+                        *read, message.log_time
+                    )));
+                }
+                *last = message.log_time;
+                Some(Ok((
+                    message.log_time,
+                    message.channel.id,
+                    message.data.into_owned(),
+                )))
+            }
         }
     }
 }
@@ -122,21 +181,33 @@ impl Input<'_> {
                 }
             }
         }
-        let stream = mcap::MessageStream::new(bytes).map_err(|e| e.to_string())?;
-        let mut all = Vec::new();
-        for msg in stream {
-            let msg = msg.map_err(|e| e.to_string())?;
-            if self
+        if let Some(summary) = self
+            .summary
+            .as_ref()
+            .filter(|s| !s.chunk_indexes.is_empty())
+        {
+            let selected = self
                 .topics
-                .get(&msg.channel.id)
-                .is_some_and(Option::is_some)
-            {
-                all.push((msg.log_time, msg.channel.id, msg.data.into_owned()));
-            }
+                .iter()
+                .filter(|(_, t)| t.is_some())
+                .filter_map(|(id, _)| summary.channels.get(id).map(|c| c.topic.clone()));
+            let options = mcap::sans_io::indexed_reader::IndexedReaderOptions::new()
+                .include_topics(selected)
+                .with_record_length_limit(MAX_RECORD);
+            let reader =
+                mcap::sans_io::indexed_reader::IndexedReader::new_with_options(summary, options)
+                    .map_err(|e| e.to_string())?;
+            return Ok(Ordered::Indexed {
+                reader: Box::new(reader),
+                bytes,
+            });
         }
-        // Stable: messages of one log time keep their file order.
-        all.sort_by_key(|m| m.0);
-        Ok(Ordered::Sorted(all.into_iter()))
+        let stream = mcap::MessageStream::new(bytes).map_err(|e| e.to_string())?;
+        Ok(Ordered::Linear {
+            stream: Box::new(stream),
+            last: 0,
+            read: 0,
+        })
     }
 }
 
@@ -497,5 +568,94 @@ impl Keys {
         if self.interactive {
             let _ = crossterm::terminal::disable_raw_mode();
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Another writer's file (the mcap crate's writer): messages on two channels, written
+    /// with their log times out of order across small chunks.
+    fn foreign(path: &std::path::Path, chunked: bool, times: &[u64]) {
+        let out = std::io::BufWriter::new(std::fs::File::create(path).unwrap());
+        let mut writer = mcap::WriteOptions::new()
+            .chunk_size(chunked.then_some(64))
+            .use_chunks(chunked)
+            .create(out)
+            .unwrap();
+        let ids: Vec<u16> = ["deixis/s/t/robot/say", "deixis/s/t/speech/words"]
+            .iter()
+            .map(|topic| {
+                writer
+                    .add_channel(0, topic, "json", &BTreeMap::new())
+                    .unwrap()
+            })
+            .collect();
+        for (i, &t) in times.iter().enumerate() {
+            let header = mcap::records::MessageHeader {
+                channel_id: ids[i % 2],
+                sequence: u32::try_from(i).unwrap(),
+                log_time: t,
+                publish_time: t,
+            };
+            writer
+                .write_to_known_channel(&header, format!("{{\"i\":{i}}}").as_bytes())
+                .unwrap();
+        }
+        writer.finish().unwrap();
+    }
+
+    fn played(path: &std::path::Path) -> Result<Vec<u64>, String> {
+        let file = MappedFile::open(path).unwrap();
+        let summary = mcap::Summary::read(file.bytes()).unwrap();
+        let topics = summary.as_ref().map_or_else(
+            || (1..=2).map(|id| (id, Some(Arc::from("t")))).collect(),
+            |s| {
+                s.channels
+                    .keys()
+                    .map(|id| (*id, Some(Arc::from("t"))))
+                    .collect()
+            },
+        );
+        let input = Input {
+            file: &file,
+            summary,
+            deixis: false,
+            topics,
+        };
+        let mut ordered = input.ordered()?;
+        let mut times = Vec::new();
+        while let Some(m) = ordered.next() {
+            times.push(m?.0);
+        }
+        Ok(times)
+    }
+
+    #[test]
+    fn another_writers_file_streams_in_log_time_order_through_its_chunk_index() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("foreign.mcap");
+        let times: Vec<u64> = (0..200).map(|i| (i * 7919) % 200 * 1_000).collect();
+        foreign(&path, true, &times);
+        let mut sorted = times.clone();
+        sorted.sort_unstable();
+        assert_eq!(played(&path).unwrap(), sorted);
+    }
+
+    #[test]
+    fn an_unindexed_file_plays_in_order_and_refuses_a_step_back() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("linear.mcap");
+        let times: Vec<u64> = (0..50).map(|i| i * 1_000).collect();
+        foreign(&path, false, &times);
+        assert_eq!(played(&path).unwrap(), times);
+        let back = dir.path().join("back.mcap");
+        foreign(&back, false, &[1_000, 2_000, 1_500, 3_000]);
+        let e = played(&back).unwrap_err();
+        assert!(
+            e.contains("message 3") && e.contains("no chunk index"),
+            "{e}"
+        );
     }
 }

@@ -35,9 +35,10 @@ pub struct ReplayArgs {
     /// sessions recorded across hosts with `--lab`).
     #[arg(long, default_value = "receive", value_name = "receive|corrected")]
     clock: deixis_replay::clock::ClockMode,
-    /// Worker threads (sessions run in parallel; each session is single-threaded).
-    #[arg(long, default_value_t = 1)]
-    threads: usize,
+    /// Worker threads (sessions run in parallel; each session is single-threaded); the output
+    /// is byte-identical at any count. Default: the machine's cores.
+    #[arg(long)]
+    threads: Option<usize>,
     /// Exit 1 when a trial that succeeded in the recording fails now.
     #[arg(long)]
     check: bool,
@@ -94,9 +95,15 @@ pub fn run(args: &ReplayArgs) -> anyhow::Result<ExitCode> {
         }
     }
     let files = session_files(&args.inputs)?;
-    let diffs = replay_all(&files, &args.out, &swaps, args.threads, |done, total, d| {
-        eprintln!("[{done}/{total}] {}: {} trials", d.session, d.trials.len());
-    })?;
+    let diffs = replay_all(
+        &files,
+        &args.out,
+        &swaps,
+        threads(args.threads),
+        |done, total, d| {
+            eprintln!("[{done}/{total}] {}: {} trials", d.session, d.trials.len());
+        },
+    )?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&diffs)?);
     }
@@ -178,4 +185,11 @@ pub fn run(args: &ReplayArgs) -> anyhow::Result<ExitCode> {
         return Ok(ExitCode::FAILURE);
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// `--threads`, or the machine's cores; at least one.
+fn threads(asked: Option<usize>) -> usize {
+    asked
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, std::num::NonZero::get))
+        .max(1)
 }

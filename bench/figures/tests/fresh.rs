@@ -39,3 +39,40 @@ fn a_stale_figure_fails_the_check_and_the_script_makes_it_again() {
     assert!(read().contains("-->700,000<!--/f-->"), "{}", read());
     assert!(deixis_figures::run(root.path(), true).is_ok());
 }
+
+/// bench/README.md's checklist of each peer's settings: every ticked line names a file and a
+/// line of the harness that applies the setting, and that line is in that file.
+#[test]
+fn every_ticked_setting_is_in_the_harness_it_names() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .ancestors()
+        .nth(2)
+        .expect("bench/figures sits two folders inside the repository");
+    let readme = std::fs::read_to_string(root.join("bench/README.md")).unwrap();
+    let mut ticked = 0;
+    for line in readme.lines().map(str::trim_start) {
+        let Some(item) = line.strip_prefix("- [x] ") else {
+            continue;
+        };
+        let (_, cited) = item
+            .rsplit_once(" — `")
+            .unwrap_or_else(|| panic!("a ticked setting names no harness line: {line}"));
+        let (path, snippet) = cited
+            .split_once("`: `")
+            .unwrap_or_else(|| panic!("not `PATH`: `LINE`: {line}"));
+        let snippet = snippet
+            .strip_suffix('`')
+            .unwrap_or_else(|| panic!("the harness line is not closed: {line}"));
+        let source = std::fs::read_to_string(root.join(path))
+            .unwrap_or_else(|e| panic!("{path} (named by a ticked setting): {e}"));
+        assert!(
+            source.contains(snippet),
+            "{path} no longer holds `{snippet}`, which bench/README.md ticks"
+        );
+        ticked += 1;
+    }
+    assert!(
+        ticked >= 15,
+        "only {ticked} ticked settings found in bench/README.md"
+    );
+}

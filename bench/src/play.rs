@@ -138,6 +138,21 @@ fn session_of(path: &std::path::Path, minutes: u64) -> anyhow::Result<u64> {
     Ok(n)
 }
 
+/// One memory measurement's figures: the file played and play's peak.
+fn peak_row(
+    messages: u64,
+    bytes: u64,
+    peak: &crate::util::MemoryPeak,
+) -> serde_json::Map<String, serde_json::Value> {
+    let mut row = serde_json::Map::new();
+    row.insert("messages".into(), messages.into());
+    row.insert("file_bytes".into(), bytes.into());
+    row.insert("play_peak_rss_kib".into(), peak.hwm_kib.into());
+    row.insert("play_peak_anon_kib".into(), peak.anon_kib.into());
+    row.insert("play_peak_file_kib".into(), peak.file_kib.into());
+    row
+}
+
 /// Memory of `deixis play FILE --rate 0` (as fast as it goes) at its peak.
 fn play_peak(file: &std::path::Path) -> anyhow::Result<crate::util::MemoryPeak> {
     crate::util::run_sampling_memory(
@@ -417,14 +432,9 @@ pub fn run(args: &PlayBenchArgs) -> anyhow::Result<()> {
             "bench play: {minutes} min, {messages} messages, {bytes} B: peak {} KiB ({} KiB anonymous)",
             peak.hwm_kib, peak.anon_kib
         );
-        memory.push(serde_json::json!({
-            "minutes": minutes,
-            "messages": messages,
-            "file_bytes": bytes,
-            "play_peak_rss_kib": peak.hwm_kib,
-            "play_peak_anon_kib": peak.anon_kib,
-            "play_peak_file_kib": peak.file_kib,
-        }));
+        let mut row = peak_row(messages, bytes, &peak);
+        row.insert("minutes".into(), minutes.into());
+        memory.push(serde_json::Value::Object(row));
         let _ = std::fs::remove_file(&file);
     }
     let mut foreign = serde_json::Value::Null;
@@ -437,14 +447,9 @@ pub fn run(args: &PlayBenchArgs) -> anyhow::Result<()> {
             "bench play: another writer's {bytes} B file, {messages} messages: peak {} KiB ({} KiB anonymous)",
             peak.hwm_kib, peak.anon_kib
         );
-        foreign = serde_json::json!({
-            "what": "deixis play --rate 0 of another writer's file (the mcap crate's writer, 768 KiB uncompressed chunks overlapping in time), streamed through its chunk index",
-            "messages": messages,
-            "file_bytes": bytes,
-            "play_peak_rss_kib": peak.hwm_kib,
-            "play_peak_anon_kib": peak.anon_kib,
-            "play_peak_file_kib": peak.file_kib,
-        });
+        let mut row = peak_row(messages, bytes, &peak);
+        row.insert("what".into(), "deixis play --rate 0 of another writer's file (the mcap crate's writer, 768 KiB uncompressed chunks overlapping in time), streamed through its chunk index".into());
+        foreign = serde_json::Value::Object(row);
         let _ = std::fs::remove_file(&file);
     }
     let _ = std::fs::remove_dir_all(&dir);

@@ -151,9 +151,9 @@ fn a_participant_without_the_pedal_subscribes_to_the_table_but_the_pedal() {
     assert_eq!(set(participant.subscriptions()), want);
 }
 
-/// The access control's rules of `node` whose messages include `message`, as
-/// session-relative patterns (`deixis/<study>/*/<pattern>`).
-fn granted(acl: &serde_json::Value, node: &str, message: &str, flow: &str) -> BTreeSet<String> {
+/// The key expressions of the access control's rules of `node` whose messages include
+/// `message` on `flow`.
+fn rule_keys(acl: &serde_json::Value, node: &str, message: &str, flow: &str) -> BTreeSet<String> {
     let policy = acl["policies"]
         .as_array()
         .unwrap()
@@ -180,13 +180,19 @@ fn granted(acl: &serde_json::Value, node: &str, message: &str, flow: &str) -> BT
             continue;
         }
         for key in rule["key_exprs"].as_array().unwrap() {
-            let key = key.as_str().unwrap();
-            if let Some(stream) = key.strip_prefix("deixis/giraf/*/") {
-                out.insert(stream.to_string());
-            }
+            out.insert(key.as_str().unwrap().to_string());
         }
     }
     out
+}
+
+/// The same, as session-relative patterns (`deixis/<study>/*/<pattern>`).
+fn granted(acl: &serde_json::Value, node: &str, message: &str, flow: &str) -> BTreeSet<String> {
+    rule_keys(acl, node, message, flow)
+        .iter()
+        .filter_map(|key| key.strip_prefix("deixis/giraf/*/"))
+        .map(str::to_string)
+        .collect()
 }
 
 #[test]
@@ -228,6 +234,21 @@ fn the_access_control_grants_each_agent_exactly_its_kinds_streams() {
             granted(&acl, experimenter, message, flow),
             set(consumed_by(AgentKind::Experimenter)),
             "experimenter: {message} {flow}"
+        );
+    }
+    // What README's streams section says beyond the table: the recorder subscribes to every
+    // key, and every node may declare the recorder's liveliness token (a hole SECURITY.md
+    // names; when it is closed, this and those sentences change).
+    assert!(
+        rule_keys(&acl, "recorder", "declare_subscriber", "ingress")
+            .contains(deixis_schemas::key::EVERYTHING),
+        "the recorder subscribes to every key"
+    );
+    let recorder_role = deixis_schemas::Key::role(AgentKind::Recorder.name(), "**");
+    for name in AgentKind::lab().map(AgentKind::name) {
+        assert!(
+            rule_keys(&acl, name, "liveliness_token", "ingress").contains(&recorder_role),
+            "{name} may declare the recorder's token"
         );
     }
     // No node but the planner commands the robot.

@@ -193,3 +193,15 @@ fn threads(asked: Option<usize>) -> usize {
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, std::num::NonZero::get))
         .max(1)
 }
+
+#[cfg(test)]
+mod tests {
+    /// README: `--threads` defaults to the machine's cores, and never to none.
+    #[test]
+    fn threads_default_to_the_cores() {
+        let cores = std::thread::available_parallelism().map_or(1, std::num::NonZero::get);
+        assert_eq!(super::threads(None), cores);
+        assert_eq!(super::threads(Some(3)), 3);
+        assert_eq!(super::threads(Some(0)), 1);
+    }
+}

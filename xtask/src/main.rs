@@ -108,4 +108,28 @@ mod tests {
             assert!(set_by_cargo_run(name), "{name}");
         }
     }
+
+    /// README: `cargo x demo` builds only the CLI it runs, not the tests' and benchmarks'
+    /// targets.
+    #[test]
+    fn the_demo_builds_the_cli_alone() {
+        let justfile = include_str!("../../Justfile");
+        let recipe = |name: &str| {
+            let head = format!("\n{name}:");
+            let at = justfile
+                .find(&head)
+                .unwrap_or_else(|| panic!("no recipe {name}"))
+                + 1;
+            let body = &justfile[at..];
+            body[..body.find("\n\n").unwrap_or(body.len())].to_string()
+        };
+        let demo = recipe("demo");
+        assert!(demo.starts_with("demo: build-cli\n"), "{demo}");
+        let cli = recipe("build-cli");
+        assert!(cli.contains("cargo build -p deixis --bin deixis"), "{cli}");
+        assert!(
+            !cli.contains("--all-targets") && !cli.contains("--workspace"),
+            "{cli}"
+        );
+    }
 }

@@ -84,20 +84,38 @@ fn model_name(reported: Option<String>) -> String {
     }
 }
 
+/// Spawns `command`, retrying a few times while the executable is busy (`ETXTBSY`): on Linux
+/// a file just written (a venv's interpreter, a test's stand-in) stays busy while any other
+/// thread of this process has forked and not yet exec'd, since the child holds the write
+/// descriptor until then. The window is short; other errors return at once.
+fn spawn_retrying_busy(command: &mut Command) -> std::io::Result<Child> {
+    let mut tries = 0;
+    loop {
+        match command.spawn() {
+            Err(e) if e.kind() == std::io::ErrorKind::ExecutableFileBusy && tries < 50 => {
+                tries += 1;
+                std::thread::sleep(Duration::from_millis(20));
+            }
+            other => return other,
+        }
+    }
+}
+
 impl WhisperWorker {
     /// Starts the worker with `python` (and waits until the model is loaded).
     pub fn start(python: &Path) -> Result<Self, SpeechError> {
-        let mut child = Command::new(python)
-            .arg("-c")
-            .arg(WORKER_SCRIPT)
-            .stdin(Stdio::piped())
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped())
-            .spawn()
-            .map_err(|source| SpeechError::WorkerStart {
-                python: python.to_path_buf(),
-                source,
-            })?;
+        let mut child = spawn_retrying_busy(
+            Command::new(python)
+                .arg("-c")
+                .arg(WORKER_SCRIPT)
+                .stdin(Stdio::piped())
+                .stdout(Stdio::piped())
+                .stderr(Stdio::piped()),
+        )
+        .map_err(|source| SpeechError::WorkerStart {
+            python: python.to_path_buf(),
+            source,
+        })?;
         let no = |what: &str| SpeechError::WorkerAnswer(format!("no {what}"));
         let stdin = child.stdin.take().ok_or_else(|| no("stdin"))?;
         let stdout = BufReader::new(child.stdout.take().ok_or_else(|| no("stdout"))?);
@@ -365,5 +383,46 @@ impl Recogniser for HttpRecogniser {
                 confidence: 1.0,
             })
             .collect())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The CI failure of stop 50: a stand-in written by one test was busy for a moment while
+    /// another test's thread forked, and the worker failed to start with "Text file busy".
+    #[test]
+    fn an_executable_busy_for_a_moment_is_spawned_once_it_is_free() {
+        let dir = tempfile::tempdir().unwrap();
+        let script = dir.path().join("stand-in");
+        std::fs::write(&script, "#!/bin/sh\nexit 7\n").unwrap();
+        let mut perms = std::fs::metadata(&script).unwrap().permissions();
+        std::os::unix::fs::PermissionsExt::set_mode(&mut perms, 0o755);
+        std::fs::set_permissions(&script, perms).unwrap();
+        // Held open for writing, as a forked child of another thread holds it until exec.
+        let held = std::fs::OpenOptions::new()
+            .write(true)
+            .open(&script)
+            .unwrap();
+        let busy = Command::new(&script).spawn().unwrap_err();
+        assert_eq!(
+            busy.kind(),
+            std::io::ErrorKind::ExecutableFileBusy,
+            "{busy}"
+        );
+        let release = std::thread::spawn(move || {
+            std::thread::sleep(Duration::from_millis(100));
+            drop(held);
+        });
+        let mut child = spawn_retrying_busy(&mut Command::new(&script)).unwrap();
+        assert_eq!(child.wait().unwrap().code(), Some(7));
+        release.join().unwrap();
+    }
+
+    #[test]
+    fn a_missing_executable_is_not_retried() {
+        let e = spawn_retrying_busy(&mut Command::new("/nonexistent/deixis-stand-in")).unwrap_err();
+        assert_eq!(e.kind(), std::io::ErrorKind::NotFound);
     }
 }

@@ -289,16 +289,18 @@ fn rogue_clients_are_kept_out_of_a_secured_session() {
         })
         .expect("a certificate and password of the lab connect");
     let alive_key = "deixis/@lab/seclab/alive/**";
-    let tokens_seen = |session: &zenoh::Session| -> usize {
+    // How many liveliness tokens under `key` a session sees.
+    let replies = |session: &zenoh::Session, key: &str| -> usize {
         session
             .liveliness()
-            .get(alive_key)
+            .get(key)
             .timeout(Duration::from_secs(2))
             .wait()
             .map_or(0, |r| {
                 r.iter().filter(|reply| reply.result().is_ok()).count()
             })
     };
+    let tokens_seen = |session: &zenoh::Session| replies(session, alive_key);
     // What it may see of the lab: no liveliness token (zenoh issue 1562 reported tokens
     // passing a deny-all policy; with zenoh 1.10.2 a liveliness query of a subject with no
     // policy gets none), while a node of the lab sees every agent's.
@@ -319,6 +321,17 @@ fn rogue_clients_are_kept_out_of_a_secured_session() {
         "tls",
     )
     .expect("the planner's own credentials connect");
+    // Its certificate claims a recorder listens, a host's supervisor and an agent are alive:
+    // tokens only a recorder, that host and that agent may declare.
+    let forged = [
+        "deixis/@recorder/forged",
+        "deixis/@lab/seclab/host/ghost",
+        "deixis/@lab/seclab/alive/local/ghost",
+    ];
+    let _forged_tokens: Vec<_> = forged
+        .iter()
+        .map(|key| planner.liveliness().declare_token(*key).wait().unwrap())
+        .collect();
     let frames = planner
         .declare_subscriber(format!("{prefix}/camera/0/rgb"))
         .wait()
@@ -408,6 +421,17 @@ fn rogue_clients_are_kept_out_of_a_secured_session() {
         tokens_seen(&hand) > 0,
         "a node of the lab sees the agents alive"
     );
+    for key in forged {
+        assert_eq!(
+            replies(&hand, key),
+            0,
+            "the planner's certificate declared {key}"
+        );
+    }
+    // The lab's own tokens pass: the test would show nothing if no token did.
+    for key in ["deixis/@recorder/*", "deixis/@lab/seclab/host/local"] {
+        assert!(replies(&hand, key) > 0, "no node sees {key}");
+    }
     assert!(
         visitor_frames.try_recv().unwrap().is_none(),
         "a certificate the lab does not name read a camera frame"

@@ -195,8 +195,9 @@ fn granted(acl: &serde_json::Value, node: &str, message: &str, flow: &str) -> BT
         .collect()
 }
 
-#[test]
-fn the_access_control_grants_each_agent_exactly_its_kinds_streams() {
+/// A secured lab `lab` of study `giraf`: router `hub`, host `rig` with one agent of every lab
+/// kind (each named by its kind), and its generated access control.
+fn secured_lab() -> (deixis_lab::Lab, serde_json::Value) {
     let mut text = String::from(
         "name = \"lab\"\nstudy = \"giraf\"\n\n[[router]]\nname = \"hub\"\nhost = \"rig\"\nlisten = [\"tcp/127.0.0.1:7447\"]\n\n[[host]]\nname = \"rig\"\nconnect = [\"tcp/127.0.0.1:7447\"]\n\n",
     );
@@ -206,6 +207,12 @@ fn the_access_control_grants_each_agent_exactly_its_kinds_streams() {
     text.push_str("[security]\ncerts = \"certs\"\n");
     let lab = deixis_lab::Lab::parse(&text, Path::new("lab.toml")).unwrap();
     let acl = deixis_lab::security::access_control(&lab);
+    (lab, acl)
+}
+
+#[test]
+fn the_access_control_grants_each_agent_exactly_its_kinds_streams() {
+    let (_, acl) = secured_lab();
     for kind in AgentKind::lab() {
         let name = kind.name();
         assert_eq!(
@@ -237,18 +244,20 @@ fn the_access_control_grants_each_agent_exactly_its_kinds_streams() {
         );
     }
     // What README's streams section says beyond the table: the recorder subscribes to every
-    // key, and every node may declare the recorder's liveliness token (a hole SECURITY.md
-    // names; when it is closed, this and those sentences change).
+    // key, and no node but a recorder may declare the recorder's liveliness token.
     assert!(
         rule_keys(&acl, "recorder", "declare_subscriber", "ingress")
             .contains(deixis_schemas::key::EVERYTHING),
         "the recorder subscribes to every key"
     );
-    let recorder_role = deixis_schemas::Key::role(AgentKind::Recorder.name(), "**");
     for name in AgentKind::lab().map(AgentKind::name) {
-        assert!(
-            rule_keys(&acl, name, "liveliness_token", "ingress").contains(&recorder_role),
-            "{name} may declare the recorder's token"
+        let announces = rule_keys(&acl, name, "liveliness_token", "ingress")
+            .iter()
+            .any(|k| deixis_schemas::key::matches(k, "deixis/@recorder/zid"));
+        assert_eq!(
+            announces,
+            name == "recorder",
+            "{name} may announce a recorder"
         );
     }
     // No node but the planner commands the robot.
@@ -272,6 +281,128 @@ fn the_access_control_grants_each_agent_exactly_its_kinds_streams() {
             assert!(anyone, "{}: no node may put it", spec.pattern);
         }
     }
+}
+
+const MESSAGES: [&str; 9] = [
+    "put",
+    "delete",
+    "declare_subscriber",
+    "query",
+    "reply",
+    "declare_queryable",
+    "liveliness_token",
+    "liveliness_query",
+    "declare_liveliness_subscriber",
+];
+
+/// Every node of a secured lab (routers, hosts, each agent kind, the experimenter), every
+/// message and both flows: the access control grants exactly these keys, nothing beside.
+#[test]
+fn every_node_is_granted_exactly_its_messages_on_exactly_its_keys() {
+    let (lab, acl) = secured_lab();
+    let everything = deixis_schemas::key::EVERYTHING.to_string();
+    let lab_all = "deixis/@lab/lab/**".to_string();
+    let recorders = "deixis/@recorder/**".to_string();
+    let session = |streams: &[&str]| -> BTreeSet<String> {
+        streams
+            .iter()
+            .map(|s| format!("deixis/giraf/*/{s}"))
+            .collect()
+    };
+    let latched = |streams: Vec<&'static str>| -> Vec<&'static str> {
+        streams
+            .into_iter()
+            .filter(|p| deixis_schemas::stream::spec_of(p).is_some_and(|s| s.latched))
+            .collect()
+    };
+    let none = BTreeSet::new();
+    // What every node of the lab may do: see declarations, watch liveliness, receive tokens.
+    let shared = |message: &str, flow: &str| -> BTreeSet<String> {
+        match (message, flow) {
+            ("declare_subscriber" | "declare_queryable", "egress") => {
+                set([everything.clone(), lab_all.clone()])
+            }
+            ("liveliness_query" | "declare_liveliness_subscriber", _)
+            | ("liveliness_token", "egress") => set([lab_all.clone(), recorders.clone()]),
+            _ => BTreeSet::new(),
+        }
+    };
+    let check = |node: &str, own: &dyn Fn(&str, &str) -> BTreeSet<String>| {
+        for message in MESSAGES {
+            for flow in ["ingress", "egress"] {
+                let want: BTreeSet<String> = own(message, flow)
+                    .union(&shared(message, flow))
+                    .cloned()
+                    .collect();
+                assert_eq!(
+                    rule_keys(&acl, node, message, flow),
+                    want,
+                    "{node}: {message} {flow}"
+                );
+            }
+        }
+    };
+    // A router carries everything.
+    check("hub", &|_, _| {
+        set(["**".to_string(), lab_all.clone(), recorders.clone()])
+    });
+    // A host's supervisor: its agents' lifecycle, its control, status and clock, its token.
+    check("rig", &|message, flow| match (message, flow) {
+        ("put", "ingress") => session(&[deixis_schemas::streams::LAB_AGENT.of("rig").name()]),
+        ("declare_queryable" | "reply", "ingress") => set(["deixis/@lab/lab/*/rig".to_string()]),
+        ("query", "egress") => set([lab_all.clone()]),
+        ("liveliness_token", "ingress") => set(["deixis/@lab/lab/host/rig".to_string()]),
+        _ => none.clone(),
+    });
+    for kind in AgentKind::lab() {
+        let (puts, subs) = (produced_by(kind), consumed_by(kind));
+        let (serves, asks) = (latched(puts.clone()), latched(subs.clone()));
+        let recorder = kind == AgentKind::Recorder;
+        // What only a recorder adds: every key, the hosts' clocks, the recorder's token.
+        let and_recorder = |keys: BTreeSet<String>, its: &str| -> BTreeSet<String> {
+            let mut keys = keys;
+            if recorder {
+                keys.insert(its.to_string());
+            }
+            keys
+        };
+        let token = format!("deixis/@lab/lab/alive/rig/{}", kind.name());
+        check(kind.name(), &|message, flow| match (message, flow) {
+            ("put", "ingress") => session(&puts),
+            ("put", "egress") | ("declare_subscriber", "ingress") => {
+                and_recorder(session(&subs), &everything)
+            }
+            ("declare_queryable" | "reply", "ingress") | ("query", "egress") => session(&serves),
+            ("query", "ingress") | ("reply", "egress") => {
+                and_recorder(session(&asks), "deixis/@lab/lab/clock/*")
+            }
+            ("liveliness_token", "ingress") => {
+                and_recorder(set([token.clone()]), "deixis/@recorder/*")
+            }
+            _ => none.clone(),
+        });
+    }
+    let experimenter = deixis_lab::security::EXPERIMENTER;
+    check(experimenter, &|message, flow| match (message, flow) {
+        ("put", "ingress") => session(&produced_by(AgentKind::Experimenter)),
+        ("put", "egress") | ("declare_subscriber", "ingress") => {
+            session(&consumed_by(AgentKind::Experimenter))
+        }
+        ("query", "ingress") | ("reply", "egress") => set([lab_all.clone()]),
+        _ => none.clone(),
+    });
+    // And no policy names a node the lab does not have.
+    let policies: BTreeSet<String> = acl["policies"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| p["id"].as_str().unwrap().to_string())
+        .collect();
+    let nodes: BTreeSet<String> = deixis_lab::security::nodes(&lab)
+        .iter()
+        .map(|n| format!("policy-{n}"))
+        .collect();
+    assert_eq!(policies, nodes);
 }
 
 /// Rust sources that are not tests: `src/` of every crate (without `#[cfg(test)]` modules).

@@ -9,7 +9,7 @@ use std::path::PathBuf;
 use deixis_schemas::{AgentKind, Consent};
 
 use crate::supervise::{SessionSpec, UpOptions};
-use crate::{lab_key, Agent, Lab};
+use crate::{Agent, Lab};
 
 /// What the agent's process runs.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -134,11 +134,7 @@ impl Launch {
                 .host(&agent.host)
                 .map(|h| h.connect.clone())
                 .unwrap_or_default(),
-            liveliness: format!(
-                "{}/{}",
-                lab_key(&lab.name, "alive", &agent.host),
-                agent.name
-            ),
+            liveliness: crate::agent_token(&lab.name, &agent.host, &agent.name),
             credentials,
             clock_skew_ms: options.clock_skew_ms,
             extra: agent.args.clone(),

@@ -84,6 +84,16 @@ pub fn lab_key(lab: &str, what: &str, host: &str) -> String {
     deixis_schemas::Key::lab(lab, what, host)
 }
 
+/// The liveliness token of `host`'s supervisor (`deixis/@lab/<lab>/host/<host>`).
+pub fn host_token(lab: &str, host: &str) -> String {
+    lab_key(lab, "host", host)
+}
+
+/// The liveliness token of agent `agent` on `host` (`deixis/@lab/<lab>/alive/<host>/<agent>`).
+pub fn agent_token(lab: &str, host: &str, agent: &str) -> String {
+    format!("{}/{agent}", lab_key(lab, "alive", host))
+}
+
 /// The session name for a participant, task and condition (`p01-fetch-tools-n`), as the
 /// study generator names its sessions.
 pub fn session_name(participant: &str, task: &str, condition: &str) -> String {

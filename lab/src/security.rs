@@ -183,7 +183,9 @@ pub fn access_control(lab: &Lab) -> Value {
         Some(id)
     };
     // Shared by every node of the lab: declarations (who subscribes, who serves; no data)
-    // and liveliness (agents alive, the recorder's role).
+    // and watching liveliness (agents alive, the recorder's role). Declaring a token is each
+    // node's own rule: a supervisor its host's, an agent its own, a recorder the recorder's
+    // role; so no certificate can claim another node is alive or that someone records.
     let everyone: Vec<String> = [
         rule(
             "declarations".into(),
@@ -193,12 +195,15 @@ pub fn access_control(lab: &Lab) -> Value {
         ),
         rule(
             "liveliness".into(),
-            &[
-                "liveliness_token",
-                "liveliness_query",
-                "declare_liveliness_subscriber",
-            ],
+            &["liveliness_query", "declare_liveliness_subscriber"],
             &["ingress", "egress"],
+            vec![lab_keys.clone(), recorder_role.clone()],
+        ),
+        // Tokens reach every node of the lab (a liveliness query's answers are tokens).
+        rule(
+            "liveliness-seen".into(),
+            &["liveliness_token"],
+            &["egress"],
             vec![lab_keys.clone(), recorder_role.clone()],
         ),
     ]
@@ -251,6 +256,12 @@ pub fn access_control(lab: &Lab) -> Value {
                     keys(&[streams::LAB_AGENT.of(host).name()]),
                 ),
                 rule(
+                    format!("{host}-alive"),
+                    &["liveliness_token"],
+                    &["ingress"],
+                    vec![crate::host_token(&lab.name, host)],
+                ),
+                rule(
                     format!("{host}-serve"),
                     &["declare_queryable", "reply"],
                     &["ingress"],
@@ -272,6 +283,12 @@ pub fn access_control(lab: &Lab) -> Value {
         let r = role(agent.kind);
         let mut own = vec![
             rule(format!("{name}-put"), &["put"], &["ingress"], keys(&r.puts)),
+            rule(
+                format!("{name}-alive"),
+                &["liveliness_token"],
+                &["ingress"],
+                vec![crate::agent_token(&lab.name, &agent.host, name)],
+            ),
             rule(
                 format!("{name}-subscribe"),
                 &["declare_subscriber"],
@@ -321,6 +338,12 @@ pub fn access_control(lab: &Lab) -> Value {
                 &["declare_subscriber"],
                 &["ingress"],
                 vec![key::EVERYTHING.into()],
+            ));
+            own.push(rule(
+                format!("{name}-announce"),
+                &["liveliness_token"],
+                &["ingress"],
+                vec![Key::role(AgentKind::Recorder.name(), "*")],
             ));
             own.push(rule(
                 format!("{name}-recorded"),

@@ -196,7 +196,7 @@ impl<'a> Supervisor<'a> {
                 reason: e.to_string(),
             }
         };
-        let host_key = lab_key(&self.lab.name, "host", &self.host);
+        let host_key = crate::host_token(&self.lab.name, &self.host);
         let _token = self
             .session
             .liveliness()

@@ -152,10 +152,11 @@ impl fmt::Display for Key {
 }
 
 /// Whether `key` matches `pattern` with zenoh's wildcards: `*` is one chunk, `**` any number.
+/// A chunk is never empty (zenoh refuses `camera//rgb`), so `*` does not match an empty one.
 pub fn matches(pattern: &str, key: &str) -> bool {
     let pattern: Vec<&str> = pattern.split('/').collect();
     let key: Vec<&str> = key.split('/').collect();
-    matches_chunks(&pattern, &key)
+    !key.iter().any(|chunk| chunk.is_empty()) && matches_chunks(&pattern, &key)
 }
 
 /// [`matches`] for a pattern without `**`, with no allocation (every message's stream is
@@ -164,12 +165,28 @@ pub(crate) fn matches_chunks_of(pattern: &str, key: &str) -> bool {
     if pattern.contains("**") {
         return matches(pattern, key);
     }
+    capture(pattern, key).is_some()
+}
+
+/// A stream that matched a pattern: the chunk the pattern's first `*` stands for, if it has one.
+#[derive(Debug, PartialEq, Eq)]
+pub(crate) struct Captured<'k>(pub Option<&'k str>);
+
+/// The one parser of a stream against a pattern without `**`: `Some` when `key` matches, with
+/// the chunk the pattern's first `*` stands for (`2` for `camera/*/rgb` and `camera/2/rgb`;
+/// none for a pattern without `*`). The family ids, the kinds of camera streams and every
+/// lookup of a stream's kind go through it.
+pub(crate) fn capture<'k>(pattern: &str, key: &'k str) -> Option<Captured<'k>> {
     let (mut p, mut k) = (pattern.split('/'), key.split('/'));
+    let mut id = None;
     loop {
         match (p.next(), k.next()) {
-            (None, None) => return true,
-            (Some(want), Some(chunk)) if want == chunk || want == "*" => {}
-            _ => return false,
+            (None, None) => return Some(Captured(id)),
+            (Some("*"), Some(chunk)) if !chunk.is_empty() => {
+                id = id.or(Some(chunk));
+            }
+            (Some(want), Some(chunk)) if want == chunk && !chunk.is_empty() => {}
+            _ => return None,
         }
     }
 }
@@ -232,6 +249,17 @@ mod tests {
         assert!(matches("**/rgb", "camera/0/rgb"));
         assert!(matches("deixis/**", "deixis"));
         assert!(!matches("robot/state", "robot/say"));
+        // A chunk is never empty: zenoh refuses `camera//rgb`, and so do the matchers.
+        assert!(!matches("camera/*/rgb", "camera//rgb"));
+        assert!(!matches("audio/*", "audio/"));
+        assert!(!matches("**/rgb", "camera//rgb"));
+        assert_eq!(
+            capture("camera/*/rgb", "camera/2/rgb"),
+            Some(Captured(Some("2")))
+        );
+        assert_eq!(capture("camera/*/rgb", "camera//rgb"), None);
+        assert_eq!(capture("robot/state", "robot/state"), Some(Captured(None)));
+        assert_eq!(capture("robot/state", "robot/state/x"), None);
         for (pattern, key) in [
             ("camera/*/rgb", "camera/0/rgb"),
             ("camera/*/rgb", "camera/0/1/rgb"),
@@ -240,6 +268,9 @@ mod tests {
             ("robot/state", "robot/say"),
             ("audio/*", "audio/mic0"),
             ("audio/*", "audio"),
+            ("camera/*/rgb", "camera//rgb"),
+            ("audio/*", "audio/"),
+            ("robot/state", "robot/state/"),
         ] {
             assert_eq!(
                 matches_chunks_of(pattern, key),

@@ -44,13 +44,13 @@ impl EventKind {
     /// The camera id and kind of a camera's stream (`camera/2/depth`: `2`, depth image): the
     /// one parser of camera streams. `None` for a stream that is not one camera's.
     pub fn of_camera_stream(stream: &str) -> Option<(&str, EventKind)> {
-        let kind = Self::of_stream(stream)?;
-        let spec = kind.spec();
-        if !spec.pattern.starts_with("camera/*/") {
-            return None;
-        }
-        let id = stream.split('/').nth(1)?;
-        Some((id, kind))
+        Self::ALL.iter().copied().find_map(|kind| {
+            let pattern = kind.stream_pattern();
+            if !pattern.starts_with("camera/*/") {
+                return None;
+            }
+            Some((crate::key::capture(pattern, stream)?.0?, kind))
+        })
     }
 
     /// Whether this kind is a camera image (recordings keep images in chunks of their own).
@@ -65,6 +65,34 @@ impl EventKind {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn camera_streams_parse_through_the_family_parser() {
+        assert_eq!(
+            EventKind::of_camera_stream("camera/2/depth"),
+            Some(("2", EventKind::DepthImage))
+        );
+        // The camera's id agrees with its family's parser.
+        assert_eq!(
+            crate::streams::CAMERA_RGB.id_of("camera/p1/rgb"),
+            Some("p1")
+        );
+        assert_eq!(
+            EventKind::of_camera_stream("camera/p1/rgb").map(|(id, _)| id),
+            Some("p1")
+        );
+        for not_a_camera in ["camera//rgb", "camera/2", "camera/2/rgb/x", "robot/state"] {
+            assert_eq!(
+                EventKind::of_camera_stream(not_a_camera),
+                None,
+                "{not_a_camera}"
+            );
+            assert_eq!(
+                EventKind::of_stream(not_a_camera).filter(|k| k.is_image()),
+                None
+            );
+        }
+    }
 
     #[test]
     fn streams_map_to_kinds() {

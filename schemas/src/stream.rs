@@ -224,20 +224,7 @@ impl<T: Event> Family<T> {
 
     /// The id of a member (`2` of `camera/2/rgb`); `None` for a stream not of this family.
     pub fn id_of(self, stream: &str) -> Option<&str> {
-        let mut id = None;
-        let mut chunks = stream.split('/');
-        for want in self.spec.pattern.split('/') {
-            let chunk = chunks.next()?;
-            if want == "*" {
-                id = Some(chunk).filter(|c| !c.is_empty());
-            } else if want != chunk {
-                return None;
-            }
-        }
-        if chunks.next().is_some() {
-            return None;
-        }
-        id
+        crate::key::capture(self.spec.pattern, stream)?.0
     }
 }
 

@@ -1,5 +1,9 @@
 //! `deixis play` over Zenoh: a recording played into a second recorder arrives byte for byte,
-//! in order, remapped to another session key, filtered by topic.
+//! in order, remapped to another session key, filtered by topic; a late joiner is served a
+//! latched stream's latest.
+
+// A test of live processes: its deadlines are on the wall clock; nothing it records comes from it.
+#![allow(clippy::disallowed_methods)]
 
 mod common;
 
@@ -10,6 +14,9 @@ use deixis_runtime::SimDriver;
 use deixis_sensors::{FakeSensors, FakeSensorsConfig};
 use zenoh::qos::CongestionControl;
 use zenoh::Wait as _;
+
+/// A recorded message: topic, log time, publish time, bytes.
+type Message = (String, u64, u64, Vec<u8>);
 
 fn recorder(endpoint: &str, file: &std::path::Path) -> Guard {
     Guard::spawn(
@@ -31,10 +38,10 @@ fn stop(g: Guard) {
     );
 }
 
-#[test]
-fn play_republishes_byte_for_byte_in_order() {
-    let dir = scratch();
-    let original = path_in(&dir, "a.mcap");
+/// Records 20 frame sets of the fake sensors (published as their driver makes them) to
+/// `a.mcap` in `dir`; returns its path and its messages.
+fn record_fake_sensors(dir: &tempfile::TempDir) -> (std::path::PathBuf, Vec<Message>) {
+    let original = path_in(dir, "a.mcap");
     let ep = endpoint();
     let r = recorder(&ep, &original);
     let session = publisher_session(&ep);
@@ -60,6 +67,13 @@ fn play_republishes_byte_for_byte_in_order() {
     drop(session);
     let recorded = messages(&original);
     assert_eq!(recorded.len(), out.len());
+    (original, recorded)
+}
+
+#[test]
+fn play_republishes_byte_for_byte_in_order() {
+    let dir = scratch();
+    let (original, recorded) = record_fake_sensors(&dir);
 
     // Played (as fast as possible) into a second recorder, under another session key, with
     // the depth images left out.
@@ -95,6 +109,68 @@ fn play_republishes_byte_for_byte_in_order() {
         assert_eq!(got.0, want.0.replacen("/s/", "/s2/", 1));
         assert!(got.3 == want.3, "bytes differ on {}", want.0);
     }
+}
+
+/// The table latches the calibration: a player serves its latest to a subscriber that joins
+/// after it went out, as the live driver does.
+#[test]
+fn play_serves_a_latched_stream_to_a_late_joiner() {
+    // A golden session: 12 s of recorded time, its one calibration at the start.
+    let original = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("recordings/golden/expected/p01-fetch-tools-m.mcap");
+    let key = "deixis/golden/p01-fetch-tools-m/calibration";
+    let calibration = messages(&original)
+        .into_iter()
+        .find(|m| m.0 == key)
+        .expect("the golden session holds a calibration")
+        .3;
+    let ep = endpoint();
+    let player = Guard::spawn(
+        deixis()
+            .args(["play", original.to_str().unwrap(), "--listen"])
+            .arg(&ep)
+            .stderr(std::process::Stdio::piped()),
+    );
+    let deadline = std::time::Instant::now() + Duration::from_secs(20);
+    // Joins once the player listens.
+    let late = loop {
+        let bus = deixis_runtime::BusConfig {
+            connect: vec![ep.clone()],
+            connect_timeout_ms: 500,
+            ..Default::default()
+        };
+        match deixis_runtime::open_session(&bus) {
+            Ok(session) => break session,
+            Err(e) => assert!(std::time::Instant::now() < deadline, "{e}"),
+        }
+    };
+    let served = loop {
+        let replies = late
+            .get(key)
+            .timeout(Duration::from_millis(500))
+            .wait()
+            .unwrap();
+        if let Some(bytes) = replies
+            .iter()
+            .find_map(|r| r.result().ok().map(|s| s.payload().to_bytes().into_owned()))
+        {
+            break bytes;
+        }
+        assert!(
+            std::time::Instant::now() < deadline,
+            "the player never served the calibration"
+        );
+        std::thread::sleep(Duration::from_millis(200));
+    };
+    assert!(served == calibration, "the served calibration differs");
+    drop(late);
+    player.signal("INT");
+    let out = player.wait_output();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
 }
 
 #[test]

@@ -17,8 +17,6 @@ use std::time::{Duration, Instant};
 use clap::Args;
 use deixis_recordings::MappedFile;
 use deixis_schemas::Key;
-use zenoh::qos::CongestionControl;
-use zenoh::Wait as _;
 
 use crate::bus::{stop_on_signals, BusArgs};
 
@@ -411,7 +409,7 @@ fn play(
     let config = args.bus.resolve()?;
     let stop = stop_on_signals()?;
     let session = deixis_runtime::open_session(&config.bus)?;
-    let mut publishers: BTreeMap<Arc<str>, zenoh::pubsub::Publisher<'_>> = BTreeMap::new();
+    let mut publishers = deixis_runtime::Publishers::default();
     let keys = Keys::start();
     let mut sent = 0_u64;
     let mut from = 0;
@@ -472,19 +470,20 @@ fn play(
         } else if stop.is_set() {
             break 'outer;
         }
-        if !publishers.contains_key(&topic) {
-            let p = session
-                .declare_publisher(topic.to_string())
-                .congestion_control(CongestionControl::Block)
-                .wait()
-                .map_err(|e| anyhow::anyhow!("publisher {topic}: {e}"))?;
-            publishers.insert(Arc::clone(&topic), p);
-        }
-        if let Some(p) = publishers.get(&topic) {
-            p.put(data)
-                .wait()
-                .map_err(|e| anyhow::anyhow!("publish {topic}: {e}"))?;
-        }
+        // A deixis stream goes out as the table says (a frame may be dropped under congestion,
+        // a robot command overtakes frames, a latched stream's latest is served to late
+        // joiners); another writer's topic blocks, at data priority.
+        let stream = deixis_schemas::Key::stream_of(&topic)
+            .filter(|s| deixis_schemas::stream::spec_of(s).is_some())
+            .unwrap_or("");
+        let encoding = if stream.is_empty() {
+            zenoh::bytes::Encoding::default()
+        } else {
+            zenoh::bytes::Encoding::APPLICATION_JSON
+        };
+        publishers
+            .put(&session, &topic, stream, data, encoding)
+            .map_err(|e| anyhow::anyhow!("publish {topic}: {e}"))?;
         sent += 1;
         if last_progress.elapsed() > Duration::from_millis(500) {
             eprint!(

@@ -23,7 +23,7 @@ pub use error::RuntimeError;
 #[cfg(feature = "live")]
 pub use live::{
     announce, clock_skew_ns, open_session, set_clock_skew_ns, wait_for_role, wall_clock_ns,
-    LiveDriver, LiveStats, StopFlag,
+    LiveDriver, LiveStats, Publishers, StopFlag,
 };
 pub use oneshot::OneShot;
 pub use seed::{component_rng, stable_hash};

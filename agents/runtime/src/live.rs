@@ -366,8 +366,7 @@ impl LiveDriver {
             .iter()
             .map(|c| PublisherState::new(c.as_ref(), component_rng(self.seed, c.id()), false))
             .collect();
-        let mut publishers = BTreeMap::new();
-        let mut latched = Latched::default();
+        let mut publishers = Publishers::default();
         let mut timers: BinaryHeap<Reverse<(u64, usize, u64, u64)>> = BinaryHeap::new();
         let mut timer_seq = 0_u64;
         let mut stats = LiveStats::default();
@@ -399,7 +398,7 @@ impl LiveDriver {
                 timer_seq += 1;
             }
         }
-        self.flush(&mut outputs, &mut publishers, &mut latched, &mut stats)?;
+        self.flush(&mut outputs, &mut publishers, &mut stats)?;
 
         loop {
             let now = wall_clock_ns();
@@ -524,10 +523,10 @@ impl LiveDriver {
                 timer_seq += 1;
             }
             workers.dispatch(index, &mut offloads);
-            self.flush(&mut outputs, &mut publishers, &mut latched, &mut stats)?;
+            self.flush(&mut outputs, &mut publishers, &mut stats)?;
         }
         drop(subscribers);
-        drop(latched);
+        drop(publishers);
         stats.dropped_frames = dropped_frames.load(Ordering::Relaxed) as u64;
         stats.warnings.flush();
         Ok(stats)
@@ -536,41 +535,64 @@ impl LiveDriver {
     fn flush(
         &self,
         outputs: &mut Vec<Outgoing>,
-        publishers: &mut BTreeMap<String, zenoh::pubsub::Publisher<'static>>,
-        latched: &mut Latched,
+        publishers: &mut Publishers,
         stats: &mut LiveStats,
     ) -> Result<(), RuntimeError> {
         for message in outputs.drain(..) {
             let key = deixis_schemas::Key::topic(&self.study, &self.session_name, &message.stream);
-            if is_latched(&message.stream) {
-                latched.keep(&self.session, &key, &message.payload)?;
-            }
-            if !publishers.contains_key(&key) {
-                let publisher = self
-                    .session
-                    .declare_publisher(key.clone())
-                    .congestion_control(congestion(&message.stream))
-                    .priority(priority(&message.stream))
-                    .encoding(zenoh::bytes::Encoding::APPLICATION_JSON)
-                    .wait()
-                    .map_err(|e| RuntimeError::Declare {
-                        what: "publisher",
-                        reason: e.to_string(),
-                        key: key.clone(),
-                    })?;
-                publishers.insert(key.clone(), publisher);
-            }
-            if let Some(publisher) = publishers.get(&key) {
-                publisher
-                    .put(message.payload)
-                    .wait()
-                    .map_err(|e| RuntimeError::Declare {
-                        what: "publisher",
-                        reason: e.to_string(),
-                        key,
-                    })?;
-                stats.published += 1;
-            }
+            publishers.put(
+                &self.session,
+                &key,
+                &message.stream,
+                message.payload,
+                zenoh::bytes::Encoding::APPLICATION_JSON,
+            )?;
+            stats.published += 1;
+        }
+        Ok(())
+    }
+}
+
+/// Publishers that put each stream the way the table of streams says: its congestion and
+/// priority, and a latched stream's latest message served to late joiners. The live driver
+/// and `deixis play` publish through it.
+#[derive(Default)]
+pub struct Publishers {
+    declared: BTreeMap<String, zenoh::pubsub::Publisher<'static>>,
+    latched: Latched,
+}
+
+impl Publishers {
+    /// Puts `payload` on `key`, whose session-relative stream is `stream` (a stream the table
+    /// does not know, as another writer's topic, blocks, at data priority, unlatched).
+    pub fn put(
+        &mut self,
+        session: &zenoh::Session,
+        key: &str,
+        stream: &str,
+        payload: Vec<u8>,
+        encoding: zenoh::bytes::Encoding,
+    ) -> Result<(), RuntimeError> {
+        if is_latched(stream) {
+            self.latched.keep(session, key, &payload)?;
+        }
+        let failed = |e: zenoh::Error| RuntimeError::Declare {
+            what: "publisher",
+            reason: e.to_string(),
+            key: key.to_string(),
+        };
+        if !self.declared.contains_key(key) {
+            let publisher = session
+                .declare_publisher(key.to_string())
+                .congestion_control(congestion(stream))
+                .priority(priority(stream))
+                .encoding(encoding)
+                .wait()
+                .map_err(failed)?;
+            self.declared.insert(key.to_string(), publisher);
+        }
+        if let Some(publisher) = self.declared.get(key) {
+            publisher.put(payload).wait().map_err(failed)?;
         }
         Ok(())
     }

@@ -1,8 +1,8 @@
 //! What runs anew in a re-run, and the components that do.
 //!
-//! A component runs anew when it is swapped, when anything upstream of it runs anew (hand and
-//! scene feed the planner, the planner feeds the robot), or when the recording lacks its
-//! outputs (a raw session). The simulated Panda and the responder always run.
+//! A component runs anew when it is swapped, when anything upstream of it runs anew (as the
+//! table of streams says who feeds whom: hand, scene and speech feed the planner, the
+//! landmarks the hand), or when the recording lacks its outputs (a raw session). The simulated Panda and the responder always run.
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -37,6 +37,40 @@ pub(super) fn producer(stream: &str) -> Option<AgentKind> {
         .iter()
         .copied()
         .find(|kind| RERUNNABLE.contains(kind))
+}
+
+/// The kinds whose re-run makes the kinds they feed run anew. The simulated Panda and the
+/// responder always run, and what they make follows from the planner's commands.
+const UPSTREAM: [AgentKind; 5] = [
+    AgentKind::Hand,
+    AgentKind::Scene,
+    AgentKind::Planner,
+    AgentKind::Landmarks,
+    AgentKind::Speech,
+];
+
+/// Whether `from`, run anew, makes a stream that `to` consumes (the table of streams says).
+fn feeds(from: AgentKind, to: AgentKind) -> bool {
+    deixis_schemas::SPECS.iter().any(|spec| {
+        spec.consumers.contains(&to)
+            && spec
+                .producers
+                .iter()
+                .copied()
+                .find(|k| RERUNNABLE.contains(k))
+                == Some(from)
+    })
+}
+
+/// Adds to `anew` every kind downstream of one in it, by the table of streams: the landmarks
+/// feed the hand; hand, scene and speech feed the planner.
+fn downstream(anew: &mut Vec<AgentKind>) {
+    while let Some(next) = UPSTREAM
+        .into_iter()
+        .find(|to| !anew.contains(to) && anew.iter().any(|from| feeds(*from, *to)))
+    {
+        anew.push(next);
+    }
 }
 
 /// The components that run, with their names as the provenance gives them.
@@ -99,20 +133,32 @@ impl Anew {
                 EventKind::AudioChunk,
             )?;
         }
-        let hand = swaps.hand.is_some() || landmarks || !has(AgentKind::Hand);
-        let scene = swaps.scene || !has(AgentKind::Scene);
-        let planner = swaps.planner.is_some()
-            || swaps.llm.is_some()
-            || swaps.recorded.is_some()
-            || swaps.referent.is_some()
-            || hand
-            || scene
-            || speech
-            || !has(AgentKind::Planner);
+        // Swapped, or missing from the recording; then everything downstream of those.
+        let mut anew: Vec<AgentKind> = [
+            (
+                AgentKind::Hand,
+                swaps.hand.is_some() || !has(AgentKind::Hand),
+            ),
+            (AgentKind::Scene, swaps.scene || !has(AgentKind::Scene)),
+            (
+                AgentKind::Planner,
+                swaps.planner.is_some()
+                    || swaps.llm.is_some()
+                    || swaps.recorded.is_some()
+                    || swaps.referent.is_some()
+                    || !has(AgentKind::Planner),
+            ),
+            (AgentKind::Landmarks, landmarks),
+            (AgentKind::Speech, speech),
+        ]
+        .into_iter()
+        .filter_map(|(kind, runs)| runs.then_some(kind))
+        .collect();
+        downstream(&mut anew);
         Ok(Self {
-            hand,
-            scene,
-            planner,
+            hand: anew.contains(&AgentKind::Hand),
+            scene: anew.contains(&AgentKind::Scene),
+            planner: anew.contains(&AgentKind::Planner),
             landmarks,
             speech,
         })
@@ -251,5 +297,46 @@ impl deixis_planner::ProgramSource for BuiltIn {
         self.0
             .built_in_program(request)
             .unwrap_or_else(|| Err("not a built-in planner".into()))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Who feeds whom in a re-run, read from the table of streams.
+    #[test]
+    fn the_table_says_who_feeds_whom() {
+        let mut edges = Vec::new();
+        for from in UPSTREAM {
+            for to in UPSTREAM {
+                if feeds(from, to) {
+                    edges.push((from.name(), to.name()));
+                }
+            }
+        }
+        edges.sort_unstable();
+        assert_eq!(
+            edges,
+            [
+                ("hand", "planner"),
+                ("landmarks", "hand"),
+                ("scene", "planner"),
+                ("speech", "planner"),
+            ]
+        );
+        let mut anew = vec![AgentKind::Landmarks];
+        downstream(&mut anew);
+        assert_eq!(
+            anew,
+            [AgentKind::Landmarks, AgentKind::Hand, AgentKind::Planner]
+        );
+        let mut anew = vec![AgentKind::Planner];
+        downstream(&mut anew);
+        assert_eq!(
+            anew,
+            [AgentKind::Planner],
+            "nothing re-runs downstream of the planner"
+        );
     }
 }

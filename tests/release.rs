@@ -387,6 +387,39 @@ fn a_study_is_released_with_consent_pseudonyms_no_names_and_tables() {
     let first = |path: &Path| common::messages(path)[0].1;
     let original = first(&study.join("p01-fetch-tools-n.mcap"));
     assert_eq!(original - first(&file_of("P01")), 30 * 86_400_000_000_000);
+    // The calibration attachment is a calibration message like any: its times shift too
+    // (copied as it was, it told the real date).
+    let attachments = |path: &Path| -> Vec<(String, u64, Vec<u8>)> {
+        let bytes = std::fs::read(path).unwrap();
+        let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+        summary
+            .attachment_indexes
+            .iter()
+            .map(|index| {
+                let a = mcap::read::attachment(&bytes, index).unwrap();
+                (a.name.clone(), a.log_time, a.data.to_vec())
+            })
+            .collect()
+    };
+    let (before, after) = (
+        attachments(&study.join("p03-fetch-tools-n.mcap")),
+        attachments(&file_of("P03")),
+    );
+    assert_eq!(before.len(), 1, "the study's session has its calibration");
+    assert_eq!(after.len(), 1, "the release's session has its calibration");
+    assert_eq!(after[0].0, "calibration.json");
+    assert_eq!(before[0].1 - after[0].1, 30 * 86_400_000_000_000);
+    let stamp = |data: &[u8]| {
+        deixis_schemas::decode::<deixis_schemas::Calibration>(data)
+            .unwrap()
+            .envelope
+            .stamp_ns
+    };
+    assert_eq!(
+        stamp(&before[0].2) - stamp(&after[0].2),
+        30 * 86_400_000_000_000,
+        "the calibration's envelope tells the real date"
+    );
     // Splits: each participant in one.
     let splits = manifest["splits"].as_object().unwrap();
     assert_eq!(splits.len(), 3);

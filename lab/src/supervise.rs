@@ -90,7 +90,7 @@ pub struct AgentStatus {
     /// Agent name.
     pub name: String,
     /// Its kind.
-    pub kind: String,
+    pub kind: AgentKind,
     /// Whether its process is running.
     pub running: bool,
     /// Its process id, while running.
@@ -571,7 +571,7 @@ impl<'a> Supervisor<'a> {
                 .iter()
                 .map(|a| AgentStatus {
                     name: a.agent.name.clone(),
-                    kind: a.agent.kind.name().to_string(),
+                    kind: a.agent.kind,
                     running: a.process.is_some(),
                     pid: a.process.as_ref().map(std::process::Child::id),
                     uptime_s: a
@@ -604,7 +604,7 @@ impl<'a> Supervisor<'a> {
             envelope: Envelope::default(),
             host: self.host.clone(),
             agent: agent.name.clone(),
-            kind: agent.kind.name().to_string(),
+            kind: agent.kind,
             change,
             pid,
             exit_code,

@@ -36,3 +36,6 @@ pub const RECOVER_METADATA: &str = "deixis.recover";
 pub const UNKNOWN_KEY: &str = "deixis.unknown";
 /// Channel metadata key holding the schema version.
 pub const SCHEMA_VERSION_KEY: &str = "deixis.schema_version";
+/// The attachment holding a session's calibration message (a `calibration` stream's payload:
+/// every camera's intrinsics and pose), for readers that look for it without the stream.
+pub const CALIBRATION_ATTACHMENT: &str = "calibration.json";

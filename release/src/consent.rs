@@ -17,8 +17,12 @@ pub(crate) enum Keep {
 
 /// What a stream keeps when `wanted` says which classes go out: a field goes out when every
 /// class it needs does; all when every field does, nothing when none does, else the message
-/// without the fields that do not.
+/// without the fields that do not. A stream that is not a session's (the lab's own, replay's
+/// feed) keeps nothing, whatever its fields say.
 pub(crate) fn keep(spec: &StreamSpec, wanted: &dyn Fn(Consent) -> bool) -> Keep {
+    if spec.scope != deixis_schemas::Scope::Session {
+        return Keep::Nothing;
+    }
     let (kept, withheld): (Vec<_>, Vec<_>) = spec
         .fields
         .iter()
@@ -174,6 +178,14 @@ mod tests {
             Keep::Without(vec!["text"])
         );
         assert_eq!(keep(streams::LAB_CLOCK.spec(), &all), Keep::Nothing);
+        // Not a session's stream: nothing, even were every class wanted.
+        let everything = |_: Consent| true;
+        assert_eq!(keep(streams::LAB_CLOCK.spec(), &everything), Keep::Nothing);
+        assert_eq!(
+            keep(streams::RECORDED_TRIALS.spec(), &everything),
+            Keep::Nothing
+        );
+        assert_eq!(keep(streams::STUDY_TRIAL.spec(), &everything), Keep::All);
         // A robot command can be words for the person: without transcript consent it
         // keeps only its id, which the release cannot leave alone (the message goes).
         assert_eq!(

@@ -134,6 +134,8 @@ pub struct ExportSummary {
     pub bytes: u64,
     /// Chunks of camera images copied whole, compressed as they were (nothing changed them).
     pub copied_chunks: u64,
+    /// Attachments left out (not the calibration, or the calibration without consent).
+    pub dropped_attachments: u64,
 }
 
 /// A session file's camera images as whole chunks to copy, and the chunks left to read.
@@ -616,6 +618,37 @@ fn build(
             consent: consent.clone(),
             ..SessionEntry::default()
         };
+        // An event as the release makes it: refused when a field has no class; names scrubbed
+        // and hashes re-keyed (not in images), times shifted, withheld fields blanked; with
+        // the names it scrubbed. `None`: it cannot go out (left out). `at` names it in errors.
+        let release_event = |kind: EventKind,
+                             keep: &consent::Keep,
+                             data: &[u8],
+                             at: &str|
+         -> Result<Option<(Vec<u8>, u64)>, ReleaseError> {
+            let Ok(mut value) = serde_json::from_slice::<serde_json::Value>(data) else {
+                return Ok(None);
+            };
+            if let Some(field) = consent::unclassed(kind.spec(), &value) {
+                return Err(file_error(
+                    input,
+                    format!(
+                        "{at}: field `{field}` has no consent class in the table of streams; nothing is released that cannot be classified"
+                    ),
+                ));
+            }
+            let mut n = 0;
+            if !kind.is_image() {
+                n = text::scrub_value(&mut value, scrubber, &participant, &pseudonym);
+                consent::rekey(&options.key, kind, &mut value);
+            }
+            text::shift_times(&mut value, shift_ns);
+            let encoded = match keep {
+                consent::Keep::Without(fields) => consent::withhold(kind, &value, fields),
+                _ => kind.reencode(value).ok(),
+            };
+            Ok(encoded.map(|bytes| (bytes, n)))
+        };
         let (mut first, mut last) = (u64::MAX, 0_u64);
         let mut trial: Option<u64> = None;
         // With image chunks to copy, only the other chunks are read (and decompressed).
@@ -680,34 +713,12 @@ fn build(
             } else if kind.is_image() && shift_ns == 0 && keep == consent::Keep::All {
                 (m.data.to_vec(), 0)
             } else {
-                let Ok(mut value) = serde_json::from_slice::<serde_json::Value>(&m.data) else {
+                let at = format!("{stream} message {}", m.sequence);
+                let Some(released) = release_event(kind, &keep, &m.data, &at)? else {
                     summary.dropped_messages += 1;
                     continue;
                 };
-                if let Some(field) = consent::unclassed(kind.spec(), &value) {
-                    return Err(file_error(
-                        input,
-                        format!(
-                            "{stream} message {}: field `{field}` has no consent class in the table of streams; nothing is released that cannot be classified",
-                            m.sequence
-                        ),
-                    ));
-                }
-                let mut n = 0;
-                if !kind.is_image() {
-                    n = text::scrub_value(&mut value, scrubber, &participant, &pseudonym);
-                    consent::rekey(&options.key, kind, &mut value);
-                }
-                text::shift_times(&mut value, shift_ns);
-                let encoded = match &keep {
-                    consent::Keep::Without(fields) => consent::withhold(kind, &value, fields),
-                    _ => kind.reencode(value).ok(),
-                };
-                let Some(bytes) = encoded else {
-                    summary.dropped_messages += 1;
-                    continue;
-                };
-                (bytes, n)
+                released
             };
             summary.scrubbed += scrubbed;
             let log = m.log_time.saturating_add_signed(shift_ns);
@@ -757,19 +768,35 @@ fn build(
                 last = last.max(end);
             }
         }
-        // The calibration attachment (camera intrinsics and poses), as it was.
-        if let Some(summary) = &index {
-            for index in &summary.attachment_indexes {
-                if index.name != "calibration.json" {
+        // The calibration attachment (camera intrinsics and poses): a message of the
+        // calibration stream, released as one (its classes, its times shifted); any other
+        // attachment is left out, as a stream the table does not know.
+        if let Some(index) = &index {
+            for attached in &index.attachment_indexes {
+                if attached.name != deixis_recordings::CALIBRATION_ATTACHMENT {
+                    summary.dropped_attachments += 1;
                     continue;
                 }
-                let attachment = mcap::read::attachment(file.bytes(), index)
+                let attachment = mcap::read::attachment(file.bytes(), attached)
                     .map_err(|e| file_error(input, e))?;
+                let calibration = deixis_schemas::streams::CALIBRATION.spec();
+                let keep = keeps(calibration.pattern);
+                let released = if keep == consent::Keep::Nothing {
+                    None
+                } else {
+                    let at = format!("attachment {}", attachment.name);
+                    release_event(calibration.kind, &keep, &attachment.data, &at)?
+                };
+                let Some((data, n)) = released else {
+                    summary.dropped_attachments += 1;
+                    continue;
+                };
+                summary.scrubbed += n;
                 writer
                     .attach(
                         &attachment.name,
                         &attachment.media_type,
-                        &attachment.data,
+                        &data,
                         attachment.log_time.saturating_add_signed(shift_ns),
                     )
                     .map_err(|e| file_error(&path, e))?;

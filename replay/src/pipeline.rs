@@ -380,3 +380,39 @@ pub fn components(
         robot(scene),
     ]
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use deixis_schemas::AgentKind;
+
+    /// The components `--swap` names are the table's agent kinds (and the planner's
+    /// referent detection): a kind renamed in the table fails here, not in a lab's replay.
+    #[test]
+    fn swappable_components_are_agent_kinds_of_the_table() {
+        let named: Vec<&str> = SWAPPABLE
+            .split(", ")
+            .map(|s| s.split_once('=').unwrap().0)
+            .collect();
+        assert_eq!(
+            named,
+            [
+                "planner",
+                "referent",
+                "hand",
+                "scene",
+                "landmarks",
+                "speech"
+            ]
+        );
+        for name in named.iter().filter(|n| **n != "referent") {
+            let kind: AgentKind = name.parse().unwrap();
+            let e = Swaps::default().add(&format!("{kind}=bogus")).unwrap_err();
+            assert!(!e.contains("unknown component"), "{kind}: {e}");
+        }
+        for kind in AgentKind::lab().filter(|k| !named.contains(&k.name())) {
+            let e = Swaps::default().add(&format!("{kind}=rules")).unwrap_err();
+            assert!(e.contains("unknown component"), "{kind}: {e}");
+        }
+    }
+}

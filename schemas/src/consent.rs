@@ -159,6 +159,36 @@ impl FromStr for AgentKind {
     }
 }
 
+/// On the wire (a supervisor's reports, `deixis status --json`), a lab kind by its name; any
+/// other name is refused.
+impl serde::Serialize for AgentKind {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        serializer.serialize_str(self.name())
+    }
+}
+
+impl<'de> serde::Deserialize<'de> for AgentKind {
+    fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        let name = <std::borrow::Cow<'de, str>>::deserialize(deserializer)?;
+        name.parse().map_err(serde::de::Error::custom)
+    }
+}
+
+impl schemars::JsonSchema for AgentKind {
+    fn schema_name() -> std::borrow::Cow<'static, str> {
+        "AgentKind".into()
+    }
+
+    fn json_schema(_: &mut schemars::SchemaGenerator) -> schemars::Schema {
+        let names: Vec<&str> = Self::lab().map(AgentKind::name).collect();
+        schemars::json_schema!({
+            "description": "An agent kind a lab file can start.",
+            "type": "string",
+            "enum": names,
+        })
+    }
+}
+
 impl fmt::Display for AgentKind {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.write_str(self.name())
@@ -168,6 +198,17 @@ impl fmt::Display for AgentKind {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn kinds_go_on_the_wire_by_name_and_unknown_names_are_refused() {
+        for kind in AgentKind::lab() {
+            let json = serde_json::to_string(&kind).unwrap();
+            assert_eq!(json, format!("\"{}\"", kind.name()));
+            assert_eq!(serde_json::from_str::<AgentKind>(&json).unwrap(), kind);
+        }
+        let e = serde_json::from_str::<AgentKind>("\"toaster\"").unwrap_err();
+        assert!(e.to_string().contains("toaster"), "{e}");
+    }
 
     #[test]
     fn names_round_trip() {

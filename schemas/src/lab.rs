@@ -31,7 +31,7 @@ pub struct LabAgent {
     /// The agent, as named in the lab file.
     pub agent: String,
     /// Its kind (`hand`, `panda`, `recorder`, ...).
-    pub kind: String,
+    pub kind: crate::AgentKind,
     /// What happened.
     pub change: AgentChange,
     /// The process id.

@@ -667,6 +667,19 @@ mod tests {
     }
 
     #[test]
+    fn the_labs_own_and_replays_streams_are_never_released() {
+        // A lab's own stream (a supervisor's report, a clock) or replay's feed never leaves:
+        // every field of it is classed never, so the release has no field of it to keep.
+        for spec in SPECS.iter().filter(|s| s.scope != Scope::Session) {
+            for (field, classes) in spec.fields {
+                if *field != "envelope" {
+                    assert_eq!(classes, &[Consent::Never], "{}.{field}", spec.pattern);
+                }
+            }
+        }
+    }
+
+    #[test]
     fn the_table_is_indexed_by_kind_and_its_patterns_are_distinct() {
         for (i, spec) in SPECS.iter().enumerate() {
             assert_eq!(spec.kind as usize, i);

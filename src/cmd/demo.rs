@@ -166,7 +166,7 @@ fn wait_for_participant(bus: &zenoh::Session, lab: &Lab, timeout_s: f64) -> anyh
         let participant = statuses
             .values()
             .flat_map(|s| s.agents.iter())
-            .find(|a| a.kind == "participant");
+            .find(|a| a.kind == deixis_schemas::AgentKind::Participant);
         if let Some(p) = participant {
             if !p.running && p.last_exit.as_deref() == Some("exit 0") {
                 return Ok(());

@@ -435,7 +435,12 @@ fn write(
         }
     }
     if let Some((payload, at)) = calibration {
-        writer.attach("calibration.json", "application/json", &payload, at)?;
+        writer.attach(
+            deixis_recordings::CALIBRATION_ATTACHMENT,
+            "application/json",
+            &payload,
+            at,
+        )?;
     }
     writer.finish_synced()?;
     Ok(counts)

@@ -100,11 +100,12 @@ pub fn run(args: &RecordArgs) -> anyhow::Result<ExitCode> {
     let mut session = BTreeMap::new();
     let pick =
         |flag: &Option<String>, default: &str| flag.clone().unwrap_or_else(|| default.to_string());
-    session.insert("study".into(), pick(&args.study, &config.session.study));
-    session.insert(
-        "session".into(),
+    let (study, session_name) = (
+        pick(&args.study, &config.session.study),
         pick(&args.session, &config.session.session),
     );
+    session.insert("study".into(), study.clone());
+    session.insert("session".into(), session_name.clone());
     session.insert(
         "participant".into(),
         pick(&args.participant, &config.session.participant),
@@ -206,10 +207,9 @@ pub fn run(args: &RecordArgs) -> anyhow::Result<ExitCode> {
     let report = std::thread::scope(|scope| {
         if let Some(lab) = &lab {
             let (session, closing, stop) = (&bus.session, recorder.closing.clone(), &clocks_stop);
-            let study = recorder.session.get("study").cloned().unwrap_or_default();
-            let name = recorder.session.get("session").cloned().unwrap_or_default();
+            let (study, name) = (&study, &session_name);
             scope.spawn(move || {
-                super::clocks::measure(session, lab, &study, &name, &closing, stop);
+                super::clocks::measure(session, lab, study, name, &closing, stop);
             });
         }
         let report = record_with_status(&bus.session, &recorder, &stop, every, &mut |status| {

@@ -793,7 +793,12 @@ fn session(
     }
     if let Some((payload, at)) = calibration {
         writer
-            .attach("calibration.json", "application/json", &payload, at)
+            .attach(
+                deixis_recordings::CALIBRATION_ATTACHMENT,
+                "application/json",
+                &payload,
+                at,
+            )
             .map_err(|e| failed(e.to_string()))?;
     }
     writer.finish_synced().map_err(|e| failed(e.to_string()))?;

@@ -440,7 +440,7 @@ pub fn record_with_status(
     report.image_chunks_uncompressed = stats.image_chunks_uncompressed;
     if let Some(calibration) = &tracker.calibration {
         writer.attach(
-            "calibration.json",
+            deixis_recordings::CALIBRATION_ATTACHMENT,
             "application/json",
             calibration,
             stats.end_ns.unwrap_or(start_ns),

@@ -526,7 +526,12 @@ pub fn replay_session(
     }
     if let Some((payload, at)) = calibration {
         writer
-            .attach("calibration.json", "application/json", &payload, at)
+            .attach(
+                deixis_recordings::CALIBRATION_ATTACHMENT,
+                "application/json",
+                &payload,
+                at,
+            )
             .map_err(|e| fail(e.to_string()))?;
     }
     if let Err(e) = writer.finish_synced() {

@@ -110,7 +110,16 @@ fn check_with_foxglove_schemas(
             if !schema.starts_with("foxglove.") {
                 continue;
             }
-            let message: serde_json::Value = serde_json::from_slice(data).unwrap();
+            // A camera frame is protobuf (tests/frames_protobuf.rs reads it with Foxglove's
+            // protobuf schemas); its JSON form is checked here against the JSON schema.
+            let message: serde_json::Value = if data.first() == Some(&b'{') {
+                serde_json::from_slice(data).unwrap()
+            } else {
+                deixis_schemas::EventKind::of_stream(stream)
+                    .unwrap()
+                    .to_json(data)
+                    .unwrap()
+            };
             let item = serde_json::json!({
                 "schema": schema,
                 "where": format!("{name} {stream} message {i}"),

@@ -41,6 +41,26 @@ fn same_files(want: &Path, got: &Path) {
     }
 }
 
+/// Replays `golden`'s input through the language-only baseline into `dir` and compares it with
+/// its expected output, byte for byte.
+fn replays_as_expected(golden: &Path, dir: &tempfile::TempDir) {
+    let replayed = dir.path().join("expected");
+    let out = run(&[
+        "replay",
+        golden.join("input").to_str().unwrap(),
+        "--swap",
+        "planner=language-baseline",
+        "--out",
+        replayed.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    same_files(&golden.join("expected"), &replayed);
+}
+
 #[test]
 fn golden_study_regenerates_and_replays_byte_for_byte() {
     for name in GOLDEN {
@@ -61,21 +81,19 @@ fn golden_study_regenerates_and_replays_byte_for_byte() {
             String::from_utf8_lossy(&out.stderr)
         );
         same_files(&golden.join("input"), &input);
-        let replayed = dir.path().join("expected");
-        let out = run(&[
-            "replay",
-            golden.join("input").to_str().unwrap(),
-            "--swap",
-            "planner=language-baseline",
-            "--out",
-            replayed.to_str().unwrap(),
-        ]);
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        same_files(&golden.join("expected"), &replayed);
+        replays_as_expected(&golden, &dir);
+    }
+}
+
+/// The golden recordings as they were before camera frames went protobuf (their frames are
+/// JSON with base64 pixels): kept as fixtures, never regenerated. They still read and replay
+/// byte for byte, their JSON frames on JSON channels.
+#[test]
+fn legacy_golden_recordings_with_json_frames_still_replay_byte_for_byte() {
+    for name in GOLDEN {
+        let legacy = golden("legacy").join(name);
+        let dir = scratch();
+        replays_as_expected(&legacy, &dir);
     }
 }
 

@@ -337,7 +337,7 @@ fn a_study_is_released_with_consent_pseudonyms_no_names_and_tables() {
                 "{topic} quotes {phrase:?}"
             );
         }
-        let value: serde_json::Value = serde_json::from_slice(&data).unwrap();
+        let value = common::json_of(&topic, &data);
         let blank = |field: &str| value.get(field).is_none_or(|v| v.is_null() || v == "");
         let withheld: &[&str] = match deixis_schemas::Key::stream_of(&topic).unwrap_or("") {
             "study/trial" => &["said"],

@@ -291,7 +291,7 @@ fn an_endpoints_answers_are_recorded_and_served_again_offline() {
     // The same messages, but for the build id of the speech agent (its recogniser is named
     // in it: `http-whisper-1` against `recorded`).
     let unbuilt = |m: &(String, u64, u64, Vec<u8>)| {
-        let mut v: serde_json::Value = serde_json::from_slice(&m.3).unwrap();
+        let mut v = common::json_of(&m.0, &m.3);
         if v["envelope"]["source"] == "speech" {
             v["envelope"]["build"] = serde_json::Value::Null;
         }
@@ -299,7 +299,7 @@ fn an_endpoints_answers_are_recorded_and_served_again_offline() {
     };
     let speech_builds = |all: &[(String, u64, u64, Vec<u8>)]| {
         all.iter()
-            .map(|m| serde_json::from_slice::<serde_json::Value>(&m.3).unwrap())
+            .map(|m| common::json_of(&m.0, &m.3))
             .filter(|v| v["envelope"]["source"] == "speech")
             .map(|v| {
                 v["envelope"]["build"]

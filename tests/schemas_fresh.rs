@@ -1,4 +1,5 @@
-//! schemas/json/ holds exactly what the Rust types generate: regenerate with `just schemas`.
+//! schemas/json/ holds exactly what the Rust types generate (JSON Schemas, and the camera
+//! frames' protobuf descriptor sets): regenerate with `just schemas`.
 
 mod common;
 
@@ -23,8 +24,8 @@ fn shipped_json_schemas_are_fresh() {
         "schema files differ in name: run `just schemas`"
     );
     for name in generated {
-        let want = std::fs::read_to_string(dir.path().join(&name)).unwrap();
-        let have = std::fs::read_to_string(shipped.join(&name)).unwrap();
+        let want = std::fs::read(dir.path().join(&name)).unwrap();
+        let have = std::fs::read(shipped.join(&name)).unwrap();
         assert!(
             want == have,
             "{} is stale: run `just schemas`",

@@ -1,9 +1,11 @@
-//! Image-lane compression (`just bench-compression`): what none, lz4 and zstd level 1 cost and
-//! save on the frames a recorder stores. The frames are camera events as deixis records them
-//! (JSON, base64 pixels): the default study's scene seen by its 3 cameras at 640 x 480 (RGB and
-//! depth) with a pointing arm sweeping over it, as rendered, and with camera-like noise (Gaussian, 3 levels per colour channel, 4 mm
-//! of depth). Each option writes the same frames through the session writer; the figures are
-//! the writer's time per frame set and the bytes on disk, medians of alternating rounds.
+//! Frame bytes and image-lane compression (`just bench-compression`): what a frame set is on
+//! the bus, and what none, lz4 and zstd level 1 cost and save on the frames a recorder stores,
+//! for each encoding of a frame: Foxglove's protobuf (what deixis sends and records) and the
+//! JSON with base64 pixels of recordings made before. The frames: the default study's scene
+//! seen by its 3 cameras at 640 x 480 (RGB and depth) with a pointing arm sweeping over it, as
+//! rendered, and with camera-like noise (Gaussian, 3 levels per colour channel, 4 mm of depth).
+//! Each option writes the same frames through the session writer; the figures are the writer's
+//! time per frame set and the bytes on disk, medians of alternating rounds.
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -32,12 +34,28 @@ pub struct CompressionArgs {
     rounds: usize,
 }
 
+/// How a frame is encoded.
+#[derive(Clone, Copy)]
+enum Lane {
+    /// Foxglove's protobuf `RawImage` (what deixis sends and records).
+    Protobuf,
+    /// JSON with base64 pixels (recordings made before protobuf frames).
+    Json,
+}
+
 /// One camera's RGB and depth events of a frame set.
-fn events(camera: &Camera, rgb: Vec<u8>, depth_mm: &[u16], seq: u64, at: u64) -> [Vec<u8>; 2] {
+fn events(
+    lane: Lane,
+    camera: &Camera,
+    rgb: Vec<u8>,
+    depth_mm: &[u16],
+    seq: u64,
+    at: u64,
+) -> [Vec<u8>; 2] {
     let intrinsics = camera.intrinsics;
     let (w, h) = (intrinsics.width, intrinsics.height);
     let image = |encoding: &str, step: u32, data: Vec<u8>| {
-        deixis_schemas::encode(&CameraImage {
+        let image = CameraImage {
             envelope: Envelope {
                 source: "bench".into(),
                 seq,
@@ -52,7 +70,11 @@ fn events(camera: &Camera, rgb: Vec<u8>, depth_mm: &[u16], seq: u64, at: u64) ->
             step,
             data,
             intrinsics,
-        })
+        };
+        match lane {
+            Lane::Protobuf => deixis_schemas::encode(&image),
+            Lane::Json => serde_json::to_vec(&image).unwrap_or_default(),
+        }
     };
     let depth: Vec<u8> = depth_mm.iter().flat_map(|d| d.to_le_bytes()).collect();
     [image("rgb8", w * 3, rgb), image("16UC1", w * 2, depth)]
@@ -61,8 +83,9 @@ fn events(camera: &Camera, rgb: Vec<u8>, depth_mm: &[u16], seq: u64, at: u64) ->
 /// A frame set: each camera's (topic, event) pairs.
 type FrameSet = Vec<(String, Vec<u8>)>;
 
-/// The frame sets: each camera's events, rendered or with noise added.
-fn frame_sets(frames: usize, noisy: bool) -> anyhow::Result<Vec<FrameSet>> {
+/// The frame sets: each camera's events, rendered or with noise added; and the pixel bytes of
+/// one set.
+fn frame_sets(lane: Lane, frames: usize, noisy: bool) -> anyhow::Result<(Vec<FrameSet>, u64)> {
     let scene =
         Scene::built_in("fetch_tools").ok_or_else(|| anyhow::anyhow!("no fetch_tools scene"))?;
     let world = scene.world();
@@ -74,6 +97,7 @@ fn frame_sets(frames: usize, noisy: bool) -> anyhow::Result<Vec<FrameSet>> {
         .collect();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
     let mut sets = Vec::with_capacity(frames);
+    let mut pixels = 0;
     for k in 0..frames {
         let at = 1_700_000_000_000_000_000 + k as u64 * 33_333_333;
         let mut set = Vec::new();
@@ -91,7 +115,10 @@ fn frame_sets(frames: usize, noisy: bool) -> anyhow::Result<Vec<FrameSet>> {
                     *d = (f64::from(*d) + n).round().clamp(1.0, 65535.0) as u16;
                 }
             }
-            let [rgb, depth] = events(camera, rgb, &depth, k as u64, at);
+            if k == 0 {
+                pixels += (rgb.len() + depth.len() * 2) as u64;
+            }
+            let [rgb, depth] = events(lane, camera, rgb, &depth, k as u64, at);
             let topic = |family: deixis_schemas::Family<deixis_schemas::CameraImage>| {
                 deixis_schemas::Key::topic("bench", "c", family.of(&camera.id).name())
             };
@@ -100,7 +127,7 @@ fn frame_sets(frames: usize, noisy: bool) -> anyhow::Result<Vec<FrameSet>> {
         }
         sets.push(set);
     }
-    Ok(sets)
+    Ok((sets, pixels))
 }
 
 /// Writes the frame sets with one option: (seconds, file bytes).
@@ -145,9 +172,14 @@ pub fn run(args: &CompressionArgs) -> anyhow::Result<()> {
         ("zstd1", ImageCompression::Zstd),
     ];
     let mut rows = serde_json::Map::new();
-    for (kind, noisy) in [("rendered", false), ("noisy", true)] {
-        let sets = frame_sets(args.frames, noisy)?;
+    let lanes = [("protobuf", Lane::Protobuf), ("json", Lane::Json)];
+    for ((kind, noisy), (lane_name, lane)) in [("rendered", false), ("noisy", true)]
+        .into_iter()
+        .flat_map(|k| lanes.into_iter().map(move |l| (k, l)))
+    {
+        let (sets, pixels) = frame_sets(lane, args.frames, noisy)?;
         let input: u64 = sets.iter().flatten().map(|(_, p)| p.len() as u64).sum();
+        let per_set = input as f64 / sets.len() as f64;
         let mut times: Vec<Vec<f64>> = vec![Vec::new(); options.len()];
         let mut sizes = vec![0_u64; options.len()];
         for round in 0..args.rounds.max(1) {
@@ -176,13 +208,22 @@ pub fn run(args: &CompressionArgs) -> anyhow::Result<()> {
             );
         }
         eprintln!(
-            "bench compression: {kind}: {}",
+            "bench compression: {kind} {lane_name}: {}",
             serde_json::Value::Object(by_option.clone())
         );
-        rows.insert(
-            kind.into(),
-            serde_json::json!({"frame_sets": sets.len(), "input_mb": input as f64 / 1e6, "options": by_option}),
-        );
+        let row = serde_json::json!({
+            "frame_sets": sets.len(),
+            "input_mb": input as f64 / 1e6,
+            // On the bus: a frame set's bytes against its pixels'.
+            "pixel_bytes_per_set": pixels,
+            "bus_bytes_per_set": per_set,
+            "bus_over_pixels": per_set / pixels as f64,
+            "options": by_option,
+        });
+        rows.entry(kind)
+            .or_insert_with(|| serde_json::json!({}))
+            .as_object_mut()
+            .map(|m| m.insert(lane_name.into(), row));
     }
     let _ = std::fs::remove_dir_all(&dir);
     let result = serde_json::json!({
@@ -190,7 +231,7 @@ pub fn run(args: &CompressionArgs) -> anyhow::Result<()> {
         "cameras": 3,
         "width": 640,
         "height": 480,
-        "streams": "rgb8 and 16UC1 depth per camera, as JSON events (base64)",
+        "streams": "rgb8 and 16UC1 depth per camera, as protobuf foxglove.RawImage and as the JSON of older recordings (base64)",
         "rounds": args.rounds,
         "frames": rows,
     });

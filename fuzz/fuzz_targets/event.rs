@@ -1,7 +1,7 @@
 //! Any bytes as an event on a stream, the way the recorder checks it and every agent decodes
-//! it: the input is `STREAM\nPAYLOAD`. The fast check (a frame's base64 apart from the rest)
-//! and the copying check must agree with each other, copy the payload whole, and accept only
-//! what also decodes as the stream's type from its JSON value.
+//! it: the input is `STREAM\nPAYLOAD`. The fast check (a JSON frame's base64 apart from the
+//! rest) and the copying check must agree with each other, copy the payload whole, and accept
+//! only what also decodes as the stream's type from its JSON form (a protobuf frame's too).
 #![no_main]
 
 use deixis_schemas::{EventKind, Key};
@@ -32,8 +32,8 @@ fuzz_target!(|data: &[u8]| {
         "validate and validate_into disagree on a {kind:?}"
     );
     if checked.is_ok() {
-        let value: serde_json::Value =
-            serde_json::from_slice(payload).expect("a valid event is JSON");
+        // JSON, or a camera frame's protobuf: either reads as its JSON form.
+        let value = kind.to_json(payload).expect("a valid event reads as JSON");
         if let Err(e) = kind.reencode(value) {
             panic!("a payload valid as {kind:?} does not decode from its JSON value: {e}");
         }

@@ -66,8 +66,8 @@ impl Rewriter {
                     &channel.message_encoding,
                     &channel.metadata,
                 )?;
-                let deixis_json =
-                    channel.message_encoding == "json" && channel.topic.starts_with("deixis/");
+                let deixis_json = matches!(channel.message_encoding.as_str(), "json" | "protobuf")
+                    && channel.topic.starts_with("deixis/");
                 self.channels
                     .insert(channel.id, (channel.topic, deixis_json));
             }

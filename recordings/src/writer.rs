@@ -77,6 +77,11 @@ impl Default for WriteOptions {
 pub enum ChannelClass {
     /// A valid event of this kind.
     Known(EventKind),
+    /// A valid event of a protobuf kind in its JSON form (a camera frame of a recording made
+    /// before protobuf frames, replayed or copied as it was): a channel of its own, with the
+    /// kind's JSON Schema and `json` encoding. [`SessionWriter::write`] picks it for such a
+    /// payload given as `Known`.
+    Legacy(EventKind),
     /// Not a valid event for its key; stored as it came on a channel marked unknown.
     Unknown,
 }
@@ -116,7 +121,7 @@ const FRAMES: usize = 1;
 /// Which lane a channel's messages go to.
 fn lane_of(class: ChannelClass) -> usize {
     match class {
-        ChannelClass::Known(kind) if kind.is_image() => FRAMES,
+        ChannelClass::Known(kind) | ChannelClass::Legacy(kind) if kind.is_image() => FRAMES,
         _ => EVENTS,
     }
 }
@@ -262,7 +267,9 @@ pub struct SessionWriter<W: Write + Seek> {
     compressor: zstd::bulk::Compressor<'static>,
     /// The last chunk's compressed bytes (the buffer is reused).
     compressed: Vec<u8>,
-    schemas: BTreeMap<&'static str, u16>,
+    /// Schema ids by name and schema encoding (a camera type has a protobuf schema and, for
+    /// frames of older recordings, a JSON one).
+    schemas: BTreeMap<(&'static str, &'static str), u16>,
     schema_records: BTreeMap<u16, Vec<u8>>,
     /// Channel ids per topic and class (by topic first, so a lookup allocates nothing).
     channels: BTreeMap<String, Vec<(ChannelClass, u16)>>,
@@ -428,27 +435,37 @@ impl<W: Write + Seek> SessionWriter<W> {
     ) -> Result<u16, RecordingError> {
         let mut metadata = BTreeMap::new();
         let (schema_id, encoding) = match class {
-            ChannelClass::Known(kind) => {
+            ChannelClass::Known(kind) | ChannelClass::Legacy(kind) => {
                 let name = kind.schema_name();
-                let schema_id = if let Some(id) = self.schemas.get(name) {
+                let legacy = matches!(class, ChannelClass::Legacy(_)) || !kind.is_protobuf();
+                let (schema_encoding, message_encoding) = if legacy {
+                    ("jsonschema", "json")
+                } else {
+                    ("protobuf", kind.message_encoding())
+                };
+                let schema_id = if let Some(id) = self.schemas.get(&(name, schema_encoding)) {
                     *id
                 } else {
-                    let data = serde_json::to_vec(&kind.json_schema()).unwrap_or_default();
+                    let data = if legacy {
+                        serde_json::to_vec(&kind.json_schema()).unwrap_or_default()
+                    } else {
+                        kind.schema_record().1
+                    };
                     // The first free id (1, 2, ... when every schema is a known kind's).
                     let id = (1..=u16::MAX)
                         .find(|id| !self.schema_records.contains_key(id))
                         .unwrap_or(u16::MAX);
-                    let body = mcap_out::schema(id, name, "jsonschema", &data);
+                    let body = mcap_out::schema(id, name, schema_encoding, &data);
                     self.emit_record(op::SCHEMA, &body)?;
                     self.schema_records.insert(id, body);
-                    self.schemas.insert(name, id);
+                    self.schemas.insert((name, schema_encoding), id);
                     id
                 };
                 metadata.insert(
                     SCHEMA_VERSION_KEY.to_string(),
                     deixis_schemas::SCHEMA_VERSION.to_string(),
                 );
-                (schema_id, "json")
+                (schema_id, message_encoding)
             }
             ChannelClass::Unknown => {
                 metadata.insert(UNKNOWN_KEY.to_string(), "true".to_string());
@@ -558,7 +575,10 @@ impl<W: Write + Seek> SessionWriter<W> {
         } else {
             deixis_schemas::Key::stream_of(topic)
                 .and_then(EventKind::of_stream)
-                .filter(|_| message_encoding == "json")
+                // A camera frame of a recording made before protobuf frames is JSON.
+                .filter(|kind| {
+                    message_encoding == kind.message_encoding() || message_encoding == "json"
+                })
                 .map_or(ChannelClass::Unknown, ChannelClass::Known)
         };
         let body = mcap_out::channel(id, schema_id, topic, message_encoding, metadata);
@@ -630,6 +650,12 @@ impl<W: Write + Seek> SessionWriter<W> {
         publish_time_ns: u64,
         seq: u64,
     ) -> Result<(), RecordingError> {
+        let class = match class {
+            ChannelClass::Known(kind) if kind.is_protobuf() && payload.first() == Some(&b'{') => {
+                ChannelClass::Legacy(kind)
+            }
+            class => class,
+        };
         let channel_id = self.channel(topic, class)?;
         let sequence = if class == ChannelClass::Unknown {
             let next = self.unknown_seq.entry(channel_id).or_insert(0);
@@ -678,6 +704,17 @@ impl<W: Write + Seek> SessionWriter<W> {
         let offset = lane.records.len();
         mcap_out::message_header(&mut lane.records, channel_id, 0, log_time_ns, 0, 0);
         match fill(&mut lane.records) {
+            Ok((publish_ns, seq))
+                if kind.is_protobuf()
+                    && lane.records.get(offset + mcap_out::MESSAGE_HEADER) == Some(&b'{') =>
+            {
+                // A frame in its JSON form (a publisher older than protobuf frames) goes to
+                // the JSON channel of its kind.
+                let payload = lane.records.split_off(offset + mcap_out::MESSAGE_HEADER);
+                lane.records.truncate(offset);
+                self.write(topic, class, &payload, log_time_ns, publish_ns, seq)
+                    .map(Ok)
+            }
             Ok((publish_ns, seq)) => {
                 mcap_out::patch_message(&mut lane.records[offset..], seq as u32, publish_ns);
                 self.added(which, channel_id, offset, log_time_ns, class)

@@ -140,8 +140,8 @@ pub struct ExportSummary {
 
 /// A session file's camera images as whole chunks to copy, and the chunks left to read.
 struct ImageChunks<'a> {
-    /// Image channels: (id, stream, kind).
-    channels: Vec<(u16, String, EventKind)>,
+    /// Image channels: (id, stream, class: a recording's JSON frames stay JSON).
+    channels: Vec<(u16, String, ChannelClass)>,
     /// The image chunks, in file order.
     chunks: Vec<RawChunk<'a>>,
     /// The other chunks, in file order.
@@ -177,7 +177,12 @@ fn image_chunks<'a>(
         if !released(stream) {
             return None;
         }
-        channels.push((c.id, stream.to_string(), kind));
+        let class = if c.message_encoding == "json" {
+            ChannelClass::Legacy(kind)
+        } else {
+            ChannelClass::Known(kind)
+        };
+        channels.push((c.id, stream.to_string(), class));
         let n = counts_by_id.get(&c.id).copied().unwrap_or(0);
         *counts.entry(stream.to_string()).or_insert(0) += n;
     }
@@ -551,12 +556,12 @@ fn build(
             _ => None,
         };
         if let Some(copies) = &copies {
-            for (id, stream, kind) in &copies.channels {
+            for (id, stream, class) in &copies.channels {
                 writer
                     .channel_with_id(
                         *id,
                         &deixis_schemas::Key::topic(&study, &session, stream),
-                        ChannelClass::Known(*kind),
+                        *class,
                     )
                     .map_err(|e| file_error(&path, e))?;
             }
@@ -626,7 +631,7 @@ fn build(
                              data: &[u8],
                              at: &str|
          -> Result<Option<(Vec<u8>, u64)>, ReleaseError> {
-            let Ok(mut value) = serde_json::from_slice::<serde_json::Value>(data) else {
+            let Ok(mut value) = kind.to_json(data) else {
                 return Ok(None);
             };
             if let Some(field) = consent::unclassed(kind.spec(), &value) {
@@ -1058,7 +1063,7 @@ fn check_session(path: &Path, file: &str, scrubber: &Scrubber, problems: &mut Ve
             consent::Keep::Nothing => None,
             consent::Keep::Without(fields) => Some(fields),
         };
-        let value: serde_json::Value = serde_json::from_slice(&m.data).unwrap_or_default();
+        let value = spec.kind.to_json(&m.data).unwrap_or_default();
         let leaked: Vec<&str> = match &withheld {
             None => vec![],
             Some(fields) => fields

@@ -105,7 +105,14 @@ impl<'a> Source<'a> {
             for c in summary.channels.values().filter(|c| images.contains(&c.id)) {
                 let class = crate::rerun::stream_of(&c.topic)
                     .and_then(EventKind::of_stream)
-                    .map_or(ChannelClass::Unknown, ChannelClass::Known);
+                    .map_or(ChannelClass::Unknown, |kind| {
+                        // Copied whole: a recording's JSON frames stay on a JSON channel.
+                        if kind.is_protobuf() && c.message_encoding == "json" {
+                            ChannelClass::Legacy(kind)
+                        } else {
+                            ChannelClass::Known(kind)
+                        }
+                    });
                 declared.push((c.id, c.topic.clone(), class));
             }
             // The summary's channels are a hash map: declare them in id order.

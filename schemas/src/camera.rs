@@ -147,4 +147,7 @@ pub struct Calibration {
 }
 
 impl_event!(Calibration => Calibration);
-impl_event!(binary CameraImage => CameraImage, CompressedImage => CompressedImage);
+impl_event!(protobuf
+    CameraImage => CameraImage, crate::proto::encode_raw, crate::proto::decode_raw;
+    CompressedImage => CompressedImage, crate::proto::encode_compressed, crate::proto::decode_compressed;
+);

@@ -1,4 +1,5 @@
-//! The one place where events become bytes and back: JSON, with base64 for binary fields.
+//! The one place where events become bytes and back: JSON for events, protobuf for camera
+//! frames ([`crate::proto`]); JSON frames of older recordings still read.
 
 use serde::{de::DeserializeOwned, Deserialize, Serialize};
 
@@ -17,6 +18,9 @@ pub enum DecodeError {
         #[source]
         source: serde_json::Error,
     },
+    /// The bytes are not the type's binary encoding.
+    #[error(transparent)]
+    Binary(crate::proto::ProtoError),
     /// No event kind is carried on the stream.
     #[error("not a valid event: no event kind is carried on stream `{stream}`")]
     UnknownStream {
@@ -25,12 +29,11 @@ pub enum DecodeError {
     },
 }
 
-/// Encodes an event as the bytes that go on the wire and into recordings.
+/// Encodes an event as the bytes that go on the wire and into recordings: JSON, or the type's
+/// binary encoding (camera frames: protobuf).
 pub fn encode<T: Event>(event: &T) -> Vec<u8> {
-    if let Some(bytes) = event.binary_field().filter(|b| b.len() >= SPLICE_MIN) {
-        if let Some(out) = encode_spliced(event, bytes) {
-            return out;
-        }
+    if let Some(bytes) = event.encode_binary() {
+        return bytes;
     }
     // Serialising plain structs of numbers, strings and vectors into a Vec cannot fail.
     let mut out = Vec::with_capacity(4096);
@@ -40,50 +43,20 @@ pub fn encode<T: Event>(event: &T) -> Vec<u8> {
     }
 }
 
-/// Binary fields at least this long are spliced in (below, serde's path is as fast).
-const SPLICE_MIN: usize = 4096;
-
-std::thread_local! {
-    /// Set while [`encode_spliced`] serialises the rest of an event: the binary field is then
-    /// written as an empty string, to be filled in afterwards.
-    static BLANK_BINARY: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
-}
-
-/// The same bytes as serde_json's, faster for an image: the event is serialised with its
-/// binary field empty, then the field's base64 is written into the gap in one pass. serde_json
-/// would stream the base64 through its string escaping, which base64 never needs (its
-/// alphabet has no character JSON escapes), at a third of the speed. `None` if the gap is not
-/// found exactly once (then the caller serialises normally).
-fn encode_spliced<T: Event>(event: &T, bytes: &[u8]) -> Option<Vec<u8>> {
-    use base64::Engine as _;
-    BLANK_BINARY.with(|b| b.set(true));
-    let head = serde_json::to_vec(event);
-    BLANK_BINARY.with(|b| b.set(false));
-    let head = head.ok()?;
-    let key = br#""data":"""#;
-    let mut found = head
-        .windows(key.len())
-        .enumerate()
-        .filter(|(_, w)| w == key);
-    let (at, _) = found.next()?;
-    if found.next().is_some() {
-        return None;
-    }
-    let gap = at + key.len() - 1;
-    let engine = &base64::engine::general_purpose::STANDARD;
-    let len = base64::encoded_len(bytes.len(), true)?;
-    let mut out = Vec::with_capacity(head.len() + len);
-    out.extend_from_slice(&head[..gap]);
-    let start = out.len();
-    out.resize(start + len, 0);
-    let written = engine.encode_slice(bytes, &mut out[start..]).ok()?;
-    out.truncate(start + written);
-    out.extend_from_slice(&head[gap..]);
-    Some(out)
-}
-
 /// Decodes an event of type `T`.
-pub fn decode<T: DeserializeOwned>(payload: &[u8]) -> Result<T, DecodeError> {
+pub fn decode<T: Event>(payload: &[u8]) -> Result<T, DecodeError> {
+    // A type with a binary encoding reads it, and JSON too (recordings made before it: a
+    // JSON payload starts with `{`, which no protobuf message of ours does).
+    if payload.first() != Some(&b'{') {
+        if let Some(decoded) = T::decode_binary(payload) {
+            return decoded.map_err(DecodeError::Binary);
+        }
+    }
+    decode_json(payload)
+}
+
+/// Decodes JSON of any shape (an event's, or a probe of one).
+fn decode_json<T: DeserializeOwned>(payload: &[u8]) -> Result<T, DecodeError> {
     serde_json::from_slice(payload).map_err(|source| DecodeError::Invalid {
         type_name: short_type_name::<T>(),
         source,
@@ -99,10 +72,13 @@ pub fn decode_envelope(payload: &[u8]) -> Result<Envelope, DecodeError> {
     struct Probe {
         envelope: Envelope,
     }
+    if payload.first().is_some_and(|b| *b != b'{') {
+        return crate::proto::envelope_of(payload).map_err(DecodeError::Binary);
+    }
     if let Some(envelope) = leading_envelope(payload) {
         return Ok(envelope);
     }
-    decode::<Probe>(payload).map(|p| p.envelope)
+    decode_json::<Probe>(payload).map(|p| p.envelope)
 }
 
 /// The envelope when it is the payload's first field, read without looking further.
@@ -274,9 +250,6 @@ pub(crate) mod base64_bytes {
     use serde::{Deserialize, Deserializer, Serializer};
 
     pub fn serialize<S: Serializer>(bytes: &[u8], s: S) -> Result<S::Ok, S::Error> {
-        if super::BLANK_BINARY.with(std::cell::Cell::get) {
-            return s.serialize_str("");
-        }
         // Streamed into the serializer: no intermediate copy of a whole image as text.
         s.collect_str(&base64::display::Base64Display::new(
             bytes,
@@ -300,12 +273,11 @@ mod tests {
     use super::*;
     use base64::Engine as _;
 
-    /// Images are encoded by splicing their base64 into the rest: byte for byte what
-    /// serde_json writes, for both image types, and for an image whose other strings hold the
-    /// key's text (escaped, so it cannot be mistaken for the key).
+    /// Camera frames encode as protobuf; their JSON form (recordings made before) still
+    /// decodes, to the same frame.
     #[test]
-    fn spliced_encoding_equals_serde_json() {
-        let mut image = crate::CameraImage {
+    fn frames_encode_as_protobuf_and_their_json_form_still_decodes() {
+        let image = crate::CameraImage {
             envelope: Envelope::default(),
             timestamp: crate::FoxgloveTime::from_ns(5),
             frame_id: r#"cam "data":"" 0"#.into(),
@@ -316,11 +288,12 @@ mod tests {
             data: (0..64 * 48 * 3).map(|i| (i * 7 % 251) as u8).collect(),
             intrinsics: crate::Intrinsics::default(),
         };
-        assert_eq!(encode(&image), serde_json::to_vec(&image).unwrap());
-        image.envelope.source = "data".into();
-        assert_eq!(encode(&image), serde_json::to_vec(&image).unwrap());
-        let back: crate::CameraImage = decode(&encode(&image)).unwrap();
-        assert_eq!(back, image);
+        let bytes = encode(&image);
+        assert_eq!(bytes, crate::proto::encode_raw(&image));
+        assert_eq!(decode::<crate::CameraImage>(&bytes).unwrap(), image);
+        let json = serde_json::to_vec(&image).unwrap();
+        assert_eq!(decode::<crate::CameraImage>(&json).unwrap(), image);
+        assert_eq!(decode_envelope(&bytes).unwrap(), image.envelope);
         let compressed = crate::CompressedImage {
             envelope: Envelope::default(),
             timestamp: crate::FoxgloveTime::from_ns(5),
@@ -329,16 +302,17 @@ mod tests {
             data: vec![0xff; 10_000],
             intrinsics: crate::Intrinsics::default(),
         };
+        let bytes = encode(&compressed);
         assert_eq!(
-            encode(&compressed),
-            serde_json::to_vec(&compressed).unwrap()
+            decode::<crate::CompressedImage>(&bytes).unwrap(),
+            compressed
         );
-        // Small images go the ordinary way, with the same result.
-        image.data.truncate(30);
-        assert_eq!(encode(&image), serde_json::to_vec(&image).unwrap());
+        let json = serde_json::to_vec(&compressed).unwrap();
+        assert_eq!(decode::<crate::CompressedImage>(&json).unwrap(), compressed);
+        // An event without a binary encoding is JSON only.
+        assert!(decode::<crate::RobotSay>(&bytes).is_err());
     }
 
-    /// The check agrees with the engine's decoding on strings near and far from base64.
     #[test]
     fn base64_check_agrees_with_decoding() {
         let alphabet = b"AZaz09+/=-_ *\"\\\n";

@@ -60,21 +60,33 @@ pub trait Event: Serialize + DeserializeOwned + JsonSchema {
     fn envelope(&self) -> &Envelope;
     /// The message's envelope, to be filled in by the publisher.
     fn envelope_mut(&mut self) -> &mut Envelope;
-    /// The big binary field (an image's `data`, base64 in JSON), if the type has one.
-    fn binary_field(&self) -> Option<&[u8]> {
+    /// The type's binary encoding on the wire and in files, if it has one (camera frames:
+    /// Foxglove's protobuf, [`crate::proto`]); `None`: JSON.
+    fn encode_binary(&self) -> Option<Vec<u8>> {
+        None
+    }
+    /// Reads the type's binary encoding; `None` for a type without one (JSON only).
+    fn decode_binary(_bytes: &[u8]) -> Option<Result<Self, crate::proto::ProtoError>>
+    where
+        Self: Sized,
+    {
         None
     }
 }
 
 /// Implements [`Event`] for types whose `envelope` field holds the envelope.
-/// `binary` marks types whose `data` field is their big binary field (an image).
+/// `protobuf` marks types that travel as protobuf (camera frames; their `data` field is the
+/// big binary one), with their encoder and decoder.
 macro_rules! impl_event {
-    (binary $($ty:ty => $kind:ident),* $(,)?) => {
+    (protobuf $($ty:ty => $kind:ident, $encode:path, $decode:path);* $(;)?) => {
         $(impl $crate::Event for $ty {
             const KIND: $crate::EventKind = $crate::EventKind::$kind;
             fn envelope(&self) -> &$crate::Envelope { &self.envelope }
             fn envelope_mut(&mut self) -> &mut $crate::Envelope { &mut self.envelope }
-            fn binary_field(&self) -> Option<&[u8]> { Some(&self.data) }
+            fn encode_binary(&self) -> Option<Vec<u8>> { Some($encode(self)) }
+            fn decode_binary(bytes: &[u8]) -> Option<Result<Self, $crate::proto::ProtoError>> {
+                Some($decode(bytes))
+            }
         })*
     };
     ($($ty:ty => $kind:ident),* $(,)?) => {

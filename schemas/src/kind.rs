@@ -6,6 +6,10 @@ pub use crate::stream::EventKind;
 impl EventKind {
     /// Checks that `payload` decodes as this kind's type and returns its envelope.
     pub fn validate(self, payload: &[u8]) -> Result<crate::Envelope, crate::DecodeError> {
+        if self.is_protobuf() {
+            // Decoded whole (JSON too: the frames of recordings made before protobuf).
+            return self.validate_whole(payload);
+        }
         // A big binary field (a camera frame) is checked as base64 on its own and the
         // rest of the event decoded without it (exact: see `codec::without_binary`).
         if let Some(rest) = crate::codec::without_binary(payload) {
@@ -23,6 +27,10 @@ impl EventKind {
         payload: &[u8],
         out: &mut Vec<u8>,
     ) -> Result<crate::Envelope, crate::DecodeError> {
+        if self.is_protobuf() {
+            out.extend_from_slice(payload);
+            return self.validate_whole(payload);
+        }
         if let Some(rest) = crate::codec::copy_without_binary(payload, out) {
             if let Ok(envelope) = self.validate_whole(&rest) {
                 return Ok(envelope);
@@ -51,6 +59,33 @@ impl EventKind {
             }
             Some((crate::key::capture(pattern, stream)?.0?, kind))
         })
+    }
+
+    /// Whether this kind travels as protobuf (camera frames, [`crate::proto`]); every other
+    /// kind is JSON.
+    pub fn is_protobuf(self) -> bool {
+        self.is_image()
+    }
+
+    /// MCAP's message encoding of this kind: `protobuf` or `json`.
+    pub fn message_encoding(self) -> &'static str {
+        if self.is_protobuf() {
+            "protobuf"
+        } else {
+            "json"
+        }
+    }
+
+    /// MCAP's schema encoding and data for this kind: a protobuf `FileDescriptorSet`, or the
+    /// JSON Schema.
+    pub fn schema_record(self) -> (&'static str, Vec<u8>) {
+        if let Some(set) = crate::proto::file_descriptor_set(self.schema_name()) {
+            return ("protobuf", set);
+        }
+        (
+            "jsonschema",
+            serde_json::to_vec(&self.json_schema()).unwrap_or_default(),
+        )
     }
 
     /// Whether this kind is a camera image (recordings keep images in chunks of their own).

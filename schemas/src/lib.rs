@@ -17,6 +17,7 @@ pub mod key;
 mod kind;
 mod lab;
 mod plan;
+pub mod proto;
 mod robot;
 mod scene;
 mod speech;

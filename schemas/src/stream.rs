@@ -377,6 +377,15 @@ macro_rules! table {
                 }
             }
 
+            /// A payload of this kind as JSON (a camera frame's pixels in base64), whatever
+            /// its encoding: what a person or a JSON tool reads of it.
+            pub fn to_json(self, payload: &[u8]) -> Result<serde_json::Value, crate::DecodeError> {
+                match self {
+                    $(EventKind::$kind => crate::decode::<$ty>(payload)
+                        .map(|event| serde_json::to_value(&event).unwrap_or_default()),)*
+                }
+            }
+
             pub(crate) fn validate_whole(self, payload: &[u8]) -> Result<crate::Envelope, crate::DecodeError> {
                 match self {
                     $(EventKind::$kind => crate::decode::<$ty>(payload)

@@ -37,7 +37,14 @@ fn image_roundtrips_and_uses_foxglove_fields() {
             cy: 0.5,
         },
     };
-    let bytes = encode(&image);
+    // On the wire: Foxglove's protobuf RawImage, the envelope read without copying the rest.
+    let wire = encode(&image);
+    assert_eq!(decode::<CameraImage>(&wire).unwrap(), image);
+    assert_eq!(validate("camera/0/rgb", &wire).unwrap(), image.envelope);
+    assert_eq!(decode_envelope(&wire).unwrap(), image.envelope);
+    assert!(decode::<CameraImage>(&wire[..wire.len() - 10]).is_err());
+    // Its JSON form (recordings made before protobuf frames) still reads.
+    let bytes = serde_json::to_vec(&image).unwrap();
     let json: serde_json::Value = serde_json::from_slice(&bytes).unwrap();
     assert_eq!(json["data"], "AQIDBAX/");
     assert_eq!(json["timestamp"]["sec"], 1);
@@ -77,8 +84,7 @@ fn validates(stream: &str, payload: &[u8]) -> bool {
     plain.is_ok()
 }
 
-/// A frame-sized image validates through the split fast path exactly as through a whole
-/// decode: good data passes, a bad symbol or a cut fails, an escaped symbol still passes.
+/// A frame-sized image in its JSON form validates exactly: good data passes, a bad symbol or a cut fails, an escaped symbol still passes.
 /// The copying check agrees in every case.
 #[test]
 fn big_frames_validate_exactly() {
@@ -101,7 +107,12 @@ fn big_frames_validate_exactly() {
             cy: 120.0,
         },
     };
-    let bytes = encode(&image);
+    // A protobuf frame validates whole; cut, it does not.
+    let wire = encode(&image);
+    assert!(validates("camera/0/rgb", &wire));
+    assert!(!validates("camera/0/rgb", &wire[..wire.len() - 3]));
+    // The JSON form of older recordings.
+    let bytes = serde_json::to_vec(&image).unwrap();
     assert_eq!(validate("camera/0/rgb", &bytes).unwrap(), image.envelope);
     assert!(validates("camera/0/rgb", &bytes));
     let text = String::from_utf8(bytes.clone()).unwrap();

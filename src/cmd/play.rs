@@ -473,16 +473,9 @@ fn play(
         // A deixis stream goes out as the table says (a frame may be dropped under congestion,
         // a robot command overtakes frames, a latched stream's latest is served to late
         // joiners); another writer's topic blocks, at data priority.
-        let stream = deixis_schemas::Key::stream_of(&topic)
-            .filter(|s| deixis_schemas::stream::spec_of(s).is_some())
-            .unwrap_or("");
-        let encoding = if stream.is_empty() {
-            zenoh::bytes::Encoding::default()
-        } else {
-            zenoh::bytes::Encoding::APPLICATION_JSON
-        };
+        let stream = deixis_schemas::Key::stream_of(&topic).unwrap_or("");
         publishers
-            .put(&session, &topic, stream, data, encoding)
+            .put(&session, &topic, stream, data)
             .map_err(|e| anyhow::anyhow!("publish {topic}: {e}"))?;
         sent += 1;
         if last_progress.elapsed() > Duration::from_millis(500) {

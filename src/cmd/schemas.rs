@@ -1,4 +1,7 @@
-//! `deixis schemas`: writes the JSON Schemas shipped under schemas/json/.
+//! `deixis schemas`: writes the schemas shipped under schemas/json/: every event type's JSON
+//! Schema, and the protobuf `FileDescriptorSet` (`.fds`) of the camera frames, which travel as
+//! protobuf (their JSON Schema describes their JSON form, as `deixis` prints them and as
+//! recordings made before protobuf frames hold them).
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -18,16 +21,18 @@ pub struct SchemasArgs {
 }
 
 /// The schema files' contents, by file name.
-pub fn rendered() -> Vec<(String, String)> {
-    deixis_schemas::json_schemas()
-        .into_iter()
-        .map(|(name, schema)| {
-            (
-                format!("{name}.json"),
-                serde_json::to_string_pretty(&schema).unwrap_or_default() + "\n",
-            )
-        })
-        .collect()
+pub fn rendered() -> Vec<(String, Vec<u8>)> {
+    let mut out: Vec<(String, Vec<u8>)> = Vec::new();
+    for (name, schema) in deixis_schemas::json_schemas() {
+        if let Some(set) = deixis_schemas::proto::file_descriptor_set(&name) {
+            out.push((format!("{name}.fds"), set));
+        }
+        out.push((
+            format!("{name}.json"),
+            (serde_json::to_string_pretty(&schema).unwrap_or_default() + "\n").into_bytes(),
+        ));
+    }
+    out
 }
 
 pub fn run(args: &SchemasArgs) -> anyhow::Result<ExitCode> {

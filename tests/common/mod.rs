@@ -158,6 +158,18 @@ pub fn walk(dir: &Path) -> Vec<PathBuf> {
     out
 }
 
+/// A recorded message as JSON: an event's own, or a camera frame's JSON form (frames are
+/// protobuf).
+pub fn json_of(topic: &str, data: &[u8]) -> serde_json::Value {
+    if data.first() == Some(&b'{') {
+        return serde_json::from_slice(data).unwrap();
+    }
+    deixis_schemas::EventKind::of_stream(stream_of(topic))
+        .unwrap_or_else(|| panic!("{topic}: not a deixis stream"))
+        .to_json(data)
+        .unwrap_or_else(|e| panic!("{topic}: {e}"))
+}
+
 /// The session-relative stream of a topic `deixis/<study>/<session>/<stream>`.
 pub fn stream_of(topic: &str) -> &str {
     topic.splitn(4, '/').nth(3).unwrap_or("")

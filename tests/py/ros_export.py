@@ -20,10 +20,27 @@ from mcap.reader import make_reader  # noqa: E402
 
 
 def deixis_messages(path):
+    """(stream, log time, event as its JSON form) of every message: events are JSON, camera
+    frames protobuf (read through the schema the file carries, with MCAP's protobuf reader)."""
+    from mcap_protobuf.decoder import DecoderFactory
+
+    factory = DecoderFactory()
     with open(path, "rb") as f:
-        for _, channel, message in make_reader(f).iter_messages(log_time_order=True):
+        for schema, channel, message in make_reader(f).iter_messages(log_time_order=True):
             stream = channel.topic.split("/", 3)[3]
-            yield stream, message.log_time, json.loads(message.data)
+            if channel.message_encoding == "protobuf":
+                m = factory.decoder_for("protobuf", schema)(message.data)
+                event = {
+                    "timestamp": {"sec": m.timestamp.seconds, "nsec": m.timestamp.nanos},
+                    "frame_id": m.frame_id,
+                    "width": m.width,
+                    "height": m.height,
+                    "encoding": m.encoding,
+                    "data": base64.b64encode(m.data).decode(),
+                }
+            else:
+                event = json.loads(message.data)
+            yield stream, message.log_time, event
 
 
 def frames(path):

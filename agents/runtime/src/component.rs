@@ -4,7 +4,6 @@ use std::collections::BTreeMap;
 
 use deixis_schemas::{decode, DecodeError, Envelope, Event, EventId, EventKind, OnStream, Topic};
 use rand_chacha::ChaCha8Rng;
-use serde::de::DeserializeOwned;
 
 /// A component failed on one input. Drivers report it and keep the component running.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
@@ -55,7 +54,7 @@ impl Incoming {
     }
 
     /// Decodes the payload as a typed event.
-    pub fn decode<T: DeserializeOwned>(&self) -> Result<T, DecodeError> {
+    pub fn decode<T: deixis_schemas::Event>(&self) -> Result<T, DecodeError> {
         decode(&self.payload)
     }
 }

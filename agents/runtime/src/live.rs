@@ -540,13 +540,7 @@ impl LiveDriver {
     ) -> Result<(), RuntimeError> {
         for message in outputs.drain(..) {
             let key = deixis_schemas::Key::topic(&self.study, &self.session_name, &message.stream);
-            publishers.put(
-                &self.session,
-                &key,
-                &message.stream,
-                message.payload,
-                zenoh::bytes::Encoding::APPLICATION_JSON,
-            )?;
+            publishers.put(&self.session, &key, &message.stream, message.payload)?;
             stats.published += 1;
         }
         Ok(())
@@ -563,15 +557,15 @@ pub struct Publishers {
 }
 
 impl Publishers {
-    /// Puts `payload` on `key`, whose session-relative stream is `stream` (a stream the table
-    /// does not know, as another writer's topic, blocks, at data priority, unlatched).
+    /// Puts `payload` on `key`, whose session-relative stream is `stream`, encoded as its kind
+    /// is (JSON, or protobuf for a camera frame); a stream the table does not know (another
+    /// writer's topic) goes with zenoh's default encoding, blocks, at data priority, unlatched.
     pub fn put(
         &mut self,
         session: &zenoh::Session,
         key: &str,
         stream: &str,
         payload: Vec<u8>,
-        encoding: zenoh::bytes::Encoding,
     ) -> Result<(), RuntimeError> {
         if is_latched(stream) {
             self.latched.keep(session, key, &payload)?;
@@ -586,13 +580,22 @@ impl Publishers {
                 .declare_publisher(key.to_string())
                 .congestion_control(congestion(stream))
                 .priority(priority(stream))
-                .encoding(encoding)
+                .encoding(encoding_of(stream))
                 .wait()
                 .map_err(failed)?;
             self.declared.insert(key.to_string(), publisher);
         }
         if let Some(publisher) = self.declared.get(key) {
-            publisher.put(payload).wait().map_err(failed)?;
+            // A frame in its JSON form (played from a recording made before protobuf frames)
+            // says so.
+            let json = payload.first() == Some(&b'{');
+            let put = publisher.put(payload);
+            let put = if json {
+                put.encoding(zenoh::bytes::Encoding::APPLICATION_JSON)
+            } else {
+                put
+            };
+            put.wait().map_err(failed)?;
         }
         Ok(())
     }
@@ -631,6 +634,17 @@ pub(crate) fn priority(stream: &str) -> zenoh::qos::Priority {
     match deixis_schemas::stream::spec_of(stream).map(|s| s.priority) {
         Some(deixis_schemas::Priority::RealTime) => Priority::RealTime,
         _ => Priority::Data,
+    }
+}
+
+/// The zenoh encoding of a stream's payloads: protobuf for camera frames, JSON for every other
+/// event, zenoh's default for a stream the table does not know.
+pub(crate) fn encoding_of(stream: &str) -> zenoh::bytes::Encoding {
+    use zenoh::bytes::Encoding;
+    match deixis_schemas::stream::spec_of(stream) {
+        Some(spec) if spec.kind.is_protobuf() => Encoding::APPLICATION_PROTOBUF,
+        Some(_) => Encoding::APPLICATION_JSON,
+        None => Encoding::default(),
     }
 }
 

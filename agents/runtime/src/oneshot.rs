@@ -70,7 +70,7 @@ impl OneShot {
             .put(&key, payload)
             .congestion_control(crate::live::congestion(name))
             .priority(crate::live::priority(name))
-            .encoding(zenoh::bytes::Encoding::APPLICATION_JSON)
+            .encoding(crate::live::encoding_of(name))
             .wait()
             .map_err(|e| crate::RuntimeError::Declare {
                 what: "put",

@@ -17,7 +17,7 @@ const SCRIPT: &str = r#"
 import json, sys
 from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory
-from google.protobuf import descriptor_pb2
+from google.protobuf import descriptor_pb2, descriptor_pool
 from foxglove_schemas_protobuf.RawImage_pb2 import RawImage
 from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
 
@@ -33,6 +33,11 @@ with open(sys.argv[1], "rb") as f:
         # Every field of Foxglove's schema, in the file's schema with its number and type.
         if schema.name not in out["schemas"]:
             ours = descriptor_pb2.FileDescriptorSet.FromString(schema.data)
+            # Its timestamp.proto is Google's: the default pool, which holds Google's (the
+            # Foxglove classes imported it), takes it again; and deixis's own file loads.
+            for file in ours.file:
+                if file.name in ("google/protobuf/timestamp.proto", "deixis/Camera.proto"):
+                    descriptor_pool.Default().Add(file)
             fields = {}
             for file in ours.file:
                 for m in file.message_type:

@@ -434,46 +434,176 @@ fn sources() -> Vec<PathBuf> {
     out
 }
 
-/// A source without its test module (`#[cfg(test)]` on a `mod`, which ends the file in
-/// this codebase); an item marked `#[cfg(test)]` that is not a module is kept.
-fn without_tests(text: &str) -> &str {
+/// A source without its test modules (`#[cfg(test)] mod name { ... }`, wherever they are in
+/// the file: code after one is still scanned), blanked to spaces so line numbers hold.
+fn without_tests(text: &str) -> String {
+    let mut out: Vec<char> = text.chars().collect();
     let mut from = 0;
-    while let Some(at) = text[from..].find("#[cfg(test)]") {
-        let at = from + at;
-        let next = text[at + "#[cfg(test)]".len()..].trim_start();
-        if next.starts_with("mod ") || next.starts_with("pub mod ") {
-            return &text[..at];
-        }
-        from = at + 1;
-    }
-    text
-}
-
-/// The string literals of a source, outside its test module, with their line numbers (an
-/// escaped quote does not end one).
-fn literals(text: &str) -> Vec<(usize, String)> {
-    let mut out = Vec::new();
-    for (n, line) in without_tests(text).lines().enumerate() {
-        if line.trim_start().starts_with("//") {
+    loop {
+        let rest: String = out[from..].iter().collect();
+        let Some(at) = rest.find("#[cfg(test)]") else {
+            break;
+        };
+        let at = from + rest[..at].chars().count();
+        let after: String = out[at + "#[cfg(test)]".len()..].iter().collect();
+        let next = after.trim_start();
+        if !(next.starts_with("mod ") || next.starts_with("pub mod ")) {
+            from = at + 1;
             continue;
         }
-        let mut chars = line.chars();
-        let mut current: Option<String> = None;
-        while let Some(c) = chars.next() {
-            match (&mut current, c) {
-                (None, '"') => current = Some(String::new()),
-                (Some(s), '\\') => {
-                    if let Some(next) = chars.next() {
-                        s.push(next);
-                    }
-                }
-                (Some(_), '"') => out.push((n + 1, current.take().unwrap_or_default())),
-                (Some(s), c) => s.push(c),
-                (None, _) => {}
+        // The module's block: from its first `{` to the brace that closes it (braces in
+        // strings and char literals do not count).
+        let Some(open) = out[at..].iter().position(|c| *c == '{').map(|p| at + p) else {
+            break;
+        };
+        let end = block_end(&out, open);
+        for c in &mut out[at..end] {
+            if *c != '\n' {
+                *c = ' ';
             }
         }
+        from = end;
+    }
+    out.into_iter().collect()
+}
+
+/// The index just past the `}` that closes the block opened at `open`.
+fn block_end(text: &[char], open: usize) -> usize {
+    let mut depth = 0;
+    let mut i = open;
+    while i < text.len() {
+        match text[i] {
+            '"' => i = string_end(text, i + 1),
+            '\'' => i = char_end(text, i),
+            '{' => depth += 1,
+            '}' => {
+                depth -= 1;
+                if depth == 0 {
+                    return i + 1;
+                }
+            }
+            _ => {}
+        }
+        i += 1;
+    }
+    text.len()
+}
+
+/// The index of the `"` that ends a string whose contents start at `i`.
+fn string_end(text: &[char], mut i: usize) -> usize {
+    while i < text.len() && text[i] != '"' {
+        i += if text[i] == '\\' { 2 } else { 1 };
+    }
+    i
+}
+
+/// The last index of a char literal at `i` (`'a'`, `'\''`, `'"'`), or `i` for a lifetime.
+fn char_end(text: &[char], i: usize) -> usize {
+    match (text.get(i + 1), text.get(i + 2), text.get(i + 3)) {
+        (Some('\\'), _, _) => (i + 2..text.len())
+            .find(|&j| text[j] == '\'' && j > i + 2)
+            .unwrap_or(i),
+        (Some(_), Some('\''), _) => i + 2,
+        _ => i,
+    }
+}
+
+/// The string literals of a source, outside its test modules, with the line each starts on:
+/// escapes read, a `\`-continued line joined, raw strings whole; comments and char literals
+/// (`'"'`) skipped.
+fn literals(text: &str) -> Vec<(usize, String)> {
+    let text: Vec<char> = without_tests(text).chars().collect();
+    let mut out = Vec::new();
+    let (mut i, mut line) = (0, 1);
+    let ident = |c: Option<&char>| c.is_some_and(|c| c.is_alphanumeric() || *c == '_');
+    while i < text.len() {
+        let c = text[i];
+        match c {
+            '\n' => line += 1,
+            '/' if text.get(i + 1) == Some(&'/') => {
+                while i + 1 < text.len() && text[i + 1] != '\n' {
+                    i += 1;
+                }
+            }
+            '/' if text.get(i + 1) == Some(&'*') => {
+                i += 2;
+                while i + 1 < text.len() && !(text[i] == '*' && text[i + 1] == '/') {
+                    line += usize::from(text[i] == '\n');
+                    i += 1;
+                }
+                i += 1;
+            }
+            '\'' => i = char_end(&text, i),
+            'r' if !ident(i.checked_sub(1).and_then(|p| text.get(p)))
+                && matches!(text.get(i + 1), Some('"' | '#')) =>
+            {
+                let hashes = text[i + 1..].iter().take_while(|c| **c == '#').count();
+                if text.get(i + 1 + hashes) == Some(&'"') {
+                    let start = i + 2 + hashes;
+                    let close: Vec<char> = std::iter::once('"')
+                        .chain(std::iter::repeat_n('#', hashes))
+                        .collect();
+                    let end = (start..text.len())
+                        .find(|&j| text[j..].starts_with(&close))
+                        .unwrap_or(text.len());
+                    let literal: String = text[start..end].iter().collect();
+                    out.push((line, literal.clone()));
+                    line += literal.matches('\n').count();
+                    i = end + close.len() - 1;
+                }
+            }
+            '"' => {
+                let start_line = line;
+                let mut literal = String::new();
+                i += 1;
+                while i < text.len() && text[i] != '"' {
+                    if text[i] == '\\' {
+                        i += 1;
+                        if text.get(i) == Some(&'\n') {
+                            // A continued line: the newline and the next line's indent go.
+                            line += 1;
+                            while text.get(i + 1).is_some_and(|c| c.is_whitespace()) {
+                                i += 1;
+                                line += usize::from(text[i] == '\n');
+                            }
+                        } else if let Some(c) = text.get(i) {
+                            literal.push(*c);
+                        }
+                    } else {
+                        line += usize::from(text[i] == '\n');
+                        literal.push(text[i]);
+                    }
+                    i += 1;
+                }
+                out.push((start_line, literal));
+            }
+            _ => {}
+        }
+        i += 1;
     }
     out
+}
+
+#[test]
+fn the_literal_scanner_sees_what_hides_from_a_line_scanner() {
+    let source = "fn a() { if c == '\"' { ctx.publish(\"robot/say\", x); } }\n\
+        const B: &str = \"first \\\n    robot/state\";\n\
+        #[cfg(test)]\nmod tests {\n    const T: &str = \"robot/command\";\n}\n\
+        fn after() { let _ = r#\"plan/program\"#; let _ = '}'; }\n\
+        // \"robot/result\" in a comment\n";
+    let found: Vec<(usize, String)> = literals(source);
+    let names: Vec<&str> = found.iter().map(|(_, l)| l.as_str()).collect();
+    assert!(names.contains(&"robot/say"), "{found:?}");
+    assert!(names.contains(&"first robot/state"), "{found:?}");
+    assert!(names.contains(&"plan/program"), "{found:?}");
+    assert!(!names.contains(&"robot/command"), "{found:?}");
+    assert!(
+        !names.iter().any(|n| n.contains("robot/result")),
+        "{found:?}"
+    );
+    let line_of = |name: &str| found.iter().find(|(_, l)| l == name).unwrap().0;
+    assert_eq!(line_of("robot/say"), 1);
+    assert_eq!(line_of("plan/program"), 8);
 }
 
 /// Whether a literal names a stream of the table (`robot/state`, `camera/0/rgb`, or a whole

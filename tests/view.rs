@@ -120,3 +120,64 @@ fn view_saves_an_rrd_of_a_session() {
     let out = run(&["view", session]);
     assert_eq!(out.status.code(), Some(2));
 }
+
+/// An outside review's find: a frame whose sizes say 4 Gi x 4 Gi panicked rerun's image
+/// constructor. Frames whose pixels are not what their sizes say are left out and counted.
+#[test]
+fn view_leaves_out_frames_whose_pixels_do_not_fit_their_sizes() {
+    use deixis_recordings::{ChannelClass, SessionWriter, WriteOptions};
+    use deixis_schemas::{CameraImage, Envelope, EventKind, FoxgloveTime, Intrinsics};
+    let dir = scratch();
+    let file = path_in(&dir, "hostile.mcap");
+    let rrd = path_in(&dir, "hostile.rrd");
+    let frame = |width: u32, height: u32, step: u32, data: Vec<u8>| CameraImage {
+        envelope: Envelope {
+            stream: "camera/0/rgb".into(),
+            ..Envelope::default()
+        },
+        timestamp: FoxgloveTime::default(),
+        frame_id: "camera_0".into(),
+        width,
+        height,
+        encoding: "rgb8".into(),
+        step,
+        data,
+        intrinsics: Intrinsics::default(),
+    };
+    let mut writer = SessionWriter::create(&file, WriteOptions::default()).unwrap();
+    for (i, image) in [
+        frame(u32::MAX, u32::MAX, u32::MAX, vec![0; 12]),
+        frame(4, 4, 12, vec![0; 5]),
+        frame(2, 2, 6, vec![7; 12]),
+    ]
+    .iter()
+    .enumerate()
+    {
+        let at = 1_000 + i as u64;
+        writer
+            .write(
+                "deixis/t/s/camera/0/rgb",
+                ChannelClass::Known(EventKind::CameraImage),
+                &deixis_schemas::encode(image),
+                at,
+                at,
+                i as u64,
+            )
+            .unwrap();
+    }
+    writer.finish().unwrap();
+    let out = run(&[
+        "view",
+        file.to_str().unwrap(),
+        "--save",
+        rrd.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("2 camera frames left out"), "{err}");
+    assert!(String::from_utf8_lossy(&out.stdout).contains("3 messages"));
+}

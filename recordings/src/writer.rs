@@ -437,20 +437,18 @@ impl<W: Write + Seek> SessionWriter<W> {
         let (schema_id, encoding) = match class {
             ChannelClass::Known(kind) | ChannelClass::Legacy(kind) => {
                 let name = kind.schema_name();
-                let legacy = matches!(class, ChannelClass::Legacy(_)) || !kind.is_protobuf();
-                let (schema_encoding, message_encoding) = if legacy {
-                    ("jsonschema", "json")
-                } else {
-                    ("protobuf", kind.message_encoding())
-                };
+                // The kind's own schema and encoding; a frame in its older JSON form, its JSON
+                // Schema (new channels are rare: the schema is made each time).
+                let ((schema_encoding, data), message_encoding) =
+                    if matches!(class, ChannelClass::Legacy(_)) {
+                        let json = serde_json::to_vec(&kind.json_schema()).unwrap_or_default();
+                        (("jsonschema", json), "json")
+                    } else {
+                        (kind.schema_record(), kind.message_encoding())
+                    };
                 let schema_id = if let Some(id) = self.schemas.get(&(name, schema_encoding)) {
                     *id
                 } else {
-                    let data = if legacy {
-                        serde_json::to_vec(&kind.json_schema()).unwrap_or_default()
-                    } else {
-                        kind.schema_record().1
-                    };
                     // The first free id (1, 2, ... when every schema is a known kind's).
                     let id = (1..=u16::MAX)
                         .find(|id| !self.schema_records.contains_key(id))

@@ -715,7 +715,13 @@ fn build(
                     continue;
                 };
                 (bytes, 0)
-            } else if kind.is_image() && shift_ns == 0 && keep == consent::Keep::All {
+            } else if kind.is_image()
+                && shift_ns == 0
+                && keep == consent::Keep::All
+                && kind.validate(&m.data).is_ok()
+            {
+                // As recorded, once it is known to be the frame it says (an undecodable one, or
+                // one with a field the type lacks, is left out below).
                 (m.data.to_vec(), 0)
             } else {
                 let at = format!("{stream} message {}", m.sequence);

@@ -102,6 +102,37 @@ pub struct CameraImage {
     pub intrinsics: Intrinsics,
 }
 
+impl CameraImage {
+    /// Whether its pixels are what its fields say: a known encoding (`rgb8`, `16UC1`), a size
+    /// above zero, a row of at least the width's pixels and exactly `step` x `height` bytes.
+    /// A frame that fails is not shown or read as an image (a hostile file's sizes overflow).
+    pub fn check_pixels(&self) -> Result<(), String> {
+        let bytes_per_pixel = match self.encoding.as_str() {
+            RGB_ENCODING => 3,
+            DEPTH_ENCODING => 2,
+            other => return Err(format!("pixel encoding {other:?} is not rgb8 or 16UC1")),
+        };
+        let (w, h, step) = (
+            u64::from(self.width),
+            u64::from(self.height),
+            u64::from(self.step),
+        );
+        if w == 0 || h == 0 {
+            return Err(format!("a {w} x {h} image"));
+        }
+        if step < w * bytes_per_pixel {
+            return Err(format!("a row of {step} bytes for {w} pixels"));
+        }
+        if self.data.len() as u64 != step * h {
+            return Err(format!(
+                "{} bytes of pixels, not step {step} x height {h}",
+                self.data.len()
+            ));
+        }
+        Ok(())
+    }
+}
+
 /// A compressed camera image; the fields after `envelope` are Foxglove's `CompressedImage`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]

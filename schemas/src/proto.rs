@@ -262,6 +262,63 @@ fn deixis_fields(
     ))
 }
 
+/// Refuses a message with a field its type does not have, or with a field twice: what cannot
+/// be classified is not passed on (a release would carry an unknown field's bytes unread), and
+/// a repeated field would let two readers see two different messages (prost merges repeats,
+/// a field walker keeps the last). Only `repeated` fields may repeat; these types have none at
+/// the top level.
+fn only_known_fields(
+    bytes: &[u8],
+    fields: &[(u32, WireType)],
+    type_name: &'static str,
+) -> Result<(), ProtoError> {
+    let mut buf = bytes;
+    let mut seen = 0_u128;
+    while !buf.is_empty() {
+        let (tag, wire) = encoding::decode_key(&mut buf).map_err(|e| error(type_name, e))?;
+        let Some(index) = fields.iter().position(|f| f.0 == tag) else {
+            return Err(error(
+                type_name,
+                format!("field {tag} is not one of its fields"),
+            ));
+        };
+        if fields[index].1 != wire {
+            return Err(error(
+                type_name,
+                format!("field {tag} has the wrong wire type"),
+            ));
+        }
+        if seen & (1 << index) != 0 {
+            return Err(error(type_name, format!("field {tag} is there twice")));
+        }
+        seen |= 1 << index;
+        encoding::skip_field(wire, tag, &mut buf, encoding::DecodeContext::default())
+            .map_err(|e| error(type_name, e))?;
+    }
+    Ok(())
+}
+
+const RAW_IMAGE_FIELDS: [(u32, WireType); 9] = [
+    (1, WireType::LengthDelimited),
+    (2, WireType::ThirtyTwoBit),
+    (3, WireType::ThirtyTwoBit),
+    (4, WireType::LengthDelimited),
+    (5, WireType::ThirtyTwoBit),
+    (6, WireType::LengthDelimited),
+    (7, WireType::LengthDelimited),
+    (ENVELOPE_FIELD, WireType::LengthDelimited),
+    (INTRINSICS_FIELD, WireType::LengthDelimited),
+];
+
+const COMPRESSED_IMAGE_FIELDS: [(u32, WireType); 6] = [
+    (1, WireType::LengthDelimited),
+    (2, WireType::LengthDelimited),
+    (3, WireType::LengthDelimited),
+    (4, WireType::LengthDelimited),
+    (ENVELOPE_FIELD, WireType::LengthDelimited),
+    (INTRINSICS_FIELD, WireType::LengthDelimited),
+];
+
 /// `foxglove.RawImage` bytes of a camera image (the pixels copied once, straight in).
 pub fn encode_raw(image: &CameraImage) -> Vec<u8> {
     let mut out = Vec::with_capacity(image.data.len() + 256);
@@ -279,6 +336,7 @@ pub fn encode_raw(image: &CameraImage) -> Vec<u8> {
 /// A camera image from `foxglove.RawImage` bytes; its envelope and intrinsics must be there.
 pub fn decode_raw(bytes: &[u8]) -> Result<CameraImage, ProtoError> {
     const NAME: &str = "foxglove.RawImage";
+    only_known_fields(bytes, &RAW_IMAGE_FIELDS, NAME)?;
     let m = RawImagePb::decode(bytes).map_err(|e| error(NAME, e))?;
     let (envelope, intrinsics) = deixis_fields(m.envelope, m.intrinsics, NAME)?;
     Ok(CameraImage {
@@ -308,6 +366,7 @@ pub fn encode_compressed(image: &CompressedImage) -> Vec<u8> {
 /// A compressed image from `foxglove.CompressedImage` bytes.
 pub fn decode_compressed(bytes: &[u8]) -> Result<CompressedImage, ProtoError> {
     const NAME: &str = "foxglove.CompressedImage";
+    only_known_fields(bytes, &COMPRESSED_IMAGE_FIELDS, NAME)?;
     let m = CompressedImagePb::decode(bytes).map_err(|e| error(NAME, e))?;
     let (envelope, intrinsics) = deixis_fields(m.envelope, m.intrinsics, NAME)?;
     Ok(CompressedImage {
@@ -378,7 +437,9 @@ pub fn file_descriptor_set(schema_name: &str) -> Option<Vec<u8>> {
             ..FileDescriptorProto::default()
         }
     };
-    let timestamp = file(
+    // Google's own file, options and all: a protobuf pool that already holds it (any program
+    // that imported the well-known types) accepts the same file again, not a different one.
+    let mut timestamp = file(
         "google/protobuf/timestamp.proto",
         "google.protobuf",
         &[],
@@ -390,6 +451,16 @@ pub fn file_descriptor_set(schema_name: &str) -> Option<Vec<u8>> {
             ],
         )],
     );
+    timestamp.options = Some(prost_types::FileOptions {
+        java_package: Some("com.google.protobuf".into()),
+        java_outer_classname: Some("TimestampProto".into()),
+        java_multiple_files: Some(true),
+        go_package: Some("google.golang.org/protobuf/types/known/timestamppb".into()),
+        cc_enable_arenas: Some(true),
+        objc_class_prefix: Some("GPB".into()),
+        csharp_namespace: Some("Google.Protobuf.WellKnownTypes".into()),
+        ..prost_types::FileOptions::default()
+    });
     let mut causes = field("causes", 6, Type::Message, Some(".deixis.EventId"));
     causes.label = Some(Label::Repeated as i32);
     let camera = file(
@@ -582,6 +653,37 @@ mod tests {
         .encode_to_vec();
         let e = decode_raw(&foreign).unwrap_err().to_string();
         assert!(e.contains("envelope"), "{e}");
+    }
+
+    /// An outside review's find: a frame with a field its type does not have (a participant's
+    /// name in field 50) decoded, and a release passed it on unread.
+    #[test]
+    fn a_message_with_an_unknown_or_repeated_field_is_refused() {
+        let bytes = encode_raw(&image());
+        let mut extra = bytes.clone();
+        put_bytes(50, b"participant Alice Smith", &mut extra);
+        let e = decode_raw(&extra).unwrap_err().to_string();
+        assert!(e.contains("field 50"), "{e}");
+        let mut twice = bytes.clone();
+        put_message(ENVELOPE_FIELD, &EnvelopePb::default(), &mut twice);
+        let e = decode_raw(&twice).unwrap_err().to_string();
+        assert!(e.contains("twice"), "{e}");
+        let mut wrong = bytes.clone();
+        // Field 2 (width, fixed32) as a varint.
+        encoding::encode_key(2, WireType::Varint, &mut wrong);
+        encoding::encode_varint(5, &mut wrong);
+        assert!(decode_raw(&wrong).is_err());
+        let compressed = CompressedImage {
+            envelope: Envelope::default(),
+            timestamp: FoxgloveTime::default(),
+            frame_id: String::new(),
+            format: "png".into(),
+            data: vec![1],
+            intrinsics: Intrinsics::default(),
+        };
+        let mut extra = encode_compressed(&compressed);
+        put_fixed32(9, 1, &mut extra);
+        assert!(decode_compressed(&extra).is_err());
     }
 
     #[test]

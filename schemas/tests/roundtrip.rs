@@ -197,3 +197,37 @@ fn schemas_name_foxglove_types_for_images() {
         .iter()
         .any(|v| v == "envelope"));
 }
+
+#[test]
+fn a_frames_pixels_must_be_what_its_sizes_say() {
+    let image = |width: u32, height: u32, step: u32, len: usize, encoding: &str| CameraImage {
+        envelope: envelope("camera/0/rgb"),
+        timestamp: FoxgloveTime::default(),
+        frame_id: "camera_0".into(),
+        width,
+        height,
+        encoding: encoding.into(),
+        step,
+        data: vec![0; len],
+        intrinsics: Intrinsics::default(),
+    };
+    assert!(image(2, 2, 6, 12, RGB_ENCODING).check_pixels().is_ok());
+    assert!(image(2, 2, 4, 8, DEPTH_ENCODING).check_pixels().is_ok());
+    for (bad, why) in [
+        (image(2, 2, 6, 11, RGB_ENCODING), "bytes of pixels"),
+        (image(2, 2, 5, 10, RGB_ENCODING), "a row of 5 bytes"),
+        (image(0, 2, 6, 0, RGB_ENCODING), "a 0 x 2 image"),
+        (
+            image(u32::MAX, u32::MAX, u32::MAX, 12, RGB_ENCODING),
+            "a row of",
+        ),
+        (
+            image(1, u32::MAX, u32::MAX, 12, RGB_ENCODING),
+            "bytes of pixels",
+        ),
+        (image(2, 2, 6, 12, "bgr8"), "not rgb8 or 16UC1"),
+    ] {
+        let e = bad.check_pixels().unwrap_err();
+        assert!(e.contains(why), "{e}");
+    }
+}

@@ -33,6 +33,13 @@ pub fn run(args: &ViewArgs) -> anyhow::Result<ExitCode> {
     let stats = deixis_view::log_session(&rec, &args.file).map_err(|e| anyhow::anyhow!(e))?;
     rec.flush_blocking()
         .map_err(|e| anyhow::anyhow!("rerun: {e}"))?;
+    if stats.bad_frames > 0 {
+        eprintln!(
+            "view: {}: {} camera frames left out (they did not decode, or their pixels are not what their sizes say)",
+            args.file.display(),
+            stats.bad_frames
+        );
+    }
     match &args.save {
         Some(p) => println!(
             "{} messages, {} entities ({} log calls) saved to {}",

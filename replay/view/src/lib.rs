@@ -41,6 +41,9 @@ pub struct ViewStats {
     pub logged: u64,
     /// The entities logged to, by path.
     pub entities: std::collections::BTreeSet<String>,
+    /// Camera frames left out: they did not decode, or their pixels are not what their
+    /// fields say.
+    pub bad_frames: u64,
 }
 
 /// The entity of a camera's images: under its Pinhole, which is under its Transform3D, so the
@@ -141,7 +144,11 @@ pub fn log_session(
             continue;
         }
         let logged = if matches!(kind, Some(EventKind::CameraImage | EventKind::DepthImage)) {
-            let Ok(img) = decode::<CameraImage>(&m.data) else {
+            let Some(img) = decode::<CameraImage>(&m.data)
+                .ok()
+                .filter(|img| img.check_pixels().is_ok())
+            else {
+                stats.bad_frames += 1;
                 continue;
             };
             let size = [img.width, img.height];
@@ -162,6 +169,7 @@ pub fn log_session(
                     &rerun::DepthImage::from_gray16(img.data, size).with_meter(1000.0),
                 )
             } else {
+                stats.bad_frames += 1;
                 continue;
             };
             (entity, r)

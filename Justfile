@@ -95,7 +95,7 @@ schemas: build
     "{{bin}}" schemas --out schemas/json
 
 # All benchmarks (release build), results under bench/results.
-bench: bench-micro bench-record bench-panda bench-study bench-planner bench-grounding bench-gesture bench-landmarks bench-replay bench-lab-load bench-sensors bench-play bench-compression bench-lab bench-tls bench-peers figures
+bench: bench-micro bench-record bench-panda bench-study bench-planner bench-grounding bench-gesture bench-landmarks bench-replay bench-lab-load bench-sensors bench-play bench-compression bench-depth bench-lab bench-tls bench-peers figures
 
 # Micro-benchmarks under criterion: IK, the planner's interpreter, the static gesture model
 # through ONNX Runtime (criterion's report under the target directory).
@@ -180,6 +180,11 @@ bench-peers: setup
 bench-compression:
     cargo build --release -p deixis -p deixis-bench
     "{{bench_bin}}" compression --out bench/results/compression.json
+
+# Lossless 16-bit depth codecs on the study's depth frames: size, CPU, exactness.
+bench-depth:
+    cargo build --release -p deixis-bench
+    "{{bench_bin}}" depth --out bench/results/depth.json
 
 # A live lab across network namespaces (root): fake-sensors' 3 cameras at 30 Hz through a router
 # to the recorder; up-to-alive time, frame latency, throughput (bench/results/lab.json).

@@ -83,18 +83,24 @@ fn events(
 /// A frame set: each camera's (topic, event) pairs.
 type FrameSet = Vec<(String, Vec<u8>)>;
 
-/// The frame sets: each camera's events, rendered or with noise added; and the pixel bytes of
-/// one set.
-fn frame_sets(lane: Lane, frames: usize, noisy: bool) -> anyhow::Result<(Vec<FrameSet>, u64)> {
+/// The study's 3 cameras at 640 x 480 over the fetch-tools scene, and a renderer for each.
+pub(crate) fn study_rig() -> anyhow::Result<(Vec<Camera>, Vec<Renderer>)> {
     let scene =
         Scene::built_in("fetch_tools").ok_or_else(|| anyhow::anyhow!("no fetch_tools scene"))?;
     let world = scene.world();
     let statics: Vec<Body> = static_bodies(&scene, &world);
     let cameras = Camera::study_rig(640, 480);
-    let renderers: Vec<Renderer> = cameras
+    let renderers = cameras
         .iter()
         .map(|c| Renderer::new(c.clone(), &statics))
         .collect();
+    Ok((cameras, renderers))
+}
+
+/// The frame sets: each camera's events, rendered or with noise added; and the pixel bytes of
+/// one set.
+fn frame_sets(lane: Lane, frames: usize, noisy: bool) -> anyhow::Result<(Vec<FrameSet>, u64)> {
+    let (cameras, renderers) = study_rig()?;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
     let mut sets = Vec::with_capacity(frames);
     let mut pixels = 0;

@@ -8,6 +8,7 @@
 #![allow(clippy::disallowed_methods)]
 
 pub mod compression;
+pub mod depth;
 pub mod lab_load;
 pub mod landmarks;
 pub mod panda;

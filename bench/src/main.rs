@@ -8,8 +8,8 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 use deixis_bench::{
-    compression, lab_load, landmarks, panda, peers, planner, play, record, referent, replay, study,
-    tls,
+    compression, depth, lab_load, landmarks, panda, peers, planner, play, record, referent, replay,
+    study, tls,
 };
 
 /// deixis's benchmarks (`just bench`); results under bench/results.
@@ -50,6 +50,9 @@ enum Command {
     PeersInfo(peers::InfoArgs),
     /// The image lane's compression (none, lz4, zstd 1) on rendered and noisy frames.
     Compression(compression::CompressionArgs),
+    /// Lossless 16-bit depth codecs (zstd, zstd on row deltas, 16-bit PNG, RVL), each decoded
+    /// frame checked against its original.
+    Depth(depth::DepthArgs),
     /// deixis beside ROS 1's rosbag, a hand-written Python recorder and the ceilings.
     Peers(peers::PeersArgs),
     /// A lab's load (3 RGB-D cameras at 640 x 480 and 30 Hz, hands, speech, the Panda, a
@@ -74,6 +77,7 @@ fn main() -> ExitCode {
         Command::Arrivals(args) => play::arrivals(&args),
         Command::Peers(args) => peers::run(&args),
         Command::Compression(args) => compression::run(&args),
+        Command::Depth(args) => depth::run(&args),
         Command::PeersInfo(args) => peers::info(&args),
         Command::LabLoad(args) => lab_load::run(&args),
     };

@@ -95,7 +95,7 @@ schemas: build
     "{{bin}}" schemas --out schemas/json
 
 # All benchmarks (release build), results under bench/results.
-bench: bench-micro bench-record bench-panda bench-study bench-planner bench-grounding bench-gesture bench-landmarks bench-replay bench-lab-load bench-sensors bench-play bench-compression bench-depth bench-lab bench-tls bench-peers figures
+bench: bench-micro bench-record bench-panda bench-study bench-planner bench-grounding bench-gesture bench-landmarks bench-replay bench-lab-load bench-sensors bench-play bench-compression bench-depth bench-video bench-lab bench-tls bench-peers figures
 
 # Micro-benchmarks under criterion: IK, the planner's interpreter, the static gesture model
 # through ONNX Runtime (criterion's report under the target directory).
@@ -185,6 +185,12 @@ bench-compression:
 bench-depth:
     cargo build --release -p deixis-bench
     "{{bench_bin}}" depth --out bench/results/depth.json
+
+# The RGB video lane (OpenH264 as deixis runs it) beside x264, SVT-AV1, libaom and rav1e
+# through FFmpeg: size, Y PSNR and CPU per frame (bench/results/video.json).
+bench-video: setup
+    cargo build --release -p deixis-bench
+    "{{bench_bin}}" video --python "{{venv}}/bin/python" --photo "{{home_directory()}}/.cache/deixis/models/mediapipe/astronaut.png" --out bench/results/video.json
 
 # A live lab across network namespaces (root): fake-sensors' 3 cameras at 30 Hz through a router
 # to the recorder; up-to-alive time, frame latency, throughput (bench/results/lab.json).

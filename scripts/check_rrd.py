@@ -1,8 +1,10 @@
 """Reads a `deixis view --save` file back through rerun's own SDK and prints, as JSON, every
-entity with its archetypes, and each camera's first Transform3D and Pinhole values.
+entity with its archetypes, each camera's first Transform3D and Pinhole values, and each video
+stream's codec, sample and keyframe counts and the SHA-256 of its samples in order.
 
 Usage: check_rrd.py FILE.rrd
 """
+import hashlib
 import json
 import sys
 
@@ -12,6 +14,7 @@ import rerun.experimental as rre
 def main(path):
     entities = {}
     cameras = {}
+    video = {}
     for chunk in rre.RrdReader(path).stream():
         entity = chunk.entity_path
         batch = chunk.to_record_batch()
@@ -22,6 +25,19 @@ def main(path):
             if not archetype:
                 continue
             entities.setdefault(entity, set()).add(archetype.rsplit(".", 1)[-1])
+            if archetype.endswith("VideoStream"):
+                v = video.setdefault(entity, {"samples": 0, "keyframes": 0, "hash": hashlib.sha256()})
+                for value in column.to_pylist():
+                    if value is None:
+                        continue
+                    for item in value:
+                        if component.endswith(":sample"):
+                            v["samples"] += 1
+                            v["hash"].update(bytes(item))
+                        elif component.endswith(":is_keyframe") and item:
+                            v["keyframes"] += 1
+                        elif component.endswith(":codec"):
+                            v["codec"] = item
             if entity.startswith("/world/cameras/") and entity.count("/") == 3:
                 values = column.to_pylist()
                 first = next((v for v in values if v is not None), None)
@@ -34,6 +50,11 @@ def main(path):
         {
             "entities": {e: sorted(a) for e, a in sorted(entities.items())},
             "cameras": cameras,
+            "video": {
+                e: {"codec": v.get("codec"), "samples": v["samples"], "keyframes": v["keyframes"],
+                    "sha256": v["hash"].hexdigest()}
+                for e, v in sorted(video.items())
+            },
         },
         indent=1,
         default=str,

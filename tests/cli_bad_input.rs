@@ -397,7 +397,7 @@ fn frame_of_a_missing_camera_is_an_error() {
     assert!(!path_in(&dir, "f.jpg").exists());
     // Past the last frame: how many there are.
     let o = run(&["frame", golden, "--index", "99", "--out", png]);
-    assert_one_line_error(&o, "no frame 99 on camera/0/rgb (16 frames, 0 to 15)");
+    assert_one_line_error(&o, "no frame 99 on camera/0/video (16 frames, 0 to 15)");
     let o = run(&["frame", golden, "--trial", "7", "--out", png]);
     assert_one_line_error(&o, "no trial 7 (trials: 0)");
     // By time and by trial: the frame is the one at that moment (2 Hz cameras from 0.5 s:
@@ -407,11 +407,14 @@ fn frame_of_a_missing_camera_is_an_error() {
     ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let said = String::from_utf8_lossy(&o.stdout);
-    assert!(said.contains("camera/1/rgb, frame 9, at 5.000 s"), "{said}");
+    assert!(
+        said.contains("camera/1/video, frame 9, at 5.000 s"),
+        "{said}"
+    );
     assert!(std::fs::read(png).unwrap().starts_with(b"\x89PNG"));
     let o = run(&["frame", golden, "--trial", "0", "--out", png]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    assert!(String::from_utf8_lossy(&o.stdout).contains("camera/0/rgb"));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("camera/0/video"));
 }
 
 #[test]

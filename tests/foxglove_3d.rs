@@ -14,8 +14,8 @@ use std::process::Command;
 
 use common::{run, scratch};
 use deixis_schemas::{
-    decode, Calibration, CameraImage, FoxgloveCalibration, FrameTransforms, PointingRay,
-    RobotState, SceneObjects, SceneUpdate,
+    decode, Calibration, FoxgloveCalibration, FrameTransforms, PointingRay, RobotState,
+    SceneObjects, SceneUpdate,
 };
 
 const STUDY: &str = r#"name = "fox"
@@ -77,9 +77,9 @@ fn image_chunks(path: &Path) -> Vec<Vec<u8>> {
         .channels
         .values()
         .filter(|c| {
-            c.schema
-                .as_ref()
-                .is_some_and(|s| s.name == "foxglove.RawImage")
+            c.schema.as_ref().is_some_and(|s| {
+                s.name == "foxglove.RawImage" || s.name == "foxglove.CompressedVideo"
+            })
         })
         .map(|c| c.id)
         .collect();
@@ -204,10 +204,10 @@ fn check_agreement(name: &str, messages: &[Message]) {
     // cameras' transforms are the session's calibration.
     let calibration: Calibration = decode(of("calibration")[0]).unwrap();
     for camera in &calibration.cameras {
-        let images = of(&format!("camera/{}/rgb", camera.camera_id));
+        let images = of(&format!("camera/{}/video", camera.camera_id));
         let calibrations = of(&format!("camera/{}/calibration", camera.camera_id));
         assert_eq!(images.len(), calibrations.len(), "{name}");
-        let (image, fox): (CameraImage, FoxgloveCalibration) =
+        let (image, fox): (deixis_schemas::CompressedVideo, FoxgloveCalibration) =
             (decode(images[0]).unwrap(), decode(calibrations[0]).unwrap());
         let k = image.intrinsics;
         assert_eq!(fox.timestamp, image.timestamp);
@@ -401,6 +401,7 @@ fn recorded_replayed_and_released_sessions_open_in_foxglove_3d() {
         "foxglove.FrameTransforms",
         "foxglove.SceneUpdate",
         "foxglove.RawImage",
+        "foxglove.CompressedVideo",
     ] {
         assert!(report.contains(schema), "{report}");
     }

@@ -20,8 +20,13 @@ from mcap_protobuf.decoder import DecoderFactory
 from google.protobuf import descriptor_pb2, descriptor_pool
 from foxglove_schemas_protobuf.RawImage_pb2 import RawImage
 from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
+from foxglove_schemas_protobuf.CompressedVideo_pb2 import CompressedVideo
 
-official = {"foxglove.RawImage": RawImage, "foxglove.CompressedImage": CompressedImage}
+official = {
+    "foxglove.RawImage": RawImage,
+    "foxglove.CompressedImage": CompressedImage,
+    "foxglove.CompressedVideo": CompressedVideo,
+}
 out = {"frames": [], "schemas": {}}
 with open(sys.argv[1], "rb") as f:
     reader = make_reader(f)
@@ -129,17 +134,7 @@ fn frames_in_a_session_file_read_with_mcaps_protobuf_reader_and_foxgloves_schema
         "the fake sensors make RGB and depth frames"
     );
 
-    let out = Command::new(common::venv_python())
-        .args(["-c", SCRIPT])
-        .arg(&path)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let read: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let read = read_with_python(&path);
     for name in ["foxglove.RawImage", "foxglove.CompressedImage"] {
         let schema = &read["schemas"][name];
         assert_eq!(schema["encoding"], "protobuf", "{name}");
@@ -177,6 +172,47 @@ fn frames_in_a_session_file_read_with_mcaps_protobuf_reader_and_foxgloves_schema
     assert_eq!(last["data"], hex(&compressed.data));
 }
 
+/// A session recorded on the video lane (the golden study: the default `rgb = "h264"`) reads
+/// the same way: every `foxglove.CompressedVideo` frame through the file's schema and
+/// Foxglove's own, H.264 bytes as recorded, each camera's frame id.
+#[test]
+fn video_frames_read_with_mcaps_protobuf_reader_and_foxgloves_schemas() {
+    let session = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/recordings/golden/input/p01-fetch-tools-m.mcap"
+    );
+    let read = read_with_python(std::path::Path::new(session));
+    let schema = &read["schemas"]["foxglove.CompressedVideo"];
+    assert_eq!(schema["encoding"], "protobuf");
+    assert_eq!(schema["missing"], serde_json::json!([]));
+    assert_eq!(
+        schema["extra"],
+        serde_json::json!(["envelope", "intrinsics"])
+    );
+    let recorded: Vec<(String, deixis_schemas::CompressedVideo)> =
+        common::messages(std::path::Path::new(session))
+            .into_iter()
+            .filter(|(topic, ..)| topic.ends_with("/video"))
+            .map(|(topic, .., data)| (topic, deixis_schemas::decode(&data).unwrap()))
+            .collect();
+    let got: Vec<&serde_json::Value> = read["frames"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|f| f["format"] == "h264")
+        .collect();
+    assert!(recorded.len() >= 3 * 10, "{} video frames", recorded.len());
+    assert_eq!(got.len(), recorded.len(), "every video frame read");
+    for ((topic, want), got) in recorded.iter().zip(got) {
+        assert_eq!(got["topic"], topic.as_str());
+        assert_eq!(got["frame_id"], want.frame_id.as_str());
+        assert_eq!(got["sec"], want.timestamp.sec);
+        assert_eq!(got["nsec"], want.timestamp.nsec);
+        assert_eq!(got["data"], hex(&want.data), "{topic}: H.264 bytes");
+        assert_eq!(got["seq"], want.envelope.seq);
+    }
+}
+
 /// A camera frame on the wire is its pixels and a few hundred bytes, not a third more.
 #[test]
 fn a_frame_is_its_pixels_and_a_small_header() {
@@ -204,6 +240,21 @@ fn a_frame_is_its_pixels_and_a_small_header() {
         }
     });
     assert!(checked >= 2, "RGB and depth checked");
+}
+
+/// The frames and schemas of a file as MCAP's protobuf reader and Foxglove's schemas read it.
+fn read_with_python(path: &std::path::Path) -> serde_json::Value {
+    let out = Command::new(common::venv_python())
+        .args(["-c", SCRIPT])
+        .arg(path)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
 }
 
 fn hex(bytes: &[u8]) -> String {

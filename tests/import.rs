@@ -55,7 +55,9 @@ fn a_ros1_bag_and_a_ros2_mcap_import_into_sessions_that_replay() {
     let dir = scratch();
     let study = generate_study(
         dir.path(),
-        &one_trial_study("old", 8, "fetch_tools", (320, 240, 2.0), "audio = true\n"),
+        // Raw frames: what a ROS lab's camera driver publishes (sensor_msgs/Image).
+        &one_trial_study("old", 8, "fetch_tools", (320, 240, 2.0), "audio = true\n")
+            .replace("[cameras]\n", "[cameras]\nrgb = \"raw\"\n"),
     );
     let original = messages(&study.join("p01-fetch-tools-n.mcap"));
     let frames: Vec<(String, CameraImage)> = original

@@ -142,7 +142,7 @@ fn a_pedal_driven_session_on_loopback_is_recorded_with_its_supervision() {
     assert_eq!(on("/study/trial"), 2, "one trial: its start and end");
     // The trial's outcome may go either way (a first attempt often misses the pointing hold);
     // either way the planner planned and the robot answered.
-    assert!(on("/camera/0/rgb") > 0 && on("/plan/request") > 0 && on("/robot/command") > 0);
+    assert!(on("/camera/0/video") > 0 && on("/plan/request") > 0 && on("/robot/command") > 0);
     // Every agent's start is recorded (the recorder's own too: it was listening by then).
     let starts: Vec<String> = messages
         .iter()
@@ -191,7 +191,7 @@ fn a_pedal_driven_session_on_loopback_is_recorded_with_its_supervision() {
         .map(|(topic, ..)| topic.splitn(4, '/').nth(3).unwrap().to_string())
         .collect();
     assert!(
-        topics.contains("camera/0/rgb") && topics.contains("robot/state"),
+        topics.contains("camera/0/video") && topics.contains("robot/state"),
         "{topics:?}"
     );
     // A robot command can be words for the person (`say`, quoting what was said): without
@@ -398,7 +398,7 @@ fn a_stalled_llm_holds_up_no_other_agent() {
         gap("/robot/state")
     );
     for camera in 0..3 {
-        let stream = format!("/camera/{camera}/rgb");
+        let stream = format!("/camera/{camera}/video");
         assert!(
             rate(&stream) > 2.5 && gap(&stream) < Duration::from_secs(1),
             "{stream} at {} Hz, widest gap {:?}",

@@ -500,7 +500,7 @@ fn the_camera_hosts_link_down_for_2_s_loses_nothing_unaccounted() {
         "no trial completed\n{}",
         lab.logs()
     );
-    assert!(messages.iter().any(|(s, _)| s == "camera/0/rgb"));
+    assert!(messages.iter().any(|(s, _)| s == "camera/0/video"));
     assert_accounted(&lab, &file);
 }
 

@@ -313,9 +313,13 @@ fn a_study_is_released_with_consent_pseudonyms_no_names_and_tables() {
         streams_of(&file_of("P02")),
         streams_of(&file_of("P03")),
     );
-    assert!(p1.contains_key("camera/0/rgb") && p1.contains_key("speech/words"));
-    assert!(!p2.keys().any(|s| s.ends_with("/rgb")) && p2.contains_key("camera/0/depth"));
-    assert!(!p3.contains_key("speech/words") && p3.contains_key("camera/0/rgb"));
+    assert!(p1.contains_key("camera/0/video") && p1.contains_key("speech/words"));
+    assert!(
+        !p2.keys()
+            .any(|s| s.ends_with("/rgb") || s.ends_with("/video"))
+            && p2.contains_key("camera/0/depth")
+    );
+    assert!(!p3.contains_key("speech/words") && p3.contains_key("camera/0/video"));
     // Issue 43: what P03 said leaves in no field of theirs: not the trial markers' `said`,
     // not the robot's words quoting it, not the planner's program or detail.
     let said: Vec<String> = common::messages(&study.join("p03-fetch-tools-n.mcap"))
@@ -378,7 +382,7 @@ fn a_study_is_released_with_consent_pseudonyms_no_names_and_tables() {
     for stream in ["camera/0/calibration", "camera/tf"] {
         assert_eq!(
             p1.get(stream),
-            Some(&p1["camera/0/rgb"]),
+            Some(&p1["camera/0/video"]),
             "{stream}: {p1:?}"
         );
         assert!(!p2.contains_key(stream), "{stream}: {p2:?}");

@@ -151,7 +151,7 @@ fn a_study_with_sound_replays_through_mediapipe_and_whisper_byte_for_byte() {
     // Every frame got MediaPipe's answer (from the landmark agent), and the hand agent's
     // gestures are caused by those answers.
     let frames = (0..3)
-        .map(|c| of(&recorded, &format!("camera/{c}/rgb")).count())
+        .map(|c| of(&recorded, &format!("camera/{c}/video")).count())
         .sum::<usize>();
     let hands: Vec<(String, CameraHands)> = replayed
         .iter()

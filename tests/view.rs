@@ -68,7 +68,49 @@ fn view_saves_an_rrd_of_a_session() {
             kinds(&cam)
         );
         assert!(kinds(&cam).contains(&"Transform3D".into()));
-        assert!(kinds(&format!("{cam}/rgb")).contains(&"Image".into()));
+        // The RGB is the recorded H.264, as rerun's VideoStream: every frame a sample, byte for
+        // byte, the keyframes marked, the codec H.264 (rerun's 0x61766331, "avc1").
+        let rgb = format!("{cam}/rgb");
+        assert!(
+            kinds(&rgb).contains(&"VideoStream".into()),
+            "{rgb}: {:?}",
+            kinds(&rgb)
+        );
+        let id = t.child_frame_id.trim_start_matches("camera_");
+        let frames: Vec<deixis_schemas::CompressedVideo> = recorded
+            .iter()
+            .filter(|(topic, ..)| topic.ends_with(&format!("/camera/{id}/video")))
+            .map(|(.., data)| deixis_schemas::decode(data).unwrap())
+            .collect();
+        let video = &back["video"][&rgb];
+        assert_eq!(
+            video["samples"].as_u64(),
+            Some(frames.len() as u64),
+            "{video}"
+        );
+        let keyframes = frames
+            .iter()
+            .filter(|f| deixis_video::is_keyframe(&f.data))
+            .count();
+        assert!(keyframes >= 2, "{keyframes} keyframes");
+        assert_eq!(
+            video["keyframes"].as_u64(),
+            Some(keyframes as u64),
+            "{video}"
+        );
+        assert_eq!(video["codec"].as_u64(), Some(0x6176_6331), "{video}");
+        let mut hash = <sha2::Sha256 as sha2::Digest>::new();
+        for f in &frames {
+            sha2::Digest::update(&mut hash, &f.data);
+        }
+        let hex = sha2::Digest::finalize(hash)
+            .iter()
+            .fold(String::new(), |mut out, b| {
+                use std::fmt::Write as _;
+                let _ = write!(out, "{b:02x}");
+                out
+            });
+        assert_eq!(video["sha256"].as_str(), Some(hex.as_str()), "{video}");
         assert!(kinds(&format!("{cam}/depth")).contains(&"DepthImage".into()));
         let values = &back["cameras"][&cam];
         let at: Vec<f64> = values["Transform3D:translation"]
@@ -82,7 +124,6 @@ fn view_saves_an_rrd_of_a_session() {
             at.iter().zip(want).all(|(a, b)| (a - b).abs() < 1e-5),
             "{cam} placed at {at:?}, recorded at {want:?}"
         );
-        let id = t.child_frame_id.trim_start_matches("camera_");
         let calibration: deixis_schemas::FoxgloveCalibration =
             deixis_schemas::decode(&payload(&format!("/camera/{id}/calibration"))).unwrap();
         // rerun's matrix is column-major: its first column starts with fx, its last with cx.

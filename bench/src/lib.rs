@@ -21,3 +21,4 @@ pub mod replay;
 pub mod study;
 pub mod tls;
 pub mod util;
+pub mod video;

@@ -9,7 +9,7 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 use deixis_bench::{
     compression, depth, lab_load, landmarks, panda, peers, planner, play, record, referent, replay,
-    study, tls,
+    study, tls, video,
 };
 
 /// deixis's benchmarks (`just bench`); results under bench/results.
@@ -53,6 +53,9 @@ enum Command {
     /// Lossless 16-bit depth codecs (zstd, zstd on row deltas, 16-bit PNG, RVL), each decoded
     /// frame checked against its original.
     Depth(depth::DepthArgs),
+    /// The RGB video lane (OpenH264 as deixis runs it) beside x264, SVT-AV1, libaom and rav1e:
+    /// size, Y PSNR and CPU per frame on study frames and a photograph's pan.
+    Video(video::VideoArgs),
     /// deixis beside ROS 1's rosbag, a hand-written Python recorder and the ceilings.
     Peers(peers::PeersArgs),
     /// A lab's load (3 RGB-D cameras at 640 x 480 and 30 Hz, hands, speech, the Panda, a
@@ -78,6 +81,7 @@ fn main() -> ExitCode {
         Command::Peers(args) => peers::run(&args),
         Command::Compression(args) => compression::run(&args),
         Command::Depth(args) => depth::run(&args),
+        Command::Video(args) => video::run(&args),
         Command::PeersInfo(args) => peers::info(&args),
         Command::LabLoad(args) => lab_load::run(&args),
     };

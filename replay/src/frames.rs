@@ -1,12 +1,18 @@
 //! Camera frames of a recording: which cameras it has, and one camera's image by index, by
 //! time or at a trial's deictic word, as RGB (depth as grey levels). `deixis frame` and the
 //! report's thumbnails both read frames through here.
+//!
+//! A camera recorded on the video lane (`camera/<id>/video`) is decoded from its group's
+//! keyframe to the frame wanted, through the same decoder and colour matrix the live agents
+//! use (deixis-video), so a frame read here is the frame they saw.
 
 use std::path::Path;
 
 use deixis_panda::render::Image;
 use deixis_recordings::MappedFile;
-use deixis_schemas::{decode, streams, CameraImage, Key, DEPTH_ENCODING, RGB_ENCODING};
+use deixis_schemas::{
+    decode, streams, CameraImage, CompressedVideo, Key, DEPTH_ENCODING, RGB_ENCODING,
+};
 
 use crate::rerun::ReplayError;
 
@@ -47,7 +53,10 @@ pub fn cameras(path: &Path) -> Result<Vec<String>, ReplayError> {
         .iter()
         .filter_map(|c| {
             let stream = Key::stream_of(&c.topic)?;
-            streams::CAMERA_RGB.id_of(stream).map(str::to_string)
+            streams::CAMERA_RGB
+                .id_of(stream)
+                .or_else(|| streams::CAMERA_VIDEO.id_of(stream))
+                .map(str::to_string)
         })
         .collect();
     ids.sort();
@@ -71,12 +80,13 @@ pub fn frame(path: &Path, camera: &str, depth: bool, pick: Pick) -> Result<Frame
             ),
         ));
     }
+    let file = MappedFile::open(path)?;
     let stream = if depth {
         streams::CAMERA_DEPTH.of(camera).name().to_string()
     } else {
-        streams::CAMERA_RGB.of(camera).name().to_string()
+        rgb_stream(path, camera)?
     };
-    let file = MappedFile::open(path)?;
+    let video = streams::CAMERA_VIDEO.id_of(&stream).is_some();
     let bad = |e: mcap::McapError| {
         input(
             path,
@@ -85,22 +95,31 @@ pub fn frame(path: &Path, camera: &str, depth: bool, pick: Pick) -> Result<Frame
     };
     let mut seen = 0;
     let mut last: Option<(usize, mcap::Message<'_>)> = None;
+    let mut group = Group::default();
     for message in mcap::MessageStream::new(file.bytes()).map_err(bad)? {
         let message = message.map_err(bad)?;
         if Key::stream_of(&message.channel.topic) != Some(stream.as_str()) {
             continue;
+        }
+        if video {
+            group.push(path, &message)?;
         }
         let hit = match pick {
             Pick::Index(n) => seen == n,
             Pick::At(t) => message.log_time >= t,
         };
         if hit {
-            return picture(path, seen, &message);
+            return if video {
+                group.picture(path, seen, &message)
+            } else {
+                picture(path, seen, &message)
+            };
         }
         last = Some((seen, message));
         seen += 1;
     }
     match (pick, last) {
+        (Pick::At(_), Some((index, message))) if video => group.picture(path, index, &message),
         (Pick::At(_), Some((index, message))) => picture(path, index, &message),
         (Pick::Index(n), _) => Err(input(
             path,
@@ -195,8 +214,10 @@ pub fn frames_at(
     camera: &str,
     times: &[u64],
 ) -> Result<Vec<Option<Frame>>, ReplayError> {
-    let stream = streams::CAMERA_RGB.of(camera).name().to_string();
     let file = MappedFile::open(path)?;
+    let stream = rgb_stream(path, camera)?;
+    let video = streams::CAMERA_VIDEO.id_of(&stream).is_some();
+    let mut group = Group::default();
     let bad = |e: mcap::McapError| {
         input(
             path,
@@ -215,10 +236,17 @@ pub fn frames_at(
         if Key::stream_of(&message.channel.topic) != Some(stream.as_str()) {
             continue;
         }
+        if video {
+            group.push(path, &message)?;
+        }
         let (due, rest): (Vec<usize>, Vec<usize>) =
             open.iter().partition(|i| message.log_time >= times[**i]);
         if !due.is_empty() {
-            let frame = picture(path, index, &message)?;
+            let frame = if video {
+                group.picture(path, index, &message)?
+            } else {
+                picture(path, index, &message)?
+            };
             for i in due {
                 out[i] = Some(frame.clone());
             }
@@ -228,10 +256,83 @@ pub fn frames_at(
         index += 1;
     }
     if let (false, Some((i, message))) = (open.is_empty(), last) {
-        let frame = picture(path, i, &message)?;
+        let frame = if video {
+            group.picture(path, i, &message)?
+        } else {
+            picture(path, i, &message)?
+        };
         for j in open {
             out[j] = Some(frame.clone());
         }
     }
     Ok(out)
+}
+
+/// The stream of a camera's RGB in this file: its video lane if the file has one, else its raw
+/// frames.
+fn rgb_stream(path: &Path, camera: &str) -> Result<String, ReplayError> {
+    let video = streams::CAMERA_VIDEO.of(camera).name().to_string();
+    let has_video = deixis_recordings::info(path)?
+        .channels
+        .iter()
+        .any(|c| Key::stream_of(&c.topic) == Some(video.as_str()));
+    Ok(if has_video {
+        video
+    } else {
+        streams::CAMERA_RGB.of(camera).name().to_string()
+    })
+}
+
+/// A video stream's frames since its last keyframe: what decodes the newest of them.
+#[derive(Default)]
+struct Group {
+    frames: Vec<CompressedVideo>,
+}
+
+impl Group {
+    fn push(&mut self, path: &Path, message: &mcap::Message<'_>) -> Result<(), ReplayError> {
+        let frame: CompressedVideo = decode(&message.data)
+            .map_err(|e| input(path, format!("{}: {e}", message.channel.topic)))?;
+        if deixis_video::is_keyframe(&frame.data) {
+            self.frames.clear();
+        }
+        self.frames.push(frame);
+        Ok(())
+    }
+
+    /// The newest frame, decoded from its group's keyframe (the frame of `message`).
+    fn picture(
+        &self,
+        path: &Path,
+        index: usize,
+        message: &mcap::Message<'_>,
+    ) -> Result<Frame, ReplayError> {
+        let topic = &message.channel.topic;
+        let mut frames = deixis_video::VideoFrames::new();
+        let mut image = None;
+        for frame in &self.frames {
+            image = frames
+                .push("camera", frame)
+                .map_err(|e| input(path, format!("{topic}: frame {index}: {e}")))?;
+        }
+        let image = image.ok_or_else(|| {
+            input(
+                path,
+                format!(
+                    "{topic}: frame {index} cannot be decoded (no keyframe before it, or a \
+                     frame of its group is missing)"
+                ),
+            )
+        })?;
+        Ok(Frame {
+            topic: topic.clone(),
+            index,
+            log_time: message.log_time,
+            image: Image {
+                width: image.width as usize,
+                height: image.height as usize,
+                rgb: image.data,
+            },
+        })
+    }
 }

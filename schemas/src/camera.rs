@@ -153,6 +153,34 @@ pub struct CompressedImage {
     pub intrinsics: Intrinsics,
 }
 
+/// A camera's RGB as video, one access unit a message; the fields after `envelope` are
+/// Foxglove's `CompressedVideo`.
+///
+/// `format` is `h264`: Annex B, Constrained Baseline (no B-frames), SPS and PPS before every
+/// IDR frame, BT.601 limited range in its VUI (deixis-video). A frame with an IDR slice decodes
+/// alone; any other needs every frame since its group's IDR frame.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct CompressedVideo {
+    /// Message envelope.
+    pub envelope: Envelope,
+    /// Capture time (Foxglove field).
+    pub timestamp: FoxgloveTime,
+    /// Optical frame of the camera (Foxglove field).
+    pub frame_id: String,
+    /// The access unit, Annex B (Foxglove field), base64 in JSON.
+    #[serde(with = "crate::codec::base64_bytes")]
+    #[schemars(with = "String", extend("contentEncoding" = "base64"))]
+    pub data: Vec<u8>,
+    /// Video format (Foxglove field): `h264`.
+    pub format: String,
+    /// Intrinsics of the camera that took the frame.
+    pub intrinsics: Intrinsics,
+}
+
+/// Foxglove's `CompressedVideo.format` of H.264.
+pub const H264_FORMAT: &str = "h264";
+
 /// Calibration of one camera.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
@@ -181,4 +209,5 @@ impl_event!(Calibration => Calibration);
 impl_event!(protobuf
     CameraImage => CameraImage, crate::proto::encode_raw, crate::proto::decode_raw;
     CompressedImage => CompressedImage, crate::proto::encode_compressed, crate::proto::decode_compressed;
+    CompressedVideo => CompressedVideo, crate::proto::encode_video, crate::proto::decode_video;
 );

@@ -92,7 +92,10 @@ impl EventKind {
     pub fn is_image(self) -> bool {
         matches!(
             self,
-            EventKind::CameraImage | EventKind::DepthImage | EventKind::CompressedImage
+            EventKind::CameraImage
+                | EventKind::DepthImage
+                | EventKind::CompressedImage
+                | EventKind::CompressedVideo
         )
     }
 }

@@ -25,8 +25,8 @@ pub mod stream;
 mod study;
 
 pub use camera::{
-    Calibration, CameraCalibration, CameraImage, CompressedImage, FoxgloveTime, Intrinsics, Pose,
-    DEPTH_ENCODING, RGB_ENCODING,
+    Calibration, CameraCalibration, CameraImage, CompressedImage, CompressedVideo, FoxgloveTime,
+    Intrinsics, Pose, DEPTH_ENCODING, H264_FORMAT, RGB_ENCODING,
 };
 pub use codec::{decode, decode_envelope, encode, validate, DecodeError};
 pub use consent::{AgentKind, Consent, UnknownAgentKind};

@@ -14,7 +14,9 @@
 use prost::encoding::{self, WireType};
 use prost::Message as _;
 
-use crate::{CameraImage, CompressedImage, Envelope, EventId, FoxgloveTime, Intrinsics};
+use crate::{
+    CameraImage, CompressedImage, CompressedVideo, Envelope, EventId, FoxgloveTime, Intrinsics,
+};
 
 /// The field of deixis's envelope in a camera message.
 pub const ENVELOPE_FIELD: u32 = 100;
@@ -109,6 +111,23 @@ struct CompressedImagePb {
     format: String,
     #[prost(string, tag = "4")]
     frame_id: String,
+    #[prost(message, optional, tag = "100")]
+    envelope: Option<EnvelopePb>,
+    #[prost(message, optional, tag = "101")]
+    intrinsics: Option<IntrinsicsPb>,
+}
+
+/// `foxglove.CompressedVideo` with deixis's two fields.
+#[derive(Clone, PartialEq, prost::Message)]
+struct CompressedVideoPb {
+    #[prost(message, optional, tag = "1")]
+    timestamp: Option<Timestamp>,
+    #[prost(string, tag = "2")]
+    frame_id: String,
+    #[prost(bytes = "vec", tag = "3")]
+    data: Vec<u8>,
+    #[prost(string, tag = "4")]
+    format: String,
     #[prost(message, optional, tag = "100")]
     envelope: Option<EnvelopePb>,
     #[prost(message, optional, tag = "101")]
@@ -379,6 +398,34 @@ pub fn decode_compressed(bytes: &[u8]) -> Result<CompressedImage, ProtoError> {
     })
 }
 
+/// `foxglove.CompressedVideo` bytes of a video frame.
+pub fn encode_video(frame: &CompressedVideo) -> Vec<u8> {
+    let mut out = Vec::with_capacity(frame.data.len() + 256);
+    put_message(1, &Timestamp::from(frame.timestamp), &mut out);
+    put_bytes(2, frame.frame_id.as_bytes(), &mut out);
+    put_bytes(3, &frame.data, &mut out);
+    put_bytes(4, frame.format.as_bytes(), &mut out);
+    put_deixis_fields(&frame.envelope, &frame.intrinsics, &mut out);
+    out
+}
+
+/// A video frame from `foxglove.CompressedVideo` bytes.
+pub fn decode_video(bytes: &[u8]) -> Result<CompressedVideo, ProtoError> {
+    const NAME: &str = "foxglove.CompressedVideo";
+    // Same numbers and wire types as CompressedImage's, other names.
+    only_known_fields(bytes, &COMPRESSED_IMAGE_FIELDS, NAME)?;
+    let m = CompressedVideoPb::decode(bytes).map_err(|e| error(NAME, e))?;
+    let (envelope, intrinsics) = deixis_fields(m.envelope, m.intrinsics, NAME)?;
+    Ok(CompressedVideo {
+        envelope,
+        timestamp: time_of(m.timestamp, NAME)?,
+        frame_id: m.frame_id,
+        data: m.data,
+        format: m.format,
+        intrinsics,
+    })
+}
+
 /// The envelope of any camera message alone (field 100), without copying its pixels: what a
 /// driver reads of every payload before it hands the payload on.
 pub fn envelope_of(bytes: &[u8]) -> Result<Envelope, ProtoError> {
@@ -406,8 +453,8 @@ pub fn envelope_of(bytes: &[u8]) -> Result<Envelope, ProtoError> {
         .ok_or_else(|| error(NAME, "no deixis envelope (field 100)"))
 }
 
-/// The `FileDescriptorSet` of a camera message (`foxglove.RawImage` or
-/// `foxglove.CompressedImage`): its file, `deixis/Camera.proto` (the envelope and intrinsics)
+/// The `FileDescriptorSet` of a camera message (`foxglove.RawImage`,
+/// `foxglove.CompressedImage` or `foxglove.CompressedVideo`): its file, `deixis/Camera.proto` (the envelope and intrinsics)
 /// and `google/protobuf/timestamp.proto`, dependencies first. `None` for another name.
 pub fn file_descriptor_set(schema_name: &str) -> Option<Vec<u8>> {
     use prost_types::field_descriptor_proto::{Label, Type};
@@ -549,6 +596,20 @@ pub fn file_descriptor_set(schema_name: &str) -> Option<Vec<u8>> {
                 ]),
             )],
         ),
+        "foxglove.CompressedVideo" => file(
+            "foxglove/CompressedVideo.proto",
+            "foxglove",
+            &deps,
+            vec![message(
+                "CompressedVideo",
+                ours(vec![
+                    field("timestamp", 1, Type::Message, time),
+                    field("frame_id", 2, Type::String, None),
+                    field("data", 3, Type::Bytes, None),
+                    field("format", 4, Type::String, None),
+                ]),
+            )],
+        ),
         _ => return None,
     };
     let set = prost_types::FileDescriptorSet {
@@ -625,6 +686,28 @@ mod tests {
     }
 
     #[test]
+    fn a_video_frame_round_trips_and_refuses_a_field_it_lacks() {
+        let frame = CompressedVideo {
+            envelope: image().envelope,
+            timestamp: FoxgloveTime::from_ns(5),
+            frame_id: "camera_0".into(),
+            data: vec![0, 0, 0, 1, 0x67, 1, 2],
+            format: crate::H264_FORMAT.into(),
+            intrinsics: image().intrinsics,
+        };
+        let bytes = encode_video(&frame);
+        assert_eq!(decode_video(&bytes).unwrap(), frame);
+        assert_eq!(envelope_of(&bytes).unwrap(), frame.envelope);
+        let mut extra = bytes.clone();
+        put_bytes(50, b"a participant's name", &mut extra);
+        let e = decode_video(&extra).unwrap_err().to_string();
+        assert!(
+            e.contains("foxglove.CompressedVideo") && e.contains("field 50"),
+            "{e}"
+        );
+    }
+
+    #[test]
     fn a_compressed_image_round_trips() {
         let raw = image();
         let image = CompressedImage {
@@ -688,7 +771,11 @@ mod tests {
 
     #[test]
     fn the_descriptor_set_names_its_files_dependencies_first() {
-        for name in ["foxglove.RawImage", "foxglove.CompressedImage"] {
+        for name in [
+            "foxglove.RawImage",
+            "foxglove.CompressedImage",
+            "foxglove.CompressedVideo",
+        ] {
             let set = prost_types::FileDescriptorSet::decode(
                 file_descriptor_set(name).unwrap().as_slice(),
             )

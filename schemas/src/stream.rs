@@ -414,6 +414,11 @@ table! {
         by [], to [], Drop, Data, Session, latched false,
         { envelope: Always, timestamp: Video, frame_id: Video, format: Video, data: Video,
           intrinsics: Video };
+    /// A camera's RGB as H.264 video (the compressed lane; deixis-video).
+    CAMERA_VIDEO(family) / CompressedVideo: crate::CompressedVideo = "camera/*/video" as "foxglove.CompressedVideo",
+        by [Participant, FakeSensors], to [Landmarks, Scene], Drop, Data, Session, latched false,
+        { envelope: Always, timestamp: Video, frame_id: Video, data: Video, format: Video,
+          intrinsics: Video };
     /// The 2D hand landmarks found in a camera's frame.
     CAMERA_HANDS(family) / CameraHands: crate::CameraHands = "camera/*/hands" as "deixis.CameraHands",
         by [Landmarks, Participant, FakeSensors], to [Hand], Block, Data, Session, latched false,

@@ -84,6 +84,10 @@ pub struct ParticipantArgs {
     /// Camera frame rate, Hz (default: the study's).
     #[arg(long)]
     rate_hz: Option<f64>,
+    /// Camera RGB lane: h264 (video on camera/<id>/video) or raw (rgb8 frames on
+    /// camera/<id>/rgb) (default: the study's, h264 unless it says).
+    #[arg(long, value_parser = ["h264", "raw"])]
+    rgb: Option<String>,
     /// Targets in this session (default: the study's).
     #[arg(long)]
     targets: Option<u32>,
@@ -447,6 +451,18 @@ fn participant(args: &ParticipantArgs) -> anyhow::Result<ExitCode> {
     anyhow::ensure!(
         (1..=4096).contains(&config.cameras.width) && (1..=4096).contains(&config.cameras.height),
         "--width and --height must be 1..=4096"
+    );
+    match args.rgb.as_deref() {
+        Some("raw") => config.cameras.rgb = deixis_video::RgbLane::Raw,
+        Some(_) => config.cameras.rgb = deixis_video::RgbLane::H264,
+        None => {}
+    }
+    anyhow::ensure!(
+        config.cameras.rgb == deixis_video::RgbLane::Raw
+            || (config.cameras.width % 2 == 0 && config.cameras.height % 2 == 0),
+        "{} x {} cameras with the h264 lane: 4:2:0 video needs an even width and height (or --rgb raw)",
+        config.cameras.width,
+        config.cameras.height
     );
     if let Some(t) = args.targets {
         anyhow::ensure!(t > 0, "--targets must be at least 1");

@@ -12,7 +12,9 @@ use std::path::{Path, PathBuf};
 
 use deixis_runtime::{Component, ComponentError, Context, Incoming};
 use deixis_schemas::streams;
-use deixis_schemas::{CameraHands, CameraImage, Envelope, Hand2D, Handedness, Landmark2D};
+use deixis_schemas::{
+    CameraHands, CameraImage, Envelope, EventKind, Hand2D, Handedness, Landmark2D,
+};
 
 use crate::onnx::{Model, ModelError};
 
@@ -370,17 +372,25 @@ impl MediaPipeHands {
 /// agent's input on real cameras.
 pub struct LandmarkAgent {
     detector: MediaPipeHands,
+    video: deixis_video::VideoFrames,
 }
 
 impl LandmarkAgent {
     /// The agent with loaded models.
     pub fn new(detector: MediaPipeHands) -> Self {
-        Self { detector }
+        Self {
+            detector,
+            video: deixis_video::VideoFrames::new(),
+        }
     }
 
-    /// What it subscribes to (known without loading the models).
+    /// What it subscribes to (known without loading the models): each camera's RGB, raw or
+    /// as video.
     pub fn streams() -> Vec<String> {
-        vec![streams::CAMERA_RGB.subscription()]
+        vec![
+            streams::CAMERA_RGB.subscription(),
+            streams::CAMERA_VIDEO.subscription(),
+        ]
     }
 }
 
@@ -402,12 +412,26 @@ impl Component for LandmarkAgent {
     }
 
     fn handle(&mut self, input: &Incoming, ctx: &mut Context<'_>) -> Result<(), ComponentError> {
-        let Some(camera) = streams::CAMERA_RGB.id_of(&input.stream).map(str::to_string) else {
+        let bad = |e: &dyn std::fmt::Display| {
+            ComponentError::new("landmarks", format!("{}: {e}", input.stream))
+        };
+        let image: CameraImage = if let Some(camera) = streams::CAMERA_VIDEO.id_of(&input.stream) {
+            let frame: deixis_schemas::CompressedVideo = input.decode().map_err(|e| bad(&e))?;
+            // A frame lost to a gap before it in its group has no picture: no hands are
+            // reported for it (not "none seen").
+            match self.video.push(camera, &frame).map_err(|e| bad(&e))? {
+                Some(image) => image,
+                None => return Ok(()),
+            }
+        } else if streams::CAMERA_RGB.id_of(&input.stream).is_some() {
+            input.decode().map_err(|e| bad(&e))?
+        } else {
             return Ok(());
         };
-        let image: CameraImage = input
-            .decode()
-            .map_err(|e| ComponentError::new("landmarks", format!("{}: {e}", input.stream)))?;
+        let Some(camera) = EventKind::of_camera_stream(&input.stream).map(|(id, _)| id.to_string())
+        else {
+            return Ok(());
+        };
         let stamp = image.timestamp.to_ns();
         // A frame it cannot read gets no hands (not made-up ones) and an error.
         let result = self.detector.detect(&image);

@@ -15,8 +15,9 @@ use deixis_panda::kinematics::forward;
 use deixis_runtime::{Component, ComponentError, Context, Incoming};
 use deixis_schemas::{streams, EventKind};
 use deixis_schemas::{
-    Calibration, CameraImage, Color, CubePrimitive, Envelope, FoxglovePose, Quaternion, RobotState,
-    SceneEntity, SceneEntityDeletion, SceneObject, SceneObjects, SceneUpdate, TextPrimitive,
+    Calibration, CameraImage, Color, CompressedVideo, CubePrimitive, Envelope, FoxglovePose,
+    Quaternion, RobotState, SceneEntity, SceneEntityDeletion, SceneObject, SceneObjects,
+    SceneUpdate, TextPrimitive,
 };
 use nalgebra::{Matrix2, Vector3};
 use serde::Deserialize;
@@ -442,6 +443,8 @@ pub struct SceneAgent {
     cameras: Vec<Camera>,
     depth: BTreeMap<String, (u64, CameraImage)>,
     rgb: BTreeMap<String, (u64, CameraImage)>,
+    /// The cameras' video decoders (the RGB of a session recorded with the h264 lane).
+    video: deixis_video::VideoFrames,
     robot: Option<RobotState>,
     /// The latest object list from a detector on the bus (`detector/objects`).
     detected: Option<SceneObjects>,
@@ -459,6 +462,7 @@ impl SceneAgent {
             cameras: Vec::new(),
             depth: BTreeMap::new(),
             rgb: BTreeMap::new(),
+            video: deixis_video::VideoFrames::new(),
             robot: None,
             detected: None,
             last_ns: None,
@@ -518,6 +522,7 @@ impl Component for SceneAgent {
             streams::CALIBRATION.subscription(),
             streams::CAMERA_DEPTH.subscription(),
             streams::CAMERA_RGB.subscription(),
+            streams::CAMERA_VIDEO.subscription(),
             streams::DETECTOR_OBJECTS.subscription(),
             streams::ROBOT_STATE.subscription(),
         ]
@@ -547,10 +552,29 @@ impl Component for SceneAgent {
             }
             return Ok(());
         }
-        let Some((camera, kind @ (EventKind::DepthImage | EventKind::CameraImage))) =
-            EventKind::of_camera_stream(&input.stream)
+        let Some((
+            camera,
+            kind @ (EventKind::DepthImage | EventKind::CameraImage | EventKind::CompressedVideo),
+        )) = EventKind::of_camera_stream(&input.stream)
         else {
             return Ok(());
+        };
+        // Video is decoded frame by frame, every frame (each needs the ones before it).
+        let decoded = if kind == EventKind::CompressedVideo {
+            let frame: CompressedVideo = input.decode().map_err(bad)?;
+            match self.video.push(camera, &frame) {
+                Ok(Some(image)) => Some(image),
+                Ok(None) => return Ok(()),
+                Err(e) => {
+                    self.problems += 1;
+                    return Err(ComponentError::new(
+                        "scene",
+                        format!("{} message {}: {e}", input.stream, input.envelope.seq),
+                    ));
+                }
+            }
+        } else {
+            None
         };
         let period_ns = (self.config.period_s * 1e9) as u64;
         let stamp_of = |i: &Incoming| i.envelope.stamp_ns;
@@ -560,7 +584,10 @@ impl Component for SceneAgent {
         {
             return Ok(());
         }
-        let image: CameraImage = input.decode().map_err(bad)?;
+        let image: CameraImage = match decoded {
+            Some(image) => image,
+            None => input.decode().map_err(bad)?,
+        };
         let stamp = image.timestamp.to_ns();
         let store = if kind == EventKind::DepthImage {
             &mut self.depth

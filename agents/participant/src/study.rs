@@ -29,6 +29,35 @@ pub struct CameraConfig {
     pub height: u32,
     /// Frame rate, Hz.
     pub rate_hz: f64,
+    /// The RGB lane: `h264` (the default; H.264 video on `camera/<id>/video`) or `raw`
+    /// (`rgb8` frames on `camera/<id>/rgb`).
+    #[serde(default)]
+    pub rgb: deixis_video::RgbLane,
+    /// Seconds between H.264 keyframes at most.
+    #[serde(default = "default_keyframe_interval_s")]
+    pub keyframe_interval_s: f64,
+    /// The H.264 quantiser, 0 (best) to 51.
+    #[serde(default = "default_qp")]
+    pub qp: u8,
+}
+
+fn default_keyframe_interval_s() -> f64 {
+    deixis_video::LaneConfig::default().keyframe_interval_s
+}
+
+fn default_qp() -> u8 {
+    deixis_video::DEFAULT_QP
+}
+
+impl CameraConfig {
+    /// The lane these settings describe.
+    pub fn lane(&self) -> deixis_video::LaneConfig {
+        deixis_video::LaneConfig {
+            rgb: self.rgb,
+            keyframe_interval_s: self.keyframe_interval_s,
+            qp: self.qp,
+        }
+    }
 }
 
 /// Speech recognition error rates per instruction.
@@ -395,6 +424,15 @@ impl StudyConfig {
         {
             return bad("cameras: width 8..=1920, height 8..=1080, rate_hz in (0, 120]".into());
         }
+        if let Err(e) = c.lane().check() {
+            return bad(format!("cameras: {e}"));
+        }
+        if c.rgb == deixis_video::RgbLane::H264 && (c.width % 2 == 1 || c.height % 2 == 1) {
+            return bad(format!(
+                "cameras: {} x {} with rgb = \"h264\" (4:2:0 video needs an even width and height; or rgb = \"raw\")",
+                c.width, c.height
+            ));
+        }
         for (key, v) in [
             ("speech.asr_error_native", config.speech.asr_error_native),
             (
@@ -654,6 +692,10 @@ pub fn session_participant(
     };
     let cameras = scene.cameras(config.cameras.width, config.cameras.height);
     let mut participant = Participant::new(scene.clone(), person.clone(), protocol, cameras);
+    if config.cameras.rgb == deixis_video::RgbLane::H264 {
+        participant =
+            participant.with_video(config.cameras.lane().settings(config.cameras.rate_hz));
+    }
     if config.speech.audio {
         let index = person.pseudonym[1..]
             .parse::<usize>()
@@ -735,6 +777,10 @@ fn session(
         deixis_schemas::SCHEMA_VERSION.to_string(),
     );
     meta.insert("config".to_string(), config_text.to_string());
+    meta.insert(
+        "camera/rgb".to_string(),
+        config.cameras.lane().describe(config.cameras.rate_hz),
+    );
     meta.extend(config.consent.metadata(&person.pseudonym));
     if let Err(e) = writer.metadata(deixis_recordings::SESSION_METADATA, &meta) {
         let _ = std::fs::remove_file(&partial);

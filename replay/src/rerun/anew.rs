@@ -104,10 +104,10 @@ impl Anew {
         streams: &[String],
     ) -> Result<Self, ReplayError> {
         let has = |p: AgentKind| streams.iter().any(|s| producer(s) == Some(p));
-        let needs = |swap: &str, what: &str, kind: EventKind| {
+        let needs = |swap: &str, what: &str, kinds: &[EventKind]| {
             if streams
                 .iter()
-                .any(|s| EventKind::of_stream(s) == Some(kind))
+                .any(|s| EventKind::of_stream(s).is_some_and(|k| kinds.contains(&k)))
             {
                 Ok(())
             } else {
@@ -122,15 +122,15 @@ impl Anew {
         if landmarks {
             needs(
                 "landmarks=mediapipe",
-                "camera/*/rgb frames",
-                EventKind::CameraImage,
+                "camera RGB (camera/*/rgb frames or camera/*/video)",
+                &[EventKind::CameraImage, EventKind::CompressedVideo],
             )?;
         }
         if let Some(s) = &swaps.speech {
             needs(
                 &format!("speech={}", s.name()),
                 "microphone audio (audio/*; a study records it with `[speech] audio = true`)",
-                EventKind::AudioChunk,
+                &[EventKind::AudioChunk],
             )?;
         }
         // Swapped, or missing from the recording; then everything downstream of those.

@@ -75,6 +75,7 @@ pub fn log_session(
         std::collections::BTreeMap::new();
     let file = deixis_recordings::MappedFile::open(path).map_err(|e| e.to_string())?;
     let mut stats = ViewStats::default();
+    let mut video_streams = std::collections::BTreeSet::new();
     let stream =
         mcap::MessageStream::new(file.bytes()).map_err(|e| format!("{}: {e}", path.display()))?;
     let text = |rec: &rerun::RecordingStream, entity: &str, t: String| {
@@ -141,6 +142,35 @@ pub fn log_session(
             );
             log(entity, r)?;
             intrinsics.insert(c.frame_id, v);
+            continue;
+        }
+        if kind == Some(EventKind::CompressedVideo) {
+            // The video lane as rerun's VideoStream: the same Annex B bytes, one sample a
+            // frame, the codec once per camera (static), so the .rrd plays the recorded stream.
+            let Some(frame) = decode::<deixis_schemas::CompressedVideo>(&m.data)
+                .ok()
+                .filter(|f| f.format == deixis_schemas::H264_FORMAT)
+            else {
+                stats.bad_frames += 1;
+                continue;
+            };
+            let entity = format!("{}/rgb", camera_entity(&frame.frame_id));
+            if video_streams.insert(entity.clone()) {
+                let r = rec.log_static(
+                    entity.as_str(),
+                    &rerun::VideoStream::update_fields()
+                        .with_codec(rerun::components::VideoCodec::H264),
+                );
+                log(entity.clone(), r)?;
+            }
+            let keyframe = deixis_video::is_keyframe(&frame.data);
+            let r = rec.log(
+                entity.as_str(),
+                &rerun::VideoStream::update_fields()
+                    .with_sample(frame.data)
+                    .with_is_keyframe(keyframe),
+            );
+            log(entity, r)?;
             continue;
         }
         let logged = if matches!(kind, Some(EventKind::CameraImage | EventKind::DepthImage)) {

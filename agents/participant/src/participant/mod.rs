@@ -192,6 +192,8 @@ pub struct Participant {
     /// Heard on a microphone too ([`Participant::with_voice`]): the voice, then the
     /// microphone once the session has started.
     voice: Option<Voice>,
+    /// The cameras' H.264 encoders (`None`: raw RGB frames).
+    video: Option<deixis_video::VideoPublisher>,
     mic: Option<Microphone>,
 }
 
@@ -263,6 +265,7 @@ impl Participant {
             first_trial_after_ns: 1_000_000_000,
             pedal: false,
             voice: None,
+            video: None,
             mic: None,
         };
         participant.refresh_static(true);
@@ -288,6 +291,13 @@ impl Participant {
     /// a speech recogniser listens to. The simulated recogniser's `speech/words` stay.
     pub fn with_voice(mut self, voice: Voice) -> Self {
         self.voice = Some(voice);
+        self
+    }
+
+    /// Its cameras' RGB as H.264 video on `camera/<id>/video` (deixis-video) instead of raw
+    /// frames on `camera/<id>/rgb`.
+    pub fn with_video(mut self, settings: deixis_video::H264Settings) -> Self {
+        self.video = Some(deixis_video::VideoPublisher::new(settings));
         self
     }
 
@@ -641,7 +651,7 @@ impl Component for Participant {
     fn on_timer(&mut self, token: u64, ctx: &mut Context<'_>) -> Result<(), ComponentError> {
         match token {
             TIMER_FRAME => {
-                self.publish_frames(ctx);
+                self.publish_frames(ctx)?;
                 if self.phase != Phase::Done {
                     ctx.set_timer(ctx.now_ns() + self.frame_period_ns, TIMER_FRAME);
                 }

@@ -5,7 +5,7 @@ use deixis_panda::collision::arm_capsules;
 use deixis_panda::kinematics::{forward, Joints};
 use deixis_panda::world::Drawer;
 use deixis_panda::world::World;
-use deixis_runtime::Context;
+use deixis_runtime::{ComponentError, Context};
 use deixis_schemas::streams;
 use deixis_schemas::{
     CameraHands, CameraImage, Condition, Envelope, FoxgloveCalibration, FoxgloveTime,
@@ -263,7 +263,7 @@ impl Participant {
             .collect()
     }
 
-    pub(super) fn publish_frames(&mut self, ctx: &mut Context<'_>) {
+    pub(super) fn publish_frames(&mut self, ctx: &mut Context<'_>) -> Result<(), ComponentError> {
         let now = ctx.now_ns();
         // The robot is drawn with the static layer while it stands still, and over it while it
         // moves (re-rendering the static layer every frame would cost a full ray cast).
@@ -301,10 +301,20 @@ impl Participant {
             for d in &frame.depth_mm {
                 depth.extend_from_slice(&d.to_le_bytes());
             }
-            ctx.publish(
-                streams::CAMERA_RGB.of(&cam.id),
-                image(RGB_ENCODING, k.width * 3, frame.rgb),
-            );
+            if let Some(video) = &mut self.video {
+                let frame_id = format!("camera_{}", cam.id);
+                let encoded = video
+                    .encode(&cam.id, now, &frame_id, k, &frame.rgb)
+                    .map_err(|e| {
+                        ComponentError::new("participant", format!("camera {}: {e}", cam.id))
+                    })?;
+                ctx.publish(streams::CAMERA_VIDEO.of(&cam.id), encoded);
+            } else {
+                ctx.publish(
+                    streams::CAMERA_RGB.of(&cam.id),
+                    image(RGB_ENCODING, k.width * 3, frame.rgb),
+                );
+            }
             ctx.publish(
                 streams::CAMERA_DEPTH.of(&cam.id),
                 image(DEPTH_ENCODING, k.width * 2, depth),
@@ -352,6 +362,7 @@ impl Participant {
                     .collect(),
             },
         );
+        Ok(())
     }
 }
 

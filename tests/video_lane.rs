@@ -1,0 +1,143 @@
+//! Issue 42's video lane end to end: a study records each camera's RGB as H.264
+//! (`camera/<id>/video`, the default), and every reader turns those bytes into the same frames:
+//! the live agents' decoder (deixis_video::VideoFrames, what the landmark and scene agents run)
+//! and `deixis frame` (a seek: decoded from its group's keyframe) agree pixel for pixel, the
+//! session says how its video was encoded, and a raw-lane study still records `rgb8` frames.
+
+mod common;
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use deixis_replay::frames::{frame, Pick};
+use deixis_schemas::{CameraImage, CompressedVideo};
+
+const GOLDEN: &str = concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/recordings/golden/input/p01-fetch-tools-m.mcap"
+);
+
+fn video_frames(path: &Path) -> BTreeMap<String, Vec<CompressedVideo>> {
+    let mut out: BTreeMap<String, Vec<CompressedVideo>> = BTreeMap::new();
+    for (topic, .., data) in common::messages(path) {
+        let stream = topic.splitn(4, '/').nth(3).unwrap().to_string();
+        if let Some(id) = deixis_schemas::streams::CAMERA_VIDEO.id_of(&stream) {
+            out.entry(id.to_string())
+                .or_default()
+                .push(deixis_schemas::decode(&data).unwrap());
+        }
+    }
+    out
+}
+
+#[test]
+fn the_agents_decoder_and_a_seek_see_the_same_pixels() {
+    let path = Path::new(GOLDEN);
+    let cameras = video_frames(path);
+    assert_eq!(cameras.len(), 3, "three cameras on the video lane");
+    for (camera, frames) in &cameras {
+        let mut live = deixis_video::VideoFrames::new();
+        let decoded: Vec<CameraImage> = frames
+            .iter()
+            .map(|f| {
+                live.push(camera, f)
+                    .unwrap()
+                    .expect("no gap in a recording")
+            })
+            .collect();
+        assert_eq!(live.lost(), 0);
+        // Frames in the middle of a group are decoded from its keyframe by a seek.
+        for index in [0, 1, frames.len() / 2, frames.len() - 1] {
+            let seek = frame(path, camera, false, Pick::Index(index)).unwrap();
+            assert_eq!(seek.topic.rsplit('/').next(), Some("video"));
+            assert_eq!(
+                (seek.image.width, seek.image.height),
+                (
+                    decoded[index].width as usize,
+                    decoded[index].height as usize
+                )
+            );
+            assert!(
+                seek.image.rgb == decoded[index].data,
+                "camera {camera} frame {index}: the seek decoded other pixels"
+            );
+        }
+        // What an agent is handed is an rgb8 frame with the video frame's envelope.
+        assert_eq!(decoded[3].encoding, "rgb8");
+        assert_eq!(decoded[3].envelope, frames[3].envelope);
+        assert!(decoded[3].check_pixels().is_ok());
+    }
+}
+
+#[test]
+fn a_frame_lost_on_the_bus_costs_the_rest_of_its_group_and_no_more() {
+    let cameras = video_frames(Path::new(GOLDEN));
+    let frames = &cameras["0"];
+    let keyframes: Vec<usize> = (0..frames.len())
+        .filter(|&i| deixis_video::is_keyframe(&frames[i].data))
+        .collect();
+    // 2 Hz cameras, a keyframe every second: every other frame.
+    assert_eq!(keyframes[..3], [0, 2, 4]);
+    let mut live = deixis_video::VideoFrames::new();
+    let mut shown = Vec::new();
+    for (i, f) in frames.iter().enumerate() {
+        if i == 2 {
+            continue; // dropped: the keyframe of the second group
+        }
+        if live.push("0", f).unwrap().is_some() {
+            shown.push(i);
+        }
+    }
+    // Frame 3 needs frame 2: it is counted lost, not shown decoded against frame 1.
+    assert!(!shown.contains(&3) && shown.contains(&1) && shown.contains(&4));
+    assert_eq!(live.lost(), 1);
+}
+
+#[test]
+fn the_session_records_its_encoder_and_a_raw_study_records_rgb8() {
+    let session_metadata = |path: &Path| -> BTreeMap<String, String> {
+        deixis_recordings::info(path)
+            .unwrap()
+            .metadata
+            .into_iter()
+            .find(|(name, _)| name == deixis_recordings::SESSION_METADATA)
+            .map(|(_, m)| m)
+            .unwrap()
+    };
+    let lane = &session_metadata(Path::new(GOLDEN))["camera/rgb"];
+    assert!(
+        lane.starts_with("h264: openh264 ")
+            && lane.contains("qp 26")
+            && lane.contains("IDR every 2 frames"),
+        "{lane}"
+    );
+    let dir = common::scratch();
+    let study = common::generate_study(
+        dir.path(),
+        &common::one_trial_study("raw", 3, "fetch_tools", (64, 48, 2.0), "")
+            .replace("[cameras]\n", "[cameras]\nrgb = \"raw\"\n"),
+    );
+    let session = study.join("p01-fetch-tools-n.mcap");
+    let messages = common::messages(&session);
+    assert!(messages.iter().any(|(t, ..)| t.ends_with("/camera/0/rgb")));
+    assert!(!messages.iter().any(|(t, ..)| t.ends_with("/video")));
+    assert_eq!(session_metadata(&session)["camera/rgb"], "raw rgb8");
+    // An odd size cannot be 4:2:0 video: the config is refused, naming why.
+    let config = dir.path().join("odd.toml");
+    std::fs::write(
+        &config,
+        common::one_trial_study("odd", 3, "fetch_tools", (65, 48, 2.0), ""),
+    )
+    .unwrap();
+    let out = common::run(&[
+        "study",
+        "generate",
+        "--config",
+        config.to_str().unwrap(),
+        "--out",
+        dir.path().join("odd").to_str().unwrap(),
+    ]);
+    assert!(!out.status.success());
+    let said = String::from_utf8_lossy(&out.stderr);
+    assert!(said.contains("even width and height"), "{said}");
+}

@@ -1,7 +1,8 @@
 //! Frame bytes and image-lane compression (`just bench-compression`): what a frame set is on
 //! the bus, and what none, lz4 and zstd level 1 cost and save on the frames a recorder stores,
 //! for each encoding of a frame: Foxglove's protobuf (what deixis sends and records) and the
-//! JSON with base64 pixels of recordings made before. The frames: the default study's scene
+//! JSON with base64 pixels of recordings made before, and the video lane a study records now
+//! (RGB as H.264, depth raw). The frames: the default study's scene
 //! seen by its 3 cameras at 640 x 480 (RGB and depth) with a pointing arm sweeping over it, as
 //! rendered, and with camera-like noise (Gaussian, 3 levels per colour channel, 4 mm of depth).
 //! Each option writes the same frames through the session writer; the figures are the writer's
@@ -41,6 +42,9 @@ enum Lane {
     Protobuf,
     /// JSON with base64 pixels (recordings made before protobuf frames).
     Json,
+    /// The RGB as H.264 (`foxglove.CompressedVideo`, deixis-video's default settings: qp 26,
+    /// a keyframe a second) and the depth as protobuf `RawImage`: what a study records now.
+    Video,
 }
 
 /// One camera's RGB and depth events of a frame set.
@@ -72,7 +76,7 @@ fn events(
             intrinsics,
         };
         match lane {
-            Lane::Protobuf => deixis_schemas::encode(&image),
+            Lane::Protobuf | Lane::Video => deixis_schemas::encode(&image),
             Lane::Json => serde_json::to_vec(&image).unwrap_or_default(),
         }
     };
@@ -80,8 +84,8 @@ fn events(
     [image("rgb8", w * 3, rgb), image("16UC1", w * 2, depth)]
 }
 
-/// A frame set: each camera's (topic, event) pairs.
-type FrameSet = Vec<(String, Vec<u8>)>;
+/// A frame set: each camera's (topic, kind, event).
+type FrameSet = Vec<(String, EventKind, Vec<u8>)>;
 
 /// The study's 3 cameras at 640 x 480 over the fetch-tools scene, and a renderer for each.
 pub(crate) fn study_rig() -> anyhow::Result<(Vec<Camera>, Vec<Renderer>)> {
@@ -104,6 +108,8 @@ fn frame_sets(lane: Lane, frames: usize, noisy: bool) -> anyhow::Result<(Vec<Fra
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
     let mut sets = Vec::with_capacity(frames);
     let mut pixels = 0;
+    let mut video =
+        deixis_video::VideoPublisher::new(deixis_video::LaneConfig::default().settings(30.0));
     for k in 0..frames {
         let at = 1_700_000_000_000_000_000 + k as u64 * 33_333_333;
         let mut set = Vec::new();
@@ -124,12 +130,41 @@ fn frame_sets(lane: Lane, frames: usize, noisy: bool) -> anyhow::Result<(Vec<Fra
             if k == 0 {
                 pixels += (rgb.len() + depth.len() * 2) as u64;
             }
+            let topic = |stream: &str| deixis_schemas::Key::topic("bench", "c", stream);
+            let streams = deixis_schemas::streams::CAMERA_VIDEO;
+            if let Lane::Video = lane {
+                let mut frame = video.encode(
+                    &camera.id,
+                    at,
+                    &format!("camera_{}", camera.id),
+                    camera.intrinsics,
+                    &rgb,
+                )?;
+                frame.envelope = Envelope {
+                    source: "bench".into(),
+                    seq: k as u64,
+                    stamp_ns: at,
+                    ..Envelope::default()
+                };
+                set.push((
+                    topic(streams.of(&camera.id).name()),
+                    EventKind::CompressedVideo,
+                    deixis_schemas::encode(&frame),
+                ));
+            }
             let [rgb, depth] = events(lane, camera, rgb, &depth, k as u64, at);
-            let topic = |family: deixis_schemas::Family<deixis_schemas::CameraImage>| {
-                deixis_schemas::Key::topic("bench", "c", family.of(&camera.id).name())
-            };
-            set.push((topic(deixis_schemas::streams::CAMERA_RGB), rgb));
-            set.push((topic(deixis_schemas::streams::CAMERA_DEPTH), depth));
+            if !matches!(lane, Lane::Video) {
+                set.push((
+                    topic(deixis_schemas::streams::CAMERA_RGB.of(&camera.id).name()),
+                    EventKind::CameraImage,
+                    rgb,
+                ));
+            }
+            set.push((
+                topic(deixis_schemas::streams::CAMERA_DEPTH.of(&camera.id).name()),
+                EventKind::DepthImage,
+                depth,
+            ));
         }
         sets.push(set);
     }
@@ -152,15 +187,8 @@ fn write(
     )?;
     for (k, set) in sets.iter().enumerate() {
         let at = 1_700_000_000_000_000_000 + k as u64 * 33_333_333;
-        for (topic, payload) in set {
-            w.write(
-                topic,
-                ChannelClass::Known(EventKind::CameraImage),
-                payload,
-                at,
-                at,
-                k as u64,
-            )?;
+        for (topic, kind, payload) in set {
+            w.write(topic, ChannelClass::Known(*kind), payload, at, at, k as u64)?;
         }
         w.tick(at)?;
     }
@@ -178,13 +206,17 @@ pub fn run(args: &CompressionArgs) -> anyhow::Result<()> {
         ("zstd1", ImageCompression::Zstd),
     ];
     let mut rows = serde_json::Map::new();
-    let lanes = [("protobuf", Lane::Protobuf), ("json", Lane::Json)];
+    let lanes = [
+        ("protobuf", Lane::Protobuf),
+        ("json", Lane::Json),
+        ("video", Lane::Video),
+    ];
     for ((kind, noisy), (lane_name, lane)) in [("rendered", false), ("noisy", true)]
         .into_iter()
         .flat_map(|k| lanes.into_iter().map(move |l| (k, l)))
     {
         let (sets, pixels) = frame_sets(lane, args.frames, noisy)?;
-        let input: u64 = sets.iter().flatten().map(|(_, p)| p.len() as u64).sum();
+        let input: u64 = sets.iter().flatten().map(|(_, _, p)| p.len() as u64).sum();
         let per_set = input as f64 / sets.len() as f64;
         let mut times: Vec<Vec<f64>> = vec![Vec::new(); options.len()];
         let mut sizes = vec![0_u64; options.len()];
@@ -237,7 +269,7 @@ pub fn run(args: &CompressionArgs) -> anyhow::Result<()> {
         "cameras": 3,
         "width": 640,
         "height": 480,
-        "streams": "rgb8 and 16UC1 depth per camera, as protobuf foxglove.RawImage and as the JSON of older recordings (base64)",
+        "streams": "rgb8 and 16UC1 depth per camera, as protobuf foxglove.RawImage and as the JSON of older recordings (base64); and the video lane: RGB as H.264 foxglove.CompressedVideo (qp 26, a keyframe a second), depth as protobuf foxglove.RawImage",
         "rounds": args.rounds,
         "frames": rows,
     });

@@ -46,6 +46,7 @@ pub struct VideoArgs {
 
 /// A clip: its name and its frames' RGB, all one size.
 struct Clip {
+    key: &'static str,
     name: &'static str,
     width: u32,
     height: u32,
@@ -72,12 +73,14 @@ fn study_clips(frames: usize) -> anyhow::Result<Vec<Clip>> {
     }
     Ok(vec![
         Clip {
+            key: "study_rendered",
             name: "study, rendered (3 cameras, 640 x 480)",
             width: 640,
             height: 480,
             frames: rendered,
         },
         Clip {
+            key: "study_noisy",
             name: "study, camera noise (3 cameras, 640 x 480)",
             width: 640,
             height: 480,
@@ -115,6 +118,7 @@ fn photo_pan(photo: &Path, frames: usize) -> anyhow::Result<Clip> {
         out.push(rgb);
     }
     Ok(Clip {
+        key: "photo_pan",
         name: "astronaut photograph, slow pan (320 x 240)",
         width: w as u32,
         height: h as u32,
@@ -328,7 +332,7 @@ pub fn run(args: &VideoArgs) -> anyhow::Result<()> {
     let dir = scratch("video")?;
     let mut clips = study_clips(args.frames)?;
     clips.push(photo_pan(&args.photo, args.frames.min(96))?);
-    let mut results = Vec::new();
+    let mut results = serde_json::Map::new();
     for clip in &clips {
         let per_camera = if clip.frames.len() > args.frames {
             args.frames
@@ -340,15 +344,13 @@ pub fn run(args: &VideoArgs) -> anyhow::Result<()> {
             .iter()
             .map(|f| rgb_to_yuv420(f, clip.width, clip.height).expect("even size"))
             .collect();
-        let mut rows = Vec::new();
+        let mut rows = serde_json::Map::new();
         for qp in [22u8, 26, 30] {
             let f = deixis_lane(clip, &sources, qp, per_camera);
-            rows.push(summary(
-                "openh264",
-                &format!("deixis lane, qp {qp}"),
-                clip,
-                &f,
-            ));
+            rows.insert(
+                format!("openh264_qp{qp}"),
+                summary("openh264", &format!("deixis lane, qp {qp}"), clip, &f),
+            );
         }
         let gop = ["-g", "30", "-threads", "1"];
         let peers: [Peer; 4] = [
@@ -416,19 +418,29 @@ pub fn run(args: &VideoArgs) -> anyhow::Result<()> {
             match ffmpeg_lane(
                 &ffmpeg, &dir, clip, &sources, per_camera, format, &e, decoder,
             ) {
-                Ok(f) => rows.push(summary(codec, settings, clip, &f)),
-                Err(err) => rows.push(serde_json::json!({
-                    "codec": codec, "settings": settings, "error": err.to_string(),
-                })),
+                Ok(f) => {
+                    rows.insert(codec.replace('-', "_"), summary(codec, settings, clip, &f));
+                }
+                Err(err) => {
+                    rows.insert(
+                        codec.replace('-', "_"),
+                        serde_json::json!({
+                            "codec": codec, "settings": settings, "error": err.to_string(),
+                        }),
+                    );
+                }
             }
         }
-        results.push(serde_json::json!({
-            "clip": clip.name,
-            "width": clip.width,
-            "height": clip.height,
-            "frames": clip.frames.len(),
-            "codecs": rows,
-        }));
+        results.insert(
+            clip.key.to_string(),
+            serde_json::json!({
+                "clip": clip.name,
+                "width": clip.width,
+                "height": clip.height,
+                "frames": clip.frames.len(),
+                "codecs": rows,
+            }),
+        );
     }
     let _ = std::fs::remove_dir_all(&dir);
     write_result(

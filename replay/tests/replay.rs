@@ -147,7 +147,9 @@ fn image_channels(summary: &mcap::Summary) -> Vec<u16> {
     summary
         .channels
         .values()
-        .filter(|c| c.topic.ends_with("/rgb") || c.topic.ends_with("/depth"))
+        .filter(|c| {
+            c.topic.ends_with("/rgb") || c.topic.ends_with("/video") || c.topic.ends_with("/depth")
+        })
         .map(|c| c.id)
         .collect()
 }

@@ -457,13 +457,11 @@ fn participant(args: &ParticipantArgs) -> anyhow::Result<ExitCode> {
         Some(_) => config.cameras.rgb = deixis_video::RgbLane::H264,
         None => {}
     }
-    anyhow::ensure!(
-        config.cameras.rgb == deixis_video::RgbLane::Raw
-            || (config.cameras.width % 2 == 0 && config.cameras.height % 2 == 0),
-        "{} x {} cameras with the h264 lane: 4:2:0 video needs an even width and height (or --rgb raw)",
-        config.cameras.width,
-        config.cameras.height
-    );
+    if config.cameras.rgb == deixis_video::RgbLane::H264 {
+        if let Err(e) = deixis_video::check_size(config.cameras.width, config.cameras.height) {
+            anyhow::bail!("the h264 lane with {e} (or --rgb raw)");
+        }
+    }
     if let Some(t) = args.targets {
         anyhow::ensure!(t > 0, "--targets must be at least 1");
         config.targets_per_task = t;

@@ -277,9 +277,13 @@ impl Yuv420 {
     }
 }
 
-fn check_size(width: u32, height: u32) -> Result<(), VideoError> {
+/// Whether frames of this size can go as this lane's video: at least 16 x 16 (one macroblock;
+/// OpenH264 refuses less), even both ways (4:2:0), at most 3840 x 2160.
+pub fn check_size(width: u32, height: u32) -> Result<(), VideoError> {
     let why = if width == 0 || height == 0 {
         Some("no pixels")
+    } else if width < 16 || height < 16 {
+        Some("H.264 video needs at least 16 x 16 pixels")
     } else if width % 2 == 1 || height % 2 == 1 {
         Some("4:2:0 video needs an even width and height")
     } else if width.max(height) > 3840 || width.min(height) > 2160 {
@@ -309,7 +313,13 @@ fn check_pixels(width: u32, height: u32, got: usize) -> Result<(), VideoError> {
 
 /// RGB to BT.601 limited-range 4:2:0.
 pub fn rgb_to_yuv420(rgb: &[u8], width: u32, height: u32) -> Result<Yuv420, VideoError> {
-    check_size(width, height)?;
+    if width == 0 || height == 0 || width % 2 == 1 || height % 2 == 1 {
+        return Err(VideoError::Size {
+            width,
+            height,
+            why: "4:2:0 needs an even width and height",
+        });
+    }
     check_pixels(width, height, rgb.len())?;
     let mut yuv = Yuv420::new(width, height);
     rgb_to_yuv420_into(rgb, &mut yuv);

@@ -156,6 +156,7 @@ fn sizes_the_lane_cannot_carry_are_refused_with_the_reason() {
     let err = |r: Result<Encoder, VideoError>| r.err().map(|e| e.to_string()).unwrap_or_default();
     assert!(err(Encoder::new(321, 240, SETTINGS)).contains("even width and height"));
     assert!(err(Encoder::new(0, 240, SETTINGS)).contains("no pixels"));
+    assert!(err(Encoder::new(16, 12, SETTINGS)).contains("at least 16 x 16"));
     assert!(err(Encoder::new(4000, 240, SETTINGS)).contains("3840"));
     let mut encoder = Encoder::new(16, 16, SETTINGS).unwrap();
     let e = encoder.encode(&[0; 10]).unwrap_err().to_string();

@@ -427,11 +427,12 @@ impl StudyConfig {
         if let Err(e) = c.lane().check() {
             return bad(format!("cameras: {e}"));
         }
-        if c.rgb == deixis_video::RgbLane::H264 && (c.width % 2 == 1 || c.height % 2 == 1) {
-            return bad(format!(
-                "cameras: {} x {} with rgb = \"h264\" (4:2:0 video needs an even width and height; or rgb = \"raw\")",
-                c.width, c.height
-            ));
+        if c.rgb == deixis_video::RgbLane::H264 {
+            if let Err(e) = deixis_video::check_size(c.width, c.height) {
+                return bad(format!(
+                    "cameras: rgb = \"h264\" with {e} (or rgb = \"raw\")"
+                ));
+            }
         }
         for (key, v) in [
             ("speech.asr_error_native", config.speech.asr_error_native),

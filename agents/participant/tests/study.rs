@@ -27,6 +27,15 @@ fn small(
         .replace("width = 320", &format!("width = {width}"))
         .replace("height = 240", &format!("height = {}", width * 3 / 4))
         .replace("rate_hz = 15.0", &format!("rate_hz = {rate}"))
+        // Thumbnails smaller than H.264's 16 x 16 go as raw frames.
+        .replace(
+            "[cameras]\n",
+            if width * 3 / 4 < 16 {
+                "[cameras]\nrgb = \"raw\"\n"
+            } else {
+                "[cameras]\n"
+            },
+        )
         .replace(
             "targets_per_task = 3",
             &format!("targets_per_task = {targets}"),

@@ -504,6 +504,104 @@ fn the_camera_hosts_link_down_for_2_s_loses_nothing_unaccounted() {
     assert_accounted(&lab, &file);
 }
 
+/// Issue 42's lab at an eighth of real camera settings across an eighth of a 1 Gbit/s link:
+/// the camera host's three cameras at 320 x 240 and 15 Hz (RGB as H.264, depth raw) with the
+/// hand and scene agents beside them, the recorder, planner and Panda on other hosts, and the
+/// camera host's only link shaped to 125 Mbit/s (a token bucket, as a real link's rate). For
+/// 20 s nothing is lost at the recorder (every published message is in the file, no gap), and
+/// the cameras hold their rate there. Raw RGB would not fit: 3 cameras of 320 x 240 x 3 bytes
+/// at 15 Hz are 83 Mbit/s, with their depth 138 Mbit/s.
+#[test]
+fn the_cameras_cross_a_125_mbit_link_at_15_hz_with_nothing_lost() {
+    let _serial = SERIAL
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
+    let Some(net) = net_or_skip("s") else { return };
+    let (ns, link) = (net.ns("c"), net.host_link("c"));
+    let tc = |args: &[&str]| {
+        let out = Command::new("ip")
+            .args(["netns", "exec", &ns, "tc"])
+            .args(args)
+            .output()
+            .expect("tc runs");
+        assert!(
+            out.status.success(),
+            "tc {}: {}",
+            args.join(" "),
+            String::from_utf8_lossy(&out.stderr)
+        );
+        String::from_utf8_lossy(&out.stdout).to_string()
+    };
+    tc(&[
+        "qdisc", "add", "dev", &link, "root", "tbf", "rate", "125mbit", "burst", "128kb",
+        "latency", "100ms",
+    ]);
+    let dir = tempfile::tempdir().unwrap();
+    let lab = dir.path().join("lab.toml");
+    let text = lab_text(1, 7447).replace(
+        "args = [\"--width\", \"160\", \"--height\", \"120\", \"--rate-hz\", \"5\", \"--targets\", \"1\", \"--first-trial-after-s\", \"4\"]",
+        "args = [\"--width\", \"320\", \"--height\", \"240\", \"--rate-hz\", \"15\", \"--targets\", \"1\", \"--first-trial-after-s\", \"12\", \"--duration\", \"40\"]",
+    );
+    assert!(
+        text.contains("\"320\""),
+        "the participant's arguments were not replaced"
+    );
+    std::fs::write(&lab, text).unwrap();
+    let lab = LiveLab::start_lab(net, dir, lab);
+    lab.start_session();
+    let file = lab.finish_session();
+    let messages = common::messages(&file);
+    let gaps: u64 = recorder_meta(&file)["gaps"].parse().unwrap();
+    assert_eq!(gaps, 0, "frames lost across the link\n{}", lab.logs());
+    assert_accounted(&lab, &file);
+    let sent = tc(&["-s", "qdisc", "show", "dev", &link]);
+    let sent_bytes: u64 = sent
+        .split_whitespace()
+        .skip_while(|w| *w != "Sent")
+        .nth(1)
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no byte count in {sent}"));
+    for camera in 0..3 {
+        for lane in ["video", "depth"] {
+            let stamps: Vec<u64> = messages
+                .iter()
+                .filter(|(t, ..)| t.ends_with(&format!("/camera/{camera}/{lane}")))
+                .map(|(_, log, ..)| *log)
+                .collect();
+            let span_s = (stamps[stamps.len() - 1] - stamps[0]) as f64 / 1e9;
+            let rate = (stamps.len() - 1) as f64 / span_s;
+            let widest = stamps.windows(2).map(|w| w[1] - w[0]).max().unwrap_or(0);
+            eprintln!(
+                "camera/{camera}/{lane}: {} frames in {span_s:.1} s ({rate:.1} Hz), widest gap {:.0} ms",
+                stamps.len(),
+                widest as f64 / 1e6
+            );
+            assert!(
+                span_s > 12.0,
+                "camera/{camera}/{lane} for {span_s:.1} s only"
+            );
+            assert!(
+                rate > 14.0,
+                "camera/{camera}/{lane} at {rate:.1} Hz across the link\n{}",
+                lab.logs()
+            );
+        }
+    }
+    eprintln!(
+        "the camera host's link carried {:.1} MB, {:.1} Mbit/s over the session's {:.0} s",
+        sent_bytes as f64 / 1e6,
+        sent_bytes as f64 * 8.0 / 1e6 / session_seconds(&messages),
+        session_seconds(&messages)
+    );
+}
+
+/// Seconds from a session file's first message to its last.
+fn session_seconds(messages: &[(String, u64, u64, Vec<u8>)]) -> f64 {
+    let first = messages.iter().map(|m| m.1).min().unwrap_or(0);
+    let last = messages.iter().map(|m| m.1).max().unwrap_or(0);
+    (last - first) as f64 / 1e9
+}
+
 #[test]
 fn a_host_2_s_ahead_is_detected_recorded_and_loses_nothing() {
     let _serial = SERIAL

@@ -5,7 +5,7 @@
 //! - deixis's lane: OpenH264 (Cisco's source as the `openh264` crate builds it, no assembly),
 //!   Constrained Baseline, one quantiser, one thread, in process;
 //! - x264 (`veryfast`, `zerolatency`), SVT-AV1 (preset 10, realtime), libaom (`realtime`,
-//!   cpu-used 10) and rav1e (speed 10, low latency) through FFmpeg (PyPI's imageio-ffmpeg, a
+//!   cpu-used 8, the fastest FFmpeg takes) and rav1e (speed 10, low latency) through FFmpeg (PyPI's imageio-ffmpeg, a
 //!   static FFmpeg 9 build), each at a constant quality, their CPU time from FFmpeg's own
 //!   `-benchmark` report (user + system) less a copy-only run's (the raw frames' reading).
 //!
@@ -14,7 +14,8 @@
 //! natural image, a slow pan (2 px right and 1 px down a frame) of a 320 x 240 window over
 //! scikit-image's astronaut photograph at its own resolution (rendered frames compress
 //! unrealistically well). Quality is the mean and the worst per-frame PSNR of the Y plane
-//! against the frame encoded; size is against the raw RGB (3 bytes a pixel).
+//! against the frame encoded; size is against the raw RGB (3 bytes a pixel); CPU times are the
+//! medians of 3 rounds.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -42,6 +43,9 @@ pub struct VideoArgs {
     /// scikit-image's astronaut photograph (`just setup` takes it out of the wheel).
     #[arg(long)]
     photo: PathBuf,
+    /// Rounds over every codec: CPU times are the medians, sizes and quality the same in each.
+    #[arg(long, default_value_t = 3)]
+    rounds: usize,
 }
 
 /// A clip: its name and its frames' RGB, all one size.
@@ -168,6 +172,17 @@ fn summary(codec: &str, settings: &str, clip: &Clip, f: &Figures) -> serde_json:
     })
 }
 
+/// The runs' median encode and decode times; the bytes and quality of the first (every run
+/// encodes the same frames with the same settings).
+fn median_of(mut runs: Vec<Figures>) -> Figures {
+    let encode: Vec<f64> = runs.iter().map(|r| r.encode_s).collect();
+    let decode: Vec<f64> = runs.iter().map(|r| r.decode_s).collect();
+    let mut first = runs.swap_remove(0);
+    first.encode_s = crate::util::median(&encode);
+    first.decode_s = crate::util::median(&decode);
+    first
+}
+
 /// deixis's lane, in process: each camera's frames through its own encoder (a keyframe every
 /// 30 frames), then decoded.
 fn deixis_lane(clip: &Clip, sources: &[Yuv420], qp: u8, per_camera: usize) -> Figures {
@@ -225,8 +240,10 @@ fn run_ffmpeg(ffmpeg: &Path, args: &[String]) -> anyhow::Result<f64> {
         .args([
             "-hide_banner",
             "-nostdin",
+            "-nostats",
+            // Its -benchmark line is printed at info level.
             "-loglevel",
-            "error",
+            "info",
             "-benchmark",
         ])
         .args(args)
@@ -346,7 +363,10 @@ pub fn run(args: &VideoArgs) -> anyhow::Result<()> {
             .collect();
         let mut rows = serde_json::Map::new();
         for qp in [22u8, 26, 30] {
-            let f = deixis_lane(clip, &sources, qp, per_camera);
+            let runs: Vec<Figures> = (0..args.rounds.max(1))
+                .map(|_| deixis_lane(clip, &sources, qp, per_camera))
+                .collect();
+            let f = median_of(runs);
             rows.insert(
                 format!("openh264_qp{qp}"),
                 summary("openh264", &format!("deixis lane, qp {qp}"), clip, &f),
@@ -381,14 +401,14 @@ pub fn run(args: &VideoArgs) -> anyhow::Result<()> {
             ),
             (
                 "libaom",
-                "realtime, cpu-used 10, crf 35",
+                "realtime, cpu-used 8, crf 35",
                 vec![
                     "-c:v",
                     "libaom-av1",
                     "-usage",
                     "realtime",
                     "-cpu-used",
-                    "10",
+                    "8",
                     "-crf",
                     "35",
                 ],
@@ -415,9 +435,14 @@ pub fn run(args: &VideoArgs) -> anyhow::Result<()> {
         for (codec, settings, encoder, format, decoder) in peers {
             let mut e = encoder.clone();
             e.extend_from_slice(&gop);
-            match ffmpeg_lane(
-                &ffmpeg, &dir, clip, &sources, per_camera, format, &e, decoder,
-            ) {
+            let runs: anyhow::Result<Vec<Figures>> = (0..args.rounds.max(1))
+                .map(|_| {
+                    ffmpeg_lane(
+                        &ffmpeg, &dir, clip, &sources, per_camera, format, &e, decoder,
+                    )
+                })
+                .collect();
+            match runs.map(median_of) {
                 Ok(f) => {
                     rows.insert(codec.replace('-', "_"), summary(codec, settings, clip, &f));
                 }

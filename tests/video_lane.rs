@@ -88,9 +88,118 @@ fn a_frame_lost_on_the_bus_costs_the_rest_of_its_group_and_no_more() {
             shown.push(i);
         }
     }
-    // Frame 3 needs frame 2: it is counted lost, not shown decoded against frame 1.
+    // Frame 3 needs frame 2: it is not shown decoded against frame 1; both are counted lost.
     assert!(!shown.contains(&3) && shown.contains(&1) && shown.contains(&4));
-    assert_eq!(live.lost(), 1);
+    assert_eq!(live.lost(), 2);
+    // A frame lost just before a keyframe costs itself only.
+    let mut live = deixis_video::VideoFrames::new();
+    let shown = frames
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| *i != 1)
+        .filter(|(_, f)| live.push("0", f).unwrap().is_some())
+        .count();
+    assert_eq!((shown, live.lost()), (frames.len() - 1, 1));
+}
+
+/// Issue 42's review: `deixis view` decodes each video frame before it hands it to rerun, so a
+/// frame without its reference (a gap before it in its group) is left out and counted, not
+/// written into the .rrd; and a release that blurs faces says it left the video out.
+#[test]
+fn view_leaves_out_what_cannot_decode_and_a_blurring_release_says_the_video_went() {
+    let dir = common::scratch();
+    let input = Path::new(GOLDEN);
+    // The session less camera 0's second keyframe (its frame 2).
+    let gap = dir.path().join("gap.mcap");
+    let mut writer =
+        deixis_recordings::SessionWriter::create(&gap, deixis_recordings::WriteOptions::default())
+            .unwrap();
+    let mut video0 = 0;
+    for (topic, log, publish, data) in common::messages(input) {
+        let stream = topic.splitn(4, '/').nth(3).unwrap().to_string();
+        let kind = deixis_schemas::EventKind::of_stream(&stream).unwrap();
+        if stream == "camera/0/video" {
+            video0 += 1;
+            if video0 == 3 {
+                continue;
+            }
+        }
+        let seq = deixis_schemas::decode_envelope(&data).map_or(0, |e| e.seq);
+        writer
+            .write(
+                &topic,
+                deixis_recordings::ChannelClass::Known(kind),
+                &data,
+                log,
+                publish,
+                seq,
+            )
+            .unwrap();
+    }
+    writer.finish().unwrap();
+    let rrd = dir.path().join("gap.rrd");
+    let out = common::run(&[
+        "view",
+        gap.to_str().unwrap(),
+        "--save",
+        rrd.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let said = String::from_utf8_lossy(&out.stderr);
+    assert!(said.contains(": 1 camera frames left out"), "{said}");
+
+    // Released with faces to blur: the video cannot be, so it is left out, and said so.
+    let study = dir.path().join("study");
+    std::fs::create_dir_all(&study).unwrap();
+    std::fs::copy(input, study.join("p01-fetch-tools-m.mcap")).unwrap();
+    let keys = common::scratch();
+    let key = keys.path().join("release.key");
+    std::fs::write(&key, "a release key of the lab, 32 bytes").unwrap();
+    let release = dir.path().join("out/release");
+    let out = common::run(&[
+        "export",
+        study.to_str().unwrap(),
+        "--out",
+        release.to_str().unwrap(),
+        "--key",
+        key.to_str().unwrap(),
+        "--no-register",
+        "--blur-faces",
+    ]);
+    let said = String::from_utf8_lossy(&out.stdout).to_string();
+    assert!(
+        out.status.success(),
+        "{said}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let frames: usize = video_frames(input).values().map(Vec::len).sum();
+    assert!(
+        said.contains(&format!(
+            "{frames} compressed camera frames (the RGB video) left out"
+        )),
+        "{said}"
+    );
+    let manifest: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(release.join("manifest.json")).unwrap()).unwrap();
+    assert_eq!(manifest["unblurred_frames_left_out"], frames);
+    let datasheet = std::fs::read_to_string(release.join("DATASHEET.md")).unwrap();
+    assert!(
+        datasheet.contains(&format!(
+            "{frames} of them (the cameras' RGB video among them) were left out"
+        )),
+        "{datasheet}"
+    );
+    for file in common::walk(&release) {
+        if file.extension().is_some_and(|e| e == "mcap") {
+            assert!(!common::messages(&file)
+                .iter()
+                .any(|(t, ..)| t.ends_with("/video")));
+        }
+    }
 }
 
 #[test]

@@ -128,6 +128,9 @@ pub struct ExportSummary {
     pub scrubbed: u64,
     /// Faces blurred (with `--blur-faces`).
     pub faces_blurred: u64,
+    /// Compressed camera frames (H.264 video, JPEG/PNG images) left out because faces were to
+    /// be blurred and a compressed frame is not looked into (counted in `dropped_messages` too).
+    pub unblurred_frames_left_out: u64,
     /// Rows in all tables.
     pub table_rows: u64,
     /// Bytes in the release.
@@ -352,8 +355,18 @@ pub struct Manifest {
     /// without a register, `--no-register`).
     #[serde(default)]
     pub register_names: usize,
+    /// Compressed camera frames (the RGB video among them) left out because faces were to be
+    /// blurred and compressed frames are not blurred: a release made so has no RGB of those
+    /// cameras.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub unblurred_frames_left_out: u64,
     /// Every file of the release but this one → SHA-256.
     pub files: BTreeMap<String, String>,
+}
+
+#[allow(clippy::trivially_copy_pass_by_ref)] // serde's skip_serializing_if passes a reference
+fn is_zero(n: &u64) -> bool {
+    *n == 0
 }
 
 /// Hides the faces in one `rgb8` frame in place; how many it hid.
@@ -694,6 +707,7 @@ fn build(
             if blurring && kind != EventKind::CameraImage {
                 // A compressed frame cannot be looked into for faces: it is not released.
                 summary.dropped_messages += 1;
+                summary.unblurred_frames_left_out += 1;
                 continue;
             }
             let (payload, scrubbed) = if blurring {
@@ -853,6 +867,7 @@ fn build(
     manifest.studies = studies.into_iter().collect();
     manifest.withdrawn_sessions_left_out = summary.withdrawn_sessions;
     manifest.register_names = scrubber.len();
+    manifest.unblurred_frames_left_out = summary.unblurred_frames_left_out;
     std::fs::create_dir_all(building.join("tables")).map_err(|e| file_error(building, e))?;
     for (file, count) in rows.write(&building.join("tables"))? {
         summary.table_rows += count;

@@ -288,7 +288,7 @@ pub fn datasheet(m: &Manifest) -> String {
          programs; robot commands, which can be words for the person, go with transcripts); \
          hashes of prompts and audio re-keyed with the release key; the lab's operational \
          streams (supervisors, clocks) removed; metadata reduced to the study's own \
-         variables.\n- Dates {dates}.\n\n## Uses\n\n{TO_WRITE} tasks the dataset suits, and uses \
+         variables.\n- Dates {dates}.{unblurred}\n\n## Uses\n\n{TO_WRITE} tasks the dataset suits, and uses \
          it must not be put to.\n\n## Distribution\n\n{TO_WRITE} where it is published and under \
          which licence.\n\n## Maintenance\n\n{TO_WRITE} who maintains it, how errata and \
          withdrawals after release are handled.\n",
@@ -298,6 +298,16 @@ pub fn datasheet(m: &Manifest) -> String {
         studies = m.studies.join(", "),
         tasks = tasks.join(", "),
         withdrawn = m.withdrawn_sessions_left_out,
+        unblurred = if m.unblurred_frames_left_out == 0 {
+            String::new()
+        } else {
+            format!(
+                "\n- Faces were to be blurred, and compressed camera frames are not blurred by this \
+                 release: {} of them (the cameras' RGB video among them) were left out, so the \
+                 sessions hold no RGB from those cameras.",
+                m.unblurred_frames_left_out
+            )
+        },
         names = if m.register_names == 0 {
             "no participant register was given (`--no-register`): no name was scrubbed, and \
              names said in the sessions are in them."

@@ -235,6 +235,13 @@ pub fn run_export(args: &ExportArgs) -> anyhow::Result<ExitCode> {
         summary.bytes as f64 / 1e6,
         summary.withdrawn_sessions,
     );
+    if summary.unblurred_frames_left_out > 0 {
+        println!(
+            "{} compressed camera frames (the RGB video) left out: faces were to be blurred, and \
+             compressed frames are not blurred; the release holds no RGB of those cameras",
+            summary.unblurred_frames_left_out
+        );
+    }
     Ok(ExitCode::SUCCESS)
 }
 

@@ -153,19 +153,15 @@ impl VideoFrames {
     }
 
     /// `camera`'s next video frame as an `rgb8` image with the frame's envelope, or `None`
-    /// for a frame lost to a gap. An error for a frame that is not H.264 or does not decode
-    /// (that camera then waits for its next keyframe).
+    /// for a frame lost to a gap. An error for a frame that is not H.264, a stream that is not
+    /// Baseline (a profile with B-frames gives pictures out of order: refused, not shown as
+    /// the wrong frame), or a frame that does not decode (that camera then waits for its
+    /// next keyframe).
     pub fn push(
         &mut self,
         camera: &str,
         frame: &CompressedVideo,
     ) -> Result<Option<CameraImage>, VideoError> {
-        if frame.format != H264_FORMAT {
-            return Err(VideoError::Codec(format!(
-                "format {:?} is not {H264_FORMAT}",
-                frame.format
-            )));
-        }
         let lane = match self.cameras.entry(camera.to_string()) {
             std::collections::btree_map::Entry::Occupied(e) => e.into_mut(),
             std::collections::btree_map::Entry::Vacant(e) => e.insert(Lane {
@@ -175,10 +171,30 @@ impl VideoFrames {
             }),
         };
         let seq = frame.envelope.seq;
-        if lane.next_seq.is_some_and(|next| next != seq) {
+        if let Some(next) = lane.next_seq.filter(|next| *next != seq) {
+            // The frames missing are lost, and what follows them until a keyframe.
             lane.synced = false;
+            self.lost += seq.wrapping_sub(next).min(1 << 32);
         }
         lane.next_seq = Some(seq.wrapping_add(1));
+        if frame.format != H264_FORMAT {
+            lane.synced = false;
+            self.lost += 1;
+            return Err(VideoError::Stream(format!(
+                "format {:?} is not {H264_FORMAT}",
+                frame.format
+            )));
+        }
+        if let Some(profile) = crate::sps_profile(&frame.data) {
+            if profile != crate::BASELINE_PROFILE {
+                lane.synced = false;
+                self.lost += 1;
+                return Err(VideoError::Stream(format!(
+                    "H.264 profile {profile} (deixis reads Baseline, 66: frames in the order they \
+                     are sent, no B-frames)"
+                )));
+            }
+        }
         if crate::is_keyframe(&frame.data) {
             lane.synced = true;
         }

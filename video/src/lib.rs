@@ -58,6 +58,9 @@ pub enum VideoError {
     /// OpenH264 refused.
     #[error("openh264: {0}")]
     Codec(String),
+    /// Not a stream this lane reads.
+    #[error("{0}")]
+    Stream(String),
     /// The decoder produced no picture for a whole access unit.
     #[error("an access unit of {0} bytes decoded to no picture")]
     NoPicture(usize),
@@ -226,7 +229,7 @@ impl Decoder {
         let picture = self
             .inner
             .decode(access_unit)
-            .map_err(|e| VideoError::Codec(e.to_string()))?
+            .map_err(|e| VideoError::Codec(decoder_error(&e)))?
             .ok_or(VideoError::NoPicture(access_unit.len()))?;
         let (w, h) = picture.dimensions();
         let (sy, su, sv) = picture.strides();
@@ -248,6 +251,51 @@ impl Decoder {
         Ok((yuv.width, yuv.height, yuv420_to_rgb(&yuv)))
     }
 }
+
+/// OpenH264's decoding error in words (its `DECODING_STATE` bits), not the wrapper's debug text.
+fn decoder_error(e: &openh264::Error) -> String {
+    let text = e.to_string();
+    let code = text
+        .split("Native:")
+        .nth(1)
+        .and_then(|r| r.split(|c: char| !c.is_ascii_digit()).next())
+        .and_then(|n| n.parse::<u32>().ok());
+    let Some(code) = code else {
+        return text;
+    };
+    let names = [
+        (0x01, "the access unit is incomplete"),
+        (0x02, "a reference frame is missing"),
+        (0x04, "the bitstream is broken"),
+        (0x08, "a parameter set (SPS or PPS) is missing or wrong"),
+        (0x10, "its slices are broken"),
+        (0x20, "its reference list is broken"),
+        (0x100, "out of memory"),
+        (0x1000, "a feature OpenH264 does not decode"),
+    ];
+    let said: Vec<&str> = names
+        .iter()
+        .filter(|(bit, _)| code & bit != 0)
+        .map(|(_, name)| *name)
+        .collect();
+    if said.is_empty() {
+        format!("decoding failed (state {code:#x})")
+    } else {
+        format!("{} (state {code:#x})", said.join(", "))
+    }
+}
+
+/// The `profile_idc` of the first SPS in an access unit (66 Baseline, 77 Main, 100 High).
+pub fn sps_profile(annex_b: &[u8]) -> Option<u8> {
+    openh264::nal_units(annex_b).find_map(|nal| {
+        let header = nal.iter().position(|&b| b != 0)? + 1;
+        (nal.get(header)? & 0x1f == 7).then(|| nal.get(header + 1).copied())?
+    })
+}
+
+/// Baseline's `profile_idc`: the only profile whose frames come out in the order they go in
+/// (no B-frames), so one access unit is one picture, the one it says.
+pub const BASELINE_PROFILE: u8 = 66;
 
 /// A 4:2:0 picture with its planes packed (no row padding).
 #[derive(Clone, Debug, PartialEq, Eq)]

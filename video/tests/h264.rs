@@ -166,7 +166,15 @@ fn sizes_the_lane_cannot_carry_are_refused_with_the_reason() {
     );
     // Garbage is an error, not a panic.
     let mut decoder = Decoder::new().unwrap();
-    assert!(decoder.decode(&[0, 0, 0, 1, 0x65, 1, 2, 3]).is_err());
+    let e = decoder
+        .decode(&[0, 0, 0, 1, 0x65, 1, 2, 3])
+        .unwrap_err()
+        .to_string();
+    // In words, not the wrapper's debug text.
+    assert!(
+        e.starts_with("openh264: ") && !e.contains("Backtraces"),
+        "{e}"
+    );
     assert!(decoder.decode(&[]).is_err());
 }
 
@@ -261,6 +269,66 @@ fn ffmpeg_decodes_the_same_planes_at_any_thread_count() {
             );
         }
     }
+    // A stream with B-frames (x264's Main profile) gives its pictures out of order: refused,
+    // naming the profile, rather than shown as the wrong frames.
+    let raw = dir.path().join("frames.yuv");
+    let mut planes = Vec::new();
+    for f in &frames {
+        let yuv = rgb_to_yuv420(f, w, h).unwrap();
+        planes.extend_from_slice(&yuv.y);
+        planes.extend_from_slice(&yuv.u);
+        planes.extend_from_slice(&yuv.v);
+    }
+    std::fs::write(&raw, planes).unwrap();
+    let main = dir.path().join("main.h264");
+    let status = Command::new(&ffmpeg)
+        .args([
+            "-hide_banner",
+            "-loglevel",
+            "error",
+            "-f",
+            "rawvideo",
+            "-pix_fmt",
+            "yuv420p",
+        ])
+        .args(["-s", "320x240", "-i"])
+        .arg(&raw)
+        .args([
+            "-c:v",
+            "libx264",
+            "-profile:v",
+            "main",
+            "-bf",
+            "2",
+            "-g",
+            "4",
+            "-f",
+            "h264",
+            "-y",
+        ])
+        .arg(&main)
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let main = std::fs::read(&main).unwrap();
+    assert_eq!(deixis_video::sps_profile(&main), Some(77));
+    assert_eq!(deixis_video::sps_profile(&units[0]), Some(66));
+    let frame = deixis_schemas::CompressedVideo {
+        envelope: deixis_schemas::Envelope::default(),
+        timestamp: deixis_schemas::FoxgloveTime::default(),
+        frame_id: "camera_0".into(),
+        data: main,
+        format: "h264".into(),
+        intrinsics: deixis_schemas::Intrinsics::default(),
+    };
+    let e = deixis_video::VideoFrames::new()
+        .push("0", &frame)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("H.264 profile 77") && e.contains("no B-frames"),
+        "{e}"
+    );
     // ffmpeg reads the colour description the SPS carries.
     let probe = Command::new(&ffmpeg)
         .args(["-hide_banner", "-f", "h264", "-i"])

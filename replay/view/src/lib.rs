@@ -41,8 +41,8 @@ pub struct ViewStats {
     pub logged: u64,
     /// The entities logged to, by path.
     pub entities: std::collections::BTreeSet<String>,
-    /// Camera frames left out: they did not decode, or their pixels are not what their
-    /// fields say.
+    /// Camera frames left out: they did not decode, their pixels are not what their fields
+    /// say, or (video) a gap before them in their group left them without their reference.
     pub bad_frames: u64,
 }
 
@@ -76,6 +76,7 @@ pub fn log_session(
     let file = deixis_recordings::MappedFile::open(path).map_err(|e| e.to_string())?;
     let mut stats = ViewStats::default();
     let mut video_streams = std::collections::BTreeSet::new();
+    let mut video_frames = deixis_video::VideoFrames::new();
     let stream =
         mcap::MessageStream::new(file.bytes()).map_err(|e| format!("{}: {e}", path.display()))?;
     let text = |rec: &rerun::RecordingStream, entity: &str, t: String| {
@@ -147,13 +148,17 @@ pub fn log_session(
         if kind == Some(EventKind::CompressedVideo) {
             // The video lane as rerun's VideoStream: the same Annex B bytes, one sample a
             // frame, the codec once per camera (static), so the .rrd plays the recorded stream.
-            let Some(frame) = decode::<deixis_schemas::CompressedVideo>(&m.data)
-                .ok()
-                .filter(|f| f.format == deixis_schemas::H264_FORMAT)
-            else {
+            // Each frame is decoded first, as every reader of the lane does: one that does not
+            // decode, or that a gap before it in its group leaves without its reference, is
+            // left out and counted, not handed to the viewer.
+            let Ok(frame) = decode::<deixis_schemas::CompressedVideo>(&m.data) else {
                 stats.bad_frames += 1;
                 continue;
             };
+            if !matches!(video_frames.push(s, &frame), Ok(Some(_))) {
+                stats.bad_frames += 1;
+                continue;
+            }
             let entity = format!("{}/rgb", camera_entity(&frame.frame_id));
             if video_streams.insert(entity.clone()) {
                 let r = rec.log_static(

@@ -147,6 +147,7 @@ bench-replay:
 bench-lab-load:
     cargo build --release -p deixis -p deixis-bench
     "{{bench_bin}}" lab-load --out bench/results/lab-load.json
+    "{{bench_bin}}" lab-load --rgb h264 --depth rvl --out bench/results/lab-load-video.json
 
 # Replay from pixels and sound: a study with audio at 640x480 re-run through the recorded sensors,
 # landmarks=mediapipe, speech=whisper and both; time per session and the paper's measures.

@@ -78,7 +78,9 @@ fn image_chunks(path: &Path) -> Vec<Vec<u8>> {
         .values()
         .filter(|c| {
             c.schema.as_ref().is_some_and(|s| {
-                s.name == "foxglove.RawImage" || s.name == "foxglove.CompressedVideo"
+                s.name == "foxglove.RawImage"
+                    || s.name == "foxglove.CompressedVideo"
+                    || s.name == "foxglove.CompressedImage"
             })
         })
         .map(|c| c.id)
@@ -400,7 +402,8 @@ fn recorded_replayed_and_released_sessions_open_in_foxglove_3d() {
         "foxglove.CameraCalibration",
         "foxglove.FrameTransforms",
         "foxglove.SceneUpdate",
-        "foxglove.RawImage",
+        // The depth lane's RVL frames (a study's default; raw depth is foxglove.RawImage).
+        "foxglove.CompressedImage",
         "foxglove.CompressedVideo",
     ] {
         assert!(report.contains(schema), "{report}");

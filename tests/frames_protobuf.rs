@@ -211,6 +211,30 @@ fn video_frames_read_with_mcaps_protobuf_reader_and_foxgloves_schemas() {
         assert_eq!(got["data"], hex(&want.data), "{topic}: H.264 bytes");
         assert_eq!(got["seq"], want.envelope.seq);
     }
+    // The depth lane (the default `depth = "rvl"`): `foxglove.CompressedImage` in RVL's format,
+    // every frame's bytes as recorded, read through Foxglove's schema.
+    let schema = &read["schemas"]["foxglove.CompressedImage"];
+    assert_eq!(schema["missing"], serde_json::json!([]));
+    let recorded: Vec<(String, deixis_schemas::CompressedImage)> =
+        common::messages(std::path::Path::new(session))
+            .into_iter()
+            .filter(|(topic, ..)| topic.ends_with("/compressed_depth"))
+            .map(|(topic, .., data)| (topic, deixis_schemas::decode(&data).unwrap()))
+            .collect();
+    let got: Vec<&serde_json::Value> = read["frames"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|f| f["format"] == deixis_schemas::RVL_FORMAT)
+        .collect();
+    assert!(recorded.len() >= 3 * 10, "{} depth frames", recorded.len());
+    assert_eq!(got.len(), recorded.len(), "every depth frame read");
+    for ((topic, want), got) in recorded.iter().zip(got) {
+        assert_eq!(got["topic"], topic.as_str());
+        assert_eq!(got["frame_id"], want.frame_id.as_str());
+        assert_eq!(got["data"], hex(&want.data), "{topic}: RVL bytes");
+        assert_eq!(got["seq"], want.envelope.seq);
+    }
 }
 
 /// A camera frame on the wire is its pixels and a few hundred bytes, not a third more.

@@ -57,7 +57,7 @@ fn a_ros1_bag_and_a_ros2_mcap_import_into_sessions_that_replay() {
         dir.path(),
         // Raw frames: what a ROS lab's camera driver publishes (sensor_msgs/Image).
         &one_trial_study("old", 8, "fetch_tools", (320, 240, 2.0), "audio = true\n")
-            .replace("[cameras]\n", "[cameras]\nrgb = \"raw\"\n"),
+            .replace("[cameras]\n", "[cameras]\nrgb = \"raw\"\ndepth = \"raw\"\n"),
     );
     let original = messages(&study.join("p01-fetch-tools-n.mcap"));
     let frames: Vec<(String, CameraImage)> = original

@@ -562,7 +562,7 @@ fn the_cameras_cross_a_125_mbit_link_at_15_hz_with_nothing_lost() {
         .and_then(|n| n.parse().ok())
         .unwrap_or_else(|| panic!("no byte count in {sent}"));
     for camera in 0..3 {
-        for lane in ["video", "depth"] {
+        for lane in ["video", "compressed_depth"] {
             let stamps: Vec<u64> = messages
                 .iter()
                 .filter(|(t, ..)| t.ends_with(&format!("/camera/{camera}/{lane}")))

@@ -317,7 +317,7 @@ fn a_study_is_released_with_consent_pseudonyms_no_names_and_tables() {
     assert!(
         !p2.keys()
             .any(|s| s.ends_with("/rgb") || s.ends_with("/video"))
-            && p2.contains_key("camera/0/depth")
+            && p2.contains_key("camera/0/compressed_depth")
     );
     assert!(!p3.contains_key("speech/words") && p3.contains_key("camera/0/video"));
     // Issue 43: what P03 said leaves in no field of theirs: not the trial markers' `said`,

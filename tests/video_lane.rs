@@ -3,6 +3,7 @@
 //! the live agents' decoder (deixis_video::VideoFrames, what the landmark and scene agents run)
 //! and `deixis frame` (a seek: decoded from its group's keyframe) agree pixel for pixel, the
 //! session says how its video was encoded, and a raw-lane study still records `rgb8` frames.
+//! The depth lane likewise: RVL depth is the raw lane's millimetres to every reader.
 
 mod common;
 
@@ -249,4 +250,84 @@ fn the_session_records_its_encoder_and_a_raw_study_records_rgb8() {
     assert!(!out.status.success());
     let said = String::from_utf8_lossy(&out.stderr);
     assert!(said.contains("even width and height"), "{said}");
+}
+
+/// The depth lane end to end: a study on the RVL lane (the default) and the same study on the
+/// raw lane record the same millimetres, the hand and scene agents that read them publish the
+/// same events, and `deixis frame --depth` shows the same picture; each session says its lane.
+#[test]
+fn rvl_depth_and_raw_depth_are_the_same_millimetres_to_every_reader() {
+    let dir = common::scratch();
+    let config = common::one_trial_study("depth", 3, "fetch_tools", (64, 48, 2.0), "");
+    for lane in ["rvl", "raw"] {
+        std::fs::create_dir_all(dir.path().join(lane)).unwrap();
+    }
+    let rvl =
+        common::generate_study(&dir.path().join("rvl"), &config).join("p01-fetch-tools-n.mcap");
+    let raw = common::generate_study(
+        &dir.path().join("raw"),
+        &config.replace("[cameras]\n", "[cameras]\ndepth = \"raw\"\n"),
+    )
+    .join("p01-fetch-tools-n.mcap");
+    let (rvl_messages, raw_messages) = (common::messages(&rvl), common::messages(&raw));
+    let depth_of = |messages: &[(String, u64, u64, Vec<u8>)], suffix: &str| -> Vec<CameraImage> {
+        messages
+            .iter()
+            .filter(|(t, ..)| t.ends_with(suffix))
+            .map(|(t, .., data)| {
+                if t.ends_with("/compressed_depth") {
+                    let frame: deixis_schemas::CompressedImage =
+                        deixis_schemas::decode(data).unwrap();
+                    assert_eq!(frame.format, deixis_schemas::RVL_FORMAT);
+                    deixis_video::rvl::decompress(&frame).unwrap()
+                } else {
+                    deixis_schemas::decode(data).unwrap()
+                }
+            })
+            .collect()
+    };
+    assert!(!rvl_messages.iter().any(|(t, ..)| t.ends_with("/depth")));
+    for camera in ["0", "1", "2"] {
+        let from_rvl = depth_of(&rvl_messages, &format!("/camera/{camera}/compressed_depth"));
+        let from_raw = depth_of(&raw_messages, &format!("/camera/{camera}/depth"));
+        assert!(from_rvl.len() >= 10, "{} depth frames", from_rvl.len());
+        assert_eq!(from_rvl.len(), from_raw.len());
+        for (a, b) in from_rvl.iter().zip(&from_raw) {
+            assert_eq!(a.timestamp, b.timestamp);
+            assert!(a.data == b.data, "camera {camera}: other millimetres");
+        }
+        let seek = |path: &Path| frame(path, camera, true, Pick::Index(3)).unwrap();
+        let (a, b) = (seek(&rvl), seek(&raw));
+        assert!(a.topic.ends_with("/compressed_depth") && b.topic.ends_with("/depth"));
+        assert!(a.image.rgb == b.image.rgb, "deixis frame --depth differs");
+    }
+    // What the agents that read depth made of it: the same events on both lanes.
+    let events = |messages: &[(String, u64, u64, Vec<u8>)], suffix: &str| -> Vec<Vec<u8>> {
+        messages
+            .iter()
+            .filter(|(t, ..)| t.ends_with(suffix))
+            .map(|(.., data)| data.clone())
+            .collect()
+    };
+    for suffix in [
+        "/hand/state",
+        "/scene/objects",
+        "/plan/program",
+        "/study/trial",
+    ] {
+        let (a, b) = (events(&rvl_messages, suffix), events(&raw_messages, suffix));
+        assert!(!a.is_empty(), "no {suffix}");
+        assert!(a == b, "{suffix} differs between the depth lanes");
+    }
+    let metadata = |path: &Path| {
+        deixis_recordings::info(path)
+            .unwrap()
+            .metadata
+            .into_iter()
+            .find(|(name, _)| name == deixis_recordings::SESSION_METADATA)
+            .map(|(_, m)| m["camera/depth"].clone())
+            .unwrap()
+    };
+    assert!(metadata(&rvl).starts_with("rvl: lossless"));
+    assert_eq!(metadata(&raw), "raw 16UC1");
 }

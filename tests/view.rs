@@ -99,19 +99,41 @@ fn view_saves_an_rrd_of_a_session() {
             "{video}"
         );
         assert_eq!(video["codec"].as_u64(), Some(0x6176_6331), "{video}");
-        let mut hash = <sha2::Sha256 as sha2::Digest>::new();
-        for f in &frames {
-            sha2::Digest::update(&mut hash, &f.data);
-        }
-        let hex = sha2::Digest::finalize(hash)
+        assert_eq!(
+            video["sha256"].as_str(),
+            Some(sha256(frames.iter().map(|f| f.data.as_slice())).as_str()),
+            "{video}"
+        );
+        // The depth is the recorded RVL, as rerun's EncodedDepthImage: every frame a blob,
+        // byte for byte, its media type RVL's.
+        let depth = format!("{cam}/depth");
+        assert!(
+            kinds(&depth).contains(&"EncodedDepthImage".into()),
+            "{depth}: {:?}",
+            kinds(&depth)
+        );
+        let blobs: Vec<deixis_schemas::CompressedImage> = recorded
             .iter()
-            .fold(String::new(), |mut out, b| {
-                use std::fmt::Write as _;
-                let _ = write!(out, "{b:02x}");
-                out
-            });
-        assert_eq!(video["sha256"].as_str(), Some(hex.as_str()), "{video}");
-        assert!(kinds(&format!("{cam}/depth")).contains(&"DepthImage".into()));
+            .filter(|(topic, ..)| topic.ends_with(&format!("/camera/{id}/compressed_depth")))
+            .map(|(.., data)| deixis_schemas::decode(data).unwrap())
+            .collect();
+        let encoded = &back["depth"][&depth];
+        assert_eq!(
+            encoded["blobs"].as_u64(),
+            Some(blobs.len() as u64),
+            "{encoded}"
+        );
+        assert!(!blobs.is_empty());
+        assert_eq!(
+            encoded["media_types"],
+            serde_json::json!(["application/rvl"]),
+            "{encoded}"
+        );
+        assert_eq!(
+            encoded["sha256"].as_str(),
+            Some(sha256(blobs.iter().map(|b| b.data.as_slice())).as_str()),
+            "{encoded}"
+        );
         let values = &back["cameras"][&cam];
         let at: Vec<f64> = values["Transform3D:translation"]
             .as_array()
@@ -160,6 +182,21 @@ fn view_saves_an_rrd_of_a_session() {
     );
     let out = run(&["view", session]);
     assert_eq!(out.status.code(), Some(2));
+}
+
+/// The SHA-256 of these byte strings one after another, in hex.
+fn sha256<'a>(parts: impl Iterator<Item = &'a [u8]>) -> String {
+    let mut hash = <sha2::Sha256 as sha2::Digest>::new();
+    for part in parts {
+        sha2::Digest::update(&mut hash, part);
+    }
+    sha2::Digest::finalize(hash)
+        .iter()
+        .fold(String::new(), |mut out, b| {
+            use std::fmt::Write as _;
+            let _ = write!(out, "{b:02x}");
+            out
+        })
 }
 
 /// An outside review's find: a frame whose sizes say 4 Gi x 4 Gi panicked rerun's image

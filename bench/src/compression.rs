@@ -43,8 +43,11 @@ enum Lane {
     /// JSON with base64 pixels (recordings made before protobuf frames).
     Json,
     /// The RGB as H.264 (`foxglove.CompressedVideo`, deixis-video's default settings: qp 26,
-    /// a keyframe a second) and the depth as protobuf `RawImage`: what a study records now.
+    /// a keyframe a second) and the depth as protobuf `RawImage`.
     Video,
+    /// The RGB as H.264 and the depth as lossless RVL (`foxglove.CompressedImage`): what a
+    /// study records now.
+    VideoRvl,
 }
 
 /// One camera's RGB and depth events of a frame set.
@@ -76,7 +79,7 @@ fn events(
             intrinsics,
         };
         match lane {
-            Lane::Protobuf | Lane::Video => deixis_schemas::encode(&image),
+            Lane::Protobuf | Lane::Video | Lane::VideoRvl => deixis_schemas::encode(&image),
             Lane::Json => serde_json::to_vec(&image).unwrap_or_default(),
         }
     };
@@ -132,7 +135,13 @@ fn frame_sets(lane: Lane, frames: usize, noisy: bool) -> anyhow::Result<(Vec<Fra
             }
             let topic = |stream: &str| deixis_schemas::Key::topic("bench", "c", stream);
             let streams = deixis_schemas::streams::CAMERA_VIDEO;
-            if let Lane::Video = lane {
+            let envelope = || Envelope {
+                source: "bench".into(),
+                seq: k as u64,
+                stamp_ns: at,
+                ..Envelope::default()
+            };
+            if matches!(lane, Lane::Video | Lane::VideoRvl) {
                 let mut frame = video.encode(
                     &camera.id,
                     at,
@@ -140,17 +149,31 @@ fn frame_sets(lane: Lane, frames: usize, noisy: bool) -> anyhow::Result<(Vec<Fra
                     camera.intrinsics,
                     &rgb,
                 )?;
-                frame.envelope = Envelope {
-                    source: "bench".into(),
-                    seq: k as u64,
-                    stamp_ns: at,
-                    ..Envelope::default()
-                };
+                frame.envelope = envelope();
                 set.push((
                     topic(streams.of(&camera.id).name()),
                     EventKind::CompressedVideo,
                     deixis_schemas::encode(&frame),
                 ));
+            }
+            if let Lane::VideoRvl = lane {
+                let mut frame = deixis_video::rvl::compressed(
+                    at,
+                    &format!("camera_{}", camera.id),
+                    camera.intrinsics,
+                    &depth,
+                )?;
+                frame.envelope = envelope();
+                set.push((
+                    topic(
+                        deixis_schemas::streams::CAMERA_COMPRESSED_DEPTH
+                            .of(&camera.id)
+                            .name(),
+                    ),
+                    EventKind::CompressedDepth,
+                    deixis_schemas::encode(&frame),
+                ));
+                continue;
             }
             let [rgb, depth] = events(lane, camera, rgb, &depth, k as u64, at);
             if !matches!(lane, Lane::Video) {
@@ -210,6 +233,7 @@ pub fn run(args: &CompressionArgs) -> anyhow::Result<()> {
         ("protobuf", Lane::Protobuf),
         ("json", Lane::Json),
         ("video", Lane::Video),
+        ("video_rvl", Lane::VideoRvl),
     ];
     for ((kind, noisy), (lane_name, lane)) in [("rendered", false), ("noisy", true)]
         .into_iter()
@@ -269,7 +293,7 @@ pub fn run(args: &CompressionArgs) -> anyhow::Result<()> {
         "cameras": 3,
         "width": 640,
         "height": 480,
-        "streams": "rgb8 and 16UC1 depth per camera, as protobuf foxglove.RawImage and as the JSON of older recordings (base64); and the video lane: RGB as H.264 foxglove.CompressedVideo (qp 26, a keyframe a second), depth as protobuf foxglove.RawImage",
+        "streams": "rgb8 and 16UC1 depth per camera, as protobuf foxglove.RawImage and as the JSON of older recordings (base64); the video lane: RGB as H.264 foxglove.CompressedVideo (qp 26, a keyframe a second), depth as protobuf foxglove.RawImage; and video_rvl, the lanes a study records now: RGB as H.264 and depth as lossless RVL in foxglove.CompressedImage",
         "rounds": args.rounds,
         "frames": rows,
     });

@@ -6,7 +6,8 @@
 //! - zstd level 1 on row deltas (each pixel minus its left neighbour, wrapping);
 //! - 16-bit grayscale PNG (the png crate, its fast setting);
 //! - RVL (Wilson 2017: run lengths of zeros, then zigzag deltas in 3-bit nibble codes), in ROS's
-//!   `compressedDepth` framing, encoded here and decoded by rerun's own decoder (`re_rvl`).
+//!   `compressedDepth` framing, encoded by deixis's depth lane (`deixis_video::rvl`) and decoded
+//!   by rerun's own decoder (`re_rvl`).
 //!
 //! Every decoded frame is compared with its original: a codec that is not exact fails the run.
 
@@ -133,77 +134,9 @@ fn unpng16(bytes: &[u8]) -> anyhow::Result<Vec<u16>> {
         .collect())
 }
 
-/// RVL's nibble writer: 3 value bits and a continue bit a nibble, eight nibbles a
-/// little-endian 32-bit word, the first nibble in the word's top bits.
-struct Nibbles {
-    out: Vec<u8>,
-    word: u32,
-    count: u32,
-}
-
-impl Nibbles {
-    fn push(&mut self, nibble: u32) {
-        self.word = (self.word << 4) | nibble;
-        self.count += 1;
-        if self.count == 8 {
-            self.out.extend_from_slice(&self.word.to_le_bytes());
-            self.word = 0;
-            self.count = 0;
-        }
-    }
-
-    fn vle(&mut self, mut value: u32) {
-        loop {
-            let low = value & 0x7;
-            value >>= 3;
-            if value == 0 {
-                self.push(low);
-                return;
-            }
-            self.push(low | 0x8);
-        }
-    }
-
-    fn finish(mut self) -> Vec<u8> {
-        if self.count > 0 {
-            self.word <<= 4 * (8 - self.count);
-            self.out.extend_from_slice(&self.word.to_le_bytes());
-        }
-        self.out
-    }
-}
-
-/// RVL in ROS's `compressedDepth` framing: a config header (format 0 and two quantisation
-/// floats, zero for 16UC1), the resolution, then the nibble stream.
-fn rvl(d: &Depth) -> Vec<u8> {
-    let mut out = Vec::with_capacity(d.mm.len());
-    out.extend_from_slice(&0_i32.to_le_bytes());
-    out.extend_from_slice(&0_f32.to_le_bytes());
-    out.extend_from_slice(&0_f32.to_le_bytes());
-    out.extend_from_slice(&d.width.to_le_bytes());
-    out.extend_from_slice(&d.height.to_le_bytes());
-    let mut nibbles = Nibbles {
-        out,
-        word: 0,
-        count: 0,
-    };
-    let (mut i, mut previous) = (0, 0_i32);
-    let px = &d.mm;
-    while i < px.len() {
-        let zeros = px[i..].iter().take_while(|v| **v == 0).count();
-        i += zeros;
-        let nonzeros = px[i..].iter().take_while(|v| **v != 0).count();
-        nibbles.vle(zeros as u32);
-        nibbles.vle(nonzeros as u32);
-        for &v in &px[i..i + nonzeros] {
-            let delta = i32::from(v) - previous;
-            previous = i32::from(v);
-            // Zigzag: small deltas of either sign to small codes.
-            nibbles.vle(((delta << 1) ^ (delta >> 31)) as u32);
-        }
-        i += nonzeros;
-    }
-    nibbles.finish()
+/// RVL in ROS's `compressedDepth` framing: deixis's depth lane encoder (deixis-video).
+fn rvl(d: &Depth) -> anyhow::Result<Vec<u8>> {
+    Ok(deixis_video::rvl::encode(d.width, d.height, &d.mm)?)
 }
 
 fn unrvl(bytes: &[u8]) -> anyhow::Result<Vec<u16>> {
@@ -222,7 +155,7 @@ fn codecs() -> [(&'static str, Encode, Decode); 4] {
         ("zstd1", zstd_plain, unzstd_plain),
         ("zstd1_row_deltas", zstd_deltas, unzstd_deltas),
         ("png16_fast", png16, |b, _| unpng16(b)),
-        ("rvl", |d| Ok(rvl(d)), |b, _| unrvl(b)),
+        ("rvl", rvl, |b, _| unrvl(b)),
     ]
 }
 
@@ -308,7 +241,7 @@ mod tests {
         ];
         for mm in cases {
             let d = depth(2, mm);
-            assert_eq!(unrvl(&rvl(&d)).unwrap(), d.mm);
+            assert_eq!(unrvl(&rvl(&d).unwrap()).unwrap(), d.mm);
         }
     }
 

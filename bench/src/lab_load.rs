@@ -42,6 +42,12 @@ pub struct LabLoadArgs {
     /// Camera frame rate, Hz.
     #[arg(long, default_value_t = 30)]
     rate_hz: u32,
+    /// The cameras' RGB lane: raw (rgb8 frames) or h264 (video).
+    #[arg(long, value_parser = ["raw", "h264"], default_value = "raw")]
+    rgb: String,
+    /// The cameras' depth lane: raw (16UC1 frames) or rvl (lossless RVL).
+    #[arg(long, value_parser = ["raw", "rvl"], default_value = "raw")]
+    depth: String,
 }
 
 /// Microphone chunks a second (20 ms of 16 kHz mono each).
@@ -89,7 +95,7 @@ pub fn run(args: &LabLoadArgs) -> anyhow::Result<()> {
         .map(|r| {
             r.recorded
                 .iter()
-                .filter(|(t, _)| t.ends_with("/rgb"))
+                .filter(|(t, _)| t.ends_with("/rgb") || t.ends_with("/video"))
                 .map(|(_, n)| *n)
                 .sum::<u64>() as f64
         })
@@ -123,9 +129,11 @@ pub fn run(args: &LabLoadArgs) -> anyhow::Result<()> {
     };
     let result = serde_json::json!({
         "command": "just bench-lab-load",
+        "rgb_lane": args.rgb,
+        "depth_lane": args.depth,
         "what": format!(
-            "deixis agent fake-sensors (3 RGB-D cameras {}x{} at {} Hz, calibrations, hands per camera, hand state, utterances, gestures) + deixis agent panda (robot state 100 Hz, tf, 3D) + a 16 kHz microphone in 20 ms chunks -> deixis record, over loopback, {} s a round",
-            args.width, args.height, args.rate_hz, args.seconds
+            "deixis agent fake-sensors (3 RGB-D cameras {}x{} at {} Hz, RGB {}, depth {}, calibrations, hands per camera, hand state, utterances, gestures) + deixis agent panda (robot state 100 Hz, tf, 3D) + a 16 kHz microphone in 20 ms chunks -> deixis record, over loopback, {} s a round",
+            args.width, args.height, args.rate_hz, args.rgb, args.depth, args.seconds
         ),
         "rounds": args.rounds,
         "camera_frames_expected_per_camera": frames_expected,
@@ -208,6 +216,7 @@ fn one_round(
         .args(["--width", &args.width.to_string()])
         .args(["--height", &args.height.to_string()])
         .args(["--rate-hz", &args.rate_hz.to_string()])
+        .args(["--rgb", &args.rgb, "--depth", &args.depth])
         .args(["--frames", &frames.to_string(), "--wait-for-recorder", "20"])
         .args(names)
         .stdout(Stdio::piped())
@@ -323,7 +332,9 @@ fn camera_rate(file: &std::path::Path) -> anyhow::Result<f64> {
     let (mut first, mut last, mut n) = (u64::MAX, 0_u64, 0_u64);
     for message in mcap::MessageStream::new(map.bytes())? {
         let message = message?;
-        if message.channel.topic.ends_with("/camera/0/rgb") {
+        if message.channel.topic.ends_with("/camera/0/rgb")
+            || message.channel.topic.ends_with("/camera/0/video")
+        {
             first = first.min(message.log_time);
             last = last.max(message.log_time);
             n += 1;

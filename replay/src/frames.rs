@@ -4,14 +4,16 @@
 //!
 //! A camera recorded on the video lane (`camera/<id>/video`) is decoded from its group's
 //! keyframe to the frame wanted, through the same decoder and colour matrix the live agents
-//! use (deixis-video), so a frame read here is the frame they saw.
+//! use (deixis-video), so a frame read here is the frame they saw. Depth on the RVL lane
+//! (`camera/<id>/compressed_depth`) decodes to the millimetres the camera made.
 
 use std::path::Path;
 
 use deixis_panda::render::Image;
 use deixis_recordings::MappedFile;
 use deixis_schemas::{
-    decode, streams, CameraImage, CompressedVideo, Key, DEPTH_ENCODING, RGB_ENCODING,
+    decode, streams, CameraImage, CompressedImage, CompressedVideo, Key, DEPTH_ENCODING,
+    RGB_ENCODING,
 };
 
 use crate::rerun::ReplayError;
@@ -82,7 +84,7 @@ pub fn frame(path: &Path, camera: &str, depth: bool, pick: Pick) -> Result<Frame
     }
     let file = MappedFile::open(path)?;
     let stream = if depth {
-        streams::CAMERA_DEPTH.of(camera).name().to_string()
+        depth_stream(path, camera)?
     } else {
         rgb_stream(path, camera)?
     };
@@ -133,8 +135,20 @@ pub fn frame(path: &Path, camera: &str, depth: bool, pick: Pick) -> Result<Frame
 }
 
 fn picture(path: &Path, index: usize, message: &mcap::Message<'_>) -> Result<Frame, ReplayError> {
-    let image: CameraImage = decode(&message.data)
-        .map_err(|e| input(path, format!("{}: {e}", message.channel.topic)))?;
+    let bad = |e: String| {
+        input(
+            path,
+            format!("{}: frame {index}: {e}", message.channel.topic),
+        )
+    };
+    let compressed_depth = Key::stream_of(&message.channel.topic)
+        .is_some_and(|s| streams::CAMERA_COMPRESSED_DEPTH.id_of(s).is_some());
+    let image: CameraImage = if compressed_depth {
+        let frame: CompressedImage = decode(&message.data).map_err(|e| bad(e.to_string()))?;
+        deixis_video::rvl::decompress(&frame).map_err(|e| bad(e.to_string()))?
+    } else {
+        decode(&message.data).map_err(|e| bad(e.to_string()))?
+    };
     let (w, h) = (image.width as usize, image.height as usize);
     let rgb: Vec<u8> = match image.encoding.as_str() {
         RGB_ENCODING if Some(image.data.len()) == w.checked_mul(h * 3) => image.data,
@@ -280,6 +294,24 @@ fn rgb_stream(path: &Path, camera: &str) -> Result<String, ReplayError> {
         video
     } else {
         streams::CAMERA_RGB.of(camera).name().to_string()
+    })
+}
+
+/// The stream of a camera's depth in this file: its RVL lane if the file has one, else its raw
+/// frames.
+fn depth_stream(path: &Path, camera: &str) -> Result<String, ReplayError> {
+    let rvl = streams::CAMERA_COMPRESSED_DEPTH
+        .of(camera)
+        .name()
+        .to_string();
+    let has_rvl = deixis_recordings::info(path)?
+        .channels
+        .iter()
+        .any(|c| Key::stream_of(&c.topic) == Some(rvl.as_str()));
+    Ok(if has_rvl {
+        rvl
+    } else {
+        streams::CAMERA_DEPTH.of(camera).name().to_string()
     })
 }
 

@@ -110,7 +110,13 @@ fn replay_is_byte_identical_and_diffs_per_trial() {
         let mut v: Vec<_> = mcap::MessageStream::new(bytes)
             .unwrap()
             .map(Result::unwrap)
-            .filter(|m| m.channel.topic.ends_with("/rgb") || m.channel.topic.ends_with("/depth"))
+            .filter(|m| {
+                let t = &m.channel.topic;
+                t.ends_with("/rgb")
+                    || t.ends_with("/video")
+                    || t.ends_with("/depth")
+                    || t.ends_with("/compressed_depth")
+            })
             .map(|m| (m.log_time, m.channel.topic.clone(), m.data.to_vec()))
             .collect();
         v.sort();
@@ -148,7 +154,10 @@ fn image_channels(summary: &mcap::Summary) -> Vec<u16> {
         .channels
         .values()
         .filter(|c| {
-            c.topic.ends_with("/rgb") || c.topic.ends_with("/video") || c.topic.ends_with("/depth")
+            c.topic.ends_with("/rgb")
+                || c.topic.ends_with("/video")
+                || c.topic.ends_with("/depth")
+                || c.topic.ends_with("/compressed_depth")
         })
         .map(|c| c.id)
         .collect()

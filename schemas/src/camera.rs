@@ -143,7 +143,8 @@ pub struct CompressedImage {
     pub timestamp: FoxgloveTime,
     /// Optical frame of the camera (Foxglove field).
     pub frame_id: String,
-    /// Image format (Foxglove field): `jpeg` or `png`.
+    /// Image format (Foxglove field): `jpeg` or `png`, or `16UC1; compressedDepth rvl` for
+    /// the depth lane's RVL.
     pub format: String,
     /// Compressed bytes, base64 in JSON (Foxglove field).
     #[serde(with = "crate::codec::base64_bytes")]
@@ -177,6 +178,10 @@ pub struct CompressedVideo {
     /// Intrinsics of the camera that took the frame.
     pub intrinsics: Intrinsics,
 }
+
+/// `CompressedImage.format` of the depth lane: 16-bit millimetres as RVL in ROS's
+/// `compressedDepth` framing (the string ROS's `compressed_depth_image_transport` writes).
+pub const RVL_FORMAT: &str = "16UC1; compressedDepth rvl";
 
 /// Foxglove's `CompressedVideo.format` of H.264.
 pub const H264_FORMAT: &str = "h264";

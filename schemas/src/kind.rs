@@ -95,6 +95,7 @@ impl EventKind {
             EventKind::CameraImage
                 | EventKind::DepthImage
                 | EventKind::CompressedImage
+                | EventKind::CompressedDepth
                 | EventKind::CompressedVideo
         )
     }
@@ -142,6 +143,11 @@ mod tests {
             EventKind::of_stream("camera/2/depth"),
             Some(EventKind::DepthImage)
         );
+        assert_eq!(
+            EventKind::of_stream("camera/2/compressed_depth"),
+            Some(EventKind::CompressedDepth)
+        );
+        assert!(EventKind::CompressedDepth.is_image() && EventKind::CompressedDepth.is_protobuf());
         assert_eq!(
             EventKind::of_stream("robot/state"),
             Some(EventKind::RobotState)

@@ -26,7 +26,7 @@ mod study;
 
 pub use camera::{
     Calibration, CameraCalibration, CameraImage, CompressedImage, CompressedVideo, FoxgloveTime,
-    Intrinsics, Pose, DEPTH_ENCODING, H264_FORMAT, RGB_ENCODING,
+    Intrinsics, Pose, DEPTH_ENCODING, H264_FORMAT, RGB_ENCODING, RVL_FORMAT,
 };
 pub use codec::{decode, decode_envelope, encode, validate, DecodeError};
 pub use consent::{AgentKind, Consent, UnknownAgentKind};

@@ -409,6 +409,11 @@ table! {
         by [Participant, FakeSensors], to [Hand, Scene], Drop, Data, Session, latched false,
         { envelope: Always, timestamp: Depth, frame_id: Depth, width: Depth, height: Depth,
           encoding: Depth, step: Depth, data: Depth, intrinsics: Depth };
+    /// A camera's depth frames as RVL (the lossless depth lane; deixis-video).
+    CAMERA_COMPRESSED_DEPTH(family) / CompressedDepth: crate::CompressedImage = "camera/*/compressed_depth" as "foxglove.CompressedImage",
+        by [Participant, FakeSensors], to [Hand, Scene], Drop, Data, Session, latched false,
+        { envelope: Always, timestamp: Depth, frame_id: Depth, format: Depth, data: Depth,
+          intrinsics: Depth };
     /// A camera's compressed frames (imported sessions).
     CAMERA_COMPRESSED(family) / CompressedImage: crate::CompressedImage = "camera/*/compressed" as "foxglove.CompressedImage",
         by [], to [], Drop, Data, Session, latched false,

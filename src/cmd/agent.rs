@@ -88,6 +88,10 @@ pub struct ParticipantArgs {
     /// camera/<id>/rgb) (default: the study's, h264 unless it says).
     #[arg(long, value_parser = ["h264", "raw"])]
     rgb: Option<String>,
+    /// Camera depth lane: rvl (lossless RVL on camera/<id>/compressed_depth) or raw (16UC1
+    /// frames on camera/<id>/depth) (default: the study's, rvl unless it says).
+    #[arg(long, value_parser = ["rvl", "raw"])]
+    depth: Option<String>,
     /// Targets in this session (default: the study's).
     #[arg(long)]
     targets: Option<u32>,
@@ -287,6 +291,14 @@ pub struct FakeSensorsArgs {
     /// Seed of the sensor noise.
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// Camera RGB lane: raw (rgb8 frames on camera/<id>/rgb, the load generator's default) or
+    /// h264 (video on camera/<id>/video, deixis-video's default settings).
+    #[arg(long, value_parser = ["raw", "h264"], default_value = "raw")]
+    rgb: String,
+    /// Camera depth lane: raw (16UC1 frames on camera/<id>/depth, the load generator's
+    /// default) or rvl (lossless RVL on camera/<id>/compressed_depth).
+    #[arg(long, value_parser = ["raw", "rvl"], default_value = "raw")]
+    depth: String,
     /// Study name (key expressions deixis/<study>/<session>/...).
     #[arg(long)]
     study: Option<String>,
@@ -457,6 +469,11 @@ fn participant(args: &ParticipantArgs) -> anyhow::Result<ExitCode> {
         Some(_) => config.cameras.rgb = deixis_video::RgbLane::H264,
         None => {}
     }
+    match args.depth.as_deref() {
+        Some("raw") => config.cameras.depth = deixis_video::DepthLane::Raw,
+        Some(_) => config.cameras.depth = deixis_video::DepthLane::Rvl,
+        None => {}
+    }
     if config.cameras.rgb == deixis_video::RgbLane::H264 {
         if let Err(e) = deixis_video::check_size(config.cameras.width, config.cameras.height) {
             anyhow::bail!("the h264 lane with {e} (or --rgb raw)");
@@ -569,6 +586,11 @@ fn fake_sensors(args: &FakeSensorsArgs) -> anyhow::Result<ExitCode> {
         args.width > 0 && args.height > 0 && args.width <= 4096 && args.height <= 4096,
         "--width and --height must be 1..=4096"
     );
+    if args.rgb == "h264" {
+        if let Err(e) = deixis_video::check_size(args.width, args.height) {
+            anyhow::bail!("--rgb h264 with {e}");
+        }
+    }
     let config = args.bus.resolve()?;
     let stop = stop_on_signals()?;
     let (study, session_name) = names(args.study.as_ref(), args.session.as_ref(), &config);
@@ -594,6 +616,9 @@ fn fake_sensors(args: &FakeSensorsArgs) -> anyhow::Result<ExitCode> {
         height: args.height,
         rate_hz: args.rate_hz,
         frames: args.frames,
+        video: (args.rgb == "h264")
+            .then(|| deixis_video::LaneConfig::default().settings(args.rate_hz)),
+        rvl_depth: args.depth == "rvl",
         ..FakeSensorsConfig::default()
     })));
     let stats = driver.run(&stop, args.duration.map(Duration::from_secs_f64))?;

@@ -21,6 +21,27 @@ pub enum RgbLane {
     Raw,
 }
 
+/// How a camera's depth travels and rests.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum DepthLane {
+    /// RVL (lossless) on `camera/<id>/compressed_depth` (the default).
+    #[default]
+    Rvl,
+    /// Raw `16UC1` frames on `camera/<id>/depth`.
+    Raw,
+}
+
+impl DepthLane {
+    /// What a session records of the lane (`camera/depth` metadata).
+    pub fn describe(self) -> &'static str {
+        match self {
+            DepthLane::Rvl => "rvl: lossless 16UC1 millimetres, ROS compressedDepth framing",
+            DepthLane::Raw => "raw 16UC1",
+        }
+    }
+}
+
 /// A camera lane's settings as a config file gives them (`[cameras]` of a study, a lab's
 /// cameras): the lane and, for video, the keyframe interval and quantiser.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -28,6 +49,8 @@ pub enum RgbLane {
 pub struct LaneConfig {
     /// `h264` (default) or `raw`.
     pub rgb: RgbLane,
+    /// `rvl` (default) or `raw`.
+    pub depth: DepthLane,
     /// Seconds between keyframes at most (a late subscriber or a seek starts within it).
     pub keyframe_interval_s: f64,
     /// H.264 quantiser, 0 (best) to 51.
@@ -38,6 +61,7 @@ impl Default for LaneConfig {
     fn default() -> Self {
         Self {
             rgb: RgbLane::H264,
+            depth: DepthLane::Rvl,
             keyframe_interval_s: 1.0,
             qp: crate::DEFAULT_QP,
         }

@@ -12,12 +12,14 @@
 //! - **Colour**: BT.601 (SMPTE 170M) limited range, 4:2:0 with each chroma sample the rounded
 //!   mean of its 2 x 2 pixels, in integer arithmetic both ways ([`rgb_to_yuv420`],
 //!   [`yuv420_to_rgb`]); the SPS says so in its VUI, so an outside decoder converts alike.
+//! - **Depth** goes lossless as RVL ([`rvl`]): the decoded millimetres are the camera's.
 //! - **Decoding** is bit-exact by the standard: the same bytes give the same YUV planes in every
 //!   consumer, live or in a replay (tested against ffmpeg's decoder in tests/ffmpeg.rs).
 
 mod lane;
+pub mod rvl;
 
-pub use lane::{LaneConfig, RgbLane, VideoFrames, VideoPublisher};
+pub use lane::{DepthLane, LaneConfig, RgbLane, VideoFrames, VideoPublisher};
 
 use openh264::decoder::{Decoder as OhDecoder, DecoderConfig};
 use openh264::encoder::{

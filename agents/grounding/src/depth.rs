@@ -1,6 +1,22 @@
 //! Depth images (`16UC1`, millimetres, little-endian, 0 = no reading).
 
-use deixis_schemas::CameraImage;
+use deixis_runtime::Incoming;
+use deixis_schemas::{streams, CameraImage, CompressedImage};
+
+/// The depth image of a `camera/<id>/depth` message (raw `16UC1`) or a
+/// `camera/<id>/compressed_depth` one (RVL, decoded to the same `16UC1` image), with the
+/// reason when it does not decode.
+pub fn depth_image(input: &Incoming) -> Result<CameraImage, String> {
+    if streams::CAMERA_COMPRESSED_DEPTH
+        .id_of(&input.stream)
+        .is_some()
+    {
+        let frame: CompressedImage = input.decode().map_err(|e| e.to_string())?;
+        deixis_video::rvl::decompress(&frame).map_err(|e| e.to_string())
+    } else {
+        input.decode().map_err(|e| e.to_string())
+    }
+}
 
 /// A borrowed view of a depth image.
 #[derive(Clone, Copy, Debug)]

@@ -16,9 +16,9 @@ use std::collections::BTreeMap;
 use deixis_runtime::{Component, ComponentError, Context, Incoming};
 use deixis_schemas::{streams, EventKind};
 use deixis_schemas::{
-    ArrowPrimitive, Calibration, CameraHands, CameraImage, Color, Envelope, FoxgloveDuration,
-    FoxglovePose, Gesture, Hand2D, Hand3D, HandState, Handedness, PointingRay, Quaternion,
-    SceneEntity, SceneUpdate, LANDMARK_COUNT,
+    ArrowPrimitive, Calibration, CameraHands, Color, Envelope, FoxgloveDuration, FoxglovePose,
+    Gesture, Hand2D, Hand3D, HandState, Handedness, PointingRay, Quaternion, SceneEntity,
+    SceneUpdate, LANDMARK_COUNT,
 };
 use nalgebra::Vector3;
 
@@ -554,7 +554,7 @@ impl HandAgent {
             let Some(image) = self
                 .depth
                 .get(camera_id)
-                .and_then(|m| m.decode::<CameraImage>().ok())
+                .and_then(|m| crate::depth::depth_image(m).ok())
                 .filter(|i| i.timestamp.to_ns() == stamp)
             else {
                 // No depth for this frame: the hand is not lifted from this camera.
@@ -733,6 +733,7 @@ impl Component for HandAgent {
         vec![
             streams::CALIBRATION.subscription(),
             streams::CAMERA_DEPTH.subscription(),
+            streams::CAMERA_COMPRESSED_DEPTH.subscription(),
             streams::CAMERA_HANDS.subscription(),
         ]
     }
@@ -753,7 +754,7 @@ impl Component for HandAgent {
             return Ok(());
         };
         match kind {
-            EventKind::DepthImage => {
+            EventKind::DepthImage | EventKind::CompressedDepth => {
                 self.depth.insert(camera.to_string(), input.clone());
             }
             EventKind::CameraHands => {

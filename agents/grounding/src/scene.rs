@@ -521,6 +521,7 @@ impl Component for SceneAgent {
         vec![
             streams::CALIBRATION.subscription(),
             streams::CAMERA_DEPTH.subscription(),
+            streams::CAMERA_COMPRESSED_DEPTH.subscription(),
             streams::CAMERA_RGB.subscription(),
             streams::CAMERA_VIDEO.subscription(),
             streams::DETECTOR_OBJECTS.subscription(),
@@ -554,7 +555,10 @@ impl Component for SceneAgent {
         }
         let Some((
             camera,
-            kind @ (EventKind::DepthImage | EventKind::CameraImage | EventKind::CompressedVideo),
+            kind @ (EventKind::DepthImage
+            | EventKind::CompressedDepth
+            | EventKind::CameraImage
+            | EventKind::CompressedVideo),
         )) = EventKind::of_camera_stream(&input.stream)
         else {
             return Ok(());
@@ -586,10 +590,18 @@ impl Component for SceneAgent {
         }
         let image: CameraImage = match decoded {
             Some(image) => image,
+            None if kind == EventKind::CompressedDepth => crate::depth::depth_image(input)
+                .map_err(|e| {
+                    self.problems += 1;
+                    ComponentError::new(
+                        "scene",
+                        format!("{} message {}: {e}", input.stream, input.envelope.seq),
+                    )
+                })?,
             None => input.decode().map_err(bad)?,
         };
         let stamp = image.timestamp.to_ns();
-        let store = if kind == EventKind::DepthImage {
+        let store = if matches!(kind, EventKind::DepthImage | EventKind::CompressedDepth) {
             &mut self.depth
         } else {
             &mut self.rgb

@@ -33,6 +33,10 @@ pub struct CameraConfig {
     /// (`rgb8` frames on `camera/<id>/rgb`).
     #[serde(default)]
     pub rgb: deixis_video::RgbLane,
+    /// The depth lane: `rvl` (the default; lossless RVL on `camera/<id>/compressed_depth`) or
+    /// `raw` (`16UC1` frames on `camera/<id>/depth`).
+    #[serde(default)]
+    pub depth: deixis_video::DepthLane,
     /// Seconds between H.264 keyframes at most.
     #[serde(default = "default_keyframe_interval_s")]
     pub keyframe_interval_s: f64,
@@ -54,6 +58,7 @@ impl CameraConfig {
     pub fn lane(&self) -> deixis_video::LaneConfig {
         deixis_video::LaneConfig {
             rgb: self.rgb,
+            depth: self.depth,
             keyframe_interval_s: self.keyframe_interval_s,
             qp: self.qp,
         }
@@ -697,6 +702,9 @@ pub fn session_participant(
         participant =
             participant.with_video(config.cameras.lane().settings(config.cameras.rate_hz));
     }
+    if config.cameras.depth == deixis_video::DepthLane::Rvl {
+        participant = participant.with_rvl_depth();
+    }
     if config.speech.audio {
         let index = person.pseudonym[1..]
             .parse::<usize>()
@@ -781,6 +789,10 @@ fn session(
     meta.insert(
         "camera/rgb".to_string(),
         config.cameras.lane().describe(config.cameras.rate_hz),
+    );
+    meta.insert(
+        "camera/depth".to_string(),
+        config.cameras.depth.describe().to_string(),
     );
     meta.extend(config.consent.metadata(&person.pseudonym));
     if let Err(e) = writer.metadata(deixis_recordings::SESSION_METADATA, &meta) {

@@ -29,6 +29,12 @@ pub struct FakeSensorsConfig {
     pub frames: Option<u64>,
     /// Seconds between utterances.
     pub utterance_every_s: f64,
+    /// The cameras' RGB as H.264 on `camera/<id>/video` with these settings (`None`: raw
+    /// `rgb8` frames on `camera/<id>/rgb`).
+    pub video: Option<deixis_video::H264Settings>,
+    /// The cameras' depth as lossless RVL on `camera/<id>/compressed_depth` (`false`: raw
+    /// `16UC1` frames on `camera/<id>/depth`).
+    pub rvl_depth: bool,
 }
 
 impl Default for FakeSensorsConfig {
@@ -40,6 +46,8 @@ impl Default for FakeSensorsConfig {
             rate_hz: 30.0,
             frames: None,
             utterance_every_s: 4.0,
+            video: None,
+            rvl_depth: false,
         }
     }
 }
@@ -53,6 +61,8 @@ pub struct FakeSensors {
     depth: Vec<u8>,
     /// One row's noise.
     noise: Vec<u8>,
+    /// The cameras' encoders (the video lane).
+    encoders: Option<deixis_video::VideoPublisher>,
 }
 
 const TOKEN_FRAME: u64 = 0;
@@ -61,12 +71,13 @@ impl FakeSensors {
     /// A generator with this configuration.
     pub fn new(config: FakeSensorsConfig) -> Self {
         Self {
-            config,
             frame: 0,
             started_ns: 0,
             rgb: Vec::new(),
             depth: Vec::new(),
             noise: Vec::new(),
+            encoders: config.video.map(deixis_video::VideoPublisher::new),
+            config,
         }
     }
 
@@ -143,7 +154,7 @@ impl FakeSensors {
         points
     }
 
-    fn publish_frame(&mut self, ctx: &mut Context<'_>) {
+    fn publish_frame(&mut self, ctx: &mut Context<'_>) -> Result<(), ComponentError> {
         let stamp = ctx.now_ns();
         let t = (stamp - self.started_ns) as f64 / 1e9;
         let intrinsics = self.intrinsics();
@@ -161,10 +172,26 @@ impl FakeSensors {
                 data,
                 intrinsics,
             };
-            let rgb = image(RGB_ENCODING, intrinsics.width * 3, self.rgb.clone());
+            if let Some(encoders) = &mut self.encoders {
+                let video = encoders
+                    .encode(&camera.to_string(), stamp, &frame_id, intrinsics, &self.rgb)
+                    .map_err(|e| {
+                        ComponentError::new("fake-sensors", format!("camera {camera}: {e}"))
+                    })?;
+                ctx.publish(streams::CAMERA_VIDEO.of(camera), video);
+            } else {
+                let rgb = image(RGB_ENCODING, intrinsics.width * 3, self.rgb.clone());
+                ctx.publish(streams::CAMERA_RGB.of(camera), rgb);
+            }
             let depth = image(DEPTH_ENCODING, intrinsics.width * 2, self.depth.clone());
-            ctx.publish(streams::CAMERA_RGB.of(camera), rgb);
-            ctx.publish(streams::CAMERA_DEPTH.of(camera), depth);
+            if self.config.rvl_depth {
+                let rvl = deixis_video::rvl::compress(&depth).map_err(|e| {
+                    ComponentError::new("fake-sensors", format!("camera {camera}: {e}"))
+                })?;
+                ctx.publish(streams::CAMERA_COMPRESSED_DEPTH.of(camera), rvl);
+            } else {
+                ctx.publish(streams::CAMERA_DEPTH.of(camera), depth);
+            }
             let mut landmarks = [Landmark2D::default(); LANDMARK_COUNT];
             for (i, l) in landmarks.iter_mut().enumerate() {
                 *l = Landmark2D {
@@ -233,6 +260,7 @@ impl FakeSensors {
                 },
             );
         }
+        Ok(())
     }
 }
 
@@ -286,7 +314,7 @@ impl Component for FakeSensors {
         if self.finished() {
             return Ok(());
         }
-        self.publish_frame(ctx);
+        self.publish_frame(ctx)?;
         self.frame += 1;
         // Schedule from the start time, not from now, so the rate does not drift.
         ctx.set_timer(self.started_ns + self.frame * self.period_ns(), TOKEN_FRAME);
@@ -333,6 +361,74 @@ mod tests {
             .collect();
         assert_eq!(rgb[1] - rgb[0], 33_333_333);
         assert_eq!(rgb.len(), 150);
+    }
+
+    #[test]
+    fn the_video_lane_sends_h264_in_place_of_raw_rgb() {
+        let mut sim = SimDriver::new(1, 0);
+        let config = FakeSensorsConfig {
+            width: 32,
+            height: 24,
+            frames: Some(4),
+            video: Some(deixis_video::H264Settings::for_rate(30.0)),
+            ..FakeSensorsConfig::default()
+        };
+        sim.add(Box::new(FakeSensors::new(config))).unwrap();
+        let mut out = Vec::new();
+        sim.run_until(u64::MAX, &mut |m| out.push(m.clone()));
+        assert!(!out.iter().any(|m| m.stream.ends_with("/rgb")));
+        let video: Vec<deixis_schemas::CompressedVideo> = out
+            .iter()
+            .filter(|m| m.stream == "camera/0/video")
+            .map(|m| deixis_schemas::decode(&m.payload).unwrap())
+            .collect();
+        assert_eq!(video.len(), 4);
+        assert!(deixis_video::is_keyframe(&video[0].data));
+        let mut frames = deixis_video::VideoFrames::new();
+        for v in &video {
+            let image = frames.push("0", v).unwrap().unwrap();
+            assert_eq!((image.width, image.height), (32, 24));
+        }
+    }
+
+    #[test]
+    fn the_depth_lane_sends_rvl_that_decodes_to_the_raw_frames() {
+        let depth = |rvl_depth: bool| {
+            let mut sim = SimDriver::new(1, 0);
+            let config = FakeSensorsConfig {
+                width: 32,
+                height: 24,
+                frames: Some(3),
+                rvl_depth,
+                ..FakeSensorsConfig::default()
+            };
+            sim.add(Box::new(FakeSensors::new(config))).unwrap();
+            let mut out = Vec::new();
+            sim.run_until(u64::MAX, &mut |m| out.push(m.clone()));
+            out
+        };
+        let raw: Vec<CameraImage> = depth(false)
+            .iter()
+            .filter(|m| m.stream == "camera/1/depth")
+            .map(|m| deixis_schemas::decode(&m.payload).unwrap())
+            .collect();
+        let rvl = depth(true);
+        assert!(!rvl.iter().any(|m| m.stream.ends_with("/depth")));
+        let decoded: Vec<CameraImage> = rvl
+            .iter()
+            .filter(|m| m.stream == "camera/1/compressed_depth")
+            .map(|m| {
+                let frame: deixis_schemas::CompressedImage =
+                    deixis_schemas::decode(&m.payload).unwrap();
+                assert!(frame.data.len() < raw[0].data.len());
+                deixis_video::rvl::decompress(&frame).unwrap()
+            })
+            .collect();
+        assert_eq!(decoded.len(), 3);
+        for (a, b) in raw.iter().zip(&decoded) {
+            assert_eq!(a.data, b.data);
+            assert_eq!(a.timestamp, b.timestamp);
+        }
     }
 
     #[test]

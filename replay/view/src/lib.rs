@@ -178,6 +178,26 @@ pub fn log_session(
             log(entity, r)?;
             continue;
         }
+        if kind == Some(EventKind::CompressedDepth) {
+            // The RVL lane as rerun's EncodedDepthImage: the recorded bytes, which rerun
+            // decodes itself; a frame is logged only once it decodes here to its camera's size.
+            let Some(frame) = decode::<deixis_schemas::CompressedImage>(&m.data)
+                .ok()
+                .filter(|f| deixis_video::rvl::decompress(f).is_ok())
+            else {
+                stats.bad_frames += 1;
+                continue;
+            };
+            let entity = format!("{}/depth", camera_entity(&frame.frame_id));
+            let r = rec.log(
+                entity.as_str(),
+                &rerun::EncodedDepthImage::new(frame.data)
+                    .with_media_type(rerun::components::MediaType::rvl())
+                    .with_meter(1000.0),
+            );
+            log(entity, r)?;
+            continue;
+        }
         let logged = if matches!(kind, Some(EventKind::CameraImage | EventKind::DepthImage)) {
             let Some(img) = decode::<CameraImage>(&m.data)
                 .ok()

@@ -194,6 +194,7 @@ pub struct Participant {
     voice: Option<Voice>,
     /// The cameras' H.264 encoders (`None`: raw RGB frames).
     video: Option<deixis_video::VideoPublisher>,
+    rvl_depth: bool,
     mic: Option<Microphone>,
 }
 
@@ -266,6 +267,7 @@ impl Participant {
             pedal: false,
             voice: None,
             video: None,
+            rvl_depth: false,
             mic: None,
         };
         participant.refresh_static(true);
@@ -298,6 +300,13 @@ impl Participant {
     /// frames on `camera/<id>/rgb`.
     pub fn with_video(mut self, settings: deixis_video::H264Settings) -> Self {
         self.video = Some(deixis_video::VideoPublisher::new(settings));
+        self
+    }
+
+    /// Its cameras' depth as lossless RVL on `camera/<id>/compressed_depth` (deixis-video)
+    /// instead of raw `16UC1` frames on `camera/<id>/depth`.
+    pub fn with_rvl_depth(mut self) -> Self {
+        self.rvl_depth = true;
         self
     }
 

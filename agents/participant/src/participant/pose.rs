@@ -297,10 +297,6 @@ impl Participant {
                 data,
                 intrinsics: k,
             };
-            let mut depth = Vec::with_capacity(frame.depth_mm.len() * 2);
-            for d in &frame.depth_mm {
-                depth.extend_from_slice(&d.to_le_bytes());
-            }
             if let Some(video) = &mut self.video {
                 let frame_id = format!("camera_{}", cam.id);
                 let encoded = video
@@ -315,10 +311,23 @@ impl Participant {
                     image(RGB_ENCODING, k.width * 3, frame.rgb),
                 );
             }
-            ctx.publish(
-                streams::CAMERA_DEPTH.of(&cam.id),
-                image(DEPTH_ENCODING, k.width * 2, depth),
-            );
+            if self.rvl_depth {
+                let frame_id = format!("camera_{}", cam.id);
+                let rvl = deixis_video::rvl::compressed(now, &frame_id, k, &frame.depth_mm)
+                    .map_err(|e| {
+                        ComponentError::new("participant", format!("camera {}: {e}", cam.id))
+                    })?;
+                ctx.publish(streams::CAMERA_COMPRESSED_DEPTH.of(&cam.id), rvl);
+            } else {
+                let mut depth = Vec::with_capacity(frame.depth_mm.len() * 2);
+                for d in &frame.depth_mm {
+                    depth.extend_from_slice(&d.to_le_bytes());
+                }
+                ctx.publish(
+                    streams::CAMERA_DEPTH.of(&cam.id),
+                    image(DEPTH_ENCODING, k.width * 2, depth),
+                );
+            }
             // Foxglove's 3D panel places the images through the camera's calibration, sent
             // beside each image as ROS does with camera_info.
             ctx.publish(

@@ -179,6 +179,7 @@ fn certs_and_acl_are_made_from_the_lab_file() {
         .iter()
         .all(|k| !k.contains("camera")));
     assert!(keys_of("hand-receive").contains(&"deixis/sec/*/camera/*/depth".to_string()));
+    assert!(keys_of("hand-receive").contains(&"deixis/sec/*/camera/*/compressed_depth".to_string()));
     assert_eq!(keys_of("recorder-record"), vec!["deixis/**"]);
     let everything = rules
         .iter()

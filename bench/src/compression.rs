@@ -1,8 +1,9 @@
 //! Frame bytes and image-lane compression (`just bench-compression`): what a frame set is on
 //! the bus, and what none, lz4 and zstd level 1 cost and save on the frames a recorder stores,
 //! for each encoding of a frame: Foxglove's protobuf (what deixis sends and records) and the
-//! JSON with base64 pixels of recordings made before, and the video lane a study records now
-//! (RGB as H.264, depth raw). The frames: the default study's scene
+//! JSON with base64 pixels of recordings made before, the video lane (RGB as H.264, depth raw)
+//! and the lanes a study records now (RGB as H.264, depth as RVL). The frames: the default
+//! study's scene
 //! seen by its 3 cameras at 640 x 480 (RGB and depth) with a pointing arm sweeping over it, as
 //! rendered, and with camera-like noise (Gaussian, 3 levels per colour channel, 4 mm of depth).
 //! Each option writes the same frames through the session writer; the figures are the writer's

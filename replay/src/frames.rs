@@ -47,7 +47,7 @@ fn input(path: &Path, reason: String) -> ReplayError {
     }
 }
 
-/// The camera ids of a recording (from its channels), sorted.
+/// The camera ids of a recording (from its RGB, video and depth channels), sorted.
 pub fn cameras(path: &Path) -> Result<Vec<String>, ReplayError> {
     let info = deixis_recordings::info(path)?;
     let mut ids: Vec<String> = info
@@ -58,6 +58,8 @@ pub fn cameras(path: &Path) -> Result<Vec<String>, ReplayError> {
             streams::CAMERA_RGB
                 .id_of(stream)
                 .or_else(|| streams::CAMERA_VIDEO.id_of(stream))
+                .or_else(|| streams::CAMERA_DEPTH.id_of(stream))
+                .or_else(|| streams::CAMERA_COMPRESSED_DEPTH.id_of(stream))
                 .map(str::to_string)
         })
         .collect();

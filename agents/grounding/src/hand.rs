@@ -541,7 +541,10 @@ impl HandAgent {
         }
     }
 
-    fn process(&mut self, ctx: &mut Context<'_>, stamp: u64) {
+    /// Lifts, fuses and publishes the frame set at `stamp`. A depth frame that does not decode
+    /// (a corrupt RVL stream, pixels that are not its sizes) is this agent's error, naming the
+    /// message; a camera with no depth at this stamp is not lifted.
+    fn process(&mut self, ctx: &mut Context<'_>, stamp: u64) -> Result<(), ComponentError> {
         let sets = std::mem::take(&mut self.pending);
         let mut images = Vec::new();
         for (camera_id, hands) in &sets {
@@ -551,23 +554,30 @@ impl HandAgent {
             if hands.hands.is_empty() {
                 continue;
             }
-            let Some(image) = self
-                .depth
-                .get(camera_id)
-                .and_then(|m| crate::depth::depth_image(m).ok())
-                .filter(|i| i.timestamp.to_ns() == stamp)
-            else {
+            let Some(message) = self.depth.get(camera_id) else {
                 // No depth for this frame: the hand is not lifted from this camera.
                 self.problems += 1;
                 continue;
             };
+            let unusable = |e: String| {
+                ComponentError::new(
+                    "hand",
+                    format!("{} message {}: {e}", message.stream, message.envelope.seq),
+                )
+            };
+            let image = crate::depth::depth_image(message).map_err(unusable)?;
+            DepthView::new(&image).map_err(unusable)?;
+            if image.timestamp.to_ns() != stamp {
+                self.problems += 1;
+                continue;
+            }
             images.push((ci, image, hands));
         }
         let mut views = Vec::new();
         for (ci, image, hands) in &images {
-            match DepthView::new(image) {
-                Ok(view) => views.push((*ci, view, *hands)),
-                Err(_) => self.problems += 1,
+            // Checked above.
+            if let Ok(view) = DepthView::new(image) {
+                views.push((*ci, view, *hands));
             }
         }
         let observations: Vec<(usize, &DepthView<'_>, &Hand2D)> = views
@@ -653,6 +663,7 @@ impl HandAgent {
             self.moving.remove(&side);
             self.track(ctx, side, "none", 1.0, stamp, 0.0);
         }
+        Ok(())
     }
 
     /// Follows one hand's label over frames: a label held for [`STABLE_FRAMES`] is announced
@@ -768,11 +779,11 @@ impl Component for HandAgent {
                     .is_some_and(|h| h.frame_stamp_ns != stamp)
                 {
                     let prev = self.pending.values().next().map_or(0, |h| h.frame_stamp_ns);
-                    self.process(ctx, prev);
+                    self.process(ctx, prev)?;
                 }
                 self.pending.insert(camera.to_string(), hands);
                 if !self.cameras.is_empty() && self.pending.len() >= self.cameras.len() {
-                    self.process(ctx, stamp);
+                    self.process(ctx, stamp)?;
                 }
             }
             _ => {}

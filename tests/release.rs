@@ -133,6 +133,29 @@ fn plant(path: &Path, name: &str) {
     std::fs::rename(&planted, path).unwrap();
 }
 
+/// The study of [`STUDY`] with its first participant only, generated into `dir/study`.
+fn one_participant_study(dir: &Path) -> std::path::PathBuf {
+    let study = dir.join("study");
+    let config = dir.join("study.toml");
+    std::fs::write(
+        &config,
+        STUDY
+            .replace("participants = 4", "participants = 1")
+            .replace("native_speakers = 4", "native_speakers = 1"),
+    )
+    .unwrap();
+    let o = run(&[
+        "study",
+        "generate",
+        "--config",
+        config.to_str().unwrap(),
+        "--out",
+        study.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    study
+}
+
 /// `deixis export STUDY --out OUT --key KEY` and more.
 fn export(study: &Path, out: &Path, key: &Path, more: &[&str]) -> std::process::Output {
     let mut args = vec![
@@ -596,24 +619,7 @@ fn a_release_key_is_kept_out_of_the_releases_folder() {
 #[test]
 fn a_study_without_a_register_is_refused_unless_told() {
     let dir = scratch();
-    let study = dir.path().join("study");
-    let config = dir.path().join("study.toml");
-    std::fs::write(
-        &config,
-        STUDY
-            .replace("participants = 4", "participants = 1")
-            .replace("native_speakers = 4", "native_speakers = 1"),
-    )
-    .unwrap();
-    let o = run(&[
-        "study",
-        "generate",
-        "--config",
-        config.to_str().unwrap(),
-        "--out",
-        study.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let study = one_participant_study(dir.path());
     std::fs::remove_file(study.join("register.toml")).unwrap();
     let key = dir.path().join("k");
     std::fs::write(&key, "a release key of the lab, 32 bytes").unwrap();
@@ -781,5 +787,68 @@ fn a_face_in_a_camera_stream_is_blurred_in_the_release() {
         out.status.success(),
         "{}",
         String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+/// Issue 42's depth lane, fail closed: a released session whose RVL depth frame no longer
+/// decodes (cut short, its protobuf intact) is not valid, and validate names the message.
+#[test]
+fn validate_refuses_a_depth_frame_that_does_not_decode() {
+    let dir = scratch();
+    let study = one_participant_study(dir.path());
+    let key = dir.path().join("k");
+    std::fs::write(&key, "a release key of the lab, 32 bytes").unwrap();
+    let release = dir.path().join("out/release");
+    let o = export(&study, &release, &key, &[]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = run(&["validate", release.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stdout));
+    let session = walk(&release)
+        .into_iter()
+        .find(|p| p.extension().is_some_and(|e| e == "mcap"))
+        .unwrap();
+    // The session rewritten with its fourth depth frame's RVL cut to 28 bytes.
+    let meta = deixis_recordings::info(&session)
+        .unwrap()
+        .metadata
+        .into_iter()
+        .find(|(n, _)| n == SESSION_METADATA)
+        .map(|(_, m)| m)
+        .unwrap();
+    let cut = session.with_extension("cut");
+    let mut writer = SessionWriter::create(&cut, WriteOptions::default()).unwrap();
+    writer.metadata(SESSION_METADATA, &meta).unwrap();
+    let mut depth_frames = 0;
+    let mut cut_at = None;
+    for (i, (topic, log, publish, data)) in common::messages(&session).into_iter().enumerate() {
+        let stream = deixis_schemas::Key::stream_of(&topic).unwrap().to_string();
+        let kind = deixis_schemas::EventKind::of_stream(&stream).unwrap();
+        let mut data = data;
+        if kind == deixis_schemas::EventKind::CompressedDepth {
+            depth_frames += 1;
+            if depth_frames == 4 {
+                let mut frame: deixis_schemas::CompressedImage =
+                    deixis_schemas::decode(&data).unwrap();
+                frame.data.truncate(28);
+                data = deixis_schemas::encode(&frame);
+                cut_at = Some((stream.clone(), i));
+            }
+        }
+        writer
+            .write(&topic, ChannelClass::Known(kind), &data, log, publish, 0)
+            .unwrap();
+    }
+    writer.finish().unwrap();
+    std::fs::rename(&cut, &session).unwrap();
+    let (stream, _) = cut_at.expect("the session has depth frames");
+    let o = run(&["validate", release.to_str().unwrap()]);
+    let said = String::from_utf8_lossy(&o.stdout).to_string() + &String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{said}");
+    assert!(
+        said.contains(&format!("{stream} message"))
+            && said.contains(
+                "its depth does not decode: RVL depth: the stream ends before the last pixel"
+            ),
+        "{said}"
     );
 }

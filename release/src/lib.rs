@@ -931,7 +931,8 @@ fn relative(root: &Path, path: &Path) -> String {
         .join("/")
 }
 
-/// Re-checks a release: checksums, that every file reads and every payload fits its schema,
+/// Re-checks a release: checksums, that every file reads and every payload fits its schema
+/// (and every RVL depth frame decodes),
 /// splits disjoint by participant, no stream without consent, no withdrawn participant, and
 /// (with a register) no name of it anywhere. The problems found, each naming where.
 pub fn validate(release: &Path, register: Option<&Path>) -> Result<Vec<String>, ReleaseError> {
@@ -1060,6 +1061,22 @@ fn check_session(path: &Path, file: &str, scrubber: &Scrubber, problems: &mut Ve
                     problems.push(format!(
                         "{file}: {stream} message {i} does not fit its schema: {e}"
                     ));
+                } else if kind == EventKind::CompressedDepth {
+                    // A depth frame is what its bytes decode to: RVL that does not decode to its
+                    // camera's size is no frame, whatever its protobuf says.
+                    let decoded =
+                        deixis_schemas::decode::<deixis_schemas::CompressedImage>(&m.data)
+                            .map_err(|e| e.to_string())
+                            .and_then(|f| {
+                                deixis_video::rvl::decompress(&f)
+                                    .map(drop)
+                                    .map_err(|e| e.to_string())
+                            });
+                    if let Err(e) = decoded {
+                        problems.push(format!(
+                            "{file}: {stream} message {i}: its depth does not decode: {e}"
+                        ));
+                    }
                 }
                 if !kind.is_image() {
                     for name in scrubber.found(&String::from_utf8_lossy(&m.data)) {

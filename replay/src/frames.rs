@@ -287,34 +287,30 @@ pub fn frames_at(
 /// The stream of a camera's RGB in this file: its video lane if the file has one, else its raw
 /// frames.
 fn rgb_stream(path: &Path, camera: &str) -> Result<String, ReplayError> {
-    let video = streams::CAMERA_VIDEO.of(camera).name().to_string();
-    let has_video = deixis_recordings::info(path)?
-        .channels
-        .iter()
-        .any(|c| Key::stream_of(&c.topic) == Some(video.as_str()));
-    Ok(if has_video {
-        video
-    } else {
-        streams::CAMERA_RGB.of(camera).name().to_string()
-    })
+    lane_in_file(
+        path,
+        streams::CAMERA_VIDEO.of(camera).name(),
+        streams::CAMERA_RGB.of(camera).name(),
+    )
 }
 
 /// The stream of a camera's depth in this file: its RVL lane if the file has one, else its raw
 /// frames.
 fn depth_stream(path: &Path, camera: &str) -> Result<String, ReplayError> {
-    let rvl = streams::CAMERA_COMPRESSED_DEPTH
-        .of(camera)
-        .name()
-        .to_string();
-    let has_rvl = deixis_recordings::info(path)?
+    lane_in_file(
+        path,
+        streams::CAMERA_COMPRESSED_DEPTH.of(camera).name(),
+        streams::CAMERA_DEPTH.of(camera).name(),
+    )
+}
+
+/// `compressed` if the file has a channel of that stream, else `raw`.
+fn lane_in_file(path: &Path, compressed: &str, raw: &str) -> Result<String, ReplayError> {
+    let has = deixis_recordings::info(path)?
         .channels
         .iter()
-        .any(|c| Key::stream_of(&c.topic) == Some(rvl.as_str()));
-    Ok(if has_rvl {
-        rvl
-    } else {
-        streams::CAMERA_DEPTH.of(camera).name().to_string()
-    })
+        .any(|c| Key::stream_of(&c.topic) == Some(compressed));
+    Ok(if has { compressed } else { raw }.to_string())
 }
 
 /// A video stream's frames since its last keyframe: what decodes the newest of them.
